@@ -1,0 +1,265 @@
+"""Dataclass configs loaded from YAML presets, overridable from the command line.
+
+One convention everywhere: a config is a dataclass whose fields carry a ``help`` entry in
+their metadata. A preset is a YAML file with a subset of the fields (nested dataclasses as
+nested mappings). On the command line every field is a flag, ``--field value``; nested
+fields are ``--section.field value``; underscores may be written as dashes
+(``--image-size 64``). Values are parsed as YAML scalars/lists (``--image-size "[96, 96]"``
+or ``--image-size 96,96`` for tuples) and then checked against the field's type.
+
+Precedence: dataclass defaults < ``--config PRESET.yaml`` < explicit flags.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import types
+import typing
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A config value has the wrong type or is out of range; the message names the field."""
+
+
+def field(default: Any = dataclasses.MISSING, *, help: str, default_factory: Any = dataclasses.MISSING):
+    """A dataclass field with a help text (shown by ``--help``)."""
+    kwargs: dict[str, Any] = {"metadata": {"help": help}}
+    if default is not dataclasses.MISSING:
+        kwargs["default"] = default
+    if default_factory is not dataclasses.MISSING:
+        kwargs["default_factory"] = default_factory
+    return dataclasses.field(**kwargs)
+
+
+def _resolved_types(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _is_dataclass_type(tp: Any) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
+def _coerce(value: Any, tp: Any, where: str) -> Any:
+    """Convert a YAML-parsed value to type ``tp``, or raise ConfigError naming ``where``."""
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce(value, arg, where)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(f"`{where}` must be one of {tp}. Got {value!r}")
+    if origin is typing.Literal:
+        if value not in args:
+            raise ConfigError(f"`{where}` must be one of {list(args)}. Got {value!r}")
+        return value
+    if origin in (tuple, list):
+        if isinstance(value, str):
+            value = [yaml.safe_load(v) for v in value.split(",") if v.strip() != ""]
+        if not isinstance(value, (list, tuple)):
+            value = [value]
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(value) != len(args):
+                raise ConfigError(f"`{where}` must have {len(args)} elements. Got {value!r}")
+            return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+        elem = args[0] if args else Any
+        out = [_coerce(v, elem, f"{where}[{i}]") for i, v in enumerate(value)]
+        return tuple(out) if origin is tuple else out
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"`{where}` must be a mapping. Got {value!r}")
+        return dict(value)
+    if _is_dataclass_type(tp):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, dict):
+            raise ConfigError(f"`{where}` must be a mapping of {tp.__name__} fields. Got {value!r}")
+        return from_dict(tp, value, prefix=f"{where}.")
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "false", "yes", "no", "1", "0"):
+            return value.lower() in ("true", "yes", "1")
+        raise ConfigError(f"`{where}` must be true or false. Got {value!r}")
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+            raise ConfigError(f"`{where}` must be an integer. Got {value!r}")
+        try:
+            as_float = float(value)
+        except ValueError:
+            raise ConfigError(f"`{where}` must be an integer. Got {value!r}") from None
+        if not as_float.is_integer():
+            raise ConfigError(f"`{where}` must be an integer. Got {value!r}")
+        return int(as_float)
+    if tp is float:
+        if isinstance(value, bool):
+            raise ConfigError(f"`{where}` must be a number. Got {value!r}")
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"`{where}` must be a number. Got {value!r}") from None
+    if tp is str:
+        if isinstance(value, (dict, list)):
+            raise ConfigError(f"`{where}` must be a string. Got {value!r}")
+        return str(value)
+    if tp is Path:
+        return Path(str(value))
+    return value
+
+
+def from_dict(cls: type[T], data: dict[str, Any], prefix: str = "") -> T:
+    """Build ``cls`` from a (possibly partial) mapping, rejecting unknown keys."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"config for {cls.__name__} must be a mapping. Got {data!r}")
+    hints = _resolved_types(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(
+            f"unknown config field(s) {', '.join(prefix + u for u in unknown)} for {cls.__name__}; "
+            f"known: {', '.join(sorted(names))}"
+        )
+    kwargs = {k: _coerce(v, hints[k], prefix + k) for k, v in data.items()}
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:
+        raise ConfigError(f"{cls.__name__}: {exc}") from None
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """Plain, YAML-serialisable mapping of a config (tuples become lists, Paths strings)."""
+
+    def plain(v: Any) -> Any:
+        if dataclasses.is_dataclass(v):
+            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, (list, tuple)):
+            return [plain(x) for x in v]
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        if isinstance(v, Path):
+            return str(v)
+        return v
+
+    return plain(cfg)
+
+
+def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in override.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config preset {path} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"config preset {path} is not valid YAML: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config preset {path} must hold a mapping of fields. Got {type(data).__name__}")
+    return data
+
+
+def _walk_fields(cls: type, prefix: str = ""):
+    hints = _resolved_types(cls)
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        if _is_dataclass_type(tp):
+            yield from _walk_fields(tp, prefix + f.name + ".")
+        else:
+            yield prefix + f.name, f, tp
+
+
+def _default_repr(f: dataclasses.Field) -> str:
+    if f.default is not dataclasses.MISSING:
+        return repr(f.default)
+    if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+        return repr(f.default_factory())  # type: ignore[misc]
+    return "required"
+
+
+def add_config_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
+    """Add ``--config`` and one ``--field`` flag per (nested) dataclass field."""
+    parser.add_argument("--config", type=Path, default=None, help="YAML preset (e.g. configs/...); flags override it")
+    group = parser.add_argument_group(f"{cls.__name__} fields")
+    for dotted, f, tp in _walk_fields(cls):
+        flags = ["--" + dotted]
+        dashed = "--" + dotted.replace("_", "-")
+        if dashed != flags[0]:
+            flags.append(dashed)
+        help_text = f.metadata.get("help", "")
+        group.add_argument(
+            *flags,
+            dest="cfg__" + dotted,
+            default=argparse.SUPPRESS,
+            metavar=_metavar(tp),
+            help=f"{help_text} (default: {_default_repr(f)})",
+        )
+
+
+def _metavar(tp: Any) -> str:
+    if tp is bool:
+        return "BOOL"
+    if tp is int:
+        return "INT"
+    if tp is float:
+        return "FLOAT"
+    origin = typing.get_origin(tp)
+    if origin in (tuple, list):
+        return "LIST"
+    if origin is typing.Literal:
+        return "{" + ",".join(map(str, typing.get_args(tp))) + "}"
+    return "VALUE"
+
+
+def config_from_args(cls: type[T], args: argparse.Namespace) -> T:
+    """Defaults, then the ``--config`` preset, then the explicit flags."""
+    data: dict[str, Any] = {}
+    if getattr(args, "config", None) is not None:
+        data = load_yaml(args.config)
+    flags: dict[str, Any] = {}
+    for key, raw in vars(args).items():
+        if not key.startswith("cfg__"):
+            continue
+        node = flags
+        parts = key[len("cfg__"):].split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = _parse_flag_value(raw)
+    return from_dict(cls, merge(data, flags))
+
+
+def _parse_flag_value(raw: str) -> Any:
+    try:
+        return yaml.safe_load(raw)
+    except yaml.YAMLError:
+        return raw
+
+
+def save_config(cfg: Any, path: str | Path) -> None:
+    from lwmnav.io import atomic_write_text
+
+    atomic_write_text(Path(path), yaml.safe_dump(to_dict(cfg), sort_keys=False))

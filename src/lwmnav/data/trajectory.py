@@ -1,0 +1,391 @@
+"""The GNM trajectory layout, the dataset manifest, keyframe resampling and validation.
+
+A trajectory is a folder with ``0.jpg … T-1.jpg`` and ``traj_data.pkl`` (a pickled dict with
+``position`` [T, 2] in metres, world frame, and ``yaw`` [T] in radians): the layout of GNM,
+NoMaD and NWM, so their prepared datasets load unchanged. A dataset is a folder of
+trajectory folders plus ``lwmnav_dataset.yaml`` (optional for GNM datasets).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import yaml
+from PIL import Image
+
+from lwmnav.io import atomic_directory, atomic_write_text
+
+MANIFEST_NAME = "lwmnav_dataset.yaml"
+TRAJ_DATA_NAME = "traj_data.pkl"
+
+
+class DataError(ValueError):
+    """A dataset file is missing or malformed; the message names the file and the field."""
+
+
+@dataclass
+class DatasetManifest:
+    """What a dataset is: recorded beside its trajectories as ``lwmnav_dataset.yaml``."""
+
+    name: str
+    source: str
+    metric_waypoint_spacing: float
+    image_size: tuple[int, int]
+    keyframe_spacing_m: float | None = 0.2
+    camera: dict[str, Any] = dataclasses.field(default_factory=dict)
+    splits: dict[str, str] = dataclasses.field(default_factory=dict)
+    split_seed: int | None = None
+    extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+    version: int = 1
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.metric_waypoint_spacing, (int, float)) and self.metric_waypoint_spacing > 0):
+            raise DataError(
+                f"{MANIFEST_NAME}: `metric_waypoint_spacing` must be a positive number of metres. "
+                f"Got {self.metric_waypoint_spacing!r}"
+            )
+        size = tuple(self.image_size) if isinstance(self.image_size, (list, tuple)) else ()
+        if len(size) != 2 or not all(isinstance(s, int) and s > 0 for s in size):
+            raise DataError(
+                f"{MANIFEST_NAME}: `image_size` must be [width, height] in pixels. Got {self.image_size!r}"
+            )
+        self.image_size = (int(size[0]), int(size[1]))
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["image_size"] = list(self.image_size)
+        return d
+
+
+def write_manifest(dataset_dir: Path, manifest: DatasetManifest) -> Path:
+    path = Path(dataset_dir) / MANIFEST_NAME
+    atomic_write_text(path, yaml.safe_dump(manifest.to_dict(), sort_keys=False))
+    return path
+
+
+def read_manifest(dataset_dir: Path) -> DatasetManifest | None:
+    """The dataset's manifest, or None when it has none (a plain GNM dataset)."""
+    path = Path(dataset_dir) / MANIFEST_NAME
+    if not path.exists():
+        return None
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise DataError(f"{path}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict):
+        raise DataError(f"{path}: expected a mapping of manifest fields, got {type(data).__name__}")
+    known = {f.name for f in dataclasses.fields(DatasetManifest)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise DataError(f"{path}: unknown field(s) {unknown}; known: {sorted(known)}")
+    for required in ("name", "source", "metric_waypoint_spacing", "image_size"):
+        if required not in data:
+            raise DataError(f"{path}: missing field `{required}`")
+    try:
+        return DatasetManifest(**data)
+    except DataError as exc:
+        raise DataError(f"{path}: {str(exc).split(': ', 1)[-1]}") from None
+
+
+@dataclass
+class Trajectory:
+    """Poses of one trajectory; images are read on demand (``image_path``)."""
+
+    name: str
+    path: Path
+    position: np.ndarray  # [T, 2] float64, metres, world frame
+    yaw: np.ndarray  # [T] float64, radians
+
+    def __len__(self) -> int:
+        return int(self.position.shape[0])
+
+    def image_path(self, index: int) -> Path:
+        return self.path / f"{index}.jpg"
+
+    def path_length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.position, axis=0), axis=1).sum()) if len(self) > 1 else 0.0
+
+
+def read_traj_data(traj_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read and check ``traj_data.pkl``: (position [T, 2], yaw [T]) as float64."""
+    path = Path(traj_dir) / TRAJ_DATA_NAME
+    if not path.is_file():
+        raise DataError(f"{path}: missing (every trajectory folder needs {TRAJ_DATA_NAME})")
+    try:
+        with path.open("rb") as fh:
+            data = pickle.load(fh)
+    except Exception as exc:  # noqa: BLE001 - any unpickling failure is the same user error
+        raise DataError(f"{path}: cannot be unpickled ({type(exc).__name__}: {exc})") from None
+    if not isinstance(data, dict):
+        raise DataError(f"{path}: expected a dict with keys 'position' and 'yaw', got {type(data).__name__}")
+    for key in ("position", "yaw"):
+        if key not in data:
+            raise DataError(f"{path}: missing key '{key}' (keys present: {sorted(map(str, data))})")
+    try:
+        position = np.asarray(data["position"], dtype=np.float64)
+        yaw = np.asarray(data["yaw"], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DataError(f"{path}: 'position'/'yaw' are not numeric arrays ({exc})") from None
+    if position.ndim != 2 or position.shape[1] < 2:
+        raise DataError(f"{path}: 'position' must have shape [T, 2], got {list(position.shape)}")
+    # Some GNM converters store [T, 3]; only x, y are used.
+    position = position[:, :2]
+    yaw = yaw.reshape(-1) if yaw.ndim == 2 and 1 in yaw.shape else yaw
+    if yaw.ndim != 1:
+        raise DataError(f"{path}: 'yaw' must have shape [T], got {list(yaw.shape)}")
+    if yaw.shape[0] != position.shape[0]:
+        raise DataError(
+            f"{path}: 'position' has {position.shape[0]} rows but 'yaw' has {yaw.shape[0]}; they must match"
+        )
+    if position.shape[0] == 0:
+        raise DataError(f"{path}: empty trajectory ('position' has 0 rows)")
+    if not np.isfinite(position).all():
+        bad = int(np.flatnonzero(~np.isfinite(position).all(axis=1))[0])
+        raise DataError(f"{path}: 'position' has a non-finite value (NaN/inf) at keyframe {bad}")
+    if not np.isfinite(yaw).all():
+        bad = int(np.flatnonzero(~np.isfinite(yaw))[0])
+        raise DataError(f"{path}: 'yaw' has a non-finite value (NaN/inf) at keyframe {bad}")
+    return position, yaw
+
+
+def read_trajectory(traj_dir: Path) -> Trajectory:
+    traj_dir = Path(traj_dir)
+    position, yaw = read_traj_data(traj_dir)
+    return Trajectory(name=traj_dir.name, path=traj_dir, position=position, yaw=yaw)
+
+
+def encode_jpeg(image: np.ndarray, quality: int = 95) -> bytes:
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        raise DataError(f"images must be uint8 [H, W, 3]; got {image.dtype} {list(image.shape)}")
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="JPEG", quality=quality)
+    return buf.getvalue()
+
+
+def write_trajectory(
+    traj_dir: Path,
+    images: Iterable[np.ndarray | bytes],
+    position: np.ndarray,
+    yaw: np.ndarray,
+    jpeg_quality: int = 95,
+) -> Trajectory:
+    """Write one trajectory in the GNM layout, atomically (the folder appears complete or not at all).
+
+    ``images`` are uint8 [H, W, 3] arrays or already-encoded JPEG bytes.
+    """
+    traj_dir = Path(traj_dir)
+    position = np.asarray(position, dtype=np.float64)
+    yaw = np.asarray(yaw, dtype=np.float64)
+    if position.ndim != 2 or position.shape[1] != 2 or yaw.shape != (position.shape[0],):
+        raise DataError(
+            f"{traj_dir}: position must be [T, 2] and yaw [T]; got {list(position.shape)} and {list(yaw.shape)}"
+        )
+    if position.shape[0] == 0:
+        raise DataError(f"{traj_dir}: refusing to write an empty trajectory")
+    with atomic_directory(traj_dir) as tmp:
+        count = 0
+        for i, img in enumerate(images):
+            data = img if isinstance(img, (bytes, bytearray)) else encode_jpeg(img, jpeg_quality)
+            (tmp / f"{i}.jpg").write_bytes(data)
+            count += 1
+        if count != position.shape[0]:
+            raise DataError(f"{traj_dir}: {count} images for {position.shape[0]} poses; they must match")
+        with (tmp / TRAJ_DATA_NAME).open("wb") as fh:
+            pickle.dump({"position": position, "yaw": yaw}, fh)
+    return Trajectory(name=traj_dir.name, path=traj_dir, position=position, yaw=yaw)
+
+
+def is_trajectory_dir(path: Path) -> bool:
+    return path.is_dir() and (path / TRAJ_DATA_NAME).exists() and not path.name.startswith(".")
+
+
+def list_trajectory_dirs(dataset_dir: Path) -> list[Path]:
+    """Trajectory folders of a dataset, sorted by name (hidden temp folders excluded)."""
+    dataset_dir = Path(dataset_dir)
+    if not dataset_dir.is_dir():
+        raise DataError(f"{dataset_dir}: dataset folder does not exist")
+    return sorted(p for p in dataset_dir.iterdir() if is_trajectory_dir(p))
+
+
+def keyframe_indices(position: np.ndarray, spacing_m: float) -> np.ndarray:
+    """Indices of raw samples kept as keyframes: a new one after ≥ ``spacing_m`` of travel.
+
+    Travel is path length along the raw samples since the previous keyframe, so a robot that
+    turns in place or stands still produces no new keyframes.
+    """
+    if spacing_m <= 0:
+        raise ValueError(f"`keyframe_spacing_m` must be > 0. Got {spacing_m}")
+    position = np.asarray(position, dtype=np.float64)
+    if len(position) == 0:
+        return np.zeros(0, dtype=np.int64)
+    step = np.linalg.norm(np.diff(position[:, :2], axis=0), axis=1)
+    keep = [0]
+    travelled = 0.0
+    for i, d in enumerate(step, start=1):
+        travelled += d
+        if travelled >= spacing_m:
+            keep.append(i)
+            travelled = 0.0
+    return np.asarray(keep, dtype=np.int64)
+
+
+# ---------------------------------------------------------------------------------------
+# Validation (`lwmnav data check`)
+
+
+@dataclass
+class Problem:
+    path: str
+    message: str
+    severity: str = "error"  # "error" or "warning"
+
+    def __str__(self) -> str:
+        return f"[{self.severity}] {self.path}: {self.message}"
+
+
+@dataclass
+class CheckReport:
+    dataset: str
+    problems: list[Problem]
+    trajectories: int
+    keyframes: int
+    path_length_m: float
+    spacing: dict[str, float]
+
+    @property
+    def errors(self) -> list[Problem]:
+        return [p for p in self.problems if p.severity == "error"]
+
+    def summary(self) -> str:
+        lines = [
+            f"dataset      {self.dataset}",
+            f"trajectories {self.trajectories}",
+            f"keyframes    {self.keyframes}",
+            f"path length  {self.path_length_m:.1f} m",
+        ]
+        if self.spacing:
+            s = self.spacing
+            lines.append(
+                f"spacing      median {s['median']:.3f} m, mean {s['mean']:.3f} m, "
+                f"p5 {s['p5']:.3f} m, p95 {s['p95']:.3f} m, max {s['max']:.3f} m"
+            )
+        n_err = len(self.errors)
+        n_warn = len(self.problems) - n_err
+        lines.append(f"problems     {n_err} error(s), {n_warn} warning(s)")
+        return "\n".join(lines)
+
+
+def check_trajectory(
+    traj_dir: Path, max_jump_m: float, verify_images: bool = True
+) -> tuple[list[Problem], Trajectory | None]:
+    problems: list[Problem] = []
+    try:
+        traj = read_trajectory(traj_dir)
+    except DataError as exc:
+        msg = str(exc)
+        path, _, rest = msg.partition(": ")
+        return [Problem(path, rest)], None
+    n = len(traj)
+    for i in range(n):
+        img_path = traj.image_path(i)
+        if not img_path.is_file():
+            problems.append(Problem(str(img_path), f"missing image (traj_data.pkl has {n} keyframes)"))
+            continue
+        if verify_images:
+            try:
+                with Image.open(img_path) as im:
+                    im.load()
+            except Exception as exc:  # noqa: BLE001
+                problems.append(Problem(str(img_path), f"unreadable image ({type(exc).__name__}: {exc})"))
+    extra = traj.image_path(n)
+    if extra.exists():
+        problems.append(
+            Problem(str(extra), f"more images than poses (traj_data.pkl has {n}); extra images are ignored", "warning")
+        )
+    if n > 1:
+        jumps = np.linalg.norm(np.diff(traj.position, axis=0), axis=1)
+        for i in np.flatnonzero(jumps > max_jump_m)[:5]:
+            problems.append(
+                Problem(
+                    str(traj_dir / TRAJ_DATA_NAME),
+                    f"'position' jumps {jumps[i]:.2f} m between keyframes {i} and {i + 1} (limit {max_jump_m:.2f} m)",
+                )
+            )
+    if n < 2:
+        problems.append(Problem(str(traj_dir / TRAJ_DATA_NAME), f"only {n} keyframe(s); no sample can be drawn", "warning"))
+    return problems, traj
+
+
+def check_dataset(dataset_dir: Path, max_jump_m: float | None = None, verify_images: bool = True) -> CheckReport:
+    """Validate every trajectory of a dataset; never raises for per-file problems."""
+    dataset_dir = Path(dataset_dir)
+    problems: list[Problem] = []
+    manifest = None
+    try:
+        manifest = read_manifest(dataset_dir)
+    except DataError as exc:
+        problems.append(Problem(str(dataset_dir / MANIFEST_NAME), str(exc).split(": ", 1)[-1]))
+    if max_jump_m is None:
+        spacing = manifest.metric_waypoint_spacing if manifest else 0.25
+        max_jump_m = max(2.0, 10.0 * spacing)
+    if not dataset_dir.is_dir():
+        problems.append(Problem(str(dataset_dir), "dataset folder does not exist"))
+        return CheckReport(str(dataset_dir), problems, 0, 0, 0.0, {})
+    candidates = sorted(
+        p for p in dataset_dir.iterdir() if p.is_dir() and not p.name.startswith(".") and p.name not in ("splits", "data_splits")
+    )
+    trajs: list[Trajectory] = []
+    for d in candidates:
+        if not (d / TRAJ_DATA_NAME).exists() and not any(d.glob("*.jpg")):
+            continue  # not a trajectory folder (e.g. a user's notes); ignored
+        p, traj = check_trajectory(d, max_jump_m, verify_images)
+        problems.extend(p)
+        if traj is not None:
+            trajs.append(traj)
+    if not candidates or (not trajs and not problems):
+        problems.append(Problem(str(dataset_dir), "no trajectory folders found (folders with traj_data.pkl)"))
+    names = {t.name for t in trajs} | {d.name for d in candidates}
+    if manifest is not None:
+        for split, rel in manifest.splits.items():
+            split_path = dataset_dir / rel
+            if not split_path.is_file():
+                problems.append(Problem(str(split_path), f"split list '{split}' named in the manifest is missing"))
+                continue
+            listed = read_name_list(split_path)
+            missing = [n for n in listed if n not in names]
+            if missing:
+                problems.append(
+                    Problem(str(split_path), f"{len(missing)} listed trajectory name(s) not in the dataset, e.g. {missing[:3]}")
+                )
+    steps = np.concatenate([np.linalg.norm(np.diff(t.position, axis=0), axis=1) for t in trajs if len(t) > 1] or [np.zeros(0)])
+    spacing_stats = {}
+    if steps.size:
+        spacing_stats = {
+            "median": float(np.median(steps)),
+            "mean": float(steps.mean()),
+            "p5": float(np.percentile(steps, 5)),
+            "p95": float(np.percentile(steps, 95)),
+            "max": float(steps.max()),
+        }
+    return CheckReport(
+        dataset=str(dataset_dir),
+        problems=problems,
+        trajectories=len(trajs),
+        keyframes=int(sum(len(t) for t in trajs)),
+        path_length_m=float(sum(t.path_length() for t in trajs)),
+        spacing=spacing_stats,
+    )
+
+
+def read_name_list(path: Path) -> list[str]:
+    return [line.strip() for line in Path(path).read_text().splitlines() if line.strip() and not line.startswith("#")]
+
+
+def write_name_list(path: Path, names: Sequence[str]) -> None:
+    atomic_write_text(Path(path), "".join(f"{n}\n" for n in names))

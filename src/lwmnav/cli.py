@@ -10,7 +10,7 @@ import argparse
 import sys
 from typing import Callable
 
-from lwmnav.config import ConfigError
+from lwmnav.config import ConfigError, add_config_arguments, config_from_args
 
 
 def _data_commands(sub: argparse._SubParsersAction) -> None:
@@ -23,6 +23,22 @@ def _data_commands(sub: argparse._SubParsersAction) -> None:
     check.add_argument("--no-verify-images", action="store_true", help="only check that images exist, do not decode them")
     check.set_defaults(func=_cmd_data_check)
 
+    from lwmnav.data.dataset import EvalSamplesConfig, SplitConfig
+
+    split = dsub.add_parser("split", help="write the fixed-seed test / half A / half B split lists")
+    add_config_arguments(split, SplitConfig)
+    split.set_defaults(func=_cmd_data_split)
+
+    samples = dsub.add_parser("samples", help="write the standard evaluation sample list (SPEC §3)")
+    add_config_arguments(samples, EvalSamplesConfig)
+    samples.set_defaults(func=_cmd_data_samples)
+
+    resample = dsub.add_parser("resample", help="keep a keyframe after every N metres of travel")
+    resample.add_argument("input", help="source dataset folder")
+    resample.add_argument("out", help="output dataset folder")
+    resample.add_argument("--keyframe-spacing", type=float, default=0.2, help="metres of travel between keyframes (default 0.2)")
+    resample.set_defaults(func=_cmd_data_resample)
+
 
 def _cmd_data_check(args: argparse.Namespace) -> int:
     from lwmnav.data.trajectory import check_dataset
@@ -32,6 +48,44 @@ def _cmd_data_check(args: argparse.Namespace) -> int:
         print(problem)
     print(report.summary())
     return 1 if report.errors else 0
+
+
+def _cmd_data_split(args: argparse.Namespace) -> int:
+    from lwmnav.data.dataset import NavDataset, SplitConfig
+
+    cfg = config_from_args(SplitConfig, args)
+    ds = NavDataset(cfg.dataset, split_seed=cfg.seed, test_fraction=cfg.test_fraction)
+    ds.write_splits(seed=cfg.seed)
+    s = ds.splits
+    print(f"{cfg.dataset}: test {len(s.test)}, half A {len(s.train_a)}, half B {len(s.train_b)} trajectories (seed {cfg.seed})")
+    return 0
+
+
+def _cmd_data_samples(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from lwmnav.config import to_dict
+    from lwmnav.data.dataset import EvalSamplesConfig, NavDataset, make_eval_samples, write_eval_samples
+
+    cfg = config_from_args(EvalSamplesConfig, args)
+    ds = NavDataset(cfg.dataset)
+    trajs = ds.poses_for_evaluation(cfg.split)
+    samples = make_eval_samples(trajs, cfg.horizon, cfg.stride, cfg.gap_min, cfg.gap_max, cfg.seed, cfg.distractors)
+    out = Path(cfg.out) if cfg.out else Path(cfg.dataset) / "eval_samples.json"
+    write_eval_samples(out, samples, {"config": to_dict(cfg), "dataset": ds.manifest.name})
+    print(f"{out}: {len(samples)} samples from {len(trajs)} {cfg.split} trajectories")
+    return 0
+
+
+def _cmd_data_resample(args: argparse.Namespace) -> int:
+    from lwmnav.data.trajectory import resample_dataset
+
+    stats = resample_dataset(args.input, args.out, args.keyframe_spacing)
+    print(
+        f"{args.out}: {stats['trajectories']} trajectories, {stats['keyframes_before']} → {stats['keyframes_after']} "
+        f"keyframes at {args.keyframe_spacing} m ({stats['skipped']} already done)"
+    )
+    return 0
 
 
 def _sim_commands(sub: argparse._SubParsersAction) -> None:
@@ -57,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, ValueError, FileNotFoundError) as exc:
+    except (ConfigError, ValueError, FileNotFoundError, PermissionError) as exc:
         print(f"lwmnav: error: {exc}", file=sys.stderr)
         return 2
 

@@ -206,10 +206,8 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
     parser.add_argument("--config", type=Path, default=None, help="YAML preset (e.g. configs/...); flags override it")
     group = parser.add_argument_group(f"{cls.__name__} fields")
     for dotted, f, tp in _walk_fields(cls):
-        flags = ["--" + dotted]
         dashed = "--" + dotted.replace("_", "-")
-        if dashed != flags[0]:
-            flags.append(dashed)
+        flags = [dashed] if dashed == "--" + dotted else [dashed, "--" + dotted]
         help_text = f.metadata.get("help", "")
         group.add_argument(
             *flags,

@@ -229,7 +229,7 @@ def keyframe_indices(position: np.ndarray, spacing_m: float) -> np.ndarray:
     travelled = 0.0
     for i, d in enumerate(step, start=1):
         travelled += d
-        if travelled >= spacing_m:
+        if travelled >= spacing_m - 1e-9:  # float sums of exact steps land a hair short
             keep.append(i)
             travelled = 0.0
     return np.asarray(keep, dtype=np.int64)
@@ -389,3 +389,44 @@ def read_name_list(path: Path) -> list[str]:
 
 def write_name_list(path: Path, names: Sequence[str]) -> None:
     atomic_write_text(Path(path), "".join(f"{n}\n" for n in names))
+
+
+def resample_trajectory(traj: Trajectory, out_dir: Path, spacing_m: float) -> Trajectory:
+    """Write ``traj`` keeping a keyframe after every ``spacing_m`` of travel (images copied as-is)."""
+    keep = keyframe_indices(traj.position, spacing_m)
+    images = (traj.image_path(int(i)).read_bytes() for i in keep)
+    return write_trajectory(out_dir, images, traj.position[keep], traj.yaw[keep])
+
+
+def resample_dataset(src: Path, dst: Path, spacing_m: float, progress: bool = True) -> dict[str, int]:
+    """Keyframe-resample every trajectory of ``src`` into ``dst`` (resumable: done ones are skipped)."""
+    from tqdm import tqdm
+
+    src, dst = Path(src), Path(dst)
+    if src.resolve() == dst.resolve():
+        raise DataError(f"{dst}: resampling in place would overwrite the source; choose another output folder")
+    dirs = list_trajectory_dirs(src)
+    if not dirs:
+        raise DataError(f"{src}: no trajectory folders (folders with traj_data.pkl)")
+    before = after = skipped = 0
+    for d in tqdm(dirs, desc="resample", unit="traj", disable=not progress):
+        traj = read_trajectory(d)
+        before += len(traj)
+        out = dst / d.name
+        if is_trajectory_dir(out):
+            skipped += 1
+            after += len(read_trajectory(out))
+            continue
+        after += len(resample_trajectory(traj, out, spacing_m))
+    manifest = read_manifest(src)
+    if manifest is None:
+        from PIL import Image
+
+        with Image.open(read_trajectory(dirs[0]).image_path(0)) as im:
+            size = im.size
+        manifest = DatasetManifest(name=src.name, source="gnm", metric_waypoint_spacing=spacing_m, image_size=size)
+    manifest.keyframe_spacing_m = spacing_m
+    manifest.metric_waypoint_spacing = spacing_m
+    manifest.splits = {}
+    write_manifest(dst, manifest)
+    return {"trajectories": len(dirs), "keyframes_before": before, "keyframes_after": after, "skipped": skipped}

@@ -1,0 +1,186 @@
+"""Frames → network inputs, and the torch datasets/loaders training and evaluation read.
+
+Per-item randomness comes from (seed, epoch, index), so the same seed gives the same
+batches whatever the number of loader workers.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.utils.data
+
+from lwmnav.data.dataset import LabeledTrajectories, UnlabeledTrajectories, WaypointIndex
+from lwmnav.data.trajectory import DataError
+
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+@dataclass
+class ImageConfig:
+    """How frames become network inputs."""
+
+    size: tuple[int, int] = (64, 64)  # (width, height)
+    crop_aspect: float | None = None  # width/height to centre-crop to first (NoMaD: 4/3)
+    mean: tuple[float, float, float] = IMAGENET_MEAN
+    std: tuple[float, float, float] = IMAGENET_STD
+
+
+def load_image(path: Path, cfg: ImageConfig) -> np.ndarray:
+    """Decode, centre-crop to ``crop_aspect``, resize: uint8 [H, W, 3]."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            w, h = cfg.size
+            if im.format == "JPEG":
+                # Let libjpeg decode at a reduced scale when the target is much smaller.
+                im.draft("RGB", (2 * w, 2 * h))
+            im = im.convert("RGB")
+            if cfg.crop_aspect is not None:
+                iw, ih = im.size
+                if iw / ih > cfg.crop_aspect:
+                    cw = int(round(ih * cfg.crop_aspect))
+                    left = (iw - cw) // 2
+                    im = im.crop((left, 0, left + cw, ih))
+                else:
+                    ch = int(round(iw / cfg.crop_aspect))
+                    top = (ih - ch) // 2
+                    im = im.crop((0, top, iw, top + ch))
+            if im.size != (w, h):
+                im = im.resize((w, h), Image.BILINEAR)
+            return np.asarray(im, dtype=np.uint8)
+    except OSError as exc:
+        raise DataError(f"{path}: unreadable image ({exc})") from None
+
+
+def to_tensor(image: np.ndarray, cfg: ImageConfig) -> torch.Tensor:
+    x = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1).float().div_(255.0)
+    mean = torch.tensor(cfg.mean).view(3, 1, 1)
+    std = torch.tensor(cfg.std).view(3, 1, 1)
+    return (x - mean) / std
+
+
+class _SeededDataset(torch.utils.data.Dataset):
+    """Per-item randomness from (seed, epoch, index): identical with any worker count."""
+
+    seed: int = 0
+    epoch: int = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def rng(self, index: int) -> np.random.Generator:
+        return np.random.default_rng([self.seed, self.epoch, int(index)])
+
+
+class WorldModelSamples(_SeededDataset):
+    """Training samples for a world model on a labeled split (SPEC §2).
+
+    Each item: the observation image, ``goals_per_obs`` goal images at random steps
+    ``g ≤ K_gt`` of the ground truth, the ground-truth waypoints and ``counterfactuals``
+    sequences from other trajectories (metres, robot frame) with validity masks.
+    """
+
+    def __init__(
+        self,
+        trajectories: LabeledTrajectories,
+        image: ImageConfig,
+        horizon: int = 63,
+        counterfactuals: int = 15,
+        goals_per_obs: int = 1,
+        stride: int = 1,
+        seed: int = 0,
+    ):
+        self.index = WaypointIndex(trajectories, horizon, stride=stride, min_future=1)
+        self.image = image
+        self.counterfactuals = counterfactuals
+        self.goals_per_obs = goals_per_obs
+        self.seed = seed
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, i: int) -> dict:
+        rng = self.rng(i)
+        ti, t = (int(v) for v in self.index.entries[i])
+        traj = self.index.trajectories[ti]
+        wp, mask = self.index.waypoints(i)
+        valid = int(mask.sum())
+        goal_steps = rng.integers(1, valid + 1, size=self.goals_per_obs)  # g in 1..K_gt
+        cf_wp, cf_mask = self.index.counterfactuals(rng, ti, self.counterfactuals)
+        obs = to_tensor(load_image(traj.image_path(t), self.image), self.image)
+        goals = torch.stack([to_tensor(load_image(traj.image_path(t + int(g)), self.image), self.image) for g in goal_steps])
+        return {
+            "obs": obs,
+            "goal": goals,
+            "goal_step": torch.from_numpy(goal_steps.astype(np.int64)),
+            "waypoints": torch.from_numpy(np.concatenate([wp[None], cf_wp]).astype(np.float32)),
+            "mask": torch.from_numpy(np.concatenate([mask[None], cf_mask])),
+        }
+
+
+class UnlabeledPairs(_SeededDataset):
+    """(observation, goal) image pairs from unlabeled video: goal gap in [gap_min, gap_max]."""
+
+    def __init__(self, trajectories: UnlabeledTrajectories, image: ImageConfig, gap_min: int, gap_max: int, stride: int = 1, seed: int = 0):
+        if not 1 <= gap_min <= gap_max:
+            raise ValueError(f"need 1 ≤ gap_min ≤ gap_max; got {gap_min}, {gap_max}")
+        self.trajectories = trajectories
+        self.image = image
+        self.gap_min, self.gap_max = gap_min, gap_max
+        self.seed = seed
+        self.entries = np.asarray(
+            [(ti, t) for ti, tr in enumerate(trajectories.trajectories) for t in range(0, tr.num_frames - gap_min, stride)],
+            dtype=np.int64,
+        ).reshape(-1, 2)
+        if not len(self.entries):
+            raise DataError(f"split {trajectories.split!r} has no video longer than {gap_min} frames")
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def pair(self, i: int) -> tuple[int, int, int]:
+        """(trajectory index, observation frame, goal frame) of item ``i`` (fixed per seed)."""
+        ti, t = (int(v) for v in self.entries[i])
+        n = self.trajectories[ti].num_frames
+        rng = np.random.default_rng([self.seed, int(i)])  # fixed across epochs: labels are per pair
+        gap = int(rng.integers(self.gap_min, min(self.gap_max, n - 1 - t) + 1))
+        return ti, t, t + gap
+
+    def __getitem__(self, i: int) -> dict:
+        ti, t, g = self.pair(i)
+        traj = self.trajectories[ti]
+        return {
+            "obs": to_tensor(load_image(traj.image_path(t), self.image), self.image),
+            "goal": to_tensor(load_image(traj.image_path(g), self.image), self.image),
+            "index": torch.tensor(i),
+        }
+
+
+def loader_start_method() -> str | None:
+    """Worker start method: fork is fastest, but a process that imported MiniWorld hangs on fork."""
+    return "spawn" if "miniworld" in sys.modules or "pyglet" in sys.modules else None
+
+
+def make_loader(dataset, batch_size: int, workers: int = 0, shuffle: bool = True, seed: int = 0, drop_last: bool = False):
+    generator = torch.Generator()
+    generator.manual_seed(seed)
+    kwargs = {}
+    if workers > 0:
+        kwargs = {"persistent_workers": True, "prefetch_factor": 4, "multiprocessing_context": loader_start_method()}
+    return torch.utils.data.DataLoader(
+        dataset,
+        batch_size=batch_size,
+        shuffle=shuffle,
+        num_workers=workers,
+        generator=generator,
+        drop_last=drop_last,
+        **kwargs,
+    )

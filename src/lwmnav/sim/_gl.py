@@ -1,0 +1,41 @@
+"""Headless OpenGL for MiniWorld: the one place that configures pyglet before miniworld loads.
+
+MiniWorld renders through pyglet. On a machine without a display, pyglet must be told to use
+its EGL backend *before* ``pyglet.gl`` is first imported; ``PYOPENGL_PLATFORM=egl`` (which
+MiniWorld's docs mention) is not enough with miniworld 2.1. Every module of ``lwmnav.sim``
+that needs MiniWorld calls :func:`load_miniworld` instead of importing it directly.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import types
+
+_HEADLESS_HINT = (
+    "MiniWorld was imported before lwmnav.sim configured pyglet for headless rendering; "
+    "import lwmnav.sim (or call lwmnav.sim._gl.load_miniworld()) before importing miniworld"
+)
+
+
+def _configure_pyglet() -> None:
+    os.environ.setdefault("PYGLET_HEADLESS", "true")
+    import pyglet
+
+    pyglet.options["headless"] = True
+    # pyglet checks glGetError after every GL call by default; MiniWorld issues thousands of
+    # immediate-mode calls per world rebuild, and nothing here reads those errors.
+    pyglet.options["debug_gl"] = False
+
+
+def load_miniworld() -> types.ModuleType:
+    """Import and return ``miniworld.miniworld`` with pyglet set up for headless EGL rendering."""
+    if "pyglet.gl" not in sys.modules:
+        _configure_pyglet()
+    import pyglet
+
+    if not pyglet.options.get("headless") and not os.environ.get("DISPLAY"):
+        raise RuntimeError(_HEADLESS_HINT)
+    import miniworld.miniworld as miniworld_module
+
+    return miniworld_module

@@ -1,0 +1,71 @@
+import argparse
+from dataclasses import dataclass
+from typing import Literal
+
+import pytest
+
+from lwmnav.config import ConfigError, add_config_arguments, config_from_args, field, from_dict, to_dict
+
+
+@dataclass
+class Inner:
+    width: int = field(32, help="model width")
+    dropout: float = field(0.1, help="dropout")
+
+
+@dataclass
+class Outer:
+    name: str = field("x", help="run name")
+    image_size: tuple[int, int] = field((64, 64), help="width, height")
+    loss: Literal["mse", "infonce"] = field("mse", help="loss")
+    frozen: bool = field(False, help="freeze encoder")
+    model: Inner = field(default_factory=Inner, help="model")
+
+    def __post_init__(self):
+        if self.image_size[0] <= 0:
+            raise ConfigError(f"`image_size` must be positive. Got {self.image_size}")
+
+
+def parse(argv, tmp_path=None):
+    p = argparse.ArgumentParser()
+    add_config_arguments(p, Outer)
+    return config_from_args(Outer, p.parse_args(argv))
+
+
+def test_defaults_preset_and_flags_precedence(tmp_path):
+    preset = tmp_path / "p.yaml"
+    preset.write_text("name: preset\nmodel:\n  width: 64\n  dropout: 0.0\n")
+    cfg = parse(["--config", str(preset), "--model.width", "128", "--image-size", "96,72", "--frozen", "true"])
+    assert cfg.name == "preset"
+    assert cfg.model.width == 128 and cfg.model.dropout == 0.0
+    assert cfg.image_size == (96, 72)
+    assert cfg.frozen is True
+    assert parse([]).model.width == 32
+
+
+def test_underscore_and_dash_flags_are_the_same():
+    assert parse(["--image_size", "[10, 20]"]).image_size == (10, 20)
+
+
+def test_bad_values_name_the_field(tmp_path):
+    with pytest.raises(ConfigError, match=r"`model.width` must be an integer. Got 'wide'"):
+        parse(["--model.width", "wide"])
+    with pytest.raises(ConfigError, match=r"`loss` must be one of \['mse', 'infonce'\]"):
+        parse(["--loss", "l1"])
+    with pytest.raises(ConfigError, match=r"`image_size` must have 2 elements"):
+        parse(["--image-size", "1,2,3"])
+    with pytest.raises(ConfigError, match=r"`image_size` must be positive"):
+        parse(["--image-size", "0,5"])
+    with pytest.raises(ConfigError, match=r"unknown config field\(s\) model.depth"):
+        from_dict(Outer, {"model": {"depth": 3}})
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("- a list\n")
+    with pytest.raises(ConfigError, match="must hold a mapping"):
+        parse(["--config", str(bad)])
+    with pytest.raises(ConfigError, match="does not exist"):
+        parse(["--config", str(tmp_path / "missing.yaml")])
+
+
+def test_to_dict_round_trips():
+    cfg = parse(["--model.width", "7"])
+    assert from_dict(Outer, to_dict(cfg)) == cfg

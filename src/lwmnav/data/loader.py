@@ -55,13 +55,13 @@ def load_image(path: Path, cfg: ImageConfig) -> np.ndarray:
                     im = im.crop((0, top, iw, top + ch))
             if im.size != (w, h):
                 im = im.resize((w, h), Image.BILINEAR)
-            return np.asarray(im, dtype=np.uint8)
+            return np.array(im, dtype=np.uint8)
     except OSError as exc:
         raise DataError(f"{path}: unreadable image ({exc})") from None
 
 
 def to_tensor(image: np.ndarray, cfg: ImageConfig) -> torch.Tensor:
-    x = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1).float().div_(255.0)
+    x = torch.from_numpy(image).permute(2, 0, 1).float().div_(255.0)
     mean = torch.tensor(cfg.mean).view(3, 1, 1)
     std = torch.tensor(cfg.std).view(3, 1, 1)
     return (x - mean) / std

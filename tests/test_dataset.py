@@ -1,0 +1,163 @@
+"""Splits, half-B isolation, samples, evaluation lists and torch loaders."""
+
+import numpy as np
+import pytest
+import torch
+
+from lwmnav.actions import to_robot_frame
+from lwmnav.cli import main
+from lwmnav.data.dataset import (
+    EvalSamplesConfig,
+    NavDataset,
+    PoseAccessError,
+    WaypointIndex,
+    goal_pose_in_robot_frame,
+    make_eval_samples,
+    make_splits,
+    read_eval_samples,
+    write_eval_samples,
+)
+from lwmnav.config import ConfigError
+from lwmnav.data.loader import ImageConfig, UnlabeledPairs, WorldModelSamples, load_image, make_loader
+from lwmnav.data.synthetic import write_synthetic_dataset
+from lwmnav.data.trajectory import read_manifest
+
+
+@pytest.fixture(scope="module")
+def dataset_dir(tmp_path_factory):
+    return write_synthetic_dataset(tmp_path_factory.mktemp("data") / "ds", num_trajectories=10, length=40, image_size=(48, 36))
+
+
+def test_split_sizes_and_determinism():
+    names = [f"t{i:03d}" for i in range(200)]
+    s = make_splits(names, seed=3)
+    assert len(s.test) == 10  # 5 %
+    assert len(s.train_a) == 95 and len(s.train_b) == 95
+    assert set(s.test) | set(s.train_a) | set(s.train_b) == set(names)
+    assert not (set(s.test) & set(s.train_a)) and not (set(s.train_a) & set(s.train_b)) and not (set(s.test) & set(s.train_b))
+    assert make_splits(list(reversed(names)), seed=3) == s  # order of discovery does not matter
+    assert make_splits(names, seed=4).test != s.test
+    small = make_splits(["a", "b", "c"], seed=0)
+    assert len(small.test) == 1 and len(small.train_a) == 1 and len(small.train_b) == 1
+
+
+def test_half_b_exposes_no_poses(dataset_dir):
+    ds = NavDataset(dataset_dir)
+    with pytest.raises(PoseAccessError, match="unlabeled video"):
+        ds.labeled("train_b")
+    with pytest.raises(PoseAccessError):
+        ds.labeled("train")
+    video = ds.unlabeled("train_b")
+    assert len(video) == len(ds.splits.train_b) > 0
+    item = video[0]
+    assert not hasattr(item, "position") and not hasattr(item, "yaw")
+    assert item.image_path(0).is_file()
+    with pytest.raises(IndexError):
+        item.image_path(item.num_frames)
+    pairs = UnlabeledPairs(video, ImageConfig(size=(32, 32)), gap_min=2, gap_max=10)
+    batch = pairs[0]
+    assert set(batch) == {"obs", "goal", "index"}  # no pose-derived field
+    assert ds.poses_for_evaluation("train_b")[0].position.shape[1] == 2
+
+
+def test_splits_written_and_reloaded(dataset_dir, tmp_path, capsys):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(dataset_dir, copy)
+    assert main(["data", "split", "--dataset", str(copy), "--seed", "7"]) == 0
+    assert "half A" in capsys.readouterr().out
+    manifest = read_manifest(copy)
+    assert manifest.split_seed == 7 and set(manifest.splits) == {"train_a", "train_b", "test"}
+    again = NavDataset(copy, split_seed=123)  # written lists win over a new seed
+    assert again.splits == NavDataset(dataset_dir, split_seed=7).splits
+    assert main(["data", "check", str(copy)]) == 0
+
+
+def test_waypoints_match_hand_transform(dataset_dir):
+    ds = NavDataset(dataset_dir)
+    trajs = ds.labeled("train_a")
+    index = WaypointIndex(trajs, horizon=20)
+    i = 5
+    ti, t = index.entries[i]
+    traj = trajs[int(ti)]
+    wp, mask = index.waypoints(i)
+    j = 3
+    expected = to_robot_frame(traj.position[t], traj.yaw[t], traj.position[t + j + 1][None], traj.yaw[t + j + 1][None])[0]
+    np.testing.assert_allclose(wp[j], expected, atol=1e-12)
+    np.testing.assert_allclose(goal_pose_in_robot_frame(traj, int(t), int(t) + j + 1), expected, atol=1e-12)
+    rng = np.random.default_rng(0)
+    cf, cf_mask = index.counterfactuals(rng, int(ti), 12)
+    assert cf.shape == (12, 20, 3) and cf_mask.shape == (12, 20)
+    # every counterfactual is a real sequence of another trajectory
+    for seq in cf:
+        matches = [k for k in range(len(index)) if index.entries[k, 0] != ti and np.allclose(index.waypoints(k)[0], seq)]
+        assert matches
+
+
+def test_eval_samples_fixed_and_round_trip(dataset_dir, tmp_path, capsys):
+    ds = NavDataset(dataset_dir)
+    trajs = ds.labeled("train_a")  # test split is tiny for 10 trajectories
+    a = make_eval_samples(trajs, horizon=30, stride=4, gap_min=3, gap_max=15, seed=1)
+    b = make_eval_samples(trajs, horizon=30, stride=4, gap_min=3, gap_max=15, seed=1)
+    assert a == b and make_eval_samples(trajs, 30, 4, 3, 15, seed=2) != a
+    for s in a:
+        assert 3 <= s.gap <= 15 and s.goal < len(trajs.by_name(s.traj))
+        assert len(s.distractors) == 4 and all(d[0] != s.traj for d in s.distractors)
+        assert s.shuffled_goal != a.index(s)
+    assert sorted(s.shuffled_goal for s in a) == list(range(len(a)))
+    write_eval_samples(tmp_path / "s.json", a, {"seed": 1})
+    back, meta = read_eval_samples(tmp_path / "s.json")
+    assert back == a and meta == {"seed": 1}
+    (tmp_path / "bad.json").write_text('{"samples": [{"traj": "x"}]}')
+    with pytest.raises(ValueError, match="bad.json: not a valid sample list"):
+        read_eval_samples(tmp_path / "bad.json")
+    out = tmp_path / "cli.json"
+    assert main(["data", "samples", "--dataset", str(dataset_dir), "--split", "train_a", "--horizon", "30",
+                 "--stride", "4", "--gap-min", "3", "--gap-max", "15", "--seed", "1", "--out", str(out)]) == 0
+    assert read_eval_samples(out)[0] == a
+    with pytest.raises(ConfigError, match="gap_min ≤ gap_max ≤ horizon"):
+        EvalSamplesConfig(dataset="x", gap_min=10, gap_max=5)
+
+
+def test_image_crop_and_resize(tmp_path):
+    from PIL import Image
+
+    img = np.zeros((120, 200, 3), dtype=np.uint8)
+    img[:, :20] = 255  # white bars at both sides that a 4:3 centre crop removes
+    img[:, -20:] = 255
+    Image.fromarray(img).save(tmp_path / "a.png")
+    out = load_image(tmp_path / "a.png", ImageConfig(size=(40, 30), crop_aspect=4 / 3))
+    assert out.shape == (30, 40, 3) and out.max() == 0
+    assert load_image(tmp_path / "a.png", ImageConfig(size=(40, 30))).max() == 255
+    (tmp_path / "bad.jpg").write_bytes(b"nope")
+    with pytest.raises(ValueError, match="bad.jpg: unreadable image"):
+        load_image(tmp_path / "bad.jpg", ImageConfig())
+
+
+def test_world_model_samples_and_loader_determinism(dataset_dir):
+    ds = NavDataset(dataset_dir)
+    samples = WorldModelSamples(ds.labeled("train_a"), ImageConfig(size=(32, 32)), horizon=20, counterfactuals=5, goals_per_obs=3, seed=0)
+    item = samples[0]
+    assert item["obs"].shape == (3, 32, 32) and item["goal"].shape == (3, 3, 32, 32)
+    assert item["waypoints"].shape == (6, 20, 3) and item["mask"].shape == (6, 20)
+    valid = int(item["mask"][0].sum())
+    assert ((item["goal_step"] >= 1) & (item["goal_step"] <= valid)).all()
+    # the goal image is the frame at t + g of the observation's trajectory
+    ti, t = samples.index.entries[0]
+    traj = samples.index.trajectories[int(ti)]
+    g = int(item["goal_step"][0])
+    from lwmnav.data.loader import to_tensor
+
+    expected = to_tensor(load_image(traj.image_path(int(t) + g), samples.image), samples.image)
+    torch.testing.assert_close(item["goal"][0], expected)
+
+    def batches(workers):
+        loader = make_loader(samples, batch_size=4, workers=workers, shuffle=True, seed=11)
+        return [b["waypoints"] for _, b in zip(range(3), loader)]
+
+    serial, parallel = batches(0), batches(2)
+    for x, y in zip(serial, parallel):
+        torch.testing.assert_close(x, y)
+    samples.set_epoch(1)
+    assert not torch.equal(samples[0]["goal_step"], item["goal_step"]) or not torch.equal(samples[0]["waypoints"], item["waypoints"])

@@ -88,11 +88,35 @@ def _cmd_data_resample(args: argparse.Namespace) -> int:
     return 0
 
 
+def _actions_commands(sub: argparse._SubParsersAction) -> None:
+    from lwmnav.train.vocabulary import VocabularyConfig
+
+    actions = sub.add_parser("actions", help="candidate action sequences and the action-token vocabulary")
+    asub = actions.add_subparsers(dest="actions_command", required=True, metavar="COMMAND")
+    fit = asub.add_parser("fit", help="k-means 64 candidate sequences and 64 increment tokens on half A")
+    add_config_arguments(fit, VocabularyConfig)
+    fit.set_defaults(func=_cmd_actions_fit)
+
+
+def _cmd_actions_fit(args: argparse.Namespace) -> int:
+    from lwmnav.train.vocabulary import VocabularyConfig, fit_vocabulary
+
+    cfg = config_from_args(VocabularyConfig, args)
+    stats = fit_vocabulary(cfg)
+    rt = stats["test_roundtrip_max_error_m"]
+    print(f"{cfg.out}: {cfg.centres} candidates and tokens from {stats['train_sequences']} half-A sequences "
+          f"(H={cfg.horizon}) in {stats['seconds']:.1f} s")
+    print(f"  token centre spacing {stats['token_centre_spacing_m']:.4f} m, covering radius {stats['token_covering_radius_m']:.4f} m")
+    if rt:
+        print(f"  test round-trip error (max per path): median {rt['median']:.4f} m, p95 {rt['p95']:.4f} m, max {rt['max']:.4f} m")
+    return 0
+
+
 def _sim_commands(sub: argparse._SubParsersAction) -> None:
     """`lwmnav sim …` — the embedded simulator (owned by lwmnav.sim)."""
 
 
-COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [_data_commands, _sim_commands]
+COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [_data_commands, _actions_commands, _sim_commands]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -61,7 +61,7 @@ def load_image(path: Path, cfg: ImageConfig) -> np.ndarray:
 
 
 def to_tensor(image: np.ndarray, cfg: ImageConfig) -> torch.Tensor:
-    x = torch.from_numpy(image).permute(2, 0, 1).float().div_(255.0)
+    x = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1).float().div_(255.0)
     mean = torch.tensor(cfg.mean).view(3, 1, 1)
     std = torch.tensor(cfg.std).view(3, 1, 1)
     return (x - mean) / std

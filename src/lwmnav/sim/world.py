@@ -1,0 +1,1051 @@
+"""Procedural indoor worlds on MiniWorld: floor plans, a unicycle robot, rendering at a pose.
+
+Frame convention
+----------------
+World coordinates are ``(x, y)`` in metres on the floor plane, with ``yaw`` in radians
+counter-clockwise from +x, so a robot at yaw θ moving forward by ``d`` changes ``(x, y)`` by
+``d·(cos θ, sin θ)`` and "x forward, y left" holds in its own frame (SPEC §1). MiniWorld is
+y-up with the floor in its X/Z plane and ``dir_vec = (cos dir, 0, -sin dir)``; the mapping is
+
+    MiniWorld X = x,   MiniWorld Z = -y,   MiniWorld dir = yaw,
+
+which keeps both frames right-handed: increasing yaw turns the camera to the left (the scene
+slides right in the image), and an object on the robot's left appears in the left half.
+
+Layout
+------
+A world is a set of axis-aligned rectangles ("areas"): rooms placed in the slots of a coarse
+lattice, grown as a random spanning tree (plus a few loops), and corridors joining rooms in
+neighbouring slots through doorways. Walls are the rectangle edges minus the doorways, so the
+floor plan's boundary is exactly its walls. Rooms get distinct wall/floor textures and static
+landmarks (boxes, furniture meshes, pictures on the walls). The geometry is plain numpy and
+needs no OpenGL; :class:`Renderer` turns it into a MiniWorld scene.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import importlib.util
+import io
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from lwmnav.config import ConfigError, field
+
+# ---------------------------------------------------------------------------------------
+# Seeds: training and held-out worlds never share one.
+
+TRAIN_SEED_COUNT = 1_000_000
+HELD_OUT_SEED_START = TRAIN_SEED_COUNT
+
+
+def train_world_seed(index: int) -> int:
+    """Seed of the ``index``-th training world (training seeds are 0 … 999 999)."""
+    if not 0 <= index < TRAIN_SEED_COUNT:
+        raise ValueError(f"training world index must be in [0, {TRAIN_SEED_COUNT}). Got {index}")
+    return int(index)
+
+
+def held_out_world_seed(index: int) -> int:
+    """Seed of the ``index``-th held-out world (held-out seeds are ≥ 1 000 000)."""
+    if index < 0:
+        raise ValueError(f"held-out world index must be ≥ 0. Got {index}")
+    return HELD_OUT_SEED_START + int(index)
+
+
+def is_held_out_seed(seed: int) -> bool:
+    return seed >= HELD_OUT_SEED_START
+
+
+# ---------------------------------------------------------------------------------------
+# Generator config
+
+
+@dataclass
+class WorldConfig:
+    """How procedural worlds are laid out. Every world is a function of (seed, this config).
+
+    Attributes:
+        min_rooms: fewest rooms in a world.
+        max_rooms: most rooms in a world (the lattice grows with it: 4 rooms ≈ 25 m across,
+            12 rooms ≈ 40 m).
+        slot_size_m: pitch of the lattice rooms are placed on; a room plus its corridors fit
+            in one slot, so corridors are ``slot_size_m - room size`` long.
+        room_size_m: [min, max] side length of a room.
+        min_corridor_length_m: shortest corridor between two neighbouring rooms.
+        corridor_width_m: [min, max] corridor (and doorway) width.
+        loop_probability: chance that two neighbouring rooms not joined by the spanning tree
+            still get a corridor (loops make several routes between places).
+        objects_per_room: [min, max] free-standing landmarks (boxes, furniture) per room.
+        pictures_per_room: [min, max] pictures hung on a room's walls.
+        object_clearance_m: free gap kept between a landmark and walls or other landmarks;
+            a robot narrower than this can always drive around every landmark.
+        room_height_m: [min, max] room wall height.
+        corridor_height_m: corridor wall height (doorways are this tall).
+        grid_cell_m: cell size of the clearance/navigation grid (0.1–0.25 m).
+    """
+
+    min_rooms: int = field(4, help="fewest rooms in a world")
+    max_rooms: int = field(12, help="most rooms in a world")
+    slot_size_m: float = field(8.5, help="pitch (m) of the lattice rooms are placed on")
+    room_size_m: tuple[float, float] = field((3.5, 6.5), help="[min, max] side length (m) of a room")
+    min_corridor_length_m: float = field(1.0, help="shortest corridor (m) between neighbouring rooms")
+    corridor_width_m: tuple[float, float] = field((1.2, 2.0), help="[min, max] corridor and doorway width (m)")
+    loop_probability: float = field(0.3, help="chance that neighbouring rooms not joined by the spanning tree get a corridor")
+    objects_per_room: tuple[int, int] = field((1, 3), help="[min, max] free-standing landmarks per room")
+    pictures_per_room: tuple[int, int] = field((1, 3), help="[min, max] pictures on a room's walls")
+    object_clearance_m: float = field(0.9, help="free gap (m) kept around landmarks; robots narrower than this always pass")
+    room_height_m: tuple[float, float] = field((2.6, 3.2), help="[min, max] room wall height (m)")
+    corridor_height_m: float = field(2.5, help="corridor wall and doorway height (m)")
+    grid_cell_m: float = field(0.1, help="cell size (m) of the clearance/navigation grid, 0.1-0.25")
+
+    def __post_init__(self) -> None:
+        if self.min_rooms < 2:
+            raise ConfigError(f"`min_rooms` must be ≥ 2. Got {self.min_rooms}")
+        if self.max_rooms < self.min_rooms:
+            raise ConfigError(f"`max_rooms` must be ≥ `min_rooms` ({self.min_rooms}). Got {self.max_rooms}")
+        lo, hi = self.room_size_m
+        door_lo, door_hi = self.corridor_width_m
+        if not 0 < door_lo <= door_hi:
+            raise ConfigError(f"`corridor_width_m` must be [min, max] with 0 < min ≤ max. Got {list(self.corridor_width_m)}")
+        if not door_hi + 2 * _DOOR_MARGIN_M <= lo <= hi:
+            raise ConfigError(
+                f"`room_size_m` must be [min, max] with min ≥ widest corridor + {2 * _DOOR_MARGIN_M} m "
+                f"({door_hi + 2 * _DOOR_MARGIN_M:.2f}) and min ≤ max. Got {list(self.room_size_m)}"
+            )
+        if self.min_corridor_length_m <= 0:
+            raise ConfigError(f"`min_corridor_length_m` must be > 0. Got {self.min_corridor_length_m}")
+        if hi + self.min_corridor_length_m > self.slot_size_m:
+            raise ConfigError(
+                f"`slot_size_m` must be ≥ largest room + shortest corridor ({hi + self.min_corridor_length_m:.2f}). "
+                f"Got {self.slot_size_m}"
+            )
+        if not 0 <= self.loop_probability <= 1:
+            raise ConfigError(f"`loop_probability` must be in [0, 1]. Got {self.loop_probability}")
+        for name in ("objects_per_room", "pictures_per_room"):
+            a, b = getattr(self, name)
+            if not 0 <= a <= b:
+                raise ConfigError(f"`{name}` must be [min, max] with 0 ≤ min ≤ max. Got {[a, b]}")
+        if self.object_clearance_m <= 0:
+            raise ConfigError(f"`object_clearance_m` must be > 0. Got {self.object_clearance_m}")
+        h_lo, h_hi = self.room_height_m
+        if not self.corridor_height_m < h_lo <= h_hi:
+            raise ConfigError(
+                f"`room_height_m` must be [min, max] with `corridor_height_m` ({self.corridor_height_m}) < min ≤ max. "
+                f"Got {list(self.room_height_m)}"
+            )
+        if self.corridor_height_m < 2.1:
+            raise ConfigError(f"`corridor_height_m` must be ≥ 2.1 (pictures hang up to 2.1 m). Got {self.corridor_height_m}")
+        if not 0.05 <= self.grid_cell_m <= 0.25:
+            raise ConfigError(f"`grid_cell_m` must be in [0.05, 0.25]. Got {self.grid_cell_m}")
+
+
+# A doorway keeps this much wall on either side, so corridors never meet a room at its corner.
+_DOOR_MARGIN_M = 0.3
+# Clearances are exact up to this distance (m); beyond it only "far enough" matters.
+CLEARANCE_CAP_M = 1.0
+
+# MiniWorld textures (``textures/<name>_1.png``); each room draws a distinct wall texture.
+WALL_TEXTURES = (
+    "brick_wall", "cinder_blocks", "concrete", "drywall", "stucco", "wood",
+    "wood_planks", "marble", "metal_grill", "cardboard", "rock", "concrete_tiles",
+)
+FLOOR_TEXTURES = ("floor_tiles_bw", "concrete_tiles", "wood_planks", "wood", "asphalt", "marble", "concrete", "grass", "rock")
+CEILING_TEXTURES = ("ceiling_tiles", "ceiling_tile_noborder", "concrete_tiles", "white")
+CORRIDOR_STYLES = (
+    ("drywall", "concrete_tiles", "ceiling_tiles"),
+    ("concrete", "floor_tiles_bw", "ceiling_tile_noborder"),
+    ("stucco", "asphalt", "white"),
+)
+BOX_COLORS = ("blue", "green", "grey", "purple", "red", "yellow")
+# MiniWorld mesh → (reference height m, footprint radius m at that height). The radius is
+# MiniWorld's own bounding circle for the mesh (``MeshEnt.radius``), rounded up to the mm;
+# tests check the table against MiniWorld. Cheap, low-poly meshes only: render time grows with
+# polygon count (MiniWorld's balls have 5 000 faces).
+MESH_LANDMARKS = {
+    "barrel": (1.0, 0.490),
+    "cone": (0.7, 0.315),
+    "office_chair": (1.0, 0.423),
+    "office_desk": (0.8, 0.469),
+    "tree_pine": (1.6, 0.641),
+    "duckie": (0.5, 0.336),
+    "potion": (0.5, 0.181),
+    "medkit": (0.4, 0.253),
+}
+
+SIDES = ("east", "north", "west", "south")
+# Direction a picture on each wall faces (into the room), as a yaw.
+_FACING_YAW = {"east": math.pi, "north": -math.pi / 2, "west": 0.0, "south": math.pi / 2}
+
+
+def miniworld_asset_dir() -> Path:
+    """MiniWorld's package folder, found without importing it (importing needs OpenGL)."""
+    spec = importlib.util.find_spec("miniworld")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("the `miniworld` package is not installed (pip install miniworld==2.1.0)")
+    return Path(list(spec.submodule_search_locations)[0])
+
+
+def portrait_textures() -> list[str]:
+    """Names (``portraits/<file stem>``) of MiniWorld's portrait images, sorted."""
+    folder = miniworld_asset_dir() / "textures" / "portraits"
+    return sorted(f"portraits/{p.stem}" for p in folder.glob("*.png"))
+
+
+# ---------------------------------------------------------------------------------------
+# Geometry
+
+
+@dataclass(frozen=True)
+class Rect:
+    min_x: float
+    min_y: float
+    max_x: float
+    max_y: float
+
+    @property
+    def width(self) -> float:
+        return self.max_x - self.min_x
+
+    @property
+    def height(self) -> float:
+        return self.max_y - self.min_y
+
+    @property
+    def center(self) -> tuple[float, float]:
+        return ((self.min_x + self.max_x) / 2, (self.min_y + self.max_y) / 2)
+
+    def contains(self, x: float, y: float) -> bool:
+        return self.min_x <= x <= self.max_x and self.min_y <= y <= self.max_y
+
+    def side_extent(self, side: str) -> tuple[float, float]:
+        """The interval a wall spans: along y for east/west walls, along x for north/south."""
+        return (self.min_y, self.max_y) if side in ("east", "west") else (self.min_x, self.max_x)
+
+    def side_points(self, side: str, lo: float, hi: float) -> tuple[tuple[float, float], tuple[float, float]]:
+        if side == "east":
+            return (self.max_x, lo), (self.max_x, hi)
+        if side == "west":
+            return (self.min_x, lo), (self.min_x, hi)
+        if side == "north":
+            return (lo, self.max_y), (hi, self.max_y)
+        return (lo, self.min_y), (hi, self.min_y)
+
+
+@dataclass(frozen=True)
+class Portal:
+    """An opening in one wall of an area: ``[lo, hi]`` along the wall, ``top`` metres high."""
+
+    side: str
+    lo: float
+    hi: float
+    top: float
+
+
+@dataclass(frozen=True)
+class Area:
+    """A room or a corridor: an axis-aligned rectangle with walls, textures and doorways."""
+
+    kind: str  # "room" or "corridor"
+    rect: Rect
+    wall_height: float
+    wall_texture: str
+    floor_texture: str
+    ceiling_texture: str
+    portals: tuple[Portal, ...] = ()
+
+
+@dataclass(frozen=True)
+class Landmark:
+    """A static object. ``kind`` is "box", "mesh" or "picture".
+
+    ``name`` is the box colour, the MiniWorld mesh name, or the picture texture. ``radius`` is
+    the collision footprint (0 for pictures, which hang flat on a wall). ``size`` is
+    (length along yaw, height, width) for boxes, (0, height, 0) for meshes, and
+    (width, height of its centre above the floor, 0) for pictures.
+    """
+
+    kind: str
+    name: str
+    x: float
+    y: float
+    yaw: float
+    radius: float
+    size: tuple[float, float, float]
+    area: int
+
+
+def _point_segment_distance(px: np.ndarray, py: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    (ax, ay), (bx, by) = seg
+    dx, dy = bx - ax, by - ay
+    t = np.clip(((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
+    return np.hypot(px - (ax + t * dx), py - (ay + t * dy))
+
+
+def _rect_distance(rect: Rect, min_x: float, min_y: float, max_x: float, max_y: float) -> float:
+    """Distance between an axis-aligned rectangle and an axis-aligned box (0 if they touch)."""
+    dx = max(0.0, rect.min_x - max_x, min_x - rect.max_x)
+    dy = max(0.0, rect.min_y - max_y, min_y - rect.max_y)
+    return math.hypot(dx, dy)
+
+
+def wall_segments(areas: Sequence[Area]) -> np.ndarray:
+    """Ground-level wall segments [N, 2, 2]: every area edge minus its doorways."""
+    segments = []
+    for area in areas:
+        for side in SIDES:
+            start, end = area.rect.side_extent(side)
+            cursor = start
+            for portal in sorted((p for p in area.portals if p.side == side), key=lambda p: p.lo):
+                if portal.lo > cursor:
+                    segments.append(area.rect.side_points(side, cursor, portal.lo))
+                cursor = max(cursor, portal.hi)
+            if cursor < end:
+                segments.append(area.rect.side_points(side, cursor, end))
+    return np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
+
+
+@dataclass
+class ClearanceGrid:
+    """Clearance (m) at the centres of a regular grid: distance to the nearest wall or landmark
+    footprint, capped at ``CLEARANCE_CAP_M``; negative off the floor or inside a landmark.
+
+    Cell ``[i, j]`` has its centre at ``(origin_x + (j + ½)·cell, origin_y + (i + ½)·cell)``.
+    """
+
+    origin_x: float
+    origin_y: float
+    cell: float
+    values: np.ndarray  # [ny, nx] float64
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.values.shape  # type: ignore[return-value]
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        return int((y - self.origin_y) / self.cell), int((x - self.origin_x) / self.cell)
+
+    def center(self, i: int, j: int) -> tuple[float, float]:
+        return self.origin_x + (j + 0.5) * self.cell, self.origin_y + (i + 0.5) * self.cell
+
+
+class World:
+    """The geometry of one world: areas, walls and landmarks, with clearance queries.
+
+    Built by :func:`generate_world` (or directly, for hand-made test scenes).
+    """
+
+    def __init__(self, seed: int, config: WorldConfig, areas: Sequence[Area], landmarks: Sequence[Landmark]):
+        self.seed = int(seed)
+        self.config = config
+        self.areas = tuple(areas)
+        self.landmarks = tuple(landmarks)
+        self.walls = wall_segments(self.areas)
+        rects = [a.rect for a in self.areas]
+        self.bounds = Rect(
+            min(r.min_x for r in rects), min(r.min_y for r in rects), max(r.max_x for r in rects), max(r.max_y for r in rects)
+        )
+        self._rects = np.array([[r.min_x, r.min_y, r.max_x, r.max_y] for r in rects], dtype=np.float64)
+        self._obstacles = np.array(
+            [[lm.x, lm.y, lm.radius] for lm in self.landmarks if lm.radius > 0], dtype=np.float64
+        ).reshape(-1, 3)
+        # Per area: the walls and landmark footprints within CLEARANCE_CAP_M of it, so an exact
+        # clearance query looks at a handful of segments rather than the whole world.
+        self._near_walls: list[np.ndarray] = []
+        self._near_obstacles: list[np.ndarray] = []
+        for rect in rects:
+            near = [
+                s for s in self.walls
+                if _rect_distance(rect, min(s[0, 0], s[1, 0]), min(s[0, 1], s[1, 1]), max(s[0, 0], s[1, 0]), max(s[0, 1], s[1, 1]))
+                < CLEARANCE_CAP_M
+            ]
+            self._near_walls.append(np.asarray(near, dtype=np.float64).reshape(-1, 2, 2))
+            obstacles = [o for o in self._obstacles if _rect_distance(rect, o[0], o[1], o[0], o[1]) - o[2] < CLEARANCE_CAP_M]
+            self._near_obstacles.append(np.asarray(obstacles, dtype=np.float64).reshape(-1, 3))
+        self._nav_grids: dict[tuple[float, float], Any] = {}
+
+    @property
+    def key(self) -> tuple:
+        """Identifies the geometry: two worlds with the same key are identical."""
+        return (self.seed, dataclasses.astuple(self.config), len(self.areas), len(self.landmarks))
+
+    @property
+    def rooms(self) -> list[Area]:
+        return [a for a in self.areas if a.kind == "room"]
+
+    def area_at(self, x: float, y: float) -> int | None:
+        r = self._rects
+        inside = np.flatnonzero((r[:, 0] <= x) & (x <= r[:, 2]) & (r[:, 1] <= y) & (y <= r[:, 3]))
+        return int(inside[0]) if inside.size else None
+
+    def on_floor(self, x: float, y: float) -> bool:
+        return self.area_at(x, y) is not None
+
+    def clearance(self, x: float, y: float) -> float:
+        """Exact distance from (x, y) to the nearest wall or landmark footprint, capped at
+        ``CLEARANCE_CAP_M``; -1 off the floor, negative inside a landmark."""
+        area = self.area_at(x, y)
+        if area is None:
+            return -1.0
+        best = CLEARANCE_CAP_M
+        px, py = np.array([x]), np.array([y])
+        for seg in self._near_walls[area]:
+            best = min(best, float(_point_segment_distance(px, py, seg)[0]))
+        obstacles = self._near_obstacles[area]
+        if obstacles.size:
+            best = min(best, float((np.hypot(obstacles[:, 0] - x, obstacles[:, 1] - y) - obstacles[:, 2]).min()))
+        return best
+
+    @cached_property
+    def clearance_grid(self) -> ClearanceGrid:
+        cell = self.config.grid_cell_m
+        b = self.bounds
+        origin_x, origin_y = b.min_x - cell, b.min_y - cell
+        nx = int(math.ceil(b.width / cell)) + 2
+        ny = int(math.ceil(b.height / cell)) + 2
+        values = np.full((ny, nx), -1.0)
+        xs = origin_x + (np.arange(nx) + 0.5) * cell
+        ys = origin_y + (np.arange(ny) + 0.5) * cell
+        for index, area in enumerate(self.areas):
+            r = area.rect
+            j0, j1 = int(math.ceil((r.min_x - origin_x) / cell - 0.5)), int(math.floor((r.max_x - origin_x) / cell - 0.5))
+            i0, i1 = int(math.ceil((r.min_y - origin_y) / cell - 0.5)), int(math.floor((r.max_y - origin_y) / cell - 0.5))
+            if j1 < j0 or i1 < i0:
+                continue
+            gx, gy = np.meshgrid(xs[j0 : j1 + 1], ys[i0 : i1 + 1])
+            d = np.full(gx.shape, CLEARANCE_CAP_M)
+            for seg in self._near_walls[index]:
+                np.minimum(d, _point_segment_distance(gx, gy, seg), out=d)
+            for ox, oy, radius in self._near_obstacles[index]:
+                np.minimum(d, np.hypot(gx - ox, gy - oy) - radius, out=d)
+            block = values[i0 : i1 + 1, j0 : j1 + 1]
+            np.maximum(block, d, out=block)
+        return ClearanceGrid(origin_x, origin_y, cell, values)
+
+    def disc_free(self, x: float, y: float, radius: float) -> bool:
+        """Whether a disc of ``radius`` at (x, y) lies on the floor, clear of walls and landmarks."""
+        grid = self.clearance_grid
+        i = int((y - grid.origin_y) / grid.cell)
+        j = int((x - grid.origin_x) / grid.cell)
+        ny, nx = grid.values.shape
+        if 0 <= i < ny and 0 <= j < nx:
+            # Clearance is 1-Lipschitz, so the cell centre's value minus the distance to it is a
+            # lower bound; most queries are settled here without touching the walls.
+            cx = grid.origin_x + (j + 0.5) * grid.cell
+            cy = grid.origin_y + (i + 0.5) * grid.cell
+            if grid.values[i, j] - math.hypot(x - cx, y - cy) >= radius:
+                return True
+        return self.clearance(x, y) >= radius
+
+    def nav_grid(self, robot_radius: float, margin_m: float = 0.05) -> "NavGrid":
+        """The navigation grid for a robot of ``robot_radius`` (cached per radius and margin)."""
+        key = (float(robot_radius), float(margin_m))
+        if key not in self._nav_grids:
+            self._nav_grids[key] = NavGrid(self, robot_radius, margin_m)
+        return self._nav_grids[key]
+
+
+# ---------------------------------------------------------------------------------------
+# Navigation grid
+
+
+class NavGrid:
+    """8-connected grid of the cells where a robot of ``robot_radius`` fits (with ``margin_m``
+    to spare), with shortest paths (Dijkstra) and connected components.
+
+    Diagonal steps are allowed only when both cells they cut past are free, so a path never
+    squeezes between two obstacles touching at a corner.
+    """
+
+    def __init__(self, world: World, robot_radius: float, margin_m: float = 0.05):
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        if not 0 < robot_radius + margin_m < CLEARANCE_CAP_M - world.config.grid_cell_m:
+            raise ValueError(
+                f"robot radius + margin must be in (0, {CLEARANCE_CAP_M - world.config.grid_cell_m:.2f}) m. "
+                f"Got {robot_radius + margin_m}"
+            )
+        self.world = world
+        self.robot_radius = float(robot_radius)
+        self.margin_m = float(margin_m)
+        self.clearance = world.clearance_grid
+        self.cell = self.clearance.cell
+        self.free = self.clearance.values >= robot_radius + margin_m
+        ny, nx = self.free.shape
+        self.cells = np.flatnonzero(self.free.ravel())
+        self.node_of = np.full(ny * nx, -1, dtype=np.int64)
+        self.node_of[self.cells] = np.arange(self.cells.size)
+        node = self.node_of.reshape(ny, nx)
+        sources, targets, weights = [], [], []
+        ii, jj = np.nonzero(self.free)
+        for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            ti, tj = ii + di, jj + dj
+            ok = (ti < ny) & (tj >= 0) & (tj < nx)
+            ok[ok] = self.free[ti[ok], tj[ok]]
+            if di and dj:
+                ok[ok] &= self.free[ti[ok], jj[ok]] & self.free[ii[ok], tj[ok]]
+            sources.append(node[ii[ok], jj[ok]])
+            targets.append(node[ti[ok], tj[ok]])
+            weights.append(np.full(int(ok.sum()), self.cell * math.hypot(di, dj)))
+        n = self.cells.size
+        self.graph = coo_matrix(
+            (np.concatenate(weights), (np.concatenate(sources), np.concatenate(targets))), shape=(n, n)
+        ).tocsr()
+        self.n_components, labels = connected_components(self.graph, directed=False)
+        self.component = np.full((ny, nx), -1, dtype=np.int64)
+        self.component.ravel()[self.cells] = labels
+        sizes = np.bincount(labels, minlength=1) if n else np.zeros(1, dtype=np.int64)
+        self.largest_component = int(np.argmax(sizes)) if n else -1
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.free.shape  # type: ignore[return-value]
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        return self.clearance.cell_of(x, y)
+
+    def center(self, i: int, j: int) -> tuple[float, float]:
+        return self.clearance.center(i, j)
+
+    def is_free_cell(self, i: int, j: int) -> bool:
+        ny, nx = self.free.shape
+        return 0 <= i < ny and 0 <= j < nx and bool(self.free[i, j])
+
+    def nearest_free_cell(self, x: float, y: float, max_m: float = 1.0) -> tuple[int, int] | None:
+        """The free cell whose centre is nearest to (x, y), within ``max_m``."""
+        i, j = self.cell_of(x, y)
+        if self.is_free_cell(i, j):
+            return i, j
+        reach = int(math.ceil(max_m / self.cell))
+        ny, nx = self.free.shape
+        i0, i1, j0, j1 = max(0, i - reach), min(ny, i + reach + 1), max(0, j - reach), min(nx, j + reach + 1)
+        ii, jj = np.nonzero(self.free[i0:i1, j0:j1])
+        if ii.size == 0:
+            return None
+        cx = self.clearance.origin_x + (jj + j0 + 0.5) * self.cell
+        cy = self.clearance.origin_y + (ii + i0 + 0.5) * self.cell
+        k = int(np.argmin(np.hypot(cx - x, cy - y)))
+        return int(ii[k] + i0), int(jj[k] + j0)
+
+    def _dijkstra(self, cell: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        from scipy.sparse.csgraph import dijkstra
+
+        nx = self.free.shape[1]
+        source = int(self.node_of[cell[0] * nx + cell[1]])
+        if source < 0:
+            raise ValueError(f"cell {cell} is not free")
+        return dijkstra(self.graph, directed=False, indices=source, return_predecessors=True)
+
+    def distance_field(self, cell: tuple[int, int]) -> np.ndarray:
+        """Shortest-path distance (m) from ``cell`` to every cell; inf where unreachable."""
+        dist, _ = self._dijkstra(cell)
+        field_ = np.full(self.free.size, np.inf)
+        field_[self.cells] = dist
+        return field_.reshape(self.free.shape)
+
+    def shortest_path(self, start: tuple[int, int], goal: tuple[int, int]) -> tuple[np.ndarray, float]:
+        """Cell centres [K, 2] from ``start`` to ``goal`` and the path length (m).
+
+        Raises ValueError when the goal cannot be reached.
+        """
+        dist, pred = self._dijkstra(start)
+        nx = self.free.shape[1]
+        goal_node = int(self.node_of[goal[0] * nx + goal[1]])
+        if goal_node < 0 or not np.isfinite(dist[goal_node]):
+            raise ValueError(f"no path from cell {start} to cell {goal}")
+        nodes = [goal_node]
+        while pred[nodes[-1]] >= 0:
+            nodes.append(int(pred[nodes[-1]]))
+        flat = self.cells[np.asarray(nodes[::-1])]
+        ii, jj = np.divmod(flat, nx)
+        points = np.stack(
+            [self.clearance.origin_x + (jj + 0.5) * self.cell, self.clearance.origin_y + (ii + 0.5) * self.cell], axis=1
+        )
+        return points, float(dist[goal_node])
+
+    def line_of_sight(self, a: Sequence[float], b: Sequence[float]) -> bool:
+        """Whether the straight segment a→b stays on free cells (sampled every half cell)."""
+        length = math.hypot(b[0] - a[0], b[1] - a[1])
+        n = max(2, int(math.ceil(length / (0.5 * self.cell))) + 1)
+        t = np.linspace(0.0, 1.0, n)
+        xs = a[0] + t * (b[0] - a[0])
+        ys = a[1] + t * (b[1] - a[1])
+        ii = ((ys - self.clearance.origin_y) / self.cell).astype(np.int64)
+        jj = ((xs - self.clearance.origin_x) / self.cell).astype(np.int64)
+        ny, nx = self.free.shape
+        if ii.min() < 0 or jj.min() < 0 or ii.max() >= ny or jj.max() >= nx:
+            return False
+        return bool(self.free[ii, jj].all())
+
+    def shortcut(self, points: np.ndarray) -> np.ndarray:
+        """Drop the intermediate points of a path wherever a straight line stays free."""
+        if len(points) <= 2:
+            return points
+        kept = [0]
+        anchor = 0
+        while anchor < len(points) - 1:
+            reach = anchor + 1
+            while reach + 1 < len(points) and self.line_of_sight(points[anchor], points[reach + 1]):
+                reach += 1
+            kept.append(reach)
+            anchor = reach
+        return points[kept]
+
+    def random_free_cell(self, rng: np.random.Generator, component: int | None = None) -> tuple[int, int]:
+        """A uniformly drawn free cell (of ``component``; default: the largest one)."""
+        component = self.largest_component if component is None else component
+        candidates = np.flatnonzero(self.component.ravel() == component)
+        if candidates.size == 0:
+            raise ValueError("the navigation grid has no free cell")
+        flat = int(candidates[rng.integers(candidates.size)])
+        return divmod(flat, self.free.shape[1])
+
+
+# ---------------------------------------------------------------------------------------
+# Procedural generation
+
+
+def _uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
+    return float(rng.uniform(lo, hi)) if hi > lo else float(lo)
+
+
+def generate_world(seed: int, config: WorldConfig | None = None) -> World:
+    """The world of ``seed``: same seed and config, same world, on every machine run."""
+    config = config or WorldConfig()
+    if seed < 0:
+        raise ValueError(f"world seed must be ≥ 0. Got {seed}")
+    rng = np.random.default_rng(seed)
+    n_rooms = int(rng.integers(config.min_rooms, config.max_rooms + 1))
+    slots_wanted = int(math.ceil(1.5 * n_rooms))
+    cols = max(2, int(math.ceil(math.sqrt(slots_wanted))))
+    rows = max(2, int(math.ceil(slots_wanted / cols)))
+
+    # Rooms on lattice slots, grown as a random spanning tree so every room is reachable.
+    start = (int(rng.integers(cols)), int(rng.integers(rows)))
+    slots = [start]
+    taken = {start}
+    links: list[tuple[tuple[int, int], tuple[int, int]]] = []
+
+    def neighbours(slot: tuple[int, int]) -> list[tuple[int, int]]:
+        c, r = slot
+        return [(c + dc, r + dr) for dc, dr in ((1, 0), (0, 1), (-1, 0), (0, -1)) if 0 <= c + dc < cols and 0 <= r + dr < rows]
+
+    while len(slots) < n_rooms:
+        frontier = sorted({(a, b) for a in slots for b in neighbours(a) if b not in taken})
+        a, b = frontier[int(rng.integers(len(frontier)))]
+        slots.append(b)
+        taken.add(b)
+        links.append((a, b))
+    linked = {frozenset(link) for link in links}
+    for a in sorted(taken):
+        for b in neighbours(a):
+            if b in taken and a < b and frozenset((a, b)) not in linked and rng.random() < config.loop_probability:
+                links.append((a, b))
+                linked.add(frozenset((a, b)))
+
+    pitch = config.slot_size_m
+    door_hi = config.corridor_width_m[1]
+    band = door_hi / 2 + _DOOR_MARGIN_M
+    room_rects: dict[tuple[int, int], Rect] = {}
+    for slot in slots:
+        cx, cy = slot[0] * pitch, slot[1] * pitch
+        w = _uniform(rng, *config.room_size_m)
+        h = _uniform(rng, *config.room_size_m)
+        # Every room covers its slot's centre lines (± band), so neighbours in a row or column
+        # always share a stretch of facing wall wide enough for a doorway.
+        jx = max(0.0, min((pitch - w - config.min_corridor_length_m) / 2, w / 2 - band))
+        jy = max(0.0, min((pitch - h - config.min_corridor_length_m) / 2, h / 2 - band))
+        ox, oy = _uniform(rng, -jx, jx), _uniform(rng, -jy, jy)
+        room_rects[slot] = Rect(cx + ox - w / 2, cy + oy - h / 2, cx + ox + w / 2, cy + oy + h / 2)
+
+    # Distinct wall textures per room (and distinct wall/floor pairs when there are more
+    # rooms than wall textures); all corridors of a world share one style.
+    wall_order = [WALL_TEXTURES[k] for k in rng.permutation(len(WALL_TEXTURES))]
+    floor_order = [FLOOR_TEXTURES[k] for k in rng.permutation(len(FLOOR_TEXTURES))]
+    corridor_style = CORRIDOR_STYLES[int(rng.integers(len(CORRIDOR_STYLES)))]
+    portals: dict[int, list[Portal]] = {}
+    areas_spec: list[dict[str, Any]] = []
+    room_index = {}
+    for k, slot in enumerate(slots):
+        wall = wall_order[k % len(wall_order)]
+        floor = floor_order[(k + k // len(wall_order)) % len(floor_order)]
+        if floor == wall:
+            floor = floor_order[(k + 1 + k // len(wall_order)) % len(floor_order)]
+        areas_spec.append(
+            dict(
+                kind="room",
+                rect=room_rects[slot],
+                wall_height=_uniform(rng, *config.room_height_m),
+                wall_texture=wall,
+                floor_texture=floor,
+                ceiling_texture=CEILING_TEXTURES[int(rng.integers(len(CEILING_TEXTURES)))],
+            )
+        )
+        room_index[slot] = k
+        portals[k] = []
+
+    for a, b in sorted(links, key=lambda link: tuple(sorted(link))):
+        a, b = sorted((a, b))  # a is west of / south of b
+        ra, rb = room_rects[a], room_rects[b]
+        horizontal = a[1] == b[1]
+        if horizontal:
+            lo, hi = max(ra.min_y, rb.min_y) + _DOOR_MARGIN_M, min(ra.max_y, rb.max_y) - _DOOR_MARGIN_M
+        else:
+            lo, hi = max(ra.min_x, rb.min_x) + _DOOR_MARGIN_M, min(ra.max_x, rb.max_x) - _DOOR_MARGIN_M
+        width = min(_uniform(rng, *config.corridor_width_m), hi - lo)
+        mid = _uniform(rng, lo + width / 2, hi - width / 2)
+        d0, d1 = mid - width / 2, mid + width / 2
+        top = config.corridor_height_m
+        if horizontal:
+            rect = Rect(ra.max_x, d0, rb.min_x, d1)
+            side_a, side_b, ends = "east", "west", ("west", "east")
+        else:
+            rect = Rect(d0, ra.max_y, d1, rb.min_y)
+            side_a, side_b, ends = "north", "south", ("south", "north")
+        portals[room_index[a]].append(Portal(side_a, d0, d1, top))
+        portals[room_index[b]].append(Portal(side_b, d0, d1, top))
+        corridor_portals = tuple(Portal(side, *rect.side_extent(side), top) for side in ends)
+        wall, floor, ceiling = corridor_style
+        areas_spec.append(
+            dict(kind="corridor", rect=rect, wall_height=top, wall_texture=wall, floor_texture=floor, ceiling_texture=ceiling)
+        )
+        portals[len(areas_spec) - 1] = list(corridor_portals)
+
+    areas = [Area(portals=tuple(portals[k]), **spec) for k, spec in enumerate(areas_spec)]
+    landmarks = _place_landmarks(rng, config, areas)
+    return World(seed, config, areas, landmarks)
+
+
+def _place_landmarks(rng: np.random.Generator, config: WorldConfig, areas: Sequence[Area]) -> list[Landmark]:
+    landmarks: list[Landmark] = []
+    portraits = portrait_textures()
+    portrait_order = [portraits[k] for k in rng.permutation(len(portraits))] if portraits else []
+    mesh_names = sorted(MESH_LANDMARKS)
+    clearance = config.object_clearance_m
+    for index, area in enumerate(areas):
+        if area.kind != "room":
+            continue
+        rect = area.rect
+        placed: list[Landmark] = []
+        for _ in range(int(rng.integers(config.objects_per_room[0], config.objects_per_room[1] + 1))):
+            if rng.random() < 0.5:
+                length, height, width = _uniform(rng, 0.4, 1.0), _uniform(rng, 0.4, 1.2), _uniform(rng, 0.4, 1.0)
+                kind, name = "box", BOX_COLORS[int(rng.integers(len(BOX_COLORS)))]
+                radius = math.hypot(length, width) / 2
+                size = (length, height, width)
+            else:
+                kind, name = "mesh", mesh_names[int(rng.integers(len(mesh_names)))]
+                ref_height, ref_radius = MESH_LANDMARKS[name]
+                scale = _uniform(rng, 0.9, 1.2)
+                radius, size = ref_radius * scale, (0.0, ref_height * scale, 0.0)
+            yaw = _uniform(rng, -math.pi, math.pi)
+            # Far enough from walls and from each other that a gap of `clearance` remains all
+            # around: free space stays connected and doorways stay open.
+            margin = radius + clearance
+            if rect.width <= 2 * margin or rect.height <= 2 * margin:
+                continue
+            for _attempt in range(20):
+                x = _uniform(rng, rect.min_x + margin, rect.max_x - margin)
+                y = _uniform(rng, rect.min_y + margin, rect.max_y - margin)
+                if all(math.hypot(x - o.x, y - o.y) >= radius + o.radius + clearance for o in placed):
+                    placed.append(Landmark(kind, name, x, y, yaw, radius, size, index))
+                    break
+        landmarks.extend(placed)
+
+        hung: dict[str, list[tuple[float, float]]] = {side: [] for side in SIDES}
+        for _ in range(int(rng.integers(config.pictures_per_room[0], config.pictures_per_room[1] + 1))):
+            if not portrait_order:
+                break
+            side = SIDES[int(rng.integers(len(SIDES)))]
+            width = _uniform(rng, 0.6, 1.1)
+            start, end = rect.side_extent(side)
+            blocked = [(p.lo, p.hi) for p in area.portals if p.side == side] + hung[side]
+            for _attempt in range(10):
+                centre = _uniform(rng, start + 0.2 + width / 2, end - 0.2 - width / 2)
+                lo, hi = centre - width / 2, centre + width / 2
+                if all(hi + 0.2 <= b_lo or lo - 0.2 >= b_hi for b_lo, b_hi in blocked):
+                    hung[side].append((lo, hi))
+                    (x, y), _ = rect.side_points(side, centre, centre)
+                    elevation = _uniform(rng, 1.0, 1.5)
+                    name = portrait_order[len(landmarks) % len(portrait_order)]
+                    landmarks.append(Landmark("picture", name, x, y, _FACING_YAW[side], 0.0, (width, elevation, 0.0), index))
+                    break
+    return landmarks
+
+
+# ---------------------------------------------------------------------------------------
+# Robot
+
+
+def wrap_angle(angle: float) -> float:
+    """Wrap to (-π, π]."""
+    wrapped = math.remainder(angle, 2 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+@dataclass
+class StepResult:
+    collided: bool
+    distance_m: float
+
+
+class Robot:
+    """A disc robot with unicycle kinematics that cannot pass through walls or landmarks.
+
+    :meth:`step` integrates (v, ω) exactly along arcs in sub-steps of at most
+    ``max_substep_m`` / ``max_substep_rad``. A sub-step that would overlap an obstacle is cut
+    short at the last free point (bisection to ~1 mm) and the remaining forward motion of the
+    command is dropped; turning in place is always possible for a disc.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        pose: Sequence[float],
+        radius: float = 0.25,
+        max_substep_m: float = 0.05,
+        max_substep_rad: float = 0.2,
+    ):
+        self.world = world
+        self.radius = float(radius)
+        self.max_substep_m = max_substep_m
+        self.max_substep_rad = max_substep_rad
+        x, y, yaw = (float(v) for v in pose)
+        if not world.disc_free(x, y, self.radius):
+            raise ValueError(f"pose ({x:.2f}, {y:.2f}) is not free for a robot of radius {self.radius} m")
+        self.x, self.y, self.yaw = x, y, wrap_angle(yaw)
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        return (self.x, self.y, self.yaw)
+
+    def step(self, v: float, omega: float, dt: float) -> StepResult:
+        n = max(1, int(math.ceil(max(abs(v) * dt / self.max_substep_m, abs(omega) * dt / self.max_substep_rad))))
+        h = dt / n
+        travelled = 0.0
+        collided = False
+        for _ in range(n):
+            x, y, yaw = self.x, self.y, self.yaw
+            nx, ny, nyaw = _arc(x, y, yaw, v, omega, h)
+            if v != 0.0 and not self.world.disc_free(nx, ny, self.radius):
+                lo, hi = 0.0, 1.0
+                while (hi - lo) * abs(v) * h > 1e-3:
+                    mid = (lo + hi) / 2
+                    mx, my, _ = _arc(x, y, yaw, v, omega, h * mid)
+                    if self.world.disc_free(mx, my, self.radius):
+                        lo = mid
+                    else:
+                        hi = mid
+                nx, ny, _ = _arc(x, y, yaw, v, omega, h * lo)
+                collided = True
+                v = 0.0
+            travelled += math.hypot(nx - x, ny - y)
+            self.x, self.y, self.yaw = nx, ny, wrap_angle(nyaw)
+        return StepResult(collided, travelled)
+
+
+def _arc(x: float, y: float, yaw: float, v: float, omega: float, t: float) -> tuple[float, float, float]:
+    """Pose after driving (v, ω) for t seconds from (x, y, yaw), along the exact arc."""
+    if abs(omega) < 1e-9:
+        return x + v * t * math.cos(yaw), y + v * t * math.sin(yaw), yaw
+    new_yaw = yaw + omega * t
+    r = v / omega
+    return x + r * (math.sin(new_yaw) - math.sin(yaw)), y - r * (math.cos(new_yaw) - math.cos(yaw)), new_yaw
+
+
+# ---------------------------------------------------------------------------------------
+# Rendering
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole camera on the robot, looking straight ahead (no pitch).
+
+    ``fov_deg`` is the *vertical* field of view (MiniWorld's convention); for square images
+    the horizontal one is the same.
+    """
+
+    height_m: float = 0.5
+    fov_deg: float = 90.0
+
+    def horizontal_fov_deg(self, image_size: tuple[int, int]) -> float:
+        width, height = image_size
+        return math.degrees(2 * math.atan(math.tan(math.radians(self.fov_deg) / 2) * width / height))
+
+    def describe(self, image_size: tuple[int, int]) -> dict[str, Any]:
+        """The manifest's ``camera`` entry."""
+        return {
+            "height_m": self.height_m,
+            "fov_deg": self.fov_deg,
+            "fov_axis": "vertical",
+            "horizontal_fov_deg": round(self.horizontal_fov_deg(image_size), 4),
+            "pitch_deg": 0.0,
+            "model": "pinhole",
+            "renderer": "miniworld",
+        }
+
+
+# MiniWorld keeps the static scene in OpenGL display list 1, shared by every env in a process,
+# and leaks memory when envs are created and closed. So each process has exactly one env,
+# re-used for every world: it is rebuilt whenever a different world is rendered.
+_SHARED_SCENE: Any = None
+
+
+def _scene() -> Any:
+    global _SHARED_SCENE
+    if _SHARED_SCENE is None:
+        _SHARED_SCENE = _make_scene_class(_gl_load())()
+    return _SHARED_SCENE
+
+
+def _gl_load() -> Any:
+    from lwmnav.sim._gl import load_miniworld
+
+    return load_miniworld()
+
+
+def _make_scene_class(mw: Any) -> type:
+    from miniworld.entity import Box, ImageFrame, MeshEnt
+    from miniworld.opengl import FrameBuffer, Texture
+    from miniworld.params import DEFAULT_PARAMS
+
+    class StaticBox(Box):
+        """A box drawn into the static display list (MiniWorld redraws plain boxes every frame)."""
+
+        @property
+        def is_static(self) -> bool:
+            return True
+
+    class Scene(mw.MiniWorldEnv):
+        def __init__(self) -> None:
+            self._world: World | None = None
+            self._loaded_key: tuple | None = None
+            self._framebuffers: dict[tuple[int, int], Any] = {}
+            # MiniWorld prints a line whenever the GPU has fewer MSAA samples than it asks for.
+            with contextlib.redirect_stdout(io.StringIO()):
+                super().__init__(
+                    obs_width=8, obs_height=8, window_width=8, window_height=8,
+                    params=DEFAULT_PARAMS.no_random(), domain_rand=False,
+                )
+
+        def _gen_world(self) -> None:
+            world = self._world
+            if world is None:  # MiniWorldEnv.__init__ resets once before any world is given
+                self.add_rect_room(0, 1, 0, 1)
+                self.place_agent(pos=np.array([0.5, 0.0, 0.5]), dir=0.0)
+                return
+            for area in world.areas:
+                r = area.rect
+                room = self.add_rect_room(
+                    min_x=r.min_x, max_x=r.max_x, min_z=-r.max_y, max_z=-r.min_y,
+                    wall_height=area.wall_height, wall_tex=area.wall_texture,
+                    floor_tex=area.floor_texture, ceil_tex=area.ceiling_texture,
+                )
+                for portal in area.portals:
+                    edge, start, end = _portal_on_edge(r, portal)
+                    room.add_portal(edge, start_pos=start, end_pos=end, max_y=min(portal.top, area.wall_height))
+            for lm in world.landmarks:
+                if lm.kind == "box":
+                    ent = StaticBox(lm.name, size=[lm.size[0], lm.size[1], lm.size[2]])
+                    self.place_entity(ent, pos=np.array([lm.x, 0.0, -lm.y]), dir=lm.yaw)
+                elif lm.kind == "mesh":
+                    ent = MeshEnt(lm.name, height=lm.size[1], static=True)
+                    self.place_entity(ent, pos=np.array([lm.x, 0.0, -lm.y]), dir=lm.yaw)
+                else:
+                    if lm.name not in Texture.tex_paths:
+                        # Portrait files lack the `_1` suffix Texture.get looks for.
+                        Texture.tex_paths[lm.name] = [str(miniworld_asset_dir() / "textures" / f"{lm.name}.png")]
+                    self.entities.append(
+                        ImageFrame(pos=[lm.x, lm.size[1], -lm.y], dir=lm.yaw, tex_name=lm.name, width=lm.size[0])
+                    )
+            cx, cy = world.bounds.center
+            self.place_agent(pos=np.array([cx, 0.0, -cy]), dir=0.0)
+
+        def load(self, world: World) -> None:
+            if self._loaded_key != world.key:
+                self._world = world
+                self._loaded_key = None
+                self.reset(seed=0)
+                self._loaded_key = world.key
+
+        def framebuffer(self, size: tuple[int, int]) -> Any:
+            if size not in self._framebuffers:
+                self._framebuffers[size] = FrameBuffer(size[0], size[1], 4)
+            return self._framebuffers[size]
+
+        def render_pose(self, pose: Sequence[float], size: tuple[int, int], camera: Camera) -> np.ndarray:
+            x, y, yaw = (float(v) for v in pose)
+            agent = self.agent
+            agent.pos = np.array([x, 0.0, -y])
+            agent.dir = yaw
+            agent.cam_height = camera.height_m
+            agent.cam_fov_y = camera.fov_deg
+            agent.cam_pitch = 0.0
+            agent.cam_fwd_disp = 0.0
+            return self.render_obs(self.framebuffer(size))
+
+    return Scene
+
+
+def _portal_on_edge(r: Rect, portal: Portal) -> tuple[int, float, float]:
+    """MiniWorld edge index and (start, end) along it for a portal of rectangle ``r``.
+
+    ``add_rect_room`` lists corners (max_x, max_z), (max_x, min_z), (min_x, min_z),
+    (min_x, max_z); with Z = -y its edges run east (+y), north (-x), west (-y), south (+x).
+    Positions are given along the edge (not as coordinates) so that a doorway spanning a whole
+    edge does not trip MiniWorld's bounds check by a rounding error.
+    """
+    if portal.side == "east":
+        edge, start, end, length = 0, portal.lo - r.min_y, portal.hi - r.min_y, r.height
+    elif portal.side == "north":
+        edge, start, end, length = 1, r.max_x - portal.hi, r.max_x - portal.lo, r.width
+    elif portal.side == "west":
+        edge, start, end, length = 2, r.max_y - portal.hi, r.max_y - portal.lo, r.height
+    else:
+        edge, start, end, length = 3, portal.lo - r.min_x, portal.hi - r.min_x, r.width
+    return edge, max(0.0, start), min(length, end)
+
+
+def _normalize_size(image_size: int | Sequence[int]) -> tuple[int, int]:
+    if isinstance(image_size, int):
+        return (image_size, image_size)
+    width, height = (int(v) for v in image_size)
+    return (width, height)
+
+
+class Renderer:
+    """Renders a world from any robot pose: ``render((x, y, yaw)) -> uint8 [H, W, 3]``.
+
+    Deterministic: the same world and pose give the same bytes, whatever was rendered before.
+    All renderers of a process share one MiniWorld scene, rebuilt when the world changes
+    (~0.1 s), so alternate between worlds sparingly.
+    """
+
+    def __init__(self, world: World, image_size: int | Sequence[int] = 64, camera: Camera | None = None):
+        self.world = world
+        self.image_size = _normalize_size(image_size)
+        self.camera = camera or Camera()
+
+    def render(self, pose: Sequence[float]) -> np.ndarray:
+        scene = _scene()
+        scene.load(self.world)
+        return scene.render_pose(pose, self.image_size, self.camera)
+
+    def miniworld_wall_segments(self) -> np.ndarray:
+        """MiniWorld's own collision segments for this world, in world (x, y): [N, 2, 2]."""
+        scene = _scene()
+        scene.load(self.world)
+        segs = np.asarray(scene.wall_segs, dtype=np.float64)
+        return np.stack([segs[:, :, 0], -segs[:, :, 2]], axis=-1)
+
+
+def render(world: World, pose: Sequence[float], image_size: int | Sequence[int] = 64, camera: Camera | None = None) -> np.ndarray:
+    """One image of ``world`` seen from ``pose`` = (x, y, yaw)."""
+    return Renderer(world, image_size, camera).render(pose)

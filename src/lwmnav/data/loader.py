@@ -68,7 +68,11 @@ def to_tensor(image: np.ndarray, cfg: ImageConfig) -> torch.Tensor:
 
 
 class _SeededDataset(torch.utils.data.Dataset):
-    """Per-item randomness from (seed, epoch, index): identical with any worker count."""
+    """Per-item randomness from (seed, epoch, index): identical with any worker count.
+
+    Items are addressed by an index (the epoch set by ``set_epoch``) or by an
+    ``(epoch, index)`` pair, as the trainer's sampler yields them.
+    """
 
     seed: int = 0
     epoch: int = 0
@@ -76,8 +80,14 @@ class _SeededDataset(torch.utils.data.Dataset):
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
 
-    def rng(self, index: int) -> np.random.Generator:
-        return np.random.default_rng([self.seed, self.epoch, int(index)])
+    def split_key(self, key: int | tuple[int, int]) -> tuple[int, int]:
+        if isinstance(key, (tuple, list)):
+            return int(key[0]), int(key[1])
+        return self.epoch, int(key)
+
+    def rng(self, key: int | tuple[int, int]) -> np.random.Generator:
+        epoch, index = self.split_key(key)
+        return np.random.default_rng([self.seed, epoch, index])
 
 
 class WorldModelSamples(_SeededDataset):
@@ -107,8 +117,9 @@ class WorldModelSamples(_SeededDataset):
     def __len__(self) -> int:
         return len(self.index)
 
-    def __getitem__(self, i: int) -> dict:
-        rng = self.rng(i)
+    def __getitem__(self, key: int | tuple[int, int]) -> dict:
+        rng = self.rng(key)
+        i = self.split_key(key)[1]
         ti, t = (int(v) for v in self.index.entries[i])
         traj = self.index.trajectories[ti]
         wp, mask = self.index.waypoints(i)
@@ -154,7 +165,8 @@ class UnlabeledPairs(_SeededDataset):
         gap = int(rng.integers(self.gap_min, min(self.gap_max, n - 1 - t) + 1))
         return ti, t, t + gap
 
-    def __getitem__(self, i: int) -> dict:
+    def __getitem__(self, key: int | tuple[int, int]) -> dict:
+        i = self.split_key(key)[1]
         ti, t, g = self.pair(i)
         traj = self.trajectories[ti]
         return {

@@ -534,41 +534,27 @@ class NavGrid:
         k = int(np.argmin(np.hypot(cx - x, cy - y)))
         return int(ii[k] + i0), int(jj[k] + j0)
 
-    def _dijkstra(self, cell: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    def paths_from(self, cell: tuple[int, int]) -> "PathTree":
+        """All shortest paths from a free ``cell`` (one Dijkstra run)."""
         from scipy.sparse.csgraph import dijkstra
 
         nx = self.free.shape[1]
         source = int(self.node_of[cell[0] * nx + cell[1]])
         if source < 0:
             raise ValueError(f"cell {cell} is not free")
-        return dijkstra(self.graph, directed=False, indices=source, return_predecessors=True)
+        dist, pred = dijkstra(self.graph, directed=False, indices=source, return_predecessors=True)
+        return PathTree(self, cell, dist, pred)
 
     def distance_field(self, cell: tuple[int, int]) -> np.ndarray:
         """Shortest-path distance (m) from ``cell`` to every cell; inf where unreachable."""
-        dist, _ = self._dijkstra(cell)
-        field_ = np.full(self.free.size, np.inf)
-        field_[self.cells] = dist
-        return field_.reshape(self.free.shape)
+        return self.paths_from(cell).distance
 
     def shortest_path(self, start: tuple[int, int], goal: tuple[int, int]) -> tuple[np.ndarray, float]:
         """Cell centres [K, 2] from ``start`` to ``goal`` and the path length (m).
 
         Raises ValueError when the goal cannot be reached.
         """
-        dist, pred = self._dijkstra(start)
-        nx = self.free.shape[1]
-        goal_node = int(self.node_of[goal[0] * nx + goal[1]])
-        if goal_node < 0 or not np.isfinite(dist[goal_node]):
-            raise ValueError(f"no path from cell {start} to cell {goal}")
-        nodes = [goal_node]
-        while pred[nodes[-1]] >= 0:
-            nodes.append(int(pred[nodes[-1]]))
-        flat = self.cells[np.asarray(nodes[::-1])]
-        ii, jj = np.divmod(flat, nx)
-        points = np.stack(
-            [self.clearance.origin_x + (jj + 0.5) * self.cell, self.clearance.origin_y + (ii + 0.5) * self.cell], axis=1
-        )
-        return points, float(dist[goal_node])
+        return self.paths_from(start).path_to(goal)
 
     def line_of_sight(self, a: Sequence[float], b: Sequence[float]) -> bool:
         """Whether the straight segment a→b stays on free cells (sampled every half cell)."""
@@ -606,6 +592,39 @@ class NavGrid:
             raise ValueError("the navigation grid has no free cell")
         flat = int(candidates[rng.integers(candidates.size)])
         return divmod(flat, self.free.shape[1])
+
+
+class PathTree:
+    """Shortest paths from one source cell of a :class:`NavGrid` to every other cell."""
+
+    def __init__(self, grid: NavGrid, source: tuple[int, int], node_distance: np.ndarray, predecessors: np.ndarray):
+        self.grid = grid
+        self.source = source
+        self._node_distance = node_distance
+        self._predecessors = predecessors
+
+    @cached_property
+    def distance(self) -> np.ndarray:
+        """[ny, nx] distance (m) from the source; inf where unreachable."""
+        out = np.full(self.grid.free.size, np.inf)
+        out[self.grid.cells] = self._node_distance
+        return out.reshape(self.grid.free.shape)
+
+    def path_to(self, goal: tuple[int, int]) -> tuple[np.ndarray, float]:
+        """Cell centres [K, 2] from the source to ``goal`` and the path length (m)."""
+        grid = self.grid
+        nx = grid.free.shape[1]
+        goal_node = int(grid.node_of[goal[0] * nx + goal[1]])
+        if goal_node < 0 or not np.isfinite(self._node_distance[goal_node]):
+            raise ValueError(f"no path from cell {self.source} to cell {goal}")
+        nodes = [goal_node]
+        while self._predecessors[nodes[-1]] >= 0:
+            nodes.append(int(self._predecessors[nodes[-1]]))
+        ii, jj = np.divmod(grid.cells[np.asarray(nodes[::-1])], nx)
+        points = np.stack(
+            [grid.clearance.origin_x + (jj + 0.5) * grid.cell, grid.clearance.origin_y + (ii + 0.5) * grid.cell], axis=1
+        )
+        return points, float(self._node_distance[goal_node])
 
 
 # ---------------------------------------------------------------------------------------
@@ -911,10 +930,48 @@ def _gl_load() -> Any:
     return load_miniworld()
 
 
+def _load_texture_with_pil(tex_path: str) -> Any:
+    """Upload a PNG as MiniWorld's ``Texture.load`` does (RGB, mipmapped, trilinear), but decode
+    it with PIL: pyglet converts pixel formats with a per-pixel regex, ~0.5 s per texture.
+
+    Rows go bottom-up, as pyglet's ``get_data`` returns them, so the texels are identical.
+    """
+    from ctypes import byref
+
+    from PIL import Image
+    from pyglet import gl
+
+    rgba = np.ascontiguousarray(np.asarray(Image.open(tex_path).convert("RGBA"))[::-1])
+    height, width = rgba.shape[:2]
+    tex_id = gl.GLuint(0)
+    gl.glGenTextures(1, byref(tex_id))
+    gl.glBindTexture(gl.GL_TEXTURE_2D, tex_id)
+    gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 1)
+    gl.glTexImage2D(gl.GL_TEXTURE_2D, 0, gl.GL_RGB, width, height, 0, gl.GL_RGBA, gl.GL_UNSIGNED_BYTE, rgba.ctypes.data)
+    gl.glHint(gl.GL_GENERATE_MIPMAP_HINT, gl.GL_NICEST)
+    gl.glGenerateMipmap(gl.GL_TEXTURE_2D)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAG_FILTER, gl.GL_LINEAR)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR_MIPMAP_LINEAR)
+    gl.glBindTexture(gl.GL_TEXTURE_2D, 0)
+    return _UploadedTexture(gl.GL_TEXTURE_2D, tex_id.value, width, height)
+
+
+@dataclass(frozen=True)
+class _UploadedTexture:
+    """What MiniWorld's ``Texture`` reads from a pyglet texture."""
+
+    target: int
+    id: int
+    width: int
+    height: int
+
+
 def _make_scene_class(mw: Any) -> type:
     from miniworld.entity import Box, ImageFrame, MeshEnt
     from miniworld.opengl import FrameBuffer, Texture
     from miniworld.params import DEFAULT_PARAMS
+
+    Texture.load = classmethod(lambda cls, tex_path: _load_texture_with_pil(tex_path))
 
     class StaticBox(Box):
         """A box drawn into the static display list (MiniWorld redraws plain boxes every frame)."""

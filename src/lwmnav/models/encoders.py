@@ -1,0 +1,175 @@
+"""Observation encoders: image(s) → tokens [B, N, D].
+
+* ``vit``: a small ViT trained from scratch (timm's VisionTransformer).
+* ``conv``: a convolutional stem (stride-2 3×3 convs, GroupNorm, ReLU) then Transformer
+  layers; learns faster than a pure ViT at CPU sizes.
+* ``dinov2_small``: timm's ``vit_small_patch14_dinov2`` with weights from a local file in
+  Meta's (or timm's) format; nothing is downloaded.
+
+``in_chans = 6`` is early-fusion goal prompting: observation and goal stacked channel-wise
+into one encoder, as GNM/NoMaD's goal encoder does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import torch
+from torch import nn
+
+from lwmnav.config import ConfigError, field
+
+
+@dataclass
+class EncoderConfig:
+    kind: Literal["vit", "conv", "dinov2_small"] = field("conv", help="encoder family")
+    image_size: int = field(64, help="square input size in pixels")
+    patch_size: int = field(8, help="ViT patch size (vit); the conv stem downsamples to image_size/patch_size")
+    width: int = field(128, help="token width of the encoder")
+    depth: int = field(2, help="Transformer layers of the encoder")
+    heads: int = field(4, help="attention heads of the encoder")
+    in_chans: int = field(3, help="input channels (6 = observation and goal stacked: early fusion)")
+    weights: str = field("", help="local weights file (dinov2_small: Meta's dinov2_vits14_pretrain.pth or a timm state dict)")
+    frozen: bool = field(False, help="keep the encoder's weights fixed")
+
+    def __post_init__(self) -> None:
+        if self.kind == "dinov2_small":
+            if self.image_size % 14:
+                raise ConfigError(f"`encoder.image_size` must be a multiple of 14 for dinov2_small. Got {self.image_size}")
+        elif self.image_size % self.patch_size:
+            raise ConfigError(
+                f"`encoder.image_size` must be a multiple of `encoder.patch_size` ({self.patch_size}). Got {self.image_size}"
+            )
+        if self.kind == "conv" and self.patch_size & (self.patch_size - 1):
+            raise ConfigError(f"`encoder.patch_size` must be a power of two for the conv stem. Got {self.patch_size}")
+        if self.width % self.heads:
+            raise ConfigError(f"`encoder.width` must be divisible by `encoder.heads`. Got {self.width}, {self.heads}")
+        if self.in_chans not in (3, 6):
+            raise ConfigError(f"`encoder.in_chans` must be 3 or 6. Got {self.in_chans}")
+
+
+class ConvTransformerEncoder(nn.Module):
+    def __init__(self, cfg: EncoderConfig):
+        super().__init__()
+        stages = int(math.log2(cfg.patch_size))
+        layers: list[nn.Module] = []
+        ch = cfg.in_chans
+        for k in range(stages):
+            out = cfg.width if k == stages - 1 else max(32, cfg.width // 2 ** (stages - 1 - k))
+            layers += [nn.Conv2d(ch, out, 3, stride=2, padding=1), nn.GroupNorm(8 if out % 8 == 0 else 1, out), nn.ReLU(inplace=True)]
+            ch = out
+        self.stem = nn.Sequential(*layers)
+        grid = cfg.image_size // cfg.patch_size
+        self.pos = nn.Parameter(torch.zeros(1, grid * grid, cfg.width))
+        nn.init.trunc_normal_(self.pos, std=0.02)
+        layer = nn.TransformerEncoderLayer(cfg.width, cfg.heads, 4 * cfg.width, dropout=0.0, batch_first=True, norm_first=True)
+        self.blocks = nn.TransformerEncoder(layer, cfg.depth, enable_nested_tensor=False) if cfg.depth else nn.Identity()
+        self.norm = nn.LayerNorm(cfg.width)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        tokens = self.stem(x).flatten(2).transpose(1, 2) + self.pos
+        return self.norm(self.blocks(tokens))
+
+
+class TimmViTEncoder(nn.Module):
+    """timm ViT without class-token output: returns the patch tokens."""
+
+    def __init__(self, model: nn.Module):
+        super().__init__()
+        self.model = model
+        self.num_prefix = getattr(model, "num_prefix_tokens", 0)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.model.forward_features(x)[:, self.num_prefix :]
+
+
+def _vit(cfg: EncoderConfig) -> nn.Module:
+    from timm.models.vision_transformer import VisionTransformer
+
+    return VisionTransformer(
+        img_size=cfg.image_size,
+        patch_size=cfg.patch_size,
+        in_chans=cfg.in_chans,
+        embed_dim=cfg.width,
+        depth=cfg.depth,
+        num_heads=cfg.heads,
+        num_classes=0,
+        global_pool="",
+        class_token=False,
+    )
+
+
+def dinov2_small(image_size: int = 224) -> nn.Module:
+    import timm
+
+    return timm.create_model("vit_small_patch14_dinov2", pretrained=False, img_size=image_size, num_classes=0)
+
+
+class EncoderWeightsError(ValueError):
+    """A weights file does not fit the encoder it was given to."""
+
+
+def load_dinov2_weights(model: nn.Module, path: str | Path) -> None:
+    """Load a DINOv2 checkpoint from a local file into timm's ``vit_small_patch14_dinov2``.
+
+    Accepts Meta's release format (``dinov2_vits14_pretrain.pth``: ``pos_embed`` for 518 px,
+    ``mask_token``, ``ls1.gamma``) and timm state dicts; position embeddings are resampled to
+    the model's image size by timm's own filter. Strict: every model key must be filled.
+    """
+    from timm.models.vision_transformer import checkpoint_filter_fn
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: encoder weights file not found (weights are never downloaded)")
+    if path.suffix == ".safetensors":
+        from safetensors.torch import load_file
+
+        state = load_file(str(path))
+    else:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    for key in ("model", "state_dict", "teacher"):
+        if isinstance(state, dict) and key in state and isinstance(state[key], dict):
+            state = state[key]
+    if not isinstance(state, dict) or "patch_embed.proj.weight" not in state:
+        keys = list(state)[:5] if isinstance(state, dict) else type(state).__name__
+        hint = " (it looks like a CroCo checkpoint: use a CroCo preset)" if isinstance(state, dict) and any(
+            k.startswith("enc_blocks") for k in state
+        ) else ""
+        raise EncoderWeightsError(f"{path}: not a DINOv2 ViT checkpoint: no 'patch_embed.proj.weight' (first keys: {keys}){hint}")
+    state = checkpoint_filter_fn(state, model)
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise EncoderWeightsError(f"{path}: does not match vit_small_patch14_dinov2: missing {missing[:8]}, unexpected {unexpected[:8]}")
+
+
+def build_encoder(cfg: EncoderConfig) -> nn.Module:
+    if cfg.kind == "conv":
+        enc: nn.Module = ConvTransformerEncoder(cfg)
+    elif cfg.kind == "vit":
+        enc = TimmViTEncoder(_vit(cfg))
+    elif cfg.kind == "dinov2_small":
+        if cfg.in_chans != 3:
+            raise ConfigError("`encoder.in_chans` must be 3 for dinov2_small (use cross_view goal prompting)")
+        model = dinov2_small(cfg.image_size)
+        if cfg.weights:
+            load_dinov2_weights(model, cfg.weights)
+        enc = TimmViTEncoder(model)
+    else:
+        raise ConfigError(f"`encoder.kind` must be vit, conv or dinov2_small. Got {cfg.kind!r}")
+    if cfg.weights and cfg.kind != "dinov2_small":
+        from safetensors.torch import load_file
+
+        missing, unexpected = enc.load_state_dict(load_file(cfg.weights), strict=False)
+        if missing or unexpected:
+            raise EncoderWeightsError(f"{cfg.weights}: does not match the {cfg.kind} encoder: missing {missing[:8]}, unexpected {unexpected[:8]}")
+    if cfg.frozen:
+        for p in enc.parameters():
+            p.requires_grad_(False)
+    return enc
+
+
+def encoder_width(cfg: EncoderConfig) -> int:
+    return 384 if cfg.kind == "dinov2_small" else cfg.width

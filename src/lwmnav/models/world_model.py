@@ -1,0 +1,242 @@
+"""The latent world model (LWM, SPEC §2): it predicts how compatible the outcome of an action
+sequence is with a goal image, instead of reconstructing future observations.
+
+    tokens_o = E_o(o_t)                  (or E_o(o_t, o_g) with goal prompting)
+    ẑ_1..H   = Predictor(E_a(w_1..H) | tokens_o)       causal over steps
+    C_1..H   = Head(Discriminator(ẑ | tokens_g))       one compatibility per step
+
+All candidate sequences of one observation are one batch: the observation is encoded once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from lwmnav.config import ConfigError, field
+from lwmnav.models.encoders import EncoderConfig, build_encoder, encoder_width
+
+
+@dataclass
+class WorldModelConfig:
+    encoder: EncoderConfig = field(default_factory=EncoderConfig, help="observation encoder")
+    goal_prompting: Literal["none", "cross_view", "early_fusion"] = field(
+        "none", help="how the goal enters the observation encoder (none: only the discriminator sees it)"
+    )
+    cross_view_layers: int = field(2, help="cross-view blocks (cross_view prompting)")
+    width: int = field(128, help="width D of the predictor and discriminator")
+    horizon: int = field(16, help="steps H of an action sequence")
+    predictor_layers: int = field(3, help="Transformer decoder layers of the prediction module")
+    discriminator_layers: int = field(2, help="Transformer decoder layers of the discrimination module")
+    heads: int = field(4, help="attention heads of predictor and discriminator")
+    ffn: int = field(512, help="feed-forward width of predictor and discriminator")
+    action_hidden: int = field(512, help="hidden width of the action MLP 3→hidden→D")
+    action_scale: float = field(0.2, help="metres per unit of network input (the dataset's metric waypoint spacing)")
+    dropout: float = field(0.0, help="dropout in predictor and discriminator")
+
+    def __post_init__(self) -> None:
+        if self.width % self.heads:
+            raise ConfigError(f"`width` must be divisible by `heads`. Got {self.width}, {self.heads}")
+        if self.horizon < 1 or self.action_scale <= 0:
+            raise ConfigError(f"need `horizon` ≥ 1 and `action_scale` > 0. Got {self.horizon}, {self.action_scale}")
+
+
+def sinusoidal(steps: int, dim: int, device=None) -> torch.Tensor:
+    pos = torch.arange(steps, device=device, dtype=torch.float32)[:, None]
+    freq = torch.exp(torch.arange(0, dim, 2, device=device, dtype=torch.float32) * (-math.log(10000.0) / dim))
+    pe = torch.zeros(steps, dim, device=device)
+    pe[:, 0::2] = torch.sin(pos * freq)
+    pe[:, 1::2] = torch.cos(pos * freq[: dim // 2])
+    return pe
+
+
+def causal_mask(steps: int, device=None) -> torch.Tensor:
+    return torch.triu(torch.full((steps, steps), float("-inf"), device=device), diagonal=1)
+
+
+class ActionEncoder(nn.Module):
+    """E_a: MLP 3→hidden→D with ReLU on each waypoint, plus sinusoidal step encoding."""
+
+    def __init__(self, width: int, hidden: int, scale: float):
+        super().__init__()
+        self.scale = scale
+        self.mlp = nn.Sequential(nn.Linear(3, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, width))
+
+    def forward(self, waypoints: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([waypoints[..., :2] / self.scale, waypoints[..., 2:3]], dim=-1)
+        h = self.mlp(x)
+        return h + sinusoidal(h.shape[-2], h.shape[-1], h.device)
+
+
+def decoder(width: int, heads: int, ffn: int, layers: int, dropout: float) -> nn.TransformerDecoder:
+    layer = nn.TransformerDecoderLayer(width, heads, ffn, dropout=dropout, batch_first=True, norm_first=True)
+    return nn.TransformerDecoder(layer, layers, norm=nn.LayerNorm(width))
+
+
+class Context(NamedTuple):
+    """Encoded images of a batch of observations: what the predictor and discriminator attend to."""
+
+    obs: torch.Tensor  # [B, N, D] memory of the predictor
+    goal: torch.Tensor  # [B, N, D] memory of the discriminator
+
+
+class WorldModel(nn.Module):
+    def __init__(self, cfg: WorldModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        # Early fusion stacks observation and goal into one 6-channel image.
+        in_chans = 6 if cfg.goal_prompting == "early_fusion" else 3
+        self.encoder = build_encoder(dataclasses.replace(cfg.encoder, in_chans=in_chans))
+        self.project = nn.Linear(encoder_width(cfg.encoder), cfg.width)
+        if cfg.goal_prompting == "cross_view":
+            self.cross_view = decoder(cfg.width, cfg.heads, cfg.ffn, cfg.cross_view_layers, cfg.dropout)
+        self.actions = ActionEncoder(cfg.width, cfg.action_hidden, cfg.action_scale)
+        self.predictor = decoder(cfg.width, cfg.heads, cfg.ffn, cfg.predictor_layers, cfg.dropout)
+        self.discriminator = decoder(cfg.width, cfg.heads, cfg.ffn, cfg.discriminator_layers, cfg.dropout)
+        self.head = nn.Linear(cfg.width, 1)
+
+    @property
+    def goal_in_encoder(self) -> bool:
+        return self.cfg.goal_prompting != "none"
+
+    def _tokens(self, images: torch.Tensor) -> torch.Tensor:
+        return self.project(self.encoder(images))
+
+    def encode(self, obs: torch.Tensor, goal: torch.Tensor) -> Context:
+        """obs [B, 3, h, w], goal [B, 3, h, w] → Context (one encoder pass per image)."""
+        if self.cfg.goal_prompting == "early_fusion":
+            fused = self._tokens(torch.cat([obs, goal], dim=1))
+            return Context(fused, fused)
+        obs_tokens = self._tokens(obs)
+        goal_tokens = self._tokens(goal)
+        if self.cfg.goal_prompting == "cross_view":
+            obs_tokens = self.cross_view(obs_tokens, goal_tokens)
+        return Context(obs_tokens, goal_tokens)
+
+    def predict(self, memory: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:
+        """memory [B, N, D], waypoints [B, M, H, 3] (metres) → ẑ [B, M, H, D]."""
+        b, m, h, _ = waypoints.shape
+        queries = self.actions(waypoints).reshape(b * m, h, -1)
+        mem = memory.repeat_interleave(m, dim=0)
+        z = self.predictor(queries, mem, tgt_mask=causal_mask(h, queries.device), tgt_is_causal=True)
+        return z.reshape(b, m, h, -1)
+
+    def discriminate(self, z: torch.Tensor, goal_memory: torch.Tensor) -> torch.Tensor:
+        """ẑ [B, M, H, D], goal memory [B, N, D] → C [B, M, H]."""
+        b, m, h, d = z.shape
+        mem = goal_memory.repeat_interleave(m, dim=0)
+        out = self.discriminator(z.reshape(b * m, h, d), mem, tgt_mask=causal_mask(h, z.device), tgt_is_causal=True)
+        return self.head(out).reshape(b, m, h)
+
+    def forward(self, obs: torch.Tensor, goal: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:
+        """Compatibility of every candidate step with the goal.
+
+        goal [B, 3, h, w] → C [B, M, H]; several goals per observation, goal [B, G, 3, h, w]
+        → C [B, G, M, H] (without goal prompting the prediction pass is shared by the G goals).
+        """
+        if goal.dim() == 5:
+            return self._forward_goals(obs, goal, waypoints)
+        ctx = self.encode(obs, goal)
+        return self.discriminate(self.predict(ctx.obs, waypoints), ctx.goal)
+
+    def _forward_goals(self, obs: torch.Tensor, goals: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:
+        b, g = goals.shape[:2]
+        if self.goal_in_encoder:
+            obs_rep = obs.repeat_interleave(g, dim=0)
+            c = self.forward(obs_rep, goals.flatten(0, 1), waypoints.repeat_interleave(g, dim=0))
+            return c.reshape(b, g, *c.shape[1:])
+        obs_tokens = self._tokens(obs)
+        goal_tokens = self._tokens(goals.flatten(0, 1))
+        z = self.predict(obs_tokens, waypoints)  # [B, M, H, D], once for all goals
+        c = self.discriminate(z.repeat_interleave(g, dim=0), goal_tokens)
+        return c.reshape(b, g, *c.shape[1:])
+
+    @torch.no_grad()
+    def score(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
+        """obs [3, h, w] or [B, …], goal likewise, candidates [M, H, 3] or [B, M, H, 3] → C [(B,) M, H]."""
+        single = obs.dim() == 3
+        if single:
+            obs, goal = obs[None], goal[None]
+        if candidates.dim() == 3:
+            candidates = candidates.expand(obs.shape[0], *candidates.shape)
+        c = self.forward(obs, goal, candidates)
+        return c[0] if single else c
+
+    @torch.no_grad()
+    def plan(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> "Plan":
+        """Best (i*, j*) over candidates [M, H, 3]: the plan is sequence i* truncated at j*."""
+        scores = self.score(obs, goal, candidates)
+        flat = int(torch.argmax(scores))
+        i, j = divmod(flat, scores.shape[1])
+        return Plan(candidates[i, : j + 1], candidates[i, j], scores, i, j)
+
+
+class Plan(NamedTuple):
+    waypoints: torch.Tensor  # [j*+1, 3]
+    goal_pose: torch.Tensor  # [3] predicted goal pose in the robot frame
+    scores: torch.Tensor  # [M, H]
+    index: int
+    step: int
+
+
+# ---------------------------------------------------------------------------------------
+# Labels and losses (SPEC §2)
+
+LABEL_EPS = 0.01
+
+
+def goal_distances(waypoints: torch.Tensor, goal_xy: torch.Tensor, yaw_weight: float = 0.0, goal_yaw: torch.Tensor | None = None) -> torch.Tensor:
+    """d_ij = ‖w^i_j[xy] − w^gt_g[xy]‖ (+ λ·|wrap(Δθ)|): waypoints [..., M, H, 3], goal_xy [..., 2]."""
+    d = torch.linalg.norm(waypoints[..., :2] - goal_xy[..., None, None, :], dim=-1)
+    if yaw_weight and goal_yaw is not None:
+        dtheta = torch.remainder(waypoints[..., 2] - goal_yaw[..., None, None] + math.pi, 2 * math.pi) - math.pi
+        d = d + yaw_weight * dtheta.abs()
+    return d
+
+
+def log_distance_label(d: torch.Tensor, eps: float = LABEL_EPS) -> torch.Tensor:
+    """ℓ_ij = −log(d_ij + ε)."""
+    return -torch.log(d + eps)
+
+
+LossKind = Literal["mse_log", "mse", "infonce", "contrastive_ranking"]
+
+
+def compatibility_loss(
+    scores: torch.Tensor,
+    distances: torch.Tensor,
+    mask: torch.Tensor,
+    goal_step: torch.Tensor,
+    kind: LossKind = "mse_log",
+    margin: float = 0.1,
+    ranking_pairs: int = 256,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """scores/distances/mask [B, M, H]; goal_step [B] (1-based step of the ground truth, candidate 0)."""
+    maskf = mask.float()
+    if kind == "mse_log":
+        return ((scores - log_distance_label(distances)) ** 2 * maskf).sum() / maskf.sum().clamp_min(1)
+    if kind == "mse":
+        return ((scores + distances) ** 2 * maskf).sum() / maskf.sum().clamp_min(1)
+    b, m, h = scores.shape
+    logits = scores.masked_fill(~mask, float("-inf")).reshape(b, m * h)
+    positive = goal_step.long() - 1  # candidate 0, step g
+    nce = F.cross_entropy(logits, positive)
+    if kind == "infonce":
+        return nce
+    if kind != "contrastive_ranking":
+        raise ValueError(f"unknown loss {kind!r}; expected mse_log, mse, infonce or contrastive_ranking")
+    flat_s, flat_d, flat_m = scores.reshape(b, -1), distances.reshape(b, -1), mask.reshape(b, -1)
+    a = torch.randint(0, m * h, (b, ranking_pairs), generator=generator, device=scores.device)
+    c = torch.randint(0, m * h, (b, ranking_pairs), generator=generator, device=scores.device)
+    valid = flat_m.gather(1, a) & flat_m.gather(1, c)
+    closer = torch.sign(flat_d.gather(1, c) - flat_d.gather(1, a))  # +1 when a is closer to the goal
+    hinge = F.relu(margin - closer * (flat_s.gather(1, a) - flat_s.gather(1, c)))
+    rank = (hinge * (valid & (closer != 0))).sum() / (valid & (closer != 0)).sum().clamp_min(1)
+    return nce + rank

@@ -112,11 +112,54 @@ def _cmd_actions_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train_commands(sub: argparse._SubParsersAction) -> None:
+    from lwmnav.train.wm import WMTrainRun
+
+    train = sub.add_parser("train", help="train world models and policies (torchrun-ready)")
+    tsub = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
+    wm = tsub.add_parser("wm", help="train a latent world model with counterfactual sequences (SPEC §2)")
+    add_config_arguments(wm, WMTrainRun)
+    wm.set_defaults(func=_cmd_train_wm)
+
+
+def _cmd_train_wm(args: argparse.Namespace) -> int:
+    from lwmnav.train.wm import WMTrainRun, train_world_model
+
+    run = config_from_args(WMTrainRun, args)
+    s = train_world_model(run)
+    print(
+        f"{run.train.out}: {s['steps']}/{s['total_steps']} steps in {s['seconds']:.0f} s "
+        f"({s['samples_per_second']:.1f} samples/s, {s['processes']} process(es)), final loss {s['final_loss']:.4f}, "
+        f"{s['parameters'] / 1e6:.2f} M parameters, {s['train_samples']} training samples"
+        + (" — stopped at the time limit" if s["stopped_early"] else "")
+    )
+    return 0
+
+
+def _eval_commands(sub: argparse._SubParsersAction) -> None:
+    from lwmnav.eval.wm_metrics import EvalWMConfig
+
+    ev = sub.add_parser("eval", help="evaluate world models and policies")
+    esub = ev.add_subparsers(dest="eval_command", required=True, metavar="COMMAND")
+    wm = esub.add_parser("wm", help="PE, OE, ACC3, ACC5 and controls of a world model on the fixed test samples")
+    add_config_arguments(wm, EvalWMConfig)
+    wm.set_defaults(func=_cmd_eval_wm)
+
+
+def _cmd_eval_wm(args: argparse.Namespace) -> int:
+    from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
+
+    cfg = config_from_args(EvalWMConfig, args)
+    result = run_eval_wm(cfg)
+    print(markdown_table(result["metrics"], cfg.checkpoint))
+    return 0
+
+
 def _sim_commands(sub: argparse._SubParsersAction) -> None:
     """`lwmnav sim …` — the embedded simulator (owned by lwmnav.sim)."""
 
 
-COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [_data_commands, _actions_commands, _sim_commands]
+COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [_data_commands, _actions_commands, _train_commands, _eval_commands, _sim_commands]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -256,11 +256,11 @@ def train(
             opt.step()
             sched.step()
             step += 1
-            losses.append(float(loss))
+            losses.append(loss.item())
             bar.update(1)
-            bar.set_postfix(loss=f"{float(loss):.4f}", lr=f"{sched.get_last_lr()[0]:.2e}")
+            bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{sched.get_last_lr()[0]:.2e}")
             if writer is not None and step % cfg.log_every == 0:
-                writer.add_scalar("train/loss", float(loss), step)
+                writer.add_scalar("train/loss", losses[-1], step)
                 writer.add_scalar("train/lr", sched.get_last_lr()[0], step)
                 if grad_norm is not None:
                     writer.add_scalar("train/grad_norm", float(grad_norm), step)

@@ -1,0 +1,201 @@
+"""World-model planning metrics (SPEC §3): PE, OE, ACC3, ACC5 and their controls.
+
+Every model that has the scoring interface ``score(obs, goal, candidates) → C [B, M, H]`` is
+scored on the same sample list, the same candidate set and the same ACC candidate sets.
+Controls on the same samples: random (i, j), oracle (closest (i, j) in the set), prior (the
+single (i, j) best on average over half-A samples, whatever the images), shuffled goal (the
+model planning with another sample's goal image).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from lwmnav.actions import CandidateSet, future_waypoints, wrap_angle
+from lwmnav.config import ConfigError, field, load_yaml, to_dict
+from lwmnav.data.dataset import (
+    EvalSample,
+    LabeledTrajectories,
+    NavDataset,
+    goal_pose_in_robot_frame,
+    make_eval_samples,
+    read_eval_samples,
+    write_eval_samples,
+)
+from lwmnav.data.loader import ImageConfig, load_image, to_tensor
+from lwmnav.io import atomic_write_json, atomic_write_text
+from lwmnav.models.world_model import LABEL_EPS
+
+
+class Scorer(Protocol):
+    def score(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor: ...
+
+
+@dataclass
+class EvalWMConfig:
+    """`lwmnav eval wm`: planning metrics of a trained world model."""
+
+    checkpoint: str = field("", help="world-model run folder (from `lwmnav train wm`)")
+    dataset: str = field("", help="dataset folder (its test split is scored)")
+    samples: str = field("", help="sample list JSON (default: DATASET/eval_samples_h{H}.json, written if missing)")
+    split: str = field("test", help="split to score")
+    gap_min: int = field(5, help="smallest goal gap, when the sample list is made here")
+    gap_max: int = field(0, help="largest goal gap, when the sample list is made here (0: the horizon)")
+    stride: int = field(5, help="observation stride, when the sample list is made here")
+    batch_size: int = field(16, help="samples scored per forward pass")
+    seed: int = field(0, help="seed of the sample list and of the random control")
+    out: str = field("", help="output JSON (default: CHECKPOINT/eval_wm.json); a Markdown table is written beside it")
+
+    def __post_init__(self) -> None:
+        if not self.checkpoint or not self.dataset:
+            raise ConfigError("`checkpoint` and `dataset` must both be given")
+
+
+def _images(trajs: LabeledTrajectories, refs: list[tuple[str, int]], image: ImageConfig) -> torch.Tensor:
+    return torch.stack([to_tensor(load_image(trajs.by_name(n).image_path(i), image), image) for n, i in refs])
+
+
+def prior_index(candidates: np.ndarray, trajs: LabeledTrajectories, horizon: int, gap_min: int, gap_max: int, seed: int) -> tuple[int, int]:
+    """The single (i, j) closest to the goal on average over half-A samples (no images used)."""
+    samples = make_eval_samples(trajs, horizon, stride=3, gap_min=gap_min, gap_max=gap_max, seed=seed + 17, num_distractors=0)
+    total = np.zeros(candidates.shape[:2])
+    for s in samples:
+        goal = goal_pose_in_robot_frame(trajs.by_name(s.traj), s.t, s.goal)
+        total += np.linalg.norm(candidates[..., :2] - goal[:2], axis=-1)
+    return tuple(int(v) for v in np.unravel_index(np.argmin(total), total.shape))  # type: ignore[return-value]
+
+
+def _spearman(a: np.ndarray, b: np.ndarray) -> float:
+    from scipy.stats import spearmanr
+
+    r = spearmanr(a, b).statistic
+    return float(r) if np.isfinite(r) else 0.0
+
+
+def evaluate_world_model(
+    model: Scorer,
+    candidates: CandidateSet,
+    dataset: NavDataset,
+    samples: list[EvalSample],
+    image: ImageConfig,
+    split: str = "test",
+    batch_size: int = 16,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict:
+    """PE/OE/ACC3/ACC5, the four controls and Spearman(C, −log d) on ``samples``."""
+    from tqdm import tqdm
+
+    trajs = dataset.poses_for_evaluation(split)
+    cand = candidates.sequences
+    horizon = candidates.horizon
+    cand_t = torch.from_numpy(cand).float()
+    gaps = [s.gap for s in samples]
+    if max(gaps) > horizon:
+        raise ValueError(f"sample list has goal gaps up to {max(gaps)} but the candidates' horizon is {horizon}")
+    prior = prior_index(cand, dataset.labeled("train_a"), horizon, min(gaps), max(gaps), seed)
+    rng = np.random.default_rng(seed)
+    rows: dict[str, list[float]] = {k: [] for k in (
+        "pe", "oe", "pe_random", "oe_random", "pe_oracle", "oe_oracle", "pe_prior", "oe_prior", "pe_shuffled", "oe_shuffled",
+        "acc3", "acc5", "spearman")}
+    start = time.perf_counter()
+    score_seconds = 0.0
+    for lo in tqdm(range(0, len(samples), batch_size), desc="eval wm", unit="batch", disable=not progress):
+        batch = samples[lo : lo + batch_size]
+        obs = _images(trajs, [(s.traj, s.t) for s in batch], image)
+        goal = _images(trajs, [(s.traj, s.goal) for s in batch], image)
+        shuffled = _images(trajs, [(samples[s.shuffled_goal].traj, samples[s.shuffled_goal].goal) for s in batch], image)
+        t0 = time.perf_counter()
+        scores = model.score(obs, goal, cand_t.expand(len(batch), *cand_t.shape)).float().numpy()
+        score_seconds += time.perf_counter() - t0
+        scores_shuffled = model.score(obs, shuffled, cand_t.expand(len(batch), *cand_t.shape)).float().numpy()
+        acc_wp, acc_mask = [], []
+        for s in batch:
+            traj = trajs.by_name(s.traj)
+            seqs = [future_waypoints(traj.position, traj.yaw, s.t, horizon)]
+            for name, t in s.distractors[:4]:
+                other = trajs.by_name(name)
+                seqs.append(future_waypoints(other.position, other.yaw, t, horizon))
+            acc_wp.append(np.stack([w for w, _ in seqs]))
+            acc_mask.append(np.stack([m for _, m in seqs]))
+        acc_scores = model.score(obs, goal, torch.from_numpy(np.stack(acc_wp)).float()).float().numpy()
+        for k, s in enumerate(batch):
+            g = goal_pose_in_robot_frame(trajs.by_name(s.traj), s.t, s.goal)
+            d = np.linalg.norm(cand[..., :2] - g[:2], axis=-1)  # [M, H]
+
+            def errors(i: int, j: int) -> tuple[float, float]:
+                return float(d[i, j]), float(abs(wrap_angle(cand[i, j, 2] - g[2])))
+
+            for key, (i, j) in {
+                "": np.unravel_index(np.argmax(scores[k]), d.shape),
+                "_random": (rng.integers(d.shape[0]), rng.integers(d.shape[1])),
+                "_oracle": np.unravel_index(np.argmin(d), d.shape),
+                "_prior": prior,
+                "_shuffled": np.unravel_index(np.argmax(scores_shuffled[k]), d.shape),
+            }.items():
+                pe, oe = errors(int(i), int(j))
+                rows["pe" + key].append(pe)
+                rows["oe" + key].append(oe)
+            seq_scores = np.where(acc_mask[k], acc_scores[k], -np.inf).max(axis=1)
+            rows["acc3"].append(float(np.argmax(seq_scores[:3]) == 0))
+            rows["acc5"].append(float(np.argmax(seq_scores[:5]) == 0))
+            rows["spearman"].append(_spearman(scores[k].ravel(), -np.log(d.ravel() + LABEL_EPS)))
+    metrics = {k: float(np.mean(v)) for k, v in rows.items()}
+    metrics["pe_median"] = float(np.median(rows["pe"]))
+    metrics["samples"] = len(samples)
+    metrics["prior_index"] = list(prior)
+    metrics["seconds"] = time.perf_counter() - start
+    metrics["score_ms_per_sample"] = 1000 * score_seconds / len(samples)
+    return metrics
+
+
+def markdown_table(metrics: dict, name: str) -> str:
+    deg = 180 / np.pi
+    lines = [
+        f"| {name} | PE (m) | OE (°) |",
+        "|---|---|---|",
+        f"| model | {metrics['pe']:.3f} (median {metrics['pe_median']:.3f}) | {metrics['oe'] * deg:.1f} |",
+        f"| shuffled goal | {metrics['pe_shuffled']:.3f} | {metrics['oe_shuffled'] * deg:.1f} |",
+        f"| prior (one (i, j) for all) | {metrics['pe_prior']:.3f} | {metrics['oe_prior'] * deg:.1f} |",
+        f"| random candidate | {metrics['pe_random']:.3f} | {metrics['oe_random'] * deg:.1f} |",
+        f"| oracle (best in set) | {metrics['pe_oracle']:.3f} | {metrics['oe_oracle'] * deg:.1f} |",
+        "",
+        f"ACC3 {100 * metrics['acc3']:.1f} % (chance 33.3 %), ACC5 {100 * metrics['acc5']:.1f} % (chance 20 %), "
+        f"Spearman(C, −log d) {metrics['spearman']:.3f}, {metrics['samples']} samples",
+    ]
+    return "\n".join(lines)
+
+
+def run_eval_wm(cfg: EvalWMConfig) -> dict:
+    from lwmnav.train.vocabulary import CANDIDATES_FILE
+    from lwmnav.train.wm import load_world_model
+
+    run = Path(cfg.checkpoint)
+    model = load_world_model(run)
+    candidates = CandidateSet.load(run / CANDIDATES_FILE)
+    horizon = candidates.horizon
+    ds = NavDataset(cfg.dataset)
+    samples_path = Path(cfg.samples) if cfg.samples else Path(cfg.dataset) / f"eval_samples_h{horizon}.json"
+    if samples_path.is_file():
+        samples, meta = read_eval_samples(samples_path)
+    else:
+        gap_max = cfg.gap_max or horizon
+        samples = make_eval_samples(ds.poses_for_evaluation(cfg.split), horizon, cfg.stride, min(cfg.gap_min, gap_max), gap_max, cfg.seed)
+        meta = {"split": cfg.split, "horizon": horizon, "gap_min": cfg.gap_min, "gap_max": gap_max, "stride": cfg.stride, "seed": cfg.seed}
+        write_eval_samples(samples_path, samples, meta)
+    size = model.cfg.encoder.image_size
+    crop = load_yaml(run / "config.yaml").get("data", {}).get("crop_aspect") if (run / "config.yaml").is_file() else None
+    image = ImageConfig(size=(size, size), crop_aspect=crop or None)  # as in training
+    metrics = evaluate_world_model(model, candidates, ds, samples, image, cfg.split, cfg.batch_size, cfg.seed)
+    result = {"checkpoint": str(run), "dataset": str(cfg.dataset), "samples_file": str(samples_path), "config": to_dict(cfg), "metrics": metrics}
+    out = Path(cfg.out) if cfg.out else run / "eval_wm.json"
+    atomic_write_json(out, result)
+    atomic_write_text(out.with_suffix(".md"), markdown_table(metrics, run.name) + "\n")
+    return result

@@ -1,0 +1,541 @@
+"""Exploration datasets like RECON's, in the GNM layout (SPEC §1, §8).
+
+The robot drives smooth, noisy unicycle paths towards random reachable targets: each leg
+plans a shortest path on the world's navigation grid, shortcuts it, and follows it with a
+pure-pursuit controller whose steering and speed carry slowly varying (Ornstein–Uhlenbeck)
+noise. A keyframe is kept each time ``keyframe_spacing_m`` of travel has accumulated along
+the simulated path (the rule of :func:`lwmnav.data.trajectory.keyframe_indices`), and an
+image is rendered at every keyframe's pose.
+
+Everything random is drawn from ``SeedSequence([seed, world_seed, trajectory_index])``, so a
+trajectory's bytes do not depend on which worker made it or in which order.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from lwmnav.config import ConfigError, field, to_dict
+from lwmnav.data.trajectory import DatasetManifest, encode_jpeg, read_manifest, write_manifest, write_trajectory
+from lwmnav.sim.world import (
+    HELD_OUT_SEED_START,
+    TRAIN_SEED_COUNT,
+    Camera,
+    Renderer,
+    Robot,
+    World,
+    WorldConfig,
+    generate_world,
+    held_out_world_seed,
+    train_world_seed,
+    wrap_angle,
+)
+
+SIM_DATASET_VERSION = 1
+
+# Exploration gives up on a leg after this many collisions, and on a trajectory after this
+# many legs in a row that got nowhere.
+_MAX_LEG_COLLISIONS = 3
+_MAX_FRUITLESS_LEGS = 10
+_REALIGN_RAD = math.radians(5.0)
+
+
+@dataclass
+class ExploreConfig:
+    """How the exploring robot drives.
+
+    Attributes:
+        dt_s: control period; one pose is simulated per period, so keyframes lie at
+            ``keyframe_spacing_m`` … ``keyframe_spacing_m + max speed · dt_s`` of travel.
+        speed_mps: [min, max] cruise speed; each leg draws one.
+        max_turn_rate: largest |ω| (rad/s), also the turn-in-place rate.
+        min_turn_radius_m: tightest arc while moving; below it the robot turns in place.
+        turn_in_place_deg: heading error above which the robot stops and turns in place
+            (until the error is below a third of it).
+        lookahead_m: pure-pursuit lookahead distance along the planned path.
+        steer_noise: standard deviation (rad/s) of the steering noise.
+        speed_noise: relative standard deviation of the speed noise.
+        noise_time_s: correlation time of both noises (larger = smoother wandering).
+        target_distance_m: [min, max] shortest-path distance to a leg's random target.
+        goal_tolerance_m: a target counts as reached within this distance.
+        plan_margin_m: extra clearance (beyond the robot radius) the planner keeps from walls.
+    """
+
+    dt_s: float = field(0.025, help="control period (s); one pose is simulated per period")
+    speed_mps: tuple[float, float] = field((0.4, 0.8), help="[min, max] cruise speed (m/s); each leg draws one")
+    max_turn_rate: float = field(1.2, help="largest turn rate (rad/s), also used to turn in place")
+    min_turn_radius_m: float = field(0.5, help="tightest arc (m) while moving")
+    turn_in_place_deg: float = field(60.0, help="heading error (deg) above which the robot stops and turns in place")
+    lookahead_m: float = field(0.6, help="pure-pursuit lookahead distance (m)")
+    steer_noise: float = field(0.3, help="std of the steering noise (rad/s)")
+    speed_noise: float = field(0.1, help="relative std of the speed noise")
+    noise_time_s: float = field(0.7, help="correlation time (s) of the steering and speed noise")
+    target_distance_m: tuple[float, float] = field((3.0, 15.0), help="[min, max] path distance (m) to each random target")
+    goal_tolerance_m: float = field(0.3, help="a target counts as reached within this distance (m)")
+    plan_margin_m: float = field(0.1, help="clearance (m) beyond the robot radius the planner keeps from walls")
+
+    def __post_init__(self) -> None:
+        if not 0 < self.dt_s <= 0.2:
+            raise ConfigError(f"`dt_s` must be in (0, 0.2]. Got {self.dt_s}")
+        lo, hi = self.speed_mps
+        if not 0 < lo <= hi:
+            raise ConfigError(f"`speed_mps` must be [min, max] with 0 < min ≤ max. Got {list(self.speed_mps)}")
+        for name in ("max_turn_rate", "min_turn_radius_m", "lookahead_m", "noise_time_s", "goal_tolerance_m"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
+        if not 0 < self.turn_in_place_deg < 180:
+            raise ConfigError(f"`turn_in_place_deg` must be in (0, 180). Got {self.turn_in_place_deg}")
+        for name in ("steer_noise", "speed_noise", "plan_margin_m"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"`{name}` must be ≥ 0. Got {getattr(self, name)}")
+        t_lo, t_hi = self.target_distance_m
+        if not 0 < t_lo <= t_hi:
+            raise ConfigError(f"`target_distance_m` must be [min, max] with 0 < min ≤ max. Got {list(self.target_distance_m)}")
+
+
+@dataclass
+class GenerateConfig:
+    """An exploration dataset: which worlds, how many trajectories, what the camera sees.
+
+    Attributes:
+        out: dataset folder to write (trajectory folders + ``lwmnav_dataset.yaml``).
+        name: dataset name recorded in the manifest (default: the folder name).
+        worlds: number of worlds.
+        trajectories: trajectories per world.
+        length_m: travelled length of each trajectory (keyframes ≈ length / spacing + 1).
+        image_size: image width and height in pixels (one number for square images).
+        seed: seeds the exploration (start poses, targets, noise); world layouts depend only
+            on their world seed.
+        held_out: draw worlds from the held-out seed range (≥ 1 000 000) instead of the
+            training range (0 … 999 999).
+        first_world: index of the first world within its seed range; datasets with
+            disjoint [first_world, first_world + worlds) ranges share no world.
+        workers: worker processes (started with ``spawn``); results do not depend on it.
+        keyframe_spacing_m: travel between keyframes, also the metric waypoint spacing.
+        camera_height_m: camera height above the floor.
+        fov_deg: vertical field of view of the camera (horizontal = vertical for square images).
+        robot_radius_m: radius of the disc robot used for collisions and planning.
+        jpeg_quality: JPEG quality of the keyframe images.
+        progress: show a progress bar.
+        explore: how the robot drives.
+        world: how worlds are laid out.
+    """
+
+    out: str = field("", help="dataset folder to write (required)")
+    name: str = field("", help="dataset name for the manifest (default: the folder name)")
+    worlds: int = field(8, help="number of worlds")
+    trajectories: int = field(4, help="trajectories per world")
+    length_m: float = field(40.0, help="travelled length (m) of each trajectory")
+    image_size: int | tuple[int, int] = field((64, 64), help="image [width, height] in pixels, or one number for square images")
+    seed: int = field(0, help="seed of the exploration (starts, targets, noise); world layouts depend only on their world seed")
+    held_out: bool = field(False, help="use held-out world seeds (>= 1000000) instead of training seeds")
+    first_world: int = field(0, help="index of the first world within its seed range")
+    workers: int = field(1, help="worker processes (spawn); the output does not depend on it")
+    keyframe_spacing_m: float = field(0.2, help="travel (m) between keyframes; also the metric waypoint spacing")
+    camera_height_m: float = field(0.5, help="camera height (m) above the floor")
+    fov_deg: float = field(90.0, help="vertical field of view (deg) of the camera")
+    robot_radius_m: float = field(0.25, help="radius (m) of the disc robot")
+    jpeg_quality: int = field(95, help="JPEG quality of keyframe images")
+    progress: bool = field(True, help="show a progress bar")
+    explore: ExploreConfig = field(default_factory=ExploreConfig, help="how the robot drives")
+    world: WorldConfig = field(default_factory=WorldConfig, help="how worlds are laid out")
+
+    def __post_init__(self) -> None:
+        if isinstance(self.image_size, int) and not isinstance(self.image_size, bool):
+            self.image_size = (self.image_size, self.image_size)
+        size = tuple(self.image_size)
+        if len(size) != 2 or not all(isinstance(s, int) and 16 <= s <= 1024 for s in size):
+            raise ConfigError(f"`image_size` must be a size or [width, height] in 16 … 1024 pixels. Got {self.image_size!r}")
+        self.image_size = (int(size[0]), int(size[1]))
+        for name in ("worlds", "trajectories", "workers"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"`{name}` must be ≥ 1. Got {getattr(self, name)}")
+        if self.keyframe_spacing_m <= 0:
+            raise ConfigError(f"`keyframe_spacing_m` must be > 0. Got {self.keyframe_spacing_m}")
+        if self.length_m < self.keyframe_spacing_m:
+            raise ConfigError(f"`length_m` must be ≥ `keyframe_spacing_m` ({self.keyframe_spacing_m}). Got {self.length_m}")
+        if self.seed < 0:
+            raise ConfigError(f"`seed` must be ≥ 0. Got {self.seed}")
+        if self.first_world < 0:
+            raise ConfigError(f"`first_world` must be ≥ 0. Got {self.first_world}")
+        if not self.held_out and self.first_world + self.worlds > TRAIN_SEED_COUNT:
+            raise ConfigError(
+                f"`first_world` + `worlds` must be ≤ {TRAIN_SEED_COUNT} (the training seed range). "
+                f"Got {self.first_world + self.worlds}"
+            )
+        if not 0.05 <= self.camera_height_m <= 2.0:
+            raise ConfigError(f"`camera_height_m` must be in [0.05, 2.0]. Got {self.camera_height_m}")
+        if not 10 <= self.fov_deg <= 150:
+            raise ConfigError(f"`fov_deg` must be in [10, 150]. Got {self.fov_deg}")
+        if not 0.05 <= self.robot_radius_m <= 0.5:
+            raise ConfigError(f"`robot_radius_m` must be in [0.05, 0.5]. Got {self.robot_radius_m}")
+        if self.robot_radius_m * 2 > self.world.object_clearance_m:
+            raise ConfigError(
+                f"`robot_radius_m` must be ≤ half of `world.object_clearance_m` ({self.world.object_clearance_m / 2}) "
+                f"so the robot fits between landmarks. Got {self.robot_radius_m}"
+            )
+        if not 1 <= self.jpeg_quality <= 100:
+            raise ConfigError(f"`jpeg_quality` must be in [1, 100]. Got {self.jpeg_quality}")
+
+    @property
+    def camera(self) -> Camera:
+        return Camera(height_m=self.camera_height_m, fov_deg=self.fov_deg)
+
+    def world_seeds(self) -> list[int]:
+        """Seeds of the dataset's worlds, in order."""
+        seed_of = held_out_world_seed if self.held_out else train_world_seed
+        return [seed_of(self.first_world + k) for k in range(self.worlds)]
+
+
+def world_name(world_seed: int) -> str:
+    """``w0003``: the world's index within its seed range (training or held-out)."""
+    index = world_seed - HELD_OUT_SEED_START if world_seed >= HELD_OUT_SEED_START else world_seed
+    return f"w{index:04d}"
+
+
+def trajectory_name(world_seed: int, trajectory_index: int) -> str:
+    return f"{world_name(world_seed)}_t{trajectory_index:04d}"
+
+
+# ---------------------------------------------------------------------------------------
+# One exploration trajectory
+
+
+@dataclass
+class Exploration:
+    """The outcome of one exploration run.
+
+    ``keyframes`` [T, 3] are (x, y, yaw) poses every ``spacing`` of travel; ``path`` [N, 3] is
+    every simulated pose (one per control period) and ``keyframe_index`` [T] points into it.
+    """
+
+    keyframes: np.ndarray
+    path: np.ndarray
+    keyframe_index: np.ndarray
+    collisions: int
+    legs: int
+    complete: bool
+
+
+def explore(
+    world: World,
+    rng: np.random.Generator,
+    length_m: float,
+    spacing_m: float = 0.2,
+    robot_radius: float = 0.25,
+    config: ExploreConfig | None = None,
+) -> Exploration:
+    """Drive a noisy unicycle robot towards random reachable targets until ``length_m`` of
+    travel give ``floor(length_m / spacing_m) + 1`` keyframes (or the time budget runs out)."""
+    config = config or ExploreConfig()
+    grid = world.nav_grid(robot_radius, config.plan_margin_m)
+    start = grid.random_free_cell(rng)
+    robot = Robot(world, (*grid.center(*start), float(rng.uniform(-math.pi, math.pi))), robot_radius)
+    wanted = int(math.floor(length_m / spacing_m + 1e-9)) + 1
+    dt = config.dt_s
+    # Enough time to travel the length at a tenth of the slowest cruise speed.
+    max_steps = int(length_m / (0.1 * config.speed_mps[0]) / dt) + 1000
+    noise_decay = math.exp(-dt / config.noise_time_s)
+    noise_scale = math.sqrt(1 - noise_decay**2)
+    turn_threshold = math.radians(config.turn_in_place_deg)
+
+    path = [robot.pose]
+    keyframe_index = [0]
+    travelled = 0.0
+    collisions = 0
+    legs = 0
+    fruitless_legs = 0
+    steer_noise = 0.0
+    speed_noise = 0.0
+    steps = 0
+    while len(keyframe_index) < wanted and steps < max_steps and fruitless_legs < _MAX_FRUITLESS_LEGS:
+        leg = _plan_leg(grid, robot, rng, config)
+        if leg is None:
+            break
+        legs += 1
+        points, cumulative = leg
+        cruise = float(rng.uniform(*config.speed_mps))
+        segment = 0
+        turning = False
+        realign = False
+        leg_collisions = 0
+        progress_mark, progress_step = 0.0, steps
+        leg_travel = 0.0
+        while len(keyframe_index) < wanted and steps < max_steps:
+            x, y, yaw = robot.x, robot.y, robot.yaw
+            if math.hypot(points[-1, 0] - x, points[-1, 1] - y) < config.goal_tolerance_m:
+                break
+            segment, along = _project(points, cumulative, segment, x, y)
+            look_x, look_y = _point_at(points, cumulative, min(along + config.lookahead_m, cumulative[-1]))
+            heading_error = wrap_angle(math.atan2(look_y - y, look_x - x) - yaw)
+            steer_noise = noise_decay * steer_noise + noise_scale * config.steer_noise * float(rng.standard_normal())
+            speed_noise = noise_decay * speed_noise + noise_scale * config.speed_noise * float(rng.standard_normal())
+            # After a collision the robot first faces the lookahead point squarely: driving
+            # straight from the wall towards free space cannot hit the same wall again.
+            resume_below = _REALIGN_RAD if realign else turn_threshold / 3
+            if abs(heading_error) > turn_threshold or (turning and abs(heading_error) > resume_below):
+                turning = True
+                rate = config.max_turn_rate if abs(heading_error) > 4 * config.max_turn_rate * dt else abs(heading_error) / dt / 2
+                v, omega = 0.0, math.copysign(rate, heading_error)
+            else:
+                turning = realign = False
+                v = min(config.speed_mps[1], max(0.0, cruise * (1 + speed_noise) * max(0.3, math.cos(heading_error))))
+                distance = max(math.hypot(look_x - x, look_y - y), 1e-3)
+                omega = 2 * v * math.sin(heading_error) / distance + steer_noise
+                limit = min(config.max_turn_rate, v / config.min_turn_radius_m)
+                omega = max(-limit, min(limit, omega))
+            result = robot.step(v, omega, dt)
+            steps += 1
+            path.append(robot.pose)
+            travelled += result.distance_m
+            leg_travel += result.distance_m
+            if travelled >= spacing_m:
+                keyframe_index.append(len(path) - 1)
+                travelled = 0.0
+            if result.collided:
+                collisions += 1
+                leg_collisions += 1
+                if leg_collisions > _MAX_LEG_COLLISIONS:
+                    break
+                turning = realign = True
+            if steps - progress_step >= int(5.0 / dt):
+                if leg_travel - progress_mark < 0.1:
+                    break  # stuck: pick another target
+                progress_mark, progress_step = leg_travel, steps
+        fruitless_legs = fruitless_legs + 1 if leg_travel < 0.05 else 0
+    poses = np.asarray(path, dtype=np.float64)
+    index = np.asarray(keyframe_index, dtype=np.int64)
+    return Exploration(
+        keyframes=poses[index],
+        path=poses,
+        keyframe_index=index,
+        collisions=collisions,
+        legs=legs,
+        complete=len(index) >= wanted,
+    )
+
+
+def _plan_leg(grid: Any, robot: Robot, rng: np.random.Generator, config: ExploreConfig) -> tuple[np.ndarray, np.ndarray] | None:
+    """A shortcut shortest path from the robot to a random target, with cumulative lengths."""
+    cell = grid.nearest_free_cell(robot.x, robot.y)
+    if cell is None:
+        return None
+    tree = grid.paths_from(cell)
+    distance = tree.distance.ravel()
+    lo, hi = config.target_distance_m
+    candidates = np.flatnonzero((distance >= lo) & (distance <= hi))
+    if candidates.size == 0:
+        candidates = np.flatnonzero(np.isfinite(distance) & (distance > 2 * config.goal_tolerance_m))
+        if candidates.size == 0:
+            return None
+    target = divmod(int(candidates[rng.integers(candidates.size)]), grid.free.shape[1])
+    points, _ = tree.path_to(target)
+    points = grid.shortcut(np.vstack([[robot.x, robot.y], points[1:]]) if len(points) > 1 else points)
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return points, np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def _project(points: np.ndarray, cumulative: np.ndarray, segment: int, x: float, y: float) -> tuple[int, float]:
+    """Nearest point on the path's next few segments: (segment index, arc length along the path).
+
+    Searching forward only keeps the progress monotone where the path doubles back.
+    """
+    best = (segment, float(cumulative[segment]), math.inf)
+    for k in range(segment, min(segment + 3, len(points) - 1)):
+        ax, ay = points[k]
+        bx, by = points[k + 1]
+        dx, dy = bx - ax, by - ay
+        length2 = dx * dx + dy * dy
+        t = 0.0 if length2 == 0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / length2))
+        d = math.hypot(ax + t * dx - x, ay + t * dy - y)
+        if d < best[2]:
+            best = (k, float(cumulative[k]) + t * math.sqrt(length2), d)
+    return best[0], best[1]
+
+
+def _point_at(points: np.ndarray, cumulative: np.ndarray, s: float) -> tuple[float, float]:
+    k = int(np.searchsorted(cumulative, s, side="right")) - 1
+    k = max(0, min(k, len(points) - 2))
+    span = cumulative[k + 1] - cumulative[k]
+    t = 0.0 if span == 0 else (s - cumulative[k]) / span
+    return (
+        float(points[k, 0] + t * (points[k + 1, 0] - points[k, 0])),
+        float(points[k, 1] + t * (points[k + 1, 1] - points[k, 1])),
+    )
+
+
+def trajectory_rng(seed: int, world_seed: int, trajectory_index: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([seed, world_seed, trajectory_index]))
+
+
+def generate_trajectory(world: World, trajectory_index: int, cfg: GenerateConfig, out_dir: Path) -> dict[str, Any]:
+    """Explore, render and write one trajectory folder; returns its statistics."""
+    started = time.perf_counter()
+    rng = trajectory_rng(cfg.seed, world.seed, trajectory_index)
+    run = explore(world, rng, cfg.length_m, cfg.keyframe_spacing_m, cfg.robot_radius_m, cfg.explore)
+    renderer = Renderer(world, cfg.image_size, cfg.camera)
+    images = (encode_jpeg(renderer.render(pose), cfg.jpeg_quality) for pose in run.keyframes)
+    name = trajectory_name(world.seed, trajectory_index)
+    write_trajectory(Path(out_dir) / name, images, run.keyframes[:, :2], run.keyframes[:, 2], cfg.jpeg_quality)
+    return {
+        "name": name,
+        "keyframes": int(len(run.keyframes)),
+        "collisions": run.collisions,
+        "complete": run.complete,
+        "seconds": time.perf_counter() - started,
+    }
+
+
+# ---------------------------------------------------------------------------------------
+# Datasets
+
+
+def _generator_record(cfg: GenerateConfig) -> dict[str, Any]:
+    """The config fields that determine the dataset's content (recorded in the manifest)."""
+    record = to_dict(cfg)
+    for key in ("out", "name", "workers", "progress"):
+        record.pop(key)
+    return record
+
+
+# Fields that may change between runs on one folder: they add worlds or trajectories.
+_EXTENDABLE = ("worlds", "trajectories", "first_world")
+
+
+def _check_resumable(out: Path, record: dict[str, Any]) -> dict[str, int]:
+    """Existing world seeds of a dataset being resumed; refuses a folder made differently."""
+    manifest = read_manifest(out)
+    if manifest is None:
+        return {}
+    previous = manifest.extra.get("generator")
+    if manifest.source != "sim" or not isinstance(previous, dict):
+        raise ConfigError(f"`out` ({out}) holds a dataset not made by `lwmnav sim generate`; choose another folder")
+    changed = [
+        f"{key}: {previous.get(key)!r} -> {record[key]!r}"
+        for key in record
+        if key not in _EXTENDABLE and previous.get(key) != record[key]
+    ]
+    if changed:
+        raise ConfigError(
+            f"`out` ({out}) was generated with a different config ({'; '.join(changed)}); "
+            "use another folder or the same settings to resume"
+        )
+    return dict(manifest.extra.get("world_seeds", {}))
+
+
+def build_manifest(cfg: GenerateConfig, world_seeds: dict[str, int], name: str) -> DatasetManifest:
+    return DatasetManifest(
+        name=name,
+        source="sim",
+        metric_waypoint_spacing=cfg.keyframe_spacing_m,
+        image_size=cfg.image_size,  # type: ignore[arg-type]
+        keyframe_spacing_m=cfg.keyframe_spacing_m,
+        camera=cfg.camera.describe(cfg.image_size),  # type: ignore[arg-type]
+        extra={
+            "sim_dataset_version": SIM_DATASET_VERSION,
+            "held_out": cfg.held_out,
+            "world_seeds": dict(sorted(world_seeds.items())),
+            "robot_radius_m": cfg.robot_radius_m,
+            "frame": "world x/y in metres, yaw in radians counter-clockwise from +x; MiniWorld X = x, Z = -y, dir = yaw",
+            "generator": _generator_record(cfg),
+        },
+    )
+
+
+# Worker processes keep the world they last built: consecutive tasks usually share it.
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(cfg: GenerateConfig, out: str) -> None:
+    _WORKER.clear()
+    _WORKER.update(cfg=cfg, out=Path(out), world=None)
+
+
+def _worker_run(task: tuple[int, int]) -> dict[str, Any]:
+    world_seed, trajectory_index = task
+    cfg: GenerateConfig = _WORKER["cfg"]
+    world = _WORKER["world"]
+    if world is None or world.seed != world_seed:
+        world = generate_world(world_seed, cfg.world)
+        _WORKER["world"] = world
+    return generate_trajectory(world, trajectory_index, cfg, _WORKER["out"])
+
+
+def _run_tasks(cfg: GenerateConfig, out: Path, tasks: list[tuple[int, int]]) -> Iterator[dict[str, Any]]:
+    if cfg.workers == 1 or len(tasks) <= 1:
+        _worker_init(cfg, str(out))
+        for task in tasks:
+            yield _worker_run(task)
+        _WORKER.clear()
+        return
+    workers = min(cfg.workers, len(tasks))
+    # Forking a process that has loaded MiniWorld's OpenGL context hangs; spawn starts clean.
+    context = multiprocessing.get_context("spawn")
+    chunk = max(1, min(cfg.trajectories, len(tasks) // (2 * workers)))
+    with context.Pool(workers, initializer=_worker_init, initargs=(cfg, str(out))) as pool:
+        yield from pool.imap_unordered(_worker_run, tasks, chunksize=chunk)
+
+
+def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
+    """Write (or resume) an exploration dataset: trajectory folders + ``lwmnav_dataset.yaml``.
+
+    Trajectory folders appear atomically, so an existing one is complete and is skipped.
+    Returns a summary: trajectories written and skipped, keyframes, seconds, keyframes/s.
+    """
+    from tqdm import tqdm
+
+    if not cfg.out:
+        raise ConfigError("`out` must be a dataset folder path. Got ''")
+    out = Path(cfg.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"`out` must be a folder. Got the file {out}")
+    record = _generator_record(cfg)
+    world_seeds = _check_resumable(out, record)
+    world_seeds.update({world_name(seed): seed for seed in cfg.world_seeds()})
+    name = cfg.name or out.resolve().name
+    out.mkdir(parents=True, exist_ok=True)
+    # Written first so that a partial dataset already says what it is.
+    write_manifest(out, build_manifest(cfg, world_seeds, name))
+
+    all_tasks = [(seed, t) for seed in cfg.world_seeds() for t in range(cfg.trajectories)]
+    tasks = [task for task in all_tasks if not (out / trajectory_name(*task)).exists()]
+    skipped = len(all_tasks) - len(tasks)
+    started = time.perf_counter()
+    keyframes = 0
+    collisions = 0
+    incomplete: list[str] = []
+    with tqdm(total=len(tasks), unit="traj", desc=f"sim {name}", disable=not cfg.progress or not tasks) as bar:
+        for result in _run_tasks(cfg, out, tasks):
+            keyframes += result["keyframes"]
+            collisions += result["collisions"]
+            if not result["complete"]:
+                incomplete.append(result["name"])
+            bar.update(1)
+            bar.set_postfix(keyframes=keyframes)
+    seconds = time.perf_counter() - started
+    summary = {
+        "out": str(out),
+        "worlds": cfg.worlds,
+        "trajectories": len(tasks),
+        "skipped": skipped,
+        "keyframes": keyframes,
+        "collisions": collisions,
+        "short_trajectories": incomplete,
+        "seconds": round(seconds, 3),
+        "keyframes_per_s": round(keyframes / seconds, 1) if seconds > 0 and keyframes else 0.0,
+        "workers": cfg.workers,
+    }
+    print(
+        f"{out}: wrote {len(tasks)} trajectories ({keyframes} keyframes) in {seconds:.1f} s "
+        f"({summary['keyframes_per_s']} keyframes/s, {cfg.workers} worker(s)); "
+        f"skipped {skipped} already complete; {cfg.worlds} {'held-out' if cfg.held_out else 'training'} worlds"
+        + (f"; {len(incomplete)} trajectories shorter than {cfg.length_m} m" if incomplete else "")
+    )
+    return summary

@@ -1,0 +1,112 @@
+"""`lwmnav train wm`: counterfactual training of the latent world model (SPEC §2)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import torch
+
+from lwmnav.config import ConfigError, field, from_dict, load_yaml
+from lwmnav.data.dataset import NavDataset
+from lwmnav.data.loader import ImageConfig, WorldModelSamples
+from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, goal_distances
+from lwmnav.train.trainer import MODEL_FILE, TrainConfig, load_weights, train
+from lwmnav.train.vocabulary import CANDIDATES_FILE, TOKENIZER_FILE, VocabularyConfig, fit_vocabulary
+
+MODEL_CONFIG_FILE = "world_model.yaml"
+
+
+@dataclass
+class WMDataConfig:
+    dataset: str = field("", help="dataset folder (half A is used)")
+    counterfactuals: int = field(15, help="sequences from other trajectories per sample: M - 1 (paper M = 16; 0 is the M = 1 ablation)")
+    goals_per_obs: int = field(1, help="goals drawn per observation (one prediction pass without goal prompting)")
+    stride: int = field(1, help="use every `stride`-th keyframe as an observation")
+    crop_aspect: float = field(0.0, help="centre-crop to this width/height before resizing (0: none; NoMaD uses 4/3)")
+
+
+@dataclass
+class WMLossConfig:
+    kind: Literal["mse_log", "mse", "infonce", "contrastive_ranking"] = field("mse_log", help="loss variant (SPEC §2)")
+    yaw_weight: float = field(0.0, help="λ: add λ·|Δθ| to the label distance")
+
+
+@dataclass
+class WMTrainRun:
+    """Everything `lwmnav train wm` needs; saved as the run's config.yaml."""
+
+    data: WMDataConfig = field(default_factory=WMDataConfig, help="data")
+    model: WorldModelConfig = field(default_factory=WorldModelConfig, help="model")
+    loss: WMLossConfig = field(default_factory=WMLossConfig, help="loss")
+    train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
+
+    def __post_init__(self) -> None:
+        if not self.data.dataset:
+            raise ConfigError("`data.dataset` must name a dataset folder. Got ''")
+        if not self.train.out:
+            raise ConfigError("`train.out` must name a run folder. Got ''")
+
+
+def world_model_loss(kind: str, yaw_weight: float):
+    def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
+        wp, mask, steps = batch["waypoints"], batch["mask"], batch["goal_step"]  # [B,M,H,3] [B,M,H] [B,G]
+        scores = model(batch["obs"], batch["goal"], wp)  # [B, G, M, H]
+        b, g = steps.shape
+        gt = wp[:, 0]  # ground truth is candidate 0
+        goal_pose = gt.gather(1, (steps - 1)[..., None].expand(b, g, 3))  # [B, G, 3]
+        wp_g = wp[:, None].expand(b, g, *wp.shape[1:])
+        d = goal_distances(wp_g, goal_pose[..., :2], yaw_weight, goal_pose[..., 2])
+        loss = compatibility_loss(
+            scores.flatten(0, 1), d.flatten(0, 1), mask[:, None].expand(b, g, *mask.shape[1:]).flatten(0, 1), steps.flatten(), kind
+        )
+        return loss, {}
+
+    return loss_fn
+
+
+def train_world_model(run: WMTrainRun) -> dict:
+    out = Path(run.train.out)
+    ds = NavDataset(run.data.dataset)
+    run.model.action_scale = ds.manifest.metric_waypoint_spacing
+    if not (out / CANDIDATES_FILE).is_file() or not (out / TOKENIZER_FILE).is_file():
+        fit_vocabulary(VocabularyConfig(dataset=run.data.dataset, out=str(out), horizon=run.model.horizon, seed=run.train.seed))
+    image = ImageConfig(size=(run.model.encoder.image_size,) * 2, crop_aspect=run.data.crop_aspect or None)
+    samples = WorldModelSamples(
+        ds.labeled("train_a"),
+        image,
+        horizon=run.model.horizon,
+        counterfactuals=run.data.counterfactuals,
+        goals_per_obs=run.data.goals_per_obs,
+        stride=run.data.stride,
+        seed=run.train.seed,
+    )
+    torch.manual_seed(run.train.seed)
+    model = WorldModel(run.model)
+    _save_model_config(run, out)
+    summary = train(run.train, model, samples, world_model_loss(run.loss.kind, run.loss.yaw_weight), run_config=run, progress_desc="train wm")
+    summary["train_samples"] = len(samples)
+    summary["parameters"] = sum(p.numel() for p in model.parameters())
+    return summary
+
+
+def _save_model_config(run: WMTrainRun, out: Path) -> None:
+    import dataclasses
+
+    from lwmnav.config import save_config
+
+    # The trained weights hold the encoder too: loading the run needs no pretrained file.
+    encoder = dataclasses.replace(run.model.encoder, weights="")
+    save_config(dataclasses.replace(run.model, encoder=encoder), out / MODEL_CONFIG_FILE)
+
+
+def load_world_model(run_dir: str | Path, device: str = "cpu") -> WorldModel:
+    """A trained world model from its run folder (config + safetensors weights)."""
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / MODEL_CONFIG_FILE
+    if not cfg_path.is_file():
+        raise FileNotFoundError(f"{cfg_path}: not a world-model run folder (no {MODEL_CONFIG_FILE})")
+    model = WorldModel(from_dict(WorldModelConfig, load_yaml(cfg_path)))
+    load_weights(model, run_dir / MODEL_FILE)
+    return model.to(device).eval()

@@ -40,11 +40,10 @@ from lwmnav.sim.world import (
 
 SIM_DATASET_VERSION = 1
 
-# Exploration gives up on a leg after this many collisions, and on a trajectory after this
-# many legs in a row that got nowhere.
-_MAX_LEG_COLLISIONS = 3
+# Exploration gives up on a trajectory after this many legs in a row that got nowhere.
 _MAX_FRUITLESS_LEGS = 10
-_REALIGN_RAD = math.radians(5.0)
+_BACKOFF_SPEED_MPS = 0.2
+_AHEAD_TRIES = 4
 
 
 @dataclass
@@ -66,6 +65,11 @@ class ExploreConfig:
         target_distance_m: [min, max] shortest-path distance to a leg's random target.
         goal_tolerance_m: a target counts as reached within this distance.
         plan_margin_m: extra clearance (beyond the robot radius) the planner keeps from walls.
+        comfort_m: clearance beyond the robot radius the planner prefers: steps closer to a
+            wall cost more, so paths keep to the middle of doorways and corridors, and path
+            shortcuts must keep this clearance.
+        backoff_m: after a collision the robot reverses this far, straight, then replans
+            (reversing moves away from whatever it drove into).
     """
 
     dt_s: float = field(0.025, help="control period (s); one pose is simulated per period")
@@ -80,6 +84,8 @@ class ExploreConfig:
     target_distance_m: tuple[float, float] = field((3.0, 15.0), help="[min, max] path distance (m) to each random target")
     goal_tolerance_m: float = field(0.3, help="a target counts as reached within this distance (m)")
     plan_margin_m: float = field(0.1, help="clearance (m) beyond the robot radius the planner keeps from walls")
+    comfort_m: float = field(0.35, help="clearance (m) beyond the robot radius the planner prefers (keeps to the middle of doorways)")
+    backoff_m: float = field(0.15, help="distance (m) the robot reverses after a collision before replanning")
 
     def __post_init__(self) -> None:
         if not 0 < self.dt_s <= 0.2:
@@ -92,7 +98,7 @@ class ExploreConfig:
                 raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
         if not 0 < self.turn_in_place_deg < 180:
             raise ConfigError(f"`turn_in_place_deg` must be in (0, 180). Got {self.turn_in_place_deg}")
-        for name in ("steer_noise", "speed_noise", "plan_margin_m"):
+        for name in ("steer_noise", "speed_noise", "plan_margin_m", "comfort_m", "backoff_m"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"`{name}` must be ≥ 0. Got {getattr(self, name)}")
         t_lo, t_hi = self.target_distance_m
@@ -264,8 +270,6 @@ def explore(
         cruise = float(rng.uniform(*config.speed_mps))
         segment = 0
         turning = False
-        realign = False
-        leg_collisions = 0
         progress_mark, progress_step = 0.0, steps
         leg_travel = 0.0
         while len(keyframe_index) < wanted and steps < max_steps:
@@ -277,15 +281,11 @@ def explore(
             heading_error = wrap_angle(math.atan2(look_y - y, look_x - x) - yaw)
             steer_noise = noise_decay * steer_noise + noise_scale * config.steer_noise * float(rng.standard_normal())
             speed_noise = noise_decay * speed_noise + noise_scale * config.speed_noise * float(rng.standard_normal())
-            # After a collision the robot first faces the lookahead point squarely: driving
-            # straight from the wall towards free space cannot hit the same wall again.
-            resume_below = _REALIGN_RAD if realign else turn_threshold / 3
-            if abs(heading_error) > turn_threshold or (turning and abs(heading_error) > resume_below):
+            if abs(heading_error) > turn_threshold or (turning and abs(heading_error) > turn_threshold / 3):
                 turning = True
-                rate = config.max_turn_rate if abs(heading_error) > 4 * config.max_turn_rate * dt else abs(heading_error) / dt / 2
-                v, omega = 0.0, math.copysign(rate, heading_error)
+                v, omega = 0.0, math.copysign(config.max_turn_rate, heading_error)
             else:
-                turning = realign = False
+                turning = False
                 v = min(config.speed_mps[1], max(0.0, cruise * (1 + speed_noise) * max(0.3, math.cos(heading_error))))
                 distance = max(math.hypot(look_x - x, look_y - y), 1e-3)
                 omega = 2 * v * math.sin(heading_error) / distance + steer_noise
@@ -301,10 +301,18 @@ def explore(
                 travelled = 0.0
             if result.collided:
                 collisions += 1
-                leg_collisions += 1
-                if leg_collisions > _MAX_LEG_COLLISIONS:
-                    break
-                turning = realign = True
+                for _ in range(int(math.ceil(config.backoff_m / (_BACKOFF_SPEED_MPS * dt)))):
+                    result = robot.step(-_BACKOFF_SPEED_MPS, 0.0, dt)
+                    steps += 1
+                    path.append(robot.pose)
+                    travelled += result.distance_m
+                    leg_travel += result.distance_m
+                    if travelled >= spacing_m:
+                        keyframe_index.append(len(path) - 1)
+                        travelled = 0.0
+                    if result.collided or len(keyframe_index) >= wanted:
+                        break
+                break
             if steps - progress_step >= int(5.0 / dt):
                 if leg_travel - progress_mark < 0.1:
                     break  # stuck: pick another target
@@ -327,17 +335,22 @@ def _plan_leg(grid: Any, robot: Robot, rng: np.random.Generator, config: Explore
     cell = grid.nearest_free_cell(robot.x, robot.y)
     if cell is None:
         return None
-    tree = grid.paths_from(cell)
-    distance = tree.distance.ravel()
+    distance = grid.distance_field(cell).ravel()
     lo, hi = config.target_distance_m
     candidates = np.flatnonzero((distance >= lo) & (distance <= hi))
     if candidates.size == 0:
         candidates = np.flatnonzero(np.isfinite(distance) & (distance > 2 * config.goal_tolerance_m))
         if candidates.size == 0:
             return None
-    target = divmod(int(candidates[rng.integers(candidates.size)]), grid.free.shape[1])
-    points, _ = tree.path_to(target)
-    points = grid.shortcut(np.vstack([[robot.x, robot.y], points[1:]]) if len(points) > 1 else points)
+    # Prefer a target ahead, as a driver exploring would: fewer stops to turn in place.
+    for _attempt in range(_AHEAD_TRIES):
+        target = divmod(int(candidates[rng.integers(candidates.size)]), grid.free.shape[1])
+        tx, ty = grid.center(*target)
+        if abs(wrap_angle(math.atan2(ty - robot.y, tx - robot.x) - robot.yaw)) < math.pi / 2:
+            break
+    points, _ = grid.paths_from(cell, comfort_m=config.comfort_m).path_to(target)
+    points = np.vstack([[robot.x, robot.y], points[1:]]) if len(points) > 1 else points
+    points = grid.shortcut(points, min_clearance=grid.robot_radius + config.comfort_m)
     steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
     return points, np.concatenate([[0.0], np.cumsum(steps)])
 

@@ -495,9 +495,9 @@ class NavGrid:
             targets.append(node[ti[ok], tj[ok]])
             weights.append(np.full(int(ok.sum()), self.cell * math.hypot(di, dj)))
         n = self.cells.size
-        self.graph = coo_matrix(
-            (np.concatenate(weights), (np.concatenate(sources), np.concatenate(targets))), shape=(n, n)
-        ).tocsr()
+        self._edges = (np.concatenate(sources), np.concatenate(targets), np.concatenate(weights))
+        self.graph = coo_matrix((self._edges[2], (self._edges[0], self._edges[1])), shape=(n, n)).tocsr()
+        self._comfort_graphs: dict[tuple[float, float], Any] = {}
         self.n_components, labels = connected_components(self.graph, directed=False)
         self.component = np.full((ny, nx), -1, dtype=np.int64)
         self.component.ravel()[self.cells] = labels
@@ -534,16 +534,35 @@ class NavGrid:
         k = int(np.argmin(np.hypot(cx - x, cy - y)))
         return int(ii[k] + i0), int(jj[k] + j0)
 
-    def paths_from(self, cell: tuple[int, int]) -> "PathTree":
-        """All shortest paths from a free ``cell`` (one Dijkstra run)."""
+    def paths_from(self, cell: tuple[int, int], comfort_m: float = 0.0, wall_cost: float = 4.0) -> "PathTree":
+        """All shortest paths from a free ``cell`` (one Dijkstra run).
+
+        With ``comfort_m`` > 0, steps through cells closer than ``robot_radius + comfort_m``
+        to a wall cost up to ``1 + wall_cost`` times their length, so paths keep to the middle
+        of doorways and corridors; ``distance`` is then that weighted cost, not metres.
+        """
         from scipy.sparse.csgraph import dijkstra
 
         nx = self.free.shape[1]
         source = int(self.node_of[cell[0] * nx + cell[1]])
         if source < 0:
             raise ValueError(f"cell {cell} is not free")
-        dist, pred = dijkstra(self.graph, directed=False, indices=source, return_predecessors=True)
+        graph = self.graph if comfort_m <= 0 else self._comfort_graph(comfort_m, wall_cost)
+        dist, pred = dijkstra(graph, directed=False, indices=source, return_predecessors=True)
         return PathTree(self, cell, dist, pred)
+
+    def _comfort_graph(self, comfort_m: float, wall_cost: float) -> Any:
+        from scipy.sparse import coo_matrix
+
+        key = (float(comfort_m), float(wall_cost))
+        if key not in self._comfort_graphs:
+            clearance = self.clearance.values.ravel()[self.cells]
+            shortfall = np.clip((self.robot_radius + comfort_m - clearance) / comfort_m, 0.0, 1.0)
+            sources, targets, lengths = self._edges
+            weights = lengths * (1.0 + wall_cost * 0.5 * (shortfall[sources] + shortfall[targets]))
+            n = self.cells.size
+            self._comfort_graphs[key] = coo_matrix((weights, (sources, targets)), shape=(n, n)).tocsr()
+        return self._comfort_graphs[key]
 
     def distance_field(self, cell: tuple[int, int]) -> np.ndarray:
         """Shortest-path distance (m) from ``cell`` to every cell; inf where unreachable."""
@@ -556,8 +575,9 @@ class NavGrid:
         """
         return self.paths_from(start).path_to(goal)
 
-    def line_of_sight(self, a: Sequence[float], b: Sequence[float]) -> bool:
-        """Whether the straight segment a→b stays on free cells (sampled every half cell)."""
+    def line_of_sight(self, a: Sequence[float], b: Sequence[float], min_clearance: float | None = None) -> bool:
+        """Whether the straight segment a→b stays on free cells (sampled every half cell), or
+        on cells with at least ``min_clearance`` when given."""
         length = math.hypot(b[0] - a[0], b[1] - a[1])
         n = max(2, int(math.ceil(length / (0.5 * self.cell))) + 1)
         t = np.linspace(0.0, 1.0, n)
@@ -568,17 +588,20 @@ class NavGrid:
         ny, nx = self.free.shape
         if ii.min() < 0 or jj.min() < 0 or ii.max() >= ny or jj.max() >= nx:
             return False
-        return bool(self.free[ii, jj].all())
+        if min_clearance is None:
+            return bool(self.free[ii, jj].all())
+        return bool((self.clearance.values[ii, jj] >= min_clearance).all())
 
-    def shortcut(self, points: np.ndarray) -> np.ndarray:
-        """Drop the intermediate points of a path wherever a straight line stays free."""
+    def shortcut(self, points: np.ndarray, min_clearance: float | None = None) -> np.ndarray:
+        """Drop the intermediate points of a path wherever a straight line stays free (or keeps
+        ``min_clearance``); consecutive points are always kept."""
         if len(points) <= 2:
             return points
         kept = [0]
         anchor = 0
         while anchor < len(points) - 1:
             reach = anchor + 1
-            while reach + 1 < len(points) and self.line_of_sight(points[anchor], points[reach + 1]):
+            while reach + 1 < len(points) and self.line_of_sight(points[anchor], points[reach + 1], min_clearance):
                 reach += 1
             kept.append(reach)
             anchor = reach

@@ -1,0 +1,139 @@
+"""The shared trainer: schedule, checkpoints, resume, and DDP under torchrun (gloo)."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from lwmnav.train.trainer import EpochSampler, TrainConfig, lr_factor, train
+
+
+class ToyData(torch.utils.data.Dataset):
+    """y = x·w + noise that depends on (epoch, index), like the real sample datasets."""
+
+    def __init__(self, n=64):
+        g = torch.Generator().manual_seed(0)
+        self.x = torch.randn(n, 4, generator=g)
+        self.w = torch.tensor([1.0, -2.0, 0.5, 3.0])
+
+    def __len__(self):
+        return len(self.x)
+
+    def __getitem__(self, key):
+        epoch, i = key
+        noise = torch.randn(1, generator=torch.Generator().manual_seed(epoch * 1000 + i))
+        return {"x": self.x[i], "y": self.x[i] @ self.w + 0.01 * noise[0]}
+
+
+def toy_loss(model, batch):
+    loss = ((model(batch["x"]).squeeze(-1) - batch["y"]) ** 2).mean()
+    return loss, {"mse": loss.item()}
+
+
+def toy_model():
+    torch.manual_seed(0)
+    return torch.nn.Linear(4, 1)
+
+
+def cfg(out, **kw):
+    base = dict(out=str(out), epochs=3, batch_size=8, lr=0.5, workers=0, checkpoint_every=5, log_every=2)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_schedule_warms_up_then_decays():
+    f = [lr_factor(s, 100, 10, 0.05) for s in range(100)]
+    assert f[0] == pytest.approx(0.1) and f[9] == pytest.approx(1.0)
+    assert all(a >= b for a, b in zip(f[10:], f[11:]))
+    assert f[-1] == pytest.approx(0.05, abs=1e-3)
+
+
+def test_sampler_shards_and_resumes():
+    full = list(EpochSampler(10, seed=1, rank=0, world=1))
+    s = EpochSampler(10, seed=1, rank=0, world=1)
+    s.set_position(0, 4)
+    assert list(s) == full[4:]
+    r0, r1 = list(EpochSampler(10, 1, 0, 2)), list(EpochSampler(10, 1, 1, 2))
+    assert not {i for _, i in r0} & {i for _, i in r1} and len(r0) == len(r1) == 5
+
+
+def test_training_reduces_loss_and_writes_run(tmp_path):
+    data = ToyData()
+    initial = toy_loss(toy_model(), {"x": data.x, "y": data.x @ data.w})[0].item()
+    summary = train(cfg(tmp_path / "run"), toy_model(), data, toy_loss)
+    assert summary["steps"] == 24 and summary["final_loss"] < 0.1 * initial
+    assert (tmp_path / "run" / "model.safetensors").is_file()
+    state = json.loads((tmp_path / "run" / "checkpoint" / "state.json").read_text())
+    assert state["step"] == 24
+    assert any((tmp_path / "run" / "tb").iterdir())
+
+
+def test_resume_continues_at_the_same_step_and_learning_rate(tmp_path):
+    straight = train(cfg(tmp_path / "a"), toy_model(), ToyData(), toy_loss)
+
+    calls = {"n": 0}
+
+    def crashing_loss(model, batch):
+        calls["n"] += 1
+        if calls["n"] == 13:  # after the checkpoint at step 10
+            raise KeyboardInterrupt
+        return toy_loss(model, batch)
+
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg(tmp_path / "b"), toy_model(), ToyData(), crashing_loss)
+    state = json.loads((tmp_path / "b" / "checkpoint" / "state.json").read_text())
+    assert state["step"] == 10
+    expected_lr = 0.5 * lr_factor(10, 24, 2, 0.05)  # the rate of the next step
+    assert state["lr"] == pytest.approx(expected_lr)
+    torch.manual_seed(123)  # a different global state must not matter
+    resumed = train(cfg(tmp_path / "b", resume=True), torch.nn.Linear(4, 1), ToyData(), toy_loss)
+    assert resumed["steps"] == straight["steps"] == 24
+    a, b = load_file(str(tmp_path / "a" / "model.safetensors")), load_file(str(tmp_path / "b" / "model.safetensors"))
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+
+
+def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no checkpoint to resume from"):
+        train(cfg(tmp_path / "none", resume=True), toy_model(), ToyData(), toy_loss)
+
+
+SCRIPT = textwrap.dedent(
+    """
+    import sys, torch, torch.distributed as dist
+    from safetensors.torch import save_file
+    sys.path.insert(0, {tests!r})
+    from test_trainer import ToyData, toy_loss, toy_model, cfg
+    from lwmnav.train.trainer import train
+    model = toy_model()
+    summary = train(cfg({out!r}, epochs=2), model, ToyData(), toy_loss)
+    rank = dist.get_rank()
+    save_file({{k: v.contiguous() for k, v in model.state_dict().items()}}, {out!r} + f"/rank{{rank}}.safetensors")
+    print("steps", summary["steps"], "processes", summary["processes"])
+    dist.destroy_process_group()
+    """
+)
+
+
+def test_torchrun_two_processes_keep_identical_weights(tmp_path):
+    script = tmp_path / "ddp.py"
+    out = tmp_path / "ddp"
+    script.write_text(SCRIPT.format(tests=str(Path(__file__).parent), out=str(out)))
+    torchrun = Path(sys.executable).with_name("torchrun")
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.run(
+        [str(torchrun), "--standalone", "--nproc_per_node", "2", str(script)], capture_output=True, text=True, timeout=300, env=env
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "steps 16 processes 2" in proc.stdout  # 64 samples / global batch 8 = 8 steps per epoch, 2 epochs
+    w0, w1 = load_file(str(out / "rank0.safetensors")), load_file(str(out / "rank1.safetensors"))
+    for k in w0:
+        torch.testing.assert_close(w0[k], w1[k], rtol=0, atol=0)
+    init = toy_model().state_dict()
+    assert not torch.allclose(w0["weight"], init["weight"])

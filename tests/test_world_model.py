@@ -1,0 +1,134 @@
+"""The latent world model: shapes, causality, labels, losses, persistence, encoders."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from lwmnav.models.encoders import EncoderConfig, EncoderWeightsError, build_encoder, dinov2_small, load_dinov2_weights
+from lwmnav.models.world_model import (
+    WorldModel,
+    WorldModelConfig,
+    compatibility_loss,
+    goal_distances,
+    log_distance_label,
+)
+from lwmnav.train.trainer import load_weights, save_weights
+
+
+def tiny(goal_prompting="none", kind="conv"):
+    torch.manual_seed(0)
+    enc = EncoderConfig(kind=kind, image_size=32, patch_size=8, width=32, depth=1, heads=2)
+    return WorldModel(WorldModelConfig(encoder=enc, goal_prompting=goal_prompting, width=32, horizon=6, predictor_layers=2,
+                                       discriminator_layers=1, heads=2, ffn=64, action_hidden=32)).eval()
+
+
+@pytest.mark.parametrize("prompting", ["none", "cross_view", "early_fusion"])
+@pytest.mark.parametrize("kind", ["conv", "vit"])
+def test_shapes_and_causal_masking(prompting, kind):
+    model = tiny(prompting, kind)
+    obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
+    wp = torch.randn(2, 4, 6, 3)
+    c = model(obs, goal, wp)
+    assert c.shape == (2, 4, 6)
+    j = 3
+    changed = wp.clone()
+    changed[:, :, j] += 5.0
+    c2 = model(obs, goal, changed)
+    torch.testing.assert_close(c2[..., :j], c[..., :j])  # steps before j never see step j
+    assert not torch.allclose(c2[..., j:], c[..., j:])
+    # several goals per observation = the same as one goal at a time
+    goals = torch.randn(2, 3, 3, 32, 32)
+    cg = model(obs, goals, wp)
+    assert cg.shape == (2, 3, 4, 6)
+    torch.testing.assert_close(cg[:, 1], model(obs, goals[:, 1], wp), atol=1e-5, rtol=1e-5)
+    # scoring: one observation against M candidates
+    assert model.score(obs[0], goal[0], wp[0]).shape == (4, 6)
+    plan = model.plan(obs[0], goal[0], wp[0])
+    assert plan.scores[plan.index, plan.step] == plan.scores.max()
+    torch.testing.assert_close(plan.goal_pose, wp[0, plan.index, plan.step])
+    assert plan.waypoints.shape == (plan.step + 1, 3)
+
+
+def test_goal_matters_only_where_it_should():
+    model = tiny("none")
+    obs, wp = torch.randn(1, 3, 32, 32), torch.randn(1, 2, 6, 3)
+    a, b = model(obs, torch.randn(1, 3, 32, 32), wp), model(obs, torch.randn(1, 3, 32, 32), wp)
+    assert not torch.allclose(a, b)
+
+
+def test_labels_hand_computed():
+    wp = torch.tensor([[[[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]], [[0.0, 1.0, 0.0], [0.0, 2.0, math.pi]]]])  # [1, 2, 2, 3]
+    goal = torch.tensor([[2.0, 0.0]])
+    d = goal_distances(wp, goal)
+    torch.testing.assert_close(d, torch.tensor([[[1.0, 0.0], [math.sqrt(5), math.sqrt(8)]]]))
+    torch.testing.assert_close(log_distance_label(d), -torch.log(d + 0.01))
+    assert float(log_distance_label(torch.tensor(0.0))) == pytest.approx(-math.log(0.01))
+    dy = goal_distances(wp, goal, yaw_weight=0.5, goal_yaw=torch.tensor([0.0]))
+    assert float(dy[0, 1, 1]) == pytest.approx(math.sqrt(8) + 0.5 * math.pi)
+
+
+@pytest.mark.parametrize("kind", ["mse_log", "mse", "infonce", "contrastive_ranking"])
+def test_each_loss_decreases_on_a_tiny_batch(kind):
+    model = tiny("none").train()
+    torch.manual_seed(1)
+    obs, goal = torch.randn(4, 3, 32, 32), torch.randn(4, 3, 32, 32)
+    wp = torch.randn(4, 5, 6, 3) * 0.5
+    mask = torch.ones(4, 5, 6, dtype=torch.bool)
+    mask[:, 2, 4:] = False
+    steps = torch.tensor([2, 3, 6, 1])
+    d = goal_distances(wp, wp[torch.arange(4), 0, steps - 1, :2])
+    opt = torch.optim.Adam(model.parameters(), lr=2e-3)
+    g = torch.Generator().manual_seed(0)
+    losses = []
+    for _ in range(40):
+        loss = compatibility_loss(model(obs, goal, wp), d, mask, steps, kind, generator=g)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.5 * losses[0], losses[::8]
+
+
+def test_infonce_positive_is_ground_truth_at_goal_step():
+    scores = torch.full((1, 2, 3), -10.0)
+    scores[0, 0, 1] = 10.0  # candidate 0, step 2
+    d = torch.ones(1, 2, 3)
+    mask = torch.ones(1, 2, 3, dtype=torch.bool)
+    assert float(compatibility_loss(scores, d, mask, torch.tensor([2]), "infonce")) < 1e-6
+    assert float(compatibility_loss(scores, d, mask, torch.tensor([3]), "infonce")) > 10
+
+
+def test_save_load_gives_identical_scores(tmp_path):
+    model = tiny("cross_view")
+    obs, goal, wp = torch.randn(3, 32, 32), torch.randn(3, 32, 32), torch.randn(8, 6, 3)
+    save_weights(model, tmp_path / "m.safetensors")
+    other = tiny("cross_view")
+    torch.nn.init.normal_(other.head.weight)
+    load_weights(other, tmp_path / "m.safetensors")
+    torch.testing.assert_close(other.score(obs, goal, wp), model.score(obs, goal, wp), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="do not match the model"):
+        load_weights(tiny("none"), tmp_path / "m.safetensors")
+
+
+def test_dinov2_loads_a_meta_format_checkpoint(tmp_path):
+    """Meta's release: 518 px position embeddings (37×37 + cls), mask_token, ls*.gamma keys."""
+    torch.manual_seed(0)
+    meta = dinov2_small(518)
+    state = {k: v.clone() for k, v in meta.state_dict().items()}
+    state["mask_token"] = torch.zeros(1, 384)
+    assert state["pos_embed"].shape == (1, 37 * 37 + 1, 384) and "blocks.0.ls1.gamma" in state
+    torch.save(state, tmp_path / "dinov2_vits14_pretrain.pth")
+    cfg = EncoderConfig(kind="dinov2_small", image_size=56, weights=str(tmp_path / "dinov2_vits14_pretrain.pth"), frozen=True)
+    enc = build_encoder(cfg)
+    tokens = enc(torch.randn(1, 3, 56, 56))
+    assert tokens.shape == (1, 16, 384)
+    torch.testing.assert_close(enc.model.blocks[3].attn.qkv.weight, state["blocks.3.attn.qkv.weight"])
+    assert not any(p.requires_grad for p in enc.parameters())
+    croco_like = {"enc_blocks.0.attn.qkv.weight": torch.zeros(3)}
+    torch.save({"model": croco_like}, tmp_path / "croco.pth")
+    with pytest.raises(EncoderWeightsError, match="looks like a CroCo checkpoint"):
+        load_dinov2_weights(dinov2_small(56), tmp_path / "croco.pth")
+    with pytest.raises(FileNotFoundError, match="never downloaded"):
+        load_dinov2_weights(dinov2_small(56), tmp_path / "missing.pth")

@@ -157,6 +157,48 @@ def _cmd_eval_wm(args: argparse.Namespace) -> int:
 
 def _sim_commands(sub: argparse._SubParsersAction) -> None:
     """`lwmnav sim …` — the embedded simulator (owned by lwmnav.sim)."""
+    # The config classes are imported here only to build the flags; lwmnav.sim loads OpenGL
+    # lazily, on the first render.
+    from lwmnav.config import add_config_arguments
+    from lwmnav.sim.explore import GenerateConfig
+    from lwmnav.sim.topdown import MapConfig
+
+    sim = sub.add_parser("sim", help="embedded simulator: generate exploration datasets, draw world maps")
+    ssub = sim.add_subparsers(dest="sim_command", required=True, metavar="COMMAND")
+
+    generate = ssub.add_parser(
+        "generate",
+        help="write an exploration dataset (GNM layout + manifest); resumes an interrupted run",
+        description="Explore procedural worlds with a noisy unicycle robot and write keyframes every "
+        "`keyframe_spacing_m` of travel. Existing trajectory folders are kept (resume).",
+    )
+    add_config_arguments(generate, GenerateConfig)
+    generate.set_defaults(func=_cmd_sim_generate)
+
+    draw = ssub.add_parser(
+        "map",
+        help="draw a world from above as PNG (with a dataset's trajectories)",
+        description="Either --dataset DIR --world w0003 (draws that world's trajectories) or --seed N.",
+    )
+    add_config_arguments(draw, MapConfig)
+    draw.set_defaults(func=_cmd_sim_map)
+
+
+def _cmd_sim_generate(args: argparse.Namespace) -> int:
+    from lwmnav.config import config_from_args
+    from lwmnav.sim.explore import GenerateConfig, generate_dataset
+
+    generate_dataset(config_from_args(GenerateConfig, args))
+    return 0
+
+
+def _cmd_sim_map(args: argparse.Namespace) -> int:
+    from lwmnav.config import config_from_args
+    from lwmnav.sim.topdown import MapConfig, draw_map
+
+    path = draw_map(config_from_args(MapConfig, args))
+    print(f"wrote {path}")
+    return 0
 
 
 COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [_data_commands, _actions_commands, _train_commands, _eval_commands, _sim_commands]

@@ -74,9 +74,45 @@ class ActionEncoder(nn.Module):
         return h + sinusoidal(h.shape[-2], h.shape[-1], h.device)
 
 
-def decoder(width: int, heads: int, ffn: int, layers: int, dropout: float) -> nn.TransformerDecoder:
-    layer = nn.TransformerDecoderLayer(width, heads, ffn, dropout=dropout, batch_first=True, norm_first=True)
-    return nn.TransformerDecoder(layer, layers, norm=nn.LayerNorm(width))
+class CandidateDecoderLayer(nn.Module):
+    """Pre-norm Transformer decoder layer over M candidate sequences that share one memory.
+
+    Self-attention runs within each sequence (causal over steps); cross-attention treats the
+    M×H queries of an observation as one sequence against that observation's memory, so the
+    memory's keys and values are computed once per observation, not once per candidate.
+    """
+
+    def __init__(self, width: int, heads: int, ffn: int, dropout: float):
+        super().__init__()
+        self.norm1 = nn.LayerNorm(width)
+        self.self_attn = nn.MultiheadAttention(width, heads, dropout=dropout, batch_first=True)
+        self.norm2 = nn.LayerNorm(width)
+        self.cross_attn = nn.MultiheadAttention(width, heads, dropout=dropout, batch_first=True)
+        self.norm3 = nn.LayerNorm(width)
+        self.ffn = nn.Sequential(nn.Linear(width, ffn), nn.GELU(), nn.Dropout(dropout), nn.Linear(ffn, width))
+
+    def forward(self, x: torch.Tensor, memory: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        b, m, h, d = x.shape
+        y = self.norm1(x).reshape(b * m, h, d)
+        x = x + self.self_attn(y, y, y, attn_mask=mask, need_weights=False)[0].reshape(b, m, h, d)
+        y = self.norm2(x).reshape(b, m * h, d)
+        x = x + self.cross_attn(y, memory, memory, need_weights=False)[0].reshape(b, m, h, d)
+        return x + self.ffn(self.norm3(x))
+
+
+class CandidateDecoder(nn.Module):
+    def __init__(self, width: int, heads: int, ffn: int, layers: int, dropout: float, causal: bool = True):
+        super().__init__()
+        self.layers = nn.ModuleList(CandidateDecoderLayer(width, heads, ffn, dropout) for _ in range(layers))
+        self.norm = nn.LayerNorm(width)
+        self.causal = causal
+
+    def forward(self, x: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
+        """x [B, M, H, D] (M sequences of H tokens per memory), memory [B, N, D]."""
+        mask = causal_mask(x.shape[2], x.device) if self.causal else None
+        for layer in self.layers:
+            x = layer(x, memory, mask)
+        return self.norm(x)
 
 
 class Context(NamedTuple):
@@ -95,10 +131,11 @@ class WorldModel(nn.Module):
         self.encoder = build_encoder(dataclasses.replace(cfg.encoder, in_chans=in_chans))
         self.project = nn.Linear(encoder_width(cfg.encoder), cfg.width)
         if cfg.goal_prompting == "cross_view":
-            self.cross_view = decoder(cfg.width, cfg.heads, cfg.ffn, cfg.cross_view_layers, cfg.dropout)
+            # CroCo-style cross-view blocks: observation tokens self-attend, then attend to the goal's.
+            self.cross_view = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.cross_view_layers, cfg.dropout, causal=False)
         self.actions = ActionEncoder(cfg.width, cfg.action_hidden, cfg.action_scale)
-        self.predictor = decoder(cfg.width, cfg.heads, cfg.ffn, cfg.predictor_layers, cfg.dropout)
-        self.discriminator = decoder(cfg.width, cfg.heads, cfg.ffn, cfg.discriminator_layers, cfg.dropout)
+        self.predictor = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.predictor_layers, cfg.dropout)
+        self.discriminator = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.discriminator_layers, cfg.dropout)
         self.head = nn.Linear(cfg.width, 1)
 
     @property
@@ -116,23 +153,16 @@ class WorldModel(nn.Module):
         obs_tokens = self._tokens(obs)
         goal_tokens = self._tokens(goal)
         if self.cfg.goal_prompting == "cross_view":
-            obs_tokens = self.cross_view(obs_tokens, goal_tokens)
+            obs_tokens = self.cross_view(obs_tokens[:, None], goal_tokens)[:, 0]
         return Context(obs_tokens, goal_tokens)
 
     def predict(self, memory: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:
         """memory [B, N, D], waypoints [B, M, H, 3] (metres) → ẑ [B, M, H, D]."""
-        b, m, h, _ = waypoints.shape
-        queries = self.actions(waypoints).reshape(b * m, h, -1)
-        mem = memory.repeat_interleave(m, dim=0)
-        z = self.predictor(queries, mem, tgt_mask=causal_mask(h, queries.device), tgt_is_causal=True)
-        return z.reshape(b, m, h, -1)
+        return self.predictor(self.actions(waypoints), memory)
 
     def discriminate(self, z: torch.Tensor, goal_memory: torch.Tensor) -> torch.Tensor:
         """ẑ [B, M, H, D], goal memory [B, N, D] → C [B, M, H]."""
-        b, m, h, d = z.shape
-        mem = goal_memory.repeat_interleave(m, dim=0)
-        out = self.discriminator(z.reshape(b * m, h, d), mem, tgt_mask=causal_mask(h, z.device), tgt_is_causal=True)
-        return self.head(out).reshape(b, m, h)
+        return self.head(self.discriminator(z, goal_memory)).squeeze(-1)
 
     def forward(self, obs: torch.Tensor, goal: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:
         """Compatibility of every candidate step with the goal.

@@ -52,14 +52,6 @@ class MapConfig:
     robot_radius_m: float = field(0.25, help="robot radius (m) for the navigation grid")
 
     def __post_init__(self) -> None:
-        if not self.out:
-            raise ConfigError("`out` must be a PNG file path. Got ''")
-        if bool(self.dataset) == (self.seed >= 0):
-            raise ConfigError(
-                f"give either `dataset` (with `world`) or `seed`. Got dataset={self.dataset!r}, seed={self.seed}"
-            )
-        if self.dataset and not self.world:
-            raise ConfigError("`world` must name a world of the dataset (e.g. w0003 or 3). Got ''")
         if self.dpi < 20:
             raise ConfigError(f"`dpi` must be ≥ 20. Got {self.dpi}")
         if self.max_trajectories < 0:
@@ -165,6 +157,13 @@ def _dataset_world(dataset: Path, world: str) -> tuple[int, WorldConfig, str]:
 def draw_map(cfg: MapConfig) -> Path:
     """Write the map ``cfg`` asks for; returns the PNG path."""
     from lwmnav.data.trajectory import list_trajectory_dirs, read_traj_data
+
+    if not cfg.out:
+        raise ConfigError("`out` must be a PNG file path. Got ''")
+    if bool(cfg.dataset) == (cfg.seed >= 0):
+        raise ConfigError(f"give either `dataset` (with `world`) or `seed`. Got dataset={cfg.dataset!r}, seed={cfg.seed}")
+    if cfg.dataset and not cfg.world:
+        raise ConfigError("`world` must name a world of the dataset (e.g. w0003 or 3). Got ''")
 
     trajectories: dict[str, np.ndarray] = {}
     if cfg.dataset:

@@ -1,0 +1,110 @@
+"""World-model speed: planning latency and training throughput of the CPU presets.
+
+Planning latency: one observation and one goal image, the 64 candidate sequences × H, both
+image encodings included, median of many runs. Training: samples/s of forward + backward +
+AdamW on a preset's batch (M = 1 + counterfactuals sequences per sample), data loading
+excluded (see bench_loader.py). The ratio column compares each preset with `tiny`.
+
+    .venv/bin/python benchmarks/bench_world_model.py [--presets tiny tiny-p] [--runs 50]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import torch
+
+from lwmnav.config import from_dict, load_yaml, merge
+from lwmnav.models.world_model import WorldModel, compatibility_loss, goal_distances
+from lwmnav.train.wm import WMTrainRun
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cpu_name() -> str:
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return platform.processor() or "unknown"
+
+
+def preset(name: str) -> WMTrainRun:
+    return from_dict(WMTrainRun, merge(load_yaml(ROOT / "configs" / "wm" / f"{name}.yaml"), {"data": {"dataset": "-"}, "train": {"out": "-"}}))
+
+
+def planning_ms(model: WorldModel, runs: int) -> float:
+    size = model.cfg.encoder.image_size
+    obs, goal = torch.randn(3, size, size), torch.randn(3, size, size)
+    candidates = torch.randn(64, model.cfg.horizon, 3)
+    for _ in range(5):
+        model.plan(obs, goal, candidates)
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        model.plan(obs, goal, candidates)
+        times.append(time.perf_counter() - t0)
+    return 1000 * statistics.median(times)
+
+
+def training_rate(run: WMTrainRun, steps: int, repeats: int) -> float:
+    model = WorldModel(run.model).train()
+    opt = torch.optim.AdamW(model.parameters(), lr=run.train.lr)
+    b, m, h, g = run.train.batch_size, run.data.counterfactuals + 1, run.model.horizon, run.data.goals_per_obs
+    size = run.model.encoder.image_size
+    obs, goals = torch.randn(b, 3, size, size), torch.randn(b, g, 3, size, size)
+    wp = torch.randn(b, m, h, 3)
+    mask = torch.ones(b, m, h, dtype=torch.bool)
+    steps_g = torch.randint(1, h + 1, (b, g))
+
+    def step():
+        scores = model(obs, goals, wp)
+        goal_xy = wp[:, 0].gather(1, (steps_g - 1)[..., None].expand(b, g, 3))[..., :2]
+        d = goal_distances(wp[:, None].expand(b, g, m, h, 3), goal_xy)
+        loss = compatibility_loss(scores.flatten(0, 1), d.flatten(0, 1), mask[:, None].expand(b, g, m, h).flatten(0, 1), steps_g.flatten())
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    step()
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            step()
+        rates.append(steps * b / (time.perf_counter() - t0))
+    return statistics.median(rates)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--presets", nargs="+", default=["tiny", "tiny-p"])
+    p.add_argument("--runs", type=int, default=50, help="planning calls per preset")
+    p.add_argument("--steps", type=int, default=5, help="training steps per repeat")
+    p.add_argument("--repeats", type=int, default=3)
+    args = p.parse_args()
+    torch.manual_seed(0)
+    rows = []
+    for name in args.presets:
+        run = preset(name)
+        model = WorldModel(run.model).eval()
+        params = sum(q.numel() for q in model.parameters()) / 1e6
+        rows.append((name, run, params, planning_ms(model, args.runs), training_rate(run, args.steps, args.repeats)))
+    print(f"machine : {cpu_name()}, {os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads")
+    print(f"planning: 1 observation + 1 goal, 64 candidates x H, encodings included, median of {args.runs}")
+    print(f"training: forward/backward/AdamW on random tensors (no loader), median of {args.repeats} x {args.steps} steps")
+    print()
+    print("| preset | prompting | image | H | M | params (M) | plan 64 (ms) | train (samples/s) | plan ratio vs tiny | train ratio vs tiny |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    base = rows[0]
+    for name, run, params, ms, rate in rows:
+        print(f"| {name} | {run.model.goal_prompting} | {run.model.encoder.image_size} | {run.model.horizon} | "
+              f"{run.data.counterfactuals + 1} | {params:.2f} | {ms:.1f} | {rate:.1f} | {ms / base[3]:.2f} | {rate / base[4]:.2f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,22 @@
+# tiny with goal prompting by early fusion: observation and goal stacked into one 6-channel
+# encoder (as GNM/NoMaD's goal encoder), the form that learns fastest from scratch on a CPU.
+data:
+  counterfactuals: 15
+  goals_per_obs: 1         # the goal is in the encoder: each goal needs its own pass
+model:
+  encoder: {kind: conv, image_size: 64, patch_size: 8, width: 128, depth: 2, heads: 4}
+  goal_prompting: early_fusion
+  width: 128
+  horizon: 16
+  predictor_layers: 3
+  discriminator_layers: 2
+  heads: 4
+  ffn: 512
+loss: {kind: mse_log}
+train:
+  epochs: 8
+  batch_size: 16
+  lr: 3.0e-4
+  warmup_fraction: 0.05
+  workers: 1
+  checkpoint_every: 500

@@ -1,0 +1,119 @@
+"""Closed-loop navigation episodes (SPEC §7): a start pose, a goal pose and the goal image.
+
+Start and goal lie on free cells of the world's navigation grid (8-connected, obstacles
+inflated by the robot radius plus a margin), in the same connected component, with a
+shortest-path distance in ``[min_m, max_m]``. That distance is the grid path length between
+the two cell centres, the reference for SPL. Episode ``i`` of a world depends only on
+``(seed, world seed, i)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from lwmnav.config import ConfigError, field
+from lwmnav.sim.world import Renderer, World
+
+
+@dataclass
+class EpisodeConfig:
+    """How navigation episodes are drawn.
+
+    Attributes:
+        count: episodes per world.
+        min_m: shortest allowed start→goal shortest-path distance.
+        max_m: longest allowed start→goal shortest-path distance.
+        seed: seeds the draw (episode ``i`` depends only on seed, world seed and ``i``).
+        robot_radius_m: robot radius the navigation grid is inflated by.
+        margin_m: clearance beyond the radius that start and goal cells keep.
+        goal_heading: "random" draws the goal yaw uniformly; "arrival" faces along the last
+            step of the shortest path (the view the robot has when it arrives).
+        max_tries: start cells tried per episode before giving up.
+    """
+
+    count: int = field(20, help="episodes per world")
+    min_m: float = field(3.0, help="shortest allowed start-goal shortest-path distance (m)")
+    max_m: float = field(15.0, help="longest allowed start-goal shortest-path distance (m)")
+    seed: int = field(0, help="seed of the draw")
+    robot_radius_m: float = field(0.25, help="robot radius (m) the grid is inflated by")
+    margin_m: float = field(0.05, help="clearance (m) beyond the radius that start and goal keep")
+    goal_heading: Literal["random", "arrival"] = field("random", help="goal yaw: random, or along the path's last step")
+    max_tries: int = field(50, help="start cells tried per episode before giving up")
+
+    def __post_init__(self) -> None:
+        if self.count < 1:
+            raise ConfigError(f"`count` must be ≥ 1. Got {self.count}")
+        if not 0 <= self.min_m <= self.max_m:
+            raise ConfigError(f"`min_m` and `max_m` must satisfy 0 ≤ min_m ≤ max_m. Got {self.min_m}, {self.max_m}")
+        if self.max_m <= 0:
+            raise ConfigError(f"`max_m` must be > 0. Got {self.max_m}")
+        if self.seed < 0:
+            raise ConfigError(f"`seed` must be ≥ 0. Got {self.seed}")
+        if self.robot_radius_m <= 0:
+            raise ConfigError(f"`robot_radius_m` must be > 0. Got {self.robot_radius_m}")
+        if self.margin_m < 0:
+            raise ConfigError(f"`margin_m` must be ≥ 0. Got {self.margin_m}")
+        if self.goal_heading not in ("random", "arrival"):
+            raise ConfigError(f"`goal_heading` must be one of ['random', 'arrival']. Got {self.goal_heading!r}")
+        if self.max_tries < 1:
+            raise ConfigError(f"`max_tries` must be ≥ 1. Got {self.max_tries}")
+
+
+@dataclass
+class Episode:
+    """One navigation task. Poses are (x, y, yaw) in the world frame."""
+
+    world_seed: int
+    index: int
+    start: np.ndarray  # [3]
+    goal: np.ndarray  # [3]
+    shortest_path_m: float
+    shortest_path: np.ndarray  # [K, 2] grid cell centres from start to goal
+    goal_image: np.ndarray | None = None  # uint8 [H, W, 3]
+
+
+def sample_episode(world: World, index: int, cfg: EpisodeConfig) -> Episode:
+    """Episode ``index`` of ``world`` (without its goal image)."""
+    grid = world.nav_grid(cfg.robot_radius_m, cfg.margin_m)
+    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, world.seed, index]))
+    for _attempt in range(cfg.max_tries):
+        start_cell = grid.random_free_cell(rng)
+        tree = grid.paths_from(start_cell)
+        distance = tree.distance.ravel()
+        candidates = np.flatnonzero((distance >= cfg.min_m) & (distance <= cfg.max_m))
+        if candidates.size == 0:
+            continue
+        goal_cell = divmod(int(candidates[rng.integers(candidates.size)]), grid.free.shape[1])
+        path, length = tree.path_to(goal_cell)
+        start_yaw = float(rng.uniform(-math.pi, math.pi))
+        if cfg.goal_heading == "arrival" and len(path) > 1:
+            goal_yaw = math.atan2(path[-1, 1] - path[-2, 1], path[-1, 0] - path[-2, 0])
+        else:
+            goal_yaw = float(rng.uniform(-math.pi, math.pi))
+        return Episode(
+            world_seed=world.seed,
+            index=index,
+            start=np.array([*grid.center(*start_cell), start_yaw]),
+            goal=np.array([*grid.center(*goal_cell), goal_yaw]),
+            shortest_path_m=length,
+            shortest_path=path,
+        )
+    raise ValueError(
+        f"world {world.seed}: no start/goal pair with a shortest path in [{cfg.min_m}, {cfg.max_m}] m "
+        f"after {cfg.max_tries} tries; the world may be too small for that range"
+    )
+
+
+def sample_episodes(world: World, cfg: EpisodeConfig, renderer: Renderer | None = None) -> list[Episode]:
+    """``cfg.count`` episodes of ``world``; with a ``renderer``, each carries its goal image."""
+    if renderer is not None and renderer.world is not world:
+        raise ValueError("the renderer must render the episodes' world")
+    episodes = [sample_episode(world, i, cfg) for i in range(cfg.count)]
+    if renderer is not None:
+        for episode in episodes:
+            episode.goal_image = renderer.render(episode.goal)
+    return episodes

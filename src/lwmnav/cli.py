@@ -129,8 +129,9 @@ def _cmd_train_wm(args: argparse.Namespace) -> int:
     s = train_world_model(run)
     print(
         f"{run.train.out}: {s['steps']}/{s['total_steps']} steps in {s['seconds']:.0f} s "
-        f"({s['samples_per_second']:.1f} samples/s, {s['processes']} process(es)), final loss {s['final_loss']:.4f}, "
-        f"{s['parameters'] / 1e6:.2f} M parameters, {s['train_samples']} training samples"
+        f"({s['samples_per_second']:.1f} samples/s, {s['processes']} process(es)), "
+        + (f"final loss {s['final_loss']:.4f}, " if s["final_loss"] is not None else "nothing left to train, ")
+        + f"{s['parameters'] / 1e6:.2f} M parameters, {s['train_samples']} training samples"
         + (" — stopped at the time limit" if s["stopped_early"] else "")
     )
     return 0
@@ -152,6 +153,21 @@ def _cmd_eval_wm(args: argparse.Namespace) -> int:
     cfg = config_from_args(EvalWMConfig, args)
     result = run_eval_wm(cfg)
     print(markdown_table(result["metrics"], cfg.checkpoint))
+    return 0
+
+
+def _demo_commands(sub: argparse._SubParsersAction) -> None:
+    from lwmnav.pipeline import DemoConfig
+
+    demo = sub.add_parser("demo", help="the whole pipeline on the embedded simulator, with a report (make demo)")
+    add_config_arguments(demo, DemoConfig)
+    demo.set_defaults(func=_cmd_demo)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from lwmnav.pipeline import DemoConfig, run_demo
+
+    run_demo(config_from_args(DemoConfig, args))
     return 0
 
 
@@ -201,7 +217,7 @@ def _cmd_sim_map(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [_data_commands, _actions_commands, _train_commands, _eval_commands, _sim_commands]
+COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [_data_commands, _actions_commands, _train_commands, _eval_commands, _demo_commands, _sim_commands]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -20,6 +20,10 @@ _HEADLESS_HINT = (
 
 def _configure_pyglet() -> None:
     os.environ.setdefault("PYGLET_HEADLESS", "true")
+    # Mesa's software rasterizer (llvmpipe, what EGL gives without a GPU) hands each small
+    # frame to worker threads and waits for them; rasterizing in the calling thread is ~35 %
+    # faster at 64x64 and leaves the other cores to other worker processes. Output is the same.
+    os.environ.setdefault("LP_NUM_THREADS", "0")
     import pyglet
 
     pyglet.options["headless"] = True

@@ -166,18 +166,18 @@ CORRIDOR_STYLES = (
 BOX_COLORS = ("blue", "green", "grey", "purple", "red", "yellow")
 # MiniWorld mesh → (reference height m, footprint radius m at that height). The radius is
 # MiniWorld's own bounding circle for the mesh (``MeshEnt.radius``), rounded up to the mm;
-# tests check the table against MiniWorld. Cheap, low-poly meshes only: render time grows with
-# polygon count (MiniWorld's balls have 5 000 faces).
+# tests check the table against MiniWorld. Only meshes that render cheaply on a software
+# rasterizer: eleven duckies, office chairs or medkits in a world each cost 30-60 % of the
+# frame rate (measured with llvmpipe at 64x64), these 5-30 %.
 MESH_LANDMARKS = {
     "barrel": (1.0, 0.490),
     "cone": (0.7, 0.315),
-    "office_chair": (1.0, 0.423),
     "office_desk": (0.8, 0.469),
-    "tree_pine": (1.6, 0.641),
-    "duckie": (0.5, 0.336),
     "potion": (0.5, 0.181),
-    "medkit": (0.4, 0.253),
+    "tree_pine": (1.6, 0.641),
 }
+# Share of free-standing landmarks that are boxes (the cheapest to render) rather than meshes.
+_BOX_SHARE = 0.6
 
 SIDES = ("east", "north", "west", "south")
 # Direction a picture on each wall faces (into the room), as a yaw.
@@ -370,10 +370,10 @@ class World:
             self._near_obstacles.append(np.asarray(obstacles, dtype=np.float64).reshape(-1, 3))
         self._nav_grids: dict[tuple[float, float], Any] = {}
 
-    @property
+    @cached_property
     def key(self) -> tuple:
         """Identifies the geometry: two worlds with the same key are identical."""
-        return (self.seed, dataclasses.astuple(self.config), len(self.areas), len(self.landmarks))
+        return (self.seed, dataclasses.astuple(self.config), self.areas, self.landmarks)
 
     @property
     def rooms(self) -> list[Area]:
@@ -777,7 +777,7 @@ def _place_landmarks(rng: np.random.Generator, config: WorldConfig, areas: Seque
         rect = area.rect
         placed: list[Landmark] = []
         for _ in range(int(rng.integers(config.objects_per_room[0], config.objects_per_room[1] + 1))):
-            if rng.random() < 0.5:
+            if rng.random() < _BOX_SHARE:
                 length, height, width = _uniform(rng, 0.4, 1.0), _uniform(rng, 0.4, 1.2), _uniform(rng, 0.4, 1.0)
                 kind, name = "box", BOX_COLORS[int(rng.integers(len(BOX_COLORS)))]
                 radius = math.hypot(length, width) / 2

@@ -13,6 +13,7 @@ trajectory's bytes do not depend on which worker made it or in which order.
 
 from __future__ import annotations
 
+import bisect
 import math
 import multiprocessing
 import time
@@ -252,29 +253,27 @@ def explore(
     noise_scale = math.sqrt(1 - noise_decay**2)
     turn_threshold = math.radians(config.turn_in_place_deg)
 
-    path = [robot.pose]
-    keyframe_index = [0]
-    travelled = 0.0
+    record = _KeyframeRecorder(robot.pose, spacing_m)
     collisions = 0
     legs = 0
     fruitless_legs = 0
     steer_noise = 0.0
     speed_noise = 0.0
-    steps = 0
-    while len(keyframe_index) < wanted and steps < max_steps and fruitless_legs < _MAX_FRUITLESS_LEGS:
+    while record.keyframes < wanted and record.steps < max_steps and fruitless_legs < _MAX_FRUITLESS_LEGS:
         leg = _plan_leg(grid, robot, rng, config)
         if leg is None:
             break
         legs += 1
         points, cumulative = leg
+        end_x, end_y = points[-1]
         cruise = float(rng.uniform(*config.speed_mps))
         segment = 0
         turning = False
-        progress_mark, progress_step = 0.0, steps
         leg_travel = 0.0
-        while len(keyframe_index) < wanted and steps < max_steps:
+        progress_mark, progress_step = 0.0, record.steps
+        while record.keyframes < wanted and record.steps < max_steps:
             x, y, yaw = robot.x, robot.y, robot.yaw
-            if math.hypot(points[-1, 0] - x, points[-1, 1] - y) < config.goal_tolerance_m:
+            if math.hypot(end_x - x, end_y - y) < config.goal_tolerance_m:
                 break
             segment, along = _project(points, cumulative, segment, x, y)
             look_x, look_y = _point_at(points, cumulative, min(along + config.lookahead_m, cumulative[-1]))
@@ -292,34 +291,24 @@ def explore(
                 limit = min(config.max_turn_rate, v / config.min_turn_radius_m)
                 omega = max(-limit, min(limit, omega))
             result = robot.step(v, omega, dt)
-            steps += 1
-            path.append(robot.pose)
-            travelled += result.distance_m
+            record.add(robot.pose)
             leg_travel += result.distance_m
-            if travelled >= spacing_m:
-                keyframe_index.append(len(path) - 1)
-                travelled = 0.0
             if result.collided:
                 collisions += 1
                 for _ in range(int(math.ceil(config.backoff_m / (_BACKOFF_SPEED_MPS * dt)))):
-                    result = robot.step(-_BACKOFF_SPEED_MPS, 0.0, dt)
-                    steps += 1
-                    path.append(robot.pose)
-                    travelled += result.distance_m
-                    leg_travel += result.distance_m
-                    if travelled >= spacing_m:
-                        keyframe_index.append(len(path) - 1)
-                        travelled = 0.0
-                    if result.collided or len(keyframe_index) >= wanted:
+                    backing = robot.step(-_BACKOFF_SPEED_MPS, 0.0, dt)
+                    record.add(robot.pose)
+                    leg_travel += backing.distance_m
+                    if backing.collided or record.keyframes >= wanted:
                         break
-                break
-            if steps - progress_step >= int(5.0 / dt):
+                break  # replan from where the robot ended up
+            if record.steps - progress_step >= int(5.0 / dt):
                 if leg_travel - progress_mark < 0.1:
                     break  # stuck: pick another target
-                progress_mark, progress_step = leg_travel, steps
+                progress_mark, progress_step = leg_travel, record.steps
         fruitless_legs = fruitless_legs + 1 if leg_travel < 0.05 else 0
-    poses = np.asarray(path, dtype=np.float64)
-    index = np.asarray(keyframe_index, dtype=np.int64)
+    poses = np.asarray(record.path, dtype=np.float64)
+    index = np.asarray(record.keyframe_index, dtype=np.int64)
     return Exploration(
         keyframes=poses[index],
         path=poses,
@@ -330,8 +319,38 @@ def explore(
     )
 
 
-def _plan_leg(grid: Any, robot: Robot, rng: np.random.Generator, config: ExploreConfig) -> tuple[np.ndarray, np.ndarray] | None:
-    """A shortcut shortest path from the robot to a random target, with cumulative lengths."""
+class _KeyframeRecorder:
+    """Every simulated pose, and a keyframe each time ≥ ``spacing`` of travel has accumulated
+    since the previous one (the rule of :func:`lwmnav.data.trajectory.keyframe_indices`)."""
+
+    def __init__(self, pose: tuple[float, float, float], spacing: float):
+        self.path = [pose]
+        self.keyframe_index = [0]
+        self.spacing = spacing
+        self._travelled = 0.0
+
+    @property
+    def steps(self) -> int:
+        return len(self.path) - 1
+
+    @property
+    def keyframes(self) -> int:
+        return len(self.keyframe_index)
+
+    def add(self, pose: tuple[float, float, float]) -> None:
+        previous = self.path[-1]
+        self.path.append(pose)
+        self._travelled += math.hypot(pose[0] - previous[0], pose[1] - previous[1])
+        if self._travelled >= self.spacing:
+            self.keyframe_index.append(len(self.path) - 1)
+            self._travelled = 0.0
+
+
+def _plan_leg(
+    grid: Any, robot: Robot, rng: np.random.Generator, config: ExploreConfig
+) -> tuple[list[tuple[float, float]], list[float]] | None:
+    """A shortcut shortest path from the robot to a random target, with cumulative lengths
+    (plain Python lists: the controller reads them every control period)."""
     cell = grid.nearest_free_cell(robot.x, robot.y)
     if cell is None:
         return None
@@ -352,15 +371,16 @@ def _plan_leg(grid: Any, robot: Robot, rng: np.random.Generator, config: Explore
     points = np.vstack([[robot.x, robot.y], points[1:]]) if len(points) > 1 else points
     points = grid.shortcut(points, min_clearance=grid.robot_radius + config.comfort_m)
     steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    return points, np.concatenate([[0.0], np.cumsum(steps)])
+    cumulative = np.concatenate([[0.0], np.cumsum(steps)])
+    return [(float(x), float(y)) for x, y in points], cumulative.tolist()
 
 
-def _project(points: np.ndarray, cumulative: np.ndarray, segment: int, x: float, y: float) -> tuple[int, float]:
+def _project(points: list[tuple[float, float]], cumulative: list[float], segment: int, x: float, y: float) -> tuple[int, float]:
     """Nearest point on the path's next few segments: (segment index, arc length along the path).
 
     Searching forward only keeps the progress monotone where the path doubles back.
     """
-    best = (segment, float(cumulative[segment]), math.inf)
+    best = (segment, cumulative[segment], math.inf)
     for k in range(segment, min(segment + 3, len(points) - 1)):
         ax, ay = points[k]
         bx, by = points[k + 1]
@@ -369,19 +389,17 @@ def _project(points: np.ndarray, cumulative: np.ndarray, segment: int, x: float,
         t = 0.0 if length2 == 0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / length2))
         d = math.hypot(ax + t * dx - x, ay + t * dy - y)
         if d < best[2]:
-            best = (k, float(cumulative[k]) + t * math.sqrt(length2), d)
+            best = (k, cumulative[k] + t * math.sqrt(length2), d)
     return best[0], best[1]
 
 
-def _point_at(points: np.ndarray, cumulative: np.ndarray, s: float) -> tuple[float, float]:
-    k = int(np.searchsorted(cumulative, s, side="right")) - 1
-    k = max(0, min(k, len(points) - 2))
+def _point_at(points: list[tuple[float, float]], cumulative: list[float], s: float) -> tuple[float, float]:
+    """The point at arc length ``s`` along the path."""
+    k = max(0, min(bisect.bisect_right(cumulative, s) - 1, len(points) - 2))
     span = cumulative[k + 1] - cumulative[k]
     t = 0.0 if span == 0 else (s - cumulative[k]) / span
-    return (
-        float(points[k, 0] + t * (points[k + 1, 0] - points[k, 0])),
-        float(points[k, 1] + t * (points[k + 1, 1] - points[k, 1])),
-    )
+    (ax, ay), (bx, by) = points[k], points[k + 1]
+    return ax + t * (bx - ax), ay + t * (by - ay)
 
 
 def trajectory_rng(seed: int, world_seed: int, trajectory_index: int) -> np.random.Generator:
@@ -530,8 +548,8 @@ def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
             collisions += result["collisions"]
             if not result["complete"]:
                 incomplete.append(result["name"])
+            bar.set_postfix(keyframes=keyframes, refresh=False)
             bar.update(1)
-            bar.set_postfix(keyframes=keyframes)
     seconds = time.perf_counter() - started
     summary = {
         "out": str(out),

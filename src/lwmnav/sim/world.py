@@ -659,7 +659,7 @@ def _uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
 
 
 def generate_world(seed: int, config: WorldConfig | None = None) -> World:
-    """The world of ``seed``: same seed and config, same world, on every machine run."""
+    """The world of ``seed``: the same seed and config give the same world (same package versions)."""
     config = config or WorldConfig()
     if seed < 0:
         raise ValueError(f"world seed must be ≥ 0. Got {seed}")
@@ -1105,7 +1105,8 @@ class Renderer:
 
     Deterministic: the same world and pose give the same bytes, whatever was rendered before.
     All renderers of a process share one MiniWorld scene, rebuilt when the world changes
-    (~0.1 s), so alternate between worlds sparingly.
+    (~50 ms once textures are loaded), so alternate between worlds sparingly. A process that
+    has rendered must not ``fork`` (the child hangs in OpenGL); start workers with ``spawn``.
     """
 
     def __init__(self, world: World, image_size: int | Sequence[int] = 64, camera: Camera | None = None):

@@ -457,3 +457,23 @@ def test_map_of_a_dataset_world_is_written(sim_tiny_dataset, tmp_path):
     assert path.is_file() and not list(path.parent.glob(".*.tmp"))
     with pytest.raises(ConfigError, match="`world` must be one of"):
         draw_map(MapConfig(dataset=str(sim_tiny_dataset), world="w0042", out=str(tmp_path / "x.png")))
+
+
+def test_a_process_can_render_then_train(tmp_path):
+    """Mesa's llvmpipe and triton's LLVM (imported by torch's optimisers) segfault when
+    triton loads second; lwmnav.sim orders the imports so both work in one process."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "render_then_train.py"
+    script.write_text(
+        "from lwmnav.sim.world import Renderer, generate_world\n"
+        "import torch\n"
+        "w = generate_world(1)\n"
+        "Renderer(w, (32, 32)).render((1.0, 1.0, 0.0))\n"
+        "torch.optim.AdamW(torch.nn.Linear(2, 2).parameters())\n"
+        "print('trained after rendering')\n"
+    )
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "trained after rendering" in proc.stdout

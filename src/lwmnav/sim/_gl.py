@@ -19,6 +19,13 @@ _HEADLESS_HINT = (
 
 
 def _configure_pyglet() -> None:
+    # torch's optimisers import torch._dynamo, which loads triton's LLVM; loaded after Mesa's
+    # llvmpipe (its own LLVM) it segfaults the process. Loaded first, both coexist, so a
+    # process may render and then train (the demo, closed-loop evaluation, the tests).
+    try:
+        import torch._dynamo  # noqa: F401
+    except ImportError:
+        pass
     os.environ.setdefault("PYGLET_HEADLESS", "true")
     # Mesa's software rasterizer (llvmpipe, what EGL gives without a GPU) hands each small
     # frame to worker threads and waits for them; rasterizing in the calling thread is ~35 %

@@ -14,7 +14,10 @@ model:
   ffn: 512
 loss: {kind: mse_log}
 train:
+  # ~25 min on 2 cores: measured 49 samples/s with the loader on the demo dataset
   epochs: 8
+  max_steps: 4500
+  max_minutes: 30
   batch_size: 16
   lr: 3.0e-4
   warmup_fraction: 0.05

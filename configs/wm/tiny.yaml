@@ -13,7 +13,10 @@ model:
   ffn: 512
 loss: {kind: mse_log}
 train:
+  # ~25 min on 2 cores: measured 33.6 samples/s (2 goals each) with the loader on the demo dataset
   epochs: 8
+  max_steps: 3000
+  max_minutes: 30
   batch_size: 16
   lr: 3.0e-4
   warmup_fraction: 0.05

@@ -25,7 +25,7 @@ class DemoConfig:
     out: str = field("runs/demo", help="run folder of the demo")
     sim_preset: str = field("configs/sim/default.yaml", help="simulator dataset preset")
     wm_preset: str = field("configs/wm/tiny-p.yaml", help="world-model preset")
-    wm_minutes: float = field(15.0, help="wall-time budget of world-model training (minutes)")
+    wm_minutes: float = field(30.0, help="wall-time limit of world-model training (minutes); the preset sets the steps")
     seed: int = field(0, help="seed of every stage")
 
     def __post_init__(self) -> None:

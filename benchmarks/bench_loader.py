@@ -13,28 +13,17 @@ keeps up).
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
 import torch
+from common import machine_line, median_rate
 
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, WorldModelSamples, make_loader
 from lwmnav.data.synthetic import write_synthetic_dataset
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def loader_rate(samples, batch_size: int, workers: int, batches: int, repeats: int) -> float:
@@ -74,14 +63,7 @@ def step_rate(image: int, batch_size: int, steps: int, repeats: int) -> float:
         loss.backward()
         opt.step()
 
-    step()
-    rates = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            step()
-        rates.append(steps * batch_size / (time.perf_counter() - t0))
-    return statistics.median(rates)
+    return median_rate(step, steps, repeats, batch_size)
 
 
 def main() -> None:
@@ -105,17 +87,16 @@ def main() -> None:
     samples = WorldModelSamples(
         ds.labeled("train_a"), ImageConfig(size=(args.image, args.image)), horizon=63, counterfactuals=args.counterfactuals
     )
-    threads = torch.get_num_threads()
     rows = []
     for workers in (0, 1, 2):
         rows.append((f"loader, {workers} worker(s)", loader_rate(samples, args.batch_size, workers, args.batches, args.repeats)))
     step = step_rate(args.image, args.batch_size, max(3, args.batches // 4), args.repeats)
 
-    print(f"machine : {cpu_name()}, {os.cpu_count()} cores, torch {torch.__version__}, {threads} threads")
+    print(f"machine : {machine_line()}")
     print(f"config  : dataset {source}; input {args.image}x{args.image}; batch {args.batch_size}; "
           f"1 obs + 1 goal image, {args.counterfactuals + 1} sequences x 63 waypoints per sample; "
           f"median of {args.repeats} x {args.batches} batches")
-    print(f"step    : reference model = ViT patch 8, width 192, depth 4, obs+goal forward/backward/Adam")
+    print("step    : reference model = ViT patch 8, width 192, depth 4, obs+goal forward/backward/Adam")
     print()
     print(f"| {'what':<24} | {'samples/s':>10} | {'ratio vs step':>13} |")
     print(f"|{'-' * 26}|{'-' * 12}|{'-' * 15}|")

@@ -22,20 +22,12 @@ import time
 from contextlib import redirect_stdout
 from pathlib import Path
 
+from common import cpu_model
+
 from lwmnav.data.trajectory import list_trajectory_dirs, read_traj_data
 from lwmnav.sim import GenerateConfig, Renderer, generate_dataset, generate_world
 
 WORK = dict(worlds=6, trajectories=2, length_m=40.0, seed=0, progress=False)
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def gl_renderer() -> str:

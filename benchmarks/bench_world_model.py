@@ -11,26 +11,18 @@ excluded (see bench_loader.py). The ratio column compares each preset with `tiny
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import time
 from pathlib import Path
 
 import torch
+from common import machine_line, median_rate
 
 from lwmnav.config import from_dict, load_yaml, merge
 from lwmnav.models.world_model import WorldModel, compatibility_loss, goal_distances
 from lwmnav.train.wm import WMTrainRun
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def cpu_name() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor() or "unknown"
 
 
 def preset(name: str) -> WMTrainRun:
@@ -70,14 +62,7 @@ def training_rate(run: WMTrainRun, steps: int, repeats: int) -> float:
         loss.backward()
         opt.step()
 
-    step()
-    rates = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            step()
-        rates.append(steps * b / (time.perf_counter() - t0))
-    return statistics.median(rates)
+    return median_rate(step, steps, repeats, b)
 
 
 def main() -> None:
@@ -94,7 +79,7 @@ def main() -> None:
         model = WorldModel(run.model).eval()
         params = sum(q.numel() for q in model.parameters()) / 1e6
         rows.append((name, run, params, planning_ms(model, args.runs), training_rate(run, args.steps, args.repeats)))
-    print(f"machine : {cpu_name()}, {os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads")
+    print(f"machine : {machine_line()}")
     print(f"planning: 1 observation + 1 goal, 64 candidates x H, encodings included, median of {args.runs}")
     print(f"training: forward/backward/AdamW on random tensors (no loader), median of {args.repeats} x {args.steps} steps")
     print()

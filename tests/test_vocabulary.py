@@ -1,7 +1,6 @@
 import json
 
 import numpy as np
-import pytest
 
 from lwmnav.actions import ActionTokenizer, CandidateSet
 from lwmnav.cli import main

@@ -9,7 +9,6 @@ model planning with another sample's goal image).
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path

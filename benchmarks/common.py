@@ -1,0 +1,38 @@
+"""What every benchmark script prints about the machine, and its one timing loop."""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+from typing import Callable
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine_line() -> str:
+    import torch
+
+    return f"{cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads"
+
+
+def median_rate(step: Callable[[], object], steps: int, repeats: int, items_per_step: int) -> float:
+    """Items per second over ``repeats`` timed runs of ``steps`` calls (after one warm-up call)."""
+    step()
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            step()
+        rates.append(steps * items_per_step / (time.perf_counter() - t0))
+    return statistics.median(rates)

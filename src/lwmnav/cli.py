@@ -115,7 +115,7 @@ def _cmd_actions_fit(args: argparse.Namespace) -> int:
 def _train_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.train.wm import WMTrainRun
 
-    train = sub.add_parser("train", help="train world models and policies (torchrun-ready)")
+    train = sub.add_parser("train", help="train world models (torchrun-ready)")
     tsub = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
     wm = tsub.add_parser("wm", help="train a latent world model with counterfactual sequences (SPEC §2)")
     add_config_arguments(wm, WMTrainRun)
@@ -140,7 +140,7 @@ def _cmd_train_wm(args: argparse.Namespace) -> int:
 def _eval_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.eval.wm_metrics import EvalWMConfig
 
-    ev = sub.add_parser("eval", help="evaluate world models and policies")
+    ev = sub.add_parser("eval", help="evaluate world models")
     esub = ev.add_subparsers(dest="eval_command", required=True, metavar="COMMAND")
     wm = esub.add_parser("wm", help="PE, OE, ACC3, ACC5 and controls of a world model on the fixed test samples")
     add_config_arguments(wm, EvalWMConfig)
@@ -175,7 +175,6 @@ def _sim_commands(sub: argparse._SubParsersAction) -> None:
     """`lwmnav sim …` — the embedded simulator (owned by lwmnav.sim)."""
     # The config classes are imported here only to build the flags; lwmnav.sim loads OpenGL
     # lazily, on the first render.
-    from lwmnav.config import add_config_arguments
     from lwmnav.sim.explore import GenerateConfig
     from lwmnav.sim.topdown import MapConfig
 
@@ -201,7 +200,6 @@ def _sim_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_sim_generate(args: argparse.Namespace) -> int:
-    from lwmnav.config import config_from_args
     from lwmnav.sim.explore import GenerateConfig, generate_dataset
 
     generate_dataset(config_from_args(GenerateConfig, args))
@@ -209,7 +207,6 @@ def _cmd_sim_generate(args: argparse.Namespace) -> int:
 
 
 def _cmd_sim_map(args: argparse.Namespace) -> int:
-    from lwmnav.config import config_from_args
     from lwmnav.sim.topdown import MapConfig, draw_map
 
     path = draw_map(config_from_args(MapConfig, args))
@@ -217,7 +214,14 @@ def _cmd_sim_map(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [_data_commands, _actions_commands, _train_commands, _eval_commands, _demo_commands, _sim_commands]
+COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _data_commands,
+    _sim_commands,
+    _actions_commands,
+    _train_commands,
+    _eval_commands,
+    _demo_commands,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

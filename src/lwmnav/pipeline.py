@@ -104,7 +104,7 @@ def run_demo(cfg: DemoConfig) -> Path:
         "",
         f"`{data_dir}`: {report.trajectories} trajectories, {report.keyframes} keyframes, {report.path_length_m:.0f} m of travel, "
         f"{gen.worlds} training worlds; split test {len(splits.test)} / A {len(splits.train_a)} / B {len(splits.train_b)}. "
-        (
+        + (
             f"Generated {generation['trajectories']} trajectories in this run at {generation['keyframes_per_s']:.0f} keyframes/s."
             if generation["trajectories"]
             else f"All {generation['skipped']} trajectories were already generated (resumed run)."

@@ -13,7 +13,7 @@ import json
 import dataclasses
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Generic, Sequence, TypeVar
 
 import numpy as np
 
@@ -99,25 +99,33 @@ def find_gnm_split_dir(root: Path) -> Path | None:
     return found[0] if found else None
 
 
-class LabeledTrajectories:
-    """Trajectories of one split with their poses (half A, test, or evaluation access)."""
+T = TypeVar("T")
 
-    def __init__(self, split: str, trajectories: list[Trajectory]):
+
+class SplitView(Generic[T]):
+    """The trajectories of one split, by position or by name."""
+
+    def __init__(self, split: str, trajectories: list[T]):
         self.split = split
         self.trajectories = trajectories
         self.names = [t.name for t in trajectories]
+        self._index = {n: i for i, n in enumerate(self.names)}
 
     def __len__(self) -> int:
         return len(self.trajectories)
 
-    def __getitem__(self, i: int) -> Trajectory:
+    def __getitem__(self, i: int) -> T:
         return self.trajectories[i]
 
-    def by_name(self, name: str) -> Trajectory:
+    def by_name(self, name: str) -> T:
         try:
-            return self.trajectories[self.names.index(name)]
-        except ValueError:
+            return self.trajectories[self._index[name]]
+        except KeyError:
             raise KeyError(f"trajectory {name!r} is not in split {self.split!r}") from None
+
+
+class LabeledTrajectories(SplitView[Trajectory]):
+    """Trajectories of one split with their poses (half A, test, or evaluation access)."""
 
 
 @dataclass(frozen=True)
@@ -134,17 +142,8 @@ class UnlabeledTrajectory:
         return self.path / f"{index}.jpg"
 
 
-class UnlabeledTrajectories:
-    def __init__(self, split: str, trajectories: list[UnlabeledTrajectory]):
-        self.split = split
-        self.trajectories = trajectories
-        self.names = [t.name for t in trajectories]
-
-    def __len__(self) -> int:
-        return len(self.trajectories)
-
-    def __getitem__(self, i: int) -> UnlabeledTrajectory:
-        return self.trajectories[i]
+class UnlabeledTrajectories(SplitView[UnlabeledTrajectory]):
+    """Trajectories of one split as video only: frames, no poses."""
 
 
 class NavDataset:

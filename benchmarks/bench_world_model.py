@@ -19,8 +19,8 @@ import torch
 from common import machine_line, median_rate
 
 from lwmnav.config import from_dict, load_yaml, merge
-from lwmnav.models.world_model import WorldModel, compatibility_loss, goal_distances
-from lwmnav.train.wm import WMTrainRun
+from lwmnav.models.world_model import WorldModel
+from lwmnav.train.wm import WMTrainRun, world_model_loss
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,11 +53,11 @@ def training_rate(run: WMTrainRun, steps: int, repeats: int) -> float:
     mask = torch.ones(b, m, h, dtype=torch.bool)
     steps_g = torch.randint(1, h + 1, (b, g))
 
+    batch = {"obs": obs, "goal": goals, "waypoints": wp, "mask": mask, "goal_step": steps_g}
+    loss_fn = world_model_loss(run.loss.kind, run.loss.yaw_weight)  # the training loss itself
+
     def step():
-        scores = model(obs, goals, wp)
-        goal_xy = wp[:, 0].gather(1, (steps_g - 1)[..., None].expand(b, g, 3))[..., :2]
-        d = goal_distances(wp[:, None].expand(b, g, m, h, 3), goal_xy)
-        loss = compatibility_loss(scores.flatten(0, 1), d.flatten(0, 1), mask[:, None].expand(b, g, m, h).flatten(0, 1), steps_g.flatten())
+        loss, _ = loss_fn(model, batch)
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -13,6 +13,14 @@ from typing import Callable
 from lwmnav.config import ConfigError, add_config_arguments, config_from_args
 
 
+def _config_command(group: argparse._SubParsersAction, name: str, help: str, config: type, func) -> argparse.ArgumentParser:
+    """A subcommand whose flags are the fields of ``config`` (see lwmnav.config)."""
+    parser = group.add_parser(name, help=help)
+    add_config_arguments(parser, config)
+    parser.set_defaults(func=func)
+    return parser
+
+
 def _data_commands(sub: argparse._SubParsersAction) -> None:
     data = sub.add_parser("data", help="inspect, split and load trajectory datasets")
     dsub = data.add_subparsers(dest="data_command", required=True, metavar="COMMAND")
@@ -25,13 +33,8 @@ def _data_commands(sub: argparse._SubParsersAction) -> None:
 
     from lwmnav.data.dataset import EvalSamplesConfig, SplitConfig
 
-    split = dsub.add_parser("split", help="write the fixed-seed test / half A / half B split lists")
-    add_config_arguments(split, SplitConfig)
-    split.set_defaults(func=_cmd_data_split)
-
-    samples = dsub.add_parser("samples", help="write the standard evaluation sample list (SPEC §3)")
-    add_config_arguments(samples, EvalSamplesConfig)
-    samples.set_defaults(func=_cmd_data_samples)
+    _config_command(dsub, "split", "write the fixed-seed test / half A / half B split lists", SplitConfig, _cmd_data_split)
+    _config_command(dsub, "samples", "write the standard evaluation sample list (SPEC §3)", EvalSamplesConfig, _cmd_data_samples)
 
     resample = dsub.add_parser("resample", help="keep a keyframe after every N metres of travel")
     resample.add_argument("input", help="source dataset folder")
@@ -93,9 +96,7 @@ def _actions_commands(sub: argparse._SubParsersAction) -> None:
 
     actions = sub.add_parser("actions", help="candidate action sequences and the action-token vocabulary")
     asub = actions.add_subparsers(dest="actions_command", required=True, metavar="COMMAND")
-    fit = asub.add_parser("fit", help="k-means 64 candidate sequences and 64 increment tokens on half A")
-    add_config_arguments(fit, VocabularyConfig)
-    fit.set_defaults(func=_cmd_actions_fit)
+    _config_command(asub, "fit", "k-means 64 candidate sequences and 64 increment tokens on half A", VocabularyConfig, _cmd_actions_fit)
 
 
 def _cmd_actions_fit(args: argparse.Namespace) -> int:
@@ -117,9 +118,7 @@ def _train_commands(sub: argparse._SubParsersAction) -> None:
 
     train = sub.add_parser("train", help="train world models (torchrun-ready)")
     tsub = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
-    wm = tsub.add_parser("wm", help="train a latent world model with counterfactual sequences (SPEC §2)")
-    add_config_arguments(wm, WMTrainRun)
-    wm.set_defaults(func=_cmd_train_wm)
+    _config_command(tsub, "wm", "train a latent world model with counterfactual sequences (SPEC §2)", WMTrainRun, _cmd_train_wm)
 
 
 def _cmd_train_wm(args: argparse.Namespace) -> int:
@@ -142,9 +141,7 @@ def _eval_commands(sub: argparse._SubParsersAction) -> None:
 
     ev = sub.add_parser("eval", help="evaluate world models")
     esub = ev.add_subparsers(dest="eval_command", required=True, metavar="COMMAND")
-    wm = esub.add_parser("wm", help="PE, OE, ACC3, ACC5 and controls of a world model on the fixed test samples")
-    add_config_arguments(wm, EvalWMConfig)
-    wm.set_defaults(func=_cmd_eval_wm)
+    _config_command(esub, "wm", "PE, OE, ACC3, ACC5 and controls of a world model on the fixed test samples", EvalWMConfig, _cmd_eval_wm)
 
 
 def _cmd_eval_wm(args: argparse.Namespace) -> int:
@@ -159,9 +156,7 @@ def _cmd_eval_wm(args: argparse.Namespace) -> int:
 def _demo_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.pipeline import DemoConfig
 
-    demo = sub.add_parser("demo", help="the whole pipeline on the embedded simulator, with a report (make demo)")
-    add_config_arguments(demo, DemoConfig)
-    demo.set_defaults(func=_cmd_demo)
+    _config_command(sub, "demo", "the whole pipeline on the embedded simulator, with a report (make demo)", DemoConfig, _cmd_demo)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:

@@ -23,6 +23,7 @@ import torch.distributed as dist
 from torch import nn
 
 from lwmnav.config import ConfigError, field, save_config
+from lwmnav.data.loader import loader_start_method
 from lwmnav.io import atomic_directory, atomic_path
 
 CHECKPOINT_DIR = "checkpoint"
@@ -244,7 +245,7 @@ def train(
             num_workers=cfg.workers,
             drop_last=True,
             persistent_workers=False,
-            multiprocessing_context=_start_method() if cfg.workers else None,
+            multiprocessing_context=loader_start_method() if cfg.workers else None,
         )
         for batch in loader:
             batch = _to(batch, ddp.device)
@@ -297,9 +298,3 @@ def train(
     if ddp.world > 1:
         dist.barrier()
     return summary
-
-
-def _start_method() -> str | None:
-    from lwmnav.data.loader import loader_start_method
-
-    return loader_start_method()

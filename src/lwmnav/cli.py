@@ -116,9 +116,12 @@ def _cmd_actions_fit(args: argparse.Namespace) -> int:
 def _train_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.train.wm import WMTrainRun
 
-    train = sub.add_parser("train", help="train world models (torchrun-ready)")
+    from lwmnav.train.policy import PolicyTrainRun
+
+    train = sub.add_parser("train", help="train world models and policies (torchrun-ready)")
     tsub = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
     _config_command(tsub, "wm", "train a latent world model with counterfactual sequences (SPEC §2)", WMTrainRun, _cmd_train_wm)
+    _config_command(tsub, "policy", "train the LWM token policy on a labels file (SPEC §5)", PolicyTrainRun, _cmd_train_policy)
 
 
 def _cmd_train_wm(args: argparse.Namespace) -> int:
@@ -136,12 +139,68 @@ def _cmd_train_wm(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_train_summary(out: str, s: dict) -> None:
+    print(
+        f"{out}: {s['steps']}/{s['total_steps']} steps in {s['seconds']:.0f} s "
+        f"({s['samples_per_second']:.1f} samples/s, {s['processes']} process(es)), "
+        + (f"final loss {s['final_loss']:.4f}, " if s["final_loss"] is not None else "nothing left to train, ")
+        + f"{s['train_samples']} training samples"
+        + (" — stopped at the time limit" if s["stopped_early"] else "")
+    )
+
+
+def _cmd_train_policy(args: argparse.Namespace) -> int:
+    from lwmnav.train.policy import PolicyTrainRun, train_policy
+
+    run = config_from_args(PolicyTrainRun, args)
+    _print_train_summary(run.train.out, train_policy(run))
+    return 0
+
+
+def _label_commands(sub: argparse._SubParsersAction) -> None:
+    from lwmnav.label import LabelConfig
+
+    _config_command(sub, "label", "pseudo-label unlabeled video (half B) with a world model (SPEC §5)", LabelConfig, _cmd_label)
+
+
+def _cmd_label(args: argparse.Namespace) -> int:
+    from lwmnav.data.dataset import NavDataset
+    from lwmnav.eval.policy_metrics import label_quality
+    from lwmnav.io import atomic_write_json
+    from lwmnav.label import LabelConfig, label_video, read_labels
+
+    cfg = config_from_args(LabelConfig, args)
+    summary = label_video(cfg)
+    # Label quality reads the split's true poses: evaluation, kept out of the labelling code.
+    quality = label_quality(read_labels(summary["labels"]), NavDataset(cfg.dataset))
+    summary["quality"] = quality
+    atomic_write_json(cfg.out_path().with_suffix(".json"), summary)
+    steps = summary["label_steps"]
+    print(f"{summary['labels']}: {summary['pairs']} {cfg.split} pairs labelled from {cfg.source} in {summary['seconds']:.0f} s, "
+          f"{steps['mean']:.1f} steps per label ({steps['min']}–{steps['max']})")
+    print(f"  label quality against the true poses: PE {quality['pe']:.3f} m (median {quality['pe_median']:.3f}), "
+          f"OE {quality['oe'] * 57.29578:.1f}°")
+    return 0
+
+
 def _eval_commands(sub: argparse._SubParsersAction) -> None:
+    from lwmnav.eval.policy_metrics import EvalPolicyConfig
     from lwmnav.eval.wm_metrics import EvalWMConfig
 
-    ev = sub.add_parser("eval", help="evaluate world models")
+    ev = sub.add_parser("eval", help="evaluate world models and policies")
     esub = ev.add_subparsers(dest="eval_command", required=True, metavar="COMMAND")
     _config_command(esub, "wm", "PE, OE, ACC3, ACC5 and controls of a world model on the fixed test samples", EvalWMConfig, _cmd_eval_wm)
+    _config_command(esub, "policy", "PE/OE of a policy's final waypoint on the fixed test samples", EvalPolicyConfig, _cmd_eval_policy)
+
+
+def _cmd_eval_policy(args: argparse.Namespace) -> int:
+    from lwmnav.eval.policy_metrics import TABLE_HEADER, EvalPolicyConfig, markdown_row, run_eval_policy
+
+    cfg = config_from_args(EvalPolicyConfig, args)
+    result = run_eval_policy(cfg)
+    print(TABLE_HEADER)
+    print(markdown_row(cfg.checkpoint, result["metrics"]))
+    return 0
 
 
 def _cmd_eval_wm(args: argparse.Namespace) -> int:
@@ -214,6 +273,7 @@ COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _sim_commands,
     _actions_commands,
     _train_commands,
+    _label_commands,
     _eval_commands,
     _demo_commands,
 ]

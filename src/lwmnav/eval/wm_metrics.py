@@ -172,6 +172,24 @@ def markdown_table(metrics: dict, name: str) -> str:
     return "\n".join(lines)
 
 
+def standard_samples(cfg, ds: NavDataset, horizon: int) -> tuple[list[EvalSample], Path]:
+    """The fixed test sample list (SPEC §3) that every evaluation of a dataset shares.
+
+    ``cfg`` names ``samples``, ``dataset``, ``split``, ``gap_min``, ``gap_max``, ``stride``
+    and ``seed``; the list is DATASET/eval_samples_h{H}.json unless ``samples`` names one,
+    and is written there the first time.
+    """
+    path = Path(cfg.samples) if cfg.samples else Path(cfg.dataset) / f"eval_samples_h{horizon}.json"
+    if path.is_file():
+        samples, _ = read_eval_samples(path)
+        return samples, path
+    gap_max = cfg.gap_max or horizon
+    samples = make_eval_samples(ds.poses_for_evaluation(cfg.split), horizon, cfg.stride, min(cfg.gap_min, gap_max), gap_max, cfg.seed)
+    meta = {"split": cfg.split, "horizon": horizon, "gap_min": cfg.gap_min, "gap_max": gap_max, "stride": cfg.stride, "seed": cfg.seed}
+    write_eval_samples(path, samples, meta)
+    return samples, path
+
+
 def run_eval_wm(cfg: EvalWMConfig) -> dict:
     from lwmnav.train.vocabulary import CANDIDATES_FILE
     from lwmnav.train.wm import load_world_model
@@ -181,14 +199,7 @@ def run_eval_wm(cfg: EvalWMConfig) -> dict:
     candidates = CandidateSet.load(run / CANDIDATES_FILE)
     horizon = candidates.horizon
     ds = NavDataset(cfg.dataset)
-    samples_path = Path(cfg.samples) if cfg.samples else Path(cfg.dataset) / f"eval_samples_h{horizon}.json"
-    if samples_path.is_file():
-        samples, meta = read_eval_samples(samples_path)
-    else:
-        gap_max = cfg.gap_max or horizon
-        samples = make_eval_samples(ds.poses_for_evaluation(cfg.split), horizon, cfg.stride, min(cfg.gap_min, gap_max), gap_max, cfg.seed)
-        meta = {"split": cfg.split, "horizon": horizon, "gap_min": cfg.gap_min, "gap_max": gap_max, "stride": cfg.stride, "seed": cfg.seed}
-        write_eval_samples(samples_path, samples, meta)
+    samples, samples_path = standard_samples(cfg, ds, horizon)
     size = model.cfg.encoder.image_size
     crop = load_yaml(run / "config.yaml").get("data", {}).get("crop_aspect") if (run / "config.yaml").is_file() else None
     image = ImageConfig(size=(size, size), crop_aspect=crop or None)  # as in training

@@ -1,0 +1,282 @@
+"""Pseudo-labels from unlabeled video (SPEC §5, paper §3.3): `lwmnav label`.
+
+For (observation, goal) pairs of a video split (half B by default; its poses are never read
+here), a world model scores the 64 candidate sequences; the best ``(i*, j*)`` gives the label:
+candidate ``i*`` truncated at step ``j*``, tokenised with the run's 64-token vocabulary.
+
+One labels file per run (safetensors: tokens, pairs, choices, scores; metadata with the
+world model's id and config). Labelling goes chunk by chunk and writes a partial file after
+each, so an interrupted run resumes where it stopped.
+
+``source: true_poses`` is the upper bound of the paper's Table 2: labels from the split's
+true poses. It reads poses through ``poses_for_evaluation`` and the file says so.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+
+from lwmnav.actions import ActionTokenizer, CandidateSet, future_waypoints
+from lwmnav.config import ConfigError, field, to_dict
+from lwmnav.data.dataset import NavDataset
+from lwmnav.data.loader import ImageConfig, UnlabeledPairs, load_image, to_tensor
+from lwmnav.io import atomic_path
+
+LABELS_KIND = "pseudo_labels"
+
+
+@dataclass
+class LabelConfig:
+    """`lwmnav label`: pseudo-label a video split with a world model."""
+
+    world_model: str = field("", help="world-model run folder (from `lwmnav train wm`): scorer, candidates, tokenizer")
+    dataset: str = field("", help="dataset folder")
+    split: str = field("train_b", help="video split to label (poses are not read)")
+    source: Literal["world_model", "true_poses"] = field(
+        "world_model", help="world_model: the model's best candidate; true_poses: the upper bound from the split's poses"
+    )
+    tokenizer: str = field("", help="token vocabulary file (default: WORLD_MODEL/tokenizer.safetensors)")
+    gap_min: int = field(5, help="smallest goal gap in keyframes")
+    gap_max: int = field(0, help="largest goal gap in keyframes (0: the candidates' horizon)")
+    stride: int = field(1, help="take an observation every `stride` keyframes")
+    max_pairs: int = field(0, help="label at most this many pairs, evenly spread (0: all)")
+    batch_size: int = field(32, help="pairs scored per forward pass")
+    chunk: int = field(1024, help="pairs between partial saves (resume granularity)")
+    seed: int = field(0, help="seed of the pair draw")
+    out: str = field("", help="labels file (default: WORLD_MODEL/labels_SPLIT.safetensors)")
+
+    def __post_init__(self) -> None:
+        if not self.dataset:
+            raise ConfigError("`dataset` must name a dataset folder. Got ''")
+        if self.source not in ("world_model", "true_poses"):
+            raise ConfigError(f"`source` must be world_model or true_poses. Got {self.source!r}")
+        if not self.world_model and not (self.source == "true_poses" and self.tokenizer and self.out and self.gap_max):
+            raise ConfigError(
+                "`world_model` must name a world-model run folder (true_poses without one needs `tokenizer`, `out` and `gap_max`)"
+            )
+        if self.gap_min < 1 or (self.gap_max and self.gap_max < self.gap_min):
+            raise ConfigError(f"need 1 ≤ `gap_min` ≤ `gap_max`. Got {self.gap_min}, {self.gap_max}")
+        if self.batch_size < 1 or self.chunk < 1 or self.stride < 1 or self.max_pairs < 0:
+            raise ConfigError("`batch_size`, `chunk` and `stride` must be ≥ 1 and `max_pairs` ≥ 0")
+
+    def out_path(self) -> Path:
+        return Path(self.out) if self.out else Path(self.world_model) / f"labels_{self.split}.safetensors"
+
+    def tokenizer_path(self) -> Path:
+        from lwmnav.train.vocabulary import TOKENIZER_FILE
+
+        return Path(self.tokenizer) if self.tokenizer else Path(self.world_model) / TOKENIZER_FILE
+
+
+@dataclass
+class LabelSet:
+    """A labels file in memory: ``tokens[n]`` = [START] actions… [END] [PAD]… for pair ``n``."""
+
+    tokens: np.ndarray  # [N, H+2] int64
+    pairs: np.ndarray  # [N, 3] int64: (trajectory index into names, observation frame, goal frame)
+    choices: np.ndarray  # [N, 2] int64: (i*, j*); (-1, gap-1) for true_poses
+    scores: np.ndarray  # [N] float32: the winning compatibility (nan for true_poses)
+    names: list[str]
+    centres: np.ndarray  # [64, 2] the vocabulary the tokens index
+    meta: dict
+
+    def __len__(self) -> int:
+        return len(self.tokens)
+
+    def decoded(self, n: int) -> np.ndarray:
+        return ActionTokenizer(self.centres).decode(self.tokens[n])
+
+
+def save_labels(path: Path, labels: LabelSet) -> None:
+    from safetensors.numpy import save_file
+
+    arrays = {
+        "tokens": np.ascontiguousarray(labels.tokens, dtype=np.int64),
+        "pairs": np.ascontiguousarray(labels.pairs, dtype=np.int64),
+        "choices": np.ascontiguousarray(labels.choices, dtype=np.int64),
+        "scores": np.ascontiguousarray(labels.scores, dtype=np.float32),
+        "centres": np.ascontiguousarray(labels.centres, dtype=np.float64),
+    }
+    meta = {"kind": LABELS_KIND, "names": json.dumps(labels.names), "meta": json.dumps(labels.meta)}
+    with atomic_path(Path(path)) as tmp:
+        save_file(arrays, str(tmp), metadata=meta)
+
+
+def read_labels(path: str | Path) -> LabelSet:
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such labels file (make one with `lwmnav label`)")
+    try:
+        with safe_open(str(path), framework="numpy") as fh:
+            meta = fh.metadata() or {}
+            arrays = {k: fh.get_tensor(k) for k in fh.keys()}
+    except Exception as exc:  # noqa: BLE001
+        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from None
+    if meta.get("kind") != LABELS_KIND:
+        raise ValueError(f"{path}: holds a {meta.get('kind', 'unknown')!r}, expected {LABELS_KIND!r}")
+    missing = [k for k in ("tokens", "pairs", "choices", "scores", "centres") if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: labels file lacks array(s) {missing}")
+    return LabelSet(
+        arrays["tokens"], arrays["pairs"], arrays["choices"], arrays["scores"], json.loads(meta["names"]), arrays["centres"], json.loads(meta["meta"])
+    )
+
+
+def file_id(path: Path) -> str:
+    """Content id of a weights file: sha256 of its bytes (first 16 hex digits)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:16]
+
+
+def _pad_tokens(tokens: np.ndarray, length: int, pad: int) -> np.ndarray:
+    out = np.full(length, pad, dtype=np.int64)
+    out[: len(tokens)] = tokens
+    return out
+
+
+def _select_pairs(pairs: UnlabeledPairs, max_pairs: int) -> np.ndarray:
+    n = len(pairs)
+    if not max_pairs or max_pairs >= n:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, max_pairs).round().astype(np.int64))
+
+
+def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
+    """Write the labels file; returns a summary (also written as a JSON beside it)."""
+    from tqdm import tqdm
+
+    from lwmnav.io import atomic_write_json
+    from lwmnav.train.vocabulary import CANDIDATES_FILE
+
+    start_time = time.perf_counter()
+    out = cfg.out_path()
+    partial = out.with_name(out.name + ".partial")
+    tokenizer = ActionTokenizer.load(cfg.tokenizer_path())
+    ds = NavDataset(cfg.dataset)
+    video = ds.unlabeled(cfg.split)
+
+    model = candidates = None
+    meta: dict = {"label_config": to_dict(cfg), "source": cfg.source, "dataset": str(cfg.dataset), "split": cfg.split}
+    horizon, image_size = cfg.gap_max, 64  # true_poses reads no images
+    if cfg.world_model:
+        candidates = CandidateSet.load(Path(cfg.world_model) / CANDIDATES_FILE)
+        horizon = candidates.horizon
+    if cfg.source == "world_model":
+        from lwmnav.train.trainer import MODEL_FILE
+        from lwmnav.train.wm import MODEL_CONFIG_FILE, load_world_model
+
+        run = Path(cfg.world_model)
+        model = load_world_model(run)
+        image_size = model.cfg.encoder.image_size
+        meta["world_model"] = {"run": str(run), "id": file_id(run / MODEL_FILE), "config": (run / MODEL_CONFIG_FILE).read_text()}
+    else:
+        meta["world_model"] = None
+        meta["warning"] = "upper bound: labels from the split's true poses (poses_for_evaluation)"
+    gap_max = cfg.gap_max or horizon
+    if gap_max > horizon:
+        raise ConfigError(f"`gap_max` ({gap_max}) exceeds the candidates' horizon {horizon}")
+    image = ImageConfig(size=(image_size, image_size))
+    pairs = UnlabeledPairs(video, image, cfg.gap_min, gap_max, stride=cfg.stride, seed=cfg.seed)
+    selected = _select_pairs(pairs, cfg.max_pairs)
+    meta.update(horizon=horizon, gap_min=cfg.gap_min, gap_max=gap_max, tokenizer_id=file_id(cfg.tokenizer_path()))
+    length = horizon + 2
+
+    tokens = np.empty((len(selected), length), dtype=np.int64)
+    pair_arr = np.asarray([pairs.pair(int(i)) for i in selected], dtype=np.int64).reshape(-1, 3)
+    choices = np.empty((len(selected), 2), dtype=np.int64)
+    scores = np.full(len(selected), np.nan, dtype=np.float32)
+    done = 0
+    if partial.is_file():
+        prev = read_labels(partial)
+        if prev.meta.get("label_config") == meta["label_config"] and np.array_equal(prev.pairs, pair_arr[: len(prev)]):
+            done = len(prev)
+            tokens[:done], choices[:done], scores[:done] = prev.tokens, prev.choices, prev.scores
+            print(f"{partial}: resuming after {done} of {len(selected)} pairs")
+        else:
+            print(f"{partial}: made with another config; starting over")
+
+    names = [t.name for t in video.trajectories]
+
+    def snapshot(n: int) -> LabelSet:
+        return LabelSet(tokens[:n], pair_arr[:n], choices[:n], scores[:n], names, tokenizer.centres, meta)
+
+    truth = ds.poses_for_evaluation(cfg.split) if cfg.source == "true_poses" else None
+    cand_t = torch.from_numpy(candidates.sequences).float() if candidates is not None else None
+    bar = tqdm(total=len(selected), initial=done, desc="label", unit="pair", disable=not progress)
+    while done < len(selected):
+        stop = min(len(selected), done + cfg.chunk)
+        for lo in range(done, stop, cfg.batch_size):
+            hi = min(stop, lo + cfg.batch_size)
+            if truth is not None:
+                for n in range(lo, hi):
+                    ti, t, g = (int(v) for v in pair_arr[n])
+                    traj = truth.by_name(names[ti])
+                    wp, _ = future_waypoints(traj.position, traj.yaw, t, g - t)
+                    tokens[n] = _pad_tokens(tokenizer.encode(wp), length, tokenizer.pad)
+                    choices[n] = (-1, g - t - 1)
+            else:
+                batch = [pairs[int(i)] for i in selected[lo:hi]]
+                obs = torch.stack([b["obs"] for b in batch])
+                goal = torch.stack([b["goal"] for b in batch])
+                s = model.score(obs, goal, cand_t.expand(len(batch), *cand_t.shape)).float()
+                flat = s.flatten(1).argmax(dim=1)
+                for k, f in enumerate(flat.tolist()):
+                    i, j = divmod(f, s.shape[2])
+                    n = lo + k
+                    tokens[n] = _pad_tokens(tokenizer.encode(candidates.sequences[i, : j + 1]), length, tokenizer.pad)
+                    choices[n] = (i, j)
+                    scores[n] = float(s[k, i, j])
+            bar.update(hi - lo)
+        done = stop
+        if done < len(selected):
+            save_labels(partial, snapshot(done))
+    bar.close()
+    labels = snapshot(done)
+    save_labels(out, labels)
+    partial.unlink(missing_ok=True)
+
+    summary = {"labels": str(out), "pairs": int(done), "seconds": time.perf_counter() - start_time, **{k: meta[k] for k in ("source", "split", "gap_min", "gap_max")}}
+    lengths = (labels.tokens < tokenizer.num_actions).sum(axis=1)
+    summary["label_steps"] = {"mean": float(lengths.mean()), "min": int(lengths.min()), "max": int(lengths.max())}
+    atomic_write_json(out.with_suffix(".json"), summary)
+    return summary
+
+
+class LabelSamples(torch.utils.data.Dataset):
+    """Policy training items from a labels file: observation, goal, tokens (teacher forcing)."""
+
+    def __init__(self, labels: LabelSet, dataset: NavDataset, image: ImageConfig):
+        split = labels.meta.get("split", "train_b")
+        video = dataset.unlabeled(split)
+        missing = [n for n in labels.names if n not in {t.name for t in video.trajectories}]
+        if missing:
+            raise ConfigError(f"labels name trajectories {missing[:3]} that the dataset's split {split!r} does not have")
+        self.labels = labels
+        self.video = video
+        self.image = image
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def __getitem__(self, key: int | tuple[int, int]) -> dict:
+        n = int(key[1]) if isinstance(key, (tuple, list)) else int(key)
+        ti, t, g = (int(v) for v in self.labels.pairs[n])
+        traj = self.video.by_name(self.labels.names[ti])
+        return {
+            "obs": to_tensor(load_image(traj.image_path(t), self.image), self.image),
+            "goal": to_tensor(load_image(traj.image_path(g), self.image), self.image),
+            "tokens": torch.from_numpy(self.labels.tokens[n]),
+        }

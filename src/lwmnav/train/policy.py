@@ -1,0 +1,107 @@
+"""`lwmnav train policy`: the LWM token policy by cross-entropy on a labels file (SPEC §5).
+
+The labels come from `lwmnav label` (a world model's pseudo-labels of half B, or the
+true-pose upper bound). The token vocabulary travels with the labels file, so the policy's
+decoded waypoints are in the same units as its labels.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+from lwmnav.config import ConfigError, field, from_dict, load_yaml, save_config
+from lwmnav.data.dataset import NavDataset
+from lwmnav.data.loader import ImageConfig
+from lwmnav.label import LabelSamples, read_labels
+from lwmnav.models.policy import LWMPolicy, PolicyConfig
+from lwmnav.models.policy_api import WaypointPolicy
+from lwmnav.train.trainer import MODEL_FILE, TrainConfig, load_weights, train
+
+POLICY_CONFIG_FILE = "policy.yaml"
+
+
+@dataclass
+class PolicyDataConfig:
+    labels: str = field("", help="labels file from `lwmnav label`")
+    dataset: str = field("", help="dataset folder holding the labelled video")
+
+
+@dataclass
+class PolicyTrainRun:
+    """Everything `lwmnav train policy` needs; saved as the run's config.yaml."""
+
+    data: PolicyDataConfig = field(default_factory=PolicyDataConfig, help="data")
+    model: PolicyConfig = field(default_factory=PolicyConfig, help="model")
+    train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
+
+    def __post_init__(self) -> None:
+        if not self.data.labels or not self.data.dataset:
+            raise ConfigError("`data.labels` and `data.dataset` must both be given")
+        if not self.train.out:
+            raise ConfigError("`train.out` must name a run folder. Got ''")
+
+
+def token_cross_entropy(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
+    tokens = batch["tokens"]  # [B, H+2]: [START] actions [END] [PAD]…
+    logits = model(batch["obs"], batch["goal"], tokens[:, :-1])
+    pad = model.module.pad if hasattr(model, "module") else model.pad
+    targets = tokens[:, 1:]
+    loss = F.cross_entropy(logits.flatten(0, 1).float(), targets.flatten(), ignore_index=pad)
+    with torch.no_grad():
+        keep = targets != pad
+        accuracy = ((logits.argmax(-1) == targets) & keep).sum() / keep.sum().clamp(min=1)
+    return loss, {"token_accuracy": float(accuracy)}
+
+
+def train_policy(run: PolicyTrainRun) -> dict:
+    labels = read_labels(run.data.labels)
+    horizon = labels.tokens.shape[1] - 2
+    if run.model.horizon != horizon:
+        print(f"policy horizon set to the labels' horizon {horizon} (config said {run.model.horizon})")
+        run.model.horizon = horizon
+    if run.model.num_actions != len(labels.centres):
+        raise ConfigError(f"`model.num_actions` ({run.model.num_actions}) ≠ the labels' vocabulary ({len(labels.centres)} tokens)")
+    size = run.model.encoder.image_size
+    samples = LabelSamples(labels, NavDataset(run.data.dataset), ImageConfig(size=(size, size)))
+    torch.manual_seed(run.train.seed)
+    model = LWMPolicy(run.model, torch.from_numpy(labels.centres).float())
+    out = Path(run.train.out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_config(dataclasses.replace(run.model, encoder=dataclasses.replace(run.model.encoder, weights="")), out / POLICY_CONFIG_FILE)
+    summary = train(run.train, model, samples, token_cross_entropy, run_config=run, progress_desc="train policy")
+    summary["train_samples"] = len(samples)
+    summary["labels"] = str(run.data.labels)
+    summary["label_source"] = labels.meta.get("source")
+    return summary
+
+
+def load_policy(run_dir: str | Path, device: str = "cpu") -> LWMPolicy:
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / POLICY_CONFIG_FILE
+    if not cfg_path.is_file():
+        raise FileNotFoundError(f"{cfg_path}: not an LWM policy run folder (no {POLICY_CONFIG_FILE})")
+    model = LWMPolicy(from_dict(PolicyConfig, load_yaml(cfg_path)))
+    load_weights(model, run_dir / MODEL_FILE)
+    return model.to(device).eval()
+
+
+def load_policy_run(run_dir: str | Path, device: str = "cpu") -> WaypointPolicy:
+    """Any trained policy (LWM token policy, BC or NoMaD), told apart by its run folder."""
+    run_dir = Path(run_dir)
+    if (run_dir / POLICY_CONFIG_FILE).is_file():
+        return load_policy(run_dir, device)
+    try:
+        from lwmnav.train.baselines import load_baseline
+    except ImportError:  # pragma: no cover - baselines are part of the package
+        load_baseline = None
+    if load_baseline is not None:
+        try:
+            return load_baseline(run_dir, device=device).eval()
+        except FileNotFoundError:
+            pass
+    raise FileNotFoundError(f"{run_dir}: not a policy run folder (no {POLICY_CONFIG_FILE} and no BC/NoMaD config)")

@@ -116,12 +116,14 @@ def _cmd_actions_fit(args: argparse.Namespace) -> int:
 def _train_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.train.wm import WMTrainRun
 
+    from lwmnav.train.grpo import GRPORun
     from lwmnav.train.policy import PolicyTrainRun
 
     train = sub.add_parser("train", help="train world models and policies (torchrun-ready)")
     tsub = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
     _config_command(tsub, "wm", "train a latent world model with counterfactual sequences (SPEC §2)", WMTrainRun, _cmd_train_wm)
     _config_command(tsub, "policy", "train the LWM token policy on a labels file (SPEC §5)", PolicyTrainRun, _cmd_train_policy)
+    _config_command(tsub, "grpo", "reinforce a token policy inside a frozen world model (SPEC §6)", GRPORun, _cmd_train_grpo)
 
 
 def _cmd_train_wm(args: argparse.Namespace) -> int:
@@ -154,6 +156,23 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
     run = config_from_args(PolicyTrainRun, args)
     _print_train_summary(run.train.out, train_policy(run))
+    return 0
+
+
+def _cmd_train_grpo(args: argparse.Namespace) -> int:
+    from lwmnav.eval.policy_metrics import true_pe_tracker
+    from lwmnav.train.grpo import GRPORun, train_grpo
+    from lwmnav.train.policy import load_policy
+
+    run = config_from_args(GRPORun, args)
+    horizon = load_policy(run.policy).cfg.horizon
+    evaluate = true_pe_tracker(run.data.dataset, horizon, run.eval.samples) if run.eval.samples else None
+    s = train_grpo(run, evaluate)
+    _print_train_summary(run.train.out, s)
+    if s.get("eval"):
+        first, last = s["eval"][0], s["eval"][-1]
+        print(f"  true PE on {run.eval.samples} test samples: {first['true_pe']:.3f} m at step {first['step']} → "
+              f"{last['true_pe']:.3f} m at step {last['step']}")
     return 0
 
 

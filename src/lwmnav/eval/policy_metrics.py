@@ -135,3 +135,18 @@ def label_quality(labels, dataset: NavDataset) -> dict:
         pe.append(e[0])
         oe.append(e[1])
     return {"pe": float(np.mean(pe)), "pe_median": float(np.median(pe)), "oe": float(np.mean(oe)), "pairs": len(labels)}
+
+
+def true_pe_tracker(dataset_dir: str, horizon: int, count: int, split: str = "test"):
+    """``evaluate(policy) → {true_pe, true_oe}`` on ``count`` standard test samples, for training curves."""
+    from lwmnav.eval.wm_metrics import standard_samples
+
+    ds = NavDataset(dataset_dir)
+    samples, _ = standard_samples(EvalPolicyConfig(checkpoint="(training)", dataset=dataset_dir, horizon=horizon, split=split), ds, horizon)
+    subset = [samples[i] for i in np.unique(np.linspace(0, len(samples) - 1, min(count, len(samples))).round().astype(int))]
+
+    def evaluate(policy: WaypointPolicy) -> dict[str, float]:
+        m = evaluate_policy(policy, ds, subset, split, progress=False)
+        return {"true_pe": m["pe"], "true_oe": m["oe"]}
+
+    return evaluate

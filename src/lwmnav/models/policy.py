@@ -166,24 +166,29 @@ class LWMPolicy(nn.Module):
         lengths = (tokens < self.cfg.num_actions).sum(dim=1)
         return Generation(tokens, log_probs, lengths)
 
-    def sequence_log_probs(
-        self, obs: torch.Tensor, goal: torch.Tensor, tokens: torch.Tensor, temperature: float = 1.0, memory: torch.Tensor | None = None
-    ) -> torch.Tensor:
+    def teacher_inputs(self, tokens: torch.Tensor) -> torch.Tensor:
+        """Generated tokens [B, L] (no [START]) → decoder inputs [B, L]: [START] + tokens[:-1]."""
+        start = torch.full((tokens.shape[0], 1), self.start, dtype=torch.long, device=tokens.device)
+        return torch.cat([start, tokens[:, :-1].masked_fill(tokens[:, :-1] == self.pad, self.end)], dim=1)
+
+    def token_log_probs(self, logits: torch.Tensor, tokens: torch.Tensor, temperature: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-token log-probabilities and entropies [B, L] of ``tokens`` under ``logits``
+        (from ``forward(obs, goal, teacher_inputs(tokens))``), with generation's masking
+        rules at ``temperature`` (no top-k); 0 at padding."""
+        allowed = torch.stack([self._allowed(logits[:, pos].float(), pos) for pos in range(tokens.shape[1])], dim=1) / temperature
+        log_p = torch.log_softmax(allowed, dim=-1)
+        lp = log_p.gather(2, tokens[..., None])[..., 0]
+        entropy = -(log_p.exp() * log_p.masked_fill(torch.isinf(log_p), 0.0)).sum(-1)
+        keep = tokens != self.pad
+        return lp.masked_fill(~keep, 0.0), entropy.masked_fill(~keep, 0.0)
+
+    def sequence_log_probs(self, obs: torch.Tensor, goal: torch.Tensor, tokens: torch.Tensor, temperature: float = 1.0) -> torch.Tensor:
         """Per-token log-probabilities [B, H+1] of ``tokens`` (as from ``generate``), 0 at padding.
 
         The distribution is the one ``generate`` samples from at ``temperature`` (no top-k),
         with the same masking rules.
         """
-        memory = self.encode(obs, goal) if memory is None else memory
-        b, length = tokens.shape
-        start = torch.full((b, 1), self.start, dtype=torch.long, device=tokens.device)
-        inputs = torch.cat([start, tokens[:, :-1].masked_fill(tokens[:, :-1] == self.pad, self.end)], dim=1)
-        logits = self.logits(memory, inputs).float() / temperature
-        out = []
-        for pos in range(length):
-            out.append(torch.log_softmax(self._allowed(logits[:, pos], pos), dim=-1))
-        lp = torch.stack(out, dim=1).gather(2, tokens.clamp(max=self.vocab_size - 1)[..., None])[..., 0]
-        return lp.masked_fill(tokens == self.pad, 0.0)
+        return self.token_log_probs(self(obs, goal, self.teacher_inputs(tokens)), tokens, temperature)[0]
 
     def decode(self, tokens: torch.Tensor) -> PolicyOutput:
         """Tokens [B, L] → metric waypoints [B, L, 3] (cumulative centres; yaw = increment heading)."""

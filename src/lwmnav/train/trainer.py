@@ -49,6 +49,7 @@ class TrainConfig:
     amp: bool = field(True, help="bf16 autocast on GPU (ignored on CPU, where it is slower)")
     seed: int = field(0, help="seed of initialisation, sample order and sample randomness")
     log_every: int = field(10, help="steps between TensorBoard scalars")
+    eval_every: int = field(0, help="steps between evaluations, when the run has one (0: only at the end)")
     checkpoint_every: int = field(500, help="steps between checkpoints (one is always written at the end)")
     resume: bool = field(False, help="continue from the run folder's checkpoint")
 
@@ -171,8 +172,13 @@ def train(
     loss_fn: LossFn,
     run_config: Any = None,
     progress_desc: str = "train",
+    evaluate: Callable[[nn.Module], dict[str, float]] | None = None,
 ) -> dict[str, Any]:
-    """Train ``model`` on ``dataset`` with ``loss_fn``; returns a summary (also in ``summary.json``)."""
+    """Train ``model`` on ``dataset`` with ``loss_fn``; returns a summary (also in ``summary.json``).
+
+    ``evaluate(model)`` (main process only) runs every ``eval_every`` steps and at the end;
+    its numbers go to TensorBoard under ``eval/`` and to the summary's ``eval`` history.
+    """
     from tqdm import tqdm
 
     ddp = setup_distributed()
@@ -230,7 +236,26 @@ def train(
             torch.save({"optimizer": opt.state_dict(), "scheduler": sched.state_dict()}, tmp / "optimizer.pt")
             (tmp / "state.json").write_text(json.dumps({"step": step, "total_steps": total, "lr": sched.get_last_lr()[0]}))
 
+    eval_history: list[dict[str, float]] = []
+    if cfg.resume and (out / "eval_history.json").is_file():
+        eval_history = [e for e in json.loads((out / "eval_history.json").read_text()) if e["step"] <= step]
+
+    def run_evaluation() -> None:
+        if evaluate is None or not ddp.main or (eval_history and eval_history[-1]["step"] == step):
+            return
+        model.eval()
+        result = {"step": step, **evaluate(model)}
+        model.train()
+        eval_history.append(result)
+        for k, v in result.items():
+            if k != "step" and writer is not None:
+                writer.add_scalar(f"eval/{k}", v, step)
+        with atomic_path(out / "eval_history.json") as tmp:
+            tmp.write_text(json.dumps(eval_history, indent=2))
+
     use_amp = cfg.amp and ddp.device.type == "cuda"
+    if step == 0:
+        run_evaluation()  # the starting point, for curves that begin where training began
     start, losses = time.perf_counter(), []
     stopped_early = False
     bar = tqdm(total=total, initial=step, desc=progress_desc, unit="step", disable=not ddp.main, dynamic_ncols=True)
@@ -267,6 +292,8 @@ def train(
                     writer.add_scalar("train/grad_norm", float(grad_norm), step)
                 for k, v in metrics.items():
                     writer.add_scalar(f"train/{k}", v, step)
+            if cfg.eval_every and step % cfg.eval_every == 0:
+                run_evaluation()
             if step % cfg.checkpoint_every == 0:
                 checkpoint()
             out_of_time = cfg.max_minutes and time.perf_counter() - start > 60 * cfg.max_minutes
@@ -280,6 +307,7 @@ def train(
     bar.close()
     checkpoint()
     seconds = time.perf_counter() - start
+    run_evaluation()
     summary = {
         "steps": step,
         "total_steps": total,
@@ -289,6 +317,8 @@ def train(
         "final_loss": float(np.mean(losses[-20:])) if losses else None,
         "processes": ddp.world,
     }
+    if eval_history:
+        summary["eval"] = eval_history
     if ddp.main:
         save_weights(model, out / MODEL_FILE)
         with atomic_path(out / "summary.json") as tmp:

@@ -6,29 +6,46 @@ import yaml
 
 from lwmnav.cli import main
 
+ENCODER = {"kind": "conv", "image_size": 32, "patch_size": 8, "width": 32, "depth": 1, "heads": 2}
+
 
 def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     wm = {
         "data": {"counterfactuals": 3},
-        "model": {"encoder": {"kind": "conv", "image_size": 32, "patch_size": 8, "width": 32, "depth": 1, "heads": 2},
-                  "goal_prompting": "early_fusion", "width": 32, "heads": 2, "ffn": 64, "horizon": 8,
+        "model": {"encoder": ENCODER, "goal_prompting": "early_fusion", "width": 32, "heads": 2, "ffn": 64, "horizon": 8,
                   "predictor_layers": 1, "discriminator_layers": 1, "action_hidden": 32},
         "train": {"max_steps": 4, "batch_size": 8, "workers": 0},
     }
-    (tmp_path / "wm.yaml").write_text(yaml.safe_dump(wm))
+    policy = {"model": {"encoder": {**ENCODER, "in_chans": 6}, "width": 32, "heads": 2, "ffn": 64, "layers": 1},
+              "train": {"max_steps": 3, "batch_size": 8, "workers": 0}}
+    bc = yaml.safe_load(open("configs/policy/bc-tiny.yaml"))
+    bc["model"]["context"].update(encoder=ENCODER, width=32, layers=1, heads=2, ffn=64)
+    bc["model"]["hidden"] = 32
+    bc["train"].update(max_steps=3, batch_size=8, workers=0)
     sim = yaml.safe_load(open("configs/sim/tiny.yaml"))
     sim.update(trajectories=3, length_m=10.0)  # enough sequences in half A for 64 k-means centres
-    (tmp_path / "sim.yaml").write_text(yaml.safe_dump(sim))
+    for name, preset in (("wm", wm), ("policy", policy), ("bc", bc), ("sim", sim)):
+        (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(preset))
     out = tmp_path / "demo"
-    argv = ["demo", "--out", str(out), "--sim-preset", str(tmp_path / "sim.yaml"), "--wm-preset", str(tmp_path / "wm.yaml")]
+    argv = ["demo", "--out", str(out), "--sim-preset", str(tmp_path / "sim.yaml"), "--wm-preset", str(tmp_path / "wm.yaml"),
+            "--policy-preset", str(tmp_path / "policy.yaml"), "--bc-preset", str(tmp_path / "bc.yaml"), "--label-pairs", "40",
+            "--grpo-steps", "2", "--nav-episodes", "2", "--nav-worlds", "1", "--nav-max-steps", "3"]
     assert main(argv) == 0
     text = capsys.readouterr().out
-    for stage in ("[1/5] simulator dataset", "[3/5] world model", "[4/5] planning metrics", "[5/5] report"):
+    for stage in ("[1/11] simulator dataset", "[3/11] world model", "[5/11] pseudo-labels", "[7/11] GRPO",
+                  "[10/11] closed-loop navigation", "[11/11] report"):
         assert stage in text
     report = (out / "report.md").read_text()
     metrics = json.loads((out / "wm" / "eval_wm.json").read_text())["metrics"]
-    assert f"{metrics['pe_oracle']:.3f}" in report and "Not yet available" in report
-    assert "closed-loop navigation" in report
+    assert f"{metrics['pe_oracle']:.3f}" in report
+    quality = json.loads((out / "labels" / "labels_train_b.json").read_text())["quality"]
+    assert f"PE {quality['pe']:.3f} m" in report
+    policy_pe = json.loads((out / "policy-grpo" / "eval_policy.json").read_text())["metrics"]["pe"]
+    assert f"| LWM policy + GRPO | {policy_pe:.3f} |" in report
+    nav = json.loads((out / "nav" / "nav.json").read_text())
+    assert set(nav["metrics"]) == {"oracle", "LWM policy + GRPO", "LWM policy", "LWM planner", "BC"}
+    assert all(m["episodes"] == 2 for m in nav["metrics"].values())
+    assert "](nav/maps/episode_000.png)" in report and (out / "nav" / "maps" / "episode_000.png").is_file()
     # a second run skips the finished stages and writes the same numbers
     assert main(argv) == 0
     assert "trained already, skipped" in capsys.readouterr().out

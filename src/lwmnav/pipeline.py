@@ -1,9 +1,9 @@
 """`lwmnav demo`: the main job on the embedded simulator, stage by stage, with a report.
 
-simulator dataset → data check → split → world model → planning metrics → report.
-Pseudo-labels, policy, GRPO and closed-loop navigation join as they are built; the report
-lists them as not yet available rather than printing anything in their place. Every stage is
-resumable: one whose outputs exist is skipped, so an interrupted demo continues.
+simulator dataset → data check → split → world model → planning metrics → pseudo-labels of
+half B → LWM policy → GRPO in the world model → BC baseline → policy metrics → closed-loop
+navigation → report. Every stage is resumable: one whose outputs exist is skipped, so an
+interrupted demo continues where it stopped.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lwmnav.config import ConfigError, field, from_dict, load_yaml, merge, to_dict
-from lwmnav.io import atomic_write_text
+from lwmnav.io import atomic_write_json, atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[2]
-PENDING_STAGES = ["pseudo-labels from half B", "LWM policy", "GRPO in the world model", "closed-loop navigation"]
+DEG = 57.29577951308232
 
 
 @dataclass
@@ -25,12 +25,25 @@ class DemoConfig:
     out: str = field("runs/demo", help="run folder of the demo")
     sim_preset: str = field("configs/sim/default.yaml", help="simulator dataset preset")
     wm_preset: str = field("configs/wm/tiny-p.yaml", help="world-model preset")
-    wm_minutes: float = field(30.0, help="wall-time limit of world-model training (minutes); the preset sets the steps")
+    wm_minutes: float = field(14.0, help="wall-time limit of world-model training (minutes)")
+    label_pairs: int = field(6000, help="half-B (observation, goal) pairs to pseudo-label (0: all)")
+    policy_preset: str = field("configs/policy/lwm-tiny.yaml", help="LWM policy preset")
+    policy_minutes: float = field(6.0, help="wall-time limit of policy training (minutes)")
+    grpo_steps: int = field(150, help="GRPO steps (batches of `train.batch_size` pairs)")
+    grpo_minutes: float = field(4.0, help="wall-time limit of GRPO (minutes)")
+    bc_preset: str = field("configs/policy/bc-tiny.yaml", help="BC baseline preset")
+    bc_minutes: float = field(5.0, help="wall-time limit of BC training (minutes)")
+    nav_episodes: int = field(100, help="closed-loop episodes per navigator in held-out worlds")
+    nav_worlds: int = field(10, help="held-out worlds the episodes are spread over")
+    nav_max_steps: int = field(100, help="control steps per episode")
     seed: int = field(0, help="seed of every stage")
 
     def __post_init__(self) -> None:
-        if self.wm_minutes <= 0:
-            raise ConfigError(f"`wm_minutes` must be > 0. Got {self.wm_minutes}")
+        for name in ("wm_minutes", "policy_minutes", "grpo_minutes", "bc_minutes"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
+        if min(self.nav_episodes, self.nav_worlds, self.nav_max_steps, self.grpo_steps) < 1 or self.label_pairs < 0:
+            raise ConfigError("`nav_episodes`, `nav_worlds`, `nav_max_steps` and `grpo_steps` must be ≥ 1 and `label_pairs` ≥ 0")
 
 
 def _preset(path: str) -> dict:
@@ -38,63 +51,159 @@ def _preset(path: str) -> dict:
     return load_yaml(p if p.is_absolute() or p.exists() else ROOT / p)
 
 
+def _done(run_dir: Path) -> dict | None:
+    """A finished training run's summary, or None (a partial run resumes from its checkpoint)."""
+    summary = run_dir / "summary.json"
+    if summary.is_file():
+        print(f"{run_dir}: trained already, skipped")
+        return json.loads(summary.read_text())
+    return None
+
+
+def _resume(run_dir: Path) -> bool:
+    return (run_dir / "checkpoint" / "state.json").is_file()
+
+
 def run_demo(cfg: DemoConfig) -> Path:
     from lwmnav.data.dataset import NavDataset
     from lwmnav.data.trajectory import check_dataset, read_manifest
+    from lwmnav.eval import policy_metrics as pm
+    from lwmnav.eval.navigate import EvalNavConfig, eval_nav
     from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
+    from lwmnav.label import LabelConfig, label_video, read_labels
     from lwmnav.sim.explore import GenerateConfig, generate_dataset
+    from lwmnav.train.baselines import BCTrainRun, train_bc
+    from lwmnav.train.grpo import GRPORun, train_grpo
+    from lwmnav.train.policy import PolicyTrainRun, train_policy
     from lwmnav.train.wm import WMTrainRun, train_world_model
 
     out = Path(cfg.out)
     data_dir, wm_dir = out / "data", out / "wm"
-    stages = 5
+    labels_path = out / "labels" / "labels_train_b.safetensors"
+    policy_dir, grpo_dir, bc_dir, nav_dir = out / "policy", out / "policy-grpo", out / "bc", out / "nav"
+    names = ["simulator dataset", "data check and split", "world model (train wm)", "planning metrics (eval wm)",
+             "pseudo-labels of half B (label)", "LWM policy (train policy)", "GRPO in the world model (train grpo)",
+             "BC baseline (train bc)", "policy metrics (eval policy)", "closed-loop navigation (eval nav)", "report"]
     timings: dict[str, float] = {}
+    demo_start = time.perf_counter()
 
-    def stage(k: int, name: str) -> float:
-        print(f"\n[{k}/{stages}] {name}", flush=True)
+    def stage(k: int) -> float:
+        elapsed = (time.perf_counter() - demo_start) / 60
+        print(f"\n[{k}/{len(names)}] {names[k - 1]}  (demo at {elapsed:.1f} min)", flush=True)
         return time.perf_counter()
 
-    t = stage(1, "simulator dataset")
+    def trained(preset: str, overrides: dict) -> dict:
+        return merge(_preset(preset), overrides)
+
+    t = stage(1)
     gen = from_dict(GenerateConfig, merge(_preset(cfg.sim_preset), {"out": str(data_dir), "seed": cfg.seed}))
     generation = generate_dataset(gen)
     timings["dataset"] = time.perf_counter() - t
 
-    t = stage(2, "data check and split")
+    t = stage(2)
     report = check_dataset(data_dir)
     print(report.summary())
     if report.errors:
         raise RuntimeError(f"{data_dir}: the generated dataset has {len(report.errors)} error(s); see above")
-    manifest = read_manifest(data_dir)
-    if not manifest.splits:
+    if not read_manifest(data_dir).splits:
         NavDataset(data_dir, split_seed=cfg.seed).write_splits(seed=cfg.seed)
-    splits = NavDataset(data_dir).splits
+    ds = NavDataset(data_dir)
+    splits = ds.splits
     print(f"splits: test {len(splits.test)}, half A {len(splits.train_a)}, half B {len(splits.train_b)} trajectories")
     timings["check"] = time.perf_counter() - t
 
-    t = stage(3, "world model (train wm)")
-    run = from_dict(
-        WMTrainRun,
-        merge(_preset(cfg.wm_preset), {"data": {"dataset": str(data_dir)}, "train": {"out": str(wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed}}),
-    )
-    if (wm_dir / "summary.json").is_file():
-        print(f"{wm_dir}: trained already, skipped")
-        wm_summary = json.loads((wm_dir / "summary.json").read_text())
-    else:
-        run.train.resume = (wm_dir / "checkpoint" / "state.json").is_file()
+    t = stage(3)
+    wm_summary = _done(wm_dir)
+    if wm_summary is None:
+        run = from_dict(WMTrainRun, trained(cfg.wm_preset, {
+            "data": {"dataset": str(data_dir)},
+            "train": {"out": str(wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed, "resume": _resume(wm_dir)}}))
         wm_summary = train_world_model(run)
+    horizon = load_yaml(wm_dir / "world_model.yaml")["horizon"]
     timings["world_model"] = time.perf_counter() - t
 
-    t = stage(4, "planning metrics (eval wm)")
+    t = stage(4)
     eval_json = wm_dir / "eval_wm.json"
-    if eval_json.is_file():
-        result = json.loads(eval_json.read_text())
-    else:
-        result = run_eval_wm(EvalWMConfig(checkpoint=str(wm_dir), dataset=str(data_dir), seed=cfg.seed))
-    table = markdown_table(result["metrics"], "LWM " + Path(cfg.wm_preset).stem)
-    print(table)
+    wm_eval = json.loads(eval_json.read_text()) if eval_json.is_file() else run_eval_wm(
+        EvalWMConfig(checkpoint=str(wm_dir), dataset=str(data_dir), seed=cfg.seed))
+    wm_table = markdown_table(wm_eval["metrics"], "LWM " + Path(cfg.wm_preset).stem)
+    print(wm_table)
     timings["eval_wm"] = time.perf_counter() - t
 
-    t = stage(5, "report")
+    t = stage(5)
+    quality_json = labels_path.with_suffix(".json")
+    if quality_json.is_file() and "quality" in json.loads(quality_json.read_text()):
+        label_summary = json.loads(quality_json.read_text())
+        print(f"{labels_path}: labelled already, skipped")
+    else:
+        label_summary = label_video(LabelConfig(world_model=str(wm_dir), dataset=str(data_dir), max_pairs=cfg.label_pairs,
+                                                seed=cfg.seed, out=str(labels_path)))
+        # Label quality reads half B's true poses: evaluation, kept out of the labelling code.
+        label_summary["quality"] = pm.label_quality(read_labels(labels_path), ds)
+        atomic_write_json(quality_json, label_summary)
+    q = label_summary["quality"]
+    print(f"{label_summary['pairs']} labels, quality against the true poses: PE {q['pe']:.3f} m, OE {q['oe'] * DEG:.1f}°")
+    timings["label"] = time.perf_counter() - t
+
+    t = stage(6)
+    policy_summary = _done(policy_dir)
+    if policy_summary is None:
+        run = from_dict(PolicyTrainRun, trained(cfg.policy_preset, {
+            "data": {"labels": str(labels_path), "dataset": str(data_dir)},
+            "train": {"out": str(policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed, "resume": _resume(policy_dir)}}))
+        policy_summary = train_policy(run)
+    timings["policy"] = time.perf_counter() - t
+
+    t = stage(7)
+    grpo_summary = _done(grpo_dir)
+    if grpo_summary is None:
+        run = from_dict(GRPORun, {
+            "policy": str(policy_dir), "reward_model": str(wm_dir),
+            "data": {"dataset": str(data_dir), "gap_max": horizon},
+            "train": {"out": str(grpo_dir), "max_steps": cfg.grpo_steps, "max_minutes": cfg.grpo_minutes, "seed": cfg.seed,
+                      "lr": 1e-5, "batch_size": 8, "warmup_fraction": 0.0, "eval_every": 25, "workers": 1,
+                      "resume": _resume(grpo_dir)}})
+        grpo_summary = train_grpo(run, pm.true_pe_tracker(str(data_dir), horizon, run.eval.samples))
+    timings["grpo"] = time.perf_counter() - t
+
+    t = stage(8)
+    bc_summary = _done(bc_dir)
+    if bc_summary is None:
+        run = from_dict(BCTrainRun, trained(cfg.bc_preset, {
+            "data": {"dataset": str(data_dir)},
+            "train": {"out": str(bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed, "resume": _resume(bc_dir)}}))
+        bc_summary = train_bc(run)
+    timings["bc"] = time.perf_counter() - t
+
+    t = stage(9)
+    policy_rows = {}
+    for name, run_dir in (("LWM policy", policy_dir), ("LWM policy + GRPO", grpo_dir), ("BC", bc_dir)):
+        path = run_dir / "eval_policy.json"
+        result = json.loads(path.read_text()) if path.is_file() else pm.run_eval_policy(
+            pm.EvalPolicyConfig(checkpoint=str(run_dir), dataset=str(data_dir), horizon=horizon, seed=cfg.seed))
+        policy_rows[name] = result["metrics"]
+    policy_table = pm.TABLE_HEADER + "\n" + "\n".join(pm.markdown_row(n, m) for n, m in policy_rows.items())
+    print(policy_table)
+    timings["eval_policy"] = time.perf_counter() - t
+
+    t = stage(10)
+    nav_json = nav_dir / "nav.json"
+    if nav_json.is_file():
+        nav = json.loads(nav_json.read_text())
+        print(f"{nav_json}: evaluated already, skipped")
+    else:
+        nav = eval_nav(EvalNavConfig(
+            navigators=["oracle", f"LWM policy + GRPO=policy:{grpo_dir}", f"LWM policy=policy:{policy_dir}",
+                        f"LWM planner=planner:{wm_dir}", f"BC=bc:{bc_dir}"],
+            episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(nav_dir),
+            image_size=int(gen.image_size[0]), camera_height_m=gen.camera_height_m, fov_deg=gen.fov_deg, robot_radius_m=gen.robot_radius_m))
+    from lwmnav.eval.navigate import markdown_table as nav_markdown
+
+    nav_table = nav_markdown(nav["metrics"])
+    timings["eval_nav"] = time.perf_counter() - t
+
+    t = stage(11)
+    grpo_eval = grpo_summary.get("eval", [])
     lines = [
         "# lwmnav demo report",
         "",
@@ -115,19 +224,52 @@ def run_demo(cfg: DemoConfig) -> Path:
         f"`{wm_dir}` ({Path(cfg.wm_preset).name}): {wm_summary['steps']} steps, {wm_summary['seconds'] / 60:.1f} min, "
         f"{wm_summary['samples_per_second']:.1f} samples/s.",
         "",
-        table,
+        wm_table,
         "",
-        "## Not yet available",
+        "## Pseudo-labels of half B",
         "",
-        *[f"- {s}" for s in PENDING_STAGES],
+        f"{label_summary['pairs']} (observation, goal) pairs of half B (gap {label_summary['gap_min']}–{label_summary['gap_max']} keyframes) "
+        f"labelled by the world model in {label_summary['seconds']:.0f} s, {label_summary['label_steps']['mean']:.1f} steps per label. "
+        f"Label quality against half B's true poses (read by the evaluation only): PE {q['pe']:.3f} m (median {q['pe_median']:.3f}), "
+        f"OE {q['oe'] * DEG:.1f}°.",
+        "",
+        "## Policies on the test samples",
+        "",
+        f"LWM policy: {policy_summary['steps']} steps on the pseudo-labels ({policy_summary['seconds'] / 60:.1f} min). "
+        f"GRPO: {grpo_summary['steps']} steps ({grpo_summary['seconds'] / 60:.1f} min), reward model `{wm_dir}`. "
+        f"BC: {bc_summary['steps']} steps on half A's true actions ({bc_summary['seconds'] / 60:.1f} min).",
+        "",
+        policy_table,
+        "",
+        "PE/OE score each policy's final waypoint; BC always predicts 8 waypoints, so its final one is 8 steps ahead; "
+        "\"at goal step\" scores the waypoint at the true goal's step instead (information a deployed policy does not have).",
+        "",
+    ]
+    if grpo_eval:
+        lines += [
+            "GRPO true PE on a fixed subset of test samples (evaluation only) during training:",
+            "",
+            "| step | " + " | ".join(str(e["step"]) for e in grpo_eval) + " |",
+            "|---|" + "---|" * len(grpo_eval),
+            "| true PE (m) | " + " | ".join(f"{e['true_pe']:.3f}" for e in grpo_eval) + " |",
+            "",
+        ]
+    lines += [
+        "## Closed-loop navigation in held-out worlds",
+        "",
+        nav_table,
+        "",
+        *[f"![episode {k}]({nav_dir.name}/{p})" for k, p in enumerate(nav.get("maps", []))],
         "",
         "## Wall time per stage",
         "",
         "| stage | seconds |",
         "|---|---|",
         *[f"| {k} | {v:.0f} |" for k, v in timings.items()],
+        f"| total | {sum(timings.values()):.0f} |",
     ]
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
-    print(f"\nreport: {path}")
+    print("\n" + wm_table + "\n\n" + policy_table + "\n\n" + nav_table)
+    print(f"\nreport: {path} (demo took {(time.perf_counter() - demo_start) / 60:.1f} min)")
     return path

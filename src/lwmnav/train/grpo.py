@@ -155,7 +155,7 @@ class GRPOLoss:
             "reward_std": float(rewards.std(dim=1, unbiased=False).mean()),
             "kl": float(kl.detach()),
             "clip_fraction": float(clipped),
-            "entropy": float((entropy * mask).sum() / mask.sum()),
+            "entropy": float((entropy.detach() * mask).sum() / mask.sum()),
             "steps": float(decoded.lengths.float().mean()),
         }
 

@@ -116,6 +116,7 @@ def _cmd_actions_fit(args: argparse.Namespace) -> int:
 def _train_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.train.wm import WMTrainRun
 
+    from lwmnav.train.baselines import BCTrainRun, NoMaDTrainRun
     from lwmnav.train.grpo import GRPORun
     from lwmnav.train.policy import PolicyTrainRun
 
@@ -124,6 +125,9 @@ def _train_commands(sub: argparse._SubParsersAction) -> None:
     _config_command(tsub, "wm", "train a latent world model with counterfactual sequences (SPEC §2)", WMTrainRun, _cmd_train_wm)
     _config_command(tsub, "policy", "train the LWM token policy on a labels file (SPEC §5)", PolicyTrainRun, _cmd_train_policy)
     _config_command(tsub, "grpo", "reinforce a token policy inside a frozen world model (SPEC §6)", GRPORun, _cmd_train_grpo)
+    _config_command(tsub, "bc", "train the BC (ViNT/GNM-like) baseline on half A's true actions (SPEC §5)", BCTrainRun, _cmd_train_bc)
+    _config_command(tsub, "nomad", "train the NoMaD baseline (goal-masked diffusion policy) on half A's true actions (SPEC §5)",
+                    NoMaDTrainRun, _cmd_train_nomad)
 
 
 def _cmd_train_wm(args: argparse.Namespace) -> int:
@@ -173,6 +177,22 @@ def _cmd_train_grpo(args: argparse.Namespace) -> int:
         first, last = s["eval"][0], s["eval"][-1]
         print(f"  true PE on {run.eval.samples} test samples: {first['true_pe']:.3f} m at step {first['step']} → "
               f"{last['true_pe']:.3f} m at step {last['step']}")
+    return 0
+
+
+def _cmd_train_bc(args: argparse.Namespace) -> int:
+    from lwmnav.train.baselines import BCTrainRun, train_bc
+
+    run = config_from_args(BCTrainRun, args)
+    _print_train_summary(run.train.out, train_bc(run))
+    return 0
+
+
+def _cmd_train_nomad(args: argparse.Namespace) -> int:
+    from lwmnav.train.baselines import NoMaDTrainRun, train_nomad
+
+    run = config_from_args(NoMaDTrainRun, args)
+    _print_train_summary(run.train.out, train_nomad(run))
     return 0
 
 

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 import torch.utils.data
 
+from lwmnav.actions import increments as _increments
 from lwmnav.data.dataset import LabeledTrajectories, UnlabeledTrajectories, WaypointIndex
 from lwmnav.data.trajectory import DataError
 
@@ -196,3 +197,61 @@ def make_loader(dataset, batch_size: int, workers: int = 0, shuffle: bool = True
         drop_last=drop_last,
         **kwargs,
     )
+
+
+# ---------------------------------------------------------------------------------------
+# Ground-truth actions for the behaviour-cloning baselines (BC, NoMaD; SPEC §5)
+
+class ActionSamples(_SeededDataset):
+    """(observation, goal) pairs of a labeled split (half A) with the next ``horizon`` true actions.
+
+    Each item: ``obs`` and ``goal`` images, the goal ``gap`` keyframes ahead (drawn per
+    (seed, epoch, index) in ``[gap_min, min(gap_max, frames left)]``; the temporal-distance
+    label), ``waypoints`` [H, 3] (metres, robot frame of the observation, padded past the
+    trajectory's end), their ``increments`` [H, 2] and ``mask`` [H] (True: a real step).
+    As in GNM/NoMaD the actions are the next H steps whatever the goal's distance.
+    """
+
+    def __init__(
+        self,
+        trajectories: LabeledTrajectories,
+        image: ImageConfig,
+        gap_min: int = 1,
+        gap_max: int = 20,
+        horizon: int = 8,
+        stride: int = 1,
+        seed: int = 0,
+    ):
+        if not 1 <= gap_min <= gap_max:
+            raise ValueError(f"need 1 ≤ gap_min ≤ gap_max; got {gap_min}, {gap_max}")
+        if stride < 1:
+            raise ValueError(f"`stride` must be ≥ 1. Got {stride}")
+        self.index = WaypointIndex(trajectories, horizon, stride=stride, min_future=gap_min)
+        self.image = image
+        self.gap_min, self.gap_max = gap_min, gap_max
+        self.seed = seed
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def pair(self, key: int | tuple[int, int]) -> tuple[int, int, int]:
+        """(trajectory index, observation keyframe, goal keyframe) of an item."""
+        i = self.split_key(key)[1]
+        ti, t = (int(v) for v in self.index.entries[i])
+        left = len(self.index.trajectories[ti]) - 1 - t
+        gap = int(self.rng(key).integers(self.gap_min, min(self.gap_max, left) + 1))
+        return ti, t, t + gap
+
+    def __getitem__(self, key: int | tuple[int, int]) -> dict:
+        i = self.split_key(key)[1]
+        ti, t, g = self.pair(key)
+        traj = self.index.trajectories[ti]
+        wp, mask = self.index.waypoints(i)
+        return {
+            "obs": to_tensor(load_image(traj.image_path(t), self.image), self.image),
+            "goal": to_tensor(load_image(traj.image_path(g), self.image), self.image),
+            "waypoints": torch.from_numpy(wp.astype(np.float32)),
+            "increments": torch.from_numpy(_increments(wp).astype(np.float32)),
+            "mask": torch.from_numpy(mask),
+            "gap": torch.tensor(g - t, dtype=torch.int64),
+        }

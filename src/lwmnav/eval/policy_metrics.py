@@ -112,6 +112,7 @@ def run_eval_policy(cfg: EvalPolicyConfig) -> dict:
     policy = load_policy_run(run)
     ds = NavDataset(cfg.dataset)
     samples, samples_path = standard_samples(cfg, ds, cfg.horizon)
+    torch.manual_seed(cfg.seed)  # sampling policies (NoMaD) draw from the global generator
     metrics = evaluate_policy(policy, ds, samples, cfg.split, cfg.batch_size)
     result = {"checkpoint": str(run), "dataset": str(cfg.dataset), "samples_file": str(samples_path), "config": to_dict(cfg), "metrics": metrics}
     out = Path(cfg.out) if cfg.out else run / "eval_policy.json"

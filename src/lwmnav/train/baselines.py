@@ -1,0 +1,180 @@
+"""`lwmnav train bc` and `lwmnav train nomad`: the baseline policies on half A's true actions (SPEC §5).
+
+Both read (observation, goal, next-H waypoints, gap) samples from half A
+(:class:`lwmnav.data.loader.ActionSamples`) and train through the shared loop
+(:func:`lwmnav.train.trainer.train`). A run folder holds ``model.safetensors``,
+``baseline.yaml`` (which baseline, and its model config: all :func:`load_baseline` needs),
+``config.yaml`` (the whole run), a resumable ``checkpoint/`` and TensorBoard logs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from lwmnav.config import ConfigError, field, from_dict, load_yaml, save_config, to_dict
+from lwmnav.data.dataset import NavDataset
+from lwmnav.data.loader import ActionSamples, ImageConfig
+from lwmnav.models.baselines.bc import BCConfig, BCPolicy, bc_loss
+from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDPolicy, nomad_loss
+from lwmnav.train.trainer import MODEL_FILE, TrainConfig, load_weights, train
+
+MODEL_CONFIG_FILE = "baseline.yaml"
+KINDS = {"bc": (BCConfig, BCPolicy), "nomad": (NoMaDConfig, NoMaDPolicy)}
+
+
+@dataclass
+class PolicyDataConfig:
+    dataset: str = field("", help="dataset folder (half A's poses are used)")
+    gap_min: int = field(1, help="smallest goal gap in keyframes (the temporal-distance label)")
+    gap_max: int = field(20, help="largest goal gap in keyframes (GNM/NoMaD: 20)")
+    stride: int = field(1, help="use every `stride`-th keyframe as an observation")
+    crop_aspect: float = field(0.0, help="centre-crop to this width/height before resizing (0: none; NoMaD uses 4/3)")
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.gap_min <= self.gap_max:
+            raise ConfigError(
+                f"`data.gap_min`/`data.gap_max` must satisfy 1 ≤ gap_min ≤ gap_max. Got {self.gap_min}, {self.gap_max}"
+            )
+        if self.stride < 1:
+            raise ConfigError(f"`data.stride` must be ≥ 1. Got {self.stride}")
+        if self.crop_aspect < 0:
+            raise ConfigError(f"`data.crop_aspect` must be ≥ 0. Got {self.crop_aspect}")
+
+
+@dataclass
+class BCLossConfig:
+    distance_weight: float = field(
+        0.01, help="λ: weight of the temporal-distance MSE (keyframes²) beside the waypoint MSE (GNM: 1e-2)"
+    )
+
+    def __post_init__(self) -> None:
+        if self.distance_weight < 0:
+            raise ConfigError(f"`loss.distance_weight` must be ≥ 0. Got {self.distance_weight}")
+
+
+@dataclass
+class NoMaDLossConfig:
+    distance_weight: float = field(0.01, help="λ: weight of the temporal-distance MSE (keyframes²) beside the noise MSE")
+    goal_mask_prob: float = field(0.5, help="probability that a sample's goal is masked during training (NoMaD: 0.5)")
+
+    def __post_init__(self) -> None:
+        if self.distance_weight < 0:
+            raise ConfigError(f"`loss.distance_weight` must be ≥ 0. Got {self.distance_weight}")
+        if not 0.0 <= self.goal_mask_prob <= 1.0:
+            raise ConfigError(f"`loss.goal_mask_prob` must be in [0, 1]. Got {self.goal_mask_prob}")
+
+
+def _check_run(data: PolicyDataConfig, train_cfg: TrainConfig) -> None:
+    if not data.dataset:
+        raise ConfigError("`data.dataset` must name a dataset folder. Got ''")
+    if not train_cfg.out:
+        raise ConfigError("`train.out` must name a run folder. Got ''")
+
+
+@dataclass
+class BCTrainRun:
+    """Everything `lwmnav train bc` needs; saved as the run's config.yaml."""
+
+    data: PolicyDataConfig = field(default_factory=PolicyDataConfig, help="data")
+    model: BCConfig = field(default_factory=BCConfig, help="model")
+    loss: BCLossConfig = field(default_factory=BCLossConfig, help="loss")
+    train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
+
+    def __post_init__(self) -> None:
+        _check_run(self.data, self.train)
+
+
+@dataclass
+class NoMaDTrainRun:
+    """Everything `lwmnav train nomad` needs; saved as the run's config.yaml."""
+
+    data: PolicyDataConfig = field(default_factory=PolicyDataConfig, help="data")
+    model: NoMaDConfig = field(default_factory=NoMaDConfig, help="model")
+    loss: NoMaDLossConfig = field(default_factory=NoMaDLossConfig, help="loss")
+    train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
+
+    def __post_init__(self) -> None:
+        _check_run(self.data, self.train)
+
+
+def action_samples(run: BCTrainRun | NoMaDTrainRun) -> ActionSamples:
+    """Half A's samples for a run; sets ``run.model.action_scale`` to the dataset's waypoint spacing."""
+    ds = NavDataset(run.data.dataset)
+    run.model.action_scale = ds.manifest.metric_waypoint_spacing
+    size = run.model.context.encoder.image_size
+    image = ImageConfig(size=(size, size), crop_aspect=run.data.crop_aspect or None)
+    return ActionSamples(
+        ds.labeled("train_a"),
+        image,
+        gap_min=run.data.gap_min,
+        gap_max=run.data.gap_max,
+        horizon=run.model.horizon,
+        stride=run.data.stride,
+        seed=run.train.seed,
+    )
+
+
+def bc_loss_fn(distance_weight: float):
+    def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
+        actions, distance = model(batch["obs"], batch["goal"])
+        scale = getattr(model, "module", model).cfg.action_scale
+        return bc_loss(actions, distance, batch["waypoints"], batch["mask"], batch["gap"], scale, distance_weight)
+
+    return loss_fn
+
+
+def nomad_loss_fn(goal_mask_prob: float, distance_weight: float):
+    def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
+        return nomad_loss(model, batch, goal_mask_prob, distance_weight)
+
+    return loss_fn
+
+
+def _train(run, kind: str, loss_fn) -> dict:
+    out = Path(run.train.out)
+    samples = action_samples(run)
+    torch.manual_seed(run.train.seed)
+    model = KINDS[kind][1](run.model)
+    out.mkdir(parents=True, exist_ok=True)
+    _save_model_config(kind, run.model, out)
+    summary = train(run.train, model, samples, loss_fn, run_config=run, progress_desc=f"train {kind}")
+    summary["train_samples"] = len(samples)
+    summary["parameters"] = sum(p.numel() for p in model.parameters())
+    return summary
+
+
+def train_bc(run: BCTrainRun) -> dict:
+    """Train the BC baseline; returns the trainer's summary plus ``train_samples`` and ``parameters``."""
+    return _train(run, "bc", bc_loss_fn(run.loss.distance_weight))
+
+
+def train_nomad(run: NoMaDTrainRun) -> dict:
+    """Train the NoMaD baseline; returns the trainer's summary plus ``train_samples`` and ``parameters``."""
+    return _train(run, "nomad", nomad_loss_fn(run.loss.goal_mask_prob, run.loss.distance_weight))
+
+
+def _save_model_config(kind: str, cfg: BCConfig | NoMaDConfig, out: Path) -> None:
+    # The trained weights hold the encoders too: loading the run needs no pretrained file.
+    encoder = dataclasses.replace(cfg.context.encoder, weights="")
+    cfg = dataclasses.replace(cfg, context=dataclasses.replace(cfg.context, encoder=encoder))
+    save_config({"kind": kind, "model": to_dict(cfg)}, out / MODEL_CONFIG_FILE)
+
+
+def load_baseline(run_dir: str | Path, device: str = "cpu") -> BCPolicy | NoMaDPolicy:
+    """A trained BC or NoMaD policy from its run folder (``baseline.yaml`` + safetensors weights)."""
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / MODEL_CONFIG_FILE
+    if not cfg_path.is_file():
+        raise FileNotFoundError(f"{cfg_path}: not a BC/NoMaD run folder (no {MODEL_CONFIG_FILE})")
+    saved = load_yaml(cfg_path)
+    kind = saved.get("kind")
+    if kind not in KINDS or not isinstance(saved.get("model"), dict):
+        raise ConfigError(f"{cfg_path}: `kind` must be one of {sorted(KINDS)} with a `model` mapping. Got kind {kind!r}")
+    config_cls, model_cls = KINDS[kind]
+    model = model_cls(from_dict(config_cls, saved["model"], prefix="model."))
+    load_weights(model, run_dir / MODEL_FILE)
+    return model.to(device).eval()

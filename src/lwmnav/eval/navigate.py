@@ -1,0 +1,828 @@
+"""Closed-loop navigation in the embedded simulator (SPEC §7): navigators, episodes, metrics.
+
+The deployment API
+------------------
+A :class:`Navigator` is what runs on a robot, simulated or real::
+
+    nav.reset(goal_image)            # uint8 [H, W, 3]: the picture of where to go
+    while not arrived:
+        waypoints = nav.act(image)   # uint8 [H, W, 3] current view → float [K, 3]
+        follow(waypoints[:2])        # metric (x forward, y left, yaw) in the current robot frame
+
+Learned navigators (:class:`PlannerNavigator`, :class:`PolicyNavigator`) see nothing but the
+images. Privileged ones (the :class:`OracleNavigator`, used to check that the benchmark is
+solvable) also need the simulator's state: the episode runner calls the optional hook
+:meth:`Navigator.bind` with the world, the episode and a function returning the robot's
+current world pose before every episode. Its default does nothing, so a learned navigator
+never overrides it and a real robot never calls it.
+
+The benchmark
+-------------
+Episodes come from :func:`lwmnav.sim.sample_episodes` in held-out worlds (episode ``k`` is
+episode ``k // worlds`` of world ``k % worlds``), so every navigator gets the same episodes
+and the same seed gives the same episodes. At each control step the current view is rendered,
+the navigator answers with waypoints, and the robot drives towards the first
+``execute_waypoints`` of them, one after the other, with a proportional heading controller
+(speed and turn-rate limits, turning in place when the target is far off its heading) in
+ticks of ``dt_s`` through :meth:`lwmnav.sim.Robot.step`, so walls and landmarks stop it and
+every contact is counted. A control step ends when the last executed waypoint is reached or
+after ``max_step_time_s``; a collision ends it too (the robot stops on contact, as on a
+bumper, and waits for the next answer). Waypoint yaw is not tracked. The episode ends with
+success as soon as the robot is within ``success_radius_m`` of the goal position (checked
+every tick), or after ``max_steps`` control steps.
+
+Metrics per navigator: SR; SPL = success · L* / max(L*, path taken), L* the episode's
+shortest-path length on the navigation grid; mean final distance to the goal; collisions per
+episode (contacts: ticks that collide after one that did not); SSIM of the last view to the
+goal image; median and p90 time of one ``act`` call. LPIPS is not computed: it needs
+pretrained backbone and calibration weights that nothing here ships.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Literal, Mapping, NamedTuple, Sequence
+
+import numpy as np
+import torch
+
+from lwmnav.actions import CandidateSet, to_robot_frame, to_world_frame
+from lwmnav.config import ConfigError, field, load_yaml, to_dict
+from lwmnav.data.loader import ImageConfig, to_tensor
+from lwmnav.io import atomic_write_json, atomic_write_text
+from lwmnav.models.policy_api import WaypointPolicy
+from lwmnav.sim.episodes import Episode, EpisodeConfig, sample_episodes
+from lwmnav.sim.world import (
+    TRAIN_SEED_COUNT,
+    Camera,
+    Renderer,
+    Robot,
+    World,
+    WorldConfig,
+    generate_world,
+    held_out_world_seed,
+    train_world_seed,
+    wrap_angle,
+)
+
+PoseFn = Callable[[], Sequence[float]]
+
+
+# ---------------------------------------------------------------------------------------
+# Navigators
+
+
+def check_image(image: np.ndarray, what: str = "image") -> np.ndarray:
+    """Validate a camera image: uint8 [H, W, 3]."""
+    image = np.asarray(image)
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"{what} must be uint8 [H, W, 3]; got {image.dtype} {list(image.shape)}")
+    return image
+
+
+def prepare_image(image: np.ndarray, size: int, crop_aspect: float | None = None) -> torch.Tensor:
+    """uint8 [H, W, 3] → normalised [3, size, size], as :func:`lwmnav.data.loader.load_image`
+    prepares training frames (centre-crop to ``crop_aspect``, bilinear resize)."""
+    from PIL import Image
+
+    image = check_image(image)
+    cfg = ImageConfig(size=(size, size), crop_aspect=crop_aspect)
+    h, w = image.shape[:2]
+    if crop_aspect is not None:
+        if w / h > crop_aspect:
+            cw = int(round(h * crop_aspect))
+            left = (w - cw) // 2
+            image = image[:, left : left + cw]
+        else:
+            ch = int(round(w / crop_aspect))
+            top = (h - ch) // 2
+            image = image[top : top + ch]
+    if image.shape[:2] != (size, size):
+        image = np.array(Image.fromarray(np.ascontiguousarray(image)).resize((size, size), Image.BILINEAR))
+    elif not image.flags.writeable:
+        image = image.copy()  # torch.from_numpy wants a writable array
+    return to_tensor(image, cfg)
+
+
+class Navigator:
+    """Image-goal navigation behind one interface, for the simulator and for a real robot.
+
+    * :meth:`reset` starts a new task with the goal image (uint8 [H, W, 3]).
+    * :meth:`act` takes the current camera image (uint8 [H, W, 3]) and returns waypoints
+      float [K, 3], K ≥ 1: metric (x forward, y left, yaw) in the robot frame of that image
+      (:mod:`lwmnav.actions`). The caller drives towards the first few of them and calls
+      :meth:`act` again.
+    * :meth:`bind` (optional, simulator only) hands a privileged navigator the ground truth.
+
+    Subclasses implement :meth:`reset` and :meth:`act`; only privileged ones override
+    :meth:`bind`.
+    """
+
+    #: True for navigators that need :meth:`bind` (they cannot run on a real robot).
+    privileged: bool = False
+
+    def bind(self, world: World, episode: Episode, pose: PoseFn) -> None:
+        """Called by the simulator's episode runner before :meth:`reset` of every episode:
+        the world, the episode (start, goal, shortest path) and ``pose()``, the robot's
+        current world pose (x, y, yaw). Learned navigators ignore it (the default)."""
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+class StillNavigator(Navigator):
+    """Never moves: answers every view with one zero waypoint (the lower bound)."""
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        check_image(goal_image, "goal_image")
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        check_image(image)
+        return np.zeros((1, 3))
+
+
+class OracleNavigator(Navigator):
+    """Follows the navigation grid's shortest path to the goal (privileged: needs :meth:`bind`).
+
+    One Dijkstra run from the goal cell per episode (steps near walls cost more, so the path
+    keeps to the middle of doorways); each :meth:`act` reads the path from the robot's
+    current cell, shortcuts it where the straight line keeps ``comfort_m`` of clearance, and
+    returns ``waypoints`` points ``spacing_m`` apart along it. It succeeds on every sampled
+    episode (the benchmark is solvable). Its SPL comes out at 1: the reference length is the
+    8-connected grid path to the goal, a little longer than the shortcut path it drives, and
+    it stops ``success_radius_m`` short of the goal.
+    """
+
+    privileged = True
+
+    def __init__(self, robot_radius_m: float = 0.25, margin_m: float = 0.05, comfort_m: float = 0.3,
+                 spacing_m: float = 0.2, waypoints: int = 8):
+        if spacing_m <= 0 or waypoints < 1:
+            raise ValueError(f"need spacing_m > 0 and waypoints ≥ 1. Got {spacing_m}, {waypoints}")
+        self.robot_radius_m = robot_radius_m
+        self.margin_m = margin_m
+        self.comfort_m = comfort_m
+        self.spacing_m = spacing_m
+        self.waypoints = waypoints
+        self._pose: PoseFn | None = None
+
+    def bind(self, world: World, episode: Episode, pose: PoseFn) -> None:
+        self._grid = world.nav_grid(self.robot_radius_m, self.margin_m)
+        goal_cell = self._grid.cell_of(*episode.goal[:2])
+        if not self._grid.is_free_cell(*goal_cell):
+            goal_cell = self._grid.nearest_free_cell(*episode.goal[:2])
+        self._tree = self._grid.paths_from(goal_cell, comfort_m=self.comfort_m)
+        self._goal = np.asarray(episode.goal[:2], dtype=np.float64)
+        self._pose = pose
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        check_image(goal_image, "goal_image")
+        if self._pose is None:
+            raise RuntimeError("OracleNavigator is privileged: the episode runner must call bind(world, episode, pose) first")
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        check_image(image)
+        if self._pose is None:
+            raise RuntimeError("OracleNavigator is privileged: the episode runner must call bind(world, episode, pose) first")
+        x, y, yaw = (float(v) for v in self._pose())
+        grid = self._grid
+        cell = grid.nearest_free_cell(x, y, max_m=1.5)
+        if cell is None or not np.isfinite(self._tree.distance[cell]):
+            points = np.array([[x, y], self._goal])  # off the grid: head straight for the goal
+        else:
+            path = self._tree.path_to(cell)[0][::-1]  # robot's cell → goal
+            # Only the stretch the waypoints reach matters (plus room for shortcuts).
+            steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
+            reach = int(np.searchsorted(np.cumsum(steps), self.waypoints * self.spacing_m + 2.0)) + 1
+            points = np.vstack([[x, y], path[1 : reach + 1]]) if len(path) > 1 else np.vstack([[x, y], path])
+            points = grid.shortcut(points, min_clearance=grid.robot_radius + min(self.comfort_m, 0.2))
+        xy = _resample(points, self.spacing_m, self.waypoints)
+        delta = np.diff(np.vstack([[x, y], xy]), axis=0)
+        heading = np.arctan2(delta[:, 1], delta[:, 0])
+        for j in range(1, len(heading)):  # points piled up at the goal keep the last heading
+            if not delta[j].any():
+                heading[j] = heading[j - 1]
+        return to_robot_frame(np.array([x, y]), yaw, xy, heading)
+
+
+def _resample(points: np.ndarray, spacing: float, count: int) -> np.ndarray:
+    """``count`` points every ``spacing`` metres along a polyline from its first point (the
+    last ones stay at its end)."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    cumulative = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.minimum(spacing * np.arange(1, count + 1), cumulative[-1])
+    return np.stack([np.interp(s, cumulative, points[:, 0]), np.interp(s, cumulative, points[:, 1])], axis=1)
+
+
+class PlannerNavigator(Navigator):
+    """A world model planning every step: the best (i*, j*) of the candidate sequences
+    (:meth:`lwmnav.models.world_model.WorldModel.plan`), i.e. candidate i* up to step j*.
+
+    Images are resized to the model's ``cfg.encoder.image_size`` (centre-cropped first to
+    ``crop_aspect`` when the model was trained so). The goal image is prepared once per
+    :meth:`reset`; :attr:`last_plan` keeps the latest plan (scores included).
+    """
+
+    def __init__(self, world_model: torch.nn.Module, candidates: CandidateSet | np.ndarray | torch.Tensor,
+                 device: str = "cpu", crop_aspect: float | None = None):
+        self.model = world_model.to(device).eval()
+        seqs = candidates.sequences if isinstance(candidates, CandidateSet) else candidates
+        seqs = torch.as_tensor(np.asarray(seqs) if not isinstance(seqs, torch.Tensor) else seqs).float()
+        if seqs.dim() != 3 or seqs.shape[-1] != 3:
+            raise ValueError(f"candidates must be [M, H, 3]; got {list(seqs.shape)}")
+        self.candidates = seqs.to(device)
+        self.device = device
+        self.crop_aspect = crop_aspect
+        self.image_size = int(world_model.cfg.encoder.image_size)
+        self._goal: torch.Tensor | None = None
+        self.last_plan = None
+
+    def _tensor(self, image: np.ndarray) -> torch.Tensor:
+        return prepare_image(image, self.image_size, self.crop_aspect).to(self.device)
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        self._goal = self._tensor(check_image(goal_image, "goal_image"))
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        if self._goal is None:
+            raise RuntimeError("call reset(goal_image) before act(image)")
+        plan = self.model.plan(self._tensor(image), self._goal, self.candidates)
+        self.last_plan = plan
+        return plan.waypoints.detach().cpu().double().numpy()
+
+
+class PolicyNavigator(Navigator):
+    """Any :class:`lwmnav.models.policy_api.WaypointPolicy` (LWM policy, BC, NoMaD): its
+    real waypoints ``waypoints[0, :lengths[0]]`` for the current view and the goal."""
+
+    def __init__(self, policy: WaypointPolicy, device: str = "cpu", crop_aspect: float | None = None):
+        if not isinstance(policy, WaypointPolicy):
+            raise TypeError(f"policy must have `image_size` and `predict(obs, goal)`; got {type(policy).__name__}")
+        if isinstance(policy, torch.nn.Module):
+            policy = policy.to(device).eval()
+        self.policy = policy
+        self.device = device
+        self.crop_aspect = crop_aspect
+        self._goal: torch.Tensor | None = None
+
+    def _tensor(self, image: np.ndarray) -> torch.Tensor:
+        return prepare_image(image, int(self.policy.image_size), self.crop_aspect).to(self.device)
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        self._goal = self._tensor(check_image(goal_image, "goal_image"))[None]
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        if self._goal is None:
+            raise RuntimeError("call reset(goal_image) before act(image)")
+        with torch.no_grad():
+            out = self.policy.predict(self._tensor(image)[None], self._goal)
+        n = max(1, int(out.lengths[0]))
+        return out.waypoints[0, :n].detach().cpu().double().numpy()
+
+
+# ---------------------------------------------------------------------------------------
+# Navigator specs (the command line's --navigators)
+
+NAVIGATOR_SPECS = (
+    "oracle",
+    "still",
+    "planner:RUN_DIR",
+    "policy:RUN_DIR",
+    "bc:RUN_DIR",
+    "nomad:RUN_DIR",
+)
+_POLICY_KINDS = ("policy", "bc", "nomad")
+
+
+def _spec_error(spec: str, why: str) -> ConfigError:
+    return ConfigError(
+        f"navigator spec {spec!r}: {why}. Valid forms: {', '.join(NAVIGATOR_SPECS)}, each optionally "
+        f"prefixed with NAME= (e.g. lwm-planner=planner:runs/demo/wm)"
+    )
+
+
+def _run_crop_aspect(run_dir: Path) -> float | None:
+    cfg = run_dir / "config.yaml"
+    if not cfg.is_file():
+        return None
+    data = load_yaml(cfg).get("data", {})
+    crop = data.get("crop_aspect") if isinstance(data, dict) else None
+    return float(crop) if crop else None
+
+
+def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0.25) -> tuple[str, Navigator]:
+    """A navigator from its spec, and its name.
+
+    Specs: ``oracle``, ``still``, ``planner:RUN_DIR`` (a world-model run folder from
+    ``lwmnav train wm``: its model and candidate set), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
+    ``nomad:RUN_DIR`` (a policy run folder, loaded by
+    :func:`lwmnav.train.policy.load_policy_run`). ``NAME=SPEC`` names it; the default name
+    is ``oracle``, ``still`` or ``KIND:<run folder name>``.
+    """
+    raw = spec.strip()
+    name = ""
+    if "=" in raw and ":" not in raw.split("=", 1)[0]:  # NAME=SPEC (a run folder may hold '=')
+        name, raw = (part.strip() for part in raw.split("=", 1))
+        if not name:
+            raise _spec_error(spec, "the name before '=' is empty")
+    kind, _, arg = raw.partition(":")
+    kind = kind.strip().lower()
+    if kind in ("oracle", "still"):
+        if arg:
+            raise _spec_error(spec, f"`{kind}` takes no run folder")
+        nav: Navigator = OracleNavigator(robot_radius_m=robot_radius_m) if kind == "oracle" else StillNavigator()
+        return name or kind, nav
+    if kind not in ("planner", *_POLICY_KINDS):
+        raise _spec_error(spec, f"unknown navigator kind {kind!r}")
+    if not arg.strip():
+        raise _spec_error(spec, f"`{kind}` needs a run folder after the colon")
+    run_dir = Path(arg.strip())
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"navigator spec {spec!r}: run folder {run_dir} does not exist")
+    default_name = f"{kind}:{run_dir.name}"
+    if kind == "planner":
+        from lwmnav.train.vocabulary import CANDIDATES_FILE
+        from lwmnav.train.wm import load_world_model
+
+        model = load_world_model(run_dir, device)
+        candidates = CandidateSet.load(run_dir / CANDIDATES_FILE)
+        return name or default_name, PlannerNavigator(model, candidates, device, _run_crop_aspect(run_dir))
+    try:
+        from lwmnav.train.policy import load_policy_run
+    except ImportError as exc:
+        raise _spec_error(spec, f"policy runs cannot be loaded in this build (lwmnav.train.policy: {exc})") from None
+    policy = load_policy_run(run_dir)
+    return name or default_name, PolicyNavigator(policy, device, _run_crop_aspect(run_dir))
+
+
+# ---------------------------------------------------------------------------------------
+# Config
+
+
+@dataclass
+class NavConfig:
+    """Closed-loop navigation benchmark in the embedded simulator (SPEC §7).
+
+    Attributes:
+        episodes: episodes per navigator; episode k is episode k // worlds of world k % worlds.
+        worlds: number of worlds the episodes are spread over.
+        first_world: index of the first world within its seed range.
+        held_out: held-out world seeds (≥ 1 000 000); false uses training worlds (to measure
+            the generalisation gap).
+        min_m / max_m: range of the start→goal shortest-path distance.
+        goal_heading: goal yaw: "arrival" faces along the shortest path's last step (the view
+            a robot arriving along the path has), "random" draws it.
+        seed: seed of the episode draw (same seed → same episodes).
+        robot_radius_m / margin_m: the disc robot, and the clearance start and goal keep.
+        image_size / camera_height_m / fov_deg: the camera, as in the training dataset.
+        jpeg_quality: the views and the goal image go through JPEG at this quality, as the
+            dataset's keyframes did (0: raw renders).
+        max_steps: control steps (``act`` calls) per episode.
+        execute_waypoints: waypoints of each answer the robot drives through.
+        dt_s: controller tick.
+        max_step_time_s: longest a control step drives before the navigator is asked again.
+        max_speed_mps / max_turn_rate: the robot's limits.
+        heading_gain: ω = gain · heading error (rad/s per rad), clipped to the turn rate.
+        speed_gain: v ≤ gain · distance to the last executed waypoint (slows down onto it).
+        turn_in_place_deg: heading error above which the robot stops and turns in place.
+        waypoint_tolerance_m: a waypoint counts as reached within this distance.
+        success_radius_m: success within this distance of the goal position.
+        maps: top-down PNGs of the first episodes, every navigator's path drawn.
+        out: output folder (nav.json, nav.md, maps/).
+        progress: show a progress bar.
+        world: how worlds are laid out (as in the training dataset).
+    """
+
+    episodes: int = field(100, help="episodes per navigator (spread round-robin over the worlds)")
+    worlds: int = field(10, help="number of worlds the episodes are spread over")
+    first_world: int = field(0, help="index of the first world within its seed range")
+    held_out: bool = field(True, help="use held-out world seeds (>= 1000000); false: training worlds")
+    min_m: float = field(2.0, help="shortest allowed start-goal shortest-path distance (m)")
+    max_m: float = field(8.0, help="longest allowed start-goal shortest-path distance (m)")
+    goal_heading: Literal["arrival", "random"] = field("arrival", help="goal yaw: arrival (along the path's last step) or random")
+    seed: int = field(0, help="seed of the episode draw (same seed, same episodes)")
+    robot_radius_m: float = field(0.25, help="radius (m) of the disc robot")
+    margin_m: float = field(0.05, help="clearance (m) beyond the radius that start and goal keep")
+    image_size: int = field(64, help="rendered view size (px, square); navigators resize to their model's")
+    camera_height_m: float = field(0.5, help="camera height (m), as in the training dataset")
+    fov_deg: float = field(90.0, help="vertical field of view (deg), as in the training dataset")
+    jpeg_quality: int = field(95, help="JPEG quality the views go through, as the dataset's keyframes (0: raw)")
+    max_steps: int = field(100, help="control steps (act calls) per episode")
+    execute_waypoints: int = field(2, help="waypoints of each answer the robot drives through")
+    dt_s: float = field(0.1, help="controller tick (s)")
+    max_step_time_s: float = field(2.0, help="longest (s) a control step drives before the navigator is asked again")
+    max_speed_mps: float = field(0.5, help="top speed (m/s)")
+    max_turn_rate: float = field(1.5, help="top turn rate (rad/s)")
+    heading_gain: float = field(2.0, help="turn rate per radian of heading error (1/s)")
+    speed_gain: float = field(1.5, help="speed per metre to the last executed waypoint (1/s)")
+    turn_in_place_deg: float = field(60.0, help="heading error (deg) above which the robot turns in place")
+    waypoint_tolerance_m: float = field(0.1, help="a waypoint counts as reached within this distance (m)")
+    success_radius_m: float = field(0.5, help="success within this distance (m) of the goal position")
+    maps: int = field(4, help="top-down PNGs of the first episodes with every navigator's path")
+    out: str = field("runs/eval-nav", help="output folder (nav.json, nav.md, maps/)")
+    progress: bool = field(True, help="show a progress bar")
+    world: WorldConfig = field(default_factory=WorldConfig, help="how worlds are laid out")
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "worlds", "max_steps", "execute_waypoints"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"`{name}` must be ≥ 1. Got {getattr(self, name)}")
+        for name in ("first_world", "seed", "maps", "margin_m"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"`{name}` must be ≥ 0. Got {getattr(self, name)}")
+        if self.goal_heading not in ("arrival", "random"):
+            raise ConfigError(f"`goal_heading` must be one of ['arrival', 'random']. Got {self.goal_heading!r}")
+        if not 0 <= self.min_m <= self.max_m or self.max_m <= 0:
+            raise ConfigError(f"`min_m` and `max_m` must satisfy 0 ≤ min_m ≤ max_m, max_m > 0. Got {self.min_m}, {self.max_m}")
+        if not 0.05 <= self.robot_radius_m <= 0.5:
+            raise ConfigError(f"`robot_radius_m` must be in [0.05, 0.5]. Got {self.robot_radius_m}")
+        if not 16 <= self.image_size <= 1024:
+            raise ConfigError(f"`image_size` must be in [16, 1024] pixels. Got {self.image_size}")
+        if not 0.05 <= self.camera_height_m <= 2.0:
+            raise ConfigError(f"`camera_height_m` must be in [0.05, 2.0]. Got {self.camera_height_m}")
+        if not 10 <= self.fov_deg <= 150:
+            raise ConfigError(f"`fov_deg` must be in [10, 150]. Got {self.fov_deg}")
+        if not 0 <= self.jpeg_quality <= 100:
+            raise ConfigError(f"`jpeg_quality` must be in [0, 100] (0: raw renders). Got {self.jpeg_quality}")
+        if not 0 < self.dt_s <= 0.5:
+            raise ConfigError(f"`dt_s` must be in (0, 0.5]. Got {self.dt_s}")
+        if self.max_step_time_s < self.dt_s:
+            raise ConfigError(f"`max_step_time_s` must be ≥ `dt_s` ({self.dt_s}). Got {self.max_step_time_s}")
+        for name in ("max_speed_mps", "max_turn_rate", "heading_gain", "speed_gain", "waypoint_tolerance_m", "success_radius_m"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
+        if not 0 < self.turn_in_place_deg <= 180:
+            raise ConfigError(f"`turn_in_place_deg` must be in (0, 180]. Got {self.turn_in_place_deg}")
+        if not self.held_out and self.first_world + self.worlds > TRAIN_SEED_COUNT:
+            raise ConfigError(f"`first_world` + `worlds` must be ≤ {TRAIN_SEED_COUNT} for training worlds. "
+                              f"Got {self.first_world + self.worlds}")
+
+    @property
+    def camera(self) -> Camera:
+        return Camera(height_m=self.camera_height_m, fov_deg=self.fov_deg)
+
+    def episode_config(self, count: int) -> EpisodeConfig:
+        return EpisodeConfig(count=count, min_m=self.min_m, max_m=self.max_m, seed=self.seed,
+                             robot_radius_m=self.robot_radius_m, margin_m=self.margin_m,
+                             goal_heading=self.goal_heading)
+
+    def world_seeds(self) -> list[int]:
+        seed_of = held_out_world_seed if self.held_out else train_world_seed
+        return [seed_of(self.first_world + k) for k in range(self.worlds)]
+
+
+@dataclass
+class EvalNavConfig(NavConfig):
+    """`lwmnav eval nav`: the navigators (specs, see :func:`build_navigator`) and the benchmark."""
+
+    navigators: list[str] = field(default_factory=lambda: ["oracle", "still"],
+                                  help="navigator specs: oracle, still, planner:RUN, policy:RUN, bc:RUN, nomad:RUN (NAME=SPEC names one)")
+    device: str = field("cpu", help="torch device of the learned navigators")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.navigators:
+            raise ConfigError("`navigators` must list at least one navigator spec. Got []")
+
+
+# ---------------------------------------------------------------------------------------
+# Episodes
+
+
+def nav_episodes(cfg: NavConfig, render_goals: bool = True) -> list[tuple[World, Episode]]:
+    """The benchmark's episodes in order: episode k is episode k // worlds of world k % worlds
+    (goal images rendered at ``cfg.image_size`` when ``render_goals``)."""
+    seeds = cfg.world_seeds()
+    per_world = [len(range(w, cfg.episodes, cfg.worlds)) for w in range(cfg.worlds)]
+    by_world: list[list[Episode]] = []
+    worlds: list[World] = []
+    for w, seed in enumerate(seeds):
+        world = generate_world(seed, cfg.world)
+        worlds.append(world)
+        if per_world[w] == 0:
+            by_world.append([])
+            continue
+        renderer = Renderer(world, cfg.image_size, cfg.camera) if render_goals else None
+        by_world.append(sample_episodes(world, cfg.episode_config(per_world[w]), renderer))
+    return [(worlds[k % cfg.worlds], by_world[k % cfg.worlds][k // cfg.worlds]) for k in range(cfg.episodes)]
+
+
+def _camera_image(image: np.ndarray, quality: int) -> np.ndarray:
+    if not quality:
+        return image
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="JPEG", quality=quality)
+    buf.seek(0)
+    with Image.open(buf) as im:
+        return np.array(im.convert("RGB"))
+
+
+@dataclass
+class EpisodeRecord:
+    """What happened in one episode (poses world frame, metres and radians)."""
+
+    navigator: str
+    episode: int  # position in the benchmark's episode list
+    world_seed: int
+    index: int  # episode index within its world
+    start: list[float]
+    goal: list[float]
+    shortest_path_m: float
+    start_distance_m: float
+    success: bool
+    spl: float
+    steps: int
+    path_length_m: float
+    final_distance_m: float
+    collisions: int  # contacts: ticks that collide after one that did not
+    collision_steps: int  # control steps that ended in a collision
+    ssim: float
+    act_ms_median: float
+    act_ms_p90: float
+    path: list[list[float]]  # pose after every control step, the start first
+    act_ms: list[float] = dataclasses.field(default_factory=list, repr=False)
+
+    def to_json(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d.pop("act_ms")
+        return d
+
+
+class _Drive(NamedTuple):
+    travelled_m: float
+    contacts: int  # ticks that collided after one that did not
+    in_contact: bool  # the last tick collided
+    reached_goal: bool
+
+
+def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarray, in_contact: bool) -> _Drive:
+    """One control step: drive towards ``targets`` [n, 2] (world frame) one after the other.
+
+    It ends when the last target is reached, after ``max_step_time_s``, when the robot is
+    within ``success_radius_m`` of the goal, or on a collision (the robot stops on contact).
+    ``in_contact`` says whether the previous step ended against an obstacle (pushing on
+    against it is not a new contact).
+    """
+    ticks = int(math.ceil(cfg.max_step_time_s / cfg.dt_s - 1e-9))
+    turn_threshold = math.radians(cfg.turn_in_place_deg)
+    k = 0
+    travelled, contacts = 0.0, 0
+    for _ in range(ticks):
+        while k < len(targets) and math.hypot(targets[k, 0] - robot.x, targets[k, 1] - robot.y) < cfg.waypoint_tolerance_m:
+            k += 1
+        if k >= len(targets):
+            break
+        dx, dy = targets[k, 0] - robot.x, targets[k, 1] - robot.y
+        error = wrap_angle(math.atan2(dy, dx) - robot.yaw)
+        omega = max(-cfg.max_turn_rate, min(cfg.max_turn_rate, cfg.heading_gain * error))
+        if abs(error) > turn_threshold:
+            v = 0.0  # turn in place
+        else:
+            v = cfg.max_speed_mps * math.cos(error)
+            if k == len(targets) - 1:
+                v = min(v, cfg.speed_gain * math.hypot(dx, dy))  # slow down onto the last one
+        result = robot.step(v, omega, cfg.dt_s)
+        travelled += result.distance_m
+        if result.collided and not in_contact:
+            contacts += 1
+        in_contact = result.collided
+        if math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y) <= cfg.success_radius_m:
+            return _Drive(travelled, contacts, in_contact, True)
+        if in_contact:
+            break
+    return _Drive(travelled, contacts, in_contact, False)
+
+
+def _ssim(a: np.ndarray, b: np.ndarray) -> float:
+    from skimage.metrics import structural_similarity
+
+    if a.shape != b.shape:
+        from PIL import Image
+
+        a = np.asarray(Image.fromarray(a).resize((b.shape[1], b.shape[0]), Image.BILINEAR))
+    return float(structural_similarity(a, b, channel_axis=2, data_range=255))
+
+
+def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavConfig, renderer: Renderer | None = None,
+                name: str = "", position: int = 0) -> EpisodeRecord:
+    """One closed-loop episode of ``navigator`` (see the module docstring for the rules)."""
+    renderer = renderer or Renderer(world, cfg.image_size, cfg.camera)
+    robot = Robot(world, episode.start, radius=cfg.robot_radius_m)
+    goal_xy = np.asarray(episode.goal[:2], dtype=np.float64)
+    goal_image = episode.goal_image if episode.goal_image is not None else renderer.render(episode.goal)
+    goal_image = _camera_image(goal_image, cfg.jpeg_quality)
+    navigator.bind(world, episode, lambda: robot.pose)
+    navigator.reset(goal_image)
+
+    path = [list(robot.pose)]
+    act_ms: list[float] = []
+    travelled, contacts, collision_steps, in_contact = 0.0, 0, 0, False
+    success = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y) <= cfg.success_radius_m
+    view = _camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
+    steps = 0
+    while not success and steps < cfg.max_steps:
+        t0 = time.perf_counter()
+        waypoints = navigator.act(view)
+        act_ms.append(1000 * (time.perf_counter() - t0))
+        waypoints = np.asarray(waypoints, dtype=np.float64)
+        if waypoints.ndim != 2 or waypoints.shape[1] != 3 or not np.isfinite(waypoints).all():
+            raise ValueError(f"navigator {name or type(navigator).__name__} returned waypoints of shape "
+                             f"{list(waypoints.shape)}; expected finite [K, 3]")
+        steps += 1
+        executed = waypoints[: cfg.execute_waypoints]
+        if len(executed):
+            targets = to_world_frame(np.array(robot.pose[:2]), robot.yaw, executed)[:, :2]
+            drive = _drive(robot, targets, cfg, goal_xy, in_contact)
+            travelled += drive.travelled_m
+            contacts += drive.contacts
+            collision_steps += int(drive.in_contact)
+            in_contact, success = drive.in_contact, drive.reached_goal
+        path.append(list(robot.pose))
+        view = _camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
+    final = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y)
+    shortest = float(episode.shortest_path_m)
+    spl = float(success) * shortest / max(shortest, travelled) if shortest > 0 else float(success)
+    return EpisodeRecord(
+        navigator=name or type(navigator).__name__,
+        episode=position,
+        world_seed=int(episode.world_seed),
+        index=int(episode.index),
+        start=[round(float(v), 4) for v in episode.start],
+        goal=[round(float(v), 4) for v in episode.goal],
+        shortest_path_m=shortest,
+        start_distance_m=float(np.linalg.norm(np.asarray(episode.start[:2]) - goal_xy)),
+        success=bool(success),
+        spl=spl,
+        steps=steps,
+        path_length_m=travelled,
+        final_distance_m=final,
+        collisions=contacts,
+        collision_steps=collision_steps,
+        ssim=_ssim(view, goal_image),
+        act_ms_median=float(np.median(act_ms)) if act_ms else 0.0,
+        act_ms_p90=float(np.percentile(act_ms, 90)) if act_ms else 0.0,
+        path=[[round(float(v), 4) for v in p] for p in path],
+        act_ms=act_ms,
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# Metrics and outputs
+
+
+def nav_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
+    """SR, SPL, final distance, collisions, SSIM and act time of one navigator's episodes."""
+    if not records:
+        raise ValueError("no episodes to score")
+    times = [t for r in records for t in r.act_ms]
+    return {
+        "episodes": len(records),
+        "sr": float(np.mean([r.success for r in records])),
+        "spl": float(np.mean([r.spl for r in records])),
+        "final_distance_m": float(np.mean([r.final_distance_m for r in records])),
+        "start_distance_m": float(np.mean([r.start_distance_m for r in records])),
+        "collisions_per_episode": float(np.mean([r.collisions for r in records])),
+        "ssim": float(np.mean([r.ssim for r in records])),
+        "path_length_m": float(np.mean([r.path_length_m for r in records])),
+        "steps": float(np.mean([r.steps for r in records])),
+        "step_ms_median": float(np.median(times)) if times else 0.0,
+        "step_ms_p90": float(np.percentile(times, 90)) if times else 0.0,
+    }
+
+
+def markdown_table(metrics: Mapping[str, Mapping[str, float]]) -> str:
+    """One row per navigator: SR, SPL, final distance, collisions, SSIM, time per control step."""
+    lines = [
+        "| navigator | SR (%) | SPL | final dist. (m) | collisions / ep. | SSIM | step ms (median) | step ms (p90) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, m in metrics.items():
+        lines.append(
+            f"| {name} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {m['final_distance_m']:.2f} | "
+            f"{m['collisions_per_episode']:.2f} | {m['ssim']:.3f} | {m['step_ms_median']:.1f} | {m['step_ms_p90']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) -> list[str]:
+    split = "held-out" if cfg.held_out else "training"
+    return [
+        f"{cfg.episodes} episodes per navigator in {len(seeds)} {split} worlds (seeds {seeds[0]}…{seeds[-1]}), "
+        f"shortest path {cfg.min_m:g}–{cfg.max_m:g} m, goal heading {cfg.goal_heading}, seed {cfg.seed}; "
+        f"success within {cfg.success_radius_m:g} m in ≤ {cfg.max_steps} control steps, "
+        f"{cfg.execute_waypoints} waypoint(s) executed per step, views {cfg.image_size}×{cfg.image_size} px.",
+        "SPL = success × shortest / max(shortest, path taken); collisions are contacts with walls or landmarks; "
+        "SSIM compares the last view with the goal image; step ms is one `act` call (image in, waypoints out).",
+        *([""] + [f"![{Path(m).stem}]({m})" for m in maps] if maps else []),
+    ]
+
+
+def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[str, Any]:
+    """Run every navigator on the same episodes; write ``nav.json``, ``nav.md`` and maps into
+    ``cfg.out``; print the table. Returns what ``nav.json`` holds."""
+    from tqdm import tqdm
+
+    if not navigators:
+        raise ValueError("no navigators to evaluate")
+    start_time = time.perf_counter()
+    out = Path(cfg.out)
+    episodes = nav_episodes(cfg)
+    records: dict[str, list[EpisodeRecord | None]] = {name: [None] * len(episodes) for name in navigators}
+    bar = tqdm(total=len(episodes) * len(navigators), desc="eval nav", unit="episode", disable=not cfg.progress)
+    # World by world: the shared MiniWorld scene is rebuilt only when the world changes.
+    order = sorted(range(len(episodes)), key=lambda k: (k % cfg.worlds, k))
+    for w in range(cfg.worlds):
+        ks = [k for k in order if k % cfg.worlds == w]
+        if not ks:
+            continue
+        world = episodes[ks[0]][0]
+        renderer = Renderer(world, cfg.image_size, cfg.camera)
+        for name, navigator in navigators.items():
+            bar.set_postfix_str(f"{name}, world {world.seed}")
+            for k in ks:
+                records[name][k] = run_episode(navigator, world, episodes[k][1], cfg, renderer, name, k)
+                bar.update(1)
+    bar.close()
+    done = {name: [r for r in recs if r is not None] for name, recs in records.items()}
+    metrics = {name: nav_metrics(recs) for name, recs in done.items()}
+
+    maps = []
+    for k in range(min(cfg.maps, len(episodes))):
+        maps.append(_draw_episode(out, k, *episodes[k], {name: done[name][k] for name in navigators}))
+    seeds = sorted({ep.world_seed for _, ep in episodes})
+    result = {
+        "config": to_dict(cfg),
+        "navigators": list(navigators),
+        "metrics": metrics,
+        "episodes": [
+            {"episode": k, "world_seed": ep.world_seed, "index": ep.index, "start": ep.start.tolist(), "goal": ep.goal.tolist(),
+             "shortest_path_m": ep.shortest_path_m}
+            for k, (_, ep) in enumerate(episodes)
+        ],
+        "records": [r.to_json() for name in navigators for r in done[name]],
+        "maps": maps,
+        "seconds": time.perf_counter() - start_time,
+    }
+    atomic_write_json(out / "nav.json", result)
+    table = markdown_table(metrics)
+    atomic_write_text(out / "nav.md", "# Closed-loop navigation\n\n" + table + "\n\n"
+                      + "\n".join(_summary_lines(cfg, seeds, maps)) + "\n")
+    print(table)
+    return result
+
+
+def _draw_episode(out: Path, k: int, world: World, episode: Episode, recs: Mapping[str, EpisodeRecord]) -> str:
+    from lwmnav.sim.topdown import render_world_map
+
+    paths = {name: np.asarray(r.path)[:, :2] for name, r in recs.items()}
+    paths["shortest path"] = episode.shortest_path
+    outcome = ", ".join(f"{name} {'reached' if r.success else 'failed'}" for name, r in recs.items())
+    rel = f"maps/episode_{k:03d}.png"
+    render_world_map(world, out / rel, paths, dpi=90,
+                     title=f"episode {k} (world {world.seed}, #{episode.index}), shortest path "
+                           f"{episode.shortest_path_m:.1f} m: {outcome}")
+    return rel
+
+
+def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
+    """`lwmnav eval nav`: build the navigators from their specs and run the benchmark."""
+    navigators: dict[str, Navigator] = {}
+    for spec in cfg.navigators:
+        name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.robot_radius_m)
+        if name in navigators:
+            raise ConfigError(f"`navigators` must have distinct names; {name!r} appears twice (name one with NAME=SPEC)")
+        navigators[name] = nav
+    return run_eval_nav(cfg, navigators)
+
+
+__all__ = [
+    "EvalNavConfig",
+    "EpisodeRecord",
+    "NAVIGATOR_SPECS",
+    "NavConfig",
+    "Navigator",
+    "OracleNavigator",
+    "PlannerNavigator",
+    "PolicyNavigator",
+    "StillNavigator",
+    "build_navigator",
+    "check_image",
+    "eval_nav",
+    "markdown_table",
+    "nav_episodes",
+    "nav_metrics",
+    "prepare_image",
+    "run_episode",
+    "run_eval_nav",
+]

@@ -1,0 +1,371 @@
+"""Closed-loop navigation benchmark: navigators, episodes, controller, metrics, outputs."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import math
+from contextlib import redirect_stdout
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from lwmnav.actions import CandidateSet, to_robot_frame
+from lwmnav.config import ConfigError, add_config_arguments, config_from_args, save_config
+from lwmnav.eval.navigate import (
+    EvalNavConfig,
+    NavConfig,
+    Navigator,
+    OracleNavigator,
+    PlannerNavigator,
+    PolicyNavigator,
+    StillNavigator,
+    build_navigator,
+    eval_nav,
+    nav_episodes,
+    run_episode,
+    run_eval_nav,
+)
+from lwmnav.models.encoders import EncoderConfig
+from lwmnav.models.policy_api import PolicyOutput
+from lwmnav.models.world_model import WorldModel, WorldModelConfig
+from lwmnav.sim import Area, Episode, Landmark, Rect, World, WorldConfig, held_out_world_seed
+from lwmnav.train.trainer import MODEL_FILE, save_weights
+from lwmnav.train.vocabulary import CANDIDATES_FILE
+from lwmnav.train.wm import MODEL_CONFIG_FILE
+
+SMALL_WORLD = WorldConfig(min_rooms=3, max_rooms=4)
+
+
+def small_cfg(tmp_path, **overrides) -> NavConfig:
+    base = dict(episodes=6, worlds=2, world=SMALL_WORLD, image_size=32, min_m=2.0, max_m=6.0,
+                max_steps=60, maps=2, out=str(tmp_path / "nav"), progress=False)
+    base.update(overrides)
+    return NavConfig(**base)
+
+
+class ConstantNavigator(Navigator):
+    """Always answers with the same waypoints (robot frame)."""
+
+    def __init__(self, waypoints):
+        self.waypoints = np.asarray(waypoints, dtype=np.float64)
+
+    def reset(self, goal_image):
+        pass
+
+    def act(self, image):
+        return self.waypoints
+
+
+class FakePolicy:
+    """A WaypointPolicy: two real waypoints ahead, then far-away padding that must be ignored."""
+
+    image_size = 16
+
+    def __init__(self):
+        self.shapes = []
+
+    def predict(self, obs, goal):
+        self.shapes.append((tuple(obs.shape), tuple(goal.shape), float(obs.mean())))
+        b = obs.shape[0]
+        wp = torch.full((b, 4, 3), 100.0)
+        wp[:, 0] = torch.tensor([0.3, 0.05, 0.1])
+        wp[:, 1] = torch.tensor([0.6, 0.1, 0.2])
+        return PolicyOutput(wp, torch.full((b,), 2, dtype=torch.int64))
+
+
+def tiny_world_model() -> WorldModel:
+    torch.manual_seed(0)
+    enc = EncoderConfig(kind="conv", image_size=32, patch_size=8, width=32, depth=1, heads=2)
+    cfg = WorldModelConfig(encoder=enc, goal_prompting="early_fusion", width=32, horizon=6, predictor_layers=1,
+                           discriminator_layers=1, heads=2, ffn=64, action_hidden=32)
+    return WorldModel(cfg).eval()
+
+
+def arc_candidates(count: int = 8, horizon: int = 6, spacing: float = 0.2) -> CandidateSet:
+    """Constant-curvature arcs from hard left to hard right, ``spacing`` m per step."""
+    seqs = np.zeros((count, horizon, 3))
+    for i, kappa in enumerate(np.linspace(-1.5, 1.5, count)):
+        s = spacing * np.arange(1, horizon + 1)
+        theta = kappa * s
+        if abs(kappa) < 1e-9:
+            x, y = s, np.zeros_like(s)
+        else:
+            x, y = np.sin(theta) / kappa, (1 - np.cos(theta)) / kappa
+        seqs[i] = np.stack([x, y, theta], axis=1)
+    return CandidateSet(seqs)
+
+
+def box_room() -> World:
+    """A 10 m x 10 m room centred on the origin with one box at (3, 0)."""
+    room = Area("room", Rect(-5.0, -5.0, 5.0, 5.0), 2.8, "brick_wall", "wood", "ceiling_tiles")
+    box = Landmark("box", "red", 3.0, 0.0, 0.0, math.hypot(0.5, 0.5) / 2, (0.5, 1.0, 0.5), 0)
+    return World(7, WorldConfig(), [room], [box])
+
+
+def box_room_episode(start, goal) -> Episode:
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    straight = np.stack([start[:2], goal[:2]])
+    return Episode(7, 0, start, goal, float(np.linalg.norm(goal[:2] - start[:2])), straight)
+
+
+# ---------------------------------------------------------------------------------------
+# The benchmark end to end
+
+
+def test_benchmark_oracle_succeeds_still_fails_and_outputs_are_written(tmp_path):
+    cfg = small_cfg(tmp_path)
+    policy = FakePolicy()
+    navigators = {
+        "oracle": OracleNavigator(),
+        "still": StillNavigator(),
+        "forward": ConstantNavigator([[1.0, 0.0, 0.0]]),
+        "policy": PolicyNavigator(policy),
+    }
+    with redirect_stdout(io.StringIO()) as printed:
+        result = run_eval_nav(cfg, navigators)
+    m = result["metrics"]
+    records = {name: [r for r in result["records"] if r["navigator"] == name] for name in navigators}
+
+    # The benchmark is solvable: the oracle reaches every goal, efficiently and without contact.
+    assert m["oracle"]["episodes"] == 6 and m["oracle"]["sr"] == 1.0 and m["oracle"]["spl"] > 0.5
+    for r in records["oracle"]:
+        assert r["success"] and r["final_distance_m"] <= cfg.success_radius_m
+        assert 0.5 < r["spl"] <= 1.0
+        assert r["spl"] == pytest.approx(r["shortest_path_m"] / max(r["shortest_path_m"], r["path_length_m"]))
+        assert r["collisions"] == 0 and r["steps"] < cfg.max_steps
+    # Standing still never succeeds: SPL 0, and the robot ends where it started.
+    assert m["still"]["sr"] == 0.0 and m["still"]["spl"] == 0.0
+    for r in records["still"]:
+        assert not r["success"] and r["spl"] == 0.0 and r["steps"] == cfg.max_steps
+        assert r["path_length_m"] == 0.0 and r["collisions"] == 0
+        assert r["final_distance_m"] == pytest.approx(r["start_distance_m"], abs=1e-9)
+        assert r["start_distance_m"] > cfg.success_radius_m
+    assert m["still"]["final_distance_m"] == pytest.approx(m["still"]["start_distance_m"])
+    # Driving straight ahead ends against a wall or a landmark: contacts are counted.
+    assert m["forward"]["collisions_per_episode"] >= 1
+    assert all(r["collisions"] >= 1 and r["collision_steps"] >= 1 for r in records["forward"] if not r["success"])
+    # The policy saw 16 px images (its own size), one view and one goal per call.
+    assert policy.shapes and all(s[:2] == ((1, 3, 16, 16), (1, 3, 16, 16)) for s in policy.shapes)
+    assert sum(r["steps"] for r in records["policy"]) == len(policy.shapes)
+    # Every navigator ran the same episodes.
+    for name in navigators:
+        assert [(r["world_seed"], r["index"], r["start"]) for r in records[name]] == \
+               [(r["world_seed"], r["index"], r["start"]) for r in records["oracle"]]
+    assert all(r["world_seed"] >= held_out_world_seed(0) for r in result["records"])
+
+    # Outputs: nav.json (valid JSON, the same as returned), nav.md, top-down PNGs.
+    out = tmp_path / "nav"
+    saved = json.loads((out / "nav.json").read_text())
+    assert saved["metrics"] == json.loads(json.dumps(m))
+    assert saved["config"]["episodes"] == 6 and len(saved["records"]) == 4 * 6 and len(saved["episodes"]) == 6
+    assert all(len(r["path"]) == r["steps"] + 1 for r in saved["records"])
+    md = (out / "nav.md").read_text()
+    assert "| navigator | SR (%) | SPL |" in md and "| oracle | 100.0 |" in md and "| still | 0.0 | 0.000 |" in md
+    assert "| oracle | 100.0 |" in printed.getvalue()
+    assert saved["maps"] == ["maps/episode_000.png", "maps/episode_001.png"]
+    for rel in saved["maps"]:
+        assert f"]({rel})" in md
+        with Image.open(out / rel) as im:
+            assert im.format == "PNG" and im.size[0] > 300
+            assert len(np.unique(np.asarray(im.convert("RGB")).reshape(-1, 3), axis=0)) > 20
+    assert not list(out.rglob(".*.tmp"))
+    for key in ("ssim", "step_ms_median", "step_ms_p90"):
+        assert all(np.isfinite(v[key]) for v in m.values())
+    assert -1.0 <= m["oracle"]["ssim"] <= 1.0 and m["oracle"]["step_ms_p90"] >= m["oracle"]["step_ms_median"] > 0
+
+
+def test_episodes_are_identical_for_a_seed_and_differ_for_another(tmp_path):
+    def key(cfg):
+        return [(world.seed, ep.index, ep.start.tolist(), ep.goal.tolist(), ep.shortest_path_m)
+                for world, ep in nav_episodes(cfg, render_goals=False)]
+
+    cfg = small_cfg(tmp_path)
+    first = key(cfg)
+    assert first == key(small_cfg(tmp_path))
+    assert key(small_cfg(tmp_path, seed=1)) != first
+    # Round-robin over held-out worlds, and a shorter run is a prefix of a longer one.
+    assert [k[:2] for k in first] == [(held_out_world_seed(k % 2), k // 2) for k in range(6)]
+    assert key(small_cfg(tmp_path, episodes=4)) == first[:4]
+    assert all(2.0 <= k[4] <= 6.0 for k in first)
+    # Goal images are rendered at the goal pose, byte for byte the same.
+    a, b = nav_episodes(small_cfg(tmp_path, episodes=2)), nav_episodes(small_cfg(tmp_path, episodes=2))
+    assert all(x[1].goal_image.shape == (32, 32, 3) and x[1].goal_image.tobytes() == y[1].goal_image.tobytes() for x, y in zip(a, b))
+    # Training worlds on request.
+    assert {w.seed for w, _ in nav_episodes(small_cfg(tmp_path, held_out=False), render_goals=False)} == {0, 1}
+
+
+# ---------------------------------------------------------------------------------------
+# Controller and collisions
+
+
+def test_driving_at_a_wall_counts_one_contact_and_stops_at_the_wall(tmp_path):
+    world = box_room()
+    cfg = small_cfg(tmp_path, max_steps=10, jpeg_quality=0)
+    episode = box_room_episode((0.0, 2.0, 0.0), (-3.0, -3.0, 0.0))
+    record = run_episode(ConstantNavigator([[1.0, 0.0, 0.0]]), world, episode, cfg, name="forward")
+    assert record.steps == 10 and not record.success
+    x, y, _ = record.path[-1]
+    assert 5.0 - 0.25 - 0.01 <= x <= 5.0 - 0.25 and y == pytest.approx(2.0, abs=1e-3)
+    assert record.path_length_m == pytest.approx(4.75, abs=0.01)
+    # One contact (it keeps pushing against the same wall), and every step after it ends there.
+    assert record.collisions == 1
+    first_contact = next(k for k, p in enumerate(record.path) if p[0] > 4.7)
+    assert record.collision_steps == 10 - first_contact + 1
+    assert record.final_distance_m == pytest.approx(math.hypot(x + 3.0, y + 3.0), abs=1e-3)
+
+    # Bumping, driving away and bumping again: two contacts. (This test navigator is
+    # privileged: it reads the pose through bind().)
+    class Bumper(Navigator):
+        def bind(self, world, episode, pose):
+            self.pose, self.target = pose, (6.0, 2.0)
+
+        def reset(self, goal_image):
+            pass
+
+        def act(self, image):
+            x, y, yaw = self.pose()
+            if x > 4.7:
+                self.target = (3.0, 2.0)
+            elif x < 3.2:
+                self.target = (6.0, 2.0)
+            return to_robot_frame(np.array([x, y]), yaw, np.array([self.target]))
+
+    record = run_episode(Bumper(), world, box_room_episode((3.5, 2.0, 0.0), (-3.0, -3.0, 0.0)), cfg)
+    assert record.collisions == 2 and record.collision_steps == 2
+    assert max(p[0] for p in record.path) <= 4.75 + 1e-9
+
+
+def test_only_the_first_waypoints_are_executed_in_the_robot_frame(tmp_path):
+    world = box_room()
+    cfg = small_cfg(tmp_path, max_steps=1, execute_waypoints=2)
+    episode = box_room_episode((-2.0, -2.0, math.pi / 2), (-2.0, 4.0, 0.0))
+    nav = ConstantNavigator([[0.4, 0.0, 0.0], [0.8, 0.0, 0.0], [5.0, 0.0, 0.0]])
+    record = run_episode(nav, world, episode, cfg)
+    x, y, yaw = record.path[-1]
+    # Facing +y: "forward 0.8 m" is +y in the world; it stops within the tolerance of waypoint 2.
+    assert x == pytest.approx(-2.0, abs=1e-6) and 0.8 - cfg.waypoint_tolerance_m - 0.01 <= y + 2.0 <= 0.8
+    assert record.collisions == 0 and record.steps == 1
+    # A waypoint to the left and behind: the robot turns (counter-clockwise) and gets there.
+    cfg = small_cfg(tmp_path, max_steps=1, execute_waypoints=1, max_step_time_s=5.0)
+    record = run_episode(ConstantNavigator([[-0.5, 1.0, 0.0]]), world, box_room_episode((0.0, -3.0, 0.0), (-4.0, 4.0, 0.0)), cfg)
+    x, y, yaw = record.path[1]
+    assert math.hypot(x + 0.5, y + 2.0) <= cfg.waypoint_tolerance_m + 1e-9 and 1.0 < yaw < math.pi
+
+
+# ---------------------------------------------------------------------------------------
+# Navigators
+
+
+def test_planner_navigator_plans_with_the_candidates_every_step(tmp_path):
+    model = tiny_world_model()
+    candidates = arc_candidates()
+    nav = PlannerNavigator(model, candidates)
+    rng = np.random.default_rng(0)
+    nav.reset(rng.integers(0, 256, (48, 48, 3), dtype=np.uint8))  # resized to the model's 32 px
+    waypoints = nav.act(rng.integers(0, 256, (48, 48, 3), dtype=np.uint8))
+    plan = nav.last_plan
+    assert plan.scores.shape == (8, 6)
+    np.testing.assert_allclose(waypoints, candidates.sequences[plan.index, : plan.step + 1], atol=1e-6)
+
+    cfg = small_cfg(tmp_path, episodes=1, max_steps=3, image_size=48)
+    world, episode = nav_episodes(cfg)[0]
+    record = run_episode(nav, world, episode, cfg, name="planner")
+    assert 1 <= record.steps <= 3 and len(record.path) == record.steps + 1
+    assert record.path_length_m > 0  # every candidate drives forward
+    assert record.act_ms_median > 0
+
+    # The same planner from a run folder (what `planner:RUN_DIR` loads), named or not.
+    run = tmp_path / "wm-run"
+    save_config(model.cfg, run / MODEL_CONFIG_FILE)
+    save_weights(model, run / MODEL_FILE)
+    candidates.save(run / CANDIDATES_FILE)
+    name, loaded = build_navigator(f"planner:{run}")
+    assert name == "planner:wm-run" and isinstance(loaded, PlannerNavigator)
+    goal = rng.integers(0, 256, (32, 32, 3), dtype=np.uint8)
+    view = rng.integers(0, 256, (32, 32, 3), dtype=np.uint8)
+    nav.reset(goal)
+    loaded.reset(goal)
+    np.testing.assert_allclose(loaded.act(view), nav.act(view), atol=1e-6)
+    assert build_navigator(f" lwm = planner:{run}")[0] == "lwm"
+
+
+def test_policy_navigator_uses_only_the_real_waypoints():
+    policy = FakePolicy()
+    nav = PolicyNavigator(policy)
+    nav.reset(np.zeros((32, 32, 3), dtype=np.uint8))
+    waypoints = nav.act(np.full((24, 40, 3), 255, dtype=np.uint8))
+    np.testing.assert_allclose(waypoints, [[0.3, 0.05, 0.1], [0.6, 0.1, 0.2]], atol=1e-6)
+    (obs_shape, goal_shape, obs_mean), = policy.shapes
+    assert obs_shape == goal_shape == (1, 3, 16, 16)
+    assert obs_mean > 1.5  # white, ImageNet-normalised
+    with pytest.raises(TypeError, match="predict"):
+        PolicyNavigator(object())
+
+
+def test_navigator_contract_errors():
+    image = np.zeros((32, 32, 3), dtype=np.uint8)
+    with pytest.raises(RuntimeError, match="bind"):
+        OracleNavigator().act(image)
+    with pytest.raises(ValueError, match="uint8"):
+        StillNavigator().act(image.astype(np.float32))
+    with pytest.raises(RuntimeError, match="reset"):
+        PolicyNavigator(FakePolicy()).act(image)
+    assert OracleNavigator.privileged and not StillNavigator.privileged and not PlannerNavigator.privileged
+    world = box_room()
+    cfg = NavConfig(max_steps=2, image_size=32, out="-", progress=False)
+    with pytest.raises(ValueError, match=r"expected finite \[K, 3\]"):
+        run_episode(ConstantNavigator([[1.0, 0.0]]), world, box_room_episode((0, 0, 0), (-3, -3, 0)), cfg)
+    with pytest.raises(ValueError, match="expected finite"):
+        run_episode(ConstantNavigator([[np.nan, 0.0, 0.0]]), world, box_room_episode((0, 0, 0), (-3, -3, 0)), cfg)
+    np.testing.assert_array_equal(StillNavigator().act(image), np.zeros((1, 3)))
+
+
+# ---------------------------------------------------------------------------------------
+# Specs and configs
+
+
+def test_navigator_specs_and_their_errors(tmp_path):
+    assert build_navigator("oracle")[0] == "oracle" and isinstance(build_navigator("oracle")[1], OracleNavigator)
+    assert build_navigator("STILL")[0] == "still"
+    assert build_navigator("baseline=still")[0] == "baseline"
+    with pytest.raises(ConfigError, match=r"unknown navigator kind 'foo'.*Valid forms: oracle, still, planner:RUN_DIR, policy:RUN_DIR, bc:RUN_DIR, nomad:RUN_DIR"):
+        build_navigator("foo")
+    with pytest.raises(ConfigError, match="`planner` needs a run folder"):
+        build_navigator("planner")
+    with pytest.raises(ConfigError, match="`oracle` takes no run folder"):
+        build_navigator("oracle:runs/x")
+    with pytest.raises(ConfigError, match="name before '=' is empty"):
+        build_navigator("=oracle")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        build_navigator(f"bc:{tmp_path / 'missing'}")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="not a world-model run folder"):
+        build_navigator(f"planner:{tmp_path / 'empty'}")
+    with pytest.raises((ValueError, FileNotFoundError)):  # no policy in an empty folder
+        build_navigator(f"nomad:{tmp_path / 'empty'}")
+    with pytest.raises(ConfigError, match="distinct names"):
+        eval_nav(EvalNavConfig(navigators=["still", "still"], out=str(tmp_path / "x")))
+
+
+def test_configs_validate_and_parse_from_flags():
+    with pytest.raises(ConfigError, match=r"`max_steps` must be ≥ 1\. Got 0"):
+        NavConfig(max_steps=0)
+    with pytest.raises(ConfigError, match="`goal_heading` must be one of"):
+        NavConfig(goal_heading="sideways")
+    with pytest.raises(ConfigError, match="`jpeg_quality`"):
+        NavConfig(jpeg_quality=101)
+    with pytest.raises(ConfigError, match="`max_step_time_s` must be ≥ `dt_s`"):
+        NavConfig(dt_s=0.2, max_step_time_s=0.1)
+    with pytest.raises(ConfigError, match="`navigators` must list"):
+        EvalNavConfig(navigators=[])
+    parser = argparse.ArgumentParser()
+    add_config_arguments(parser, EvalNavConfig)
+    args = parser.parse_args(["--navigators", "oracle,lwm=planner:runs/demo/wm", "--episodes", "3",
+                              "--success-radius-m", "0.4", "--world.min-rooms", "3"])
+    cfg = config_from_args(EvalNavConfig, args)
+    assert cfg.navigators == ["oracle", "lwm=planner:runs/demo/wm"]
+    assert cfg.episodes == 3 and cfg.success_radius_m == 0.4 and cfg.world.min_rooms == 3 and cfg.held_out

@@ -29,7 +29,7 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     out = tmp_path / "demo"
     argv = ["demo", "--out", str(out), "--sim-preset", str(tmp_path / "sim.yaml"), "--wm-preset", str(tmp_path / "wm.yaml"),
             "--policy-preset", str(tmp_path / "policy.yaml"), "--bc-preset", str(tmp_path / "bc.yaml"), "--label-pairs", "40",
-            "--grpo-steps", "2", "--nav-episodes", "2", "--nav-worlds", "1", "--nav-max-steps", "3"]
+            "--grpo-steps", "2", "--wm-steps", "0", "--policy-steps", "0", "--nav-episodes", "2", "--nav-worlds", "1", "--nav-max-steps", "3"]
     assert main(argv) == 0
     text = capsys.readouterr().out
     for stage in ("[1/11] simulator dataset", "[3/11] world model", "[5/11] pseudo-labels", "[7/11] GRPO",
@@ -43,7 +43,7 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     policy_pe = json.loads((out / "policy-grpo" / "eval_policy.json").read_text())["metrics"]["pe"]
     assert f"| LWM policy + GRPO | {policy_pe:.3f} |" in report
     nav = json.loads((out / "nav" / "nav.json").read_text())
-    assert set(nav["metrics"]) == {"oracle", "LWM policy + GRPO", "LWM policy", "LWM planner", "BC"}
+    assert set(nav["metrics"]) == {"oracle", "LWM policy + GRPO", "LWM planner", "BC"}
     assert all(m["episodes"] == 2 for m in nav["metrics"].values())
     assert "](nav/maps/episode_000.png)" in report and (out / "nav" / "maps" / "episode_000.png").is_file()
     # a second run skips the finished stages and writes the same numbers

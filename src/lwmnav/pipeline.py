@@ -25,17 +25,21 @@ class DemoConfig:
     out: str = field("runs/demo", help="run folder of the demo")
     sim_preset: str = field("configs/sim/default.yaml", help="simulator dataset preset")
     wm_preset: str = field("configs/wm/tiny-p.yaml", help="world-model preset")
+    wm_steps: int = field(2400, help="world-model training steps (0: the preset's); the cosine schedule spans them")
     wm_minutes: float = field(14.0, help="wall-time limit of world-model training (minutes)")
     label_pairs: int = field(6000, help="half-B (observation, goal) pairs to pseudo-label (0: all)")
     policy_preset: str = field("configs/policy/lwm-tiny.yaml", help="LWM policy preset")
+    policy_steps: int = field(2000, help="policy training steps (0: the preset's)")
     policy_minutes: float = field(6.0, help="wall-time limit of policy training (minutes)")
-    grpo_steps: int = field(150, help="GRPO steps (batches of `train.batch_size` pairs)")
+    grpo_steps: int = field(120, help="GRPO steps (batches of 8 pairs x 8 sampled sequences)")
+    grpo_lr: float = field(5e-5, help="GRPO learning rate")
     grpo_minutes: float = field(4.0, help="wall-time limit of GRPO (minutes)")
     bc_preset: str = field("configs/policy/bc-tiny.yaml", help="BC baseline preset")
+    bc_steps: int = field(0, help="BC training steps (0: the preset's)")
     bc_minutes: float = field(5.0, help="wall-time limit of BC training (minutes)")
     nav_episodes: int = field(100, help="closed-loop episodes per navigator in held-out worlds")
     nav_worlds: int = field(10, help="held-out worlds the episodes are spread over")
-    nav_max_steps: int = field(100, help="control steps per episode")
+    nav_max_steps: int = field(60, help="control steps per episode (each drives ≤ 2 s at ≤ 0.5 m/s)")
     seed: int = field(0, help="seed of every stage")
 
     def __post_init__(self) -> None:
@@ -44,6 +48,8 @@ class DemoConfig:
                 raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
         if min(self.nav_episodes, self.nav_worlds, self.nav_max_steps, self.grpo_steps) < 1 or self.label_pairs < 0:
             raise ConfigError("`nav_episodes`, `nav_worlds`, `nav_max_steps` and `grpo_steps` must be ≥ 1 and `label_pairs` ≥ 0")
+        if min(self.wm_steps, self.policy_steps, self.bc_steps) < 0 or self.grpo_lr <= 0:
+            raise ConfigError("`wm_steps`, `policy_steps` and `bc_steps` must be ≥ 0 and `grpo_lr` > 0")
 
 
 def _preset(path: str) -> dict:
@@ -92,7 +98,9 @@ def run_demo(cfg: DemoConfig) -> Path:
         print(f"\n[{k}/{len(names)}] {names[k - 1]}  (demo at {elapsed:.1f} min)", flush=True)
         return time.perf_counter()
 
-    def trained(preset: str, overrides: dict) -> dict:
+    def trained(preset: str, overrides: dict, steps: int) -> dict:
+        if steps:
+            overrides["train"]["max_steps"] = steps
         return merge(_preset(preset), overrides)
 
     t = stage(1)
@@ -117,7 +125,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     if wm_summary is None:
         run = from_dict(WMTrainRun, trained(cfg.wm_preset, {
             "data": {"dataset": str(data_dir)},
-            "train": {"out": str(wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed, "resume": _resume(wm_dir)}}))
+            "train": {"out": str(wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed, "resume": _resume(wm_dir)}}, cfg.wm_steps))
         wm_summary = train_world_model(run)
     horizon = load_yaml(wm_dir / "world_model.yaml")["horizon"]
     timings["world_model"] = time.perf_counter() - t
@@ -150,7 +158,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     if policy_summary is None:
         run = from_dict(PolicyTrainRun, trained(cfg.policy_preset, {
             "data": {"labels": str(labels_path), "dataset": str(data_dir)},
-            "train": {"out": str(policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed, "resume": _resume(policy_dir)}}))
+            "train": {"out": str(policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed, "resume": _resume(policy_dir)}}, cfg.policy_steps))
         policy_summary = train_policy(run)
     timings["policy"] = time.perf_counter() - t
 
@@ -161,7 +169,7 @@ def run_demo(cfg: DemoConfig) -> Path:
             "policy": str(policy_dir), "reward_model": str(wm_dir),
             "data": {"dataset": str(data_dir), "gap_max": horizon},
             "train": {"out": str(grpo_dir), "max_steps": cfg.grpo_steps, "max_minutes": cfg.grpo_minutes, "seed": cfg.seed,
-                      "lr": 1e-5, "batch_size": 8, "warmup_fraction": 0.0, "eval_every": 25, "workers": 1,
+                      "lr": cfg.grpo_lr, "batch_size": 8, "warmup_fraction": 0.0, "eval_every": 25, "workers": 1,
                       "resume": _resume(grpo_dir)}})
         grpo_summary = train_grpo(run, pm.true_pe_tracker(str(data_dir), horizon, run.eval.samples))
     timings["grpo"] = time.perf_counter() - t
@@ -171,7 +179,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     if bc_summary is None:
         run = from_dict(BCTrainRun, trained(cfg.bc_preset, {
             "data": {"dataset": str(data_dir)},
-            "train": {"out": str(bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed, "resume": _resume(bc_dir)}}))
+            "train": {"out": str(bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed, "resume": _resume(bc_dir)}}, cfg.bc_steps))
         bc_summary = train_bc(run)
     timings["bc"] = time.perf_counter() - t
 
@@ -193,8 +201,7 @@ def run_demo(cfg: DemoConfig) -> Path:
         print(f"{nav_json}: evaluated already, skipped")
     else:
         nav = eval_nav(EvalNavConfig(
-            navigators=["oracle", f"LWM policy + GRPO=policy:{grpo_dir}", f"LWM policy=policy:{policy_dir}",
-                        f"LWM planner=planner:{wm_dir}", f"BC=bc:{bc_dir}"],
+            navigators=["oracle", f"LWM policy + GRPO=policy:{grpo_dir}", f"LWM planner=planner:{wm_dir}", f"BC=bc:{bc_dir}"],
             episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(nav_dir),
             image_size=int(gen.image_size[0]), camera_height_m=gen.camera_height_m, fov_deg=gen.fov_deg, robot_radius_m=gen.robot_radius_m))
     from lwmnav.eval.navigate import markdown_table as nav_markdown

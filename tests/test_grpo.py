@@ -158,3 +158,21 @@ def test_grpo_cli_runs_logs_and_resumes_identically(policy_run, tmp_path, capsys
         torch.testing.assert_close(p, q, msg=name)
     before = load_policy(policy)
     assert any(not torch.equal(p, q) for p, q in zip(before.state_dict().values(), a.state_dict().values()))
+
+
+def test_grpo_report_figure_and_table(policy_run, tmp_path, capsys):
+    data, wm, policy = policy_run
+    grpo = tmp_path / "grpo"
+    assert main(_grpo_args(data, wm, policy, grpo, 3, "--train.log-every", "1")) == 0
+    for run in (policy, grpo):
+        assert main(["eval", "policy", "--checkpoint", str(run), "--dataset", str(data), "--horizon", "8", "--gap-min", "2", "--stride", "4"]) == 0
+    capsys.readouterr()
+    assert main(["report", "grpo", "--runs", f"true labels={policy}:{grpo}", "--out", str(tmp_path / "fig")]) == 0
+    table = capsys.readouterr().out
+    rows = json.loads((tmp_path / "fig" / "grpo.json").read_text())
+    before = json.loads((policy / "eval_policy.json").read_text())["metrics"]["pe"]
+    assert rows["true labels"]["pe_before"] == before and f"| true labels | {before:.3f} |" in table
+    png = tmp_path / "fig" / "grpo.png"
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["report", "grpo", "--runs", "broken", "--out", str(tmp_path / "x")]) == 2
+    assert "NAME=INITIAL_RUN:GRPO_RUN" in capsys.readouterr().err

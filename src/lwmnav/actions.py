@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lwmnav.io import atomic_path
+from lwmnav.io import load_arrays, save_arrays
 
 NUM_CENTRES = 64
 
@@ -213,29 +213,8 @@ class ActionTokenizer:
 
 
 def _save_arrays(path: Path, arrays: dict[str, np.ndarray], meta: dict[str, str]) -> None:
-    from safetensors.numpy import save_file
-
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        save_file({k: np.ascontiguousarray(v, dtype=np.float64) for k, v in arrays.items()}, str(tmp), metadata=meta)
+    save_arrays(path, {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()}, meta)
 
 
 def _load_arrays(path: Path, kind: str, keys: list[str]) -> tuple[dict[str, np.ndarray], dict[str, str]]:
-    from safetensors import safe_open
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such {kind.replace('_', ' ')} file")
-    try:
-        with safe_open(str(path), framework="numpy") as fh:
-            meta = fh.metadata() or {}
-            arrays = {k: fh.get_tensor(k) for k in fh.keys()}
-    except Exception as exc:  # noqa: BLE001
-        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from None
-    if meta.get("kind") != kind:
-        raise ValueError(f"{path}: holds a {meta.get('kind', 'unknown')!r}, expected a {kind!r}")
-    missing = [k for k in keys if k not in arrays]
-    if missing:
-        raise ValueError(f"{path}: missing array(s) {missing}")
-    return arrays, meta
-
+    return load_arrays(path, kind, keys)

@@ -261,6 +261,25 @@ def _cmd_eval_wm(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report_commands(sub: argparse._SubParsersAction) -> None:
+    from lwmnav.report import GRPOReportConfig
+
+    report = sub.add_parser("report", help="figures and tables from saved results")
+    rsub = report.add_subparsers(dest="report_command", required=True, metavar="COMMAND")
+    _config_command(rsub, "grpo", "PE before/after GRPO per initial policy, reward/KL/true-PE curves (paper Fig. 4)", GRPOReportConfig,
+                    _cmd_report_grpo)
+
+
+def _cmd_report_grpo(args: argparse.Namespace) -> int:
+    from lwmnav.report import GRPOReportConfig, grpo_comparison
+
+    cfg = config_from_args(GRPOReportConfig, args)
+    result = grpo_comparison(cfg.parsed(), cfg.out)
+    print(result["table"])
+    print(f"figure: {result['figure']}")
+    return 0
+
+
 def _demo_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.pipeline import DemoConfig
 
@@ -324,6 +343,7 @@ COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _train_commands,
     _label_commands,
     _eval_commands,
+    _report_commands,
     _demo_commands,
 ]
 

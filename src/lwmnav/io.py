@@ -61,3 +61,33 @@ def atomic_directory(path: Path) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def save_arrays(path: Path, arrays: dict[str, Any], meta: dict[str, str]) -> None:
+    """numpy arrays + string metadata (``meta["kind"]`` says what the file holds) as safetensors."""
+    import numpy as np
+    from safetensors.numpy import save_file
+
+    with atomic_path(Path(path)) as tmp:
+        save_file({k: np.ascontiguousarray(v) for k, v in arrays.items()}, str(tmp), metadata=meta)
+
+
+def load_arrays(path: Path, kind: str, keys: list[str], what: str | None = None) -> tuple[dict[str, Any], dict[str, str]]:
+    """Arrays and metadata of a file written by :func:`save_arrays`, checking its kind and keys."""
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such {what or kind.replace('_', ' ') + ' file'}")
+    try:
+        with safe_open(str(path), framework="numpy") as fh:
+            meta = fh.metadata() or {}
+            arrays = {k: fh.get_tensor(k) for k in fh.keys()}
+    except Exception as exc:  # noqa: BLE001
+        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from None
+    if meta.get("kind") != kind:
+        raise ValueError(f"{path}: holds a {meta.get('kind', 'unknown')!r}, expected a {kind!r}")
+    missing = [k for k in keys if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: missing array(s) {missing}")
+    return arrays, meta

@@ -28,7 +28,7 @@ from lwmnav.actions import ActionTokenizer, CandidateSet, future_waypoints
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, UnlabeledPairs, load_image, to_tensor
-from lwmnav.io import atomic_path
+from lwmnav.io import load_arrays, save_arrays
 
 LABELS_KIND = "pseudo_labels"
 
@@ -96,37 +96,19 @@ class LabelSet:
 
 
 def save_labels(path: Path, labels: LabelSet) -> None:
-    from safetensors.numpy import save_file
-
     arrays = {
-        "tokens": np.ascontiguousarray(labels.tokens, dtype=np.int64),
-        "pairs": np.ascontiguousarray(labels.pairs, dtype=np.int64),
-        "choices": np.ascontiguousarray(labels.choices, dtype=np.int64),
-        "scores": np.ascontiguousarray(labels.scores, dtype=np.float32),
-        "centres": np.ascontiguousarray(labels.centres, dtype=np.float64),
+        "tokens": labels.tokens.astype(np.int64),
+        "pairs": labels.pairs.astype(np.int64),
+        "choices": labels.choices.astype(np.int64),
+        "scores": labels.scores.astype(np.float32),
+        "centres": labels.centres.astype(np.float64),
     }
-    meta = {"kind": LABELS_KIND, "names": json.dumps(labels.names), "meta": json.dumps(labels.meta)}
-    with atomic_path(Path(path)) as tmp:
-        save_file(arrays, str(tmp), metadata=meta)
+    save_arrays(path, arrays, {"kind": LABELS_KIND, "names": json.dumps(labels.names), "meta": json.dumps(labels.meta)})
 
 
 def read_labels(path: str | Path) -> LabelSet:
-    from safetensors import safe_open
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such labels file (make one with `lwmnav label`)")
-    try:
-        with safe_open(str(path), framework="numpy") as fh:
-            meta = fh.metadata() or {}
-            arrays = {k: fh.get_tensor(k) for k in fh.keys()}
-    except Exception as exc:  # noqa: BLE001
-        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from None
-    if meta.get("kind") != LABELS_KIND:
-        raise ValueError(f"{path}: holds a {meta.get('kind', 'unknown')!r}, expected {LABELS_KIND!r}")
-    missing = [k for k in ("tokens", "pairs", "choices", "scores", "centres") if k not in arrays]
-    if missing:
-        raise ValueError(f"{path}: labels file lacks array(s) {missing}")
+    arrays, meta = load_arrays(Path(path), LABELS_KIND, ["tokens", "pairs", "choices", "scores", "centres"],
+                               what="labels file (make one with `lwmnav label`)")
     return LabelSet(
         arrays["tokens"], arrays["pairs"], arrays["choices"], arrays["scores"], json.loads(meta["names"]), arrays["centres"], json.loads(meta["meta"])
     )

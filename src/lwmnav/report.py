@@ -82,9 +82,9 @@ def grpo_comparison(runs: dict[str, tuple[str, str]], out_dir: str | Path) -> di
                 ax.plot(steps, _smooth(values), label=name)
         if c["history"]:
             axes[3].plot([h["step"] for h in c["history"]], [h["true_pe"] for h in c["history"]], marker="o", label=name)
-    axes[1].set_title("world-model reward (mean per batch)")
-    axes[2].set_title("KL to the initial policy (k3)")
-    axes[3].set_title("true PE on test samples (evaluation only)")
+    axes[1].set_title("world-model reward\n(batch mean; trailing mean of 5 logs)", fontsize=10)
+    axes[2].set_title("KL to the initial policy\n(k3; trailing mean of 5 logs)", fontsize=10)
+    axes[3].set_title("true PE on test samples\n(evaluation only)", fontsize=10)
     for ax in axes[1:]:
         ax.set_xlabel("GRPO step")
         ax.legend(fontsize=8)
@@ -113,11 +113,11 @@ def _eval_metrics(run_dir: str | Path) -> dict:
 
 
 def _smooth(values: np.ndarray, window: int = 5) -> np.ndarray:
-    if len(values) < window:
-        return values
-    kernel = np.ones(window) / window
-    padded = np.concatenate([np.full(window - 1, values[0]), values])
-    return np.convolve(padded, kernel, mode="valid")
+    """Trailing mean over up to ``window`` logged values (single batches are noisy)."""
+    cumsum = np.cumsum(np.concatenate([[0.0], values]))
+    idx = np.arange(1, len(values) + 1)
+    lo = np.maximum(0, idx - window)
+    return (cumsum[idx] - cumsum[lo]) / (idx - lo)
 
 
 # ---------------------------------------------------------------------------------------

@@ -284,7 +284,7 @@ def train(
             step += 1
             losses.append(loss.item())
             bar.update(1)
-            bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{sched.get_last_lr()[0]:.2e}")
+            bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{sched.get_last_lr()[0]:.2e}", **{k: f"{v:.3g}" for k, v in metrics.items()})
             if writer is not None and step % cfg.log_every == 0:
                 writer.add_scalar("train/loss", losses[-1], step)
                 writer.add_scalar("train/lr", sched.get_last_lr()[0], step)

@@ -134,14 +134,7 @@ def _cmd_train_wm(args: argparse.Namespace) -> int:
     from lwmnav.train.wm import WMTrainRun, train_world_model
 
     run = config_from_args(WMTrainRun, args)
-    s = train_world_model(run)
-    print(
-        f"{run.train.out}: {s['steps']}/{s['total_steps']} steps in {s['seconds']:.0f} s "
-        f"({s['samples_per_second']:.1f} samples/s, {s['processes']} process(es)), "
-        + (f"final loss {s['final_loss']:.4f}, " if s["final_loss"] is not None else "nothing left to train, ")
-        + f"{s['parameters'] / 1e6:.2f} M parameters, {s['train_samples']} training samples"
-        + (" — stopped at the time limit" if s["stopped_early"] else "")
-    )
+    _print_train_summary(run.train.out, train_world_model(run))
     return 0
 
 
@@ -150,6 +143,7 @@ def _print_train_summary(out: str, s: dict) -> None:
         f"{out}: {s['steps']}/{s['total_steps']} steps in {s['seconds']:.0f} s "
         f"({s['samples_per_second']:.1f} samples/s, {s['processes']} process(es)), "
         + (f"final loss {s['final_loss']:.4f}, " if s["final_loss"] is not None else "nothing left to train, ")
+        + (f"{s['parameters'] / 1e6:.2f} M parameters, " if "parameters" in s else "")
         + f"{s['train_samples']} training samples"
         + (" — stopped at the time limit" if s["stopped_early"] else "")
     )

@@ -137,3 +137,22 @@ def test_torchrun_two_processes_keep_identical_weights(tmp_path):
         torch.testing.assert_close(w0[k], w1[k], rtol=0, atol=0)
     init = toy_model().state_dict()
     assert not torch.allclose(w0["weight"], init["weight"])
+
+
+def test_tensorboard_scalars_are_means_over_the_log_interval(tmp_path):
+    from lwmnav.report import tensorboard_scalars
+
+    seen = []
+
+    def recording_loss(model, batch):
+        loss, metrics = toy_loss(model, batch)
+        seen.append(loss.item())
+        return loss, {"mse": loss.item(), "step_mark": float(len(seen))}
+
+    train(cfg(tmp_path / "run", log_every=4), toy_model(), ToyData(), recording_loss)
+    scalars = tensorboard_scalars(tmp_path / "run", ["train/loss", "train/step_mark"])
+    steps, losses = scalars["train/loss"]
+    assert list(steps[:3]) == [4, 8, 12]
+    for s, v in zip(steps, losses):
+        assert v == pytest.approx(sum(seen[s - 4 : s]) / 4, rel=1e-5)
+    assert list(scalars["train/step_mark"][1][:2]) == [2.5, 6.5]  # mean of 1..4, 5..8

@@ -257,6 +257,7 @@ def train(
     if step == 0:
         run_evaluation()  # the starting point, for curves that begin where training began
     start, losses = time.perf_counter(), []
+    interval: list[dict[str, float]] = []
     stopped_early = False
     bar = tqdm(total=total, initial=step, desc=progress_desc, unit="step", disable=not ddp.main, dynamic_ncols=True)
     model.train()
@@ -285,13 +286,14 @@ def train(
             losses.append(loss.item())
             bar.update(1)
             bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{sched.get_last_lr()[0]:.2e}", **{k: f"{v:.3g}" for k, v in metrics.items()})
+            # TensorBoard gets the mean over the steps since the last log: one batch is noisy.
+            interval.append({"loss": losses[-1], **({"grad_norm": float(grad_norm)} if grad_norm is not None else {}), **metrics})
             if writer is not None and step % cfg.log_every == 0:
-                writer.add_scalar("train/loss", losses[-1], step)
                 writer.add_scalar("train/lr", sched.get_last_lr()[0], step)
-                if grad_norm is not None:
-                    writer.add_scalar("train/grad_norm", float(grad_norm), step)
-                for k, v in metrics.items():
-                    writer.add_scalar(f"train/{k}", v, step)
+                for k in interval[-1]:
+                    writer.add_scalar(f"train/{k}", float(np.mean([m[k] for m in interval if k in m])), step)
+            if step % cfg.log_every == 0:
+                interval = []
             if cfg.eval_every and step % cfg.eval_every == 0:
                 run_evaluation()
             if step % cfg.checkpoint_every == 0:

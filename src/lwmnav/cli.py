@@ -158,12 +158,15 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
 
 def _cmd_train_grpo(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from lwmnav.config import load_yaml
     from lwmnav.eval.policy_metrics import true_pe_tracker
     from lwmnav.train.grpo import GRPORun, train_grpo
-    from lwmnav.train.policy import load_policy
+    from lwmnav.train.policy import POLICY_CONFIG_FILE
 
     run = config_from_args(GRPORun, args)
-    horizon = load_policy(run.policy).cfg.horizon
+    horizon = load_yaml(Path(run.policy) / POLICY_CONFIG_FILE)["horizon"]  # train_grpo loads the weights
     evaluate = true_pe_tracker(run.data.dataset, horizon, run.eval.samples) if run.eval.samples else None
     s = train_grpo(run, evaluate)
     _print_train_summary(run.train.out, s)
@@ -197,17 +200,12 @@ def _label_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_label(args: argparse.Namespace) -> int:
-    from lwmnav.data.dataset import NavDataset
-    from lwmnav.eval.policy_metrics import label_quality
-    from lwmnav.io import atomic_write_json
-    from lwmnav.label import LabelConfig, label_video, read_labels
+    from lwmnav.eval.policy_metrics import label_with_quality
+    from lwmnav.label import LabelConfig
 
     cfg = config_from_args(LabelConfig, args)
-    summary = label_video(cfg)
-    # Label quality reads the split's true poses: evaluation, kept out of the labelling code.
-    quality = label_quality(read_labels(summary["labels"]), NavDataset(cfg.dataset))
-    summary["quality"] = quality
-    atomic_write_json(cfg.out_path().with_suffix(".json"), summary)
+    summary = label_with_quality(cfg)
+    quality = summary["quality"]
     steps = summary["label_steps"]
     print(f"{summary['labels']}: {summary['pairs']} {cfg.split} pairs labelled from {cfg.source} in {summary['seconds']:.0f} s, "
           f"{steps['mean']:.1f} steps per label ({steps['min']}–{steps['max']})")

@@ -243,7 +243,8 @@ class LabelSamples(torch.utils.data.Dataset):
     def __init__(self, labels: LabelSet, dataset: NavDataset, image: ImageConfig):
         split = labels.meta.get("split", "train_b")
         video = dataset.unlabeled(split)
-        missing = [n for n in labels.names if n not in {t.name for t in video.trajectories}]
+        have = {t.name for t in video.trajectories}
+        missing = [n for n in labels.names if n not in have]
         if missing:
             raise ConfigError(f"labels name trajectories {missing[:3]} that the dataset's split {split!r} does not have")
         self.labels = labels

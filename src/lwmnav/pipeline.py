@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lwmnav.config import ConfigError, field, from_dict, load_yaml, merge, to_dict
-from lwmnav.io import atomic_write_json, atomic_write_text
+from lwmnav.io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[2]
 DEG = 57.29577951308232
@@ -76,7 +76,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     from lwmnav.eval import policy_metrics as pm
     from lwmnav.eval.navigate import EvalNavConfig, eval_nav
     from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
-    from lwmnav.label import LabelConfig, label_video, read_labels
+    from lwmnav.label import LabelConfig
     from lwmnav.sim.explore import GenerateConfig, generate_dataset
     from lwmnav.train.baselines import BCTrainRun, train_bc
     from lwmnav.train.grpo import GRPORun, train_grpo
@@ -98,10 +98,12 @@ def run_demo(cfg: DemoConfig) -> Path:
         print(f"\n[{k}/{len(names)}] {names[k - 1]}  (demo at {elapsed:.1f} min)", flush=True)
         return time.perf_counter()
 
-    def trained(preset: str, overrides: dict, steps: int) -> dict:
+    def trained(preset: str | None, overrides: dict, steps: int = 0) -> dict:
+        """A run config: the preset, then ``overrides``; training resumes when a checkpoint exists."""
+        overrides["train"]["resume"] = _resume(Path(overrides["train"]["out"]))
         if steps:
             overrides["train"]["max_steps"] = steps
-        return merge(_preset(preset), overrides)
+        return merge(_preset(preset), overrides) if preset else overrides
 
     t = stage(1)
     gen = from_dict(GenerateConfig, merge(_preset(cfg.sim_preset), {"out": str(data_dir), "seed": cfg.seed}))
@@ -125,7 +127,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     if wm_summary is None:
         run = from_dict(WMTrainRun, trained(cfg.wm_preset, {
             "data": {"dataset": str(data_dir)},
-            "train": {"out": str(wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed, "resume": _resume(wm_dir)}}, cfg.wm_steps))
+            "train": {"out": str(wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed}}, cfg.wm_steps))
         wm_summary = train_world_model(run)
     horizon = load_yaml(wm_dir / "world_model.yaml")["horizon"]
     timings["world_model"] = time.perf_counter() - t
@@ -144,11 +146,8 @@ def run_demo(cfg: DemoConfig) -> Path:
         label_summary = json.loads(quality_json.read_text())
         print(f"{labels_path}: labelled already, skipped")
     else:
-        label_summary = label_video(LabelConfig(world_model=str(wm_dir), dataset=str(data_dir), max_pairs=cfg.label_pairs,
-                                                seed=cfg.seed, out=str(labels_path)))
-        # Label quality reads half B's true poses: evaluation, kept out of the labelling code.
-        label_summary["quality"] = pm.label_quality(read_labels(labels_path), ds)
-        atomic_write_json(quality_json, label_summary)
+        label_summary = pm.label_with_quality(LabelConfig(world_model=str(wm_dir), dataset=str(data_dir), max_pairs=cfg.label_pairs,
+                                                          seed=cfg.seed, out=str(labels_path)))
     q = label_summary["quality"]
     print(f"{label_summary['pairs']} labels, quality against the true poses: PE {q['pe']:.3f} m, OE {q['oe'] * DEG:.1f}°")
     timings["label"] = time.perf_counter() - t
@@ -158,19 +157,18 @@ def run_demo(cfg: DemoConfig) -> Path:
     if policy_summary is None:
         run = from_dict(PolicyTrainRun, trained(cfg.policy_preset, {
             "data": {"labels": str(labels_path), "dataset": str(data_dir)},
-            "train": {"out": str(policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed, "resume": _resume(policy_dir)}}, cfg.policy_steps))
+            "train": {"out": str(policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed}}, cfg.policy_steps))
         policy_summary = train_policy(run)
     timings["policy"] = time.perf_counter() - t
 
     t = stage(7)
     grpo_summary = _done(grpo_dir)
     if grpo_summary is None:
-        run = from_dict(GRPORun, {
+        run = from_dict(GRPORun, trained(None, {
             "policy": str(policy_dir), "reward_model": str(wm_dir),
             "data": {"dataset": str(data_dir), "gap_max": horizon},
             "train": {"out": str(grpo_dir), "max_steps": cfg.grpo_steps, "max_minutes": cfg.grpo_minutes, "seed": cfg.seed,
-                      "lr": cfg.grpo_lr, "batch_size": 8, "warmup_fraction": 0.0, "eval_every": 25, "workers": 1,
-                      "resume": _resume(grpo_dir)}})
+                      "lr": cfg.grpo_lr, "batch_size": 8, "warmup_fraction": 0.0, "eval_every": 25, "workers": 1}}))
         grpo_summary = train_grpo(run, pm.true_pe_tracker(str(data_dir), horizon, run.eval.samples))
     timings["grpo"] = time.perf_counter() - t
 
@@ -179,7 +177,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     if bc_summary is None:
         run = from_dict(BCTrainRun, trained(cfg.bc_preset, {
             "data": {"dataset": str(data_dir)},
-            "train": {"out": str(bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed, "resume": _resume(bc_dir)}}, cfg.bc_steps))
+            "train": {"out": str(bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed}}, cfg.bc_steps))
         bc_summary = train_bc(run)
     timings["bc"] = time.perf_counter() - t
 

@@ -43,22 +43,30 @@ def load_image(path: Path, cfg: ImageConfig) -> np.ndarray:
             if im.format == "JPEG":
                 # Let libjpeg decode at a reduced scale when the target is much smaller.
                 im.draft("RGB", (2 * w, 2 * h))
-            im = im.convert("RGB")
-            if cfg.crop_aspect is not None:
-                iw, ih = im.size
-                if iw / ih > cfg.crop_aspect:
-                    cw = int(round(ih * cfg.crop_aspect))
-                    left = (iw - cw) // 2
-                    im = im.crop((left, 0, left + cw, ih))
-                else:
-                    ch = int(round(iw / cfg.crop_aspect))
-                    top = (ih - ch) // 2
-                    im = im.crop((0, top, iw, top + ch))
-            if im.size != (w, h):
-                im = im.resize((w, h), Image.BILINEAR)
-            return np.array(im, dtype=np.uint8)
+            return fit_image(im.convert("RGB"), cfg)
     except OSError as exc:
         raise DataError(f"{path}: unreadable image ({exc})") from None
+
+
+def fit_image(im, cfg: ImageConfig) -> np.ndarray:
+    """An RGB PIL image (or uint8 [H, W, 3] array) centre-cropped to ``crop_aspect`` and resized: uint8 [H, W, 3]."""
+    from PIL import Image
+
+    if isinstance(im, np.ndarray):
+        im = Image.fromarray(np.ascontiguousarray(im))
+    if cfg.crop_aspect is not None:
+        iw, ih = im.size
+        if iw / ih > cfg.crop_aspect:
+            cw = int(round(ih * cfg.crop_aspect))
+            left = (iw - cw) // 2
+            im = im.crop((left, 0, left + cw, ih))
+        else:
+            ch = int(round(iw / cfg.crop_aspect))
+            top = (ih - ch) // 2
+            im = im.crop((0, top, iw, top + ch))
+    if im.size != tuple(cfg.size):
+        im = im.resize(tuple(cfg.size), Image.BILINEAR)
+    return np.array(im, dtype=np.uint8)
 
 
 def to_tensor(image: np.ndarray, cfg: ImageConfig) -> torch.Tensor:

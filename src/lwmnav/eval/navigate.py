@@ -51,11 +51,12 @@ import numpy as np
 import torch
 
 from lwmnav.actions import CandidateSet, to_robot_frame, to_world_frame
-from lwmnav.config import ConfigError, field, load_yaml, to_dict
-from lwmnav.data.loader import ImageConfig, to_tensor
+from lwmnav.config import ConfigError, field, to_dict
+from lwmnav.data.loader import ImageConfig, fit_image, to_tensor
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.policy_api import WaypointPolicy
 from lwmnav.sim.episodes import Episode, EpisodeConfig, sample_episodes
+from lwmnav.train.trainer import run_crop_aspect
 from lwmnav.sim.world import (
     TRAIN_SEED_COUNT,
     Camera,
@@ -87,25 +88,8 @@ def check_image(image: np.ndarray, what: str = "image") -> np.ndarray:
 def prepare_image(image: np.ndarray, size: int, crop_aspect: float | None = None) -> torch.Tensor:
     """uint8 [H, W, 3] → normalised [3, size, size], as :func:`lwmnav.data.loader.load_image`
     prepares training frames (centre-crop to ``crop_aspect``, bilinear resize)."""
-    from PIL import Image
-
-    image = check_image(image)
     cfg = ImageConfig(size=(size, size), crop_aspect=crop_aspect)
-    h, w = image.shape[:2]
-    if crop_aspect is not None:
-        if w / h > crop_aspect:
-            cw = int(round(h * crop_aspect))
-            left = (w - cw) // 2
-            image = image[:, left : left + cw]
-        else:
-            ch = int(round(w / crop_aspect))
-            top = (h - ch) // 2
-            image = image[top : top + ch]
-    if image.shape[:2] != (size, size):
-        image = np.array(Image.fromarray(np.ascontiguousarray(image)).resize((size, size), Image.BILINEAR))
-    elif not image.flags.writeable:
-        image = image.copy()  # torch.from_numpy wants a writable array
-    return to_tensor(image, cfg)
+    return to_tensor(fit_image(check_image(image), cfg), cfg)
 
 
 class Navigator:
@@ -308,15 +292,6 @@ def _spec_error(spec: str, why: str) -> ConfigError:
     )
 
 
-def _run_crop_aspect(run_dir: Path) -> float | None:
-    cfg = run_dir / "config.yaml"
-    if not cfg.is_file():
-        return None
-    data = load_yaml(cfg).get("data", {})
-    crop = data.get("crop_aspect") if isinstance(data, dict) else None
-    return float(crop) if crop else None
-
-
 def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0.25) -> tuple[str, Navigator]:
     """A navigator from its spec, and its name.
 
@@ -353,13 +328,11 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
 
         model = load_world_model(run_dir, device)
         candidates = CandidateSet.load(run_dir / CANDIDATES_FILE)
-        return name or default_name, PlannerNavigator(model, candidates, device, _run_crop_aspect(run_dir))
-    try:
-        from lwmnav.train.policy import load_policy_run
-    except ImportError as exc:
-        raise _spec_error(spec, f"policy runs cannot be loaded in this build (lwmnav.train.policy: {exc})") from None
+        return name or default_name, PlannerNavigator(model, candidates, device, run_crop_aspect(run_dir))
+    from lwmnav.train.policy import load_policy_run
+
     policy = load_policy_run(run_dir)
-    return name or default_name, PolicyNavigator(policy, device, _run_crop_aspect(run_dir))
+    return name or default_name, PolicyNavigator(policy, device, run_crop_aspect(run_dir))
 
 
 # ---------------------------------------------------------------------------------------

@@ -56,12 +56,18 @@ def _errors(pred: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
 
 
 def evaluate_policy(
-    policy: WaypointPolicy, dataset: NavDataset, samples: list[EvalSample], split: str = "test", batch_size: int = 32, progress: bool = True
+    policy: WaypointPolicy,
+    dataset: NavDataset,
+    samples: list[EvalSample],
+    split: str = "test",
+    batch_size: int = 32,
+    progress: bool = True,
+    crop_aspect: float | None = None,
 ) -> dict:
     from tqdm import tqdm
 
     trajs = dataset.poses_for_evaluation(split)
-    image = ImageConfig(size=(policy.image_size, policy.image_size))
+    image = ImageConfig(size=(policy.image_size, policy.image_size), crop_aspect=crop_aspect)
 
     def images(refs):
         return torch.stack([to_tensor(load_image(trajs.by_name(n).image_path(i), image), image) for n, i in refs])
@@ -107,13 +113,14 @@ TABLE_HEADER = (
 def run_eval_policy(cfg: EvalPolicyConfig) -> dict:
     from lwmnav.eval.wm_metrics import standard_samples
     from lwmnav.train.policy import load_policy_run
+    from lwmnav.train.trainer import run_crop_aspect
 
     run = Path(cfg.checkpoint)
     policy = load_policy_run(run)
     ds = NavDataset(cfg.dataset)
     samples, samples_path = standard_samples(cfg, ds, cfg.horizon)
     torch.manual_seed(cfg.seed)  # sampling policies (NoMaD) draw from the global generator
-    metrics = evaluate_policy(policy, ds, samples, cfg.split, cfg.batch_size)
+    metrics = evaluate_policy(policy, ds, samples, cfg.split, cfg.batch_size, crop_aspect=run_crop_aspect(run))
     result = {"checkpoint": str(run), "dataset": str(cfg.dataset), "samples_file": str(samples_path), "config": to_dict(cfg), "metrics": metrics}
     out = Path(cfg.out) if cfg.out else run / "eval_policy.json"
     atomic_write_json(out, result)
@@ -123,16 +130,12 @@ def run_eval_policy(cfg: EvalPolicyConfig) -> dict:
 
 def label_quality(labels, dataset: NavDataset) -> dict:
     """PE/OE of each label's final waypoint against the true goal pose (evaluation only)."""
-    from lwmnav.actions import ActionTokenizer
-
     trajs = dataset.poses_for_evaluation(labels.meta.get("split", "train_b"))
-    tok = ActionTokenizer(labels.centres)
     pe, oe = [], []
     for n in range(len(labels)):
         ti, t, g = (int(v) for v in labels.pairs[n])
-        decoded = tok.decode(labels.tokens[n])
         goal = goal_pose_in_robot_frame(trajs.by_name(labels.names[ti]), t, g)
-        e = _errors(decoded[-1], goal)
+        e = _errors(labels.decoded(n)[-1], goal)
         pe.append(e[0])
         oe.append(e[1])
     return {"pe": float(np.mean(pe)), "pe_median": float(np.median(pe)), "oe": float(np.mean(oe)), "pairs": len(labels)}
@@ -151,3 +154,17 @@ def true_pe_tracker(dataset_dir: str, horizon: int, count: int, split: str = "te
         return {"true_pe": m["pe"], "true_oe": m["oe"]}
 
     return evaluate
+
+
+def label_with_quality(cfg, progress: bool = True) -> dict:
+    """``label_video(cfg)``, then the labels' PE/OE against the split's true poses in its summary.
+
+    The quality reads poses, so it is evaluation and stays out of the labelling code; the
+    summary JSON beside the labels file gets a ``quality`` entry.
+    """
+    from lwmnav.label import label_video, read_labels
+
+    summary = label_video(cfg, progress)
+    summary["quality"] = label_quality(read_labels(summary["labels"]), NavDataset(cfg.dataset))
+    atomic_write_json(cfg.out_path().with_suffix(".json"), summary)
+    return summary

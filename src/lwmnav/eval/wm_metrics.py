@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from lwmnav.actions import CandidateSet, future_waypoints, wrap_angle
-from lwmnav.config import ConfigError, field, load_yaml, to_dict
+from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import (
     EvalSample,
     LabeledTrajectories,
@@ -191,6 +191,7 @@ def standard_samples(cfg, ds: NavDataset, horizon: int) -> tuple[list[EvalSample
 
 
 def run_eval_wm(cfg: EvalWMConfig) -> dict:
+    from lwmnav.train.trainer import run_crop_aspect
     from lwmnav.train.vocabulary import CANDIDATES_FILE
     from lwmnav.train.wm import load_world_model
 
@@ -201,8 +202,7 @@ def run_eval_wm(cfg: EvalWMConfig) -> dict:
     ds = NavDataset(cfg.dataset)
     samples, samples_path = standard_samples(cfg, ds, horizon)
     size = model.cfg.encoder.image_size
-    crop = load_yaml(run / "config.yaml").get("data", {}).get("crop_aspect") if (run / "config.yaml").is_file() else None
-    image = ImageConfig(size=(size, size), crop_aspect=crop or None)  # as in training
+    image = ImageConfig(size=(size, size), crop_aspect=run_crop_aspect(run))  # as in training
     metrics = evaluate_world_model(model, candidates, ds, samples, image, cfg.split, cfg.batch_size, cfg.seed)
     result = {"checkpoint": str(run), "dataset": str(cfg.dataset), "samples_file": str(samples_path), "config": to_dict(cfg), "metrics": metrics}
     out = Path(cfg.out) if cfg.out else run / "eval_wm.json"

@@ -17,7 +17,6 @@ evaluation only) beside the reward, so that reward hacking shows.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -170,14 +169,14 @@ def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, flo
         raise ConfigError(f"`data.gap_max` ({run.data.gap_max}) exceeds the reward model's horizon {reward_model.cfg.horizon}")
     if policy.cfg.horizon > reward_model.cfg.horizon:
         raise ConfigError(f"the policy's horizon {policy.cfg.horizon} exceeds the reward model's {reward_model.cfg.horizon}")
-    ds = NavDataset(run.data.dataset)
     size = policy.image_size
-    pairs = UnlabeledPairs(ds.unlabeled(run.data.split), ImageConfig(size=(size, size)), run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed)
     if reward_model.cfg.encoder.image_size != size:
         raise ConfigError(f"the policy sees {size}-px images but the reward model {reward_model.cfg.encoder.image_size}-px")
+    ds = NavDataset(run.data.dataset)
+    pairs = UnlabeledPairs(ds.unlabeled(run.data.split), ImageConfig(size=(size, size)), run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed)
     out = Path(run.train.out)
     out.mkdir(parents=True, exist_ok=True)
-    save_config(dataclasses.replace(policy.cfg), out / POLICY_CONFIG_FILE)
+    save_config(policy.cfg, out / POLICY_CONFIG_FILE)
     loss = GRPOLoss(reward_model, reference, run.grpo, run.train.seed)
     summary = train(run.train, policy, pairs, loss, run_config=run, progress_desc="train grpo", evaluate=evaluate)
     summary["train_samples"] = len(pairs)

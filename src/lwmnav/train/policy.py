@@ -92,16 +92,12 @@ def load_policy(run_dir: str | Path, device: str = "cpu") -> LWMPolicy:
 
 def load_policy_run(run_dir: str | Path, device: str = "cpu") -> WaypointPolicy:
     """Any trained policy (LWM token policy, BC or NoMaD), told apart by its run folder."""
+    from lwmnav.train.baselines import MODEL_CONFIG_FILE as BASELINE_CONFIG_FILE
+    from lwmnav.train.baselines import load_baseline
+
     run_dir = Path(run_dir)
     if (run_dir / POLICY_CONFIG_FILE).is_file():
         return load_policy(run_dir, device)
-    try:
-        from lwmnav.train.baselines import load_baseline
-    except ImportError:  # pragma: no cover - baselines are part of the package
-        load_baseline = None
-    if load_baseline is not None:
-        try:
-            return load_baseline(run_dir, device=device).eval()
-        except FileNotFoundError:
-            pass
-    raise FileNotFoundError(f"{run_dir}: not a policy run folder (no {POLICY_CONFIG_FILE} and no BC/NoMaD config)")
+    if (run_dir / BASELINE_CONFIG_FILE).is_file():
+        return load_baseline(run_dir, device=device)
+    raise FileNotFoundError(f"{run_dir}: not a policy run folder (no {POLICY_CONFIG_FILE} and no {BASELINE_CONFIG_FILE})")

@@ -146,6 +146,16 @@ def _to(batch: Any, device: torch.device) -> Any:
     return batch
 
 
+def run_crop_aspect(run_dir: str | Path) -> float | None:
+    """The centre-crop aspect a run trained with (``data.crop_aspect`` of its config.yaml), or None."""
+    from lwmnav.config import load_yaml
+
+    path = Path(run_dir) / "config.yaml"
+    data = load_yaml(path).get("data", {}) if path.is_file() else {}
+    crop = data.get("crop_aspect") if isinstance(data, dict) else None
+    return float(crop) if crop else None
+
+
 def save_weights(model: nn.Module, path: Path) -> None:
     from safetensors.torch import save_file
 

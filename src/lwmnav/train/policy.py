@@ -14,13 +14,13 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
-from lwmnav.config import ConfigError, field, from_dict, load_yaml, save_config
+from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig
 from lwmnav.label import LabelSamples, read_labels
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.policy_api import WaypointPolicy
-from lwmnav.train.trainer import MODEL_FILE, TrainConfig, load_weights, train
+from lwmnav.train.trainer import TrainConfig, load_trained, train
 
 POLICY_CONFIG_FILE = "policy.yaml"
 
@@ -81,13 +81,8 @@ def train_policy(run: PolicyTrainRun) -> dict:
 
 
 def load_policy(run_dir: str | Path, device: str = "cpu") -> LWMPolicy:
-    run_dir = Path(run_dir)
-    cfg_path = run_dir / POLICY_CONFIG_FILE
-    if not cfg_path.is_file():
-        raise FileNotFoundError(f"{cfg_path}: not an LWM policy run folder (no {POLICY_CONFIG_FILE})")
-    model = LWMPolicy(from_dict(PolicyConfig, load_yaml(cfg_path)))
-    load_weights(model, run_dir / MODEL_FILE)
-    return model.to(device).eval()
+    """A trained LWM token policy from its run folder (policy.yaml + safetensors weights)."""
+    return load_trained(run_dir, POLICY_CONFIG_FILE, PolicyConfig, LWMPolicy, "an LWM policy", device)
 
 
 def load_policy_run(run_dir: str | Path, device: str = "cpu") -> WaypointPolicy:

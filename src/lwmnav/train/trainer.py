@@ -146,6 +146,18 @@ def _to(batch: Any, device: torch.device) -> Any:
     return batch
 
 
+def load_trained(run_dir: str | Path, config_file: str, config_cls: type, model_cls: type, what: str, device: str = "cpu") -> nn.Module:
+    """A trained model from its run folder: ``config_file`` (the model's dataclass) + safetensors weights."""
+    from lwmnav.config import from_dict, load_yaml
+
+    cfg_path = Path(run_dir) / config_file
+    if not cfg_path.is_file():
+        raise FileNotFoundError(f"{cfg_path}: not {what} run folder (no {config_file})")
+    model = model_cls(from_dict(config_cls, load_yaml(cfg_path)))
+    load_weights(model, Path(run_dir) / MODEL_FILE)
+    return model.to(device).eval()
+
+
 def run_crop_aspect(run_dir: str | Path) -> float | None:
     """The centre-crop aspect a run trained with (``data.crop_aspect`` of its config.yaml), or None."""
     from lwmnav.config import load_yaml

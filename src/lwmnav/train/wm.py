@@ -8,11 +8,11 @@ from typing import Literal
 
 import torch
 
-from lwmnav.config import ConfigError, field, from_dict, load_yaml
+from lwmnav.config import ConfigError, field
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, WorldModelSamples
 from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, goal_distances
-from lwmnav.train.trainer import MODEL_FILE, TrainConfig, load_weights, train
+from lwmnav.train.trainer import TrainConfig, load_trained, train
 from lwmnav.train.vocabulary import CANDIDATES_FILE, TOKENIZER_FILE, VocabularyConfig, fit_vocabulary
 
 MODEL_CONFIG_FILE = "world_model.yaml"
@@ -103,10 +103,4 @@ def _save_model_config(run: WMTrainRun, out: Path) -> None:
 
 def load_world_model(run_dir: str | Path, device: str = "cpu") -> WorldModel:
     """A trained world model from its run folder (config + safetensors weights)."""
-    run_dir = Path(run_dir)
-    cfg_path = run_dir / MODEL_CONFIG_FILE
-    if not cfg_path.is_file():
-        raise FileNotFoundError(f"{cfg_path}: not a world-model run folder (no {MODEL_CONFIG_FILE})")
-    model = WorldModel(from_dict(WorldModelConfig, load_yaml(cfg_path)))
-    load_weights(model, run_dir / MODEL_FILE)
-    return model.to(device).eval()
+    return load_trained(run_dir, MODEL_CONFIG_FILE, WorldModelConfig, WorldModel, "a world-model", device)

@@ -116,18 +116,31 @@ def _cmd_actions_fit(args: argparse.Namespace) -> int:
 def _train_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.train.wm import WMTrainRun
 
+    from lwmnav.train.encoder import EncoderPretrainRun
     from lwmnav.train.baselines import BCTrainRun, NoMaDTrainRun
     from lwmnav.train.grpo import GRPORun
     from lwmnav.train.policy import PolicyTrainRun
 
     train = sub.add_parser("train", help="train world models and policies (torchrun-ready)")
     tsub = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
+    _config_command(tsub, "encoder", "pretrain a from-scratch encoder on unlabeled frames (masked image / cross-view completion)",
+                    EncoderPretrainRun, _cmd_train_encoder)
     _config_command(tsub, "wm", "train a latent world model with counterfactual sequences (SPEC §2)", WMTrainRun, _cmd_train_wm)
     _config_command(tsub, "policy", "train the LWM token policy on a labels file (SPEC §5)", PolicyTrainRun, _cmd_train_policy)
     _config_command(tsub, "grpo", "reinforce a token policy inside a frozen world model (SPEC §6)", GRPORun, _cmd_train_grpo)
     _config_command(tsub, "bc", "train the BC (ViNT/GNM-like) baseline on half A's true actions (SPEC §5)", BCTrainRun, _cmd_train_bc)
     _config_command(tsub, "nomad", "train the NoMaD baseline (goal-masked diffusion policy) on half A's true actions (SPEC §5)",
                     NoMaDTrainRun, _cmd_train_nomad)
+
+
+def _cmd_train_encoder(args: argparse.Namespace) -> int:
+    from lwmnav.train.encoder import EncoderPretrainRun, pretrain_encoder
+
+    run = config_from_args(EncoderPretrainRun, args)
+    summary = pretrain_encoder(run)
+    _print_train_summary(run.train.out, summary)
+    print(f"encoder weights: {summary['encoder_file']} (use it as --model.encoder.weights)")
+    return 0
 
 
 def _cmd_train_wm(args: argparse.Namespace) -> int:

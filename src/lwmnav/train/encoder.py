@@ -1,0 +1,217 @@
+"""`lwmnav train encoder`: self-supervised pretraining of the from-scratch encoders on video.
+
+On real data the project's encoders start from DINOv2 or CroCo; on the simulator nothing of
+the kind exists, so this pretrains the CPU encoders on the dataset's frames, without poses
+(both training halves are read as unlabeled video):
+
+* ``masked_image`` (3-channel encoders: the DINO-WM baseline's frozen encoder, ``tiny``):
+  masked image modelling — random patches of a frame are blanked at the input (SimMIM-style,
+  so the convolutional stem and the ViT are pretrained the same way) and a light decoder
+  reconstructs their pixels from the encoder's tokens.
+* ``cross_view`` (6-channel early-fusion encoders: ``tiny-p``): cross-view completion, as
+  CroCo pretrains LWM-B-P's encoder — the first frame is masked, a second frame of the same
+  trajectory 1–``gap_max`` keyframes away is shown whole, and the masked patches of the first
+  are reconstructed. Filling them in needs the correspondence between the two views, which
+  is what a world model comparing an observation with a goal has to see.
+
+Loss: MSE on the masked patches' pixels, each patch normalised by its own mean and variance
+(MAE's ``norm_pix_loss``). The run folder holds ``encoder.safetensors`` (the encoder's state
+dict, what ``EncoderConfig.weights`` loads) and ``encoder.yaml`` next to the trainer's files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+from torch import nn
+
+from lwmnav.config import ConfigError, field, save_config
+from lwmnav.data.dataset import NavDataset, UnlabeledTrajectories
+from lwmnav.data.loader import ImageConfig, _SeededDataset, load_image, to_tensor
+from lwmnav.data.trajectory import DataError
+from lwmnav.io import atomic_path
+from lwmnav.models.encoders import EncoderConfig, build_encoder
+from lwmnav.train.trainer import TrainConfig, train
+
+ENCODER_FILE = "encoder.safetensors"
+ENCODER_CONFIG_FILE = "encoder.yaml"
+
+
+@dataclass
+class EncoderDataConfig:
+    dataset: str = field("", help="dataset folder (frames of both training halves; no poses are read)")
+    splits: tuple[str, ...] = field(("train_a", "train_b"), help="splits whose frames are read")
+    gap_min: int = field(1, help="cross_view: smallest keyframe gap to the second view")
+    gap_max: int = field(16, help="cross_view: largest keyframe gap to the second view (the world model's horizon)")
+    stride: int = field(1, help="use every `stride`-th frame")
+    crop_aspect: float = field(0.0, help="centre-crop to this width/height before resizing (0: none)")
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.gap_min <= self.gap_max:
+            raise ConfigError(f"`data.gap_min`/`data.gap_max` must satisfy 1 ≤ gap_min ≤ gap_max. Got {self.gap_min}, {self.gap_max}")
+        if "test" in self.splits:
+            raise ConfigError("`data.splits` must not include 'test': pretraining on test frames leaks them into every model")
+
+
+@dataclass
+class MaskedPretrainConfig:
+    objective: Literal["masked_image", "cross_view"] = field(
+        "masked_image", help="masked_image: one frame (3-channel encoder); cross_view: a masked frame and a whole second view (6-channel)"
+    )
+    mask_ratio: float = field(0.75, help="fraction of the (first) frame's patches that are blanked")
+    decoder_width: int = field(128, help="width of the reconstruction decoder")
+    decoder_depth: int = field(1, help="Transformer layers of the reconstruction decoder")
+
+    def __post_init__(self) -> None:
+        if not 0 < self.mask_ratio < 1:
+            raise ConfigError(f"`pretrain.mask_ratio` must be in (0, 1). Got {self.mask_ratio}")
+
+
+@dataclass
+class EncoderPretrainRun:
+    data: EncoderDataConfig = field(default_factory=EncoderDataConfig, help="data")
+    encoder: EncoderConfig = field(default_factory=EncoderConfig, help="the encoder to pretrain")
+    pretrain: MaskedPretrainConfig = field(default_factory=MaskedPretrainConfig, help="pretext task")
+    train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
+
+    def __post_init__(self) -> None:
+        if not self.data.dataset:
+            raise ConfigError("`data.dataset` must name a dataset folder. Got ''")
+        if not self.train.out:
+            raise ConfigError("`train.out` must name a run folder. Got ''")
+        want = 6 if self.pretrain.objective == "cross_view" else 3
+        if self.encoder.in_chans != want:
+            raise ConfigError(
+                f"`encoder.in_chans` must be {want} for the {self.pretrain.objective} objective. Got {self.encoder.in_chans}"
+            )
+        if self.encoder.kind == "dinov2_small":
+            raise ConfigError("`encoder.kind` dinov2_small is pretrained already: load its weights with `encoder.weights`")
+
+
+class VideoFrames(_SeededDataset):
+    """Frames of unlabeled videos; with ``pairs``, a second frame of the same video a random
+    gap ahead (redrawn every epoch: pretraining has no per-pair label to keep fixed)."""
+
+    def __init__(self, videos: list[UnlabeledTrajectories], image: ImageConfig, pairs: bool, gap_min: int, gap_max: int, stride: int, seed: int):
+        self.videos = [v for split in videos for v in split.trajectories]
+        self.image, self.pairs, self.gap_min, self.gap_max, self.seed = image, pairs, gap_min, gap_max, seed
+        last = gap_min if pairs else 0
+        self.entries = np.asarray(
+            [(vi, t) for vi, v in enumerate(self.videos) for t in range(0, v.num_frames - last, stride)], dtype=np.int64
+        ).reshape(-1, 2)
+        if not len(self.entries):
+            raise DataError(f"no video with more than {last} frames in splits {[s.split for s in videos]}")
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def __getitem__(self, key) -> dict:
+        rng = self.rng(key)
+        i = self.split_key(key)[1]
+        vi, t = (int(v) for v in self.entries[i])
+        video = self.videos[vi]
+        item = {"image": to_tensor(load_image(video.image_path(t), self.image), self.image), "mask_seed": torch.tensor(int(rng.integers(2**31)))}
+        if self.pairs:
+            gap = int(rng.integers(self.gap_min, min(self.gap_max, video.num_frames - 1 - t) + 1))
+            item["view"] = to_tensor(load_image(video.image_path(t + gap), self.image), self.image)
+        return item
+
+
+def patchify(images: torch.Tensor, patch: int) -> torch.Tensor:
+    """[B, C, h, w] → [B, (h/p)·(w/p), p·p·C], row-major over the patch grid."""
+    b, c, h, w = images.shape
+    x = images.reshape(b, c, h // patch, patch, w // patch, patch)
+    return x.permute(0, 2, 4, 3, 5, 1).reshape(b, (h // patch) * (w // patch), patch * patch * c)
+
+
+def random_patch_masks(seeds: torch.Tensor, patches: int, ratio: float) -> torch.Tensor:
+    """One mask per sample from its own seed (the same sample is masked the same way with any batch): bool [B, N]."""
+    count = max(1, int(round(ratio * patches)))
+    masks = torch.zeros(len(seeds), patches, dtype=torch.bool)
+    for k, s in enumerate(seeds.tolist()):
+        g = torch.Generator().manual_seed(int(s))
+        masks[k, torch.randperm(patches, generator=g)[:count]] = True
+    return masks
+
+
+class MaskedPretrainer(nn.Module):
+    """Encoder + light decoder that reconstructs the blanked patches of the first frame."""
+
+    def __init__(self, encoder: EncoderConfig, pretrain: MaskedPretrainConfig):
+        super().__init__()
+        self.cfg, self.pretrain_cfg = encoder, pretrain
+        self.encoder = build_encoder(encoder)
+        self.patch = encoder.patch_size
+        grid = encoder.image_size // encoder.patch_size
+        self.decoder_in = nn.Linear(encoder.width, pretrain.decoder_width)
+        self.decoder_pos = nn.Parameter(torch.zeros(1, grid * grid, pretrain.decoder_width))
+        nn.init.trunc_normal_(self.decoder_pos, std=0.02)
+        layer = nn.TransformerEncoderLayer(
+            pretrain.decoder_width, max(1, pretrain.decoder_width // 32), 4 * pretrain.decoder_width, dropout=0.0, batch_first=True, norm_first=True
+        )
+        self.decoder = nn.TransformerEncoder(layer, pretrain.decoder_depth, enable_nested_tensor=False) if pretrain.decoder_depth else nn.Identity()
+        self.to_pixels = nn.Sequential(nn.LayerNorm(pretrain.decoder_width), nn.Linear(pretrain.decoder_width, self.patch * self.patch * 3))
+
+    def masked_input(self, image: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Blank (zero = the dataset mean after normalisation) the masked patches of ``image``."""
+        b, _, h, w = image.shape
+        grid = mask.reshape(b, 1, h // self.patch, w // self.patch).float()
+        keep = 1.0 - nn.functional.interpolate(grid, scale_factor=self.patch, mode="nearest")
+        return image * keep
+
+    def forward(self, image: torch.Tensor, mask: torch.Tensor, view: torch.Tensor | None = None) -> torch.Tensor:
+        """Loss on the masked patches. image [B, 3, h, w], mask bool [B, N], view [B, 3, h, w] or None."""
+        x = self.masked_input(image, mask)
+        if view is not None:
+            x = torch.cat([x, view], dim=1)
+        tokens = self.encoder(x)
+        pred = self.to_pixels(self.decoder(self.decoder_in(tokens) + self.decoder_pos))
+        target = patchify(image, self.patch)
+        target = (target - target.mean(-1, keepdim=True)) / (target.var(-1, keepdim=True) + 1e-6).sqrt()
+        err = ((pred - target) ** 2).mean(-1)
+        return (err * mask).sum() / mask.sum().clamp_min(1)
+
+
+def pretrain_loss(model: nn.Module, batch: dict[str, torch.Tensor]):
+    core = model.module if hasattr(model, "module") else model
+    grid = (core.cfg.image_size // core.patch) ** 2
+    mask = random_patch_masks(batch["mask_seed"], grid, core.pretrain_cfg.mask_ratio).to(batch["image"].device)
+    return model(batch["image"], mask, batch.get("view")), {}
+
+
+def pretrain_encoder(run: EncoderPretrainRun) -> dict:
+    out = Path(run.train.out)
+    ds = NavDataset(run.data.dataset)
+    if run.encoder.image_size % run.encoder.patch_size:
+        raise ConfigError(f"`encoder.image_size` must be a multiple of `encoder.patch_size`. Got {run.encoder.image_size}, {run.encoder.patch_size}")
+    image = ImageConfig(size=(run.encoder.image_size,) * 2, crop_aspect=run.data.crop_aspect or None)
+    frames = VideoFrames(
+        [ds.unlabeled(s) for s in run.data.splits],
+        image,
+        pairs=run.pretrain.objective == "cross_view",
+        gap_min=run.data.gap_min,
+        gap_max=run.data.gap_max,
+        stride=run.data.stride,
+        seed=run.train.seed,
+    )
+    torch.manual_seed(run.train.seed)
+    model = MaskedPretrainer(run.encoder, run.pretrain)
+    summary = train(run.train, model, frames, pretrain_loss, run_config=run, progress_desc=f"pretrain {run.pretrain.objective}")
+    save_pretrained_encoder(model.encoder, dataclasses.replace(run.encoder, weights="", frozen=False), out)
+    summary["train_samples"] = len(frames)
+    summary["encoder_file"] = str(out / ENCODER_FILE)
+    return summary
+
+
+def save_pretrained_encoder(encoder: nn.Module, cfg: EncoderConfig, out: Path) -> None:
+    from safetensors.torch import save_file
+
+    state = {k: v.detach().cpu().contiguous() for k, v in encoder.state_dict().items()}
+    with atomic_path(out / ENCODER_FILE) as tmp:
+        save_file(state, str(tmp))
+    save_config(cfg, out / ENCODER_CONFIG_FILE)

@@ -1,0 +1,123 @@
+"""`lwmnav train encoder`: masked-image and cross-view pretraining of the from-scratch encoders."""
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from lwmnav.cli import main
+from lwmnav.config import ConfigError
+from lwmnav.data.synthetic import write_synthetic_dataset
+from lwmnav.models.encoders import EncoderConfig, build_encoder
+from lwmnav.models.world_model import WorldModel, WorldModelConfig
+from lwmnav.train.encoder import (
+    ENCODER_FILE,
+    EncoderDataConfig,
+    EncoderPretrainRun,
+    MaskedPretrainConfig,
+    MaskedPretrainer,
+    patchify,
+    random_patch_masks,
+)
+from lwmnav.train.trainer import TrainConfig
+
+ENC = ["--encoder.image-size", "32", "--encoder.width", "32", "--encoder.depth", "1", "--encoder.heads", "2"]
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = write_synthetic_dataset(tmp_path_factory.mktemp("enc") / "ds", num_trajectories=12, length=30, image_size=(32, 32))
+    assert main(["data", "split", "--dataset", str(root)]) == 0
+    return root
+
+
+def test_patchify_and_masks():
+    img = torch.arange(2 * 3 * 8 * 8, dtype=torch.float32).reshape(2, 3, 8, 8)
+    p = patchify(img, 4)
+    assert p.shape == (2, 4, 48)
+    # patch 1 is the top-right 4×4 block, channel-last inside the patch
+    assert torch.equal(p[0, 1].reshape(4, 4, 3).permute(2, 0, 1), img[0, :, :4, 4:])
+    m = random_patch_masks(torch.tensor([7, 7, 8]), 16, 0.75)
+    assert m.sum(1).tolist() == [12, 12, 12]
+    assert torch.equal(m[0], m[1]) and not torch.equal(m[0], m[2])
+
+
+def test_masked_input_blanks_only_masked_patches():
+    cfg = EncoderConfig(image_size=16, patch_size=4, width=32, depth=1, heads=2)
+    model = MaskedPretrainer(cfg, MaskedPretrainConfig(decoder_width=32))
+    img = torch.randn(1, 3, 16, 16)
+    mask = torch.zeros(1, 16, dtype=torch.bool)
+    mask[0, 5] = True  # grid row 1, column 1
+    x = model.masked_input(img, mask)
+    assert torch.all(x[0, :, 4:8, 4:8] == 0)
+    x[0, :, 4:8, 4:8] = img[0, :, 4:8, 4:8]
+    assert torch.equal(x, img)
+
+
+def test_masked_pixels_reach_only_the_target():
+    torch.manual_seed(0)
+    cfg = EncoderConfig(image_size=16, patch_size=4, width=32, depth=1, heads=2)
+    model = MaskedPretrainer(cfg, MaskedPretrainConfig(decoder_width=32)).eval()
+    img = torch.randn(1, 3, 16, 16)
+    mask = torch.zeros(1, 16, dtype=torch.bool)
+    mask[0, [0, 6, 15]] = True
+    other = img.clone()
+    other[0, :, 4:8, 8:12] += 3 * torch.randn(3, 4, 4)  # patch 6: masked
+    tokens = model.encoder(model.masked_input(img, mask))
+    assert torch.equal(tokens, model.encoder(model.masked_input(other, mask)))
+    assert not torch.allclose(model(img, mask), model(other, mask))
+
+
+def test_config_errors():
+    with pytest.raises(ConfigError, match="in_chans"):
+        EncoderPretrainRun(
+            data=EncoderDataConfig(dataset="x"), encoder=EncoderConfig(), pretrain=MaskedPretrainConfig(objective="cross_view"),
+            train=TrainConfig(out="y"),
+        )
+    with pytest.raises(ConfigError, match="test"):
+        EncoderDataConfig(dataset="x", splits=("train_a", "test"))
+
+
+@pytest.mark.parametrize("objective,chans", [("masked_image", 3), ("cross_view", 6)])
+def test_pretraining_learns_and_loads_into_models(data, tmp_path, objective, chans, capsys):
+    out = tmp_path / objective
+    args = ["train", "encoder", "--data.dataset", str(data), *ENC, "--encoder.in-chans", str(chans),
+            "--pretrain.objective", objective, "--pretrain.decoder-width", "32", "--data.gap-max", "4",
+            "--train.out", str(out), "--train.batch-size", "8", "--train.workers", "0", "--train.max-steps", "60",
+            "--train.lr", "2e-3", "--train.log-every", "5"]
+    assert main(args) == 0
+    assert "encoder weights" in capsys.readouterr().out
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(out / "tb"))
+    acc.Reload()
+    losses = [e.value for e in acc.Scalars("train/loss")]
+    assert sum(losses[-3:]) / 3 < 0.9 * sum(losses[:3]) / 3, losses
+
+    state = load_file(str(out / ENCODER_FILE))
+    enc_cfg = EncoderConfig(image_size=32, width=32, depth=1, heads=2, in_chans=chans, weights=str(out / ENCODER_FILE))
+    enc = build_encoder(enc_cfg)
+    assert all(torch.equal(enc.state_dict()[k], v) for k, v in state.items())
+    if chans == 6:
+        # the early-fusion world model starts from the cross-view encoder
+        wm = WorldModel(WorldModelConfig(encoder=EncoderConfig(image_size=32, width=32, depth=1, heads=2, weights=str(out / ENCODER_FILE)),
+                                         goal_prompting="early_fusion", width=32, heads=2, ffn=64, horizon=4,
+                                         predictor_layers=1, discriminator_layers=1, action_hidden=32))
+        assert torch.equal(wm.encoder.stem[0].weight, state["stem.0.weight"])
+    # pretraining frames come from both halves, never from the test split
+    from lwmnav.data.dataset import NavDataset
+    from lwmnav.train.encoder import VideoFrames
+    from lwmnav.data.loader import ImageConfig
+
+    ds = NavDataset(str(data))
+    frames = VideoFrames([ds.unlabeled(s) for s in ("train_a", "train_b")], ImageConfig(size=(32, 32)), chans == 6, 1, 4, 1, 0)
+    names = {v.name for v in frames.videos}
+    assert names == set(ds.splits["train_a"]) | set(ds.splits["train_b"])
+    assert not names & set(ds.splits["test"])

@@ -341,6 +341,27 @@ def _cmd_sim_map(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ablate_commands(sub: argparse._SubParsersAction) -> None:
+    from lwmnav.eval.ablate import AblateConfig
+
+    _config_command(sub, "ablate", "train and evaluate a grid of world models; write the paper's Tables 1, 3 and 4", AblateConfig,
+                    _cmd_ablate)
+
+
+def _cmd_ablate(args: argparse.Namespace) -> int:
+    import shlex
+
+    from lwmnav.eval.ablate import AblateConfig, run_ablation
+
+    # The command as given, for the tables: the preset and the explicit flags.
+    words = ["lwmnav", "ablate"] + (["--config", str(args.config)] if args.config else [])
+    for key, value in vars(args).items():
+        if key.startswith("cfg__"):
+            words += ["--" + key[len("cfg__"):].replace("_", "-"), str(value)]
+    run_ablation(config_from_args(AblateConfig, args), command=shlex.join(words))
+    return 0
+
+
 COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _data_commands,
     _sim_commands,
@@ -348,6 +369,7 @@ COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _train_commands,
     _label_commands,
     _eval_commands,
+    _ablate_commands,
     _report_commands,
     _demo_commands,
 ]

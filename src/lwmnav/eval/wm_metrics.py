@@ -50,11 +50,37 @@ class EvalWMConfig:
     stride: int = field(5, help="observation stride, when the sample list is made here")
     batch_size: int = field(16, help="samples scored per forward pass")
     seed: int = field(0, help="seed of the sample list and of the random control")
+    limit: int = field(0, help="score only this many samples, evenly spaced over the list (0: all; for slow planners such as NWM)")
     out: str = field("", help="output JSON (default: CHECKPOINT/eval_wm.json); a Markdown table is written beside it")
 
     def __post_init__(self) -> None:
         if not self.checkpoint or not self.dataset:
             raise ConfigError("`checkpoint` and `dataset` must both be given")
+        if self.limit < 0:
+            raise ConfigError(f"`limit` must be ≥ 0. Got {self.limit}")
+
+
+def spaced_subset(count: int, limit: int) -> list[int] | None:
+    """Indices of ``limit`` samples evenly spaced over a list of ``count`` (each trajectory keeps its share); None: all."""
+    if not limit or limit >= count:
+        return None
+    return sorted(set(np.linspace(0, count - 1, limit).round().astype(int).tolist()))
+
+
+def load_scorer(run_dir: str | Path) -> tuple[Scorer, int]:
+    """Any trained world model (LWM, DINO-WM, NWM) from its run folder, and its input size."""
+    from lwmnav.train.wm import MODEL_CONFIG_FILE, load_world_model
+
+    run = Path(run_dir)
+    if (run / MODEL_CONFIG_FILE).is_file():
+        model = load_world_model(run)
+        return model, model.cfg.encoder.image_size
+    from lwmnav.train.wm_baselines import MODEL_CONFIG_FILE as BASELINE_FILE, load_wm_baseline
+
+    if not (run / BASELINE_FILE).is_file():
+        raise FileNotFoundError(f"{run}: not a world-model run folder (no {MODEL_CONFIG_FILE} or {BASELINE_FILE})")
+    model = load_wm_baseline(run)
+    return model, int(model.image_size)
 
 
 def _images(trajs: LabeledTrajectories, refs: list[tuple[str, int]], image: ImageConfig) -> torch.Tensor:
@@ -88,8 +114,10 @@ def evaluate_world_model(
     batch_size: int = 16,
     seed: int = 0,
     progress: bool = True,
+    only: list[int] | None = None,
 ) -> dict:
-    """PE/OE/ACC3/ACC5, the four controls and Spearman(C, −log d) on ``samples``."""
+    """PE/OE/ACC3/ACC5, the four controls and Spearman(C, −log d) on ``samples`` (or the
+    indices ``only`` of it; shuffled goals still come from the whole list)."""
     from tqdm import tqdm
 
     trajs = dataset.poses_for_evaluation(split)
@@ -106,8 +134,9 @@ def evaluate_world_model(
         "acc3", "acc5", "spearman")}
     start = time.perf_counter()
     score_seconds = 0.0
-    for lo in tqdm(range(0, len(samples), batch_size), desc="eval wm", unit="batch", disable=not progress):
-        batch = samples[lo : lo + batch_size]
+    scored = samples if only is None else [samples[i] for i in only]
+    for lo in tqdm(range(0, len(scored), batch_size), desc="eval wm", unit="batch", disable=not progress):
+        batch = scored[lo : lo + batch_size]
         obs = _images(trajs, [(s.traj, s.t) for s in batch], image)
         goal = _images(trajs, [(s.traj, s.goal) for s in batch], image)
         shuffled = _images(trajs, [(samples[s.shuffled_goal].traj, samples[s.shuffled_goal].goal) for s in batch], image)
@@ -148,10 +177,10 @@ def evaluate_world_model(
             rows["spearman"].append(_spearman(scores[k].ravel(), -np.log(d.ravel() + LABEL_EPS)))
     metrics = {k: float(np.mean(v)) for k, v in rows.items()}
     metrics["pe_median"] = float(np.median(rows["pe"]))
-    metrics["samples"] = len(samples)
+    metrics["samples"] = len(scored)
     metrics["prior_index"] = list(prior)
     metrics["seconds"] = time.perf_counter() - start
-    metrics["score_ms_per_sample"] = 1000 * score_seconds / len(samples)
+    metrics["score_ms_per_sample"] = 1000 * score_seconds / len(scored)
     return metrics
 
 
@@ -193,17 +222,16 @@ def standard_samples(cfg, ds: NavDataset, horizon: int) -> tuple[list[EvalSample
 def run_eval_wm(cfg: EvalWMConfig) -> dict:
     from lwmnav.train.trainer import run_crop_aspect
     from lwmnav.train.vocabulary import CANDIDATES_FILE
-    from lwmnav.train.wm import load_world_model
 
     run = Path(cfg.checkpoint)
-    model = load_world_model(run)
+    model, size = load_scorer(run)
     candidates = CandidateSet.load(run / CANDIDATES_FILE)
     horizon = candidates.horizon
     ds = NavDataset(cfg.dataset)
     samples, samples_path = standard_samples(cfg, ds, horizon)
-    size = model.cfg.encoder.image_size
     image = ImageConfig(size=(size, size), crop_aspect=run_crop_aspect(run))  # as in training
-    metrics = evaluate_world_model(model, candidates, ds, samples, image, cfg.split, cfg.batch_size, cfg.seed)
+    metrics = evaluate_world_model(model, candidates, ds, samples, image, cfg.split, cfg.batch_size, cfg.seed,
+                                   only=spaced_subset(len(samples), cfg.limit))
     result = {"checkpoint": str(run), "dataset": str(cfg.dataset), "samples_file": str(samples_path), "config": to_dict(cfg), "metrics": metrics}
     out = Path(cfg.out) if cfg.out else run / "eval_wm.json"
     atomic_write_json(out, result)

@@ -1,0 +1,222 @@
+"""`lwmnav train dino-wm` and `lwmnav train nwm`: the baseline world models (SPEC §4) on half A.
+
+Both learn from ground-truth trajectories only (no counterfactual sequences) and train
+through the shared loop (:func:`lwmnav.train.trainer.train`):
+
+* DINO-WM (:class:`FrameWindows`): an observation, the next ``history`` keyframes and their
+  waypoints; MSE of the predicted to the true next-frame features of the frozen encoder.
+* NWM (:class:`FutureFrames`): an observation, one keyframe ``k`` ≤ H ahead (k uniform over
+  the steps the trajectory has left) with its waypoint; DDPM noise MSE on that frame.
+
+A run folder holds what an LWM run holds for ``lwmnav eval wm`` (``candidates.safetensors``,
+the same 64 k-means candidates, and ``tokenizer.safetensors``), plus ``model.safetensors``,
+``wm_baseline.yaml`` (which baseline and its model config: all :func:`load_wm_baseline`
+needs), ``config.yaml`` (the whole run), a resumable ``checkpoint/`` and TensorBoard logs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from lwmnav.config import ConfigError, field, from_dict, load_yaml, save_config, to_dict
+from lwmnav.data.dataset import LabeledTrajectories, NavDataset, WaypointIndex
+from lwmnav.data.loader import ImageConfig, _SeededDataset, load_image, to_tensor
+from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig, dino_wm_loss
+from lwmnav.models.baselines.nwm import NWM, NWMConfig, nwm_loss
+from lwmnav.train.trainer import MODEL_FILE, TrainConfig, load_weights, train
+from lwmnav.train.vocabulary import CANDIDATES_FILE, TOKENIZER_FILE, VocabularyConfig, fit_vocabulary
+
+MODEL_CONFIG_FILE = "wm_baseline.yaml"
+KINDS: dict[str, tuple[type, type[nn.Module]]] = {"dino_wm": (DinoWMConfig, DinoWM), "nwm": (NWMConfig, NWM)}
+
+
+@dataclass
+class WMBaselineDataConfig:
+    dataset: str = field("", help="dataset folder (half A's poses are used)")
+    stride: int = field(1, help="use every `stride`-th keyframe as an observation")
+    crop_aspect: float = field(0.0, help="centre-crop to this width/height before resizing (0: none; NoMaD uses 4/3)")
+
+    def __post_init__(self) -> None:
+        if self.stride < 1:
+            raise ConfigError(f"`data.stride` must be ≥ 1. Got {self.stride}")
+        if self.crop_aspect < 0:
+            raise ConfigError(f"`data.crop_aspect` must be ≥ 0. Got {self.crop_aspect}")
+
+
+def _check_run(data: WMBaselineDataConfig, train_cfg: TrainConfig) -> None:
+    if not data.dataset:
+        raise ConfigError("`data.dataset` must name a dataset folder. Got ''")
+    if not train_cfg.out:
+        raise ConfigError("`train.out` must name a run folder. Got ''")
+
+
+@dataclass
+class DinoWMTrainRun:
+    """Everything `lwmnav train dino-wm` needs; saved as the run's config.yaml."""
+
+    data: WMBaselineDataConfig = field(default_factory=WMBaselineDataConfig, help="data")
+    model: DinoWMConfig = field(default_factory=DinoWMConfig, help="model")
+    train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
+
+    def __post_init__(self) -> None:
+        _check_run(self.data, self.train)
+        if not self.model.encoder.weights:
+            raise ConfigError(
+                "`model.encoder.weights` must name the pretrained encoder's safetensors file "
+                "(DINO-WM predicts the features of a frozen pretrained encoder; `lwmnav train encoder` makes one). Got ''"
+            )
+
+
+@dataclass
+class NWMTrainRun:
+    """Everything `lwmnav train nwm` needs; saved as the run's config.yaml."""
+
+    data: WMBaselineDataConfig = field(default_factory=WMBaselineDataConfig, help="data")
+    model: NWMConfig = field(default_factory=NWMConfig, help="model")
+    train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
+
+    def __post_init__(self) -> None:
+        _check_run(self.data, self.train)
+        if self.model.distance == "encoder" and not self.model.distance_encoder.weights:
+            raise ConfigError(
+                "`model.distance_encoder.weights` must name the pretrained encoder's safetensors file "
+                "when `model.distance` is 'encoder' (or set distance to pixel or auto). Got ''"
+            )
+
+
+# ---------------------------------------------------------------------------------------
+# Samples
+
+
+class FrameWindows(_SeededDataset):
+    """DINO-WM's training windows on a labeled split: ``frames`` [T+1, 3, s, s] (keyframes t…t+T)
+    and ``waypoints`` [T, 3] (keyframes t+1…t+T in the robot frame of t), T = ``history``."""
+
+    def __init__(self, trajectories: LabeledTrajectories, image: ImageConfig, history: int, stride: int = 1, seed: int = 0):
+        # min_future = history: every window is whole, so every prediction has a true target.
+        self.index = WaypointIndex(trajectories, history, stride=stride, min_future=history)
+        self.image = image
+        self.history = history
+        self.seed = seed
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, key: int | tuple[int, int]) -> dict:
+        i = self.split_key(key)[1]
+        ti, t = (int(v) for v in self.index.entries[i])
+        traj = self.index.trajectories[ti]
+        wp, _ = self.index.waypoints(i)
+        frames = [to_tensor(load_image(traj.image_path(t + k), self.image), self.image) for k in range(self.history + 1)]
+        return {"frames": torch.stack(frames), "waypoints": torch.from_numpy(wp.astype(np.float32))}
+
+
+class FutureFrames(_SeededDataset):
+    """NWM's training pairs on a labeled split: ``obs`` (keyframe t), ``target`` (keyframe t+k),
+    ``waypoint`` [3] (keyframe t+k in the robot frame of t) and ``offset`` k, drawn per
+    (seed, epoch, index) uniformly in [1, min(horizon, keyframes left)]."""
+
+    def __init__(self, trajectories: LabeledTrajectories, image: ImageConfig, horizon: int, stride: int = 1, seed: int = 0):
+        self.index = WaypointIndex(trajectories, horizon, stride=stride, min_future=1)
+        self.image = image
+        self.seed = seed
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, key: int | tuple[int, int]) -> dict:
+        i = self.split_key(key)[1]
+        ti, t = (int(v) for v in self.index.entries[i])
+        traj = self.index.trajectories[ti]
+        wp, mask = self.index.waypoints(i)
+        k = int(self.rng(key).integers(1, int(mask.sum()) + 1))
+        return {
+            "obs": to_tensor(load_image(traj.image_path(t), self.image), self.image),
+            "target": to_tensor(load_image(traj.image_path(t + k), self.image), self.image),
+            "waypoint": torch.from_numpy(wp[k - 1].astype(np.float32)),
+            "offset": torch.tensor(k, dtype=torch.int64),
+        }
+
+
+# ---------------------------------------------------------------------------------------
+# Training
+
+
+def _prepare(run: DinoWMTrainRun | NWMTrainRun, size: int) -> tuple[NavDataset, ImageConfig, Path]:
+    """Dataset, image config and run folder; fits the shared candidate set into the run folder when missing."""
+    out = Path(run.train.out)
+    ds = NavDataset(run.data.dataset)
+    run.model.action_scale = ds.manifest.metric_waypoint_spacing
+    if not (out / CANDIDATES_FILE).is_file() or not (out / TOKENIZER_FILE).is_file():
+        fit_vocabulary(VocabularyConfig(dataset=run.data.dataset, out=str(out), horizon=run.model.horizon, seed=run.train.seed))
+    return ds, ImageConfig(size=(size, size), crop_aspect=run.data.crop_aspect or None), out
+
+
+def _check_weights_file(path: str, name: str) -> None:
+    if not Path(path).is_file():
+        raise ConfigError(f"`{name}` must name an existing safetensors file. Got {path!r} (not a file)")
+
+
+def _fit(kind: str, run, model: nn.Module, samples: torch.utils.data.Dataset, loss_fn, out: Path) -> dict:
+    _save_model_config(kind, model, out)
+    summary = train(run.train, model, samples, loss_fn, run_config=run, progress_desc=f"train {kind.replace('_', '-')}")
+    summary["train_samples"] = len(samples)
+    summary["parameters"] = sum(p.numel() for p in model.parameters())
+    summary["trainable_parameters"] = sum(p.numel() for p in model.parameters() if p.requires_grad)
+    return summary
+
+
+def train_dino_wm(run: DinoWMTrainRun) -> dict:
+    """Train DINO-WM's predictor on half A; returns the trainer's summary plus sample and parameter counts."""
+    _check_weights_file(run.model.encoder.weights, "model.encoder.weights")
+    ds, image, out = _prepare(run, run.model.encoder.image_size)
+    samples = FrameWindows(ds.labeled("train_a"), image, run.model.history, stride=run.data.stride, seed=run.train.seed)
+    torch.manual_seed(run.train.seed)
+    model = DinoWM(run.model)
+    return _fit("dino_wm", run, model, samples, dino_wm_loss, out)
+
+
+def train_nwm(run: NWMTrainRun) -> dict:
+    """Train the scaled-down NWM on half A; returns the trainer's summary plus sample and parameter counts."""
+    if run.model.distance_encoder.weights:
+        _check_weights_file(run.model.distance_encoder.weights, "model.distance_encoder.weights")
+    ds, image, out = _prepare(run, run.model.image_size)
+    samples = FutureFrames(ds.labeled("train_a"), image, run.model.horizon, stride=run.data.stride, seed=run.train.seed)
+    torch.manual_seed(run.train.seed)
+    model = NWM(run.model)
+    return _fit("nwm", run, model, samples, nwm_loss, out)
+
+
+def _save_model_config(kind: str, model: nn.Module, out: Path) -> None:
+    # The trained weights hold the frozen encoders too: loading the run needs no pretrained file.
+    cfg = model.cfg
+    if kind == "dino_wm":
+        cfg = dataclasses.replace(cfg, encoder=dataclasses.replace(cfg.encoder, weights=""))
+    else:
+        # The distance is resolved before the weights path is dropped, or "auto" would load as pixel.
+        cfg = dataclasses.replace(
+            cfg, distance=model.distance_kind, distance_encoder=dataclasses.replace(cfg.distance_encoder, weights="")
+        )
+    save_config({"kind": kind, "model": to_dict(cfg)}, out / MODEL_CONFIG_FILE)
+
+
+def load_wm_baseline(run_dir: str | Path, device: str = "cpu") -> DinoWM | NWM:
+    """A trained DINO-WM or NWM from its run folder (``wm_baseline.yaml`` + safetensors weights)."""
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / MODEL_CONFIG_FILE
+    if not cfg_path.is_file():
+        raise FileNotFoundError(f"{cfg_path}: not a DINO-WM/NWM run folder (no {MODEL_CONFIG_FILE})")
+    saved = load_yaml(cfg_path)
+    kind = saved.get("kind")
+    if kind not in KINDS or not isinstance(saved.get("model"), dict):
+        raise ConfigError(f"{cfg_path}: `kind` must be one of {sorted(KINDS)} with a `model` mapping. Got kind {kind!r}")
+    config_cls, model_cls = KINDS[kind]
+    model = model_cls(from_dict(config_cls, saved["model"], prefix="model."))
+    load_weights(model, run_dir / MODEL_FILE)
+    return model.to(device).eval()

@@ -73,16 +73,29 @@ def test_two_cell_grid_writes_both_tables_and_resumes(data, tmp_path, capsys):
     assert stamps == {c: (out / "cells" / c / "model.safetensors").stat().st_mtime_ns for c in cells}
 
 
-def test_method_rows_with_an_eval_limit(data, tmp_path):
+def test_method_rows_pretrained_encoder_and_eval_limit(data, tmp_path):
     preset = tmp_path / "tiny.yaml"
     preset.write_text(yaml.safe_dump(TINY))
-    grid = {"dataset": str(data), "out": str(tmp_path / "abl"), "max_steps": 4,
-            "methods": [{"name": "LWM tiny", "kind": "lwm", "config": str(preset), "eval_limit": 5}]}
+    enc = tmp_path / "cv.yaml"
+    enc.write_text(yaml.safe_dump({"encoder": {**TINY["model"]["encoder"], "in_chans": 6}, "pretrain": {"objective": "cross_view", "decoder_width": 32},
+                                   "data": {"gap_max": 4}, "train": {"batch_size": 8, "workers": 0, "max_steps": 3}}))
+    grid = {"dataset": str(data), "out": str(tmp_path / "abl"), "max_steps": 4, "encoders": {"cv": str(enc)},
+            "methods": [{"name": "LWM tiny", "kind": "lwm", "config": str(preset), "eval_limit": 3},
+                        {"name": "LWM tiny, pretrained", "kind": "lwm", "config": str(preset),
+                         "overrides": {"model.encoder.weights": "${encoder.cv}"}}]}
     cfg_path = tmp_path / "grid.yaml"
     cfg_path.write_text(yaml.safe_dump(grid))
     assert main(["ablate", "--config", str(cfg_path)]) == 0
     rows = list(csv.DictReader(open(tmp_path / "abl" / "methods.csv")))
-    assert rows[0]["method"] == "LWM tiny" and rows[0]["samples"] == "5"
+    assert [r["method"] for r in rows] == ["LWM tiny", "LWM tiny, pretrained"]
+    assert rows[0]["samples"] == "3" and int(rows[1]["samples"]) > 3
+    summary = json.loads((tmp_path / "abl" / "ablate.json").read_text())
+    weights = summary["cells"][1]["config"]["model"]["encoder"]["weights"]
+    assert weights == str(tmp_path / "abl" / "encoders" / "cv" / "encoder.safetensors")
+
+    grid["methods"][1]["overrides"]["model.encoder.weights"] = "${encoder.mae}"
+    cfg_path.write_text(yaml.safe_dump(grid))
+    assert main(["ablate", "--config", str(cfg_path)]) == 2  # names an encoder the grid does not pretrain
 
 
 def test_config_errors():

@@ -11,8 +11,9 @@ One YAML names the dataset, the per-cell budget and up to three tables:
 Every cell is a run folder under ``out/cells/`` with its config, seed, wall times and
 metrics (``cell.json``); cells with identical settings are trained once and shared between
 tables; a finished cell is skipped when the grid is run again, so an interrupted grid resumes.
-An ``encoder`` preset, when given, is pretrained first (`lwmnav train encoder`) and its
-weights replace ``${encoder}`` in any method's overrides (DINO-WM's frozen encoder).
+The ``encoders`` presets are pretrained first (`lwmnav train encoder`), each once, and the
+weights of encoder NAME replace ``${encoder.NAME}`` in any override (DINO-WM's frozen
+encoder; an LWM starting from a pretrained encoder).
 """
 
 from __future__ import annotations
@@ -29,7 +30,9 @@ from typing import Any, Literal
 from lwmnav.config import ConfigError, field, from_dict, load_yaml, merge, to_dict
 from lwmnav.io import atomic_write_json, atomic_write_text
 
-ENCODER_PLACEHOLDER = "${encoder}"
+import re
+
+ENCODER_PLACEHOLDER = re.compile(r"\$\{encoder\.([A-Za-z0-9_-]+)\}")
 LOSS_NAMES = {"infonce": "InfoNCE", "contrastive_ranking": "Contrastive ranking", "mse": "MSE", "mse_log": "MSE with log (ours)"}
 
 
@@ -38,7 +41,7 @@ class MethodSpec:
     name: str = field("", help="row name in Table 1")
     kind: Literal["lwm", "dino_wm", "nwm"] = field("lwm", help="which world model the preset trains")
     config: str = field("", help="preset YAML of the method (e.g. configs/wm/tiny-p.yaml)")
-    overrides: dict = field(default_factory=dict, help="dotted keys → values applied to the preset (`${encoder}`: the pretrained encoder)")
+    overrides: dict = field(default_factory=dict, help="dotted keys → values applied to the preset (`${encoder.NAME}`: a pretrained encoder)")
     eval_limit: int = field(0, help="score only this many test samples (0: all; NWM's generation is slow)")
 
     def __post_init__(self) -> None:
@@ -54,8 +57,8 @@ class AblateConfig:
     max_steps: int = field(0, help="optimiser steps per cell (0: each preset's own)")
     max_minutes: float = field(0.0, help="wall-time cap per cell (0: each preset's own)")
     overrides: dict = field(default_factory=dict, help="dotted keys → values applied to every LWM cell (e.g. train.workers)")
-    encoder: str = field("", help="`lwmnav train encoder` preset pretrained first, for `${encoder}` (empty: none)")
-    encoder_overrides: dict = field(default_factory=dict, help="dotted keys → values for the encoder preset")
+    encoders: dict = field(default_factory=dict, help="NAME → `lwmnav train encoder` preset, pretrained first, for `${encoder.NAME}`")
+    encoder_overrides: dict = field(default_factory=dict, help="dotted keys → values for every encoder preset (e.g. train.max_minutes)")
     methods: list[MethodSpec] = field(default_factory=list, help="Table 1 rows")
     base: str = field("", help="LWM preset of Tables 3 and 4")
     m_values: list[int] = field(default_factory=list, help="Table 3: M values (sequences per sample; empty: no table)")
@@ -117,12 +120,16 @@ def _nested(dotted: dict) -> dict:
     return out
 
 
-def _substitute(value: Any, encoder: str | None) -> Any:
-    if isinstance(value, str) and ENCODER_PLACEHOLDER in value:
-        if encoder is None:
-            raise ConfigError(f"an override uses {ENCODER_PLACEHOLDER} but the grid has no `encoder` preset")
-        return value.replace(ENCODER_PLACEHOLDER, encoder)
-    return value
+def _substitute(value: Any, encoders: dict[str, str]) -> Any:
+    if not isinstance(value, str):
+        return value
+
+    def weights(match: re.Match) -> str:
+        if match.group(1) not in encoders:
+            raise ConfigError(f"an override uses {match.group(0)} but `encoders` names only {sorted(encoders)}")
+        return encoders[match.group(1)]
+
+    return ENCODER_PLACEHOLDER.sub(weights, value)
 
 
 def _run_class(kind: str):
@@ -137,10 +144,10 @@ def _run_class(kind: str):
     return wm_baselines.NWMTrainRun, wm_baselines.train_nwm
 
 
-def _build_run(cfg: AblateConfig, cell: Cell, out: str, encoder: str | None):
+def _build_run(cfg: AblateConfig, cell: Cell, out: str, encoders: dict[str, str]):
     run_cls, train_fn = _run_class(cell.kind)
     data = load_yaml(cell.config)
-    overrides = {k: _substitute(v, encoder) for k, v in cell.overrides.items()}
+    overrides = {k: _substitute(v, encoders) for k, v in cell.overrides.items()}
     budget = {"train.seed": cfg.seed, "train.out": out, "data.dataset": cfg.dataset}
     if cfg.max_steps:
         budget["train.max_steps"] = cfg.max_steps
@@ -153,29 +160,31 @@ def _build_run(cfg: AblateConfig, cell: Cell, out: str, encoder: str | None):
     return run, train_fn
 
 
-def _pretrain_encoder(cfg: AblateConfig, root: Path) -> str:
+def _pretrain_encoder(cfg: AblateConfig, root: Path, name: str, preset: str) -> str:
     from lwmnav.train.encoder import ENCODER_FILE, EncoderPretrainRun, pretrain_encoder
 
-    out = root / "encoder"
+    out = root / "encoders" / name
     done = out / "cell.json"
     if not done.is_file():
+        print(f"[ablate] pretraining encoder {name} ({preset})", flush=True)
         budget = {"train.seed": cfg.seed, "train.out": str(out), "data.dataset": cfg.dataset}
-        run = from_dict(EncoderPretrainRun, merge(load_yaml(cfg.encoder), _nested({**cfg.encoder_overrides, **budget})))
+        run = from_dict(EncoderPretrainRun, merge(load_yaml(preset), _nested({**cfg.encoder_overrides, **budget})))
+        run.train.resume = (out / "checkpoint" / "state.json").is_file()
         start = time.perf_counter()
         summary = pretrain_encoder(run)
         atomic_write_json(done, {"config": to_dict(run), "summary": summary, "wall_seconds": time.perf_counter() - start})
     return str(out / ENCODER_FILE)
 
 
-def run_cell(cfg: AblateConfig, cell: Cell, root: Path, encoder: str | None) -> dict:
+def run_cell(cfg: AblateConfig, cell: Cell, root: Path, encoders: dict[str, str]) -> dict:
     from lwmnav.eval.wm_metrics import EvalWMConfig, run_eval_wm
 
-    probe, _ = _build_run(cfg, cell, "cell", encoder)
+    probe, _ = _build_run(cfg, cell, "cell", encoders)
     out = root / "cells" / f"{cell.kind}-{cell_key(cell.kind, probe)}"
     record_path = out / "cell.json"
     record = json.loads(record_path.read_text()) if record_path.is_file() else None
     if record is None or "train" not in record:
-        run, train_fn = _build_run(cfg, cell, str(out), encoder)
+        run, train_fn = _build_run(cfg, cell, str(out), encoders)
         run.train.resume = (out / "checkpoint" / "state.json").is_file()  # an interrupted cell continues
         start = time.perf_counter()
         summary = train_fn(run)
@@ -239,13 +248,13 @@ def write_tables(cfg: AblateConfig, results: list[tuple[Cell, dict]], root: Path
 def run_ablation(cfg: AblateConfig, command: str = "lwmnav ablate") -> dict:
     root = Path(cfg.out)
     root.mkdir(parents=True, exist_ok=True)
-    encoder = _pretrain_encoder(cfg, root) if cfg.encoder else None
+    encoders = {name: _pretrain_encoder(cfg, root, name, preset) for name, preset in cfg.encoders.items()}
     cells = plan_cells(cfg)
     results = []
     start = time.perf_counter()
     for k, cell in enumerate(cells):
         print(f"[ablate] cell {k + 1}/{len(cells)}: {cell.table} / {cell.label} ({cell.kind}, {cell.config})", flush=True)
-        results.append((cell, run_cell(cfg, cell, root, encoder)))
+        results.append((cell, run_cell(cfg, cell, root, encoders)))
         write_tables(cfg, results, root, command)
     tables = write_tables(cfg, results, root, command)
     summary = {"config": to_dict(cfg), "command": command, "wall_seconds_this_call": time.perf_counter() - start,

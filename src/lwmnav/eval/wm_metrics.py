@@ -172,9 +172,11 @@ def evaluate_world_model(
                 rows["pe" + key].append(pe)
                 rows["oe" + key].append(oe)
             seq_scores = np.where(acc_mask[k], acc_scores[k], -np.inf).max(axis=1)
-            rows["acc3"].append(float(np.argmax(seq_scores[:3]) == 0))
-            rows["acc5"].append(float(np.argmax(seq_scores[:5]) == 0))
-            rows["spearman"].append(_spearman(scores[k].ravel(), -np.log(d.ravel() + LABEL_EPS)))
+            # Strictly highest: a tie (e.g. NWM's unscored −inf steps everywhere) is not a success.
+            rows["acc3"].append(float(seq_scores[0] > seq_scores[1:3].max()))
+            rows["acc5"].append(float(seq_scores[0] > seq_scores[1:5].max()))
+            finite = np.isfinite(scores[k].ravel())  # NWM scores only some steps
+            rows["spearman"].append(_spearman(scores[k].ravel()[finite], -np.log(d.ravel()[finite] + LABEL_EPS)))
     metrics = {k: float(np.mean(v)) for k, v in rows.items()}
     metrics["pe_median"] = float(np.median(rows["pe"]))
     metrics["samples"] = len(scored)

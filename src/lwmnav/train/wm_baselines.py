@@ -30,7 +30,12 @@ from lwmnav.data.loader import ImageConfig, _SeededDataset, load_image, to_tenso
 from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig, dino_wm_loss
 from lwmnav.models.baselines.nwm import NWM, NWMConfig, nwm_loss
 from lwmnav.train.trainer import MODEL_FILE, TrainConfig, load_weights, train
-from lwmnav.train.vocabulary import CANDIDATES_FILE, TOKENIZER_FILE, VocabularyConfig, fit_vocabulary
+from lwmnav.train.vocabulary import (
+    CANDIDATES_FILE,
+    TOKENIZER_FILE,
+    VocabularyConfig,
+    fit_vocabulary,
+)
 
 MODEL_CONFIG_FILE = "wm_baseline.yaml"
 KINDS: dict[str, tuple[type, type[nn.Module]]] = {"dino_wm": (DinoWMConfig, DinoWM), "nwm": (NWMConfig, NWM)}

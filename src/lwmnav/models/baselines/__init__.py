@@ -12,3 +12,9 @@ from lwmnav.models.baselines.bc import BCConfig, BCPolicy, ContextEncoder, Conte
 from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDPolicy
 
 __all__ = ["BCConfig", "BCPolicy", "ContextEncoder", "ContextEncoderConfig", "NoMaDConfig", "NoMaDPolicy"]
+
+# Baseline world models (SPEC §4): both answer the world models' ``score(obs, goal, candidates)``.
+from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig
+from lwmnav.models.baselines.nwm import NWM, NWMConfig
+
+__all__ += ["NWM", "DinoWM", "DinoWMConfig", "NWMConfig"]

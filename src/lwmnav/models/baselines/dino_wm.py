@@ -149,7 +149,7 @@ class DinoWM(nn.Module):
     def image_size(self) -> int:
         return self.cfg.encoder.image_size
 
-    def train(self, mode: bool = True) -> "DinoWM":
+    def train(self, mode: bool = True) -> DinoWM:
         super().train(mode)
         self.encoder.eval()  # frozen: its features must not depend on the training mode either
         return self

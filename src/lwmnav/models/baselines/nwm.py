@@ -210,7 +210,7 @@ class NWM(nn.Module):
     def image_size(self) -> int:
         return self.cfg.image_size
 
-    def train(self, mode: bool = True) -> "NWM":
+    def train(self, mode: bool = True) -> NWM:
         super().train(mode)
         if self.distance_kind == "encoder":
             self.distance_encoder.eval()

@@ -81,14 +81,20 @@ def test_config_errors():
             data=EncoderDataConfig(dataset="x"), encoder=EncoderConfig(), pretrain=MaskedPretrainConfig(objective="cross_view"),
             train=TrainConfig(out="y"),
         )
+    with pytest.raises(ConfigError, match="half A"):
+        EncoderPretrainRun(
+            data=EncoderDataConfig(dataset="x"), encoder=EncoderConfig(in_chans=6), pretrain=MaskedPretrainConfig(objective="relative_pose"),
+            train=TrainConfig(out="y"),
+        )
     with pytest.raises(ConfigError, match="test"):
         EncoderDataConfig(dataset="x", splits=("train_a", "test"))
 
 
-@pytest.mark.parametrize("objective,chans", [("masked_image", 3), ("cross_view", 6)])
+@pytest.mark.parametrize("objective,chans", [("masked_image", 3), ("cross_view", 6), ("relative_pose", 6)])
 def test_pretraining_learns_and_loads_into_models(data, tmp_path, objective, chans, capsys):
     out = tmp_path / objective
-    args = ["train", "encoder", "--data.dataset", str(data), *ENC, "--encoder.in-chans", str(chans),
+    splits = ["--data.splits", "train_a"] if objective == "relative_pose" else []
+    args = ["train", "encoder", "--data.dataset", str(data), *ENC, "--encoder.in-chans", str(chans), *splits,
             "--pretrain.objective", objective, "--pretrain.decoder-width", "32", "--data.gap-max", "4",
             "--train.out", str(out), "--train.batch-size", "8", "--train.workers", "0", "--train.max-steps", "60",
             "--train.lr", "2e-3", "--train.log-every", "5"]

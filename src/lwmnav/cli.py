@@ -117,6 +117,7 @@ def _train_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.train.wm import WMTrainRun
 
     from lwmnav.train.encoder import EncoderPretrainRun
+    from lwmnav.train.wm_baselines import DinoWMTrainRun, NWMTrainRun
     from lwmnav.train.baselines import BCTrainRun, NoMaDTrainRun
     from lwmnav.train.grpo import GRPORun
     from lwmnav.train.policy import PolicyTrainRun
@@ -126,6 +127,10 @@ def _train_commands(sub: argparse._SubParsersAction) -> None:
     _config_command(tsub, "encoder", "pretrain a from-scratch encoder on unlabeled frames (masked image / cross-view completion)",
                     EncoderPretrainRun, _cmd_train_encoder)
     _config_command(tsub, "wm", "train a latent world model with counterfactual sequences (SPEC §2)", WMTrainRun, _cmd_train_wm)
+    _config_command(tsub, "dino-wm", "train the DINO-WM baseline: frozen pretrained encoder, next-feature predictor (SPEC §4)",
+                    DinoWMTrainRun, _cmd_train_dino_wm)
+    _config_command(tsub, "nwm", "train the scaled-down NWM baseline: a conditional diffusion transformer of future frames (SPEC §4)",
+                    NWMTrainRun, _cmd_train_nwm)
     _config_command(tsub, "policy", "train the LWM token policy on a labels file (SPEC §5)", PolicyTrainRun, _cmd_train_policy)
     _config_command(tsub, "grpo", "reinforce a token policy inside a frozen world model (SPEC §6)", GRPORun, _cmd_train_grpo)
     _config_command(tsub, "bc", "train the BC (ViNT/GNM-like) baseline on half A's true actions (SPEC §5)", BCTrainRun, _cmd_train_bc)
@@ -140,6 +145,22 @@ def _cmd_train_encoder(args: argparse.Namespace) -> int:
     summary = pretrain_encoder(run)
     _print_train_summary(run.train.out, summary)
     print(f"encoder weights: {summary['encoder_file']} (use it as --model.encoder.weights)")
+    return 0
+
+
+def _cmd_train_dino_wm(args: argparse.Namespace) -> int:
+    from lwmnav.train.wm_baselines import DinoWMTrainRun, train_dino_wm
+
+    run = config_from_args(DinoWMTrainRun, args)
+    _print_train_summary(run.train.out, train_dino_wm(run))
+    return 0
+
+
+def _cmd_train_nwm(args: argparse.Namespace) -> int:
+    from lwmnav.train.wm_baselines import NWMTrainRun, train_nwm
+
+    run = config_from_args(NWMTrainRun, args)
+    _print_train_summary(run.train.out, train_nwm(run))
     return 0
 
 

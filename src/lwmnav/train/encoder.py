@@ -1,4 +1,4 @@
-"""`lwmnav train encoder`: self-supervised pretraining of the from-scratch encoders on video.
+"""`lwmnav train encoder`: pretraining of the from-scratch encoders, mostly self-supervised.
 
 On real data the project's encoders start from DINOv2 or CroCo; on the simulator nothing of
 the kind exists, so this pretrains the CPU encoders on the dataset's frames, without poses
@@ -13,9 +13,14 @@ the kind exists, so this pretrains the CPU encoders on the dataset's frames, wit
   trajectory 1–``gap_max`` keyframes away is shown whole, and the masked patches of the first
   are reconstructed. Filling them in needs the correspondence between the two views, which
   is what a world model comparing an observation with a goal has to see.
+* ``relative_pose`` (6-channel early-fusion encoders; supervised, so it reads half A's poses
+  only): the pair's relative pose (x, y, θ of the second frame in the first's robot frame)
+  is regressed from the mean-pooled tokens. Much cheaper per pair than a world-model step
+  (no M×H candidate tokens), so the encoder sees ~8× more pairs in the same time.
 
 Loss: MSE on the masked patches' pixels, each patch normalised by its own mean and variance
-(MAE's ``norm_pix_loss``). The run folder holds ``encoder.safetensors`` (the encoder's state
+(MAE's ``norm_pix_loss``); for ``relative_pose``, smooth-L1 on (x, y) in metres plus MSE on
+(cos θ, sin θ). The run folder holds ``encoder.safetensors`` (the encoder's state
 dict, what ``EncoderConfig.weights`` loads) and ``encoder.yaml`` next to the trainer's files.
 """
 
@@ -31,7 +36,7 @@ import torch
 from torch import nn
 
 from lwmnav.config import ConfigError, field, save_config
-from lwmnav.data.dataset import NavDataset, UnlabeledTrajectories
+from lwmnav.data.dataset import LabeledTrajectories, NavDataset, UnlabeledTrajectories, goal_pose_in_robot_frame
 from lwmnav.data.loader import ImageConfig, _SeededDataset, load_image, to_tensor
 from lwmnav.data.trajectory import DataError
 from lwmnav.io import atomic_path
@@ -60,8 +65,10 @@ class EncoderDataConfig:
 
 @dataclass
 class MaskedPretrainConfig:
-    objective: Literal["masked_image", "cross_view"] = field(
-        "masked_image", help="masked_image: one frame (3-channel encoder); cross_view: a masked frame and a whole second view (6-channel)"
+    objective: Literal["masked_image", "cross_view", "relative_pose"] = field(
+        "masked_image",
+        help="masked_image: one frame (3-channel encoder); cross_view: a masked frame and a whole second view (6-channel); "
+        "relative_pose: regress the pair's relative pose (6-channel, half A's poses)",
     )
     mask_ratio: float = field(0.75, help="fraction of the (first) frame's patches that are blanked")
     decoder_width: int = field(128, help="width of the reconstruction decoder")
@@ -84,11 +91,13 @@ class EncoderPretrainRun:
             raise ConfigError("`data.dataset` must name a dataset folder. Got ''")
         if not self.train.out:
             raise ConfigError("`train.out` must name a run folder. Got ''")
-        want = 6 if self.pretrain.objective == "cross_view" else 3
+        want = 3 if self.pretrain.objective == "masked_image" else 6
         if self.encoder.in_chans != want:
             raise ConfigError(
                 f"`encoder.in_chans` must be {want} for the {self.pretrain.objective} objective. Got {self.encoder.in_chans}"
             )
+        if self.pretrain.objective == "relative_pose" and set(self.data.splits) != {"train_a"}:
+            raise ConfigError(f"`data.splits` must be [train_a] for relative_pose: only half A's poses may be read. Got {list(self.data.splits)}")
         if self.encoder.kind == "dinov2_small":
             raise ConfigError("`encoder.kind` dinov2_small is pretrained already: load its weights with `encoder.weights`")
 
@@ -184,24 +193,77 @@ def pretrain_loss(model: nn.Module, batch: dict[str, torch.Tensor]):
     return model(batch["image"], mask, batch.get("view")), {}
 
 
+class PosePairs(_SeededDataset):
+    """(frame, later frame, relative pose) pairs of half A; the gap is redrawn every epoch."""
+
+    def __init__(self, trajectories: LabeledTrajectories, image: ImageConfig, gap_min: int, gap_max: int, stride: int, seed: int):
+        self.trajectories, self.image, self.gap_min, self.gap_max, self.seed = trajectories, image, gap_min, gap_max, seed
+        self.entries = np.asarray(
+            [(ti, t) for ti, tr in enumerate(trajectories.trajectories) for t in range(0, len(tr) - gap_min, stride)], dtype=np.int64
+        ).reshape(-1, 2)
+        if not len(self.entries):
+            raise DataError(f"split {trajectories.split!r} has no trajectory longer than {gap_min} keyframes")
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def __getitem__(self, key) -> dict:
+        rng = self.rng(key)
+        ti, t = (int(v) for v in self.entries[self.split_key(key)[1]])
+        traj = self.trajectories[ti]
+        g = t + int(rng.integers(self.gap_min, min(self.gap_max, len(traj) - 1 - t) + 1))
+        pose = goal_pose_in_robot_frame(traj, t, g)
+        return {
+            "image": to_tensor(load_image(traj.image_path(t), self.image), self.image),
+            "view": to_tensor(load_image(traj.image_path(g), self.image), self.image),
+            "pose": torch.tensor([pose[0], pose[1], np.cos(pose[2]), np.sin(pose[2])], dtype=torch.float32),
+        }
+
+
+class PosePretrainer(nn.Module):
+    """Early-fusion encoder + MLP on its mean-pooled tokens → (x, y, cos θ, sin θ)."""
+
+    def __init__(self, encoder: EncoderConfig):
+        super().__init__()
+        self.cfg = encoder
+        self.encoder = build_encoder(encoder)
+        self.head = nn.Sequential(nn.LayerNorm(encoder.width), nn.Linear(encoder.width, 2 * encoder.width), nn.GELU(), nn.Linear(2 * encoder.width, 4))
+
+    def forward(self, image: torch.Tensor, view: torch.Tensor) -> torch.Tensor:
+        return self.head(self.encoder(torch.cat([image, view], dim=1)).mean(dim=1))
+
+
+def pose_loss(model: nn.Module, batch: dict[str, torch.Tensor]):
+    pred, target = model(batch["image"], batch["view"]), batch["pose"]
+    xy = nn.functional.smooth_l1_loss(pred[:, :2], target[:, :2])
+    yaw = nn.functional.mse_loss(pred[:, 2:], target[:, 2:])
+    return xy + yaw, {"xy_error_m": float(torch.linalg.norm(pred[:, :2] - target[:, :2], dim=1).mean().detach())}
+
+
 def pretrain_encoder(run: EncoderPretrainRun) -> dict:
     out = Path(run.train.out)
     ds = NavDataset(run.data.dataset)
     if run.encoder.image_size % run.encoder.patch_size:
         raise ConfigError(f"`encoder.image_size` must be a multiple of `encoder.patch_size`. Got {run.encoder.image_size}, {run.encoder.patch_size}")
     image = ImageConfig(size=(run.encoder.image_size,) * 2, crop_aspect=run.data.crop_aspect or None)
-    frames = VideoFrames(
-        [ds.unlabeled(s) for s in run.data.splits],
-        image,
-        pairs=run.pretrain.objective == "cross_view",
-        gap_min=run.data.gap_min,
-        gap_max=run.data.gap_max,
-        stride=run.data.stride,
-        seed=run.train.seed,
-    )
     torch.manual_seed(run.train.seed)
-    model = MaskedPretrainer(run.encoder, run.pretrain)
-    summary = train(run.train, model, frames, pretrain_loss, run_config=run, progress_desc=f"pretrain {run.pretrain.objective}")
+    if run.pretrain.objective == "relative_pose":
+        frames: _SeededDataset = PosePairs(ds.labeled("train_a"), image, run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed)
+        model: nn.Module = PosePretrainer(run.encoder)
+        loss_fn = pose_loss
+    else:
+        frames = VideoFrames(
+            [ds.unlabeled(s) for s in run.data.splits],
+            image,
+            pairs=run.pretrain.objective == "cross_view",
+            gap_min=run.data.gap_min,
+            gap_max=run.data.gap_max,
+            stride=run.data.stride,
+            seed=run.train.seed,
+        )
+        model = MaskedPretrainer(run.encoder, run.pretrain)
+        loss_fn = pretrain_loss
+    summary = train(run.train, model, frames, loss_fn, run_config=run, progress_desc=f"pretrain {run.pretrain.objective}")
     save_pretrained_encoder(model.encoder, dataclasses.replace(run.encoder, weights="", frozen=False), out)
     summary["train_samples"] = len(frames)
     summary["encoder_file"] = str(out / ENCODER_FILE)

@@ -74,7 +74,7 @@ def load_scorer(run_dir: str | Path) -> tuple[Scorer, int]:
     run = Path(run_dir)
     if (run / MODEL_CONFIG_FILE).is_file():
         model = load_world_model(run)
-        return model, model.cfg.encoder.image_size
+        return model, model.image_size
     from lwmnav.train.wm_baselines import MODEL_CONFIG_FILE as BASELINE_FILE, load_wm_baseline
 
     if not (run / BASELINE_FILE).is_file():

@@ -139,6 +139,10 @@ class WorldModel(nn.Module):
         self.head = nn.Linear(cfg.width, 1)
 
     @property
+    def image_size(self) -> int:
+        return self.cfg.encoder.image_size
+
+    @property
     def goal_in_encoder(self) -> bool:
         return self.cfg.goal_prompting != "none"
 

@@ -46,6 +46,9 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     assert set(nav["metrics"]) == {"oracle", "LWM policy + GRPO", "LWM planner", "BC"}
     assert all(m["episodes"] == 2 for m in nav["metrics"].values())
     assert "](nav/maps/episode_000.png)" in report and (out / "nav" / "maps" / "episode_000.png").is_file()
+    figures = {p.name for p in (out / "report").glob("*.png")}
+    assert {"surface_wm.png", "candidates_wm.png", "plans_wm.png", "curves_policy-grpo.png"} <= figures
+    assert "report/report.html" in report
     # a second run skips the finished stages and writes the same numbers
     assert main(argv) == 0
     assert "trained already, skipped" in capsys.readouterr().out

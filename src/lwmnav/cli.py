@@ -288,12 +288,27 @@ def _cmd_eval_wm(args: argparse.Namespace) -> int:
 
 
 def _report_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.report import GRPOReportConfig
+    from lwmnav.report import GRPOReportConfig, RunReportConfig
 
-    report = sub.add_parser("report", help="figures and tables from saved results")
+    report = sub.add_parser("report", help="figures and tables from saved results: `lwmnav report RUN_DIR`, or `report grpo`")
     rsub = report.add_subparsers(dest="report_command", required=True, metavar="COMMAND")
+    run = _config_command(rsub, "run", "one report (Markdown + self-contained HTML) of a run folder: tables, figures, maps",
+                          RunReportConfig, _cmd_report_run)
+    run.add_argument("run_dir", nargs="?", default=None, help="the run folder (same as --run)")
     _config_command(rsub, "grpo", "PE before/after GRPO per initial policy, reward/KL/true-PE curves (paper Fig. 4)", GRPOReportConfig,
                     _cmd_report_grpo)
+
+
+def _cmd_report_run(args: argparse.Namespace) -> int:
+    from lwmnav.report import RunReportConfig, build_run_report
+
+    if args.run_dir:
+        setattr(args, "cfg__run", args.run_dir)
+    result = build_run_report(config_from_args(RunReportConfig, args))
+    for problem in result["problems"]:
+        print(f"not included: {problem}")
+    print(f"report: {result['markdown']} and {result['html']} ({len(result['figures'])} figures)")
+    return 0
 
 
 def _cmd_report_grpo(args: argparse.Namespace) -> int:
@@ -407,8 +422,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+REPORT_COMMANDS = ("run", "grpo", "-h", "--help")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if len(argv) > 1 and argv[0] == "report" and argv[1] not in REPORT_COMMANDS:
+        argv.insert(1, "run")  # `lwmnav report RUN_DIR` is `lwmnav report run RUN_DIR`
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -273,6 +273,11 @@ def run_demo(cfg: DemoConfig) -> Path:
         *[f"| {k} | {v:.0f} |" for k, v in timings.items()],
         f"| total | {sum(timings.values()):.0f} |",
     ]
+    from lwmnav.report import RunReportConfig, build_run_report
+
+    figures = build_run_report(RunReportConfig(run=str(out)))
+    lines += ["", f"Figures (compatibility surface, candidates, plans, training curves, episode maps): "
+              f"`{Path(figures['markdown']).relative_to(out)}` and its self-contained copy `{Path(figures['html']).relative_to(out)}`."]
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
     print("\n" + wm_table + "\n\n" + policy_table + "\n\n" + nav_table)

@@ -13,8 +13,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 
-from lwmnav.config import ConfigError, field
+from lwmnav.config import ConfigError, field, load_yaml
+from lwmnav.figures import smooth
 from lwmnav.io import atomic_path, atomic_write_json, atomic_write_text
 
 DEG = 180 / np.pi
@@ -79,7 +81,7 @@ def grpo_comparison(runs: dict[str, tuple[str, str]], out_dir: str | Path) -> di
         for ax, tag in ((axes[1], "train/reward"), (axes[2], "train/kl")):
             if tag in c["scalars"]:
                 steps, values = c["scalars"][tag]
-                ax.plot(steps, _smooth(values), label=name)
+                ax.plot(steps, smooth(values), label=name)
         if c["history"]:
             axes[3].plot([h["step"] for h in c["history"]], [h["true_pe"] for h in c["history"]], marker="o", label=name)
     axes[1].set_title("world-model reward\n(batch mean; trailing mean of 5 logs)", fontsize=10)
@@ -112,14 +114,6 @@ def _eval_metrics(run_dir: str | Path) -> dict:
     return json.loads(path.read_text())["metrics"]
 
 
-def _smooth(values: np.ndarray, window: int = 5) -> np.ndarray:
-    """Trailing mean over up to ``window`` logged values (single batches are noisy)."""
-    cumsum = np.cumsum(np.concatenate([[0.0], values]))
-    idx = np.arange(1, len(values) + 1)
-    lo = np.maximum(0, idx - window)
-    return (cumsum[idx] - cumsum[lo]) / (idx - lo)
-
-
 # ---------------------------------------------------------------------------------------
 # Command-line entry
 
@@ -144,3 +138,214 @@ class GRPOReportConfig:
             initial, grpo = rest.split(":", 1)
             pairs[name] = (initial, grpo)
         return pairs
+
+
+# ---------------------------------------------------------------------------------------
+# `lwmnav report RUN_DIR`: every table and figure a run folder holds the inputs for
+
+
+@dataclass
+class RunReportConfig:
+    """`lwmnav report RUN_DIR`: one Markdown (+ self-contained HTML) report of a run folder."""
+
+    run: str = field("", help="run folder: a demo folder, or any world-model / policy / navigation run")
+    out: str = field("", help="output folder (default: RUN/report)")
+    plans: int = field(3, help="test samples drawn in the plans figure")
+    surface_sample: int = field(0, help="index (in the test sample list) of the compatibility-surface sample")
+    grid_points: int = field(29, help="grid points per axis of the compatibility surface")
+
+    def __post_init__(self) -> None:
+        if not self.run:
+            raise ConfigError("`run` must name a run folder")
+        if self.plans < 0 or self.grid_points < 3:
+            raise ConfigError(f"need `plans` ≥ 0 and `grid_points` ≥ 3. Got {self.plans}, {self.grid_points}")
+
+
+TABLE_FILES = ("eval_wm.md", "eval_policy.md", "nav.md", "methods.md", "counterfactuals.md", "losses.md")
+CURVE_TAGS = ["train/loss", "train/lr", "train/reward", "train/kl", "eval/true_pe"]
+
+
+def _world_model_runs(root: Path, out: Path) -> list[Path]:
+    from lwmnav.train.wm import MODEL_CONFIG_FILE
+
+    found = [p.parent for p in sorted(root.rglob(MODEL_CONFIG_FILE)) if out not in p.parents]
+    return found
+
+
+def _label(root: Path, path: Path) -> str:
+    rel = path.relative_to(root) if path != root else Path(".")
+    return str(rel) if str(rel) != "." else root.name
+
+
+def _world_model_section(root: Path, run: Path, out: Path, cfg: RunReportConfig, problems: list[str]) -> list[str]:
+    from lwmnav.actions import ActionTokenizer, CandidateSet, future_waypoints
+    from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame, read_eval_samples
+    from lwmnav.data.loader import ImageConfig, load_image, to_tensor
+    from lwmnav.eval.wm_metrics import load_scorer
+    from lwmnav.figures import PlanPanel, compatibility_grid, plot_candidates, plot_compatibility_surface, plot_plans
+    from lwmnav.train.trainer import run_crop_aspect
+    from lwmnav.train.vocabulary import CANDIDATES_FILE, TOKENIZER_FILE
+
+    name = _label(root, run)
+    stem = name.replace("/", "_")
+    lines = [f"## World model `{name}`", ""]
+    cand_path = run / CANDIDATES_FILE
+    if not cand_path.is_file():
+        problems.append(f"{cand_path}: missing, so the candidate-set, surface and plans figures of `{name}` are skipped")
+        return lines + [f"*(skipped: {cand_path} is missing)*", ""]
+    candidates = CandidateSet.load(cand_path).sequences
+    tok_path = run / TOKENIZER_FILE
+    centres = ActionTokenizer.load(tok_path).centres if tok_path.is_file() else None
+    if centres is None:
+        problems.append(f"{tok_path}: missing, the candidate figure shows no increment tokens")
+    png = plot_candidates(candidates, centres, out / f"candidates_{stem}.png")
+    lines += ["### Candidate set and action tokens", "", f"From `{cand_path}`" + (f" and `{tok_path}`." if centres is not None else "."), "",
+              f"![candidates]({png.name})", ""]
+
+    config_path = run / "config.yaml"
+    dataset = load_yaml(config_path).get("data", {}).get("dataset", "") if config_path.is_file() else ""
+    eval_json = run / "eval_wm.json"
+    samples_file = json.loads(eval_json.read_text()).get("samples_file", "") if eval_json.is_file() else ""
+    if not dataset or not Path(dataset).is_dir():
+        problems.append(f"{config_path}: its dataset {dataset!r} is not there, so the surface and plans figures of `{name}` are skipped")
+        return lines + [f"*(compatibility surface and plans skipped: dataset {dataset!r} not found)*", ""]
+    ds = NavDataset(dataset)
+    horizon = candidates.shape[1]
+    samples_path = Path(samples_file) if samples_file else Path(dataset) / f"eval_samples_h{horizon}.json"
+    if not samples_path.is_file():
+        problems.append(f"{samples_path}: no test sample list (run `lwmnav eval wm` first), so the surface and plans figures are skipped")
+        return lines + [f"*(compatibility surface and plans skipped: {samples_path} not found)*", ""]
+    samples, _ = read_eval_samples(samples_path)
+    model, size = load_scorer(run)
+    image = ImageConfig(size=(size, size), crop_aspect=run_crop_aspect(run))
+    trajs = ds.poses_for_evaluation("test")
+
+    def pictures(traj, t):
+        raw = load_image(traj.image_path(t), image)
+        return raw, to_tensor(raw, image)
+
+    s = samples[min(cfg.surface_sample, len(samples) - 1)]
+    traj = trajs.by_name(s.traj)
+    (obs_raw, obs), (goal_raw, goal) = pictures(traj, s.t), pictures(traj, s.goal)
+    true_goal = goal_pose_in_robot_frame(traj, s.t, s.goal)
+    grid = compatibility_grid(model, obs, goal, horizon, points=cfg.grid_points)
+    png = plot_compatibility_surface(grid, obs_raw, goal_raw, true_goal, out / f"surface_{stem}.png")
+    err = float(np.hypot(grid.peak[0] - true_goal[0], grid.peak[1] - true_goal[1]))
+    lines += ["### Compatibility surface", "",
+              f"Checkpoint `{run}`, dataset `{dataset}`, test sample {s.traj} keyframe {s.t} → goal keyframe {s.goal}. "
+              f"C at the last step of a straight {horizon}-step sequence to each (x, y); true goal ({true_goal[0]:.2f}, {true_goal[1]:.2f}) m, "
+              f"peak of C ({grid.peak[0]:.2f}, {grid.peak[1]:.2f}) m, {err:.2f} m apart.", "", f"![surface]({png.name})", ""]
+
+    if cfg.plans:
+        picks = np.linspace(0, len(samples) - 1, cfg.plans).round().astype(int)
+        panels = []
+        cand_t = torch.from_numpy(candidates).float()
+        for k in picks:
+            s = samples[int(k)]
+            traj = trajs.by_name(s.traj)
+            (obs_raw, obs), (goal_raw, goal) = pictures(traj, s.t), pictures(traj, s.goal)
+            true_path, _ = future_waypoints(traj.position, traj.yaw, s.t, s.gap)
+            panels.append(PlanPanel(obs_raw, goal_raw, model.score(obs, goal, cand_t).float().numpy(), true_path,
+                                    goal_pose_in_robot_frame(traj, s.t, s.goal)))
+        png = plot_plans(panels, candidates, out / f"plans_{stem}.png")
+        lines += ["### Plans", "", f"Checkpoint `{run}`, test samples {', '.join(str(int(k)) for k in picks)} of `{samples_path}`: "
+                  "every candidate coloured by its best score, the plan (i*, j*) in red, the true path dashed.", "",
+                  f"![plans]({png.name})", ""]
+    return lines
+
+
+def _html(markdown_text: str, folder: Path) -> str:
+    """Self-contained HTML: the Markdown rendered, every PNG inlined as a data URI."""
+    import base64
+    import re
+
+    import markdown
+
+    body = markdown.markdown(markdown_text, extensions=["tables", "fenced_code"])
+
+    def inline(match: re.Match) -> str:
+        src = match.group(1)
+        path = folder / src
+        if not path.is_file():
+            return match.group(0)
+        return f'src="data:image/png;base64,{base64.b64encode(path.read_bytes()).decode()}"'
+
+    body = re.sub(r'src="([^"]+\.png)"', inline, body)
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.45}"
+             "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 8px}img{max-width:100%}")
+    return f"<!doctype html><html><head><meta charset='utf-8'><title>lwmnav report</title><style>{style}</style></head><body>{body}</body></html>\n"
+
+
+def build_run_report(cfg: RunReportConfig) -> dict:
+    """Write ``report.md``, ``report.html`` and the figures; a missing input skips its part, named in ``problems``."""
+    import shutil
+
+    from lwmnav.figures import plot_curves
+
+    root = Path(cfg.run)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: no such run folder")
+    out = Path(cfg.out) if cfg.out else root / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    problems: list[str] = []
+    lines = [f"# lwmnav report: `{root}`", ""]
+    sections = 0
+
+    for run in _world_model_runs(root, out):
+        try:
+            lines += _world_model_section(root, run, out, cfg, problems)
+            sections += 1
+        except (OSError, ValueError, KeyError) as exc:
+            problems.append(f"world model `{run}`: {type(exc).__name__}: {exc}")
+
+    tb_runs = [p.parent for p in sorted(root.rglob("tb")) if p.is_dir() and out not in p.parents]
+    if tb_runs:
+        lines += ["## Training curves", ""]
+        for run in tb_runs:
+            name = _label(root, run)
+            try:
+                curves = tensorboard_scalars(run, CURVE_TAGS)
+            except (OSError, ValueError) as exc:
+                problems.append(f"{run / 'tb'}: unreadable ({exc})")
+                continue
+            if not curves:
+                problems.append(f"{run / 'tb'}: none of {CURVE_TAGS} logged")
+                continue
+            png = plot_curves({name: curves}, out / f"curves_{name.replace('/', '_')}.png")
+            lines += [f"`{name}` (from `{run / 'tb'}`): {', '.join(curves)}.", "", f"![curves {name}]({png.name})", ""]
+            sections += 1
+
+    tables = [p for p in sorted(root.rglob("*.md")) if p.name in TABLE_FILES and out not in p.parents]
+    if tables:
+        lines += ["## Results tables", ""]
+        for path in tables:
+            # Images the table file links are relative to its own folder; the report shows maps itself.
+            text = "\n".join(line for line in path.read_text().strip().splitlines() if not line.startswith("!["))
+            lines += [f"### `{_label(root, path.parent)}/{path.name}`", "", text, ""]
+        sections += 1
+
+    for nav_json in sorted(root.rglob("nav.json")):
+        if out in nav_json.parents:
+            continue
+        nav = json.loads(nav_json.read_text())
+        maps = [nav_json.parent / m for m in nav.get("maps", [])]
+        present = [m for m in maps if m.is_file()]
+        if len(present) < len(maps):
+            problems.append(f"{nav_json}: {len(maps) - len(present)} of its {len(maps)} episode maps are missing")
+        lines += [f"## Navigation episodes `{_label(root, nav_json.parent)}`", "",
+                  f"Top-down maps of episodes from `{nav_json}` (every navigator's path in each held-out world).", ""]
+        for m in present:
+            copy = out / f"nav_{_label(root, nav_json.parent).replace('/', '_')}_{m.name}"
+            shutil.copyfile(m, copy)
+            lines += [f"![{m.stem}]({copy.name})", ""]
+        sections += 1
+
+    if problems:
+        lines += ["## Not included", "", *[f"- {p}" for p in problems], ""]
+    if not sections:
+        problems.append(f"{root}: no world-model run, TensorBoard log, results table or navigation result found")
+    text = "\n".join(lines) + "\n"
+    atomic_write_text(out / "report.md", text)
+    atomic_write_text(out / "report.html", _html(text, out))
+    return {"markdown": str(out / "report.md"), "html": str(out / "report.html"), "problems": problems,
+            "figures": sorted(p.name for p in out.glob("*.png"))}

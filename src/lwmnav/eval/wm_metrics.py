@@ -173,8 +173,8 @@ def evaluate_world_model(
                 rows["oe" + key].append(oe)
             seq_scores = np.where(acc_mask[k], acc_scores[k], -np.inf).max(axis=1)
             # Strictly highest: a tie (e.g. NWM's unscored −inf steps everywhere) is not a success.
-            rows["acc3"].append(float(seq_scores[0] > seq_scores[1:3].max()))
-            rows["acc5"].append(float(seq_scores[0] > seq_scores[1:5].max()))
+            rows["acc3"].append(float(seq_scores[0] > np.max(seq_scores[1:3], initial=-np.inf)))
+            rows["acc5"].append(float(seq_scores[0] > np.max(seq_scores[1:5], initial=-np.inf)))
             finite = np.isfinite(scores[k].ravel())  # NWM scores only some steps
             rows["spearman"].append(_spearman(scores[k].ravel()[finite], -np.log(d.ravel()[finite] + LABEL_EPS)))
     metrics = {k: float(np.mean(v)) for k, v in rows.items()}

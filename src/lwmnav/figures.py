@@ -205,9 +205,10 @@ def plot_curves(curves: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]], pat
                 ax.plot(steps, smooth(values) if tag.startswith("train/") else values, label=name, lw=1.2)
         ax.set_title(tag)
         ax.set_xlabel("step")
-        if tag.endswith("loss"):
-            ax.set_yscale("log")
+        if tag.endswith("loss") and all((c[tag][1] > 0).all() for c in curves.values() if tag in c):
+            ax.set_yscale("log")  # a GRPO objective can be negative: linear then
         ax.legend(fontsize=7)
     for ax in axes.ravel()[len(tags):]:
         ax.axis("off")
+    fig.tight_layout()
     return _save(fig, path)

@@ -127,7 +127,7 @@ def test_dinov2_loads_a_meta_format_checkpoint(tmp_path):
     assert not any(p.requires_grad for p in enc.parameters())
     croco_like = {"enc_blocks.0.attn.qkv.weight": torch.zeros(3)}
     torch.save({"model": croco_like}, tmp_path / "croco.pth")
-    with pytest.raises(EncoderWeightsError, match="looks like a CroCo checkpoint"):
+    with pytest.raises(EncoderWeightsError, match="a CroCo checkpoint.*use a CroCo preset"):
         load_dinov2_weights(dinov2_small(56), tmp_path / "croco.pth")
     with pytest.raises(FileNotFoundError, match="never downloaded"):
         load_dinov2_weights(dinov2_small(56), tmp_path / "missing.pth")

@@ -5,6 +5,8 @@
   layers; learns faster than a pure ViT at CPU sizes.
 * ``dinov2_small``: timm's ``vit_small_patch14_dinov2`` with weights from a local file in
   Meta's (or timm's) format; nothing is downloaded.
+* ``croco_v2_base``: a CroCo-v2-compatible ViT-B/16 with 2D RoPE (:mod:`lwmnav.models.croco`),
+  weights from an official ``CroCo_V2_ViTBase_*Decoder.pth``.
 
 ``in_chans = 6`` is early-fusion goal prompting: observation and goal stacked channel-wise
 into one encoder, as GNM/NoMaD's goal encoder does.
@@ -25,20 +27,24 @@ from lwmnav.config import ConfigError, field
 
 @dataclass
 class EncoderConfig:
-    kind: Literal["vit", "conv", "dinov2_small"] = field("conv", help="encoder family")
+    kind: Literal["vit", "conv", "dinov2_small", "croco_v2_base"] = field("conv", help="encoder family")
     image_size: int = field(64, help="square input size in pixels")
     patch_size: int = field(8, help="ViT patch size (vit); the conv stem downsamples to image_size/patch_size")
     width: int = field(128, help="token width of the encoder")
     depth: int = field(2, help="Transformer layers of the encoder")
     heads: int = field(4, help="attention heads of the encoder")
     in_chans: int = field(3, help="input channels (6 = observation and goal stacked: early fusion)")
-    weights: str = field("", help="local weights file (dinov2_small: Meta's dinov2_vits14_pretrain.pth or a timm state dict)")
+    weights: str = field(
+        "", help="local weights file (dinov2_small: Meta's dinov2_vits14_pretrain.pth or a timm state dict; croco_v2_base: CroCo_V2_ViTBase_*Decoder.pth)"
+    )
     frozen: bool = field(False, help="keep the encoder's weights fixed")
 
     def __post_init__(self) -> None:
         if self.kind == "dinov2_small":
             if self.image_size % 14:
                 raise ConfigError(f"`encoder.image_size` must be a multiple of 14 for dinov2_small. Got {self.image_size}")
+        elif self.kind == "croco_v2_base" and self.patch_size != 16:
+            raise ConfigError(f"`encoder.patch_size` must be 16 for croco_v2_base (the ViT-B/16 checkpoints). Got {self.patch_size}")
         elif self.image_size % self.patch_size:
             raise ConfigError(
                 f"`encoder.image_size` must be a multiple of `encoder.patch_size` ({self.patch_size}). Got {self.image_size}"
@@ -133,12 +139,14 @@ def load_dinov2_weights(model: nn.Module, path: str | Path) -> None:
     for key in ("model", "state_dict", "teacher"):
         if isinstance(state, dict) and key in state and isinstance(state[key], dict):
             state = state[key]
+    # CroCo files have a `patch_embed.proj.weight` too: tell them apart by their blocks' names first.
+    if isinstance(state, dict) and any(k.startswith("enc_blocks.") for k in state):
+        raise EncoderWeightsError(
+            f"{path}: a CroCo checkpoint (keys enc_blocks.*), not DINOv2: use a CroCo preset (configs/wm/lwm-b.yaml, lwm-b-p.yaml)"
+        )
     if not isinstance(state, dict) or "patch_embed.proj.weight" not in state:
         keys = list(state)[:5] if isinstance(state, dict) else type(state).__name__
-        hint = " (it looks like a CroCo checkpoint: use a CroCo preset)" if isinstance(state, dict) and any(
-            k.startswith("enc_blocks") for k in state
-        ) else ""
-        raise EncoderWeightsError(f"{path}: not a DINOv2 ViT checkpoint: no 'patch_embed.proj.weight' (first keys: {keys}){hint}")
+        raise EncoderWeightsError(f"{path}: not a DINOv2 ViT checkpoint: no 'patch_embed.proj.weight' (first keys: {keys})")
     state = checkpoint_filter_fn(state, model)
     missing, unexpected = model.load_state_dict(state, strict=False)
     if missing or unexpected:
@@ -157,9 +165,13 @@ def build_encoder(cfg: EncoderConfig) -> nn.Module:
         if cfg.weights:
             load_dinov2_weights(model, cfg.weights)
         enc = TimmViTEncoder(model)
+    elif cfg.kind == "croco_v2_base":
+        from lwmnav.models.croco import build_croco
+
+        enc, _ = build_croco(cfg, decoder=False)
     else:
-        raise ConfigError(f"`encoder.kind` must be vit, conv or dinov2_small. Got {cfg.kind!r}")
-    if cfg.weights and cfg.kind != "dinov2_small":
+        raise ConfigError(f"`encoder.kind` must be vit, conv, dinov2_small or croco_v2_base. Got {cfg.kind!r}")
+    if cfg.weights and cfg.kind not in ("dinov2_small", "croco_v2_base"):
         from safetensors.torch import load_file
 
         missing, unexpected = enc.load_state_dict(load_file(cfg.weights), strict=False)
@@ -172,4 +184,4 @@ def build_encoder(cfg: EncoderConfig) -> nn.Module:
 
 
 def encoder_width(cfg: EncoderConfig) -> int:
-    return 384 if cfg.kind == "dinov2_small" else cfg.width
+    return {"dinov2_small": 384, "croco_v2_base": 768}.get(cfg.kind, cfg.width)

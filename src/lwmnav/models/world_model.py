@@ -128,9 +128,18 @@ class WorldModel(nn.Module):
         self.cfg = cfg
         # Early fusion stacks observation and goal into one 6-channel image.
         in_chans = 6 if cfg.goal_prompting == "early_fusion" else 3
-        self.encoder = build_encoder(dataclasses.replace(cfg.encoder, in_chans=in_chans))
+        if self.croco_cross_view:
+            from lwmnav.models.croco import build_croco
+
+            # CroCo's own pretrained decoder is the cross-view module (its size comes from the
+            # checkpoint, not `cross_view_layers`); it reads the encoder's 768-wide tokens and
+            # gives decoder-wide ones, so the observation needs its own projection.
+            self.encoder, self.cross_view = build_croco(cfg.encoder, decoder=True)
+            self.project_cross_view = nn.Linear(self.cross_view.width, cfg.width)
+        else:
+            self.encoder = build_encoder(dataclasses.replace(cfg.encoder, in_chans=in_chans))
         self.project = nn.Linear(encoder_width(cfg.encoder), cfg.width)
-        if cfg.goal_prompting == "cross_view":
+        if cfg.goal_prompting == "cross_view" and not self.croco_cross_view:
             # CroCo-style cross-view blocks: observation tokens self-attend, then attend to the goal's.
             self.cross_view = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.cross_view_layers, cfg.dropout, causal=False)
         self.actions = ActionEncoder(cfg.width, cfg.action_hidden, cfg.action_scale)
@@ -146,6 +155,11 @@ class WorldModel(nn.Module):
     def goal_in_encoder(self) -> bool:
         return self.cfg.goal_prompting != "none"
 
+    @property
+    def croco_cross_view(self) -> bool:
+        """LWM-B-P: goal prompting through the CroCo decoder (lwmnav.models.croco)."""
+        return self.cfg.goal_prompting == "cross_view" and self.cfg.encoder.kind == "croco_v2_base"
+
     def _tokens(self, images: torch.Tensor) -> torch.Tensor:
         return self.project(self.encoder(images))
 
@@ -154,6 +168,9 @@ class WorldModel(nn.Module):
         if self.cfg.goal_prompting == "early_fusion":
             fused = self._tokens(torch.cat([obs, goal], dim=1))
             return Context(fused, fused)
+        if self.croco_cross_view:
+            obs_feat, goal_feat = self.encoder(obs), self.encoder(goal)
+            return Context(self.project_cross_view(self.cross_view(obs_feat, goal_feat)), self.project(goal_feat))
         obs_tokens = self._tokens(obs)
         goal_tokens = self._tokens(goal)
         if self.cfg.goal_prompting == "cross_view":

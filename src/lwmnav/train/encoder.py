@@ -98,8 +98,8 @@ class EncoderPretrainRun:
             )
         if self.pretrain.objective == "relative_pose" and set(self.data.splits) != {"train_a"}:
             raise ConfigError(f"`data.splits` must be [train_a] for relative_pose: only half A's poses may be read. Got {list(self.data.splits)}")
-        if self.encoder.kind == "dinov2_small":
-            raise ConfigError("`encoder.kind` dinov2_small is pretrained already: load its weights with `encoder.weights`")
+        if self.encoder.kind not in ("conv", "vit"):
+            raise ConfigError(f"`encoder.kind` {self.encoder.kind} is pretrained already: load its weights with `encoder.weights`")
 
 
 class VideoFrames(_SeededDataset):

@@ -42,6 +42,16 @@ def _data_commands(sub: argparse._SubParsersAction) -> None:
     resample.add_argument("--keyframe-spacing", type=float, default=0.2, help="metres of travel between keyframes (default 0.2)")
     resample.set_defaults(func=_cmd_data_resample)
 
+    from lwmnav.data.convert.recon import ReconConvertConfig
+    from lwmnav.data.convert.rosbag import RosbagConvertConfig
+
+    convert = dsub.add_parser("convert", help="convert raw robot recordings (RECON hdf5, ROS 1/2 bags) to the GNM layout")
+    csub = convert.add_subparsers(dest="convert_command", required=True, metavar="FORMAT")
+    _config_command(csub, "recon", "RECON hdf5 files → GNM layout + manifest (resumable, --workers N)", ReconConvertConfig,
+                    _cmd_data_convert_recon)
+    _config_command(csub, "rosbag", "ROS 1 .bag / ROS 2 bags → GNM layout + manifest (presets: configs/rosbag/*.yaml)",
+                    RosbagConvertConfig, _cmd_data_convert_rosbag)
+
 
 def _cmd_data_check(args: argparse.Namespace) -> int:
     from lwmnav.data.trajectory import check_dataset
@@ -89,6 +99,22 @@ def _cmd_data_resample(args: argparse.Namespace) -> int:
         f"keyframes at {args.keyframe_spacing} m ({stats['skipped']} already done)"
     )
     return 0
+
+
+def _cmd_data_convert_recon(args: argparse.Namespace) -> int:
+    from lwmnav.data.convert.recon import ReconConvertConfig, convert_recon
+
+    summary = convert_recon(config_from_args(ReconConvertConfig, args))
+    print(summary.text())
+    return 1 if summary.failed else 0
+
+
+def _cmd_data_convert_rosbag(args: argparse.Namespace) -> int:
+    from lwmnav.data.convert.rosbag import RosbagConvertConfig, convert_rosbags
+
+    summary = convert_rosbags(config_from_args(RosbagConvertConfig, args))
+    print(summary.text())
+    return 1 if summary.failed else 0
 
 
 def _actions_commands(sub: argparse._SubParsersAction) -> None:

@@ -25,6 +25,7 @@ from lwmnav.eval.navigate import (
     StillNavigator,
     build_navigator,
     eval_nav,
+    prepare_image,
     nav_episodes,
     run_episode,
     run_eval_nav,
@@ -291,6 +292,31 @@ def test_planner_navigator_plans_with_the_candidates_every_step(tmp_path):
     loaded.reset(goal)
     np.testing.assert_allclose(loaded.act(view), nav.act(view), atol=1e-6)
     assert build_navigator(f" lwm = planner:{run}")[0] == "lwm"
+
+
+def test_baseline_world_models_plan_as_navigators(tmp_path):
+    from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig
+    from lwmnav.train.wm_baselines import _save_model_config
+
+    torch.manual_seed(0)
+    model = DinoWM(DinoWMConfig(encoder=EncoderConfig(image_size=32, width=32, depth=1, heads=2, frozen=True),
+                                width=32, depth=1, heads=2, ffn=64, horizon=6, action_dim=4)).eval()
+    run = tmp_path / "dino-run"
+    run.mkdir()
+    _save_model_config("dino_wm", model, run)
+    save_weights(model, run / MODEL_FILE)
+    candidates = arc_candidates()
+    candidates.save(run / CANDIDATES_FILE)
+    name, nav = build_navigator(f"DINO-WM=planner:{run}")
+    assert name == "DINO-WM" and isinstance(nav, PlannerNavigator) and isinstance(nav.model, DinoWM)
+    rng = np.random.default_rng(1)
+    nav.reset(rng.integers(0, 256, (48, 48, 3), dtype=np.uint8))
+    view = rng.integers(0, 256, (48, 48, 3), dtype=np.uint8)
+    waypoints = nav.act(view)
+    plan = nav.last_plan
+    np.testing.assert_allclose(waypoints, candidates.sequences[plan.index, : plan.step + 1], atol=1e-6)
+    obs = prepare_image(view, 32, None)
+    assert torch.equal(plan.scores, model.score(obs, nav._goal, nav.candidates))
 
 
 def test_policy_navigator_uses_only_the_real_waypoints():

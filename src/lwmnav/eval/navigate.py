@@ -207,9 +207,9 @@ def _resample(points: np.ndarray, spacing: float, count: int) -> np.ndarray:
 
 class PlannerNavigator(Navigator):
     """A world model planning every step: the best (i*, j*) of the candidate sequences
-    (:meth:`lwmnav.models.world_model.WorldModel.plan`), i.e. candidate i* up to step j*.
+    (``plan`` of the LWM, DINO-WM or NWM), i.e. candidate i* up to step j*.
 
-    Images are resized to the model's ``cfg.encoder.image_size`` (centre-cropped first to
+    Images are resized to the model's ``image_size`` (centre-cropped first to
     ``crop_aspect`` when the model was trained so). The goal image is prepared once per
     :meth:`reset`; :attr:`last_plan` keeps the latest plan (scores included).
     """
@@ -224,7 +224,7 @@ class PlannerNavigator(Navigator):
         self.candidates = seqs.to(device)
         self.device = device
         self.crop_aspect = crop_aspect
-        self.image_size = int(world_model.cfg.encoder.image_size)
+        self.image_size = int(world_model.image_size)
         self._goal: torch.Tensor | None = None
         self.last_plan = None
 
@@ -296,7 +296,7 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     """A navigator from its spec, and its name.
 
     Specs: ``oracle``, ``still``, ``planner:RUN_DIR`` (a world-model run folder from
-    ``lwmnav train wm``: its model and candidate set), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
+    ``lwmnav train wm``, ``train dino-wm`` or ``train nwm``: its model and candidate set), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
     ``nomad:RUN_DIR`` (a policy run folder, loaded by
     :func:`lwmnav.train.policy.load_policy_run`). ``NAME=SPEC`` names it; the default name
     is ``oracle``, ``still`` or ``KIND:<run folder name>``.
@@ -324,9 +324,9 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     default_name = f"{kind}:{run_dir.name}"
     if kind == "planner":
         from lwmnav.train.vocabulary import CANDIDATES_FILE
-        from lwmnav.train.wm import load_world_model
+        from lwmnav.eval.wm_metrics import load_scorer
 
-        model = load_world_model(run_dir, device)
+        model, _ = load_scorer(run_dir)  # the LWM, DINO-WM or NWM of the run folder
         candidates = CandidateSet.load(run_dir / CANDIDATES_FILE)
         return name or default_name, PlannerNavigator(model, candidates, device, run_crop_aspect(run_dir))
     from lwmnav.train.policy import load_policy_run

@@ -93,6 +93,15 @@ def test_method_rows_pretrained_encoder_and_eval_limit(data, tmp_path):
     weights = summary["cells"][1]["config"]["model"]["encoder"]["weights"]
     assert weights == str(tmp_path / "abl" / "encoders" / "cv" / "encoder.safetensors")
 
+    # Tables 3/4 can start from a pretrained encoder without changing the Table 1 rows
+    grid.update(base=str(preset), base_overrides={"model.encoder.weights": "${encoder.cv}"}, m_values=[2])
+    cfg_path.write_text(yaml.safe_dump(grid))
+    assert main(["ablate", "--config", str(cfg_path)]) == 0
+    summary = json.loads((tmp_path / "abl" / "ablate.json").read_text())
+    by = {(c["table"], c["label"]): c for c in summary["cells"]}
+    assert by[("counterfactuals", "2")]["folder"] == by[("methods", "LWM tiny, pretrained")]["folder"]
+    assert by[("methods", "LWM tiny")]["config"]["model"]["encoder"]["weights"] == ""
+
     grid["methods"][1]["overrides"]["model.encoder.weights"] = "${encoder.mae}"
     cfg_path.write_text(yaml.safe_dump(grid))
     assert main(["ablate", "--config", str(cfg_path)]) == 2  # names an encoder the grid does not pretrain

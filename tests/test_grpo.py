@@ -10,7 +10,6 @@ import torch
 from lwmnav.cli import main
 from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.train.grpo import GRPOConfig, GRPOLoss, clipped_objective, group_advantages, k3_kl
-from lwmnav.train.trainer import load_weights
 
 from test_policy import POLICY_TINY, WM_TINY, tiny_policy
 

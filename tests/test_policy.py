@@ -160,6 +160,41 @@ def test_label_is_reproducible_and_reads_no_poses(trained, tmp_path, monkeypatch
     assert not np.array_equal(read_labels(c["labels"]).pairs, la.pairs)
 
 
+def test_label_with_a_baseline_world_model(trained, tmp_path):
+    """DINO-WM (any scorer) labels half B like the LWM: its best (i*, j*) per pair."""
+    import shutil
+
+    from lwmnav.data.loader import ImageConfig, UnlabeledPairs
+    from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig
+    from lwmnav.models.encoders import EncoderConfig
+    from lwmnav.train.trainer import MODEL_FILE, save_weights
+    from lwmnav.train.wm_baselines import _save_model_config
+
+    data, wm = trained
+    torch.manual_seed(3)
+    model = DinoWM(DinoWMConfig(encoder=EncoderConfig(image_size=32, width=32, depth=1, heads=2, frozen=True),
+                                width=32, depth=1, heads=2, ffn=64, horizon=8, action_dim=4)).eval()
+    run = tmp_path / "dino"
+    run.mkdir()
+    _save_model_config("dino_wm", model, run)
+    save_weights(model, run / MODEL_FILE)
+    for name in ("candidates.safetensors", "tokenizer.safetensors"):
+        shutil.copyfile(wm / name, run / name)
+    out = label_video(LabelConfig(world_model=str(run), dataset=str(data), gap_min=2, stride=9, out=str(tmp_path / "d.safetensors")),
+                      progress=False)
+    labels = read_labels(out["labels"])
+    assert len(labels) > 3 and "dino_wm" in labels.meta["world_model"]["config"]
+    from lwmnav.actions import CandidateSet
+
+    cand = torch.from_numpy(CandidateSet.load(run / "candidates.safetensors").sequences).float()
+    pairs = UnlabeledPairs(NavDataset(data).unlabeled("train_b"), ImageConfig(size=(32, 32)), 2, 8, stride=9)
+    for n in range(0, len(labels), max(1, len(labels) // 3)):
+        k, t, g = labels.pairs[n]
+        item = next(pairs[i] for i in range(len(pairs)) if pairs.pair(i) == (k, t, g))
+        scores = model.score(item["obs"], item["goal"], cand)
+        assert tuple(labels.choices[n]) == tuple(int(v) for v in divmod(int(torch.argmax(scores)), scores.shape[1]))
+
+
 def test_label_resumes_from_partial(trained, tmp_path, monkeypatch):
     import lwmnav.label as label_mod
 

@@ -26,6 +26,9 @@ methods:
   - {name: "NWM-small (CDiT, 5 DDIM steps)", kind: nwm, config: configs/wm/nwm-tiny.yaml,
      overrides: {model.distance_encoder.weights: "${encoder.masked}"}, eval_limit: 100}
   - {name: "LWM tiny-p on the same 100 samples", kind: lwm, config: configs/wm/tiny-p.yaml, eval_limit: 100}
+# Tables 3 and 4 start from the pose-pretrained encoder: from scratch, tiny-p is still at
+# chance after 800 steps (Table 1's first row), so M and the loss would have nothing to change.
 base: configs/wm/tiny-p.yaml
+base_overrides: {model.encoder.weights: "${encoder.pose}"}
 m_values: [1, 2, 4, 8, 16]
 losses: [infonce, contrastive_ranking, mse, mse_log]

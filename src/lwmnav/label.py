@@ -37,7 +37,7 @@ LABELS_KIND = "pseudo_labels"
 class LabelConfig:
     """`lwmnav label`: pseudo-label a video split with a world model."""
 
-    world_model: str = field("", help="world-model run folder (from `lwmnav train wm`): scorer, candidates, tokenizer")
+    world_model: str = field("", help="world-model run folder (`lwmnav train wm`, `train dino-wm` or `train nwm`): scorer, candidates, tokenizer")
     dataset: str = field("", help="dataset folder")
     split: str = field("train_b", help="video split to label (poses are not read)")
     source: Literal["world_model", "true_poses"] = field(
@@ -157,13 +157,15 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
         candidates = CandidateSet.load(Path(cfg.world_model) / CANDIDATES_FILE)
         horizon = candidates.horizon
     if cfg.source == "world_model":
+        from lwmnav.eval.wm_metrics import load_scorer
         from lwmnav.train.trainer import MODEL_FILE
-        from lwmnav.train.wm import MODEL_CONFIG_FILE, load_world_model
+        from lwmnav.train.wm import MODEL_CONFIG_FILE
+        from lwmnav.train.wm_baselines import MODEL_CONFIG_FILE as BASELINE_CONFIG_FILE
 
         run = Path(cfg.world_model)
-        model = load_world_model(run)
-        image_size = model.cfg.encoder.image_size
-        meta["world_model"] = {"run": str(run), "id": file_id(run / MODEL_FILE), "config": (run / MODEL_CONFIG_FILE).read_text()}
+        model, image_size = load_scorer(run)  # any world model with the scoring interface: LWM, DINO-WM, NWM
+        config_file = run / MODEL_CONFIG_FILE if (run / MODEL_CONFIG_FILE).is_file() else run / BASELINE_CONFIG_FILE
+        meta["world_model"] = {"run": str(run), "id": file_id(run / MODEL_FILE), "config": config_file.read_text()}
     else:
         meta["world_model"] = None
         meta["warning"] = "upper bound: labels from the split's true poses (poses_for_evaluation)"

@@ -4,8 +4,8 @@ One YAML names the dataset, the per-cell budget and up to three tables:
 
 * **Table 1** (``methods``): world models side by side — LWM presets, DINO-WM, NWM-small —
   each trained from its own preset and scored on the same test samples and candidate set.
-* **Table 3** (``counterfactuals``): the LWM preset ``base`` with M ∈ ``m_values`` sequences
-  per sample (M = 1: the ground truth alone).
+* **Table 3** (``counterfactuals``): the LWM preset ``base`` (with ``base_overrides``, e.g. a
+  pretrained encoder) with M ∈ ``m_values`` sequences per sample (M = 1: the ground truth alone).
 * **Table 4** (``losses``): the same preset with each loss variant of SPEC §2.
 
 Every cell is a run folder under ``out/cells/`` with its config, seed, wall times and
@@ -61,6 +61,7 @@ class AblateConfig:
     encoder_overrides: dict = field(default_factory=dict, help="dotted keys → values for every encoder preset (e.g. train.max_minutes)")
     methods: list[MethodSpec] = field(default_factory=list, help="Table 1 rows")
     base: str = field("", help="LWM preset of Tables 3 and 4")
+    base_overrides: dict = field(default_factory=dict, help="dotted keys → values applied to the base of Tables 3 and 4 only (`${encoder.NAME}` too)")
     m_values: list[int] = field(default_factory=list, help="Table 3: M values (sequences per sample; empty: no table)")
     losses: list[str] = field(default_factory=list, help="Table 4: loss variants (empty: no table)")
     eval_batch_size: int = field(16, help="samples scored per forward pass")
@@ -104,8 +105,9 @@ def cell_key(kind: str, run: Any) -> str:
 def plan_cells(cfg: AblateConfig) -> list[Cell]:
     cells = [Cell("methods", m.name, m.kind, m.config, {**(cfg.overrides if m.kind == "lwm" else {}), **m.overrides}, m.eval_limit)
              for m in cfg.methods]
-    cells += [Cell("counterfactuals", str(m), "lwm", cfg.base, {**cfg.overrides, "data.counterfactuals": m - 1}) for m in cfg.m_values]
-    cells += [Cell("losses", loss, "lwm", cfg.base, {**cfg.overrides, "loss.kind": loss}) for loss in cfg.losses]
+    base = {**cfg.overrides, **cfg.base_overrides}
+    cells += [Cell("counterfactuals", str(m), "lwm", cfg.base, {**base, "data.counterfactuals": m - 1}) for m in cfg.m_values]
+    cells += [Cell("losses", loss, "lwm", cfg.base, {**base, "loss.kind": loss}) for loss in cfg.losses]
     return cells
 
 

@@ -14,6 +14,7 @@ into one encoder, as GNM/NoMaD's goal encoder does.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +56,12 @@ class EncoderConfig:
             raise ConfigError(f"`encoder.width` must be divisible by `encoder.heads`. Got {self.width}, {self.heads}")
         if self.in_chans not in (3, 6):
             raise ConfigError(f"`encoder.in_chans` must be 3 or 6. Got {self.in_chans}")
+
+
+    def without_weights(self) -> "EncoderConfig":
+        """This config as a trained run saves it: the run's own weights file holds the encoder,
+        so loading the run needs no pretrained file (and a moved one breaks nothing)."""
+        return dataclasses.replace(self, weights="")
 
 
 class ConvTransformerEncoder(nn.Module):

@@ -159,7 +159,7 @@ def train_nomad(run: NoMaDTrainRun) -> dict:
 
 def _save_model_config(kind: str, cfg: BCConfig | NoMaDConfig, out: Path) -> None:
     # The trained weights hold the encoders too: loading the run needs no pretrained file.
-    encoder = dataclasses.replace(cfg.context.encoder, weights="")
+    encoder = cfg.context.encoder.without_weights()
     cfg = dataclasses.replace(cfg, context=dataclasses.replace(cfg.context, encoder=encoder))
     save_config({"kind": kind, "model": to_dict(cfg)}, out / MODEL_CONFIG_FILE)
 

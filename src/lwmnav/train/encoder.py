@@ -264,7 +264,7 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
         model = MaskedPretrainer(run.encoder, run.pretrain)
         loss_fn = pretrain_loss
     summary = train(run.train, model, frames, loss_fn, run_config=run, progress_desc=f"pretrain {run.pretrain.objective}")
-    save_pretrained_encoder(model.encoder, dataclasses.replace(run.encoder, weights="", frozen=False), out)
+    save_pretrained_encoder(model.encoder, dataclasses.replace(run.encoder.without_weights(), frozen=False), out)
     summary["train_samples"] = len(frames)
     summary["encoder_file"] = str(out / ENCODER_FILE)
     return summary

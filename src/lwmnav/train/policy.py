@@ -72,7 +72,7 @@ def train_policy(run: PolicyTrainRun) -> dict:
     model = LWMPolicy(run.model, torch.from_numpy(labels.centres).float())
     out = Path(run.train.out)
     out.mkdir(parents=True, exist_ok=True)
-    save_config(dataclasses.replace(run.model, encoder=dataclasses.replace(run.model.encoder, weights="")), out / POLICY_CONFIG_FILE)
+    save_config(dataclasses.replace(run.model, encoder=run.model.encoder.without_weights()), out / POLICY_CONFIG_FILE)
     summary = train(run.train, model, samples, token_cross_entropy, run_config=run, progress_desc="train policy")
     summary["train_samples"] = len(samples)
     summary["labels"] = str(run.data.labels)

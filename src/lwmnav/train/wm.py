@@ -97,7 +97,7 @@ def _save_model_config(run: WMTrainRun, out: Path) -> None:
     from lwmnav.config import save_config
 
     # The trained weights hold the encoder too: loading the run needs no pretrained file.
-    encoder = dataclasses.replace(run.model.encoder, weights="")
+    encoder = run.model.encoder.without_weights()
     save_config(dataclasses.replace(run.model, encoder=encoder), out / MODEL_CONFIG_FILE)
 
 

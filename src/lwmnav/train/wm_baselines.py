@@ -202,11 +202,11 @@ def _save_model_config(kind: str, model: nn.Module, out: Path) -> None:
     # The trained weights hold the frozen encoders too: loading the run needs no pretrained file.
     cfg = model.cfg
     if kind == "dino_wm":
-        cfg = dataclasses.replace(cfg, encoder=dataclasses.replace(cfg.encoder, weights=""))
+        cfg = dataclasses.replace(cfg, encoder=cfg.encoder.without_weights())
     else:
         # The distance is resolved before the weights path is dropped, or "auto" would load as pixel.
         cfg = dataclasses.replace(
-            cfg, distance=model.distance_kind, distance_encoder=dataclasses.replace(cfg.distance_encoder, weights="")
+            cfg, distance=model.distance_kind, distance_encoder=cfg.distance_encoder.without_weights()
         )
     save_config({"kind": kind, "model": to_dict(cfg)}, out / MODEL_CONFIG_FILE)
 

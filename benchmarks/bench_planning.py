@@ -11,12 +11,10 @@ the cost does not depend on training. The ratio column compares each planner wit
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from pathlib import Path
 
 import torch
-from common import machine_line
+from common import machine_line, plan_ms
 
 from lwmnav.config import from_dict, load_yaml
 from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig
@@ -35,18 +33,6 @@ PLANNERS = {
 def build(preset: str, cfg_cls, model_cls):
     cfg = from_dict(cfg_cls, load_yaml(ROOT / "configs" / "wm" / f"{preset}.yaml")["model"])
     return model_cls(cfg).eval(), cfg
-
-
-def plan_ms(model, horizon: int, size: int, runs: int) -> float:
-    obs, goal = torch.randn(3, size, size), torch.randn(3, size, size)
-    candidates = torch.randn(64, horizon, 3) * 0.5
-    model.plan(obs, goal, candidates)  # warm-up
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        model.plan(obs, goal, candidates)
-        times.append(time.perf_counter() - t0)
-    return 1000 * statistics.median(times)
 
 
 def main() -> None:

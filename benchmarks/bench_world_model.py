@@ -11,12 +11,10 @@ excluded (see bench_loader.py). The ratio column compares each preset with `tiny
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from pathlib import Path
 
 import torch
-from common import machine_line, median_rate
+from common import machine_line, median_rate, plan_ms
 
 from lwmnav.config import from_dict, load_yaml, merge
 from lwmnav.models.world_model import WorldModel
@@ -27,20 +25,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def preset(name: str) -> WMTrainRun:
     return from_dict(WMTrainRun, merge(load_yaml(ROOT / "configs" / "wm" / f"{name}.yaml"), {"data": {"dataset": "-"}, "train": {"out": "-"}}))
-
-
-def planning_ms(model: WorldModel, runs: int) -> float:
-    size = model.cfg.encoder.image_size
-    obs, goal = torch.randn(3, size, size), torch.randn(3, size, size)
-    candidates = torch.randn(64, model.cfg.horizon, 3)
-    for _ in range(5):
-        model.plan(obs, goal, candidates)
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        model.plan(obs, goal, candidates)
-        times.append(time.perf_counter() - t0)
-    return 1000 * statistics.median(times)
 
 
 def training_rate(run: WMTrainRun, steps: int, repeats: int) -> float:
@@ -78,7 +62,7 @@ def main() -> None:
         run = preset(name)
         model = WorldModel(run.model).eval()
         params = sum(q.numel() for q in model.parameters()) / 1e6
-        rows.append((name, run, params, planning_ms(model, args.runs), training_rate(run, args.steps, args.repeats)))
+        rows.append((name, run, params, plan_ms(model, model.cfg.horizon, model.image_size, args.runs), training_rate(run, args.steps, args.repeats)))
     print(f"machine : {machine_line()}")
     print(f"planning: 1 observation + 1 goal, 64 candidates x H, encodings included, median of {args.runs}")
     print(f"training: forward/backward/AdamW on random tensors (no loader), median of {args.repeats} x {args.steps} steps")

@@ -36,3 +36,18 @@ def median_rate(step: Callable[[], object], steps: int, repeats: int, items_per_
             step()
         rates.append(steps * items_per_step / (time.perf_counter() - t0))
     return statistics.median(rates)
+
+
+def plan_ms(model, horizon: int, size: int, runs: int) -> float:
+    """Median ms of ``model.plan`` for one observation, one goal and 64 random candidates × ``horizon``."""
+    import torch
+
+    obs, goal = torch.randn(3, size, size), torch.randn(3, size, size)
+    candidates = torch.randn(64, horizon, 3) * 0.5
+    model.plan(obs, goal, candidates)  # warm-up
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        model.plan(obs, goal, candidates)
+        times.append(time.perf_counter() - t0)
+    return 1000 * statistics.median(times)

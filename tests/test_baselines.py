@@ -33,13 +33,7 @@ def tiny_nomad(**kw) -> NoMaDConfig:
     return NoMaDConfig(context=CONTEXT, unet_dims=(16, 32), step_embed=16, distance_hidden=16, **kw)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    # Tiny models gain nothing from threads; on a busy 2-core machine two threads are far slower.
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")

@@ -23,12 +23,7 @@ from lwmnav.train.trainer import TrainConfig
 ENC = ["--encoder.image-size", "32", "--encoder.width", "32", "--encoder.depth", "1", "--encoder.heads", "2"]
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")

@@ -25,12 +25,7 @@ TINY = [
 FIGURES = {"candidates_wm.png", "surface_wm.png", "plans_wm.png", "curves_wm.png", "nav_nav_episode_000.png"}
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")

@@ -50,13 +50,7 @@ def train_cfg(out, steps: int) -> TrainConfig:
     return TrainConfig(out=str(out), max_steps=steps, batch_size=8, lr=2e-3, warmup_fraction=0.0, workers=0, checkpoint_every=1000)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    # Tiny models gain nothing from threads; on a busy 2-core machine two threads are far slower.
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")

@@ -233,20 +233,24 @@ def _metavar(tp: Any) -> str:
     return "VALUE"
 
 
+def nest_dotted(dotted: dict[str, Any]) -> dict[str, Any]:
+    """``{"a.b-c": v}`` → ``{"a": {"b_c": v}}``: dotted overrides as a mapping :func:`merge` takes."""
+    out: dict[str, Any] = {}
+    for key, value in dotted.items():
+        node = out
+        parts = key.replace("-", "_").split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    return out
+
+
 def config_from_args(cls: type[T], args: argparse.Namespace) -> T:
     """Defaults, then the ``--config`` preset, then the explicit flags."""
     data: dict[str, Any] = {}
     if getattr(args, "config", None) is not None:
         data = load_yaml(args.config)
-    flags: dict[str, Any] = {}
-    for key, raw in vars(args).items():
-        if not key.startswith("cfg__"):
-            continue
-        node = flags
-        parts = key[len("cfg__"):].split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = _parse_flag_value(raw)
+    flags = nest_dotted({key[len("cfg__"):]: _parse_flag_value(raw) for key, raw in vars(args).items() if key.startswith("cfg__")})
     return from_dict(cls, merge(data, flags))
 
 

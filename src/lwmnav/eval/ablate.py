@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from lwmnav.config import ConfigError, field, from_dict, load_yaml, merge, to_dict
+from lwmnav.config import ConfigError, field, from_dict, load_yaml, merge, nest_dotted, to_dict
 from lwmnav.io import atomic_write_json, atomic_write_text
 
 import re
@@ -111,17 +111,6 @@ def plan_cells(cfg: AblateConfig) -> list[Cell]:
     return cells
 
 
-def _nested(dotted: dict) -> dict:
-    out: dict = {}
-    for key, value in dotted.items():
-        node = out
-        parts = key.replace("-", "_").split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
-    return out
-
-
 def _substitute(value: Any, encoders: dict[str, str]) -> Any:
     if not isinstance(value, str):
         return value
@@ -156,7 +145,7 @@ def _build_run(cfg: AblateConfig, cell: Cell, out: str, encoders: dict[str, str]
     if cfg.max_minutes:
         budget["train.max_minutes"] = cfg.max_minutes
     try:
-        run = from_dict(run_cls, merge(data, _nested({**overrides, **budget})))
+        run = from_dict(run_cls, merge(data, nest_dotted({**overrides, **budget})))
     except ConfigError as exc:
         raise ConfigError(f"{cell.config} (cell {cell.table}/{cell.label}): {exc}") from None
     return run, train_fn
@@ -170,7 +159,7 @@ def _pretrain_encoder(cfg: AblateConfig, root: Path, name: str, preset: str) -> 
     if not done.is_file():
         print(f"[ablate] pretraining encoder {name} ({preset})", flush=True)
         budget = {"train.seed": cfg.seed, "train.out": str(out), "data.dataset": cfg.dataset}
-        run = from_dict(EncoderPretrainRun, merge(load_yaml(preset), _nested({**cfg.encoder_overrides, **budget})))
+        run = from_dict(EncoderPretrainRun, merge(load_yaml(preset), nest_dotted({**cfg.encoder_overrides, **budget})))
         run.train.resume = (out / "checkpoint" / "state.json").is_file()
         start = time.perf_counter()
         summary = pretrain_encoder(run)
@@ -181,12 +170,12 @@ def _pretrain_encoder(cfg: AblateConfig, root: Path, name: str, preset: str) -> 
 def run_cell(cfg: AblateConfig, cell: Cell, root: Path, encoders: dict[str, str]) -> dict:
     from lwmnav.eval.wm_metrics import EvalWMConfig, run_eval_wm
 
-    probe, _ = _build_run(cfg, cell, "cell", encoders)
-    out = root / "cells" / f"{cell.kind}-{cell_key(cell.kind, probe)}"
+    run, train_fn = _build_run(cfg, cell, "cell", encoders)  # the folder follows from the resolved config
+    out = root / "cells" / f"{cell.kind}-{cell_key(cell.kind, run)}"
+    run.train.out = str(out)
     record_path = out / "cell.json"
     record = json.loads(record_path.read_text()) if record_path.is_file() else None
     if record is None or "train" not in record:
-        run, train_fn = _build_run(cfg, cell, str(out), encoders)
         run.train.resume = (out / "checkpoint" / "state.json").is_file()  # an interrupted cell continues
         start = time.perf_counter()
         summary = train_fn(run)

@@ -20,7 +20,7 @@ from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ActionSamples, ImageConfig
 from lwmnav.models.baselines.bc import BCConfig, BCPolicy, bc_loss
 from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDPolicy, nomad_loss
-from lwmnav.train.trainer import MODEL_FILE, TrainConfig, load_weights, train
+from lwmnav.train.trainer import MODEL_FILE, TrainConfig, check_run_paths, load_weights, train
 
 MODEL_CONFIG_FILE = "baseline.yaml"
 KINDS = {"bc": (BCConfig, BCPolicy), "nomad": (NoMaDConfig, NoMaDPolicy)}
@@ -68,13 +68,6 @@ class NoMaDLossConfig:
             raise ConfigError(f"`loss.goal_mask_prob` must be in [0, 1]. Got {self.goal_mask_prob}")
 
 
-def _check_run(data: PolicyDataConfig, train_cfg: TrainConfig) -> None:
-    if not data.dataset:
-        raise ConfigError("`data.dataset` must name a dataset folder. Got ''")
-    if not train_cfg.out:
-        raise ConfigError("`train.out` must name a run folder. Got ''")
-
-
 @dataclass
 class BCTrainRun:
     """Everything `lwmnav train bc` needs; saved as the run's config.yaml."""
@@ -85,7 +78,7 @@ class BCTrainRun:
     train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
 
     def __post_init__(self) -> None:
-        _check_run(self.data, self.train)
+        check_run_paths(self.data.dataset, self.train.out)
 
 
 @dataclass
@@ -98,7 +91,7 @@ class NoMaDTrainRun:
     train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
 
     def __post_init__(self) -> None:
-        _check_run(self.data, self.train)
+        check_run_paths(self.data.dataset, self.train.out)
 
 
 def action_samples(run: BCTrainRun | NoMaDTrainRun) -> ActionSamples:

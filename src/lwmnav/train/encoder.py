@@ -41,7 +41,7 @@ from lwmnav.data.loader import ImageConfig, _SeededDataset, load_image, to_tenso
 from lwmnav.data.trajectory import DataError
 from lwmnav.io import atomic_path
 from lwmnav.models.encoders import EncoderConfig, build_encoder
-from lwmnav.train.trainer import TrainConfig, train
+from lwmnav.train.trainer import TrainConfig, check_run_paths, train
 
 ENCODER_FILE = "encoder.safetensors"
 ENCODER_CONFIG_FILE = "encoder.yaml"
@@ -87,10 +87,7 @@ class EncoderPretrainRun:
     train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
 
     def __post_init__(self) -> None:
-        if not self.data.dataset:
-            raise ConfigError("`data.dataset` must name a dataset folder. Got ''")
-        if not self.train.out:
-            raise ConfigError("`train.out` must name a run folder. Got ''")
+        check_run_paths(self.data.dataset, self.train.out)
         want = 3 if self.pretrain.objective == "masked_image" else 6
         if self.encoder.in_chans != want:
             raise ConfigError(

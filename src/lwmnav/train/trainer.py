@@ -64,6 +64,14 @@ class TrainConfig:
             raise ConfigError(f"`warmup_fraction` must be in [0, 1). Got {self.warmup_fraction}")
 
 
+def check_run_paths(dataset: str, out: str) -> None:
+    """What every `lwmnav train …` run needs named: its dataset (``data.dataset``) and run folder (``train.out``)."""
+    if not dataset:
+        raise ConfigError("`data.dataset` must name a dataset folder. Got ''")
+    if not out:
+        raise ConfigError("`train.out` must name a run folder. Got ''")
+
+
 # ---------------------------------------------------------------------------------------
 # Distributed setup
 

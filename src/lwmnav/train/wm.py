@@ -8,11 +8,11 @@ from typing import Literal
 
 import torch
 
-from lwmnav.config import ConfigError, field
+from lwmnav.config import field
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, WorldModelSamples
 from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, goal_distances
-from lwmnav.train.trainer import TrainConfig, load_trained, train
+from lwmnav.train.trainer import TrainConfig, check_run_paths, load_trained, train
 from lwmnav.train.vocabulary import CANDIDATES_FILE, TOKENIZER_FILE, VocabularyConfig, fit_vocabulary
 
 MODEL_CONFIG_FILE = "world_model.yaml"
@@ -43,10 +43,7 @@ class WMTrainRun:
     train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
 
     def __post_init__(self) -> None:
-        if not self.data.dataset:
-            raise ConfigError("`data.dataset` must name a dataset folder. Got ''")
-        if not self.train.out:
-            raise ConfigError("`train.out` must name a run folder. Got ''")
+        check_run_paths(self.data.dataset, self.train.out)
 
 
 def world_model_loss(kind: str, yaw_weight: float):

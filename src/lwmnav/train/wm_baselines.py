@@ -29,7 +29,7 @@ from lwmnav.data.dataset import LabeledTrajectories, NavDataset, WaypointIndex
 from lwmnav.data.loader import ImageConfig, _SeededDataset, load_image, to_tensor
 from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig, dino_wm_loss
 from lwmnav.models.baselines.nwm import NWM, NWMConfig, nwm_loss
-from lwmnav.train.trainer import MODEL_FILE, TrainConfig, load_weights, train
+from lwmnav.train.trainer import MODEL_FILE, TrainConfig, check_run_paths, load_weights, train
 from lwmnav.train.vocabulary import (
     CANDIDATES_FILE,
     TOKENIZER_FILE,
@@ -54,13 +54,6 @@ class WMBaselineDataConfig:
             raise ConfigError(f"`data.crop_aspect` must be ≥ 0. Got {self.crop_aspect}")
 
 
-def _check_run(data: WMBaselineDataConfig, train_cfg: TrainConfig) -> None:
-    if not data.dataset:
-        raise ConfigError("`data.dataset` must name a dataset folder. Got ''")
-    if not train_cfg.out:
-        raise ConfigError("`train.out` must name a run folder. Got ''")
-
-
 @dataclass
 class DinoWMTrainRun:
     """Everything `lwmnav train dino-wm` needs; saved as the run's config.yaml."""
@@ -70,7 +63,7 @@ class DinoWMTrainRun:
     train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
 
     def __post_init__(self) -> None:
-        _check_run(self.data, self.train)
+        check_run_paths(self.data.dataset, self.train.out)
         if not self.model.encoder.weights:
             raise ConfigError(
                 "`model.encoder.weights` must name the pretrained encoder's safetensors file "
@@ -87,7 +80,7 @@ class NWMTrainRun:
     train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
 
     def __post_init__(self) -> None:
-        _check_run(self.data, self.train)
+        check_run_paths(self.data.dataset, self.train.out)
         if self.model.distance == "encoder" and not self.model.distance_encoder.weights:
             raise ConfigError(
                 "`model.distance_encoder.weights` must name the pretrained encoder's safetensors file "

@@ -316,3 +316,21 @@ def test_presets_load(preset, run_cls, model_cls):
     model = model_cls(dataclasses.replace(run.model))
     out = model.predict(torch.zeros(1, 3, 64, 64), torch.zeros(1, 3, 64, 64))
     assert out.waypoints.shape == (1, 8, 3)
+
+
+def test_goal_weights_load_a_pretrained_fused_encoder_into_the_goal_encoder_only(tmp_path):
+    from lwmnav.models.encoders import EncoderWeightsError, build_encoder
+    from lwmnav.train.encoder import save_pretrained_encoder
+
+    fused_cfg = dataclasses.replace(CONTEXT.encoder, in_chans=6)
+    torch.manual_seed(3)
+    fused = build_encoder(fused_cfg)
+    save_pretrained_encoder(fused, fused_cfg, tmp_path)
+    policy = BCPolicy(BCConfig(context=dataclasses.replace(CONTEXT, goal_weights=str(tmp_path / "encoder.safetensors")), hidden=64))
+    for k, v in fused.state_dict().items():
+        torch.testing.assert_close(policy.context.goal_encoder.state_dict()[k], v)
+    plain = BCPolicy(tiny_bc())
+    assert not torch.equal(plain.context.goal_encoder.state_dict()["stem.0.weight"], fused.state_dict()["stem.0.weight"])
+    with pytest.raises(EncoderWeightsError):  # a 6-channel file does not fit the 3-channel observation encoder
+        BCPolicy(BCConfig(context=dataclasses.replace(CONTEXT, encoder=dataclasses.replace(CONTEXT.encoder, weights=str(tmp_path / "encoder.safetensors"))),
+                          hidden=64))

@@ -22,20 +22,30 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     bc["model"]["context"].update(encoder=ENCODER, width=32, layers=1, heads=2, ffn=64)
     bc["model"]["hidden"] = 32
     bc["train"].update(max_steps=3, batch_size=8, workers=0)
+    encoder = yaml.safe_load(open("configs/encoder/pose-tiny.yaml"))
+    encoder["train"].update(max_steps=3, batch_size=8, workers=0)
     sim = yaml.safe_load(open("configs/sim/tiny.yaml"))
     sim.update(trajectories=3, length_m=10.0)  # enough sequences in half A for 64 k-means centres
-    for name, preset in (("wm", wm), ("policy", policy), ("bc", bc), ("sim", sim)):
+    for name, preset in (("wm", wm), ("policy", policy), ("bc", bc), ("sim", sim), ("encoder", encoder)):
         (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(preset))
     out = tmp_path / "demo"
     argv = ["demo", "--out", str(out), "--sim-preset", str(tmp_path / "sim.yaml"), "--wm-preset", str(tmp_path / "wm.yaml"),
+            "--encoder-preset", str(tmp_path / "encoder.yaml"),
             "--policy-preset", str(tmp_path / "policy.yaml"), "--bc-preset", str(tmp_path / "bc.yaml"), "--label-pairs", "40",
             "--grpo-steps", "2", "--wm-steps", "0", "--policy-steps", "0", "--nav-episodes", "2", "--nav-worlds", "1", "--nav-max-steps", "3"]
     assert main(argv) == 0
     text = capsys.readouterr().out
-    for stage in ("[1/11] simulator dataset", "[3/11] world model", "[5/11] pseudo-labels", "[7/11] GRPO",
-                  "[10/11] closed-loop navigation", "[11/11] report"):
+    for stage in ("[1/12] simulator dataset", "[3/12] encoder pretraining", "[4/12] world model", "[6/12] pseudo-labels",
+                  "[8/12] GRPO", "[11/12] closed-loop navigation", "[12/12] report"):
         assert stage in text
     report = (out / "report.md").read_text()
+    # the world model starts from the encoder the pretraining stage wrote, built from the wm preset's encoder
+    assert yaml.safe_load((out / "encoder" / "encoder.yaml").read_text())["width"] == ENCODER["width"]
+    pretrained = str(out / "encoder" / "encoder.safetensors")
+    assert yaml.safe_load((out / "wm" / "config.yaml").read_text())["model"]["encoder"]["weights"] == pretrained
+    assert yaml.safe_load((out / "policy" / "config.yaml").read_text())["model"]["encoder"]["weights"] == pretrained
+    assert yaml.safe_load((out / "bc" / "config.yaml").read_text())["model"]["context"]["goal_weights"] == pretrained
+    assert "Encoder pretrained on the relative pose" in report
     metrics = json.loads((out / "wm" / "eval_wm.json").read_text())["metrics"]
     assert f"{metrics['pe_oracle']:.3f}" in report
     quality = json.loads((out / "labels" / "labels_train_b.json").read_text())["quality"]

@@ -225,12 +225,31 @@ def test_driving_into_a_wall_or_a_box_stops_outside_it():
     assert box.x - box.radius - 0.25 - 0.002 <= robot.x <= box.x - box.radius - 0.25
 
 
+def test_a_sliding_robot_moves_along_the_wall_it_hits():
+    world = box_room_world()
+    start = (4.0, -2.0, math.radians(30))
+    stopped, sliding = Robot(world, start, radius=0.25), Robot(world, start, radius=0.25, slide=True)
+    assert stopped.step(v=0.5, omega=0.0, dt=6.0).collided
+    result = sliding.step(v=0.5, omega=0.0, dt=6.0)
+    assert result.collided
+    # the stopped robot stays where it touched; the sliding one went on north along the east wall
+    assert stopped.y < -1.5 and sliding.y > stopped.y + 1.0
+    assert 4.75 - 0.002 <= sliding.x <= 4.75 and world.disc_free(sliding.x, sliding.y, 0.25)
+    assert result.distance_m > 1.5  # the slid part counts as travel (the stopped robot: 0.87 m)
+    head_on = Robot(world, (4.0, 2.0, 0.0), radius=0.25, slide=True)
+    head_on.step(v=0.5, omega=0.0, dt=6.0)
+    assert head_on.y == pytest.approx(2.0) and head_on.x <= 4.75  # nothing to slide along
+
+
 def test_robot_never_leaves_the_floor_plan():
     world = box_room_world()
     robot = Robot(world, (4.0, 4.0, math.pi / 4), radius=0.25)
+    sliding = Robot(world, (4.0, 4.0, math.pi / 4), radius=0.25, slide=True)
     for _ in range(50):
         robot.step(v=1.0, omega=0.3, dt=0.5)
-        assert world.on_floor(robot.x, robot.y) and world.clearance(robot.x, robot.y) >= 0.25 - 1e-9
+        sliding.step(v=1.0, omega=0.3, dt=0.5)
+        for r in (robot, sliding):
+            assert world.on_floor(r.x, r.y) and world.clearance(r.x, r.y) >= 0.25 - 1e-9
     with pytest.raises(ValueError):
         Robot(world, (5.1, 0.0, 0.0))  # outside the room
 

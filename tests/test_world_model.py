@@ -131,3 +131,52 @@ def test_dinov2_loads_a_meta_format_checkpoint(tmp_path):
         load_dinov2_weights(dinov2_small(56), tmp_path / "croco.pth")
     with pytest.raises(FileNotFoundError, match="never downloaded"):
         load_dinov2_weights(dinov2_small(56), tmp_path / "missing.pth")
+
+
+def test_pose_head_learns_the_goal_pose_beside_the_scores():
+    from lwmnav.train.wm import world_model_loss
+
+    torch.manual_seed(0)
+    enc = EncoderConfig(kind="conv", image_size=32, patch_size=8, width=32, depth=1, heads=2, stem_blocks=1)
+    model = WorldModel(WorldModelConfig(encoder=enc, goal_prompting="early_fusion", width=32, horizon=6, predictor_layers=1,
+                                        discriminator_layers=1, heads=2, ffn=64, action_hidden=32, pose_head=True))
+    obs, goal = torch.randn(4, 3, 32, 32), torch.randn(4, 1, 3, 32, 32)
+    wp = torch.randn(4, 3, 6, 3) * 0.5
+    batch = {"obs": obs, "goal": goal, "waypoints": wp, "mask": torch.ones(4, 3, 6, dtype=torch.bool),
+             "goal_step": torch.tensor([[2], [3], [6], [1]])}
+    scores, pose = model(obs, goal, wp, with_pose=True)
+    assert scores.shape == (4, 1, 3, 6) and pose.shape == (4, 1, 4)
+    torch.testing.assert_close(scores, model(obs, goal, wp))  # the head changes no score
+    loss_fn = world_model_loss("mse_log", 0.0, pose_weight=1.0)
+    opt = torch.optim.Adam(model.parameters(), lr=2e-3)
+    first = None
+    for _ in range(40):
+        loss, logs = loss_fn(model, batch)
+        first = first if first is not None else logs["pose_loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert logs["pose_loss"] < 0.5 * first
+    with pytest.raises(ValueError, match="no pose head"):
+        tiny("early_fusion").goal_pose(None)
+
+
+def test_pose_head_needs_goal_prompting_and_the_loss_needs_the_head(tmp_path):
+    from lwmnav.config import ConfigError, from_dict
+    from lwmnav.train.wm import WMTrainRun
+
+    with pytest.raises(ConfigError, match="pose_head"):
+        WorldModelConfig(pose_head=True)
+    (tmp_path / "data").mkdir()
+    with pytest.raises(ConfigError, match="pose_head: true"):
+        from_dict(WMTrainRun, {"data": {"dataset": str(tmp_path / "data")}, "loss": {"pose_weight": 1.0},
+                               "train": {"out": str(tmp_path / "run")}})
+
+
+def test_stem_blocks_add_residual_depth_and_keep_old_checkpoints_loadable():
+    plain = build_encoder(EncoderConfig(kind="conv", image_size=32, patch_size=8, width=32, depth=1, heads=2))
+    deep = build_encoder(EncoderConfig(kind="conv", image_size=32, patch_size=8, width=32, depth=1, heads=2, stem_blocks=2))
+    assert deep(torch.randn(2, 3, 32, 32)).shape == plain(torch.randn(2, 3, 32, 32)).shape == (2, 16, 32)
+    assert sum(p.numel() for p in deep.parameters()) > sum(p.numel() for p in plain.parameters())
+    # stem_blocks 0 is the original layout: its state dict keys are unchanged
+    assert {k for k in plain.state_dict() if k.startswith("stem.")} == {f"stem.{i}.{p}" for i in (0, 1, 3, 4, 6, 7) for p in ("weight", "bias")}

@@ -1,6 +1,7 @@
 """`lwmnav demo`: the main job on the embedded simulator, stage by stage, with a report.
 
-simulator dataset → data check → split → world model → planning metrics → pseudo-labels of
+simulator dataset → data check → split → encoder pretraining (relative pose of half A's
+frame pairs) → world model → planning metrics → pseudo-labels of
 half B → LWM policy → GRPO in the world model → BC baseline → policy metrics → closed-loop
 navigation → report. Every stage is resumable: one whose outputs exist is skipped, so an
 interrupted demo continues where it stopped.
@@ -24,9 +25,12 @@ DEG = 57.29577951308232
 class DemoConfig:
     out: str = field("runs/demo", help="run folder of the demo")
     sim_preset: str = field("configs/sim/default.yaml", help="simulator dataset preset")
+    encoder_preset: str = field("configs/encoder/pose-tiny.yaml",
+                                help="encoder pretraining preset run before the world model ('': train the world model from scratch)")
+    encoder_minutes: float = field(6.0, help="wall-time limit of encoder pretraining (minutes)")
     wm_preset: str = field("configs/wm/tiny-p.yaml", help="world-model preset")
-    wm_steps: int = field(2400, help="world-model training steps (0: the preset's); the cosine schedule spans them")
-    wm_minutes: float = field(14.0, help="wall-time limit of world-model training (minutes)")
+    wm_steps: int = field(1300, help="world-model training steps (0: the preset's); the cosine schedule spans them")
+    wm_minutes: float = field(10.5, help="wall-time limit of world-model training (minutes)")
     label_pairs: int = field(6000, help="half-B (observation, goal) pairs to pseudo-label (0: all)")
     policy_preset: str = field("configs/policy/lwm-tiny.yaml", help="LWM policy preset")
     policy_steps: int = field(2000, help="policy training steps (0: the preset's)")
@@ -43,7 +47,7 @@ class DemoConfig:
     seed: int = field(0, help="seed of every stage")
 
     def __post_init__(self) -> None:
-        for name in ("wm_minutes", "policy_minutes", "grpo_minutes", "bc_minutes"):
+        for name in ("encoder_minutes", "wm_minutes", "policy_minutes", "grpo_minutes", "bc_minutes"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
         if min(self.nav_episodes, self.nav_worlds, self.nav_max_steps, self.grpo_steps) < 1 or self.label_pairs < 0:
@@ -79,15 +83,16 @@ def run_demo(cfg: DemoConfig) -> Path:
     from lwmnav.label import LabelConfig
     from lwmnav.sim.explore import GenerateConfig, generate_dataset
     from lwmnav.train.baselines import BCTrainRun, train_bc
+    from lwmnav.train.encoder import ENCODER_FILE, EncoderPretrainRun, pretrain_encoder
     from lwmnav.train.grpo import GRPORun, train_grpo
     from lwmnav.train.policy import PolicyTrainRun, train_policy
     from lwmnav.train.wm import WMTrainRun, train_world_model
 
     out = Path(cfg.out)
-    data_dir, wm_dir = out / "data", out / "wm"
+    data_dir, encoder_dir, wm_dir = out / "data", out / "encoder", out / "wm"
     labels_path = out / "labels" / "labels_train_b.safetensors"
     policy_dir, grpo_dir, bc_dir, nav_dir = out / "policy", out / "policy-grpo", out / "bc", out / "nav"
-    names = ["simulator dataset", "data check and split", "world model (train wm)", "planning metrics (eval wm)",
+    names = ["simulator dataset", "data check and split", "encoder pretraining (train encoder)", "world model (train wm)", "planning metrics (eval wm)",
              "pseudo-labels of half B (label)", "LWM policy (train policy)", "GRPO in the world model (train grpo)",
              "BC baseline (train bc)", "policy metrics (eval policy)", "closed-loop navigation (eval nav)", "report"]
     timings: dict[str, float] = {}
@@ -123,16 +128,39 @@ def run_demo(cfg: DemoConfig) -> Path:
     timings["check"] = time.perf_counter() - t
 
     t = stage(3)
+    wm_preset = _preset(cfg.wm_preset)
+    encoder_summary = None
+    if cfg.encoder_preset:
+        encoder_summary = _done(encoder_dir)
+        if encoder_summary is None:
+            # The pretrained encoder is the world model's own: its architecture comes from the
+            # world-model preset, so the two cannot disagree.
+            encoder = {**wm_preset.get("model", {}).get("encoder", {}), "in_chans": 6}
+            run = from_dict(EncoderPretrainRun, merge(_preset(cfg.encoder_preset), {
+                "data": {"dataset": str(data_dir)}, "encoder": encoder,
+                "train": {"out": str(encoder_dir), "max_minutes": cfg.encoder_minutes, "seed": cfg.seed,
+                          "resume": _resume(encoder_dir)}}))
+            encoder_summary = pretrain_encoder(run)
+    else:
+        print("no encoder pretraining: the encoders start from scratch")
+    # The world model, the LWM policy and BC all start from this encoder: the same half-A poses
+    # supervised it, and every one of them may use those.
+    pretrained = str(encoder_dir / ENCODER_FILE) if cfg.encoder_preset else ""
+    timings["encoder"] = time.perf_counter() - t
+
+    t = stage(4)
     wm_summary = _done(wm_dir)
     if wm_summary is None:
-        run = from_dict(WMTrainRun, trained(cfg.wm_preset, {
-            "data": {"dataset": str(data_dir)},
-            "train": {"out": str(wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed}}, cfg.wm_steps))
+        overrides = {"data": {"dataset": str(data_dir)},
+                     "train": {"out": str(wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed}}
+        if pretrained:
+            overrides["model"] = {"encoder": {"weights": pretrained}}
+        run = from_dict(WMTrainRun, trained(cfg.wm_preset, overrides, cfg.wm_steps))
         wm_summary = train_world_model(run)
     horizon = load_yaml(wm_dir / "world_model.yaml")["horizon"]
     timings["world_model"] = time.perf_counter() - t
 
-    t = stage(4)
+    t = stage(5)
     eval_json = wm_dir / "eval_wm.json"
     wm_eval = json.loads(eval_json.read_text()) if eval_json.is_file() else run_eval_wm(
         EvalWMConfig(checkpoint=str(wm_dir), dataset=str(data_dir), seed=cfg.seed))
@@ -140,7 +168,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     print(wm_table)
     timings["eval_wm"] = time.perf_counter() - t
 
-    t = stage(5)
+    t = stage(6)
     quality_json = labels_path.with_suffix(".json")
     if quality_json.is_file() and "quality" in json.loads(quality_json.read_text()):
         label_summary = json.loads(quality_json.read_text())
@@ -152,16 +180,18 @@ def run_demo(cfg: DemoConfig) -> Path:
     print(f"{label_summary['pairs']} labels, quality against the true poses: PE {q['pe']:.3f} m, OE {q['oe'] * DEG:.1f}°")
     timings["label"] = time.perf_counter() - t
 
-    t = stage(6)
+    t = stage(7)
     policy_summary = _done(policy_dir)
     if policy_summary is None:
-        run = from_dict(PolicyTrainRun, trained(cfg.policy_preset, {
-            "data": {"labels": str(labels_path), "dataset": str(data_dir)},
-            "train": {"out": str(policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed}}, cfg.policy_steps))
+        overrides = {"data": {"labels": str(labels_path), "dataset": str(data_dir)},
+                     "train": {"out": str(policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed}}
+        if pretrained:
+            overrides["model"] = {"encoder": {"weights": pretrained}}
+        run = from_dict(PolicyTrainRun, trained(cfg.policy_preset, overrides, cfg.policy_steps))
         policy_summary = train_policy(run)
     timings["policy"] = time.perf_counter() - t
 
-    t = stage(7)
+    t = stage(8)
     grpo_summary = _done(grpo_dir)
     if grpo_summary is None:
         run = from_dict(GRPORun, trained(None, {
@@ -172,16 +202,18 @@ def run_demo(cfg: DemoConfig) -> Path:
         grpo_summary = train_grpo(run, pm.true_pe_tracker(str(data_dir), horizon, run.eval.samples))
     timings["grpo"] = time.perf_counter() - t
 
-    t = stage(8)
+    t = stage(9)
     bc_summary = _done(bc_dir)
     if bc_summary is None:
-        run = from_dict(BCTrainRun, trained(cfg.bc_preset, {
-            "data": {"dataset": str(data_dir)},
-            "train": {"out": str(bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed}}, cfg.bc_steps))
+        overrides = {"data": {"dataset": str(data_dir)},
+                     "train": {"out": str(bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed}}
+        if pretrained:
+            overrides["model"] = {"context": {"goal_weights": pretrained}}  # BC's (observation, goal) encoder
+        run = from_dict(BCTrainRun, trained(cfg.bc_preset, overrides, cfg.bc_steps))
         bc_summary = train_bc(run)
     timings["bc"] = time.perf_counter() - t
 
-    t = stage(9)
+    t = stage(10)
     policy_rows = {}
     for name, run_dir in (("LWM policy", policy_dir), ("LWM policy + GRPO", grpo_dir), ("BC", bc_dir)):
         path = run_dir / "eval_policy.json"
@@ -192,7 +224,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     print(policy_table)
     timings["eval_policy"] = time.perf_counter() - t
 
-    t = stage(10)
+    t = stage(11)
     nav_json = nav_dir / "nav.json"
     if nav_json.is_file():
         nav = json.loads(nav_json.read_text())
@@ -207,7 +239,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     nav_table = nav_markdown(nav["metrics"])
     timings["eval_nav"] = time.perf_counter() - t
 
-    t = stage(11)
+    t = stage(12)
     grpo_eval = grpo_summary.get("eval", [])
     lines = [
         "# lwmnav demo report",
@@ -226,7 +258,9 @@ def run_demo(cfg: DemoConfig) -> Path:
         "",
         "## World model: planning metrics on the test samples",
         "",
-        f"`{wm_dir}` ({Path(cfg.wm_preset).name}): {wm_summary['steps']} steps, {wm_summary['seconds'] / 60:.1f} min, "
+        (f"Encoder pretrained on the relative pose of half A's frame pairs (`{cfg.encoder_preset}`): "
+         f"{encoder_summary['steps']} steps, {encoder_summary['seconds'] / 60:.1f} min. " if encoder_summary else "Encoder from scratch. ")
+        + f"`{wm_dir}` ({Path(cfg.wm_preset).name}): {wm_summary['steps']} steps, {wm_summary['seconds'] / 60:.1f} min, "
         f"{wm_summary['samples_per_second']:.1f} samples/s.",
         "",
         wm_table,

@@ -26,8 +26,9 @@ the navigator answers with waypoints, and the robot drives towards the first
 (speed and turn-rate limits, turning in place when the target is far off its heading) in
 ticks of ``dt_s`` through :meth:`lwmnav.sim.Robot.step`, so walls and landmarks stop it and
 every contact is counted. A control step ends when the last executed waypoint is reached or
-after ``max_step_time_s``; a collision ends it too (the robot stops on contact, as on a
-bumper, and waits for the next answer). Waypoint yaw is not tracked. The episode ends with
+after ``max_step_time_s``. On contact the robot slides along the obstacle (Habitat's default,
+``slide_on_contact``) and the step goes on; without sliding it stops on contact, as on a
+bumper, and the step ends there. Waypoint yaw is not tracked. The episode ends with
 success as soon as the robot is within ``success_radius_m`` of the goal position (checked
 every tick), or after ``max_steps`` control steps.
 
@@ -367,6 +368,8 @@ class NavConfig:
         turn_in_place_deg: heading error above which the robot stops and turns in place.
         waypoint_tolerance_m: a waypoint counts as reached within this distance.
         success_radius_m: success within this distance of the goal position.
+        slide_on_contact: on contact, slide along the obstacle and drive on (Habitat's
+            ``allow_sliding``); false: stop on contact and end the control step.
         maps: top-down PNGs of the first episodes, every navigator's path drawn.
         out: output folder (nav.json, nav.md, maps/).
         progress: show a progress bar.
@@ -398,6 +401,7 @@ class NavConfig:
     turn_in_place_deg: float = field(60.0, help="heading error (deg) above which the robot turns in place")
     waypoint_tolerance_m: float = field(0.1, help="a waypoint counts as reached within this distance (m)")
     success_radius_m: float = field(0.5, help="success within this distance (m) of the goal position")
+    slide_on_contact: bool = field(True, help="on contact slide along the obstacle and drive on (Habitat's allow_sliding); false: stop")
     maps: int = field(4, help="top-down PNGs of the first episodes with every navigator's path")
     out: str = field("runs/eval-nav", help="output folder (nav.json, nav.md, maps/)")
     progress: bool = field(True, help="show a progress bar")
@@ -543,7 +547,7 @@ def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarra
     """One control step: drive towards ``targets`` [n, 2] (world frame) one after the other.
 
     It ends when the last target is reached, after ``max_step_time_s``, when the robot is
-    within ``success_radius_m`` of the goal, or on a collision (the robot stops on contact).
+    within ``success_radius_m`` of the goal, or on a collision when the robot stops on contact (``slide_on_contact`` false).
     ``in_contact`` says whether the previous step ended against an obstacle (pushing on
     against it is not a new contact).
     """
@@ -572,7 +576,7 @@ def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarra
         in_contact = result.collided
         if math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y) <= cfg.success_radius_m:
             return _Drive(travelled, contacts, in_contact, True)
-        if in_contact:
+        if in_contact and not cfg.slide_on_contact:
             break
     return _Drive(travelled, contacts, in_contact, False)
 
@@ -591,7 +595,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
                 name: str = "", position: int = 0) -> EpisodeRecord:
     """One closed-loop episode of ``navigator`` (see the module docstring for the rules)."""
     renderer = renderer or Renderer(world, cfg.image_size, cfg.camera)
-    robot = Robot(world, episode.start, radius=cfg.robot_radius_m)
+    robot = Robot(world, episode.start, radius=cfg.robot_radius_m, slide=cfg.slide_on_contact)
     goal_xy = np.asarray(episode.goal[:2], dtype=np.float64)
     goal_image = episode.goal_image if episode.goal_image is not None else renderer.render(episode.goal)
     goal_image = _camera_image(goal_image, cfg.jpeg_quality)

@@ -33,6 +33,7 @@ class EncoderConfig:
     patch_size: int = field(8, help="ViT patch size (vit); the conv stem downsamples to image_size/patch_size")
     width: int = field(128, help="token width of the encoder")
     depth: int = field(2, help="Transformer layers of the encoder")
+    stem_blocks: int = field(0, help="conv: residual 3×3 conv blocks after each stride-2 conv of the stem (0: one conv per stage)")
     heads: int = field(4, help="attention heads of the encoder")
     in_chans: int = field(3, help="input channels (6 = observation and goal stacked: early fusion)")
     weights: str = field(
@@ -54,6 +55,8 @@ class EncoderConfig:
             raise ConfigError(f"`encoder.patch_size` must be a power of two for the conv stem. Got {self.patch_size}")
         if self.width % self.heads:
             raise ConfigError(f"`encoder.width` must be divisible by `encoder.heads`. Got {self.width}, {self.heads}")
+        if self.stem_blocks < 0:
+            raise ConfigError(f"`encoder.stem_blocks` must be ≥ 0. Got {self.stem_blocks}")
         if self.in_chans not in (3, 6):
             raise ConfigError(f"`encoder.in_chans` must be 3 or 6. Got {self.in_chans}")
 
@@ -64,6 +67,24 @@ class EncoderConfig:
         return dataclasses.replace(self, weights="")
 
 
+def _group_norm(channels: int) -> nn.GroupNorm:
+    return nn.GroupNorm(8 if channels % 8 == 0 else 1, channels)
+
+
+class ResidualConvBlock(nn.Module):
+    """ResNet's basic block (two 3×3 convs) with GroupNorm: depth for the stem's receptive field."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(channels, channels, 3, padding=1), _group_norm(channels), nn.ReLU(inplace=True),
+            nn.Conv2d(channels, channels, 3, padding=1), _group_norm(channels),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.relu(x + self.body(x))
+
+
 class ConvTransformerEncoder(nn.Module):
     def __init__(self, cfg: EncoderConfig):
         super().__init__()
@@ -72,7 +93,8 @@ class ConvTransformerEncoder(nn.Module):
         ch = cfg.in_chans
         for k in range(stages):
             out = cfg.width if k == stages - 1 else max(32, cfg.width // 2 ** (stages - 1 - k))
-            layers += [nn.Conv2d(ch, out, 3, stride=2, padding=1), nn.GroupNorm(8 if out % 8 == 0 else 1, out), nn.ReLU(inplace=True)]
+            layers += [nn.Conv2d(ch, out, 3, stride=2, padding=1), _group_norm(out), nn.ReLU(inplace=True)]
+            layers += [ResidualConvBlock(out) for _ in range(cfg.stem_blocks)]
             ch = out
         self.stem = nn.Sequential(*layers)
         grid = cfg.image_size // cfg.patch_size
@@ -181,7 +203,11 @@ def build_encoder(cfg: EncoderConfig) -> nn.Module:
     if cfg.weights and cfg.kind not in ("dinov2_small", "croco_v2_base"):
         from safetensors.torch import load_file
 
-        missing, unexpected = enc.load_state_dict(load_file(cfg.weights), strict=False)
+        try:
+            missing, unexpected = enc.load_state_dict(load_file(cfg.weights), strict=False)
+        except RuntimeError as exc:  # shape mismatches, e.g. a 6-channel file for a 3-channel encoder
+            first = str(exc).strip().splitlines()[1:2] or [str(exc)]
+            raise EncoderWeightsError(f"{cfg.weights}: does not fit the {cfg.kind} encoder (in_chans {cfg.in_chans}): {first[0].strip()}") from None
         if missing or unexpected:
             raise EncoderWeightsError(f"{cfg.weights}: does not match the {cfg.kind} encoder: missing {missing[:8]}, unexpected {unexpected[:8]}")
     if cfg.frozen:

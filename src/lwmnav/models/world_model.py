@@ -39,10 +39,13 @@ class WorldModelConfig:
     action_hidden: int = field(512, help="hidden width of the action MLP 3→hidden→D")
     action_scale: float = field(0.2, help="metres per unit of network input (the dataset's metric waypoint spacing)")
     dropout: float = field(0.0, help="dropout in predictor and discriminator")
+    pose_head: bool = field(False, help="add a head regressing the goal's relative pose from the goal-prompted tokens (training signal only)")
 
     def __post_init__(self) -> None:
         if self.width % self.heads:
             raise ConfigError(f"`width` must be divisible by `heads`. Got {self.width}, {self.heads}")
+        if self.pose_head and self.goal_prompting == "none":
+            raise ConfigError("`pose_head` needs goal prompting: without it no token sees both images")
         if self.horizon < 1 or self.action_scale <= 0:
             raise ConfigError(f"need `horizon` ≥ 1 and `action_scale` > 0. Got {self.horizon}, {self.action_scale}")
 
@@ -146,6 +149,9 @@ class WorldModel(nn.Module):
         self.predictor = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.predictor_layers, cfg.dropout)
         self.discriminator = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.discriminator_layers, cfg.dropout)
         self.head = nn.Linear(cfg.width, 1)
+        if cfg.pose_head:
+            # (x, y) in units of action_scale and (cos θ, sin θ): targets of comparable size.
+            self.pose = nn.Sequential(nn.LayerNorm(cfg.width), nn.Linear(cfg.width, 2 * cfg.width), nn.GELU(), nn.Linear(2 * cfg.width, 4))
 
     @property
     def image_size(self) -> int:
@@ -177,6 +183,12 @@ class WorldModel(nn.Module):
             obs_tokens = self.cross_view(obs_tokens[:, None], goal_tokens)[:, 0]
         return Context(obs_tokens, goal_tokens)
 
+    def goal_pose(self, ctx: Context) -> torch.Tensor:
+        """The pose head on the goal-prompted observation tokens → [B, 4] (x/scale, y/scale, cos θ, sin θ)."""
+        if not self.cfg.pose_head:
+            raise ValueError("this world model has no pose head (model.pose_head: false)")
+        return self.pose(ctx.obs.mean(dim=1))
+
     def predict(self, memory: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:
         """memory [B, N, D], waypoints [B, M, H, 3] (metres) → ẑ [B, M, H, D]."""
         return self.predictor(self.actions(waypoints), memory)
@@ -185,23 +197,30 @@ class WorldModel(nn.Module):
         """ẑ [B, M, H, D], goal memory [B, N, D] → C [B, M, H]."""
         return self.head(self.discriminator(z, goal_memory)).squeeze(-1)
 
-    def forward(self, obs: torch.Tensor, goal: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:
+    def forward(self, obs: torch.Tensor, goal: torch.Tensor, waypoints: torch.Tensor, with_pose: bool = False):
         """Compatibility of every candidate step with the goal.
 
         goal [B, 3, h, w] → C [B, M, H]; several goals per observation, goal [B, G, 3, h, w]
         → C [B, G, M, H] (without goal prompting the prediction pass is shared by the G goals).
+        ``with_pose`` (models with a pose head) also returns the goal-pose head's output
+        [B, 4] or [B, G, 4], from the same encoder pass.
         """
         if goal.dim() == 5:
-            return self._forward_goals(obs, goal, waypoints)
+            return self._forward_goals(obs, goal, waypoints, with_pose)
         ctx = self.encode(obs, goal)
-        return self.discriminate(self.predict(ctx.obs, waypoints), ctx.goal)
+        scores = self.discriminate(self.predict(ctx.obs, waypoints), ctx.goal)
+        return (scores, self.goal_pose(ctx)) if with_pose else scores
 
-    def _forward_goals(self, obs: torch.Tensor, goals: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:
+    def _forward_goals(self, obs: torch.Tensor, goals: torch.Tensor, waypoints: torch.Tensor, with_pose: bool = False):
         b, g = goals.shape[:2]
         if self.goal_in_encoder:
             obs_rep = obs.repeat_interleave(g, dim=0)
-            c = self.forward(obs_rep, goals.flatten(0, 1), waypoints.repeat_interleave(g, dim=0))
-            return c.reshape(b, g, *c.shape[1:])
+            out = self.forward(obs_rep, goals.flatten(0, 1), waypoints.repeat_interleave(g, dim=0), with_pose)
+            c, pose = out if with_pose else (out, None)
+            c = c.reshape(b, g, *c.shape[1:])
+            return (c, pose.reshape(b, g, -1)) if with_pose else c
+        if with_pose:
+            raise ValueError("with_pose needs goal prompting (a pose head)")
         obs_tokens = self._tokens(obs)
         goal_tokens = self._tokens(goals.flatten(0, 1))
         z = self.predict(obs_tokens, waypoints)  # [B, M, H, D], once for all goals

@@ -845,6 +845,11 @@ class Robot:
     ``max_substep_m`` / ``max_substep_rad``. A sub-step that would overlap an obstacle is cut
     short at the last free point (bisection to ~1 mm) and the remaining forward motion of the
     command is dropped; turning in place is always possible for a disc.
+
+    With ``slide`` the blocked part of a sub-step moves along the obstacle instead, as
+    Habitat's default ``allow_sliding`` does: the sub-step's displacement is tried along x
+    only, then along y only (the worlds' walls are axis-aligned), and the command goes on.
+    The sub-step still counts as a collision.
     """
 
     def __init__(
@@ -854,8 +859,10 @@ class Robot:
         radius: float = 0.25,
         max_substep_m: float = 0.05,
         max_substep_rad: float = 0.2,
+        slide: bool = False,
     ):
         self.world = world
+        self.slide = slide
         self.radius = float(radius)
         self.max_substep_m = max_substep_m
         self.max_substep_rad = max_substep_rad
@@ -885,9 +892,18 @@ class Robot:
                         lo = mid
                     else:
                         hi = mid
-                nx, ny, _ = _arc(x, y, yaw, v, omega, h * lo)
+                fx, fy, _ = _arc(x, y, yaw, v, omega, h * lo)
                 collided = True
-                v = 0.0
+                if self.slide:
+                    rx, ry = nx - fx, ny - fy  # the blocked rest of the sub-step
+                    nx, ny = fx, fy
+                    for sx, sy in sorted(((rx, 0.0), (0.0, ry)), key=lambda d: -abs(d[0] + d[1])):
+                        if self.world.disc_free(fx + sx, fy + sy, self.radius):
+                            nx, ny = fx + sx, fy + sy
+                            break
+                else:
+                    nx, ny = fx, fy
+                    v = 0.0
             travelled += math.hypot(nx - x, ny - y)
             self.x, self.y, self.yaw = nx, ny, wrap_angle(nyaw)
         return StepResult(collided, travelled)

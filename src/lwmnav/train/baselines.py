@@ -153,7 +153,7 @@ def train_nomad(run: NoMaDTrainRun) -> dict:
 def _save_model_config(kind: str, cfg: BCConfig | NoMaDConfig, out: Path) -> None:
     # The trained weights hold the encoders too: loading the run needs no pretrained file.
     encoder = cfg.context.encoder.without_weights()
-    cfg = dataclasses.replace(cfg, context=dataclasses.replace(cfg.context, encoder=encoder))
+    cfg = dataclasses.replace(cfg, context=dataclasses.replace(cfg.context, encoder=encoder, goal_weights=""))
     save_config({"kind": kind, "model": to_dict(cfg)}, out / MODEL_CONFIG_FILE)
 
 

@@ -8,7 +8,7 @@ from typing import Literal
 
 import torch
 
-from lwmnav.config import field
+from lwmnav.config import ConfigError, field
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, WorldModelSamples
 from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, goal_distances
@@ -31,6 +31,7 @@ class WMDataConfig:
 class WMLossConfig:
     kind: Literal["mse_log", "mse", "infonce", "contrastive_ranking"] = field("mse_log", help="loss variant (SPEC §2)")
     yaw_weight: float = field(0.0, help="λ: add λ·|Δθ| to the label distance")
+    pose_weight: float = field(0.0, help="weight of the auxiliary goal-pose loss (needs model.pose_head; 0: none)")
 
 
 @dataclass
@@ -44,13 +45,21 @@ class WMTrainRun:
 
     def __post_init__(self) -> None:
         check_run_paths(self.data.dataset, self.train.out)
+        if self.loss.pose_weight < 0:
+            raise ConfigError(f"`loss.pose_weight` must be ≥ 0. Got {self.loss.pose_weight}")
+        if self.loss.pose_weight and not self.model.pose_head:
+            raise ConfigError("`loss.pose_weight` > 0 needs `model.pose_head: true`")
 
 
-def world_model_loss(kind: str, yaw_weight: float):
+def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0):
     def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
         wp, mask, steps = batch["waypoints"], batch["mask"], batch["goal_step"]  # [B,M,H,3] [B,M,H] [B,G]
-        scores = model(batch["obs"], batch["goal"], wp)  # [B, G, M, H]
         b, g = steps.shape
+        core = model.module if hasattr(model, "module") else model  # DDP wraps it
+        if pose_weight:
+            scores, pred_pose = model(batch["obs"], batch["goal"], wp, with_pose=True)  # [B, G, M, H], [B, G, 4]
+        else:
+            scores = model(batch["obs"], batch["goal"], wp)
         gt = wp[:, 0]  # ground truth is candidate 0
         goal_pose = gt.gather(1, (steps - 1)[..., None].expand(b, g, 3))  # [B, G, 3]
         wp_g = wp[:, None].expand(b, g, *wp.shape[1:])
@@ -58,6 +67,11 @@ def world_model_loss(kind: str, yaw_weight: float):
         loss = compatibility_loss(
             scores.flatten(0, 1), d.flatten(0, 1), mask[:, None].expand(b, g, *mask.shape[1:]).flatten(0, 1), steps.flatten(), kind
         )
+        if pose_weight:
+            pose = goal_pose.flatten(0, 1)
+            target = torch.cat([pose[:, :2] / core.cfg.action_scale, torch.cos(pose[:, 2:]), torch.sin(pose[:, 2:])], dim=1)
+            pose_loss = torch.nn.functional.smooth_l1_loss(pred_pose.flatten(0, 1), target)
+            return loss + pose_weight * pose_loss, {"pose_loss": float(pose_loss.detach())}
         return loss, {}
 
     return loss_fn
@@ -82,7 +96,7 @@ def train_world_model(run: WMTrainRun) -> dict:
     torch.manual_seed(run.train.seed)
     model = WorldModel(run.model)
     _save_model_config(run, out)
-    summary = train(run.train, model, samples, world_model_loss(run.loss.kind, run.loss.yaw_weight), run_config=run, progress_desc="train wm")
+    summary = train(run.train, model, samples, world_model_loss(run.loss.kind, run.loss.yaw_weight, run.loss.pose_weight), run_config=run, progress_desc="train wm")
     summary["train_samples"] = len(samples)
     summary["parameters"] = sum(p.numel() for p in model.parameters())
     return summary

@@ -36,8 +36,10 @@ class ContextEncoderConfig:
 
     encoder: EncoderConfig = field(
         default_factory=EncoderConfig,
-        help="image encoder family and size (in_chans is set here: 3 for the observation, 6 for the goal)",
+        help="image encoder family and size (in_chans is set here: 3 for the observation, 6 for the goal); "
+        "its weights file loads into the observation encoder",
     )
+    goal_weights: str = field("", help="weights of the 6-channel (observation, goal) encoder, e.g. from `lwmnav train encoder` (relative_pose)")
     width: int = field(128, help="width of the context Transformer and of the context vector")
     layers: int = field(4, help="Transformer encoder layers over observation and goal tokens (paper: 8)")
     heads: int = field(4, help="attention heads of the context Transformer (paper: 6)")
@@ -64,7 +66,7 @@ class ContextEncoder(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.obs_encoder = build_encoder(dataclasses.replace(cfg.encoder, in_chans=3))
-        self.goal_encoder = build_encoder(dataclasses.replace(cfg.encoder, in_chans=6))
+        self.goal_encoder = build_encoder(dataclasses.replace(cfg.encoder, in_chans=6, weights=cfg.goal_weights))
         self.obs_project = nn.Linear(encoder_width(cfg.encoder), cfg.width)
         self.goal_project = nn.Linear(encoder_width(cfg.encoder), cfg.width)
         self.type_embed = nn.Parameter(torch.zeros(2, cfg.width))  # 0: observation token, 1: goal token

@@ -8,7 +8,7 @@ set -euo pipefail
 L=${LWMNAV:-.venv/bin/lwmnav}
 D=runs/demo/data
 R=runs/policies
-PAIRS=${PAIRS:-400}
+PAIRS=${PAIRS:-300}
 DINO=${DINO:-$(ls -d runs/ablate/cells/dino_wm-* 2>/dev/null | head -1)}
 NWM=${NWM:-$(ls -d runs/ablate/cells/nwm-* 2>/dev/null | head -1)}
 for run in runs/demo/wm "$DINO" "$NWM"; do

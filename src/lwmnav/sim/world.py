@@ -394,9 +394,10 @@ class World:
         if area is None:
             return -1.0
         best = CLEARANCE_CAP_M
-        px, py = np.array([x]), np.array([y])
-        for seg in self._near_walls[area]:
-            best = min(best, float(_point_segment_distance(px, py, seg)[0]))
+        segs = self._near_walls[area]
+        if len(segs):
+            # All segments at once: this runs for every query near a wall (a robot sliding along one).
+            best = min(best, float(_point_segment_distance(np.float64(x), np.float64(y), segs.transpose(1, 2, 0)).min()))
         obstacles = self._near_obstacles[area]
         if obstacles.size:
             best = min(best, float((np.hypot(obstacles[:, 0] - x, obstacles[:, 1] - y) - obstacles[:, 2]).min()))

@@ -435,6 +435,26 @@ def test_presets_load():
 # Episodes and maps
 
 
+def test_departure_heading_faces_the_route_and_keeps_the_cells():
+    world = generate_world(4, SMALL_WORLD)
+    random_heading = sample_episodes(world, EpisodeConfig(count=8, min_m=2.0, max_m=6.0, seed=1))
+    departure = sample_episodes(world, EpisodeConfig(count=8, min_m=2.0, max_m=6.0, seed=1, start_heading="departure"))
+    for a, b in zip(random_heading, departure):
+        np.testing.assert_array_equal(a.start[:2], b.start[:2])
+        np.testing.assert_array_equal(a.goal, b.goal)
+        path = b.shortest_path
+        travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        ahead = path[np.flatnonzero(travelled >= 1.0)[0]]  # paths are ≥ 2 m long
+        assert b.start[2] == pytest.approx(math.atan2(ahead[1] - path[0, 1], ahead[0] - path[0, 0]))
+    # random headings point anywhere; departure ones along the route, so mostly towards the goal
+    def bearing(e):
+        d = e.goal[:2] - e.start[:2]
+        return abs(math.remainder(math.atan2(d[1], d[0]) - e.start[2], 2 * math.pi))
+    assert np.mean([bearing(e) for e in departure]) < np.mean([bearing(e) for e in random_heading])
+    with pytest.raises(ConfigError, match="start_heading"):
+        EpisodeConfig(start_heading="north")
+
+
 def test_episodes_are_reachable_within_range_and_deterministic():
     world = generate_world(4, SMALL_WORLD)
     cfg = EpisodeConfig(count=6, min_m=4.0, max_m=9.0, seed=3)

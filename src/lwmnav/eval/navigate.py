@@ -353,6 +353,9 @@ class NavConfig:
         min_m / max_m: range of the start→goal shortest-path distance.
         goal_heading: goal yaw: "arrival" faces along the shortest path's last step (the view
             a robot arriving along the path has), "random" draws it.
+        start_heading: start yaw: "departure" faces the shortest path's point 1 m ahead (a
+            robot setting off along its route: the goal is ahead, as in the training data's
+            (observation, goal) pairs), "random" draws it (the goal is then mostly out of view).
         seed: seed of the episode draw (same seed → same episodes).
         robot_radius_m / margin_m: the disc robot, and the clearance start and goal keep.
         image_size / camera_height_m / fov_deg: the camera, as in the training dataset.
@@ -383,6 +386,7 @@ class NavConfig:
     min_m: float = field(2.0, help="shortest allowed start-goal shortest-path distance (m)")
     max_m: float = field(8.0, help="longest allowed start-goal shortest-path distance (m)")
     goal_heading: Literal["arrival", "random"] = field("arrival", help="goal yaw: arrival (along the path's last step) or random")
+    start_heading: Literal["departure", "random"] = field("departure", help="start yaw: departure (towards the path 1 m ahead) or random")
     seed: int = field(0, help="seed of the episode draw (same seed, same episodes)")
     robot_radius_m: float = field(0.25, help="radius (m) of the disc robot")
     margin_m: float = field(0.05, help="clearance (m) beyond the radius that start and goal keep")
@@ -414,6 +418,8 @@ class NavConfig:
         for name in ("first_world", "seed", "maps", "margin_m"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"`{name}` must be ≥ 0. Got {getattr(self, name)}")
+        if self.start_heading not in ("departure", "random"):
+            raise ConfigError(f"`start_heading` must be one of ['departure', 'random']. Got {self.start_heading!r}")
         if self.goal_heading not in ("arrival", "random"):
             raise ConfigError(f"`goal_heading` must be one of ['arrival', 'random']. Got {self.goal_heading!r}")
         if not 0 <= self.min_m <= self.max_m or self.max_m <= 0:
@@ -448,7 +454,7 @@ class NavConfig:
     def episode_config(self, count: int) -> EpisodeConfig:
         return EpisodeConfig(count=count, min_m=self.min_m, max_m=self.max_m, seed=self.seed,
                              robot_radius_m=self.robot_radius_m, margin_m=self.margin_m,
-                             goal_heading=self.goal_heading)
+                             goal_heading=self.goal_heading, start_heading=self.start_heading)
 
     def world_seeds(self) -> list[int]:
         seed_of = held_out_world_seed if self.held_out else train_world_seed
@@ -696,7 +702,7 @@ def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) ->
     split = "held-out" if cfg.held_out else "training"
     return [
         f"{cfg.episodes} episodes per navigator in {len(seeds)} {split} worlds (seeds {seeds[0]}…{seeds[-1]}), "
-        f"shortest path {cfg.min_m:g}–{cfg.max_m:g} m, goal heading {cfg.goal_heading}, seed {cfg.seed}; "
+        f"shortest path {cfg.min_m:g}–{cfg.max_m:g} m, start heading {cfg.start_heading}, goal heading {cfg.goal_heading}, seed {cfg.seed}; "
         f"success within {cfg.success_radius_m:g} m in ≤ {cfg.max_steps} control steps, "
         f"{cfg.execute_waypoints} waypoint(s) executed per step, views {cfg.image_size}×{cfg.image_size} px.",
         "SPL = success × shortest / max(shortest, path taken); collisions are contacts with walls or landmarks; "

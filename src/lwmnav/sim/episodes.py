@@ -32,6 +32,10 @@ class EpisodeConfig:
         margin_m: clearance beyond the radius that start and goal cells keep.
         goal_heading: "random" draws the goal yaw uniformly; "arrival" faces along the last
             step of the shortest path (the view the robot has when it arrives).
+        start_heading: "random" draws the start yaw uniformly; "departure" faces the point
+            of the shortest path ``departure_m`` ahead (the robot sets off along its route).
+            Both draw the same random numbers, so the start and goal cells do not change.
+        departure_m: how far along the path the "departure" heading looks.
         max_tries: start cells tried per episode before giving up.
     """
 
@@ -42,6 +46,8 @@ class EpisodeConfig:
     robot_radius_m: float = field(0.25, help="robot radius (m) the grid is inflated by")
     margin_m: float = field(0.05, help="clearance (m) beyond the radius that start and goal keep")
     goal_heading: Literal["random", "arrival"] = field("random", help="goal yaw: random, or along the path's last step")
+    start_heading: Literal["random", "departure"] = field("random", help="start yaw: random, or towards the path point departure_m ahead")
+    departure_m: float = field(1.0, help="distance (m) along the path that the departure heading faces")
     max_tries: int = field(50, help="start cells tried per episode before giving up")
 
     def __post_init__(self) -> None:
@@ -59,6 +65,10 @@ class EpisodeConfig:
             raise ConfigError(f"`margin_m` must be ≥ 0. Got {self.margin_m}")
         if self.goal_heading not in ("random", "arrival"):
             raise ConfigError(f"`goal_heading` must be one of ['random', 'arrival']. Got {self.goal_heading!r}")
+        if self.start_heading not in ("random", "departure"):
+            raise ConfigError(f"`start_heading` must be one of ['random', 'departure']. Got {self.start_heading!r}")
+        if self.departure_m <= 0:
+            raise ConfigError(f"`departure_m` must be > 0. Got {self.departure_m}")
         if self.max_tries < 1:
             raise ConfigError(f"`max_tries` must be ≥ 1. Got {self.max_tries}")
 
@@ -90,6 +100,10 @@ def sample_episode(world: World, index: int, cfg: EpisodeConfig) -> Episode:
         goal_cell = divmod(int(candidates[rng.integers(candidates.size)]), grid.free.shape[1])
         path, length = tree.path_to(goal_cell)
         start_yaw = float(rng.uniform(-math.pi, math.pi))
+        if cfg.start_heading == "departure" and len(path) > 1:
+            travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+            ahead = path[min(int(np.searchsorted(travelled, cfg.departure_m)), len(path) - 1)]
+            start_yaw = math.atan2(ahead[1] - path[0, 1], ahead[0] - path[0, 0])
         if cfg.goal_heading == "arrival" and len(path) > 1:
             goal_yaw = math.atan2(path[-1, 1] - path[-2, 1], path[-1, 0] - path[-2, 0])
         else:

@@ -168,8 +168,11 @@ def test_pose_head_needs_goal_prompting_and_the_loss_needs_the_head(tmp_path):
     with pytest.raises(ConfigError, match="pose_head"):
         WorldModelConfig(pose_head=True)
     (tmp_path / "data").mkdir()
-    with pytest.raises(ConfigError, match="pose_head: true"):
+    with pytest.raises(ConfigError, match="go together"):
         from_dict(WMTrainRun, {"data": {"dataset": str(tmp_path / "data")}, "loss": {"pose_weight": 1.0},
+                               "train": {"out": str(tmp_path / "run")}})
+    with pytest.raises(ConfigError, match="go together"):
+        from_dict(WMTrainRun, {"data": {"dataset": str(tmp_path / "data")}, "model": {"goal_prompting": "early_fusion", "pose_head": True},
                                "train": {"out": str(tmp_path / "run")}})
 
 

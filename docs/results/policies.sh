@@ -9,6 +9,7 @@ L=${LWMNAV:-.venv/bin/lwmnav}
 D=runs/demo/data
 R=runs/policies
 PAIRS=${PAIRS:-300}
+SOURCES=${SOURCES:-tiny-p tiny dino-wm nwm true}   # label sources, in this order
 DINO=${DINO:-$(ls -d runs/ablate/cells/dino_wm-* 2>/dev/null | head -1)}
 NWM=${NWM:-$(ls -d runs/ablate/cells/nwm-* 2>/dev/null | head -1)}
 for run in runs/demo/wm "$DINO" "$NWM"; do
@@ -24,7 +25,7 @@ fi
 [ -f $R/wm-tiny/eval_wm.json ] || $L eval wm --checkpoint $R/wm-tiny --dataset $D
 
 declare -A WM=([tiny-p]=runs/demo/wm [tiny]=$R/wm-tiny [dino-wm]=$DINO [nwm]=$NWM)
-for src in tiny-p tiny dino-wm nwm true; do
+for src in $SOURCES; do
   labels=$R/labels-$src-$PAIRS.safetensors
   if [ ! -f "${labels%.safetensors}.json" ]; then
     log "labels of $PAIRS half-B pairs from $src"
@@ -49,10 +50,10 @@ for src in tiny-p tiny dino-wm nwm true; do
   fi
 done
 
-log "Fig. 4 analogue"
+log "Fig. 4 analogue (every source whose GRPO run is finished)"
 runs=""
 for src in tiny-p tiny dino-wm nwm true; do
-  runs+="${runs:+,}$src labels=$R/policy-$src-$PAIRS:$R/policy-$src-$PAIRS-grpo"
+  [ -f $R/policy-$src-$PAIRS-grpo/eval_policy.json ] && runs+="${runs:+,}$src labels=$R/policy-$src-$PAIRS:$R/policy-$src-$PAIRS-grpo"
 done
 $L report grpo --out docs/results/grpo --runs "$runs"
 log "done"

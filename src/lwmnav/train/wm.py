@@ -47,15 +47,16 @@ class WMTrainRun:
         check_run_paths(self.data.dataset, self.train.out)
         if self.loss.pose_weight < 0:
             raise ConfigError(f"`loss.pose_weight` must be ≥ 0. Got {self.loss.pose_weight}")
-        if self.loss.pose_weight and not self.model.pose_head:
-            raise ConfigError("`loss.pose_weight` > 0 needs `model.pose_head: true`")
+        if bool(self.loss.pose_weight) != self.model.pose_head:
+            # A head without a loss would hold parameters that never get a gradient (DDP refuses them).
+            raise ConfigError("`loss.pose_weight` > 0 and `model.pose_head: true` go together; "
+                              f"got pose_weight {self.loss.pose_weight}, pose_head {self.model.pose_head}")
 
 
 def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0):
     def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
         wp, mask, steps = batch["waypoints"], batch["mask"], batch["goal_step"]  # [B,M,H,3] [B,M,H] [B,G]
         b, g = steps.shape
-        core = model.module if hasattr(model, "module") else model  # DDP wraps it
         if pose_weight:
             scores, pred_pose = model(batch["obs"], batch["goal"], wp, with_pose=True)  # [B, G, M, H], [B, G, 4]
         else:
@@ -68,6 +69,7 @@ def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0):
             scores.flatten(0, 1), d.flatten(0, 1), mask[:, None].expand(b, g, *mask.shape[1:]).flatten(0, 1), steps.flatten(), kind
         )
         if pose_weight:
+            core = model.module if hasattr(model, "module") else model  # DDP wraps it
             pose = goal_pose.flatten(0, 1)
             target = torch.cat([pose[:, :2] / core.cfg.action_scale, torch.cos(pose[:, 2:]), torch.sin(pose[:, 2:])], dim=1)
             pose_loss = torch.nn.functional.smooth_l1_loss(pred_pose.flatten(0, 1), target)

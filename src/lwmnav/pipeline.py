@@ -103,12 +103,17 @@ def run_demo(cfg: DemoConfig) -> Path:
         print(f"\n[{k}/{len(names)}] {names[k - 1]}  (demo at {elapsed:.1f} min)", flush=True)
         return time.perf_counter()
 
-    def trained(preset: str | None, overrides: dict, steps: int = 0) -> dict:
-        """A run config: the preset, then ``overrides``; training resumes when a checkpoint exists."""
+    def trained(preset: str | dict | None, overrides: dict, steps: int = 0, model: dict | None = None) -> dict:
+        """A run config: the preset (a path or its loaded dict), then ``overrides`` and, when given
+        (the pretrained encoder), ``model``; training resumes when a checkpoint exists."""
         overrides["train"]["resume"] = _resume(Path(overrides["train"]["out"]))
         if steps:
             overrides["train"]["max_steps"] = steps
-        return merge(_preset(preset), overrides) if preset else overrides
+        if model:
+            overrides["model"] = model
+        if not preset:
+            return overrides
+        return merge(preset if isinstance(preset, dict) else _preset(preset), overrides)
 
     t = stage(1)
     gen = from_dict(GenerateConfig, merge(_preset(cfg.sim_preset), {"out": str(data_dir), "seed": cfg.seed}))
@@ -136,10 +141,9 @@ def run_demo(cfg: DemoConfig) -> Path:
             # The pretrained encoder is the world model's own: its architecture comes from the
             # world-model preset, so the two cannot disagree.
             encoder = {**wm_preset.get("model", {}).get("encoder", {}), "in_chans": 6}
-            run = from_dict(EncoderPretrainRun, merge(_preset(cfg.encoder_preset), {
+            run = from_dict(EncoderPretrainRun, trained(cfg.encoder_preset, {
                 "data": {"dataset": str(data_dir)}, "encoder": encoder,
-                "train": {"out": str(encoder_dir), "max_minutes": cfg.encoder_minutes, "seed": cfg.seed,
-                          "resume": _resume(encoder_dir)}}))
+                "train": {"out": str(encoder_dir), "max_minutes": cfg.encoder_minutes, "seed": cfg.seed}}))
             encoder_summary = pretrain_encoder(run)
     else:
         print("no encoder pretraining: the encoders start from scratch")
@@ -151,11 +155,10 @@ def run_demo(cfg: DemoConfig) -> Path:
     t = stage(4)
     wm_summary = _done(wm_dir)
     if wm_summary is None:
-        overrides = {"data": {"dataset": str(data_dir)},
-                     "train": {"out": str(wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed}}
-        if pretrained:
-            overrides["model"] = {"encoder": {"weights": pretrained}}
-        run = from_dict(WMTrainRun, trained(cfg.wm_preset, overrides, cfg.wm_steps))
+        run = from_dict(WMTrainRun, trained(wm_preset, {
+            "data": {"dataset": str(data_dir)},
+            "train": {"out": str(wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed}},
+            cfg.wm_steps, pretrained and {"encoder": {"weights": pretrained}}))
         wm_summary = train_world_model(run)
     horizon = load_yaml(wm_dir / "world_model.yaml")["horizon"]
     timings["world_model"] = time.perf_counter() - t
@@ -183,11 +186,10 @@ def run_demo(cfg: DemoConfig) -> Path:
     t = stage(7)
     policy_summary = _done(policy_dir)
     if policy_summary is None:
-        overrides = {"data": {"labels": str(labels_path), "dataset": str(data_dir)},
-                     "train": {"out": str(policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed}}
-        if pretrained:
-            overrides["model"] = {"encoder": {"weights": pretrained}}
-        run = from_dict(PolicyTrainRun, trained(cfg.policy_preset, overrides, cfg.policy_steps))
+        run = from_dict(PolicyTrainRun, trained(cfg.policy_preset, {
+            "data": {"labels": str(labels_path), "dataset": str(data_dir)},
+            "train": {"out": str(policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed}},
+            cfg.policy_steps, pretrained and {"encoder": {"weights": pretrained}}))
         policy_summary = train_policy(run)
     timings["policy"] = time.perf_counter() - t
 
@@ -205,11 +207,10 @@ def run_demo(cfg: DemoConfig) -> Path:
     t = stage(9)
     bc_summary = _done(bc_dir)
     if bc_summary is None:
-        overrides = {"data": {"dataset": str(data_dir)},
-                     "train": {"out": str(bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed}}
-        if pretrained:
-            overrides["model"] = {"context": {"goal_weights": pretrained}}  # BC's (observation, goal) encoder
-        run = from_dict(BCTrainRun, trained(cfg.bc_preset, overrides, cfg.bc_steps))
+        run = from_dict(BCTrainRun, trained(cfg.bc_preset, {
+            "data": {"dataset": str(data_dir)},
+            "train": {"out": str(bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed}},
+            cfg.bc_steps, pretrained and {"context": {"goal_weights": pretrained}}))  # BC's (observation, goal) encoder
         bc_summary = train_bc(run)
     timings["bc"] = time.perf_counter() - t
 

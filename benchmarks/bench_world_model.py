@@ -4,6 +4,9 @@ Planning latency: one observation and one goal image, the 64 candidate sequences
 image encodings included, median of many runs. Training: samples/s of forward + backward +
 AdamW on a preset's batch (M = 1 + counterfactuals sequences per sample), data loading
 excluded (see bench_loader.py). The ratio column compares each preset with `tiny`.
+Planning is also timed with the weights cast to bfloat16 (`eval wm --precision bfloat16`,
+`eval nav --precision bfloat16`): on CPUs with AMX or AVX-512 BF16 its matrix products are
+faster; `bf16 ratio` is its time over float32's for the same preset in the same run.
 
     .venv/bin/python benchmarks/bench_world_model.py [--presets tiny tiny-p] [--runs 50]
 """
@@ -11,6 +14,7 @@ excluded (see bench_loader.py). The ratio column compares each preset with `tiny
 from __future__ import annotations
 
 import argparse
+import copy
 from pathlib import Path
 
 import torch
@@ -62,17 +66,20 @@ def main() -> None:
         run = preset(name)
         model = WorldModel(run.model).eval()
         params = sum(q.numel() for q in model.parameters()) / 1e6
-        rows.append((name, run, params, plan_ms(model, model.cfg.horizon, model.image_size, args.runs), training_rate(run, args.steps, args.repeats)))
+        ms = plan_ms(model, model.cfg.horizon, model.image_size, args.runs)
+        bf16_ms = plan_ms(copy.deepcopy(model).to(torch.bfloat16), model.cfg.horizon, model.image_size, args.runs)
+        rows.append((name, run, params, ms, bf16_ms, training_rate(run, args.steps, args.repeats)))
     print(f"machine : {machine_line()}")
     print(f"planning: 1 observation + 1 goal, 64 candidates x H, encodings included, median of {args.runs}")
     print(f"training: forward/backward/AdamW on random tensors (no loader), median of {args.repeats} x {args.steps} steps")
     print()
-    print("| preset | prompting | image | H | M | params (M) | plan 64 (ms) | train (samples/s) | plan ratio vs tiny | train ratio vs tiny |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| preset | prompting | image | H | M | params (M) | plan 64 (ms) | plan 64 bf16 (ms) | bf16 ratio | train (samples/s) | plan ratio vs tiny | train ratio vs tiny |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     base = rows[0]
-    for name, run, params, ms, rate in rows:
+    for name, run, params, ms, bf16_ms, rate in rows:
         print(f"| {name} | {run.model.goal_prompting} | {run.model.encoder.image_size} | {run.model.horizon} | "
-              f"{run.data.counterfactuals + 1} | {params:.2f} | {ms:.1f} | {rate:.1f} | {ms / base[3]:.2f} | {rate / base[4]:.2f} |")
+              f"{run.data.counterfactuals + 1} | {params:.2f} | {ms:.1f} | {bf16_ms:.1f} | {bf16_ms / ms:.2f} | {rate:.1f} | "
+              f"{ms / base[3]:.2f} | {rate / base[5]:.2f} |")
 
 
 if __name__ == "__main__":

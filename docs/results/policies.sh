@@ -3,12 +3,15 @@
 # and `lwmnav ablate --config configs/ablate/sim.yaml` (whose DINO-WM and NWM-small cells are
 # reused here). Every source labels the same PAIRS half-B pairs (evenly spread, seed 0); the
 # same LWM token policy is trained on each label set, then improved by GRPO with the demo's
-# tiny-p world model as the reward. One CPU job at a time; ~50 min on 2 cores.
+# tiny-p world model as the reward (β = BETA, 0.1: with the default 0.01 the per-token KL to
+# the initial policy was still rising at 5 nats after 120 steps). One CPU job at a time; ~50 min
+# on 2 cores, plus ~20 min for NWM-small's labels.
 set -euo pipefail
 L=${LWMNAV:-.venv/bin/lwmnav}
 D=runs/demo/data
 R=runs/policies
 PAIRS=${PAIRS:-300}
+BETA=${BETA:-0.1}
 SOURCES=${SOURCES:-tiny-p tiny dino-wm nwm true}   # label sources, in this order
 DINO=${DINO:-$(ls -d runs/ablate/cells/dino_wm-* 2>/dev/null | head -1)}
 NWM=${NWM:-$(ls -d runs/ablate/cells/nwm-* 2>/dev/null | head -1)}
@@ -42,18 +45,20 @@ for src in $SOURCES; do
        --train.out $R/policy-$src-$PAIRS --train.max-steps 800 --train.max-minutes 4
     $L eval policy --checkpoint $R/policy-$src-$PAIRS --dataset $D
   fi
-  if [ ! -f $R/policy-$src-$PAIRS-grpo/eval_policy.json ]; then
-    log "GRPO from the $src-label policy, tiny-p world model as the reward"
+  G=$R/policy-$src-$PAIRS-grpo-b$BETA
+  if [ ! -f $G/eval_policy.json ]; then
+    log "GRPO from the $src-label policy, tiny-p world model as the reward, β $BETA"
     $L train grpo --policy $R/policy-$src-$PAIRS --reward-model runs/demo/wm --data.dataset $D --data.gap-max 16 \
-       --train.out $R/policy-$src-$PAIRS-grpo --train.max-steps 120 --train.lr 5e-5 --train.eval-every 25 --train.max-minutes 4
-    $L eval policy --checkpoint $R/policy-$src-$PAIRS-grpo --dataset $D
+       --train.out $G --train.max-steps 120 --train.lr 5e-5 --train.eval-every 25 --train.max-minutes 4 --grpo.kl-beta $BETA
+    $L eval policy --checkpoint $G --dataset $D
   fi
 done
 
 log "Fig. 4 analogue (every source whose GRPO run is finished)"
 runs=""
 for src in tiny-p tiny dino-wm nwm true; do
-  [ -f $R/policy-$src-$PAIRS-grpo/eval_policy.json ] && runs+="${runs:+,}$src labels=$R/policy-$src-$PAIRS:$R/policy-$src-$PAIRS-grpo"
+  G=$R/policy-$src-$PAIRS-grpo-b$BETA
+  [ -f $G/eval_policy.json ] && runs+="${runs:+,}$src labels=$R/policy-$src-$PAIRS:$G"
 done
 $L report grpo --out docs/results/grpo --runs "$runs"
 log "done"

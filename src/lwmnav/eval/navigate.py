@@ -293,14 +293,15 @@ def _spec_error(spec: str, why: str) -> ConfigError:
     )
 
 
-def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0.25) -> tuple[str, Navigator]:
+def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0.25, precision: str = "float32") -> tuple[str, Navigator]:
     """A navigator from its spec, and its name.
 
     Specs: ``oracle``, ``still``, ``planner:RUN_DIR`` (a world-model run folder from
     ``lwmnav train wm``, ``train dino-wm`` or ``train nwm``: its model and candidate set), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
     ``nomad:RUN_DIR`` (a policy run folder, loaded by
     :func:`lwmnav.train.policy.load_policy_run`). ``NAME=SPEC`` names it; the default name
-    is ``oracle``, ``still`` or ``KIND:<run folder name>``.
+    is ``oracle``, ``still`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
+    planner (:func:`lwmnav.eval.wm_metrics.load_scorer`).
     """
     raw = spec.strip()
     name = ""
@@ -327,7 +328,7 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
         from lwmnav.train.vocabulary import CANDIDATES_FILE
         from lwmnav.eval.wm_metrics import load_scorer
 
-        model, _ = load_scorer(run_dir)  # the LWM, DINO-WM or NWM of the run folder
+        model, _ = load_scorer(run_dir, precision)  # the LWM, DINO-WM or NWM of the run folder
         candidates = CandidateSet.load(run_dir / CANDIDATES_FILE)
         return name or default_name, PlannerNavigator(model, candidates, device, run_crop_aspect(run_dir))
     from lwmnav.train.policy import load_policy_run
@@ -468,11 +469,14 @@ class EvalNavConfig(NavConfig):
     navigators: list[str] = field(default_factory=lambda: ["oracle", "still"],
                                   help="navigator specs: oracle, still, planner:RUN, policy:RUN, bc:RUN, nomad:RUN (NAME=SPEC names one)")
     device: str = field("cpu", help="torch device of the learned navigators")
+    precision: str = field("float32", help="inference precision of LWM planners: float32 or bfloat16 (faster on CPUs with AMX)")
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not self.navigators:
             raise ConfigError("`navigators` must list at least one navigator spec. Got []")
+        if self.precision not in ("float32", "bfloat16"):
+            raise ConfigError(f"`precision` must be float32 or bfloat16. Got {self.precision!r}")
 
 
 # ---------------------------------------------------------------------------------------
@@ -782,7 +786,7 @@ def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
     """`lwmnav eval nav`: build the navigators from their specs and run the benchmark."""
     navigators: dict[str, Navigator] = {}
     for spec in cfg.navigators:
-        name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.robot_radius_m)
+        name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision)
         if name in navigators:
             raise ConfigError(f"`navigators` must have distinct names; {name!r} appears twice (name one with NAME=SPEC)")
         navigators[name] = nav

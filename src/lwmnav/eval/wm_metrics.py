@@ -51,6 +51,7 @@ class EvalWMConfig:
     batch_size: int = field(16, help="samples scored per forward pass")
     seed: int = field(0, help="seed of the sample list and of the random control")
     limit: int = field(0, help="score only this many samples, evenly spaced over the list (0: all; for slow planners such as NWM)")
+    precision: str = field("float32", help="inference precision of an LWM: float32 or bfloat16 (faster on CPUs with AMX)")
     out: str = field("", help="output JSON (default: CHECKPOINT/eval_wm.json); a Markdown table is written beside it")
 
     def __post_init__(self) -> None:
@@ -58,6 +59,8 @@ class EvalWMConfig:
             raise ConfigError("`checkpoint` and `dataset` must both be given")
         if self.limit < 0:
             raise ConfigError(f"`limit` must be ≥ 0. Got {self.limit}")
+        if self.precision not in PRECISIONS:
+            raise ConfigError(f"`precision` must be one of {', '.join(PRECISIONS)}. Got {self.precision!r}")
 
 
 def spaced_subset(count: int, limit: int) -> list[int] | None:
@@ -67,18 +70,32 @@ def spaced_subset(count: int, limit: int) -> list[int] | None:
     return sorted(set(np.linspace(0, count - 1, limit).round().astype(int).tolist()))
 
 
-def load_scorer(run_dir: str | Path) -> tuple[Scorer, int]:
-    """Any trained world model (LWM, DINO-WM, NWM) from its run folder, and its input size."""
+PRECISIONS = ("float32", "bfloat16")
+
+
+def load_scorer(run_dir: str | Path, precision: str = "float32") -> tuple[Scorer, int]:
+    """Any trained world model (LWM, DINO-WM, NWM) from its run folder, and its input size.
+
+    ``precision`` bfloat16 casts an LWM's weights for inference (CPUs with AMX or AVX-512
+    BF16 run its matrix products faster; `benchmarks/bench_world_model.py` measures the
+    latency and `eval wm --precision bfloat16` the metrics). It takes float32 images either way.
+    """
     from lwmnav.train.wm import MODEL_CONFIG_FILE, load_world_model
 
+    if precision not in PRECISIONS:
+        raise ConfigError(f"`precision` must be one of {', '.join(PRECISIONS)}. Got {precision!r}")
     run = Path(run_dir)
     if (run / MODEL_CONFIG_FILE).is_file():
         model = load_world_model(run)
+        if precision == "bfloat16":
+            model = model.to(torch.bfloat16)
         return model, model.image_size
     from lwmnav.train.wm_baselines import MODEL_CONFIG_FILE as BASELINE_FILE, load_wm_baseline
 
     if not (run / BASELINE_FILE).is_file():
         raise FileNotFoundError(f"{run}: not a world-model run folder (no {MODEL_CONFIG_FILE} or {BASELINE_FILE})")
+    if precision != "float32":
+        raise ConfigError(f"{run}: `precision` {precision} is for LWM world models; DINO-WM and NWM run in float32")
     model = load_wm_baseline(run)
     return model, int(model.image_size)
 
@@ -226,7 +243,7 @@ def run_eval_wm(cfg: EvalWMConfig) -> dict:
     from lwmnav.train.vocabulary import CANDIDATES_FILE
 
     run = Path(cfg.checkpoint)
-    model, size = load_scorer(run)
+    model, size = load_scorer(run, cfg.precision)
     candidates = CandidateSet.load(run / CANDIDATES_FILE)
     horizon = candidates.horizon
     ds = NavDataset(cfg.dataset)

@@ -74,7 +74,7 @@ class ActionEncoder(nn.Module):
     def forward(self, waypoints: torch.Tensor) -> torch.Tensor:
         x = torch.cat([waypoints[..., :2] / self.scale, waypoints[..., 2:3]], dim=-1)
         h = self.mlp(x)
-        return h + sinusoidal(h.shape[-2], h.shape[-1], h.device)
+        return h + sinusoidal(h.shape[-2], h.shape[-1], h.device).to(h.dtype)
 
 
 class CandidateDecoderLayer(nn.Module):
@@ -235,7 +235,10 @@ class WorldModel(nn.Module):
             obs, goal = obs[None], goal[None]
         if candidates.dim() == 3:
             candidates = candidates.expand(obs.shape[0], *candidates.shape)
-        c = self.forward(obs, goal, candidates)
+        # A model cast to bfloat16 (`.to(torch.bfloat16)`, for CPUs with AMX) takes float32
+        # inputs as they come and still returns float32 scores.
+        dtype = self.head.weight.dtype
+        c = self.forward(obs.to(dtype), goal.to(dtype), candidates.to(dtype)).float()
         return c[0] if single else c
 
     @torch.no_grad()

@@ -171,6 +171,12 @@ def test_grpo_report_figure_and_table(policy_run, tmp_path, capsys):
     rows = json.loads((tmp_path / "fig" / "grpo.json").read_text())
     before = json.loads((policy / "eval_policy.json").read_text())["metrics"]["pe"]
     assert rows["true labels"]["pe_before"] == before and f"| true labels | {before:.3f} |" in table
+    from lwmnav.report import tensorboard_scalars
+
+    _, kl = tensorboard_scalars(grpo, ["train/kl"])["train/kl"]
+    assert rows["true labels"]["kl_last"] == pytest.approx(float(np.mean(kl[-3:])))
+    lo, hi = rows["true labels"]["kl_second_half_range"]
+    assert 0 <= lo <= hi and f"{rows['true labels']['kl_last']:.2f} |" in table
     png = tmp_path / "fig" / "grpo.png"
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["report", "grpo", "--runs", "broken", "--out", str(tmp_path / "x")]) == 2

@@ -65,6 +65,16 @@ def grpo_comparison(runs: dict[str, tuple[str, str]], out_dir: str | Path) -> di
                       "oe_before": before["oe"], "oe_after": after["oe"],
                       "pe_change": (after["pe"] - before["pe"]) / before["pe"]}
         scalars = tensorboard_scalars(grpo, ["train/reward", "train/kl"])
+        # The bounded-KL and rising-reward checks read the logged values themselves: the mean
+        # of the first and of the last three logs (one log is one batch), and the KL's range
+        # over the second half of the run.
+        for tag, key in (("train/reward", "reward"), ("train/kl", "kl")):
+            if tag in scalars:
+                steps, values = (np.asarray(v, dtype=float) for v in scalars[tag])
+                rows[name][f"{key}_first"] = float(values[:3].mean())
+                rows[name][f"{key}_last"] = float(values[-3:].mean())
+                half = values[steps >= steps[-1] / 2]
+                rows[name][f"{key}_second_half_range"] = [float(half.min()), float(half.max())]
         history_path = Path(grpo) / "eval_history.json"
         history = json.loads(history_path.read_text()) if history_path.is_file() else []
         curves[name] = {"scalars": scalars, "history": history}
@@ -81,11 +91,12 @@ def grpo_comparison(runs: dict[str, tuple[str, str]], out_dir: str | Path) -> di
         for ax, tag in ((axes[1], "train/reward"), (axes[2], "train/kl")):
             if tag in c["scalars"]:
                 steps, values = c["scalars"][tag]
-                ax.plot(steps, smooth(values), label=name)
+                line, = ax.plot(steps, smooth(values), label=name)
+                ax.plot(steps, values, color=line.get_color(), alpha=0.3, linewidth=0.8, marker=".", markersize=3)
         if c["history"]:
             axes[3].plot([h["step"] for h in c["history"]], [h["true_pe"] for h in c["history"]], marker="o", label=name)
-    axes[1].set_title("world-model reward\n(batch mean; trailing mean of 5 logs)", fontsize=10)
-    axes[2].set_title("KL to the initial policy\n(k3; trailing mean of 5 logs)", fontsize=10)
+    axes[1].set_title("world-model reward\n(batch mean: logged, faint; trailing mean of 5 logs)", fontsize=10)
+    axes[2].set_title("KL to the initial policy, nats/token\n(k3: logged, faint; trailing mean of 5 logs)", fontsize=10)
     axes[3].set_title("true PE on test samples\n(evaluation only)", fontsize=10)
     for ax in axes[1:]:
         ax.set_xlabel("GRPO step")
@@ -97,10 +108,14 @@ def grpo_comparison(runs: dict[str, tuple[str, str]], out_dir: str | Path) -> di
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
 
-    lines = ["| initial policy (labels from) | PE before (m) | PE after (m) | change | OE before (°) | OE after (°) |", "|---|---|---|---|---|---|"]
+    lines = ["| initial policy (labels from) | PE before (m) | PE after (m) | change | OE before (°) | OE after (°) | "
+             "reward, first → last 3 logs | KL, last 3 logs | KL range, 2nd half |", "|---|---|---|---|---|---|---|---|---|"]
     for n, r in rows.items():
+        fmt = lambda key: f"{r[key]:.2f}" if key in r else "—"
+        kl_range = "{:.2f}–{:.2f}".format(*r["kl_second_half_range"]) if "kl_second_half_range" in r else "—"
         lines.append(f"| {n} | {r['pe_before']:.3f} | {r['pe_after']:.3f} | {100 * r['pe_change']:+.1f} % | "
-                     f"{r['oe_before'] * DEG:.1f} | {r['oe_after'] * DEG:.1f} |")
+                     f"{r['oe_before'] * DEG:.1f} | {r['oe_after'] * DEG:.1f} | {fmt('reward_first')} → {fmt('reward_last')} | "
+                     f"{fmt('kl_last')} | {kl_range} |")
     table = "\n".join(lines)
     atomic_write_text(out / "grpo.md", table + "\n\n![GRPO](grpo.png)\n")
     atomic_write_json(out / "grpo.json", rows)

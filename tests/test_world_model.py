@@ -118,15 +118,16 @@ def test_bfloat16_inference_takes_float32_inputs_and_keeps_the_ranking(prompting
     model = tiny(prompting)
     torch.manual_seed(1)
     obs, goal, wp = torch.rand(4, 3, 32, 32), torch.rand(4, 3, 32, 32), torch.randn(4, 8, 6, 3) * 0.5
+    half_model = copy.deepcopy(model).to(torch.bfloat16)
     full = model.score(obs, goal, wp)
-    half = copy.deepcopy(model).to(torch.bfloat16).score(obs, goal, wp)
+    half = half_model.score(obs, goal, wp)
     assert half.dtype == torch.float32 and half.shape == full.shape
     # bfloat16 keeps 8 mantissa bits: scores agree to about 1 % of their spread
     assert (half - full).abs().max() < 0.05 * (full.max() - full.min())
     rank = lambda x: x.flatten(1).argsort(dim=1).argsort(dim=1).float()
     corr = torch.stack([torch.corrcoef(torch.stack([a, b]))[0, 1] for a, b in zip(rank(full), rank(half))])
     assert corr.min() > 0.95
-    plan = copy.deepcopy(model).to(torch.bfloat16).plan(obs[0], goal[0], wp[0])
+    plan = half_model.plan(obs[0], goal[0], wp[0])
     assert plan.waypoints.dtype == torch.float32  # the candidates themselves, not rounded copies
 
 

@@ -54,6 +54,7 @@ import torch
 from lwmnav.actions import CandidateSet, to_robot_frame, to_world_frame
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.loader import ImageConfig, fit_image, to_tensor
+from lwmnav.eval.wm_metrics import Precision, check_precision, load_scorer
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.policy_api import WaypointPolicy
 from lwmnav.sim.episodes import Episode, EpisodeConfig, sample_episodes
@@ -293,7 +294,7 @@ def _spec_error(spec: str, why: str) -> ConfigError:
     )
 
 
-def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0.25, precision: str = "float32") -> tuple[str, Navigator]:
+def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0.25, precision: Precision = "float32") -> tuple[str, Navigator]:
     """A navigator from its spec, and its name.
 
     Specs: ``oracle``, ``still``, ``planner:RUN_DIR`` (a world-model run folder from
@@ -326,7 +327,6 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     default_name = f"{kind}:{run_dir.name}"
     if kind == "planner":
         from lwmnav.train.vocabulary import CANDIDATES_FILE
-        from lwmnav.eval.wm_metrics import load_scorer
 
         model, _ = load_scorer(run_dir, precision)  # the LWM, DINO-WM or NWM of the run folder
         candidates = CandidateSet.load(run_dir / CANDIDATES_FILE)
@@ -419,10 +419,6 @@ class NavConfig:
         for name in ("first_world", "seed", "maps", "margin_m"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"`{name}` must be ≥ 0. Got {getattr(self, name)}")
-        if self.start_heading not in ("departure", "random"):
-            raise ConfigError(f"`start_heading` must be one of ['departure', 'random']. Got {self.start_heading!r}")
-        if self.goal_heading not in ("arrival", "random"):
-            raise ConfigError(f"`goal_heading` must be one of ['arrival', 'random']. Got {self.goal_heading!r}")
         if not 0 <= self.min_m <= self.max_m or self.max_m <= 0:
             raise ConfigError(f"`min_m` and `max_m` must satisfy 0 ≤ min_m ≤ max_m, max_m > 0. Got {self.min_m}, {self.max_m}")
         if not 0.05 <= self.robot_radius_m <= 0.5:
@@ -447,6 +443,7 @@ class NavConfig:
         if not self.held_out and self.first_world + self.worlds > TRAIN_SEED_COUNT:
             raise ConfigError(f"`first_world` + `worlds` must be ≤ {TRAIN_SEED_COUNT} for training worlds. "
                               f"Got {self.first_world + self.worlds}")
+        self.episode_config(1)  # the episode sampler's config checks the fields it takes (the headings)
 
     @property
     def camera(self) -> Camera:
@@ -469,14 +466,13 @@ class EvalNavConfig(NavConfig):
     navigators: list[str] = field(default_factory=lambda: ["oracle", "still"],
                                   help="navigator specs: oracle, still, planner:RUN, policy:RUN, bc:RUN, nomad:RUN (NAME=SPEC names one)")
     device: str = field("cpu", help="torch device of the learned navigators")
-    precision: str = field("float32", help="inference precision of LWM planners: float32 or bfloat16 (faster on CPUs with AMX)")
+    precision: Precision = field("float32", help="inference precision of LWM planners: float32 or bfloat16 (faster on CPUs with AMX)")
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not self.navigators:
             raise ConfigError("`navigators` must list at least one navigator spec. Got []")
-        if self.precision not in ("float32", "bfloat16"):
-            raise ConfigError(f"`precision` must be float32 or bfloat16. Got {self.precision!r}")
+        check_precision(self.precision)
 
 
 # ---------------------------------------------------------------------------------------

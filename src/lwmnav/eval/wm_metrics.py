@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Literal, Protocol, get_args
 
 import numpy as np
 import torch
@@ -37,6 +37,15 @@ class Scorer(Protocol):
     def score(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor: ...
 
 
+Precision = Literal["float32", "bfloat16"]
+
+
+def check_precision(precision: str) -> None:
+    """The inference precisions an LWM runs in (see :func:`load_scorer`)."""
+    if precision not in get_args(Precision):
+        raise ConfigError(f"`precision` must be one of {', '.join(get_args(Precision))}. Got {precision!r}")
+
+
 @dataclass
 class EvalWMConfig:
     """`lwmnav eval wm`: planning metrics of a trained world model."""
@@ -51,7 +60,7 @@ class EvalWMConfig:
     batch_size: int = field(16, help="samples scored per forward pass")
     seed: int = field(0, help="seed of the sample list and of the random control")
     limit: int = field(0, help="score only this many samples, evenly spaced over the list (0: all; for slow planners such as NWM)")
-    precision: str = field("float32", help="inference precision of an LWM: float32 or bfloat16 (faster on CPUs with AMX)")
+    precision: Precision = field("float32", help="inference precision of an LWM: float32 or bfloat16 (faster on CPUs with AMX)")
     out: str = field("", help="output JSON (default: CHECKPOINT/eval_wm.json); a Markdown table is written beside it")
 
     def __post_init__(self) -> None:
@@ -59,8 +68,7 @@ class EvalWMConfig:
             raise ConfigError("`checkpoint` and `dataset` must both be given")
         if self.limit < 0:
             raise ConfigError(f"`limit` must be ≥ 0. Got {self.limit}")
-        if self.precision not in PRECISIONS:
-            raise ConfigError(f"`precision` must be one of {', '.join(PRECISIONS)}. Got {self.precision!r}")
+        check_precision(self.precision)
 
 
 def spaced_subset(count: int, limit: int) -> list[int] | None:
@@ -70,10 +78,7 @@ def spaced_subset(count: int, limit: int) -> list[int] | None:
     return sorted(set(np.linspace(0, count - 1, limit).round().astype(int).tolist()))
 
 
-PRECISIONS = ("float32", "bfloat16")
-
-
-def load_scorer(run_dir: str | Path, precision: str = "float32") -> tuple[Scorer, int]:
+def load_scorer(run_dir: str | Path, precision: Precision = "float32") -> tuple[Scorer, int]:
     """Any trained world model (LWM, DINO-WM, NWM) from its run folder, and its input size.
 
     ``precision`` bfloat16 casts an LWM's weights for inference (CPUs with AMX or AVX-512
@@ -82,8 +87,7 @@ def load_scorer(run_dir: str | Path, precision: str = "float32") -> tuple[Scorer
     """
     from lwmnav.train.wm import MODEL_CONFIG_FILE, load_world_model
 
-    if precision not in PRECISIONS:
-        raise ConfigError(f"`precision` must be one of {', '.join(PRECISIONS)}. Got {precision!r}")
+    check_precision(precision)
     run = Path(run_dir)
     if (run / MODEL_CONFIG_FILE).is_file():
         model = load_world_model(run)

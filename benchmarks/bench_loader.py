@@ -1,7 +1,9 @@
 """Loader throughput vs a training step: is data loading the bottleneck?
 
 Measures samples/s of the world-model sample loader alone (decode, crop/resize, normalise,
-16 candidate sequences per sample) with 0, 1 and 2 workers, and of a training step
+16 candidate sequences per sample) with 0, 1 and 2 workers, decoding every frame (a first
+epoch, the frame cache off), then with every frame of half A in the in-memory frame cache
+(``lwmnav.data.loader.frame_cache``, what later epochs see), and of a training step
 (forward + backward + Adam) of a reference model on the same batch size. Prints a table with
 the machine, the config, medians over repeats and the ratio loader / step (> 1: the loader
 keeps up).
@@ -22,7 +24,7 @@ import torch
 from common import machine_line, median_rate
 
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig, WorldModelSamples, make_loader
+from lwmnav.data.loader import ImageConfig, WorldModelSamples, frame_cache, load_image, make_loader
 from lwmnav.data.synthetic import write_synthetic_dataset
 
 
@@ -84,12 +86,18 @@ def main() -> None:
     else:
         source = str(args.dataset)
     ds = NavDataset(args.dataset)
-    samples = WorldModelSamples(
-        ds.labeled("train_a"), ImageConfig(size=(args.image, args.image)), horizon=63, counterfactuals=args.counterfactuals
-    )
+    image = ImageConfig(size=(args.image, args.image))
+    samples = WorldModelSamples(ds.labeled("train_a"), image, horizon=63, counterfactuals=args.counterfactuals)
     rows = []
+    budget, frame_cache.max_bytes = frame_cache.max_bytes, 0  # decode every frame, as a first epoch does
     for workers in (0, 1, 2):
         rows.append((f"loader, {workers} worker(s)", loader_rate(samples, args.batch_size, workers, args.batches, args.repeats)))
+    frame_cache.max_bytes = budget
+    for traj in ds.labeled("train_a"):
+        for t in range(len(traj)):
+            load_image(traj.image_path(t), image)
+    cached = f"loader, 0 worker(s), {frame_cache.bytes / 2**20:.0f} MB cached"
+    rows.append((cached, loader_rate(samples, args.batch_size, 0, args.batches, args.repeats)))
     step = step_rate(args.image, args.batch_size, max(3, args.batches // 4), args.repeats)
 
     print(f"machine : {machine_line()}")
@@ -98,11 +106,11 @@ def main() -> None:
           f"median of {args.repeats} x {args.batches} batches")
     print("step    : reference model = ViT patch 8, width 192, depth 4, obs+goal forward/backward/Adam")
     print()
-    print(f"| {'what':<24} | {'samples/s':>10} | {'ratio vs step':>13} |")
-    print(f"|{'-' * 26}|{'-' * 12}|{'-' * 15}|")
+    print(f"| {'what':<34} | {'samples/s':>10} | {'ratio vs step':>13} |")
+    print(f"|{'-' * 36}|{'-' * 12}|{'-' * 15}|")
     for name, rate in rows:
-        print(f"| {name:<24} | {rate:>10.1f} | {rate / step:>13.2f} |")
-    print(f"| {'training step':<24} | {step:>10.1f} | {1.0:>13.2f} |")
+        print(f"| {name:<34} | {rate:>10.1f} | {rate / step:>13.2f} |")
+    print(f"| {'training step':<34} | {step:>10.1f} | {1.0:>13.2f} |")
     if tmp is not None:
         tmp.cleanup()
 

@@ -135,6 +135,50 @@ def test_image_crop_and_resize(tmp_path):
         load_image(tmp_path / "bad.jpg", ImageConfig())
 
 
+def test_frame_cache_serves_decoded_frames_within_its_budget(tmp_path):
+    import os
+
+    from PIL import Image
+
+    from lwmnav.data.loader import FrameCache, _decode, to_tensor
+
+    rng = np.random.default_rng(0)
+    for name in "abc":
+        Image.fromarray(rng.integers(0, 256, (16, 16, 3), dtype=np.uint8)).save(tmp_path / f"{name}.png")
+    cfg = ImageConfig(size=(8, 8))
+    cache = FrameCache(max_bytes=2 * 8 * 8 * 3)  # room for two frames
+    first = [cache.get(tmp_path / f"{n}.png", cfg) for n in "abc"]
+    again = [cache.get(tmp_path / f"{n}.png", cfg) for n in "abc"]
+    assert (cache.misses, cache.hits, cache.bytes) == (4, 2, 2 * 192)  # c did not fit: decoded both times
+    assert again[0] is first[0] and again[2] is not first[2]
+    for n, frame in zip("abc", again):
+        np.testing.assert_array_equal(frame, _decode(tmp_path / f"{n}.png", cfg))
+    with pytest.raises(ValueError, match="read-only"):
+        again[0][0, 0, 0] = 1  # a cached frame cannot be changed under other readers
+    to_tensor(again[0], cfg).add_(1.0)  # tensors made from it are copies
+    np.testing.assert_array_equal(cache.get(tmp_path / "a.png", cfg), _decode(tmp_path / "a.png", cfg))
+    # another size is another entry; a rewritten file is decoded afresh
+    assert cache.get(tmp_path / "a.png", ImageConfig(size=(4, 4))).shape == (4, 4, 3)
+    Image.fromarray(np.zeros((16, 16, 3), dtype=np.uint8)).save(tmp_path / "a.png")
+    os.utime(tmp_path / "a.png", ns=(1, 1))
+    assert cache.get(tmp_path / "a.png", cfg).max() == 0
+    off = FrameCache(max_bytes=0)
+    off.get(tmp_path / "b.png", cfg)
+    assert (off.hits, off.misses, off.bytes) == (0, 0, 0)
+    with pytest.raises(ValueError, match="missing.png: unreadable image"):
+        cache.get(tmp_path / "missing.png", cfg)
+
+
+def test_frame_cache_budget_from_environment(monkeypatch):
+    from lwmnav.data.loader import _cache_budget
+
+    monkeypatch.setenv("LWMNAV_FRAME_CACHE_MB", "1.5")
+    assert _cache_budget() == int(1.5 * 2**20)
+    monkeypatch.setenv("LWMNAV_FRAME_CACHE_MB", "lots")
+    with pytest.raises(ValueError, match="LWMNAV_FRAME_CACHE_MB must be a number of megabytes"):
+        _cache_budget()
+
+
 def test_world_model_samples_and_loader_determinism(dataset_dir):
     ds = NavDataset(dataset_dir)
     samples = WorldModelSamples(ds.labeled("train_a"), ImageConfig(size=(32, 32)), horizon=20, counterfactuals=5, goals_per_obs=3, seed=0)

@@ -2,10 +2,16 @@
 
 Per-item randomness comes from (seed, epoch, index), so the same seed gives the same
 batches whatever the number of loader workers.
+
+Decoded frames are kept in memory (:class:`FrameCache`): a training run reads each keyframe
+many times, and decoding a small JPEG costs far more than copying it. The budget is
+``LWMNAV_FRAME_CACHE_MB`` (default 4096 per process; 0 turns the cache off).
 """
 
 from __future__ import annotations
 
+import functools
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,8 +39,69 @@ class ImageConfig:
     std: tuple[float, float, float] = IMAGENET_STD
 
 
+class FrameCache:
+    """Decoded frames by (file, its size and mtime, image config), up to ``max_bytes``.
+
+    Frames past the budget are decoded every time rather than evicting others: a training
+    epoch visits frames in random order, so keeping a fixed subset hits as often as any LRU
+    would, without churn. The file's size and mtime are part of the key, so a rewritten file
+    is decoded afresh. Each loader worker process holds its own cache.
+    """
+
+    def __init__(self, max_bytes: int):
+        self.max_bytes = int(max_bytes)
+        self.bytes = 0
+        self.hits = 0
+        self.misses = 0
+        self._frames: dict[tuple, np.ndarray] = {}
+
+    def get(self, path: Path, cfg: ImageConfig) -> np.ndarray:
+        """uint8 [H, W, 3], read-only (callers copy before changing it)."""
+        if self.max_bytes <= 0:
+            return _decode(path, cfg)
+        try:
+            st = os.stat(path)
+        except OSError as exc:
+            raise DataError(f"{path}: unreadable image ({exc})") from None
+        key = (os.fspath(path), st.st_size, st.st_mtime_ns, cfg.size, cfg.crop_aspect)
+        frame = self._frames.get(key)
+        if frame is not None:
+            self.hits += 1
+            return frame
+        self.misses += 1
+        frame = _decode(path, cfg)
+        if self.bytes + frame.nbytes <= self.max_bytes:
+            frame.flags.writeable = False
+            self._frames[key] = frame
+            self.bytes += frame.nbytes
+        return frame
+
+    def clear(self) -> None:
+        self._frames.clear()
+        self.bytes = self.hits = self.misses = 0
+
+
+def _cache_budget() -> int:
+    raw = os.environ.get("LWMNAV_FRAME_CACHE_MB", "4096")
+    try:
+        mb = float(raw)
+    except ValueError:
+        raise ValueError(f"LWMNAV_FRAME_CACHE_MB must be a number of megabytes (0 turns the cache off), got {raw!r}") from None
+    return int(mb * 2**20)
+
+
+frame_cache = FrameCache(_cache_budget())
+
+
 def load_image(path: Path, cfg: ImageConfig) -> np.ndarray:
-    """Decode, centre-crop to ``crop_aspect``, resize: uint8 [H, W, 3]."""
+    """Decode, centre-crop to ``crop_aspect``, resize: uint8 [H, W, 3], through :data:`frame_cache`.
+
+    The array may be the cache's own (read-only); copy it before changing it.
+    """
+    return frame_cache.get(path, cfg)
+
+
+def _decode(path: Path, cfg: ImageConfig) -> np.ndarray:
     from PIL import Image
 
     try:
@@ -69,11 +136,19 @@ def fit_image(im, cfg: ImageConfig) -> np.ndarray:
     return np.array(im, dtype=np.uint8)
 
 
+@functools.lru_cache(maxsize=16)
+def _normaliser(mean: tuple[float, ...], std: tuple[float, ...]) -> tuple[torch.Tensor, torch.Tensor]:
+    """(scale, offset) with x/255·scale + offset = (x/255 − mean)/std."""
+    scale = 1.0 / (255.0 * torch.tensor(std, dtype=torch.float32))
+    offset = -torch.tensor(mean, dtype=torch.float32) / torch.tensor(std, dtype=torch.float32)
+    return scale.view(3, 1, 1), offset.view(3, 1, 1)
+
+
 def to_tensor(image: np.ndarray, cfg: ImageConfig) -> torch.Tensor:
-    x = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1).float().div_(255.0)
-    mean = torch.tensor(cfg.mean).view(3, 1, 1)
-    std = torch.tensor(cfg.std).view(3, 1, 1)
-    return (x - mean) / std
+    """uint8 [H, W, 3] → normalised float32 [3, H, W] (ImageNet mean/std by default)."""
+    scale, offset = _normaliser(tuple(cfg.mean), tuple(cfg.std))
+    x = torch.tensor(image).permute(2, 0, 1).float()  # a copy: cached frames are read-only
+    return torch.addcmul(offset, x, scale)
 
 
 class _SeededDataset(torch.utils.data.Dataset):

@@ -55,6 +55,7 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     nav = json.loads((out / "nav" / "nav.json").read_text())
     assert set(nav["metrics"]) == {"oracle", "LWM policy + GRPO", "LWM planner", "BC"}
     assert all(m["episodes"] == 2 for m in nav["metrics"].values())
+    assert "SR (%) by shortest-path length" in report and "| LWM planner | " in report.split("by shortest-path length")[1]
     assert "](nav/maps/episode_000.png)" in report and (out / "nav" / "maps" / "episode_000.png").is_file()
     figures = {p.name for p in (out / "report").glob("*.png")}
     assert {"surface_wm.png", "candidates_wm.png", "plans_wm.png", "curves_policy-grpo.png"} <= figures

@@ -122,3 +122,38 @@ def test_pretraining_learns_and_loads_into_models(data, tmp_path, objective, cha
     names = {v.name for v in frames.videos}
     assert names == set(ds.splits["train_a"]) | set(ds.splits["train_b"])
     assert not names & set(ds.splits["test"])
+
+
+def test_pose_pretrainer_is_a_policy_on_the_line_to_its_estimate(data, tmp_path, capsys):
+    import math
+
+    from lwmnav.train.encoder import PosePretrainer, load_pose_pretrainer
+    from lwmnav.train.policy import load_policy_run
+
+    model = PosePretrainer(EncoderConfig(image_size=32, width=32, depth=1, heads=2, in_chans=6))
+    with torch.no_grad():  # a head that answers (x, y) = (0.5, 0.3), yaw 0.7 whatever the images
+        model.head[-1].weight.zero_()
+        model.head[-1].bias.copy_(torch.tensor([0.5, 0.3, math.cos(0.7), math.sin(0.7)]))
+    out = model.predict(torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32))
+    assert out.lengths.tolist() == [3, 3]  # 0.583 m at 0.2 m spacing
+    torch.testing.assert_close(out.final(), torch.tensor([[0.5, 0.3, 0.7]] * 2))
+    torch.testing.assert_close(out.waypoints[0, 0, :2], torch.tensor([0.5, 0.3]) / 3)
+    assert out.waypoints[0, 0, 2].item() == pytest.approx(math.atan2(0.3, 0.5))  # facing along the line
+    assert model.image_size == 32
+
+    # A relative-pose run folder loads as a policy: eval policy scores the encoder's own estimate.
+    run = tmp_path / "pose"
+    assert main(["train", "encoder", "--data.dataset", str(data), *ENC, "--encoder.in-chans", "6", "--data.splits", "train_a",
+                 "--pretrain.objective", "relative_pose", "--data.gap-max", "4", "--train.out", str(run),
+                 "--train.batch-size", "8", "--train.workers", "0", "--train.max-steps", "3"]) == 0
+    policy = load_policy_run(run)
+    assert isinstance(policy, PosePretrainer) and not policy.training
+    assert main(["eval", "policy", "--checkpoint", str(run), "--dataset", str(data), "--horizon", "4"]) == 0
+    assert "| " + str(run) + " |" in capsys.readouterr().out
+    # other objectives have no pose head
+    masked = tmp_path / "masked"
+    assert main(["train", "encoder", "--data.dataset", str(data), *ENC, "--pretrain.objective", "masked_image",
+                 "--pretrain.decoder-width", "32", "--train.out", str(masked), "--train.batch-size", "8",
+                 "--train.workers", "0", "--train.max-steps", "2"]) == 0
+    with pytest.raises(ValueError, match="no pose head"):
+        load_pose_pretrainer(masked)

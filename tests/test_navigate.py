@@ -167,6 +167,13 @@ def test_benchmark_oracle_succeeds_still_fails_and_outputs_are_written(tmp_path)
     md = (out / "nav.md").read_text()
     assert "| navigator | SR (%) | SPL |" in md and "| oracle | 100.0 |" in md and "| still | 0.0 | 0.000 |" in md
     assert "| oracle | 100.0 |" in printed.getvalue()
+    # SR by shortest-path length: bins 2–3, 3–4, 4–6 m (the episodes are 2–6 m), counts add up
+    bins = saved["sr_by_length"]["oracle"]
+    assert [(b["min_m"], b["max_m"]) for b in bins] == [(2.0, 3.0), (3.0, 4.0), (4.0, 6.0)]
+    assert sum(b["episodes"] for b in bins) == 6
+    assert all(b["sr"] == 1.0 for b in bins if b["episodes"])
+    assert all(b["sr"] == 0.0 for b in saved["sr_by_length"]["still"] if b["episodes"])
+    assert "SR (%) by shortest-path length" in md and "| 2–3 m (" in md
     assert saved["maps"] == ["maps/episode_000.png", "maps/episode_001.png"]
     for rel in saved["maps"]:
         assert f"]({rel})" in md
@@ -197,6 +204,77 @@ def test_episodes_are_identical_for_a_seed_and_differ_for_another(tmp_path):
     assert all(x[1].goal_image.shape == (32, 32, 3) and x[1].goal_image.tobytes() == y[1].goal_image.tobytes() for x, y in zip(a, b))
     # Training worlds on request.
     assert {w.seed for w, _ in nav_episodes(small_cfg(tmp_path, held_out=False), render_goals=False)} == {0, 1}
+
+
+def test_route_subgoals_lie_along_the_path_facing_along_it():
+    from lwmnav.sim import route_subgoals
+
+    path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.4]])  # 3.4 m: along x, then along y
+    sub = route_subgoals(path, 1.0)
+    # at 1 and 2 m; 3 m is within half a spacing of the end (3.4 − 0.5 = 2.9), so the goal follows
+    np.testing.assert_allclose(sub, [[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]], atol=1e-12)
+    sub = route_subgoals(path, 0.5)
+    assert len(sub) == 6  # 0.5 … 2.5 m and 3.0 m (3.4 − 0.25 = 3.15)
+    np.testing.assert_allclose(sub[-1], [2.0, 1.0, math.pi / 2], atol=1e-12)  # round the corner: facing +y
+    np.testing.assert_allclose(sub[3, :2], [2.0, 0.0], atol=1e-12)
+    assert sub[3, 2] == pytest.approx(0.0)  # looks back 0.2 m: still along x at the corner
+    assert route_subgoals(path, 0.0).shape == (0, 3) and route_subgoals(path, 5.0).shape == (0, 3)
+
+
+class RecordingOracle(OracleNavigator):
+    """The oracle, remembering every image ``reset`` was given."""
+
+    def reset(self, goal_image):
+        super().reset(goal_image)
+        self.goals.append(goal_image.copy())
+
+    def bind(self, world, episode, pose):
+        super().bind(world, episode, pose)
+        self.goals = []
+        self.episode = episode
+
+
+def test_route_mode_hands_over_subgoal_images_one_at_a_time(tmp_path):
+    cfg = small_cfg(tmp_path, episodes=4, subgoal_spacing_m=1.0, maps=0)
+    episodes = nav_episodes(cfg)
+    assert all(len(ep.subgoals) >= 1 and len(ep.subgoal_images) == len(ep.subgoals) for _, ep in episodes)
+    # every subgoal lies on the shortest path, 1 m apart along it, with its own rendered view
+    for _, ep in episodes:
+        d = np.linalg.norm(ep.shortest_path[:, None, :] - ep.subgoals[None, :, :2], axis=2).min(axis=0)
+        assert (d < 0.15).all()
+        assert len({im.tobytes() for im in ep.subgoal_images}) == len(ep.subgoals)
+    # the same episodes as without subgoals
+    plain = nav_episodes(small_cfg(tmp_path, episodes=4, maps=0), render_goals=False)
+    assert [ep.goal.tolist() for _, ep in plain] == [ep.goal.tolist() for _, ep in episodes]
+
+    oracle, still = RecordingOracle(), StillNavigator()
+    with redirect_stdout(io.StringIO()):
+        result = run_eval_nav(cfg, {"oracle": oracle, "still": still})
+    records = {name: [r for r in result["records"] if r["navigator"] == name] for name in ("oracle", "still")}
+    # The oracle drives the route: every subgoal is reached and handed over, the goal image last.
+    assert result["metrics"]["oracle"]["sr"] == 1.0 and result["metrics"]["oracle"]["route_progress"] == 1.0
+    assert all(r["subgoals"] == r["subgoals_reached"] >= 1 for r in records["oracle"])
+    last = episodes[-1][1]
+    assert len(oracle.goals) == len(last.subgoals) + 1
+    assert oracle.goals[0].shape == (32, 32, 3) and oracle.goals[-1].shape == (32, 32, 3)
+    assert all(np.abs(a.astype(int) - b.astype(int)).mean() > 1 for a, b in zip(oracle.goals, oracle.goals[1:]))
+    # Standing still reaches nothing.
+    assert result["metrics"]["still"]["route_progress"] == 0.0
+    assert all(r["subgoals_reached"] == 0 and r["subgoals"] >= 1 for r in records["still"])
+    md = (tmp_path / "nav" / "nav.md").read_text()
+    assert "route progress (%)" in md and "route mode: subgoal images every 1 m" in md
+    assert all(len(e["subgoals"]) >= 1 for e in result["episodes"])
+    # Without subgoals the route progress is the success rate and the table has no such column.
+    with redirect_stdout(io.StringIO()):
+        plain_result = run_eval_nav(small_cfg(tmp_path, episodes=2, maps=0), {"still": StillNavigator()})
+    assert plain_result["metrics"]["still"]["route_progress"] == plain_result["metrics"]["still"]["sr"] == 0.0
+    assert "route progress" not in (tmp_path / "nav" / "nav.md").read_text()
+    with pytest.raises(ConfigError, match="subgoal_spacing_m"):
+        small_cfg(tmp_path, subgoal_spacing_m=-1.0)
+    with pytest.raises(ConfigError, match="subgoal_radius_m"):
+        small_cfg(tmp_path, subgoal_radius_m=0.0)
+    with pytest.raises(ConfigError, match="length_edges_m"):
+        small_cfg(tmp_path, length_edges_m=[4.0, 3.0])
 
 
 # ---------------------------------------------------------------------------------------

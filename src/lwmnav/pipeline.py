@@ -235,9 +235,12 @@ def run_demo(cfg: DemoConfig) -> Path:
             navigators=["oracle", f"LWM policy + GRPO=policy:{grpo_dir}", f"LWM planner=planner:{wm_dir}", f"BC=bc:{bc_dir}"],
             episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(nav_dir),
             image_size=int(gen.image_size[0]), camera_height_m=gen.camera_height_m, fov_deg=gen.fov_deg, robot_radius_m=gen.robot_radius_m))
+    from lwmnav.eval.navigate import length_table
     from lwmnav.eval.navigate import markdown_table as nav_markdown
 
     nav_table = nav_markdown(nav["metrics"])
+    # nav.json of runs older than the breakdown has none
+    nav_length_lines = ["SR (%) by shortest-path length:", "", length_table(nav["sr_by_length"]), ""] if "sr_by_length" in nav else []
     timings["eval_nav"] = time.perf_counter() - t
 
     t = stage(12)
@@ -299,6 +302,7 @@ def run_demo(cfg: DemoConfig) -> Path:
         "",
         nav_table,
         "",
+        *nav_length_lines,
         *[f"![episode {k}]({nav_dir.name}/{p})" for k, p in enumerate(nav.get("maps", []))],
         "",
         "## Wall time per stage",

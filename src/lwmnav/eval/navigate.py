@@ -32,6 +32,14 @@ bumper, and the step ends there. Waypoint yaw is not tracked. The episode ends w
 success as soon as the robot is within ``success_radius_m`` of the goal position (checked
 every tick), or after ``max_steps`` control steps.
 
+Route mode (``subgoal_spacing_m`` > 0) gives the navigator the images of subgoals every
+``subgoal_spacing_m`` along the shortest path, one at a time, as ViNT and NoMaD deploy with a
+topological route: it starts with the first subgoal's image (:meth:`Navigator.reset`), and
+once the robot is within ``subgoal_radius_m`` of the current subgoal the control step ends and
+``reset`` is called with the next one (the goal image last). The switch uses the simulator's
+pose (known progress along the route, where ViNT localises with its distance head), the
+same for every navigator; success is still judged on the goal alone.
+
 Metrics per navigator: SR; SPL = success · L* / max(L*, path taken), L* the episode's
 shortest-path length on the navigation grid; mean final distance to the goal; collisions per
 episode (contacts: ticks that collide after one that did not); SSIM of the last view to the
@@ -372,8 +380,14 @@ class NavConfig:
         turn_in_place_deg: heading error above which the robot stops and turns in place.
         waypoint_tolerance_m: a waypoint counts as reached within this distance.
         success_radius_m: success within this distance of the goal position.
+        subgoal_spacing_m: route mode: a subgoal image every this many metres along the
+            shortest path, handed over one at a time (0: the goal image only).
+        subgoal_radius_m: route mode: the next subgoal's image is given once the robot is
+            within this distance of the current subgoal.
         slide_on_contact: on contact, slide along the obstacle and drive on (Habitat's
             ``allow_sliding``); false: stop on contact and end the control step.
+        length_edges_m: inner edges of the shortest-path-length bins SR is also broken down
+            by (the outer edges are ``min_m`` and ``max_m``).
         maps: top-down PNGs of the first episodes, every navigator's path drawn.
         out: output folder (nav.json, nav.md, maps/).
         progress: show a progress bar.
@@ -406,7 +420,11 @@ class NavConfig:
     turn_in_place_deg: float = field(60.0, help="heading error (deg) above which the robot turns in place")
     waypoint_tolerance_m: float = field(0.1, help="a waypoint counts as reached within this distance (m)")
     success_radius_m: float = field(0.5, help="success within this distance (m) of the goal position")
+    subgoal_spacing_m: float = field(0.0, help="route mode: a subgoal image every this many metres along the shortest path (0: goal image only)")
+    subgoal_radius_m: float = field(0.5, help="route mode: the next subgoal is given within this distance (m) of the current one")
     slide_on_contact: bool = field(True, help="on contact slide along the obstacle and drive on (Habitat's allow_sliding); false: stop")
+    length_edges_m: list[float] = field(default_factory=lambda: [3.0, 4.0, 6.0],
+                                        help="inner edges (m) of the shortest-path-length bins SR is broken down by")
     maps: int = field(4, help="top-down PNGs of the first episodes with every navigator's path")
     out: str = field("runs/eval-nav", help="output folder (nav.json, nav.md, maps/)")
     progress: bool = field(True, help="show a progress bar")
@@ -435,7 +453,8 @@ class NavConfig:
             raise ConfigError(f"`dt_s` must be in (0, 0.5]. Got {self.dt_s}")
         if self.max_step_time_s < self.dt_s:
             raise ConfigError(f"`max_step_time_s` must be ≥ `dt_s` ({self.dt_s}). Got {self.max_step_time_s}")
-        for name in ("max_speed_mps", "max_turn_rate", "heading_gain", "speed_gain", "waypoint_tolerance_m", "success_radius_m"):
+        for name in ("max_speed_mps", "max_turn_rate", "heading_gain", "speed_gain", "waypoint_tolerance_m", "success_radius_m",
+                     "subgoal_radius_m"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
         if not 0 < self.turn_in_place_deg <= 180:
@@ -443,6 +462,8 @@ class NavConfig:
         if not self.held_out and self.first_world + self.worlds > TRAIN_SEED_COUNT:
             raise ConfigError(f"`first_world` + `worlds` must be ≤ {TRAIN_SEED_COUNT} for training worlds. "
                               f"Got {self.first_world + self.worlds}")
+        if list(self.length_edges_m) != sorted(set(self.length_edges_m)):
+            raise ConfigError(f"`length_edges_m` must be increasing. Got {self.length_edges_m}")
         self.episode_config(1)  # the episode sampler's config checks the fields it takes (the headings)
 
     @property
@@ -452,7 +473,8 @@ class NavConfig:
     def episode_config(self, count: int) -> EpisodeConfig:
         return EpisodeConfig(count=count, min_m=self.min_m, max_m=self.max_m, seed=self.seed,
                              robot_radius_m=self.robot_radius_m, margin_m=self.margin_m,
-                             goal_heading=self.goal_heading, start_heading=self.start_heading)
+                             goal_heading=self.goal_heading, start_heading=self.start_heading,
+                             subgoal_spacing_m=self.subgoal_spacing_m)
 
     def world_seeds(self) -> list[int]:
         seed_of = held_out_world_seed if self.held_out else train_world_seed
@@ -534,6 +556,8 @@ class EpisodeRecord:
     act_ms_median: float
     act_ms_p90: float
     path: list[list[float]]  # pose after every control step, the start first
+    subgoals: int = 0  # route mode: subgoals before the goal
+    subgoals_reached: int = 0
     act_ms: list[float] = dataclasses.field(default_factory=list, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -547,13 +571,16 @@ class _Drive(NamedTuple):
     contacts: int  # ticks that collided after one that did not
     in_contact: bool  # the last tick collided
     reached_goal: bool
+    reached_subgoal: bool = False
 
 
-def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarray, in_contact: bool) -> _Drive:
+def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarray, in_contact: bool,
+           subgoal_xy: np.ndarray | None = None) -> _Drive:
     """One control step: drive towards ``targets`` [n, 2] (world frame) one after the other.
 
     It ends when the last target is reached, after ``max_step_time_s``, when the robot is
-    within ``success_radius_m`` of the goal, or on a collision when the robot stops on contact (``slide_on_contact`` false).
+    within ``success_radius_m`` of the goal or within ``subgoal_radius_m`` of ``subgoal_xy``
+    (route mode), or on a collision when the robot stops on contact (``slide_on_contact`` false).
     ``in_contact`` says whether the previous step ended against an obstacle (pushing on
     against it is not a new contact).
     """
@@ -582,6 +609,8 @@ def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarra
         in_contact = result.collided
         if math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y) <= cfg.success_radius_m:
             return _Drive(travelled, contacts, in_contact, True)
+        if subgoal_xy is not None and math.hypot(subgoal_xy[0] - robot.x, subgoal_xy[1] - robot.y) <= cfg.subgoal_radius_m:
+            return _Drive(travelled, contacts, in_contact, False, True)
         if in_contact and not cfg.slide_on_contact:
             break
     return _Drive(travelled, contacts, in_contact, False)
@@ -605,8 +634,15 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
     goal_xy = np.asarray(episode.goal[:2], dtype=np.float64)
     goal_image = episode.goal_image if episode.goal_image is not None else renderer.render(episode.goal)
     goal_image = _camera_image(goal_image, cfg.jpeg_quality)
+    # Route mode: the subgoals' images, then the goal's, handed over one at a time.
+    subgoal_images = episode.subgoal_images
+    if len(subgoal_images) != len(episode.subgoals):
+        subgoal_images = [renderer.render(pose) for pose in episode.subgoals]
+    route_xy = [np.asarray(pose[:2], dtype=np.float64) for pose in episode.subgoals]
+    route_images = [_camera_image(im, cfg.jpeg_quality) for im in subgoal_images] + [goal_image]
+    current = 0  # index into route_images; route_xy[current] while a subgoal is current
     navigator.bind(world, episode, lambda: robot.pose)
-    navigator.reset(goal_image)
+    navigator.reset(route_images[0])
 
     path = [list(robot.pose)]
     act_ms: list[float] = []
@@ -626,11 +662,15 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         executed = waypoints[: cfg.execute_waypoints]
         if len(executed):
             targets = to_world_frame(np.array(robot.pose[:2]), robot.yaw, executed)[:, :2]
-            drive = _drive(robot, targets, cfg, goal_xy, in_contact)
+            subgoal_xy = route_xy[current] if current < len(route_xy) else None
+            drive = _drive(robot, targets, cfg, goal_xy, in_contact, subgoal_xy)
             travelled += drive.travelled_m
             contacts += drive.contacts
             collision_steps += int(drive.in_contact)
             in_contact, success = drive.in_contact, drive.reached_goal
+            if drive.reached_subgoal and not success:
+                current += 1
+                navigator.reset(route_images[current])
         path.append(list(robot.pose))
         view = _camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
     final = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y)
@@ -656,6 +696,8 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         act_ms_median=float(np.median(act_ms)) if act_ms else 0.0,
         act_ms_p90=float(np.percentile(act_ms, 90)) if act_ms else 0.0,
         path=[[round(float(v), 4) for v in p] for p in path],
+        subgoals=len(route_xy),
+        subgoals_reached=len(route_xy) if success else current,
         act_ms=act_ms,
     )
 
@@ -681,19 +723,51 @@ def nav_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
         "steps": float(np.mean([r.steps for r in records])),
         "step_ms_median": float(np.median(times)) if times else 0.0,
         "step_ms_p90": float(np.percentile(times, 90)) if times else 0.0,
+        # route mode: subgoals and the goal reached, as a fraction of all of them
+        "route_progress": float(np.mean([(r.subgoals_reached + r.success) / (r.subgoals + 1) for r in records])),
     }
 
 
-def markdown_table(metrics: Mapping[str, Mapping[str, float]]) -> str:
-    """One row per navigator: SR, SPL, final distance, collisions, SSIM, time per control step."""
+def length_bins(cfg: NavConfig) -> list[tuple[float, float]]:
+    """The shortest-path-length bins: ``min_m``, the inner edges inside (min_m, max_m), ``max_m``."""
+    edges = [cfg.min_m, *[e for e in cfg.length_edges_m if cfg.min_m < e < cfg.max_m], cfg.max_m]
+    return list(zip(edges[:-1], edges[1:]))
+
+
+def sr_by_length(records: Sequence[EpisodeRecord], bins: Sequence[tuple[float, float]]) -> list[dict[str, float]]:
+    """SR per shortest-path-length bin [lo, hi) (the last bin includes hi)."""
+    rows = []
+    for k, (lo, hi) in enumerate(bins):
+        last = k == len(bins) - 1
+        inside = [r for r in records if lo <= r.shortest_path_m and (r.shortest_path_m <= hi if last else r.shortest_path_m < hi)]
+        rows.append({"min_m": lo, "max_m": hi, "episodes": len(inside),
+                     "sr": float(np.mean([r.success for r in inside])) if inside else float("nan")})
+    return rows
+
+
+def length_table(by_length: Mapping[str, Sequence[Mapping[str, float]]]) -> str:
+    """SR (%) per navigator and shortest-path-length bin, with the episodes per bin."""
+    first = next(iter(by_length.values()))
+    heads = [f"{b['min_m']:g}–{b['max_m']:g} m ({b['episodes']} ep.)" for b in first]
+    lines = ["| navigator | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
+    for name, rows in by_length.items():
+        lines.append(f"| {name} | " + " | ".join("—" if not b["episodes"] else f"{100 * b['sr']:.0f}" for b in rows) + " |")
+    return "\n".join(lines)
+
+
+def markdown_table(metrics: Mapping[str, Mapping[str, float]], route: bool = False) -> str:
+    """One row per navigator: SR, SPL, final distance, collisions, SSIM, time per control step
+    (and with ``route``, the fraction of subgoals and goal reached)."""
     lines = [
-        "| navigator | SR (%) | SPL | final dist. (m) | collisions / ep. | SSIM | step ms (median) | step ms (p90) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| navigator | SR (%) | SPL | final dist. (m) | collisions / ep. | SSIM | step ms (median) | step ms (p90) |"
+        + (" route progress (%) |" if route else ""),
+        "|---|---|---|---|---|---|---|---|" + ("---|" if route else ""),
     ]
     for name, m in metrics.items():
         lines.append(
             f"| {name} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {m['final_distance_m']:.2f} | "
             f"{m['collisions_per_episode']:.2f} | {m['ssim']:.3f} | {m['step_ms_median']:.1f} | {m['step_ms_p90']:.1f} |"
+            + (f" {100 * m['route_progress']:.1f} |" if route else "")
         )
     return "\n".join(lines)
 
@@ -703,7 +777,9 @@ def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) ->
     return [
         f"{cfg.episodes} episodes per navigator in {len(seeds)} {split} worlds (seeds {seeds[0]}…{seeds[-1]}), "
         f"shortest path {cfg.min_m:g}–{cfg.max_m:g} m, start heading {cfg.start_heading}, goal heading {cfg.goal_heading}, seed {cfg.seed}; "
-        f"success within {cfg.success_radius_m:g} m in ≤ {cfg.max_steps} control steps, "
+        + (f"route mode: subgoal images every {cfg.subgoal_spacing_m:g} m along the shortest path, the next one given "
+           f"within {cfg.subgoal_radius_m:g} m of the current one; " if cfg.subgoal_spacing_m > 0 else "")
+        + f"success within {cfg.success_radius_m:g} m in ≤ {cfg.max_steps} control steps, "
         f"{cfg.execute_waypoints} waypoint(s) executed per step, views {cfg.image_size}×{cfg.image_size} px.",
         "SPL = success × shortest / max(shortest, path taken); collisions are contacts with walls or landmarks; "
         "SSIM compares the last view with the goal image; step ms is one `act` call (image in, waypoints out).",
@@ -739,6 +815,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
     bar.close()
     done = {name: [r for r in recs if r is not None] for name, recs in records.items()}
     metrics = {name: nav_metrics(recs) for name, recs in done.items()}
+    by_length = {name: sr_by_length(recs, length_bins(cfg)) for name, recs in done.items()}
 
     maps = []
     for k in range(min(cfg.maps, len(episodes))):
@@ -748,9 +825,10 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
         "config": to_dict(cfg),
         "navigators": list(navigators),
         "metrics": metrics,
+        "sr_by_length": by_length,
         "episodes": [
             {"episode": k, "world_seed": ep.world_seed, "index": ep.index, "start": ep.start.tolist(), "goal": ep.goal.tolist(),
-             "shortest_path_m": ep.shortest_path_m}
+             "shortest_path_m": ep.shortest_path_m, "subgoals": ep.subgoals.tolist()}
             for k, (_, ep) in enumerate(episodes)
         ],
         "records": [r.to_json() for name in navigators for r in done[name]],
@@ -758,8 +836,9 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
         "seconds": time.perf_counter() - start_time,
     }
     atomic_write_json(out / "nav.json", result)
-    table = markdown_table(metrics)
+    table = markdown_table(metrics, route=cfg.subgoal_spacing_m > 0)
     atomic_write_text(out / "nav.md", "# Closed-loop navigation\n\n" + table + "\n\n"
+                      + "SR (%) by shortest-path length:\n\n" + length_table(by_length) + "\n\n"
                       + "\n".join(_summary_lines(cfg, seeds, maps)) + "\n")
     print(table)
     return result
@@ -802,10 +881,13 @@ __all__ = [
     "build_navigator",
     "check_image",
     "eval_nav",
+    "length_bins",
+    "length_table",
     "markdown_table",
     "nav_episodes",
     "nav_metrics",
     "prepare_image",
     "run_episode",
     "run_eval_nav",
+    "sr_by_length",
 ]

@@ -9,7 +9,7 @@ Training worlds use seeds 0 … 999 999 and held-out worlds seeds ≥ 1 000 000
 Importing this package does not load OpenGL; the first render does (headless, through EGL).
 """
 
-from lwmnav.sim.episodes import Episode, EpisodeConfig, sample_episode, sample_episodes
+from lwmnav.sim.episodes import Episode, EpisodeConfig, route_subgoals, sample_episode, sample_episodes
 from lwmnav.sim.explore import (
     Exploration,
     ExploreConfig,
@@ -73,6 +73,7 @@ __all__ = [
     "render",
     "render_world_map",
     "sample_episode",
+    "route_subgoals",
     "sample_episodes",
     "train_world_seed",
     "trajectory_name",

@@ -5,10 +5,16 @@ inflated by the robot radius plus a margin), in the same connected component, wi
 shortest-path distance in ``[min_m, max_m]``. That distance is the grid path length between
 the two cell centres, the reference for SPL. Episode ``i`` of a world depends only on
 ``(seed, world seed, i)``.
+
+Route episodes (``subgoal_spacing_m`` > 0) also carry subgoals: poses every
+``subgoal_spacing_m`` along the shortest path, each facing along the path where it lies (the
+view a robot driving the route has there), with their images. They are the nodes of the
+topological route ViNT and NoMaD deploy with (images recorded on an earlier traversal).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -36,6 +42,8 @@ class EpisodeConfig:
             of the shortest path ``departure_m`` ahead (the robot sets off along its route).
             Both draw the same random numbers, so the start and goal cells do not change.
         departure_m: how far along the path the "departure" heading looks.
+        subgoal_spacing_m: route episodes: a subgoal every this many metres along the
+            shortest path before the goal (0: none, the goal image only).
         max_tries: start cells tried per episode before giving up.
     """
 
@@ -48,6 +56,7 @@ class EpisodeConfig:
     goal_heading: Literal["random", "arrival"] = field("random", help="goal yaw: random, or along the path's last step")
     start_heading: Literal["random", "departure"] = field("random", help="start yaw: random, or towards the path point departure_m ahead")
     departure_m: float = field(1.0, help="distance (m) along the path that the departure heading faces")
+    subgoal_spacing_m: float = field(0.0, help="route episodes: a subgoal every this many metres along the shortest path (0: none)")
     max_tries: int = field(50, help="start cells tried per episode before giving up")
 
     def __post_init__(self) -> None:
@@ -69,6 +78,8 @@ class EpisodeConfig:
             raise ConfigError(f"`start_heading` must be one of ['random', 'departure']. Got {self.start_heading!r}")
         if self.departure_m <= 0:
             raise ConfigError(f"`departure_m` must be > 0. Got {self.departure_m}")
+        if self.subgoal_spacing_m < 0:
+            raise ConfigError(f"`subgoal_spacing_m` must be ≥ 0 (0: no subgoals). Got {self.subgoal_spacing_m}")
         if self.max_tries < 1:
             raise ConfigError(f"`max_tries` must be ≥ 1. Got {self.max_tries}")
 
@@ -84,6 +95,8 @@ class Episode:
     shortest_path_m: float
     shortest_path: np.ndarray  # [K, 2] grid cell centres from start to goal
     goal_image: np.ndarray | None = None  # uint8 [H, W, 3]
+    subgoals: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # [S, 3] route poses before the goal
+    subgoal_images: list[np.ndarray] = dataclasses.field(default_factory=list)  # uint8 [H, W, 3] each
 
 
 def sample_episode(world: World, index: int, cfg: EpisodeConfig) -> Episode:
@@ -115,6 +128,7 @@ def sample_episode(world: World, index: int, cfg: EpisodeConfig) -> Episode:
             goal=np.array([*grid.center(*goal_cell), goal_yaw]),
             shortest_path_m=length,
             shortest_path=path,
+            subgoals=route_subgoals(path, cfg.subgoal_spacing_m),
         )
     raise ValueError(
         f"world {world.seed}: no start/goal pair with a shortest path in [{cfg.min_m}, {cfg.max_m}] m "
@@ -122,12 +136,35 @@ def sample_episode(world: World, index: int, cfg: EpisodeConfig) -> Episode:
     )
 
 
+def route_subgoals(path: np.ndarray, spacing_m: float, look_back_m: float = 0.2) -> np.ndarray:
+    """Poses [S, 3] every ``spacing_m`` along the polyline ``path`` [K, 2], short of its end.
+
+    Each faces along the path: from the point ``look_back_m`` before it. A subgoal closer
+    than half a spacing to the end is left out (the goal itself follows). ``spacing_m`` 0:
+    none.
+    """
+    if spacing_m <= 0 or len(path) < 2:
+        return np.zeros((0, 3))
+    travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    s = spacing_m * np.arange(1, int(travelled[-1] / spacing_m) + 1)
+    s = s[s <= travelled[-1] - 0.5 * spacing_m]
+
+    def at(d: np.ndarray) -> np.ndarray:
+        return np.stack([np.interp(d, travelled, path[:, 0]), np.interp(d, travelled, path[:, 1])], axis=1)
+
+    xy, before = at(s), at(np.maximum(s - look_back_m, 0.0))
+    yaw = np.arctan2(xy[:, 1] - before[:, 1], xy[:, 0] - before[:, 0])
+    return np.concatenate([xy, yaw[:, None]], axis=1)
+
+
 def sample_episodes(world: World, cfg: EpisodeConfig, renderer: Renderer | None = None) -> list[Episode]:
-    """``cfg.count`` episodes of ``world``; with a ``renderer``, each carries its goal image."""
+    """``cfg.count`` episodes of ``world``; with a ``renderer``, each carries its goal image
+    (and its subgoals' images)."""
     if renderer is not None and renderer.world is not world:
         raise ValueError("the renderer must render the episodes' world")
     episodes = [sample_episode(world, i, cfg) for i in range(cfg.count)]
     if renderer is not None:
         for episode in episodes:
             episode.goal_image = renderer.render(episode.goal)
+            episode.subgoal_images = [renderer.render(pose) for pose in episode.subgoals]
     return episodes

@@ -86,13 +86,17 @@ def load_policy(run_dir: str | Path, device: str = "cpu") -> LWMPolicy:
 
 
 def load_policy_run(run_dir: str | Path, device: str = "cpu") -> WaypointPolicy:
-    """Any trained policy (LWM token policy, BC or NoMaD), told apart by its run folder."""
+    """Any trained policy (LWM token policy, BC or NoMaD), told apart by its run folder; also
+    a relative-pose encoder pretraining run (the straight line to its goal-pose estimate)."""
     from lwmnav.train.baselines import MODEL_CONFIG_FILE as BASELINE_CONFIG_FILE
     from lwmnav.train.baselines import load_baseline
+    from lwmnav.train.encoder import is_pose_pretraining_run, load_pose_pretrainer
 
     run_dir = Path(run_dir)
     if (run_dir / POLICY_CONFIG_FILE).is_file():
         return load_policy(run_dir, device)
     if (run_dir / BASELINE_CONFIG_FILE).is_file():
         return load_baseline(run_dir, device=device)
+    if is_pose_pretraining_run(run_dir):
+        return load_pose_pretrainer(run_dir, device)
     raise FileNotFoundError(f"{run_dir}: not a policy run folder (no {POLICY_CONFIG_FILE} and no {BASELINE_CONFIG_FILE})")

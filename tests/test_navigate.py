@@ -146,9 +146,14 @@ def test_benchmark_oracle_succeeds_still_fails_and_outputs_are_written(tmp_path)
         assert r["final_distance_m"] == pytest.approx(r["start_distance_m"], abs=1e-9)
         assert r["start_distance_m"] > cfg.success_radius_m
     assert m["still"]["final_distance_m"] == pytest.approx(m["still"]["start_distance_m"])
+    assert m["still"]["closest_distance_m"] == pytest.approx(m["still"]["start_distance_m"])
+    assert m["still"]["contact_step_fraction"] == 0.0 and m["oracle"]["contact_step_fraction"] == 0.0
+    assert m["oracle"]["closest_distance_m"] <= cfg.success_radius_m
     # Driving straight ahead ends against a wall or a landmark: contacts are counted.
     assert m["forward"]["collisions_per_episode"] >= 1
     assert all(r["collisions"] >= 1 and r["collision_steps"] >= 1 for r in records["forward"] if not r["success"])
+    pinned = [r["collision_steps"] / r["steps"] for r in records["forward"]]
+    assert m["forward"]["contact_step_fraction"] == pytest.approx(np.mean(pinned)) and m["forward"]["contact_step_fraction"] > 0.5
     # The policy saw 16 px images (its own size), one view and one goal per call.
     assert policy.shapes and all(s[:2] == ((1, 3, 16, 16), (1, 3, 16, 16)) for s in policy.shapes)
     assert sum(r["steps"] for r in records["policy"]) == len(policy.shapes)
@@ -264,6 +269,26 @@ def test_route_mode_hands_over_subgoal_images_one_at_a_time(tmp_path):
     md = (tmp_path / "nav" / "nav.md").read_text()
     assert "route progress (%)" in md and "route mode: subgoal images every 1 m" in md
     assert all(len(e["subgoals"]) >= 1 for e in result["episodes"])
+    # `report nav` recomputes the metrics of a saved nav.json (one older than a metric) from its records
+    from lwmnav.cli import main
+
+    saved = tmp_path / "nav" / "nav.json"
+    older = json.loads(saved.read_text())
+    for m in older["metrics"].values():
+        del m["closest_distance_m"], m["route_progress"]
+    del older["sr_by_length"]
+    saved.write_text(json.dumps(older))
+    (tmp_path / "nav" / "nav.md").write_text("stale")
+    with redirect_stdout(io.StringIO()):
+        assert main(["report", "nav", str(saved)]) == 0
+    assert json.loads(saved.read_text())["metrics"] == json.loads(json.dumps(result["metrics"]))
+    assert json.loads(saved.read_text())["sr_by_length"] == json.loads(json.dumps(result["sr_by_length"]))
+    assert (tmp_path / "nav" / "nav.md").read_text() == md
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(ValueError, match="bad.json: not a readable nav.json"):
+        from lwmnav.eval.navigate import rescore_nav
+
+        rescore_nav(tmp_path / "bad.json")
     # Without subgoals the route progress is the success rate and the table has no such column.
     with redirect_stdout(io.StringIO()):
         plain_result = run_eval_nav(small_cfg(tmp_path, episodes=2, maps=0), {"still": StillNavigator()})

@@ -323,6 +323,9 @@ def _report_commands(sub: argparse._SubParsersAction) -> None:
     run.add_argument("run_dir", nargs="?", default=None, help="the run folder (same as --run)")
     _config_command(rsub, "grpo", "PE before/after GRPO per initial policy, reward/KL/true-PE curves (paper Fig. 4)", GRPOReportConfig,
                     _cmd_report_grpo)
+    nav = rsub.add_parser("nav", help="recompute a saved nav.json's metrics and nav.md from its episode records (no episode rerun)")
+    nav.add_argument("nav_json", help="nav.json written by `lwmnav eval nav`")
+    nav.set_defaults(func=_cmd_report_nav)
 
 
 def _cmd_report_run(args: argparse.Namespace) -> int:
@@ -344,6 +347,14 @@ def _cmd_report_grpo(args: argparse.Namespace) -> int:
     result = grpo_comparison(cfg.parsed(), cfg.out)
     print(result["table"])
     print(f"figure: {result['figure']}")
+    return 0
+
+
+def _cmd_report_nav(args: argparse.Namespace) -> int:
+    from lwmnav.eval.navigate import rescore_nav
+
+    rescore_nav(args.nav_json)
+    print(f"rewritten: {args.nav_json} and nav.md beside it")
     return 0
 
 
@@ -448,7 +459,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-REPORT_COMMANDS = ("run", "grpo", "-h", "--help")
+REPORT_COMMANDS = ("run", "grpo", "nav", "-h", "--help")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -711,6 +711,7 @@ def nav_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
     if not records:
         raise ValueError("no episodes to score")
     times = [t for r in records for t in r.act_ms]
+    goal_distance = [np.linalg.norm(np.asarray(r.path)[:, :2] - np.asarray(r.goal[:2]), axis=1) for r in records]
     return {
         "episodes": len(records),
         "sr": float(np.mean([r.success for r in records])),
@@ -718,6 +719,9 @@ def nav_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
         "final_distance_m": float(np.mean([r.final_distance_m for r in records])),
         "start_distance_m": float(np.mean([r.start_distance_m for r in records])),
         "collisions_per_episode": float(np.mean([r.collisions for r in records])),
+        # how failures look: pinned against an obstacle, or never near the goal
+        "contact_step_fraction": float(np.mean([r.collision_steps / max(r.steps, 1) for r in records])),
+        "closest_distance_m": float(np.mean([d.min() for d in goal_distance])),
         "ssim": float(np.mean([r.ssim for r in records])),
         "path_length_m": float(np.mean([r.path_length_m for r in records])),
         "steps": float(np.mean([r.steps for r in records])),
@@ -756,17 +760,19 @@ def length_table(by_length: Mapping[str, Sequence[Mapping[str, float]]]) -> str:
 
 
 def markdown_table(metrics: Mapping[str, Mapping[str, float]], route: bool = False) -> str:
-    """One row per navigator: SR, SPL, final distance, collisions, SSIM, time per control step
-    (and with ``route``, the fraction of subgoals and goal reached)."""
+    """One row per navigator: SR, SPL, final and closest distance, collisions, steps spent in
+    contact, SSIM, time per control step (and with ``route``, the fraction of subgoals and goal
+    reached)."""
     lines = [
-        "| navigator | SR (%) | SPL | final dist. (m) | collisions / ep. | SSIM | step ms (median) | step ms (p90) |"
-        + (" route progress (%) |" if route else ""),
-        "|---|---|---|---|---|---|---|---|" + ("---|" if route else ""),
+        "| navigator | SR (%) | SPL | final dist. (m) | closest dist. (m) | collisions / ep. | steps in contact (%) | SSIM "
+        "| step ms (median) | step ms (p90) |" + (" route progress (%) |" if route else ""),
+        "|---|---|---|---|---|---|---|---|---|---|" + ("---|" if route else ""),
     ]
     for name, m in metrics.items():
         lines.append(
-            f"| {name} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {m['final_distance_m']:.2f} | "
-            f"{m['collisions_per_episode']:.2f} | {m['ssim']:.3f} | {m['step_ms_median']:.1f} | {m['step_ms_p90']:.1f} |"
+            f"| {name} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {m['final_distance_m']:.2f} | {m['closest_distance_m']:.2f} | "
+            f"{m['collisions_per_episode']:.2f} | {100 * m['contact_step_fraction']:.0f} | {m['ssim']:.3f} | "
+            f"{m['step_ms_median']:.1f} | {m['step_ms_p90']:.1f} |"
             + (f" {100 * m['route_progress']:.1f} |" if route else "")
         )
     return "\n".join(lines)
@@ -781,8 +787,10 @@ def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) ->
            f"within {cfg.subgoal_radius_m:g} m of the current one; " if cfg.subgoal_spacing_m > 0 else "")
         + f"success within {cfg.success_radius_m:g} m in ≤ {cfg.max_steps} control steps, "
         f"{cfg.execute_waypoints} waypoint(s) executed per step, views {cfg.image_size}×{cfg.image_size} px.",
-        "SPL = success × shortest / max(shortest, path taken); collisions are contacts with walls or landmarks; "
-        "SSIM compares the last view with the goal image; step ms is one `act` call (image in, waypoints out).",
+        "SPL = success × shortest / max(shortest, path taken); closest dist. is the nearest the robot came to the goal "
+        "(at the end of a control step); collisions are contacts with walls or landmarks; steps in contact are the "
+        "control steps that ended against one; SSIM compares the last view with the goal image; step ms is one `act` "
+        "call (image in, waypoints out).",
         *([""] + [f"![{Path(m).stem}]({m})" for m in maps] if maps else []),
     ]
 
@@ -815,17 +823,15 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
     bar.close()
     done = {name: [r for r in recs if r is not None] for name, recs in records.items()}
     metrics = {name: nav_metrics(recs) for name, recs in done.items()}
-    by_length = {name: sr_by_length(recs, length_bins(cfg)) for name, recs in done.items()}
 
     maps = []
     for k in range(min(cfg.maps, len(episodes))):
         maps.append(_draw_episode(out, k, *episodes[k], {name: done[name][k] for name in navigators}))
-    seeds = sorted({ep.world_seed for _, ep in episodes})
     result = {
         "config": to_dict(cfg),
         "navigators": list(navigators),
         "metrics": metrics,
-        "sr_by_length": by_length,
+        "sr_by_length": {name: sr_by_length(recs, length_bins(cfg)) for name, recs in done.items()},
         "episodes": [
             {"episode": k, "world_seed": ep.world_seed, "index": ep.index, "start": ep.start.tolist(), "goal": ep.goal.tolist(),
              "shortest_path_m": ep.shortest_path_m, "subgoals": ep.subgoals.tolist()}
@@ -836,11 +842,46 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
         "seconds": time.perf_counter() - start_time,
     }
     atomic_write_json(out / "nav.json", result)
-    table = markdown_table(metrics, route=cfg.subgoal_spacing_m > 0)
-    atomic_write_text(out / "nav.md", "# Closed-loop navigation\n\n" + table + "\n\n"
-                      + "SR (%) by shortest-path length:\n\n" + length_table(by_length) + "\n\n"
-                      + "\n".join(_summary_lines(cfg, seeds, maps)) + "\n")
-    print(table)
+    print(_write_nav_markdown(cfg, result, out / "nav.md"))
+    return result
+
+
+def _write_nav_markdown(cfg: NavConfig, result: Mapping[str, Any], path: Path) -> str:
+    """nav.md from what nav.json holds; returns the main table."""
+    table = markdown_table(result["metrics"], route=cfg.subgoal_spacing_m > 0)
+    seeds = sorted({e["world_seed"] for e in result["episodes"]})
+    atomic_write_text(path, "# Closed-loop navigation\n\n" + table + "\n\n"
+                      + "SR (%) by shortest-path length:\n\n" + length_table(result["sr_by_length"]) + "\n\n"
+                      + "\n".join(_summary_lines(cfg, seeds, result["maps"])) + "\n")
+    return table
+
+
+def rescore_nav(path: str | Path) -> dict[str, Any]:
+    """Recompute the metrics of a saved ``nav.json`` from its episode records and rewrite it
+    and ``nav.md`` beside it (for runs older than a metric; no episode is run again).
+
+    The records keep each episode's median and p90 ``act`` time, not every call, so the
+    step-time columns are carried over from the file as they were.
+    """
+    import json
+
+    from lwmnav.config import from_dict
+
+    path = Path(path)
+    try:
+        result = json.loads(path.read_text())
+        cfg = from_dict(EvalNavConfig, result["config"])
+        fields = {f.name for f in dataclasses.fields(EpisodeRecord)}
+        records = {name: [EpisodeRecord(**{k: v for k, v in r.items() if k in fields}) for r in result["records"] if r["navigator"] == name]
+                   for name in result["navigators"]}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path}: not a readable nav.json of `lwmnav eval nav` ({type(exc).__name__}: {exc})") from None
+    for name, recs in records.items():
+        old = result["metrics"].get(name, {})
+        result["metrics"][name] = {**nav_metrics(recs), **{k: old[k] for k in ("step_ms_median", "step_ms_p90") if k in old}}
+    result["sr_by_length"] = {name: sr_by_length(recs, length_bins(cfg)) for name, recs in records.items()}
+    atomic_write_json(path, result)
+    print(_write_nav_markdown(cfg, result, path.with_name("nav.md")))
     return result
 
 
@@ -887,6 +928,7 @@ __all__ = [
     "nav_episodes",
     "nav_metrics",
     "prepare_image",
+    "rescore_nav",
     "run_episode",
     "run_eval_nav",
     "sr_by_length",

@@ -149,6 +149,9 @@ def test_benchmark_oracle_succeeds_still_fails_and_outputs_are_written(tmp_path)
     assert m["still"]["closest_distance_m"] == pytest.approx(m["still"]["start_distance_m"])
     assert m["still"]["contact_step_fraction"] == 0.0 and m["oracle"]["contact_step_fraction"] == 0.0
     assert m["oracle"]["closest_distance_m"] <= cfg.success_radius_m
+    # the oracle's answers keep clear of obstacles; driving straight ahead runs into them
+    assert m["oracle"]["blocked_plan_fraction"] < 0.05 and m["still"]["blocked_plan_fraction"] == 0.0
+    assert all(r["plans_checked"] == r["steps"] for r in records["still"])
     # Driving straight ahead ends against a wall or a landmark: contacts are counted.
     assert m["forward"]["collisions_per_episode"] >= 1
     assert all(r["collisions"] >= 1 and r["collision_steps"] >= 1 for r in records["forward"] if not r["success"])
@@ -341,6 +344,22 @@ def test_driving_at_a_wall_counts_one_contact_and_stops_at_the_wall(tmp_path):
     record = run_episode(Bumper(), world, box_room_episode((3.5, 2.0, 0.0), (-3.0, -3.0, 0.0)), cfg)
     assert record.collisions == 2 and record.collision_steps == 2
     assert max(p[0] for p in record.path) <= 4.75 + 1e-9
+
+
+def test_plan_blocked_checks_the_first_metre_against_walls_and_landmarks():
+    from lwmnav.eval.navigate import plan_blocked
+
+    world = box_room()  # a 0.5 m box at (3, 0), walls at ±5 m
+    # from (1.5, 0) facing +x the box's footprint (a 0.354 m circle) starts 1.146 m ahead: a 0.25 m
+    # robot touches it after 0.896 m
+    assert plan_blocked(world, (1.5, 0.0, 0.0), np.array([[2.0, 0.0, 0.0]]), 0.25)
+    assert not plan_blocked(world, (1.5, 0.0, 0.0), np.array([[2.0, 0.0, 0.0]]), 0.25, check_m=0.85)
+    # heading away from it, or passing it with room to spare, is clear
+    assert not plan_blocked(world, (1.5, 0.0, 0.0), np.array([[-2.0, 0.0, 0.0]]), 0.25)
+    assert not plan_blocked(world, (1.5, 1.0, 0.0), np.array([[3.0, 0.0, 0.0]]), 0.25)
+    # a wall: from (4.0, 0) facing +x the wall at x = 5 is 1 m ahead
+    assert plan_blocked(world, (4.0, 0.0, 0.0), np.array([[0.5, 0.0, 0.0], [2.0, 0.0, 0.0]]), 0.25)
+    assert not plan_blocked(world, (0.0, 0.0, 0.0), np.zeros((1, 3)), 0.25)  # standing still
 
 
 def test_only_the_first_waypoints_are_executed_in_the_robot_frame(tmp_path):

@@ -558,6 +558,8 @@ class EpisodeRecord:
     path: list[list[float]]  # pose after every control step, the start first
     subgoals: int = 0  # route mode: subgoals before the goal
     subgoals_reached: int = 0
+    plans_checked: int = 0  # answers given with the robot clear of obstacles
+    plans_blocked: int = 0  # of those, answers whose first PLAN_CHECK_M pass through an obstacle
     act_ms: list[float] = dataclasses.field(default_factory=list, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -616,6 +618,30 @@ def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarra
     return _Drive(travelled, contacts, in_contact, False)
 
 
+#: how much of each answer :func:`plan_blocked` checks: what the robot drives in a step or two
+PLAN_CHECK_M = 1.0
+
+
+def plan_blocked(world: World, pose: Sequence[float], waypoints: np.ndarray, radius: float,
+                 check_m: float = PLAN_CHECK_M, spacing_m: float = 0.05) -> bool:
+    """Whether the robot, driving the polyline from its position through ``waypoints`` (robot
+    frame), would come within ``radius`` of a wall or landmark in the first ``check_m``.
+
+    The simulator's ground truth, read by the benchmark only: it tells a plan that heads into
+    an obstacle (the goal lies beyond a wall) from one that finds the way round.
+    """
+    xy = to_world_frame(np.asarray(pose[:2], dtype=np.float64), float(pose[2]), np.asarray(waypoints, dtype=np.float64))[:, :2]
+    points = np.vstack([np.asarray(pose[:2], dtype=np.float64)[None], xy])
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    length = min(float(seg.sum()), check_m)
+    if length <= 0:
+        return False
+    cumulative = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.linspace(spacing_m, length, max(1, int(math.ceil(length / spacing_m))))
+    px, py = np.interp(s, cumulative, points[:, 0]), np.interp(s, cumulative, points[:, 1])
+    return any(world.clearance(float(x), float(y)) < radius for x, y in zip(px, py))
+
+
 def _ssim(a: np.ndarray, b: np.ndarray) -> float:
     from skimage.metrics import structural_similarity
 
@@ -647,6 +673,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
     path = [list(robot.pose)]
     act_ms: list[float] = []
     travelled, contacts, collision_steps, in_contact = 0.0, 0, 0, False
+    plans_checked = plans_blocked = 0
     success = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y) <= cfg.success_radius_m
     view = _camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
     steps = 0
@@ -659,6 +686,9 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
             raise ValueError(f"navigator {name or type(navigator).__name__} returned waypoints of shape "
                              f"{list(waypoints.shape)}; expected finite [K, 3]")
         steps += 1
+        if not in_contact:  # pinned against a wall, every answer would touch it
+            plans_checked += 1
+            plans_blocked += plan_blocked(world, robot.pose, waypoints, cfg.robot_radius_m)
         executed = waypoints[: cfg.execute_waypoints]
         if len(executed):
             targets = to_world_frame(np.array(robot.pose[:2]), robot.yaw, executed)[:, :2]
@@ -698,6 +728,8 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         path=[[round(float(v), 4) for v in p] for p in path],
         subgoals=len(route_xy),
         subgoals_reached=len(route_xy) if success else current,
+        plans_checked=plans_checked,
+        plans_blocked=plans_blocked,
         act_ms=act_ms,
     )
 
@@ -722,6 +754,9 @@ def nav_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
         # how failures look: pinned against an obstacle, or never near the goal
         "contact_step_fraction": float(np.mean([r.collision_steps / max(r.steps, 1) for r in records])),
         "closest_distance_m": float(np.mean([d.min() for d in goal_distance])),
+        # answers (given clear of obstacles) whose first PLAN_CHECK_M run into one
+        # (None for records older than the check)
+        "blocked_plan_fraction": (sum(r.plans_blocked for r in records) / checked) if (checked := sum(r.plans_checked for r in records)) else None,
         "ssim": float(np.mean([r.ssim for r in records])),
         "path_length_m": float(np.mean([r.path_length_m for r in records])),
         "steps": float(np.mean([r.steps for r in records])),
@@ -759,19 +794,24 @@ def length_table(by_length: Mapping[str, Sequence[Mapping[str, float]]]) -> str:
     return "\n".join(lines)
 
 
+def _percent(fraction: float | None) -> str:
+    return "—" if fraction is None else f"{100 * fraction:.0f}"
+
+
 def markdown_table(metrics: Mapping[str, Mapping[str, float]], route: bool = False) -> str:
     """One row per navigator: SR, SPL, final and closest distance, collisions, steps spent in
     contact, SSIM, time per control step (and with ``route``, the fraction of subgoals and goal
     reached)."""
     lines = [
-        "| navigator | SR (%) | SPL | final dist. (m) | closest dist. (m) | collisions / ep. | steps in contact (%) | SSIM "
-        "| step ms (median) | step ms (p90) |" + (" route progress (%) |" if route else ""),
-        "|---|---|---|---|---|---|---|---|---|---|" + ("---|" if route else ""),
+        "| navigator | SR (%) | SPL | final dist. (m) | closest dist. (m) | collisions / ep. | steps in contact (%) "
+        "| plans into obstacles (%) | SSIM | step ms (median) | step ms (p90) |" + (" route progress (%) |" if route else ""),
+        "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if route else ""),
     ]
     for name, m in metrics.items():
         lines.append(
             f"| {name} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {m['final_distance_m']:.2f} | {m['closest_distance_m']:.2f} | "
-            f"{m['collisions_per_episode']:.2f} | {100 * m['contact_step_fraction']:.0f} | {m['ssim']:.3f} | "
+            f"{m['collisions_per_episode']:.2f} | {100 * m['contact_step_fraction']:.0f} | "
+            f"{_percent(m.get('blocked_plan_fraction'))} | {m['ssim']:.3f} | "
             f"{m['step_ms_median']:.1f} | {m['step_ms_p90']:.1f} |"
             + (f" {100 * m['route_progress']:.1f} |" if route else "")
         )
@@ -789,7 +829,8 @@ def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) ->
         f"{cfg.execute_waypoints} waypoint(s) executed per step, views {cfg.image_size}×{cfg.image_size} px.",
         "SPL = success × shortest / max(shortest, path taken); closest dist. is the nearest the robot came to the goal "
         "(at the end of a control step); collisions are contacts with walls or landmarks; steps in contact are the "
-        "control steps that ended against one; SSIM compares the last view with the goal image; step ms is one `act` "
+        f"control steps that ended against one; plans into obstacles: answers, given clear of obstacles, whose first "
+        f"{PLAN_CHECK_M:g} m would touch one; SSIM compares the last view with the goal image; step ms is one `act` "
         "call (image in, waypoints out).",
         *([""] + [f"![{Path(m).stem}]({m})" for m in maps] if maps else []),
     ]
@@ -927,6 +968,7 @@ __all__ = [
     "markdown_table",
     "nav_episodes",
     "nav_metrics",
+    "plan_blocked",
     "prepare_image",
     "rescore_nav",
     "run_episode",

@@ -65,7 +65,7 @@ from lwmnav.data.loader import ImageConfig, fit_image, to_tensor
 from lwmnav.eval.wm_metrics import Precision, check_precision, load_scorer
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.policy_api import WaypointPolicy
-from lwmnav.sim.episodes import Episode, EpisodeConfig, sample_episodes
+from lwmnav.sim.episodes import Episode, EpisodeConfig, arc_length, points_along, sample_episodes
 from lwmnav.train.trainer import run_crop_aspect
 from lwmnav.sim.world import (
     TRAIN_SEED_COUNT,
@@ -209,10 +209,7 @@ class OracleNavigator(Navigator):
 def _resample(points: np.ndarray, spacing: float, count: int) -> np.ndarray:
     """``count`` points every ``spacing`` metres along a polyline from its first point (the
     last ones stay at its end)."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    cumulative = np.concatenate([[0.0], np.cumsum(seg)])
-    s = np.minimum(spacing * np.arange(1, count + 1), cumulative[-1])
-    return np.stack([np.interp(s, cumulative, points[:, 0]), np.interp(s, cumulative, points[:, 1])], axis=1)
+    return points_along(points, spacing * np.arange(1, count + 1))
 
 
 class PlannerNavigator(Navigator):
@@ -632,14 +629,11 @@ def plan_blocked(world: World, pose: Sequence[float], waypoints: np.ndarray, rad
     """
     xy = to_world_frame(np.asarray(pose[:2], dtype=np.float64), float(pose[2]), np.asarray(waypoints, dtype=np.float64))[:, :2]
     points = np.vstack([np.asarray(pose[:2], dtype=np.float64)[None], xy])
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    length = min(float(seg.sum()), check_m)
+    length = min(float(arc_length(points)[-1]), check_m)
     if length <= 0:
         return False
-    cumulative = np.concatenate([[0.0], np.cumsum(seg)])
     s = np.linspace(spacing_m, length, max(1, int(math.ceil(length / spacing_m))))
-    px, py = np.interp(s, cumulative, points[:, 0]), np.interp(s, cumulative, points[:, 1])
-    return any(world.clearance(float(x), float(y)) < radius for x, y in zip(px, py))
+    return any(world.clearance(float(x), float(y)) < radius for x, y in points_along(points, s))
 
 
 def _ssim(a: np.ndarray, b: np.ndarray) -> float:

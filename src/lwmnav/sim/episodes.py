@@ -136,6 +136,17 @@ def sample_episode(world: World, index: int, cfg: EpisodeConfig) -> Episode:
     )
 
 
+def arc_length(path: np.ndarray) -> np.ndarray:
+    """Distance travelled along the polyline ``path`` [K, 2] at each of its points: [K], from 0."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+
+
+def points_along(path: np.ndarray, distances: np.ndarray) -> np.ndarray:
+    """Points [n, 2] at ``distances`` along the polyline ``path`` [K, 2] (clamped to its ends)."""
+    travelled = arc_length(path)
+    return np.stack([np.interp(distances, travelled, path[:, 0]), np.interp(distances, travelled, path[:, 1])], axis=1)
+
+
 def route_subgoals(path: np.ndarray, spacing_m: float, look_back_m: float = 0.2) -> np.ndarray:
     """Poses [S, 3] every ``spacing_m`` along the polyline ``path`` [K, 2], short of its end.
 
@@ -145,14 +156,10 @@ def route_subgoals(path: np.ndarray, spacing_m: float, look_back_m: float = 0.2)
     """
     if spacing_m <= 0 or len(path) < 2:
         return np.zeros((0, 3))
-    travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    s = spacing_m * np.arange(1, int(travelled[-1] / spacing_m) + 1)
-    s = s[s <= travelled[-1] - 0.5 * spacing_m]
-
-    def at(d: np.ndarray) -> np.ndarray:
-        return np.stack([np.interp(d, travelled, path[:, 0]), np.interp(d, travelled, path[:, 1])], axis=1)
-
-    xy, before = at(s), at(np.maximum(s - look_back_m, 0.0))
+    total = float(arc_length(path)[-1])
+    s = spacing_m * np.arange(1, int(total / spacing_m) + 1)
+    s = s[s <= total - 0.5 * spacing_m]
+    xy, before = points_along(path, s), points_along(path, np.maximum(s - look_back_m, 0.0))
     yaw = np.arctan2(xy[:, 1] - before[:, 1], xy[:, 0] - before[:, 0])
     return np.concatenate([xy, yaw[:, None]], axis=1)
 

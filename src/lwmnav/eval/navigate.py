@@ -768,13 +768,14 @@ def length_bins(cfg: NavConfig) -> list[tuple[float, float]]:
 
 
 def sr_by_length(records: Sequence[EpisodeRecord], bins: Sequence[tuple[float, float]]) -> list[dict[str, float]]:
-    """SR per shortest-path-length bin [lo, hi) (the last bin includes hi)."""
+    """SR per shortest-path-length bin [lo, hi) (the last bin includes hi); None for an empty bin
+    (nav.json stays valid JSON, as for ``blocked_plan_fraction``)."""
     rows = []
     for k, (lo, hi) in enumerate(bins):
         last = k == len(bins) - 1
         inside = [r for r in records if lo <= r.shortest_path_m and (r.shortest_path_m <= hi if last else r.shortest_path_m < hi)]
         rows.append({"min_m": lo, "max_m": hi, "episodes": len(inside),
-                     "sr": float(np.mean([r.success for r in inside])) if inside else float("nan")})
+                     "sr": float(np.mean([r.success for r in inside])) if inside else None})
     return rows
 
 

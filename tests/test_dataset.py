@@ -205,3 +205,60 @@ def test_world_model_samples_and_loader_determinism(dataset_dir):
         torch.testing.assert_close(x, y)
     samples.set_epoch(1)
     assert not torch.equal(samples[0]["goal_step"], item["goal_step"]) or not torch.equal(samples[0]["waypoints"], item["waypoints"])
+
+
+def test_mirrored_samples_are_exact_mirrors_with_unchanged_labels(dataset_dir):
+    from lwmnav.models.world_model import goal_distances
+    from lwmnav.train.encoder import PosePairs
+
+    ds = NavDataset(dataset_dir)
+    kw = dict(horizon=12, counterfactuals=4, goals_per_obs=2, seed=3)
+    plain = WorldModelSamples(ds.labeled("train_a"), ImageConfig(size=(32, 32)), **kw)
+    always = WorldModelSamples(ds.labeled("train_a"), ImageConfig(size=(32, 32)), mirror=1.0, **kw)
+    half = WorldModelSamples(ds.labeled("train_a"), ImageConfig(size=(32, 32)), mirror=0.5, **kw)
+    mirrored = 0
+    for i in range(0, len(plain), 7):
+        a, b, c = plain[i], always[i], half[i]
+        assert torch.equal(a["goal_step"], b["goal_step"]) and torch.equal(a["mask"], b["mask"])
+        torch.testing.assert_close(b["obs"], a["obs"].flip(-1))
+        torch.testing.assert_close(b["goal"], a["goal"].flip(-1))
+        torch.testing.assert_close(b["waypoints"][..., 0], a["waypoints"][..., 0])
+        torch.testing.assert_close(b["waypoints"][..., 1:], -a["waypoints"][..., 1:])
+        # the labels (distance of every step of every sequence to the goal pose) do not change
+        for item in (a, b):
+            goal = item["waypoints"][0, item["goal_step"] - 1]  # [G, 3]
+            item["d"] = goal_distances(item["waypoints"][None].expand(2, -1, -1, -1), goal[:, :2], 0.5, goal[:, 2])
+        torch.testing.assert_close(a["d"], b["d"])
+        # mirror 0.5 draws after every other draw: each item is the plain one or its mirror
+        flipped = torch.equal(c["waypoints"], b["waypoints"])
+        assert flipped or torch.equal(c["waypoints"], a["waypoints"])
+        mirrored += flipped
+    count = len(range(0, len(plain), 7))
+    assert 0 < mirrored < count
+
+    pairs = PosePairs(ds.labeled("train_a"), ImageConfig(size=(32, 32)), 1, 6, 1, seed=0)
+    pairs_m = PosePairs(ds.labeled("train_a"), ImageConfig(size=(32, 32)), 1, 6, 1, seed=0, mirror=1.0)
+    p, q = pairs[5], pairs_m[5]
+    torch.testing.assert_close(q["image"], p["image"].flip(-1))
+    torch.testing.assert_close(q["view"], p["view"].flip(-1))
+    torch.testing.assert_close(q["pose"], p["pose"] * torch.tensor([1.0, -1.0, 1.0, -1.0]))
+    with pytest.raises(ValueError, match="probability"):
+        WorldModelSamples(ds.labeled("train_a"), ImageConfig(size=(32, 32)), mirror=1.5)
+    from lwmnav.train.wm import WMDataConfig
+
+    with pytest.raises(ConfigError, match="data.mirror"):
+        WMDataConfig(mirror=-0.1)
+
+
+def test_mirrored_action_samples(dataset_dir):
+    from lwmnav.data.loader import ActionSamples
+
+    ds = NavDataset(dataset_dir)
+    plain = ActionSamples(ds.labeled("train_a"), ImageConfig(size=(32, 32)), gap_min=1, gap_max=8, horizon=6, seed=1)
+    always = ActionSamples(ds.labeled("train_a"), ImageConfig(size=(32, 32)), gap_min=1, gap_max=8, horizon=6, seed=1, mirror=1.0)
+    for i in (0, 9, 20):
+        a, b = plain[i], always[i]
+        assert int(a["gap"]) == int(b["gap"]) and torch.equal(a["mask"], b["mask"])
+        torch.testing.assert_close(b["obs"], a["obs"].flip(-1))
+        torch.testing.assert_close(b["waypoints"], a["waypoints"] * torch.tensor([1.0, -1.0, -1.0]))
+        torch.testing.assert_close(b["increments"], a["increments"] * torch.tensor([1.0, -1.0]))

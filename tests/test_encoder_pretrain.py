@@ -83,6 +83,13 @@ def test_config_errors():
         )
     with pytest.raises(ConfigError, match="test"):
         EncoderDataConfig(dataset="x", splits=("train_a", "test"))
+    with pytest.raises(ConfigError, match="relative_pose objective only"):
+        EncoderPretrainRun(
+            data=EncoderDataConfig(dataset="x", mirror=0.5), encoder=EncoderConfig(in_chans=6), pretrain=MaskedPretrainConfig(objective="cross_view"),
+            train=TrainConfig(out="y"),
+        )
+    with pytest.raises(ConfigError, match="probability"):
+        EncoderDataConfig(dataset="x", mirror=1.2)
 
 
 @pytest.mark.parametrize("objective,chans", [("masked_image", 3), ("cross_view", 6), ("relative_pose", 6)])

@@ -246,3 +246,26 @@ def test_label_train_eval_policy_cli(trained, tmp_path, capsys):
     p1, p2 = load_policy_run(run), load_policy_run(run)
     obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
     torch.testing.assert_close(p1.predict(obs, goal).waypoints, p2.predict(obs, goal).waypoints)
+
+
+def test_mirrored_label_samples(trained, tmp_path):
+    from lwmnav.data.loader import ImageConfig
+    from lwmnav.label import LabelSamples
+
+    data, wm = trained
+    out = label_video(LabelConfig(world_model=str(wm), dataset=str(data), gap_min=2, stride=3, source="true_poses",
+                                  out=str(tmp_path / "t.safetensors")), progress=False)
+    labels = read_labels(out["labels"])
+    plain = LabelSamples(labels, NavDataset(data), ImageConfig(size=(32, 32)))
+    always = LabelSamples(labels, NavDataset(data), ImageConfig(size=(32, 32)), mirror=1.0)
+    tok = ActionTokenizer(labels.centres)
+    for n in range(0, len(labels), 5):
+        a, b = plain[n], always[n]
+        torch.testing.assert_close(b["obs"], a["obs"].flip(-1))
+        torch.testing.assert_close(b["goal"], a["goal"].flip(-1))
+        assert b["tokens"].shape == a["tokens"].shape and int(b["tokens"][0]) == tok.start
+        pa, pb = tok.decode(a["tokens"].numpy()), tok.decode(b["tokens"].numpy())
+        # the mirrored label ends where the mirrored path ends, within the vocabulary's resolution
+        np.testing.assert_allclose(pb[-1, :2], pa[-1, :2] * np.array([1.0, -1.0]), atol=0.08)
+    with pytest.raises(ValueError, match="probability"):
+        LabelSamples(labels, NavDataset(data), ImageConfig(size=(32, 32)), mirror=2.0)

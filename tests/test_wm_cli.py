@@ -56,3 +56,21 @@ def test_resume_and_bad_config(data, tmp_path, capsys):
     assert "`width` must be divisible by `heads`" in capsys.readouterr().err
     assert main(["train", "wm", "--train.out", str(run)]) == 2
     assert "`data.dataset` must name a dataset folder" in capsys.readouterr().err
+
+
+def test_errors_by_goal_bearing_bins_hand_computed():
+    import numpy as np
+
+    from lwmnav.eval.wm_metrics import bearing_table, by_goal_bearing
+
+    goals = np.array([[2.0, 0.1, 0.0], [1.0, -0.5, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0], [-1.0, -0.1, 0.0], [-1.0, 0.0, 0.0]])
+    # bearings: 2.9°, 26.6°, 45° (the 45–90 bin), 90° (the 90–180 bin), 174.3°, 180° (the last bin keeps its top edge)
+    rows = by_goal_bearing(goals, {"pe": [0.1, 0.3, 1.0, 2.0, 3.0, 5.0], "acc3": [1, 0, 1, 0, 0, 1]})
+    assert [r["samples"] for r in rows] == [1, 1, 1, 3]
+    assert rows[0]["pe"] == pytest.approx(0.1) and rows[1]["pe"] == pytest.approx(0.3)
+    assert rows[3]["pe"] == pytest.approx(10 / 3) and rows[3]["acc3"] == pytest.approx(1 / 3)
+    empty = by_goal_bearing(goals[:1], {"pe": [0.1]})
+    assert empty[1] == {"bearing_deg": [15.0, 45.0], "samples": 0, "pe": None}
+    table = bearing_table(rows, {"pe": "PE (m)", "acc3": "ACC3 (%)"})
+    assert "| 90–180° | 3 | 3.333 | 33.3 |" in table and "| 0–15° | 1 | 0.100 | 100.0 |" in table
+    assert "—" in bearing_table(empty, {"pe": "PE (m)"})

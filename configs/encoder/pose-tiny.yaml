@@ -5,7 +5,7 @@
 # so 1 100 steps take ~5 min; a tiny-p world-model step of 16 samples takes ~0.4 s.
 encoder: {kind: conv, image_size: 64, patch_size: 8, width: 128, depth: 2, heads: 4, in_chans: 6}
 pretrain: {objective: relative_pose}
-data: {splits: [train_a], gap_min: 1, gap_max: 16}
+data: {splits: [train_a], gap_min: 1, gap_max: 16, mirror: 0.5}  # mirror: half the pairs flipped left-right (y, θ negated)
 train:
   epochs: 10
   max_steps: 1100

@@ -4,6 +4,7 @@
 data:
   gap_min: 1
   gap_max: 20              # GNM/ViNT: goals up to 20 keyframes ahead
+  mirror: 0.5              # as the world model and the LWM policy: half the samples flipped left-right
 model:
   context:
     encoder: {kind: conv, image_size: 64, patch_size: 8, width: 128, depth: 2, heads: 4}

@@ -1,5 +1,7 @@
 # The LWM token policy at CPU size: the tiny-p world model's early-fusion conv encoder and a
 # 3-layer decoder (paper: 6 layers, width 384). Trained on a labels file from `lwmnav label`.
+data:
+  mirror: 0.5              # half the pairs flipped left-right, the label path mirrored and tokenised again
 model:
   encoder: {kind: conv, image_size: 64, patch_size: 8, width: 128, depth: 2, heads: 4, in_chans: 6}
   goal_input: early_fusion

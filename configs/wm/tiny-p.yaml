@@ -7,6 +7,7 @@
 data:
   counterfactuals: 15
   goals_per_obs: 1         # the goal is in the encoder: each goal needs its own pass
+  mirror: 0.5              # half the samples flipped left-right, every sequence's y and yaw negated (exact: labels unchanged)
 model:
   encoder: {kind: conv, image_size: 64, patch_size: 8, width: 128, depth: 2, heads: 4}
   goal_prompting: early_fusion

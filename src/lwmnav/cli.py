@@ -295,12 +295,14 @@ def _cmd_eval_nav(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval_policy(args: argparse.Namespace) -> int:
-    from lwmnav.eval.policy_metrics import TABLE_HEADER, EvalPolicyConfig, markdown_row, run_eval_policy
+    from lwmnav.eval.policy_metrics import TABLE_HEADER, EvalPolicyConfig, bearing_markdown, markdown_row, run_eval_policy
 
     cfg = config_from_args(EvalPolicyConfig, args)
     result = run_eval_policy(cfg)
     print(TABLE_HEADER)
     print(markdown_row(cfg.checkpoint, result["metrics"]))
+    print()
+    print(bearing_markdown(result["metrics"]))
     return 0
 
 

@@ -27,7 +27,7 @@ import torch
 from lwmnav.actions import ActionTokenizer, CandidateSet, future_waypoints
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig, UnlabeledPairs, load_image, to_tensor
+from lwmnav.data.loader import ImageConfig, UnlabeledPairs, _SeededDataset, checked_mirror, draw_mirror, load_image, mirror_waypoints, to_tensor
 from lwmnav.io import load_arrays, save_arrays
 
 LABELS_KIND = "pseudo_labels"
@@ -239,10 +239,16 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     return summary
 
 
-class LabelSamples(torch.utils.data.Dataset):
-    """Policy training items from a labels file: observation, goal, tokens (teacher forcing)."""
+class LabelSamples(_SeededDataset):
+    """Policy training items from a labels file: observation, goal, tokens (teacher forcing).
 
-    def __init__(self, labels: LabelSet, dataset: NavDataset, image: ImageConfig):
+    With ``mirror`` > 0 an item is mirrored left-right with that probability: both images
+    flipped and the label path's y negated, then tokenised again with the labels'
+    vocabulary (its centres are not symmetric, so the mirrored tokens carry their own
+    quantisation error, as every label does).
+    """
+
+    def __init__(self, labels: LabelSet, dataset: NavDataset, image: ImageConfig, mirror: float = 0.0, seed: int = 0):
         split = labels.meta.get("split", "train_b")
         video = dataset.unlabeled(split)
         have = {t.name for t in video.trajectories}
@@ -252,16 +258,28 @@ class LabelSamples(torch.utils.data.Dataset):
         self.labels = labels
         self.video = video
         self.image = image
+        self.mirror, self.seed = checked_mirror(mirror), seed
+        self.tokenizer = ActionTokenizer(labels.centres)
 
     def __len__(self) -> int:
         return len(self.labels)
 
+    def mirrored_tokens(self, n: int) -> np.ndarray:
+        """Pair ``n``'s label path mirrored (y → −y) and tokenised again, padded as the original."""
+        tokens = self.labels.tokens[n]
+        path = mirror_waypoints(self.tokenizer.decode(tokens))
+        out = np.full_like(tokens, self.tokenizer.pad)
+        encoded = self.tokenizer.encode(path)
+        out[: len(encoded)] = encoded
+        return out
+
     def __getitem__(self, key: int | tuple[int, int]) -> dict:
-        n = int(key[1]) if isinstance(key, (tuple, list)) else int(key)
+        n = self.split_key(key)[1]
         ti, t, g = (int(v) for v in self.labels.pairs[n])
         traj = self.video.by_name(self.labels.names[ti])
-        return {
-            "obs": to_tensor(load_image(traj.image_path(t), self.image), self.image),
-            "goal": to_tensor(load_image(traj.image_path(g), self.image), self.image),
-            "tokens": torch.from_numpy(self.labels.tokens[n]),
-        }
+        obs = to_tensor(load_image(traj.image_path(t), self.image), self.image)
+        goal = to_tensor(load_image(traj.image_path(g), self.image), self.image)
+        tokens = self.labels.tokens[n]
+        if draw_mirror(self.rng(key), self.mirror):
+            obs, goal, tokens = obs.flip(-1), goal.flip(-1), self.mirrored_tokens(n)
+        return {"obs": obs, "goal": goal, "tokens": torch.from_numpy(np.ascontiguousarray(tokens))}

@@ -169,9 +169,29 @@ class _SeededDataset(torch.utils.data.Dataset):
             return int(key[0]), int(key[1])
         return self.epoch, int(key)
 
-    def rng(self, key: int | tuple[int, int]) -> np.random.Generator:
+    def rng(self, key: int | tuple[int, int], stream: int = 0) -> np.random.Generator:
+        """The item's generator; another ``stream`` gives an independent one for the same item."""
         epoch, index = self.split_key(key)
-        return np.random.default_rng([self.seed, epoch, index])
+        return np.random.default_rng([self.seed, epoch, index] + ([stream] if stream else []))
+
+
+def mirror_waypoints(waypoints: np.ndarray) -> np.ndarray:
+    """The same path in the left-right mirrored world: y and yaw change sign (x forward, y left)."""
+    out = np.array(waypoints, copy=True)
+    out[..., 1:3] *= -1
+    return out
+
+
+def checked_mirror(probability: float) -> float:
+    if not 0.0 <= probability <= 1.0:
+        raise ValueError(f"`mirror` is a probability in [0, 1]. Got {probability}")
+    return float(probability)
+
+
+def draw_mirror(rng: np.random.Generator, probability: float) -> bool:
+    """Whether to mirror an item. Draws nothing when ``probability`` is 0, so that turning
+    mirroring off leaves every other draw of a seed (and its results) as before."""
+    return bool(probability) and bool(rng.random() < probability)
 
 
 class WorldModelSamples(_SeededDataset):
@@ -180,6 +200,11 @@ class WorldModelSamples(_SeededDataset):
     Each item: the observation image, ``goals_per_obs`` goal images at random steps
     ``g ≤ K_gt`` of the ground truth, the ground-truth waypoints and ``counterfactuals``
     sequences from other trajectories (metres, robot frame) with validity masks.
+
+    With ``mirror`` > 0 an item is mirrored left-right with that probability: both images
+    flipped horizontally and every sequence's y and yaw negated. The labels (distances to
+    the goal pose) are unchanged by the mirroring, so the item stays exact; it doubles the
+    views of each place the model sees.
     """
 
     def __init__(
@@ -191,12 +216,14 @@ class WorldModelSamples(_SeededDataset):
         goals_per_obs: int = 1,
         stride: int = 1,
         seed: int = 0,
+        mirror: float = 0.0,
     ):
         self.index = WaypointIndex(trajectories, horizon, stride=stride, min_future=1)
         self.image = image
         self.counterfactuals = counterfactuals
         self.goals_per_obs = goals_per_obs
         self.seed = seed
+        self.mirror = checked_mirror(mirror)
 
     def __len__(self) -> int:
         return len(self.index)
@@ -212,11 +239,14 @@ class WorldModelSamples(_SeededDataset):
         cf_wp, cf_mask = self.index.counterfactuals(rng, ti, self.counterfactuals)
         obs = to_tensor(load_image(traj.image_path(t), self.image), self.image)
         goals = torch.stack([to_tensor(load_image(traj.image_path(t + int(g)), self.image), self.image) for g in goal_steps])
+        sequences = np.concatenate([wp[None], cf_wp])
+        if draw_mirror(rng, self.mirror):
+            obs, goals, sequences = obs.flip(-1), goals.flip(-1), mirror_waypoints(sequences)
         return {
             "obs": obs,
             "goal": goals,
             "goal_step": torch.from_numpy(goal_steps.astype(np.int64)),
-            "waypoints": torch.from_numpy(np.concatenate([wp[None], cf_wp]).astype(np.float32)),
+            "waypoints": torch.from_numpy(sequences.astype(np.float32)),
             "mask": torch.from_numpy(np.concatenate([mask[None], cf_mask])),
         }
 
@@ -293,6 +323,8 @@ class ActionSamples(_SeededDataset):
     label), ``waypoints`` [H, 3] (metres, robot frame of the observation, padded past the
     trajectory's end), their ``increments`` [H, 2] and ``mask`` [H] (True: a real step).
     As in GNM/NoMaD the actions are the next H steps whatever the goal's distance.
+    ``mirror`` > 0 mirrors an item left-right with that probability, as in
+    :class:`WorldModelSamples`.
     """
 
     def __init__(
@@ -304,9 +336,11 @@ class ActionSamples(_SeededDataset):
         horizon: int = 8,
         stride: int = 1,
         seed: int = 0,
+        mirror: float = 0.0,
     ):
         if not 1 <= gap_min <= gap_max:
             raise ValueError(f"need 1 ≤ gap_min ≤ gap_max; got {gap_min}, {gap_max}")
+        self.mirror = checked_mirror(mirror)
         if stride < 1:
             raise ValueError(f"`stride` must be ≥ 1. Got {stride}")
         self.index = WaypointIndex(trajectories, horizon, stride=stride, min_future=gap_min)
@@ -330,9 +364,13 @@ class ActionSamples(_SeededDataset):
         ti, t, g = self.pair(key)
         traj = self.index.trajectories[ti]
         wp, mask = self.index.waypoints(i)
+        obs = to_tensor(load_image(traj.image_path(t), self.image), self.image)
+        goal = to_tensor(load_image(traj.image_path(g), self.image), self.image)
+        if draw_mirror(self.rng(key, stream=1), self.mirror):  # pair() owns stream 0
+            obs, goal, wp = obs.flip(-1), goal.flip(-1), mirror_waypoints(wp)
         return {
-            "obs": to_tensor(load_image(traj.image_path(t), self.image), self.image),
-            "goal": to_tensor(load_image(traj.image_path(g), self.image), self.image),
+            "obs": obs,
+            "goal": goal,
             "waypoints": torch.from_numpy(wp.astype(np.float32)),
             "increments": torch.from_numpy(_increments(wp).astype(np.float32)),
             "mask": torch.from_numpy(mask),

@@ -26,6 +26,7 @@ from lwmnav.actions import wrap_angle
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import EvalSample, NavDataset, goal_pose_in_robot_frame
 from lwmnav.data.loader import ImageConfig, load_image, to_tensor
+from lwmnav.eval.wm_metrics import bearing_table, by_goal_bearing
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.policy_api import WaypointPolicy
 
@@ -73,6 +74,7 @@ def evaluate_policy(
         return torch.stack([to_tensor(load_image(trajs.by_name(n).image_path(i), image), image) for n, i in refs])
 
     rows: dict[str, list[float]] = {k: [] for k in ("pe", "oe", "pe_at_goal_step", "oe_at_goal_step", "steps")}
+    goals: list[np.ndarray] = []
     start = time.perf_counter()
     for lo in tqdm(range(0, len(samples), batch_size), desc="eval policy", unit="batch", disable=not progress):
         batch = samples[lo : lo + batch_size]
@@ -82,6 +84,7 @@ def evaluate_policy(
         at_step = out.at_step(torch.tensor([s.gap for s in batch])).float().numpy()
         for k, s in enumerate(batch):
             g = goal_pose_in_robot_frame(trajs.by_name(s.traj), s.t, s.goal)
+            goals.append(g)
             pe, oe = _errors(final[k], g)
             rows["pe"].append(pe)
             rows["oe"].append(oe)
@@ -91,6 +94,7 @@ def evaluate_policy(
             rows["steps"].append(float(out.lengths[k]))
     metrics = {k: float(np.mean(v)) for k, v in rows.items()}
     metrics["pe_median"] = float(np.median(rows["pe"]))
+    metrics["by_goal_bearing"] = by_goal_bearing(np.asarray(goals), {k: rows[k] for k in ("pe", "oe")})
     metrics["samples"] = len(samples)
     metrics["seconds"] = time.perf_counter() - start
     return metrics
@@ -102,6 +106,12 @@ def markdown_row(name: str, m: dict) -> str:
         f"| {name} | {m['pe']:.3f} | {m['oe'] * deg:.1f} | {m['pe_at_goal_step']:.3f} | {m['oe_at_goal_step'] * deg:.1f} | "
         f"{m['steps']:.1f} | {m['samples']} |"
     )
+
+
+def bearing_markdown(m: dict) -> str:
+    """PE/OE of the final waypoint by the goal's bearing from the observation."""
+    return "By the goal's bearing from the observation (a 90° camera sees up to 45°):\n\n" + bearing_table(
+        m["by_goal_bearing"], {"pe": "PE (m)", "oe": "OE (°)"})
 
 
 TABLE_HEADER = (
@@ -124,7 +134,7 @@ def run_eval_policy(cfg: EvalPolicyConfig) -> dict:
     result = {"checkpoint": str(run), "dataset": str(cfg.dataset), "samples_file": str(samples_path), "config": to_dict(cfg), "metrics": metrics}
     out = Path(cfg.out) if cfg.out else run / "eval_policy.json"
     atomic_write_json(out, result)
-    atomic_write_text(out.with_suffix(".md"), TABLE_HEADER + "\n" + markdown_row(run.name, metrics) + "\n")
+    atomic_write_text(out.with_suffix(".md"), TABLE_HEADER + "\n" + markdown_row(run.name, metrics) + "\n\n" + bearing_markdown(metrics) + "\n")
     return result
 
 

@@ -71,6 +71,50 @@ class EvalWMConfig:
         check_precision(self.precision)
 
 
+#: edges (degrees) of the goal-bearing bins of :func:`by_goal_bearing`: the bearing of the goal
+#: position seen from the observation (0 = straight ahead). A 90° camera sees up to 45°.
+BEARING_EDGES_DEG = (0.0, 15.0, 45.0, 90.0, 180.0)
+
+
+def by_goal_bearing(goals: np.ndarray, values: dict[str, list[float]]) -> list[dict]:
+    """Means of per-sample ``values`` by the goal's bearing bin (``BEARING_EDGES_DEG``).
+
+    Where the goal is out of view (or behind), the goal image shares little or nothing
+    with the observation and only a model that knows the place can locate it; this shows
+    how much of an error comes from those samples. ``goals``: [N, 3] in the observation's
+    robot frame. A bin without samples has None for every value.
+    """
+    bearing = np.degrees(np.abs(np.arctan2(goals[:, 1], goals[:, 0])))
+    out = []
+    for lo, hi in zip(BEARING_EDGES_DEG[:-1], BEARING_EDGES_DEG[1:]):
+        k = (bearing >= lo) & ((bearing < hi) | (hi == BEARING_EDGES_DEG[-1]))
+        row = {"bearing_deg": [lo, hi], "samples": int(k.sum())}
+        for name, v in values.items():
+            row[name] = float(np.asarray(v)[k].mean()) if k.any() else None
+        out.append(row)
+    return out
+
+
+def bearing_table(rows: list[dict], columns: dict[str, str]) -> str:
+    """Markdown of :func:`by_goal_bearing` rows; ``columns`` maps a value to its header
+    (acc* in %, oe* in degrees, the rest in metres)."""
+    lines = ["| goal bearing | samples | " + " | ".join(columns.values()) + " |", "|---" * (2 + len(columns)) + "|"]
+    for r in rows:
+        cells = []
+        for key in columns:
+            v = r.get(key)
+            if v is None:
+                cells.append("—")
+            elif key.startswith("acc"):
+                cells.append(f"{100 * v:.1f}")
+            elif key.startswith("oe"):
+                cells.append(f"{np.degrees(v):.1f}")
+            else:
+                cells.append(f"{v:.3f}")
+        lines.append(f"| {r['bearing_deg'][0]:.0f}–{r['bearing_deg'][1]:.0f}° | {r['samples']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def spaced_subset(count: int, limit: int) -> list[int] | None:
     """Indices of ``limit`` samples evenly spaced over a list of ``count`` (each trajectory keeps its share); None: all."""
     if not limit or limit >= count:
@@ -153,6 +197,7 @@ def evaluate_world_model(
     rows: dict[str, list[float]] = {k: [] for k in (
         "pe", "oe", "pe_random", "oe_random", "pe_oracle", "oe_oracle", "pe_prior", "oe_prior", "pe_shuffled", "oe_shuffled",
         "acc3", "acc5", "spearman")}
+    goals: list[np.ndarray] = []
     start = time.perf_counter()
     score_seconds = 0.0
     scored = samples if only is None else [samples[i] for i in only]
@@ -177,6 +222,7 @@ def evaluate_world_model(
         acc_scores = model.score(obs, goal, torch.from_numpy(np.stack(acc_wp)).float()).float().numpy()
         for k, s in enumerate(batch):
             g = goal_pose_in_robot_frame(trajs.by_name(s.traj), s.t, s.goal)
+            goals.append(g)
             d = np.linalg.norm(cand[..., :2] - g[:2], axis=-1)  # [M, H]
 
             def errors(i: int, j: int) -> tuple[float, float]:
@@ -200,6 +246,7 @@ def evaluate_world_model(
             rows["spearman"].append(_spearman(scores[k].ravel()[finite], -np.log(d.ravel()[finite] + LABEL_EPS)))
     metrics = {k: float(np.mean(v)) for k, v in rows.items()}
     metrics["pe_median"] = float(np.median(rows["pe"]))
+    metrics["by_goal_bearing"] = by_goal_bearing(np.asarray(goals), {k: rows[k] for k in ("pe", "pe_oracle", "pe_prior", "acc3", "acc5")})
     metrics["samples"] = len(scored)
     metrics["prior_index"] = list(prior)
     metrics["seconds"] = time.perf_counter() - start
@@ -221,6 +268,10 @@ def markdown_table(metrics: dict, name: str) -> str:
         f"ACC3 {100 * metrics['acc3']:.1f} % (chance 33.3 %), ACC5 {100 * metrics['acc5']:.1f} % (chance 20 %), "
         f"Spearman(C, −log d) {metrics['spearman']:.3f}, {metrics['samples']} samples",
     ]
+    if metrics.get("by_goal_bearing"):
+        columns = {"pe": "PE (m)", "pe_oracle": "oracle PE (m)", "pe_prior": "prior PE (m)", "acc3": "ACC3 (%)", "acc5": "ACC5 (%)"}
+        lines += ["", "By the goal's bearing from the observation (a 90° camera sees up to 45°):", "",
+                  bearing_table(metrics["by_goal_bearing"], columns)]
     return "\n".join(lines)
 
 

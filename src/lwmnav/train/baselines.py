@@ -33,8 +33,11 @@ class PolicyDataConfig:
     gap_max: int = field(20, help="largest goal gap in keyframes (GNM/NoMaD: 20)")
     stride: int = field(1, help="use every `stride`-th keyframe as an observation")
     crop_aspect: float = field(0.0, help="centre-crop to this width/height before resizing (0: none; NoMaD uses 4/3)")
+    mirror: float = field(0.0, help="probability of mirroring a sample left-right (images flipped, y and yaw negated)")
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.mirror <= 1.0:
+            raise ConfigError(f"`data.mirror` is a probability in [0, 1]. Got {self.mirror}")
         if not 1 <= self.gap_min <= self.gap_max:
             raise ConfigError(
                 f"`data.gap_min`/`data.gap_max` must satisfy 1 ≤ gap_min ≤ gap_max. Got {self.gap_min}, {self.gap_max}"
@@ -108,6 +111,7 @@ def action_samples(run: BCTrainRun | NoMaDTrainRun) -> ActionSamples:
         horizon=run.model.horizon,
         stride=run.data.stride,
         seed=run.train.seed,
+        mirror=run.data.mirror,
     )
 
 

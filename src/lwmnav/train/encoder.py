@@ -37,7 +37,7 @@ from torch import nn
 
 from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import LabeledTrajectories, NavDataset, UnlabeledTrajectories, goal_pose_in_robot_frame
-from lwmnav.data.loader import ImageConfig, _SeededDataset, load_image, to_tensor
+from lwmnav.data.loader import ImageConfig, _SeededDataset, checked_mirror, draw_mirror, load_image, mirror_waypoints, to_tensor
 from lwmnav.data.trajectory import DataError
 from lwmnav.io import atomic_path
 from lwmnav.models.encoders import EncoderConfig, build_encoder
@@ -56,8 +56,11 @@ class EncoderDataConfig:
     gap_max: int = field(16, help="cross_view: largest keyframe gap to the second view (the world model's horizon)")
     stride: int = field(1, help="use every `stride`-th frame")
     crop_aspect: float = field(0.0, help="centre-crop to this width/height before resizing (0: none)")
+    mirror: float = field(0.0, help="relative_pose: probability of mirroring a pair left-right (both images flipped, y and θ negated)")
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.mirror <= 1.0:
+            raise ConfigError(f"`data.mirror` is a probability in [0, 1]. Got {self.mirror}")
         if not 1 <= self.gap_min <= self.gap_max:
             raise ConfigError(f"`data.gap_min`/`data.gap_max` must satisfy 1 ≤ gap_min ≤ gap_max. Got {self.gap_min}, {self.gap_max}")
         if "test" in self.splits:
@@ -94,6 +97,8 @@ class EncoderPretrainRun:
             raise ConfigError(
                 f"`encoder.in_chans` must be {want} for the {self.pretrain.objective} objective. Got {self.encoder.in_chans}"
             )
+        if self.data.mirror and self.pretrain.objective != "relative_pose":
+            raise ConfigError(f"`data.mirror` applies to the relative_pose objective only. Got {self.pretrain.objective} with mirror {self.data.mirror}")
         if self.pretrain.objective == "relative_pose" and set(self.data.splits) != {"train_a"}:
             raise ConfigError(f"`data.splits` must be [train_a] for relative_pose: only half A's poses may be read. Got {list(self.data.splits)}")
         if self.encoder.kind not in ("conv", "vit"):
@@ -194,8 +199,11 @@ def pretrain_loss(model: nn.Module, batch: dict[str, torch.Tensor]):
 class PosePairs(_SeededDataset):
     """(frame, later frame, relative pose) pairs of half A; the gap is redrawn every epoch."""
 
-    def __init__(self, trajectories: LabeledTrajectories, image: ImageConfig, gap_min: int, gap_max: int, stride: int, seed: int):
+    def __init__(
+        self, trajectories: LabeledTrajectories, image: ImageConfig, gap_min: int, gap_max: int, stride: int, seed: int, mirror: float = 0.0
+    ):
         self.trajectories, self.image, self.gap_min, self.gap_max, self.seed = trajectories, image, gap_min, gap_max, seed
+        self.mirror = checked_mirror(mirror)
         self.entries = np.asarray(
             [(ti, t) for ti, tr in enumerate(trajectories.trajectories) for t in range(0, len(tr) - gap_min, stride)], dtype=np.int64
         ).reshape(-1, 2)
@@ -211,9 +219,13 @@ class PosePairs(_SeededDataset):
         traj = self.trajectories[ti]
         g = t + int(rng.integers(self.gap_min, min(self.gap_max, len(traj) - 1 - t) + 1))
         pose = goal_pose_in_robot_frame(traj, t, g)
+        image = to_tensor(load_image(traj.image_path(t), self.image), self.image)
+        view = to_tensor(load_image(traj.image_path(g), self.image), self.image)
+        if draw_mirror(rng, self.mirror):
+            image, view, pose = image.flip(-1), view.flip(-1), mirror_waypoints(pose)
         return {
-            "image": to_tensor(load_image(traj.image_path(t), self.image), self.image),
-            "view": to_tensor(load_image(traj.image_path(g), self.image), self.image),
+            "image": image,
+            "view": view,
             "pose": torch.tensor([pose[0], pose[1], np.cos(pose[2]), np.sin(pose[2])], dtype=torch.float32),
         }
 
@@ -275,7 +287,9 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
     image = ImageConfig(size=(run.encoder.image_size,) * 2, crop_aspect=run.data.crop_aspect or None)
     torch.manual_seed(run.train.seed)
     if run.pretrain.objective == "relative_pose":
-        frames: _SeededDataset = PosePairs(ds.labeled("train_a"), image, run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed)
+        frames: _SeededDataset = PosePairs(
+            ds.labeled("train_a"), image, run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed, mirror=run.data.mirror
+        )
         model: nn.Module = PosePretrainer(run.encoder)
         loss_fn = pose_loss
     else:

@@ -29,6 +29,11 @@ POLICY_CONFIG_FILE = "policy.yaml"
 class PolicyDataConfig:
     labels: str = field("", help="labels file from `lwmnav label`")
     dataset: str = field("", help="dataset folder holding the labelled video")
+    mirror: float = field(0.0, help="probability of mirroring a pair left-right (images flipped, label path's y negated and tokenised again)")
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.mirror <= 1.0:
+            raise ConfigError(f"`data.mirror` is a probability in [0, 1]. Got {self.mirror}")
 
 
 @dataclass
@@ -67,7 +72,9 @@ def train_policy(run: PolicyTrainRun) -> dict:
     if run.model.num_actions != len(labels.centres):
         raise ConfigError(f"`model.num_actions` ({run.model.num_actions}) ≠ the labels' vocabulary ({len(labels.centres)} tokens)")
     size = run.model.encoder.image_size
-    samples = LabelSamples(labels, NavDataset(run.data.dataset), ImageConfig(size=(size, size)))
+    samples = LabelSamples(
+        labels, NavDataset(run.data.dataset), ImageConfig(size=(size, size)), mirror=run.data.mirror, seed=run.train.seed
+    )
     torch.manual_seed(run.train.seed)
     model = LWMPolicy(run.model, torch.from_numpy(labels.centres).float())
     out = Path(run.train.out)

@@ -25,6 +25,11 @@ class WMDataConfig:
     goals_per_obs: int = field(1, help="goals drawn per observation (one prediction pass without goal prompting)")
     stride: int = field(1, help="use every `stride`-th keyframe as an observation")
     crop_aspect: float = field(0.0, help="centre-crop to this width/height before resizing (0: none; NoMaD uses 4/3)")
+    mirror: float = field(0.0, help="probability of mirroring a sample left-right (images flipped, y and yaw negated; labels unchanged)")
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.mirror <= 1.0:
+            raise ConfigError(f"`data.mirror` is a probability in [0, 1]. Got {self.mirror}")
 
 
 @dataclass
@@ -94,6 +99,7 @@ def train_world_model(run: WMTrainRun) -> dict:
         goals_per_obs=run.data.goals_per_obs,
         stride=run.data.stride,
         seed=run.train.seed,
+        mirror=run.data.mirror,
     )
     torch.manual_seed(run.train.seed)
     model = WorldModel(run.model)

@@ -22,24 +22,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lwmnav.actions import future_waypoints
 from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame, read_eval_samples
 from lwmnav.data.loader import ImageConfig, load_image, to_tensor
+from lwmnav.eval.wm_metrics import acc_sequences
 from lwmnav.io import atomic_write_json
 
 
 def sequence_sets(dataset: NavDataset, samples, horizon: int):
-    """Per sample: [(waypoints, mask)] of the ground truth then its 4 distractors, and the goal poses."""
+    """Per sample: the ground truth's and its 4 distractors' (waypoints, mask), and the goal poses."""
     trajs = dataset.poses_for_evaluation("test")
-    sets, goals = [], []
-    for s in samples:
-        traj = trajs.by_name(s.traj)
-        seqs = [future_waypoints(traj.position, traj.yaw, s.t, horizon)]
-        for name, t in s.distractors[:4]:
-            other = trajs.by_name(name)
-            seqs.append(future_waypoints(other.position, other.yaw, t, horizon))
-        sets.append(seqs)
-        goals.append(goal_pose_in_robot_frame(traj, s.t, s.goal))
+    sets = [list(zip(*acc_sequences(trajs, s, horizon))) for s in samples]
+    goals = [goal_pose_in_robot_frame(trajs.by_name(s.traj), s.t, s.goal) for s in samples]
     return sets, np.asarray(goals)
 
 

@@ -152,6 +152,17 @@ def _images(trajs: LabeledTrajectories, refs: list[tuple[str, int]], image: Imag
     return torch.stack([to_tensor(load_image(trajs.by_name(n).image_path(i), image), image) for n, i in refs])
 
 
+def acc_sequences(trajs: LabeledTrajectories, sample: EvalSample, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ACC candidate set of a sample: its ground-truth sequence, then its 4 distractors
+    (ACC3 uses the first 2): waypoints [5, H, 3] and validity masks [5, H]."""
+    traj = trajs.by_name(sample.traj)
+    seqs = [future_waypoints(traj.position, traj.yaw, sample.t, horizon)]
+    for name, t in sample.distractors[:4]:
+        other = trajs.by_name(name)
+        seqs.append(future_waypoints(other.position, other.yaw, t, horizon))
+    return np.stack([w for w, _ in seqs]), np.stack([m for _, m in seqs])
+
+
 def prior_index(candidates: np.ndarray, trajs: LabeledTrajectories, horizon: int, gap_min: int, gap_max: int, seed: int) -> tuple[int, int]:
     """The single (i, j) closest to the goal on average over half-A samples (no images used)."""
     samples = make_eval_samples(trajs, horizon, stride=3, gap_min=gap_min, gap_max=gap_max, seed=seed + 17, num_distractors=0)
@@ -210,15 +221,7 @@ def evaluate_world_model(
         scores = model.score(obs, goal, cand_t.expand(len(batch), *cand_t.shape)).float().numpy()
         score_seconds += time.perf_counter() - t0
         scores_shuffled = model.score(obs, shuffled, cand_t.expand(len(batch), *cand_t.shape)).float().numpy()
-        acc_wp, acc_mask = [], []
-        for s in batch:
-            traj = trajs.by_name(s.traj)
-            seqs = [future_waypoints(traj.position, traj.yaw, s.t, horizon)]
-            for name, t in s.distractors[:4]:
-                other = trajs.by_name(name)
-                seqs.append(future_waypoints(other.position, other.yaw, t, horizon))
-            acc_wp.append(np.stack([w for w, _ in seqs]))
-            acc_mask.append(np.stack([m for _, m in seqs]))
+        acc_wp, acc_mask = zip(*(acc_sequences(trajs, s, horizon) for s in batch))
         acc_scores = model.score(obs, goal, torch.from_numpy(np.stack(acc_wp)).float()).float().numpy()
         for k, s in enumerate(batch):
             g = goal_pose_in_robot_frame(trajs.by_name(s.traj), s.t, s.goal)

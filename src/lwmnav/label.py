@@ -239,6 +239,17 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     return summary
 
 
+def mirrored_label_tokens(labels: LabelSet) -> np.ndarray:
+    """Every label path mirrored (y → −y) and tokenised again with its vocabulary, padded as
+    the original: [N, H+2]."""
+    tokenizer = ActionTokenizer(labels.centres)
+    out = np.full_like(labels.tokens, tokenizer.pad)
+    for n, tokens in enumerate(labels.tokens):
+        encoded = tokenizer.encode(mirror_waypoints(tokenizer.decode(tokens)))
+        out[n, : len(encoded)] = encoded
+    return out
+
+
 class LabelSamples(_SeededDataset):
     """Policy training items from a labels file: observation, goal, tokens (teacher forcing).
 
@@ -259,19 +270,11 @@ class LabelSamples(_SeededDataset):
         self.video = video
         self.image = image
         self.mirror, self.seed = checked_mirror(mirror), seed
-        self.tokenizer = ActionTokenizer(labels.centres)
+        # Tokenising costs ~0.2 ms a label; every label is drawn many times, so once here.
+        self.mirrored_tokens = mirrored_label_tokens(labels) if self.mirror else None
 
     def __len__(self) -> int:
         return len(self.labels)
-
-    def mirrored_tokens(self, n: int) -> np.ndarray:
-        """Pair ``n``'s label path mirrored (y → −y) and tokenised again, padded as the original."""
-        tokens = self.labels.tokens[n]
-        path = mirror_waypoints(self.tokenizer.decode(tokens))
-        out = np.full_like(tokens, self.tokenizer.pad)
-        encoded = self.tokenizer.encode(path)
-        out[: len(encoded)] = encoded
-        return out
 
     def __getitem__(self, key: int | tuple[int, int]) -> dict:
         n = self.split_key(key)[1]
@@ -281,5 +284,5 @@ class LabelSamples(_SeededDataset):
         goal = to_tensor(load_image(traj.image_path(g), self.image), self.image)
         tokens = self.labels.tokens[n]
         if draw_mirror(self.rng(key), self.mirror):
-            obs, goal, tokens = obs.flip(-1), goal.flip(-1), self.mirrored_tokens(n)
+            obs, goal, tokens = obs.flip(-1), goal.flip(-1), self.mirrored_tokens[n]
         return {"obs": obs, "goal": goal, "tokens": torch.from_numpy(np.ascontiguousarray(tokens))}

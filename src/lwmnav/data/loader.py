@@ -21,6 +21,7 @@ import torch
 import torch.utils.data
 
 from lwmnav.actions import increments as _increments
+from lwmnav.config import ConfigError
 from lwmnav.data.dataset import LabeledTrajectories, UnlabeledTrajectories, WaypointIndex
 from lwmnav.data.trajectory import DataError
 
@@ -182,9 +183,10 @@ def mirror_waypoints(waypoints: np.ndarray) -> np.ndarray:
     return out
 
 
-def checked_mirror(probability: float) -> float:
+def checked_mirror(probability: float, name: str = "mirror") -> float:
+    """``probability`` if it is one; ``name`` is the field the error names (``data.mirror`` in a config)."""
     if not 0.0 <= probability <= 1.0:
-        raise ValueError(f"`mirror` is a probability in [0, 1]. Got {probability}")
+        raise ConfigError(f"`{name}` is a probability in [0, 1]. Got {probability}")
     return float(probability)
 
 

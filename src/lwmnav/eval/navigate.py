@@ -62,7 +62,7 @@ import torch
 from lwmnav.actions import CandidateSet, to_robot_frame, to_world_frame
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.loader import ImageConfig, fit_image, to_tensor
-from lwmnav.eval.wm_metrics import Precision, check_precision, load_scorer
+from lwmnav.eval.wm_metrics import Precision, bin_members, check_precision, load_scorer
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.policy_api import WaypointPolicy
 from lwmnav.sim.episodes import Episode, EpisodeConfig, arc_length, points_along, sample_episodes
@@ -770,12 +770,11 @@ def length_bins(cfg: NavConfig) -> list[tuple[float, float]]:
 def sr_by_length(records: Sequence[EpisodeRecord], bins: Sequence[tuple[float, float]]) -> list[dict[str, float]]:
     """SR per shortest-path-length bin [lo, hi) (the last bin includes hi); None for an empty bin
     (nav.json stays valid JSON, as for ``blocked_plan_fraction``)."""
+    success = np.array([r.success for r in records], dtype=np.float64)
     rows = []
-    for k, (lo, hi) in enumerate(bins):
-        last = k == len(bins) - 1
-        inside = [r for r in records if lo <= r.shortest_path_m and (r.shortest_path_m <= hi if last else r.shortest_path_m < hi)]
-        rows.append({"min_m": lo, "max_m": hi, "episodes": len(inside),
-                     "sr": float(np.mean([r.success for r in inside])) if inside else None})
+    for (lo, hi), inside in zip(bins, bin_members([r.shortest_path_m for r in records], bins)):
+        rows.append({"min_m": lo, "max_m": hi, "episodes": int(inside.sum()),
+                     "sr": float(success[inside].mean()) if inside.any() else None})
     return rows
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Protocol, get_args
+from typing import Literal, Protocol, Sequence, get_args
 
 import numpy as np
 import torch
@@ -76,6 +76,12 @@ class EvalWMConfig:
 BEARING_EDGES_DEG = (0.0, 15.0, 45.0, 90.0, 180.0)
 
 
+def bin_members(values: np.ndarray, bins: Sequence[tuple[float, float]]) -> list[np.ndarray]:
+    """Boolean masks of ``values`` inside each bin [lo, hi); the last bin includes its top edge."""
+    values = np.asarray(values, dtype=np.float64)
+    return [(values >= lo) & ((values <= hi) if k == len(bins) - 1 else (values < hi)) for k, (lo, hi) in enumerate(bins)]
+
+
 def by_goal_bearing(goals: np.ndarray, values: dict[str, list[float]]) -> list[dict]:
     """Means of per-sample ``values`` by the goal's bearing bin (``BEARING_EDGES_DEG``).
 
@@ -85,9 +91,9 @@ def by_goal_bearing(goals: np.ndarray, values: dict[str, list[float]]) -> list[d
     robot frame. A bin without samples has None for every value.
     """
     bearing = np.degrees(np.abs(np.arctan2(goals[:, 1], goals[:, 0])))
+    bins = list(zip(BEARING_EDGES_DEG[:-1], BEARING_EDGES_DEG[1:]))
     out = []
-    for lo, hi in zip(BEARING_EDGES_DEG[:-1], BEARING_EDGES_DEG[1:]):
-        k = (bearing >= lo) & ((bearing < hi) | (hi == BEARING_EDGES_DEG[-1]))
+    for (lo, hi), k in zip(bins, bin_members(bearing, bins)):
         row = {"bearing_deg": [lo, hi], "samples": int(k.sum())}
         for name, v in values.items():
             row[name] = float(np.asarray(v)[k].mean()) if k.any() else None

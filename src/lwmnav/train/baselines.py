@@ -17,7 +17,7 @@ import torch
 
 from lwmnav.config import ConfigError, field, from_dict, load_yaml, save_config, to_dict
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ActionSamples, ImageConfig
+from lwmnav.data.loader import ActionSamples, ImageConfig, checked_mirror
 from lwmnav.models.baselines.bc import BCConfig, BCPolicy, bc_loss
 from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDPolicy, nomad_loss
 from lwmnav.train.trainer import MODEL_FILE, TrainConfig, check_run_paths, load_weights, train
@@ -36,8 +36,7 @@ class PolicyDataConfig:
     mirror: float = field(0.0, help="probability of mirroring a sample left-right (images flipped, y and yaw negated)")
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.mirror <= 1.0:
-            raise ConfigError(f"`data.mirror` is a probability in [0, 1]. Got {self.mirror}")
+        checked_mirror(self.mirror, "data.mirror")
         if not 1 <= self.gap_min <= self.gap_max:
             raise ConfigError(
                 f"`data.gap_min`/`data.gap_max` must satisfy 1 ≤ gap_min ≤ gap_max. Got {self.gap_min}, {self.gap_max}"

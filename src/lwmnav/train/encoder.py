@@ -59,8 +59,7 @@ class EncoderDataConfig:
     mirror: float = field(0.0, help="relative_pose: probability of mirroring a pair left-right (both images flipped, y and θ negated)")
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.mirror <= 1.0:
-            raise ConfigError(f"`data.mirror` is a probability in [0, 1]. Got {self.mirror}")
+        checked_mirror(self.mirror, "data.mirror")
         if not 1 <= self.gap_min <= self.gap_max:
             raise ConfigError(f"`data.gap_min`/`data.gap_max` must satisfy 1 ≤ gap_min ≤ gap_max. Got {self.gap_min}, {self.gap_max}")
         if "test" in self.splits:

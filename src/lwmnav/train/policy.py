@@ -16,7 +16,7 @@ import torch.nn.functional as F
 
 from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig
+from lwmnav.data.loader import ImageConfig, checked_mirror
 from lwmnav.label import LabelSamples, read_labels
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.policy_api import WaypointPolicy
@@ -32,8 +32,7 @@ class PolicyDataConfig:
     mirror: float = field(0.0, help="probability of mirroring a pair left-right (images flipped, label path's y negated and tokenised again)")
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.mirror <= 1.0:
-            raise ConfigError(f"`data.mirror` is a probability in [0, 1]. Got {self.mirror}")
+        checked_mirror(self.mirror, "data.mirror")
 
 
 @dataclass

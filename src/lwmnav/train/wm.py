@@ -10,7 +10,7 @@ import torch
 
 from lwmnav.config import ConfigError, field
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig, WorldModelSamples
+from lwmnav.data.loader import ImageConfig, WorldModelSamples, checked_mirror
 from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, goal_distances
 from lwmnav.train.trainer import TrainConfig, check_run_paths, load_trained, train
 from lwmnav.train.vocabulary import CANDIDATES_FILE, TOKENIZER_FILE, VocabularyConfig, fit_vocabulary
@@ -28,8 +28,7 @@ class WMDataConfig:
     mirror: float = field(0.0, help="probability of mirroring a sample left-right (images flipped, y and yaw negated; labels unchanged)")
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.mirror <= 1.0:
-            raise ConfigError(f"`data.mirror` is a probability in [0, 1]. Got {self.mirror}")
+        checked_mirror(self.mirror, "data.mirror")
 
 
 @dataclass

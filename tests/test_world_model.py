@@ -211,3 +211,48 @@ def test_stem_blocks_add_residual_depth_and_keep_old_checkpoints_loadable():
     assert sum(p.numel() for p in deep.parameters()) > sum(p.numel() for p in plain.parameters())
     # stem_blocks 0 is the original layout: its state dict keys are unchanged
     assert {k for k in plain.state_dict() if k.startswith("stem.")} == {f"stem.{i}.{p}" for i in (0, 1, 3, 4, 6, 7) for p in ("weight", "bias")}
+
+
+def test_attention_matches_torch_multihead_attention_and_loads_its_weights():
+    from lwmnav.models.world_model import Attention
+
+    torch.manual_seed(0)
+    reference = torch.nn.MultiheadAttention(16, 2, batch_first=True).eval()
+    ours = Attention(16, 2, 0.0).eval()
+    ours.load_state_dict(reference.state_dict())  # the same parameter names: old checkpoints load
+    x, memory = torch.randn(3, 5, 16), torch.randn(3, 7, 16)
+    mask = torch.triu(torch.full((5, 5), float("-inf")), diagonal=1)
+    torch.testing.assert_close(ours(x, causal=True), reference(x, x, x, attn_mask=mask, need_weights=False)[0])
+    torch.testing.assert_close(ours(x, memory), reference(x, memory, memory, need_weights=False)[0])
+
+
+@pytest.mark.parametrize("prompting", ["none", "early_fusion"])
+def test_scoring_shared_candidates_reuses_their_tokens_until_the_weights_change(prompting):
+    model = tiny(prompting)
+    obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
+    cand = torch.randn(5, 6, 3)
+    with torch.no_grad():
+        direct = model(obs, goal, cand.expand(2, *cand.shape))
+    first = model.score(obs, goal, cand)
+    torch.testing.assert_close(first, direct, atol=1e-5, rtol=1e-5)
+    remembered = model._candidate_memo[2]
+    torch.testing.assert_close(model.score(obs, goal, cand.expand(2, *cand.shape)), first)
+    assert model._candidate_memo[2] is remembered  # the same candidates: not recomputed
+    other = cand + 0.5
+    with torch.no_grad():
+        torch.testing.assert_close(model.score(obs[0], goal[0], other), model(obs[:1], goal[:1], other[None])[0], atol=1e-5, rtol=1e-5)
+    # an optimiser step changes the action encoder in place: the remembered tokens must go
+    model.train()
+    opt = torch.optim.SGD(model.parameters(), lr=0.5)
+    model(obs, goal, cand.expand(2, *cand.shape)).sum().backward()
+    opt.step()
+    model.eval()
+    with torch.no_grad():
+        after = model(obs, goal, cand.expand(2, *cand.shape))
+    assert not torch.allclose(after, first)
+    torch.testing.assert_close(model.score(obs, goal, cand), after, atol=1e-5, rtol=1e-5)
+    # so must a load_state_dict of other weights
+    torch.manual_seed(1)
+    fresh = WorldModel(model.cfg).eval()
+    model.load_state_dict(fresh.state_dict())
+    torch.testing.assert_close(model.score(obs, goal, cand), fresh.score(obs, goal, cand))

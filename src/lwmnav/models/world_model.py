@@ -59,10 +59,6 @@ def sinusoidal(steps: int, dim: int, device=None) -> torch.Tensor:
     return pe
 
 
-def causal_mask(steps: int, device=None) -> torch.Tensor:
-    return torch.triu(torch.full((steps, steps), float("-inf"), device=device), diagonal=1)
-
-
 class ActionEncoder(nn.Module):
     """E_a: MLP 3→hidden→D with ReLU on each waypoint, plus sinusoidal step encoding."""
 
@@ -77,6 +73,39 @@ class ActionEncoder(nn.Module):
         return h + sinusoidal(h.shape[-2], h.shape[-1], h.device).to(h.dtype)
 
 
+class Attention(nn.Module):
+    """Multi-head attention with nn.MultiheadAttention's parameters (``in_proj_weight``,
+    ``in_proj_bias``, ``out_proj``), so checkpoints of either load into the other.
+
+    It skips MultiheadAttention's batch-first transposes and contiguous copies: on a 2-core CPU
+    those copies of the M×H candidate tokens cost about as much as the attention itself.
+    """
+
+    def __init__(self, width: int, heads: int, dropout: float):
+        super().__init__()
+        self.heads = heads
+        self.dropout = dropout
+        self.in_proj_weight = nn.Parameter(torch.empty(3 * width, width))
+        self.in_proj_bias = nn.Parameter(torch.zeros(3 * width))
+        self.out_proj = nn.Linear(width, width)
+        nn.init.xavier_uniform_(self.in_proj_weight)
+        nn.init.zeros_(self.out_proj.bias)
+
+    def forward(self, x: torch.Tensor, memory: torch.Tensor | None = None, causal: bool = False) -> torch.Tensor:
+        """x [N, L, D] attends to itself (memory None) or to memory [N, S, D] → [N, L, D]."""
+        n, length, d = x.shape
+        split = (n, -1, self.heads, d // self.heads)
+        if memory is None:
+            q, k, v = F.linear(x, self.in_proj_weight, self.in_proj_bias).view(n, length, 3, *split[2:]).permute(2, 0, 3, 1, 4)
+        else:
+            q = F.linear(x, self.in_proj_weight[:d], self.in_proj_bias[:d]).view(split).transpose(1, 2)
+            kv = F.linear(memory, self.in_proj_weight[d:], self.in_proj_bias[d:])
+            k, v = kv.view(n, memory.shape[1], 2, *split[2:]).permute(2, 0, 3, 1, 4)
+        drop = self.dropout if self.training else 0.0
+        out = F.scaled_dot_product_attention(q, k, v, dropout_p=drop, is_causal=causal)
+        return self.out_proj(out.transpose(1, 2).reshape(n, length, d))
+
+
 class CandidateDecoderLayer(nn.Module):
     """Pre-norm Transformer decoder layer over M candidate sequences that share one memory.
 
@@ -88,19 +117,25 @@ class CandidateDecoderLayer(nn.Module):
     def __init__(self, width: int, heads: int, ffn: int, dropout: float):
         super().__init__()
         self.norm1 = nn.LayerNorm(width)
-        self.self_attn = nn.MultiheadAttention(width, heads, dropout=dropout, batch_first=True)
+        self.self_attn = Attention(width, heads, dropout)
         self.norm2 = nn.LayerNorm(width)
-        self.cross_attn = nn.MultiheadAttention(width, heads, dropout=dropout, batch_first=True)
+        self.cross_attn = Attention(width, heads, dropout)
         self.norm3 = nn.LayerNorm(width)
         self.ffn = nn.Sequential(nn.Linear(width, ffn), nn.GELU(), nn.Dropout(dropout), nn.Linear(ffn, width))
 
-    def forward(self, x: torch.Tensor, memory: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    def attend_within(self, x: torch.Tensor, causal: bool) -> torch.Tensor:
+        """The self-attention block alone: it reads no memory (the part a fixed candidate set can cache)."""
         b, m, h, d = x.shape
-        y = self.norm1(x).reshape(b * m, h, d)
-        x = x + self.self_attn(y, y, y, attn_mask=mask, need_weights=False)[0].reshape(b, m, h, d)
-        y = self.norm2(x).reshape(b, m * h, d)
-        x = x + self.cross_attn(y, memory, memory, need_weights=False)[0].reshape(b, m, h, d)
+        return x + self.self_attn(self.norm1(x).reshape(b * m, h, d), causal=causal).reshape(b, m, h, d)
+
+    def attend_memory(self, x: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
+        """The cross-attention and feed-forward blocks."""
+        b, m, h, d = x.shape
+        x = x + self.cross_attn(self.norm2(x).reshape(b, m * h, d), memory).reshape(b, m, h, d)
         return x + self.ffn(self.norm3(x))
+
+    def forward(self, x: torch.Tensor, memory: torch.Tensor, causal: bool) -> torch.Tensor:
+        return self.attend_memory(self.attend_within(x, causal), memory)
 
 
 class CandidateDecoder(nn.Module):
@@ -110,12 +145,18 @@ class CandidateDecoder(nn.Module):
         self.norm = nn.LayerNorm(width)
         self.causal = causal
 
-    def forward(self, x: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
-        """x [B, M, H, D] (M sequences of H tokens per memory), memory [B, N, D]."""
-        mask = causal_mask(x.shape[2], x.device) if self.causal else None
-        for layer in self.layers:
-            x = layer(x, memory, mask)
+    def forward(self, x: torch.Tensor, memory: torch.Tensor, first_attended: bool = False) -> torch.Tensor:
+        """x [B, M, H, D] (M sequences of H tokens per memory), memory [B, N, D].
+
+        ``first_attended``: x already went through the first layer's self-attention block
+        (:meth:`attend_first`), which depends on x alone.
+        """
+        for i, layer in enumerate(self.layers):
+            x = layer.attend_memory(x, memory) if i == 0 and first_attended else layer(x, memory, self.causal)
         return self.norm(x)
+
+    def attend_first(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers[0].attend_within(x, self.causal)
 
 
 class Context(NamedTuple):
@@ -229,17 +270,42 @@ class WorldModel(nn.Module):
 
     @torch.no_grad()
     def score(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
-        """obs [3, h, w] or [B, …], goal likewise, candidates [M, H, 3] or [B, M, H, 3] → C [(B,) M, H]."""
+        """obs [3, h, w] or [B, …], goal likewise, candidates [M, H, 3] or [B, M, H, 3] → C [(B,) M, H].
+
+        Candidates shared by the batch ([M, H, 3], or expanded from it) go through the action
+        encoder and the predictor's first self-attention once, and are remembered for the
+        next call: a planner scores the same 64 candidates at every control step.
+        """
         single = obs.dim() == 3
         if single:
             obs, goal = obs[None], goal[None]
-        if candidates.dim() == 3:
-            candidates = candidates.expand(obs.shape[0], *candidates.shape)
         # A model cast to bfloat16 (`.to(torch.bfloat16)`, for CPUs with AMX) takes float32
         # inputs as they come and still returns float32 scores.
         dtype = self.head.weight.dtype
-        c = self.forward(obs.to(dtype), goal.to(dtype), candidates.to(dtype)).float()
+        ctx = self.encode(obs.to(dtype), goal.to(dtype))
+        if candidates.dim() == 3 or candidates.stride(0) == 0:
+            shared = candidates if candidates.dim() == 3 else candidates[0]
+            tokens = self._shared_candidate_tokens(shared.to(dtype))
+            z = self.predictor(tokens.expand(obs.shape[0], *tokens.shape[1:]), ctx.obs, first_attended=True)
+        else:
+            z = self.predict(ctx.obs, candidates.to(dtype))
+        c = self.discriminate(z, ctx.goal).float()
         return c[0] if single else c
+
+    def _shared_candidate_tokens(self, candidates: torch.Tensor) -> torch.Tensor:
+        """candidates [M, H, 3] → their tokens after the predictor's first self-attention [1, M, H, D]."""
+        layer = self.predictor.layers[0]
+        params = [*self.actions.parameters(), *layer.norm1.parameters(), *layer.self_attn.parameters()]
+        # Parameters change in place (optimiser steps, load_state_dict) or by replacement (.to):
+        # either changes a pointer or a version counter, and the remembered tokens are dropped.
+        key = tuple((q.data_ptr(), q._version) for q in params)
+        memo = getattr(self, "_candidate_memo", None)
+        if (not self.training and memo is not None and memo[0] == key and memo[1].shape == candidates.shape
+                and memo[1].dtype == candidates.dtype and torch.equal(memo[1], candidates)):
+            return memo[2]
+        tokens = self.predictor.attend_first(self.actions(candidates[None]))
+        self._candidate_memo = (key, candidates.clone(), tokens)
+        return tokens
 
     @torch.no_grad()
     def plan(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> "Plan":

@@ -6,7 +6,8 @@ at REVISION (everything else from the working tree), builds both models with the
 and weights, checks that they give the same scores, and alternates their timed calls.
 
 Rows: planning (one observation and one goal, 64 candidates × H, both encodings included)
-in float32 and bfloat16, and training steps (forward + backward + AdamW on random tensors).
+in float32 and bfloat16, and training steps (forward + backward + AdamW on random tensors, the
+training loss: `bench_world_model.training_step`).
 
     .venv/bin/python benchmarks/bench_wm_revision.py [--revision HEAD] [--presets tiny-p tiny]
 """
@@ -16,16 +17,14 @@ from __future__ import annotations
 import argparse
 import copy
 import importlib.util
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import torch
-from bench_world_model import preset
-from common import machine_line
+from bench_world_model import preset, training_step
+from common import alternate_ms, machine_line
 
 from lwmnav.models.world_model import WorldModel
 
@@ -44,36 +43,6 @@ def model_class_at(revision: str):
     sys.modules[spec.name] = module  # dataclasses look their module up here
     spec.loader.exec_module(module)
     return module.WorldModel
-
-
-def alternate(calls, runs: int) -> list[float]:
-    """Median ms of each call, timed in turn so that both see the same machine."""
-    for call in calls:
-        call()
-    times = [[] for _ in calls]
-    for _ in range(runs):
-        for call, ts in zip(calls, times):
-            t0 = time.perf_counter()
-            call()
-            ts.append(time.perf_counter() - t0)
-    return [1000 * statistics.median(ts) for ts in times]
-
-
-def training_step(model, run):
-    opt = torch.optim.AdamW(model.parameters(), lr=run.train.lr)
-    b, m, h = run.train.batch_size, run.data.counterfactuals + 1, run.model.horizon
-    size = run.model.encoder.image_size
-    gen = torch.Generator().manual_seed(0)
-    obs, goal = torch.randn(b, 3, size, size, generator=gen), torch.randn(b, 3, size, size, generator=gen)
-    wp, target = torch.randn(b, m, h, 3, generator=gen), torch.randn(b, m, h, generator=gen)
-
-    def step():
-        loss = torch.nn.functional.mse_loss(model(obs, goal, wp), target)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-
-    return step
 
 
 def main() -> None:
@@ -99,12 +68,11 @@ def main() -> None:
         diff = (base.score(obs, goal, cand) - new.score(obs, goal, cand)).abs().max().item()
         for label, dtype in (("plan 64, float32", torch.float32), ("plan 64, bfloat16", torch.bfloat16)):
             b, n = copy.deepcopy(base).to(dtype), copy.deepcopy(new).to(dtype)
-            ms = alternate([lambda: b.plan(obs, goal, cand), lambda: n.plan(obs, goal, cand)], args.runs)
+            ms = alternate_ms([lambda: b.plan(obs, goal, cand), lambda: n.plan(obs, goal, cand)], args.runs)
             rows.append((name, label, *ms, diff))
         b, n = copy.deepcopy(base).train(), copy.deepcopy(new).train()
-        ms = alternate([training_step(b, run), training_step(n, run)], args.train_runs)
-        batch = run.train.batch_size
-        rows.append((name, f"train step (batch {batch}, M {run.data.counterfactuals + 1})", *ms, diff))
+        ms = alternate_ms([training_step(b, run), training_step(n, run)], args.train_runs)
+        rows.append((name, f"train step (batch {run.train.batch_size}, M {run.data.counterfactuals + 1})", *ms, diff))
     print(f"machine : {machine_line()}")
     print(f"compare : {MODEL_FILE} at {args.revision} vs the working tree; same weights; calls alternated; medians of {args.runs} (plan) / {args.train_runs} (train)")
     print()

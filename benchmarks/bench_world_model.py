@@ -31,8 +31,8 @@ def preset(name: str) -> WMTrainRun:
     return from_dict(WMTrainRun, merge(load_yaml(ROOT / "configs" / "wm" / f"{name}.yaml"), {"data": {"dataset": "-"}, "train": {"out": "-"}}))
 
 
-def training_rate(run: WMTrainRun, steps: int, repeats: int) -> float:
-    model = WorldModel(run.model).train()
+def training_step(model: WorldModel, run: WMTrainRun):
+    """One forward/backward/AdamW step of ``model`` on a random batch of ``run``'s shape, with the training loss."""
     opt = torch.optim.AdamW(model.parameters(), lr=run.train.lr)
     b, m, h, g = run.train.batch_size, run.data.counterfactuals + 1, run.model.horizon, run.data.goals_per_obs
     size = run.model.encoder.image_size
@@ -50,7 +50,11 @@ def training_rate(run: WMTrainRun, steps: int, repeats: int) -> float:
         loss.backward()
         opt.step()
 
-    return median_rate(step, steps, repeats, b)
+    return step
+
+
+def training_rate(run: WMTrainRun, steps: int, repeats: int) -> float:
+    return median_rate(training_step(WorldModel(run.model).train(), run), steps, repeats, run.train.batch_size)
 
 
 def main() -> None:

@@ -1,4 +1,4 @@
-"""What every benchmark script prints about the machine, and its one timing loop."""
+"""What every benchmark script prints about the machine, and its timing loops."""
 
 from __future__ import annotations
 
@@ -51,3 +51,16 @@ def plan_ms(model, horizon: int, size: int, runs: int) -> float:
         model.plan(obs, goal, candidates)
         times.append(time.perf_counter() - t0)
     return 1000 * statistics.median(times)
+
+
+def alternate_ms(calls: list[Callable[[], object]], runs: int) -> list[float]:
+    """Median ms of each call (after one warm-up call each), timed in turn so that all see the same machine."""
+    for call in calls:
+        call()
+    times: list[list[float]] = [[] for _ in calls]
+    for _ in range(runs):
+        for call, ts in zip(calls, times):
+            t0 = time.perf_counter()
+            call()
+            ts.append(time.perf_counter() - t0)
+    return [1000 * statistics.median(ts) for ts in times]

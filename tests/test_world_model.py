@@ -236,7 +236,7 @@ def test_scoring_shared_candidates_reuses_their_tokens_until_the_weights_change(
     first = model.score(obs, goal, cand)
     torch.testing.assert_close(first, direct, atol=1e-5, rtol=1e-5)
     remembered = model._candidate_memo[2]
-    torch.testing.assert_close(model.score(obs, goal, cand.expand(2, *cand.shape)), first)
+    torch.testing.assert_close(model.score(obs, goal, cand), first)
     assert model._candidate_memo[2] is remembered  # the same candidates: not recomputed
     other = cand + 0.5
     with torch.no_grad():

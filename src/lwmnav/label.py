@@ -215,7 +215,7 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
                 batch = [pairs[int(i)] for i in selected[lo:hi]]
                 obs = torch.stack([b["obs"] for b in batch])
                 goal = torch.stack([b["goal"] for b in batch])
-                s = model.score(obs, goal, cand_t.expand(len(batch), *cand_t.shape)).float()
+                s = model.score(obs, goal, cand_t).float()
                 flat = s.flatten(1).argmax(dim=1)
                 for k, f in enumerate(flat.tolist()):
                     i, j = divmod(f, s.shape[2])

@@ -224,9 +224,9 @@ def evaluate_world_model(
         goal = _images(trajs, [(s.traj, s.goal) for s in batch], image)
         shuffled = _images(trajs, [(samples[s.shuffled_goal].traj, samples[s.shuffled_goal].goal) for s in batch], image)
         t0 = time.perf_counter()
-        scores = model.score(obs, goal, cand_t.expand(len(batch), *cand_t.shape)).float().numpy()
+        scores = model.score(obs, goal, cand_t).float().numpy()
         score_seconds += time.perf_counter() - t0
-        scores_shuffled = model.score(obs, shuffled, cand_t.expand(len(batch), *cand_t.shape)).float().numpy()
+        scores_shuffled = model.score(obs, shuffled, cand_t).float().numpy()
         acc_wp, acc_mask = zip(*(acc_sequences(trajs, s, horizon) for s in batch))
         acc_scores = model.score(obs, goal, torch.from_numpy(np.stack(acc_wp)).float()).float().numpy()
         for k, s in enumerate(batch):

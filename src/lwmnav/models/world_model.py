@@ -272,9 +272,9 @@ class WorldModel(nn.Module):
     def score(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
         """obs [3, h, w] or [B, …], goal likewise, candidates [M, H, 3] or [B, M, H, 3] → C [(B,) M, H].
 
-        Candidates shared by the batch ([M, H, 3], or expanded from it) go through the action
-        encoder and the predictor's first self-attention once, and are remembered for the
-        next call: a planner scores the same 64 candidates at every control step.
+        Candidates shared by the batch ([M, H, 3]) go through the action encoder and the
+        predictor's first self-attention once, and are remembered for the next call: a planner
+        scores the same 64 candidates at every control step.
         """
         single = obs.dim() == 3
         if single:
@@ -283,9 +283,8 @@ class WorldModel(nn.Module):
         # inputs as they come and still returns float32 scores.
         dtype = self.head.weight.dtype
         ctx = self.encode(obs.to(dtype), goal.to(dtype))
-        if candidates.dim() == 3 or candidates.stride(0) == 0:
-            shared = candidates if candidates.dim() == 3 else candidates[0]
-            tokens = self._shared_candidate_tokens(shared.to(dtype))
+        if candidates.dim() == 3:
+            tokens = self._shared_candidate_tokens(candidates.to(dtype))
             z = self.predictor(tokens.expand(obs.shape[0], *tokens.shape[1:]), ctx.obs, first_attended=True)
         else:
             z = self.predict(ctx.obs, candidates.to(dtype))

@@ -8,7 +8,9 @@ trajectory folders plus ``lwmnav_dataset.yaml`` (optional for GNM datasets).
 
 from __future__ import annotations
 
+import _compat_pickle
 import dataclasses
+import importlib
 import io
 import pickle
 from dataclasses import dataclass
@@ -93,6 +95,75 @@ def read_manifest(dataset_dir: Path) -> DatasetManifest | None:
         raise DataError(f"{path}: {str(exc).split(': ', 1)[-1]}") from None
 
 
+# The globals a GNM ``traj_data.pkl`` needs: numpy arrays, dtypes and scalars as numpy 1.x
+# (``numpy.core``) and 2.x (``numpy._core``) pickle them, protocol 5's buffer form, and what
+# protocols 0–2 use for bytes and the few builtin containers without an opcode of their own.
+# Anything else in such a file is not data, and unpickling it could run code.
+SAFE_PICKLE_GLOBALS = frozenset(
+    {
+        ("numpy", "ndarray"),
+        ("numpy", "dtype"),
+        ("numpy._core.multiarray", "_reconstruct"),
+        ("numpy._core.multiarray", "scalar"),
+        ("numpy._core.numeric", "_frombuffer"),
+        ("_codecs", "encode"),
+        ("builtins", "set"),
+        ("builtins", "frozenset"),
+        ("builtins", "complex"),
+        ("builtins", "bytearray"),
+        ("collections", "OrderedDict"),
+    }
+)
+
+
+class RefusedGlobal(pickle.UnpicklingError):
+    """A pickle asked for a global outside :data:`SAFE_PICKLE_GLOBALS`."""
+
+    def __init__(self, qualified: str):
+        super().__init__(qualified)
+        self.qualified = qualified
+
+
+class TrajDataUnpickler(pickle.Unpickler):
+    """Unpickles plain data and numpy arrays only: a refused global raises :class:`RefusedGlobal`."""
+
+    def find_class(self, module: str, name: str) -> Any:
+        # Protocols 0–2 name Python 2's modules (``__builtin__.set``), as pickle's own find_class maps.
+        if (module, name) in _compat_pickle.NAME_MAPPING:
+            module, name = _compat_pickle.NAME_MAPPING[(module, name)]
+        module = _compat_pickle.IMPORT_MAPPING.get(module, module)
+        canonical = "numpy._core" + module[len("numpy.core") :] if module.startswith("numpy.core") else module
+        if (canonical, name) not in SAFE_PICKLE_GLOBALS:
+            raise RefusedGlobal(f"{module}.{name}")
+        if canonical.startswith("numpy._core"):
+            # numpy 1.x has no numpy._core (before 1.26) and 2.x warns on numpy.core: take what exists.
+            try:
+                mod = importlib.import_module(canonical)
+            except ImportError:
+                mod = importlib.import_module("numpy.core" + canonical[len("numpy._core") :])
+            return getattr(mod, name)
+        return getattr(importlib.import_module(canonical), name)
+
+
+def load_pickled_data(path: Path) -> Any:
+    """A pickle of plain data and numpy arrays; DataError naming ``path`` for anything else.
+
+    Datasets come from the internet, and ``pickle.load`` would run whatever a crafted file
+    asks for; this reader refuses every global but the numpy ones a GNM file needs.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return TrajDataUnpickler(fh).load()
+    except RefusedGlobal as exc:
+        raise DataError(
+            f"{path}: refused to unpickle the global `{exc.qualified}`: a trajectory file may hold only dicts, lists, "
+            f"numbers and numpy arrays (a file that needs more is not GNM data, and loading it could run code)"
+        ) from None
+    except Exception as exc:  # noqa: BLE001 - any unpickling failure is the same user error
+        raise DataError(f"{path}: cannot be unpickled ({type(exc).__name__}: {exc})") from None
+
+
 @dataclass
 class Trajectory:
     """Poses of one trajectory; images are read on demand (``image_path``)."""
@@ -117,11 +188,7 @@ def read_traj_data(traj_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     path = Path(traj_dir) / TRAJ_DATA_NAME
     if not path.is_file():
         raise DataError(f"{path}: missing (every trajectory folder needs {TRAJ_DATA_NAME})")
-    try:
-        with path.open("rb") as fh:
-            data = pickle.load(fh)
-    except Exception as exc:  # noqa: BLE001 - any unpickling failure is the same user error
-        raise DataError(f"{path}: cannot be unpickled ({type(exc).__name__}: {exc})") from None
+    data = load_pickled_data(path)
     if not isinstance(data, dict):
         raise DataError(f"{path}: expected a dict with keys 'position' and 'yaw', got {type(data).__name__}")
     for key in ("position", "yaw"):

@@ -196,6 +196,18 @@ def draw_mirror(rng: np.random.Generator, probability: float) -> bool:
     return bool(probability) and bool(rng.random() < probability)
 
 
+def future_contacts(traj, t: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """Contact flags of keyframes t+1 … t+H (SPEC §9: keyframe k is flagged when the robot
+    touched an obstacle between k−1 and k) and where they are known: [H] bool each. A
+    trajectory without the field knows none."""
+    idx = np.arange(t + 1, t + 1 + horizon)
+    collision = getattr(traj, "collision", None)
+    if collision is None:
+        return np.zeros(horizon, dtype=bool), np.zeros(horizon, dtype=bool)
+    known = idx < len(collision)
+    return np.asarray(collision, dtype=bool)[np.minimum(idx, len(collision) - 1)] & known, known
+
+
 class WorldModelSamples(_SeededDataset):
     """Training samples for a world model on a labeled split (SPEC §2).
 
@@ -219,6 +231,7 @@ class WorldModelSamples(_SeededDataset):
         stride: int = 1,
         seed: int = 0,
         mirror: float = 0.0,
+        events: bool = False,
     ):
         self.index = WaypointIndex(trajectories, horizon, stride=stride, min_future=1)
         self.image = image
@@ -226,6 +239,12 @@ class WorldModelSamples(_SeededDataset):
         self.goals_per_obs = goals_per_obs
         self.seed = seed
         self.mirror = checked_mirror(mirror)
+        self.events = events
+        if events and not any(getattr(traj, "collision", None) is not None for traj in trajectories.trajectories):
+            raise DataError(
+                f"split {trajectories.split!r} has no trajectory with a 'collision' field in its traj_data.pkl: "
+                "the event head has nothing to learn from (record contacts, or set model.event_head: false)"
+            )
 
     def __len__(self) -> int:
         return len(self.index)
@@ -244,13 +263,18 @@ class WorldModelSamples(_SeededDataset):
         sequences = np.concatenate([wp[None], cf_wp])
         if draw_mirror(rng, self.mirror):
             obs, goals, sequences = obs.flip(-1), goals.flip(-1), mirror_waypoints(sequences)
-        return {
+        item = {
             "obs": obs,
             "goal": goals,
             "goal_step": torch.from_numpy(goal_steps.astype(np.int64)),
             "waypoints": torch.from_numpy(sequences.astype(np.float32)),
             "mask": torch.from_numpy(np.concatenate([mask[None], cf_mask])),
         }
+        if self.events:
+            contact, known = future_contacts(traj, t, self.index.horizon)
+            item["contact"] = torch.from_numpy(contact)
+            item["contact_mask"] = torch.from_numpy(known & mask)
+        return item
 
 
 class UnlabeledPairs(_SeededDataset):

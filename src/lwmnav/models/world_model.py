@@ -40,6 +40,8 @@ class WorldModelConfig:
     action_scale: float = field(0.2, help="metres per unit of network input (the dataset's metric waypoint spacing)")
     dropout: float = field(0.0, help="dropout in predictor and discriminator")
     pose_head: bool = field(False, help="add a head regressing the goal's relative pose from the goal-prompted tokens (training signal only)")
+    event_head: bool = field(False, help="add the contact event head (SPEC §9): P(contact by step j) for every candidate step, from the predicted tokens")
+    contact_weight: float = field(1.0, help="λ of contact-aware selection: plans maximise C + λ·log(1 − p + ε) (needs the event head; 0: compatibility alone)")
 
     def __post_init__(self) -> None:
         if self.width % self.heads:
@@ -48,6 +50,8 @@ class WorldModelConfig:
             raise ConfigError("`pose_head` needs goal prompting: without it no token sees both images")
         if self.horizon < 1 or self.action_scale <= 0:
             raise ConfigError(f"need `horizon` ≥ 1 and `action_scale` > 0. Got {self.horizon}, {self.action_scale}")
+        if self.contact_weight < 0:
+            raise ConfigError(f"`contact_weight` must be ≥ 0. Got {self.contact_weight}")
 
 
 def sinusoidal(steps: int, dim: int, device=None) -> torch.Tensor:
@@ -193,6 +197,10 @@ class WorldModel(nn.Module):
         if cfg.pose_head:
             # (x, y) in units of action_scale and (cos θ, sin θ): targets of comparable size.
             self.pose = nn.Sequential(nn.LayerNorm(cfg.width), nn.Linear(cfg.width, 2 * cfg.width), nn.GELU(), nn.Linear(2 * cfg.width, 4))
+        if cfg.event_head:
+            # One hazard logit per step: P(first contact at step j | no contact before j). The
+            # cumulative P(contact by step j) built from it can only grow along a sequence.
+            self.event = nn.Sequential(nn.Linear(cfg.width, cfg.width), nn.GELU(), nn.Linear(cfg.width, 1))
 
     @property
     def image_size(self) -> int:
@@ -238,35 +246,50 @@ class WorldModel(nn.Module):
         """ẑ [B, M, H, D], goal memory [B, N, D] → C [B, M, H]."""
         return self.head(self.discriminator(z, goal_memory)).squeeze(-1)
 
-    def forward(self, obs: torch.Tensor, goal: torch.Tensor, waypoints: torch.Tensor, with_pose: bool = False):
+    def event_logits(self, z: torch.Tensor) -> torch.Tensor:
+        """ẑ [..., H, D] → hazard logits [..., H] of the event head."""
+        if not self.cfg.event_head:
+            raise ValueError("this world model has no event head (model.event_head: false)")
+        return self.event(z).squeeze(-1)
+
+    def forward(self, obs: torch.Tensor, goal: torch.Tensor, waypoints: torch.Tensor, with_pose: bool = False,
+                with_events: bool = False):
         """Compatibility of every candidate step with the goal.
 
         goal [B, 3, h, w] → C [B, M, H]; several goals per observation, goal [B, G, 3, h, w]
         → C [B, G, M, H] (without goal prompting the prediction pass is shared by the G goals).
-        ``with_pose`` (models with a pose head) also returns the goal-pose head's output
-        [B, 4] or [B, G, 4], from the same encoder pass.
+        ``with_pose`` (models with a pose head) adds the goal-pose head's output [B, (G,) 4], and
+        ``with_events`` (models with an event head) the hazard logits [B, (G,) M, H], both from
+        the same passes; the result is then a tuple (C, pose?, events?) in that order.
         """
         if goal.dim() == 5:
-            return self._forward_goals(obs, goal, waypoints, with_pose)
+            return self._forward_goals(obs, goal, waypoints, with_pose, with_events)
         ctx = self.encode(obs, goal)
-        scores = self.discriminate(self.predict(ctx.obs, waypoints), ctx.goal)
-        return (scores, self.goal_pose(ctx)) if with_pose else scores
+        z = self.predict(ctx.obs, waypoints)
+        scores = self.discriminate(z, ctx.goal)
+        extras = ((self.goal_pose(ctx),) if with_pose else ()) + ((self.event_logits(z),) if with_events else ())
+        return (scores, *extras) if extras else scores
 
-    def _forward_goals(self, obs: torch.Tensor, goals: torch.Tensor, waypoints: torch.Tensor, with_pose: bool = False):
+    def _forward_goals(self, obs: torch.Tensor, goals: torch.Tensor, waypoints: torch.Tensor, with_pose: bool = False,
+                       with_events: bool = False):
         b, g = goals.shape[:2]
         if self.goal_in_encoder:
             obs_rep = obs.repeat_interleave(g, dim=0)
-            out = self.forward(obs_rep, goals.flatten(0, 1), waypoints.repeat_interleave(g, dim=0), with_pose)
-            c, pose = out if with_pose else (out, None)
-            c = c.reshape(b, g, *c.shape[1:])
-            return (c, pose.reshape(b, g, -1)) if with_pose else c
+            out = self.forward(obs_rep, goals.flatten(0, 1), waypoints.repeat_interleave(g, dim=0), with_pose, with_events)
+            outs = out if isinstance(out, tuple) else (out,)
+            shaped = tuple(o.reshape(b, g, *o.shape[1:]) for o in outs)
+            return shaped if len(shaped) > 1 else shaped[0]
         if with_pose:
             raise ValueError("with_pose needs goal prompting (a pose head)")
         obs_tokens = self._tokens(obs)
         goal_tokens = self._tokens(goals.flatten(0, 1))
         z = self.predict(obs_tokens, waypoints)  # [B, M, H, D], once for all goals
-        c = self.discriminate(z.repeat_interleave(g, dim=0), goal_tokens)
-        return c.reshape(b, g, *c.shape[1:])
+        c = self.discriminate(z.repeat_interleave(g, dim=0), goal_tokens).reshape(b, g, *z.shape[1:3])
+        if not with_events:
+            return c
+        # Without goal prompting ẑ does not see the goal, so the events are the same for every goal.
+        events = self.event_logits(z)[:, None].expand(b, g, *z.shape[1:3])
+        return c, events
 
     @torch.no_grad()
     def score(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
@@ -276,6 +299,16 @@ class WorldModel(nn.Module):
         predictor's first self-attention once, and are remembered for the next call: a planner
         scores the same 64 candidates at every control step.
         """
+        return self._score(obs, goal, candidates, events=False)[0]
+
+    @torch.no_grad()
+    def score_events(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """As :meth:`score`, plus the event head's P(contact by step j) for every candidate
+        step, from the same pass: (C, p), both [(B,) M, H]."""
+        c, p = self._score(obs, goal, candidates, events=True)
+        return c, p
+
+    def _score(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor, events: bool):
         single = obs.dim() == 3
         if single:
             obs, goal = obs[None], goal[None]
@@ -289,7 +322,18 @@ class WorldModel(nn.Module):
         else:
             z = self.predict(ctx.obs, candidates.to(dtype))
         c = self.discriminate(z, ctx.goal).float()
-        return c[0] if single else c
+        p = contact_probability(self.event_logits(z).float()) if events else None
+        return (c[0], None if p is None else p[0]) if single else (c, p)
+
+    def selection_scores(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor,
+                         contact_weight: float | None = None) -> torch.Tensor:
+        """What a plan maximises: C, or with the event head C + λ·log(1 − p + ε) (SPEC §9),
+        λ = ``contact_weight`` (default the config's). [(B,) M, H]."""
+        weight = self.cfg.contact_weight if contact_weight is None else contact_weight
+        if not (self.cfg.event_head and weight):
+            return self.score(obs, goal, candidates)
+        c, p = self.score_events(obs, goal, candidates)
+        return contact_aware(c, p, weight)
 
     def _shared_candidate_tokens(self, candidates: torch.Tensor) -> torch.Tensor:
         """candidates [M, H, 3] → their tokens after the predictor's first self-attention [1, M, H, D]."""
@@ -307,9 +351,10 @@ class WorldModel(nn.Module):
         return tokens
 
     @torch.no_grad()
-    def plan(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> "Plan":
-        """Best (i*, j*) over candidates [M, H, 3]: the plan is sequence i* truncated at j*."""
-        scores = self.score(obs, goal, candidates)
+    def plan(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor, contact_weight: float | None = None) -> "Plan":
+        """Best (i*, j*) over candidates [M, H, 3] by :meth:`selection_scores`: the plan is
+        sequence i* truncated at j*."""
+        scores = self.selection_scores(obs, goal, candidates, contact_weight)
         flat = int(torch.argmax(scores))
         i, j = divmod(flat, scores.shape[1])
         return Plan(candidates[i, : j + 1], candidates[i, j], scores, i, j)
@@ -321,6 +366,40 @@ class Plan(NamedTuple):
     scores: torch.Tensor  # [M, H]
     index: int
     step: int
+
+
+# ---------------------------------------------------------------------------------------
+# Contact events (SPEC §9)
+
+CONTACT_EPS = 1e-3
+
+
+def contact_probability(hazard_logits: torch.Tensor) -> torch.Tensor:
+    """Hazard logits [..., H] → P(contact by step j) = 1 − Π_{k≤j} (1 − σ(l_k)), [..., H]."""
+    return -torch.expm1(torch.cumsum(F.logsigmoid(-hazard_logits), dim=-1))
+
+
+def contact_aware(scores: torch.Tensor, contact: torch.Tensor, weight: float, eps: float = CONTACT_EPS) -> torch.Tensor:
+    """C + λ·log(1 − p + ε): a step the head thinks certain to end in contact loses up to
+    λ·log(1/ε) ≈ 6.9 λ, more than the whole range of a trained C between 0 and 3 m."""
+    return scores + weight * torch.log1p(eps - contact)
+
+
+def event_targets(contact: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-step contact flags [..., H] of a sequence's own future and its validity mask →
+    (hazard target, hazard mask): 1 at the first contact, 0 before it, masked after it and
+    after the sequence's end (the outcome is known up to and including the first contact)."""
+    contact = contact & mask
+    seen_before = (torch.cumsum(contact.long(), dim=-1) - contact.long()) > 0
+    return contact.float(), mask & ~seen_before
+
+
+def event_loss(hazard_logits: torch.Tensor, contact: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Binary cross-entropy of the hazards (discrete-time survival likelihood) on known steps."""
+    target, known = event_targets(contact, mask)
+    loss = F.binary_cross_entropy_with_logits(hazard_logits, target, reduction="none")
+    knownf = known.float()
+    return (loss * knownf).sum() / knownf.sum().clamp_min(1)
 
 
 # ---------------------------------------------------------------------------------------

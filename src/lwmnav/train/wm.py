@@ -11,7 +11,7 @@ import torch
 from lwmnav.config import ConfigError, field
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, WorldModelSamples, checked_mirror
-from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, goal_distances
+from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, event_loss, goal_distances
 from lwmnav.train.trainer import TrainConfig, check_run_paths, load_trained, train
 from lwmnav.train.vocabulary import CANDIDATES_FILE, TOKENIZER_FILE, VocabularyConfig, fit_vocabulary
 
@@ -36,6 +36,7 @@ class WMLossConfig:
     kind: Literal["mse_log", "mse", "infonce", "contrastive_ranking"] = field("mse_log", help="loss variant (SPEC §2)")
     yaw_weight: float = field(0.0, help="λ: add λ·|Δθ| to the label distance")
     pose_weight: float = field(0.0, help="weight of the auxiliary goal-pose loss (needs model.pose_head; 0: none)")
+    event_weight: float = field(0.0, help="weight of the contact event loss, BCE on the observation's own future only (needs model.event_head and a dataset with collision flags; 0: none)")
 
 
 @dataclass
@@ -55,16 +56,22 @@ class WMTrainRun:
             # A head without a loss would hold parameters that never get a gradient (DDP refuses them).
             raise ConfigError("`loss.pose_weight` > 0 and `model.pose_head: true` go together; "
                               f"got pose_weight {self.loss.pose_weight}, pose_head {self.model.pose_head}")
+        if self.loss.event_weight < 0:
+            raise ConfigError(f"`loss.event_weight` must be ≥ 0. Got {self.loss.event_weight}")
+        if bool(self.loss.event_weight) != self.model.event_head:
+            raise ConfigError("`loss.event_weight` > 0 and `model.event_head: true` go together; "
+                              f"got event_weight {self.loss.event_weight}, event_head {self.model.event_head}")
 
 
-def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0):
+def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0, event_weight: float = 0.0):
     def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
         wp, mask, steps = batch["waypoints"], batch["mask"], batch["goal_step"]  # [B,M,H,3] [B,M,H] [B,G]
         b, g = steps.shape
-        if pose_weight:
-            scores, pred_pose = model(batch["obs"], batch["goal"], wp, with_pose=True)  # [B, G, M, H], [B, G, 4]
-        else:
-            scores = model(batch["obs"], batch["goal"], wp)
+        out = model(batch["obs"], batch["goal"], wp, with_pose=bool(pose_weight), with_events=bool(event_weight))
+        outs = list(out) if isinstance(out, tuple) else [out]
+        scores = outs.pop(0)  # [B, G, M, H]
+        pred_pose = outs.pop(0) if pose_weight else None  # [B, G, 4]
+        hazards = outs.pop(0) if event_weight else None  # [B, G, M, H]
         gt = wp[:, 0]  # ground truth is candidate 0
         goal_pose = gt.gather(1, (steps - 1)[..., None].expand(b, g, 3))  # [B, G, 3]
         wp_g = wp[:, None].expand(b, g, *wp.shape[1:])
@@ -72,13 +79,22 @@ def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0):
         loss = compatibility_loss(
             scores.flatten(0, 1), d.flatten(0, 1), mask[:, None].expand(b, g, *mask.shape[1:]).flatten(0, 1), steps.flatten(), kind
         )
+        logged = {}
         if pose_weight:
             core = model.module if hasattr(model, "module") else model  # DDP wraps it
             pose = goal_pose.flatten(0, 1)
             target = torch.cat([pose[:, :2] / core.cfg.action_scale, torch.cos(pose[:, 2:]), torch.sin(pose[:, 2:])], dim=1)
             pose_loss = torch.nn.functional.smooth_l1_loss(pred_pose.flatten(0, 1), target)
-            return loss + pose_weight * pose_loss, {"pose_loss": float(pose_loss.detach())}
-        return loss, {}
+            loss = loss + pose_weight * pose_loss
+            logged["pose_loss"] = float(pose_loss.detach())
+        if event_weight:
+            # Only candidate 0, the observation's own future, has a known outcome (SPEC §9).
+            contact, known = batch["contact"], batch["contact_mask"]  # [B, H]
+            own = hazards[:, :, 0]  # [B, G, H]
+            events = event_loss(own, contact[:, None].expand_as(own), known[:, None].expand_as(own))
+            loss = loss + event_weight * events
+            logged["event_loss"] = float(events.detach())
+        return loss, logged
 
     return loss_fn
 
@@ -99,11 +115,12 @@ def train_world_model(run: WMTrainRun) -> dict:
         stride=run.data.stride,
         seed=run.train.seed,
         mirror=run.data.mirror,
+        events=run.model.event_head,
     )
     torch.manual_seed(run.train.seed)
     model = WorldModel(run.model)
     _save_model_config(run, out)
-    summary = train(run.train, model, samples, world_model_loss(run.loss.kind, run.loss.yaw_weight, run.loss.pose_weight), run_config=run, progress_desc="train wm")
+    summary = train(run.train, model, samples, world_model_loss(run.loss.kind, run.loss.yaw_weight, run.loss.pose_weight, run.loss.event_weight), run_config=run, progress_desc="train wm")
     summary["train_samples"] = len(samples)
     summary["parameters"] = sum(p.numel() for p in model.parameters())
     return summary

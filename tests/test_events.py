@@ -1,0 +1,118 @@
+"""Contact events (SPEC §9): the event head's targets and loss, contact-aware selection."""
+
+import math
+
+import pytest
+import torch
+
+from lwmnav.models.encoders import EncoderConfig
+from lwmnav.models.world_model import (
+    CONTACT_EPS,
+    WorldModel,
+    WorldModelConfig,
+    contact_aware,
+    contact_probability,
+    event_loss,
+    event_targets,
+)
+
+
+def tiny_events(goal_prompting="early_fusion", contact_weight=1.0):
+    torch.manual_seed(0)
+    enc = EncoderConfig(kind="conv", image_size=32, patch_size=8, width=32, depth=1, heads=2)
+    return WorldModel(WorldModelConfig(encoder=enc, goal_prompting=goal_prompting, width=32, horizon=6, predictor_layers=2,
+                                       discriminator_layers=1, heads=2, ffn=64, action_hidden=32, event_head=True,
+                                       contact_weight=contact_weight))
+
+
+def test_event_targets_stop_at_the_first_contact_and_the_sequence_end():
+    contact = torch.tensor([[False, False, True, False, True, False]])
+    mask = torch.tensor([[True, True, True, True, True, False]])
+    target, known = event_targets(contact, mask)
+    assert target.tolist() == [[0, 0, 1, 0, 1, 0]]
+    # known up to and including the first contact, never past the trajectory's end
+    assert known.tolist() == [[True, True, True, False, False, False]]
+    clear = torch.zeros(1, 6, dtype=torch.bool)
+    assert event_targets(clear, mask)[1].tolist() == mask.tolist()
+
+
+def test_contact_probability_is_cumulative_and_matches_the_hazards():
+    logits = torch.tensor([[-2.0, 0.0, 1.0, -5.0]])
+    p = contact_probability(logits)
+    h = torch.sigmoid(logits)[0]
+    expected = [1 - math.prod(1 - float(h[k]) for k in range(j + 1)) for j in range(4)]
+    torch.testing.assert_close(p[0], torch.tensor(expected), atol=1e-6, rtol=1e-6)
+    assert (p[0, 1:] >= p[0, :-1]).all()
+
+
+def test_event_loss_falls_on_a_tiny_batch():
+    model = tiny_events().train()
+    obs, goal = torch.randn(4, 3, 32, 32), torch.randn(4, 3, 32, 32)
+    wp = torch.randn(4, 3, 6, 3)
+    contact = torch.tensor([[0, 0, 1, 0, 0, 0], [0, 0, 0, 0, 0, 0], [1, 0, 0, 0, 0, 0], [0, 0, 0, 0, 1, 1]], dtype=torch.bool)
+    mask = torch.ones(4, 6, dtype=torch.bool)
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(40):
+        _, hazards = model(obs, goal, wp, with_events=True)
+        loss = event_loss(hazards[:, 0], contact, mask)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.2 * losses[0]
+    model.eval()
+    _, p = model.score_events(obs, goal, wp[:, :, :, :].reshape(4, 3, 6, 3))
+    # the memorised batch: the sequences that hit by step 3 are far likelier to hit than the clear one
+    assert float(p[0, 0, 2]) > 0.8 and float(p[2, 0, 0]) > 0.8 and float(p[1, 0, -1]) < 0.2
+
+
+def test_forward_with_events_shapes_for_several_goals():
+    for prompting in ("none", "early_fusion"):
+        model = tiny_events(prompting).eval()
+        obs, goals, wp = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 3, 32, 32), torch.randn(2, 4, 6, 3)
+        c, hazards = model(obs, goals, wp, with_events=True)
+        assert c.shape == hazards.shape == (2, 3, 4, 6)
+        torch.testing.assert_close(c, model(obs, goals, wp))
+        # one goal at a time gives the same hazards
+        _, single = model(obs, goals[:, 1], wp, with_events=True)
+        torch.testing.assert_close(hazards[:, 1], single, atol=1e-5, rtol=1e-5)
+
+
+def test_selection_never_picks_a_certain_collision_over_an_equal_clear_step():
+    c = torch.tensor([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0]])
+    p = torch.tensor([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])  # candidate 0 hits at its last step
+    chosen = int(torch.argmax(contact_aware(c, p, 1.0)))
+    assert divmod(chosen, 3) == (1, 2)
+    assert int(torch.argmax(contact_aware(c, p, 0.0))) == 2  # λ = 0 is the compatibility planner (first max)
+    # a certain collision costs λ·log(1/ε)
+    torch.testing.assert_close(contact_aware(c, p, 2.0)[0, 2], c[0, 2] + 2.0 * math.log(CONTACT_EPS), atol=1e-4, rtol=1e-5)
+
+
+def test_plan_uses_the_event_head_and_contact_weight():
+    model = tiny_events().eval()
+    obs, goal = torch.randn(3, 32, 32), torch.randn(3, 32, 32)
+    cands = torch.randn(8, 6, 3)
+    with torch.no_grad():
+        model.head.weight.zero_()
+        model.head.bias.zero_()  # every step equally compatible: only the risk decides
+    c, p = model.score_events(obs, goal, cands)
+    assert torch.all(c == 0)
+    plan = model.plan(obs, goal, cands)
+    assert p[plan.index, plan.step] == p.min()
+    # λ = 0 falls back to compatibility alone (ties: the first step)
+    assert (model.plan(obs, goal, cands, contact_weight=0.0).index, model.plan(obs, goal, cands, contact_weight=0.0).step) == (0, 0)
+
+
+def test_event_head_config_pairs_with_its_loss(tmp_path):
+    from lwmnav.config import ConfigError
+    from lwmnav.train.trainer import TrainConfig
+    from lwmnav.train.wm import WMDataConfig, WMLossConfig, WMTrainRun
+
+    data = tmp_path / "data"
+    data.mkdir()
+    with pytest.raises(ConfigError, match="event_weight"):
+        WMTrainRun(data=WMDataConfig(dataset=str(data)), model=WorldModelConfig(event_head=True),
+                   loss=WMLossConfig(event_weight=0.0), train=TrainConfig(out=str(tmp_path / "run")))
+    with pytest.raises(ConfigError, match="contact_weight"):
+        WorldModelConfig(contact_weight=-1.0)

@@ -109,3 +109,193 @@ def test_every_torch_load_is_weights_only():
                     calls.append((path.name, base.id, getattr(kw.get("weights_only"), "value", None)))
     assert calls, "expected torch.load calls in lwmnav"
     assert all(mod == "torch" and weights_only is True for _, mod, weights_only in calls), calls
+
+
+# ---------------------------------------------------------------------------------------
+# Issue #21: the optional `collision` flag per keyframe
+
+
+def test_collision_round_trip_and_files_without_it_load_unchanged(tmp_path):
+    position, yaw = straight(5)
+    write_trajectory(tmp_path / "plain", frames(5), position, yaw)
+    with open(tmp_path / "plain" / "traj_data.pkl", "rb") as fh:
+        assert set(pickle.load(fh)) == {"position", "yaw"}  # no key unless given: GNM readers see their format
+    assert read_trajectory(tmp_path / "plain").collision is None
+
+    flags = np.array([0, 0, 1, 1, 0])
+    write_trajectory(tmp_path / "bump", frames(5), position, yaw, collision=flags)
+    traj = read_trajectory(tmp_path / "bump")
+    assert traj.collision.dtype == bool and traj.collision.tolist() == [False, False, True, True, False]
+    report = check_dataset(tmp_path)
+    assert not report.errors and (report.collision_trajectories, report.contact_keyframes) == (1, 2)
+    assert "collision    field in 1 of 2 trajectories, 2 contact keyframe(s)" in report.summary()
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        (np.zeros(4, dtype=bool), r"'collision' must have shape \[T\] = \[5\].*got \[4\]"),
+        (np.array([0, 1, 2, 0, 0]), r"'collision' must hold booleans or 0/1 values; keyframe 2 has"),
+        (np.array(["a"] * 5), r"'collision' must hold booleans or 0/1 values, got dtype <U1"),
+    ],
+)
+def test_bad_collision_field_names_the_file_and_field(tmp_path, value, message):
+    position, yaw = straight(5)
+    write_trajectory(tmp_path / "t", frames(5), position, yaw)
+    with open(tmp_path / "t" / "traj_data.pkl", "wb") as fh:
+        pickle.dump({"position": position, "yaw": yaw, "collision": value}, fh)
+    with pytest.raises(DataError, match=r"t/traj_data\.pkl: " + message):
+        read_trajectory(tmp_path / "t")
+    report = check_dataset(tmp_path)
+    assert any("traj_data.pkl" in p.path and "'collision'" in p.message for p in report.errors)
+
+
+def test_resample_keeps_contact_between_kept_keyframes(tmp_path):
+    from lwmnav.data.trajectory import resample_dataset
+
+    position, yaw = straight(9, spacing=0.1)  # keyframes every 0.2 m: raw 0, 2, 4, 6, 8
+    contact = np.zeros(9, dtype=bool)
+    contact[[3, 7]] = True  # between kept keyframes: carried by the next one (4 and 8)
+    write_trajectory(tmp_path / "src" / "t", frames(9), position, yaw, collision=contact)
+    write_trajectory(tmp_path / "src" / "u", frames(9), position, yaw)
+    resample_dataset(tmp_path / "src", tmp_path / "dst", 0.2, progress=False)
+    assert read_trajectory(tmp_path / "dst" / "t").collision.tolist() == [False, False, True, False, True]
+    assert read_trajectory(tmp_path / "dst" / "u").collision is None
+
+
+def write_recon_file(path, n, collision: dict[str, np.ndarray], corrupt=()):
+    import io
+
+    import h5py
+    from PIL import Image
+
+    def jpeg(i):
+        buf = io.BytesIO()
+        Image.fromarray(np.full((12, 16, 3), 20 * i % 250, dtype=np.uint8)).save(buf, format="JPEG")
+        return buf.getvalue()
+
+    imgs = [b"\xff\xd8 broken" if i in corrupt else jpeg(i) for i in range(n)]
+    with h5py.File(path, "w") as f:
+        f["jackal/position"] = np.stack([0.1 * np.arange(n), np.zeros(n), np.zeros(n)], axis=1)
+        f["jackal/yaw"] = np.zeros(n)
+        f["images/rgb_left"] = np.array(imgs, dtype=f"S{max(map(len, imgs))}")
+        for key, flags in collision.items():
+            f[key] = flags
+
+
+def test_recon_converter_carries_collision_fields(tmp_path):
+    pytest.importorskip("h5py")
+    from lwmnav.data.convert.recon import ReconConvertConfig, convert_recon
+
+    raw = tmp_path / "raw"
+    raw.mkdir()
+    n = 10
+    any_ = np.zeros(n, dtype=bool)
+    any_[[2, 5]] = True  # step 5's frame is corrupt: its contact moves to step 6
+    write_recon_file(raw / "a.hdf5", n, {"collision/any": any_, "collision/stuck": np.ones(n, dtype=bool)}, corrupt=(5,))
+    physical, stuck = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    physical[1], stuck[8] = True, True
+    write_recon_file(raw / "b.hdf5", n, {"collision/physical": physical, "collision/stuck": stuck})
+    write_recon_file(raw / "c.hdf5", n, {})
+    out = tmp_path / "out"
+    s = convert_recon(ReconConvertConfig(input=str(raw), out=str(out), progress=False))
+    assert s.failed == {} and s.contact_frames == 4 and "collision field written: 4 contact keyframe(s)" in s.text()
+    a = read_trajectory(out / "a").collision
+    assert a.tolist() == [i in (2, 6) for i in range(n) if i != 5]  # `any` wins over the parts
+    assert np.flatnonzero(read_trajectory(out / "b").collision).tolist() == [1, 8]  # OR of the parts present
+    assert read_trajectory(out / "c").collision is None
+    report = check_dataset(out)
+    assert (report.collision_trajectories, report.contact_keyframes) == (2, 4)
+
+    write_recon_file(raw / "a.hdf5", n, {"collision/any": np.arange(n)})
+    with pytest.raises(DataError, match=r"a\.hdf5: `collision/any`: 'collision' must hold booleans or 0/1 values"):
+        convert_recon(ReconConvertConfig(input=str(raw / "a.hdf5"), out=str(tmp_path / "out2"), progress=False))
+
+
+BAG_T0 = 1_700_000_000 * 10**9
+FRAME_DT = 100_000_000  # 10 Hz frames and odometry
+
+
+def write_contact_bag(path, n_frames, contacts_ns, state_type="std_msgs/msg/Bool", reverse=()):
+    """A ROS 1 bag: odometry and frames at 10 Hz driving straight at 1 m/s (backwards at the
+    frames in ``reverse``), and one contact message at each time of ``contacts_ns``
+    (True) plus a False message after each (a release)."""
+    import io
+
+    from PIL import Image
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+
+    def header(t):
+        return T["std_msgs/msg/Header"](seq=0, stamp=T["builtin_interfaces/msg/Time"](sec=t // 10**9, nanosec=t % 10**9), frame_id="odom")
+
+    x = np.cumsum([0.0] + [(-0.1 if k in reverse else 0.1) for k in range(1, n_frames)])
+    with Writer(path) as w:
+        c_odom = w.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
+        c_img = w.add_connection("/cam/compressed", "sensor_msgs/msg/CompressedImage", typestore=ts)
+        c_bump = w.add_connection("/bumper", state_type, typestore=ts)
+        events = [(BAG_T0 + k * FRAME_DT, "odom", k) for k in range(n_frames)]
+        events += [(BAG_T0 + k * FRAME_DT + 1_000_000, "img", k) for k in range(n_frames)]
+        events += [(BAG_T0 + c, "bump", 1) for c in contacts_ns] + [(BAG_T0 + c + 20_000_000, "bump", 0) for c in contacts_ns]
+        for t, kind, k in sorted(events):
+            if kind == "odom":
+                pose = T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=x[k], y=0.0, z=0.0),
+                                                   orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+                zero = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+                msg = T["nav_msgs/msg/Odometry"](
+                    header=header(t), child_frame_id="base",
+                    pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+                    twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=T["geometry_msgs/msg/Twist"](linear=zero, angular=zero),
+                                                                     covariance=np.zeros(36)))
+                w.write(c_odom, t, ts.serialize_ros1(msg, "nav_msgs/msg/Odometry"))
+            elif kind == "img":
+                buf = io.BytesIO()
+                Image.fromarray(np.full((12, 16, 3), 10 * k % 250, dtype=np.uint8)).save(buf, format="JPEG")
+                msg = T["sensor_msgs/msg/CompressedImage"](header=header(t), format="jpeg", data=np.frombuffer(buf.getvalue(), np.uint8))
+                w.write(c_img, t, ts.serialize_ros1(msg, "sensor_msgs/msg/CompressedImage"))
+            elif state_type == "std_msgs/msg/Bool":
+                w.write(c_bump, t, ts.serialize_ros1(T["std_msgs/msg/Bool"](data=bool(k)), state_type))
+            else:
+                w.write(c_bump, t, ts.serialize_ros1(T[state_type](header=header(t), data="hit" if k else ""), state_type))
+
+
+def rosbag_config(src, out, **kw):
+    from lwmnav.data.convert.rosbag import RosbagConvertConfig
+
+    args = dict(input=str(src), out=str(out), image_topic=["/cam/compressed"], odom_topic=["/odom"], sample_rate=0.0,
+                crop_aspect=0.0, image_size=None, min_frames=2, progress=False, collision_topic="/bumper")
+    args.update(kw)
+    return RosbagConvertConfig(**args)
+
+
+def test_rosbag_collision_topic_flags_each_kept_frame(tmp_path):
+    pytest.importorskip("rosbags")
+    from lwmnav.data.convert.rosbag import convert_rosbags
+
+    # Contacts 50 ms after frame 3 (→ frame 4) and 30 ms before frame 7 (→ frame 7).
+    write_contact_bag(tmp_path / "run.bag", 12, [3 * FRAME_DT + 50_000_000, 7 * FRAME_DT - 30_000_000])
+    out = tmp_path / "out"
+    s = convert_rosbags(rosbag_config(tmp_path / "run.bag", out))
+    assert s.failed == {} and s.contact_frames == 2
+    assert np.flatnonzero(read_trajectory(out / "run_0").collision).tolist() == [4, 7]
+    # Keyframes every 0.2 m keep frames 0, 2, 4, …: the contact at frame 7 moves to frame 8.
+    out_kf = tmp_path / "out_kf"
+    convert_rosbags(rosbag_config(tmp_path / "run.bag", out_kf, keyframe_spacing=0.2))
+    assert read_trajectory(out_kf / "run_0").collision.tolist() == [False, False, True, False, True, False]
+    # Without the topic: no field, as before.
+    convert_rosbags(rosbag_config(tmp_path / "run.bag", tmp_path / "plain", collision_topic=""))
+    assert read_trajectory(tmp_path / "plain" / "run_0").collision is None
+
+
+def test_rosbag_collision_topic_errors_name_topic_and_type(tmp_path):
+    pytest.importorskip("rosbags")
+    from lwmnav.data.convert.rosbag import convert_rosbags
+
+    write_contact_bag(tmp_path / "run.bag", 6, [FRAME_DT])
+    with pytest.raises(DataError, match=r"run\.bag: collision topic /contact is not in the bag; the bag has: .*/bumper \(std_msgs/msg/Bool\)"):
+        convert_rosbags(rosbag_config(tmp_path / "run.bag", tmp_path / "o1", collision_topic="/contact"))
+    with pytest.raises(DataError, match=r"collision topic /cam/compressed carries sensor_msgs/msg/CompressedImage, which has no boolean"):
+        convert_rosbags(rosbag_config(tmp_path / "run.bag", tmp_path / "o2", collision_topic="/cam/compressed"))

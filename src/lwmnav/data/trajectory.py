@@ -2,8 +2,11 @@
 
 A trajectory is a folder with ``0.jpg … T-1.jpg`` and ``traj_data.pkl`` (a pickled dict with
 ``position`` [T, 2] in metres, world frame, and ``yaw`` [T] in radians): the layout of GNM,
-NoMaD and NWM, so their prepared datasets load unchanged. A dataset is a folder of
-trajectory folders plus ``lwmnav_dataset.yaml`` (optional for GNM datasets).
+NoMaD and NWM, so their prepared datasets load unchanged. An optional ``collision`` [T] bool
+marks the keyframes at or just before which the robot was in contact with an obstacle; the
+GNM and NoMaD readers take only the keys they know, so files with it still load there. A
+dataset is a folder of trajectory folders plus ``lwmnav_dataset.yaml`` (optional for GNM
+datasets).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from lwmnav.io import atomic_directory, atomic_write_text
 
 MANIFEST_NAME = "lwmnav_dataset.yaml"
 TRAJ_DATA_NAME = "traj_data.pkl"
+COLLISION_KEY = "collision"
 
 
 class DataError(ValueError):
@@ -172,6 +176,7 @@ class Trajectory:
     path: Path
     position: np.ndarray  # [T, 2] float64, metres, world frame
     yaw: np.ndarray  # [T] float64, radians
+    collision: np.ndarray | None = None  # [T] bool: in contact at or just before the keyframe; None: not recorded
 
     def __len__(self) -> int:
         return int(self.position.shape[0])
@@ -185,6 +190,34 @@ class Trajectory:
 
 def read_traj_data(traj_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     """Read and check ``traj_data.pkl``: (position [T, 2], yaw [T]) as float64."""
+    position, yaw, _ = read_traj_fields(traj_dir)
+    return position, yaw
+
+
+def checked_collision(value: Any, length: int, where: str) -> np.ndarray:
+    """A ``collision`` field as bool [T]; DataError naming ``where`` unless it is T booleans or 0/1 values."""
+    try:
+        flags = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise DataError(f"{where}: '{COLLISION_KEY}' is not an array ({exc})") from None
+    if flags.ndim == 2 and 1 in flags.shape:
+        flags = flags.reshape(-1)
+    if flags.ndim != 1 or flags.shape[0] != length:
+        raise DataError(f"{where}: '{COLLISION_KEY}' must have shape [T] = [{length}] (one flag per keyframe), got {list(flags.shape)}")
+    if flags.dtype == np.bool_:
+        return flags.astype(bool)
+    if flags.dtype.kind not in "iuf":
+        raise DataError(f"{where}: '{COLLISION_KEY}' must hold booleans or 0/1 values, got dtype {flags.dtype}")
+    bad = np.flatnonzero((flags != 0) & (flags != 1))
+    if bad.size:
+        raise DataError(
+            f"{where}: '{COLLISION_KEY}' must hold booleans or 0/1 values; keyframe {int(bad[0])} has {flags[bad[0]]!r}"
+        )
+    return flags == 1
+
+
+def read_traj_fields(traj_dir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Read and check ``traj_data.pkl``: (position [T, 2], yaw [T], collision [T] bool or None)."""
     path = Path(traj_dir) / TRAJ_DATA_NAME
     if not path.is_file():
         raise DataError(f"{path}: missing (every trajectory folder needs {TRAJ_DATA_NAME})")
@@ -218,13 +251,32 @@ def read_traj_data(traj_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     if not np.isfinite(yaw).all():
         bad = int(np.flatnonzero(~np.isfinite(yaw))[0])
         raise DataError(f"{path}: 'yaw' has a non-finite value (NaN/inf) at keyframe {bad}")
-    return position, yaw
+    collision = None
+    if data.get(COLLISION_KEY) is not None:
+        collision = checked_collision(data[COLLISION_KEY], position.shape[0], str(path))
+    return position, yaw, collision
 
 
 def read_trajectory(traj_dir: Path) -> Trajectory:
     traj_dir = Path(traj_dir)
-    position, yaw = read_traj_data(traj_dir)
-    return Trajectory(name=traj_dir.name, path=traj_dir, position=position, yaw=yaw)
+    position, yaw, collision = read_traj_fields(traj_dir)
+    return Trajectory(name=traj_dir.name, path=traj_dir, position=position, yaw=yaw, collision=collision)
+
+
+def fold_contact(collision: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Contact flags of the kept samples ``keep`` (sorted indices into ``collision``).
+
+    A kept sample is in contact when any sample since the previous kept one was, so a bump
+    between two keyframes is not lost when the samples in between are dropped. The first
+    kept sample has its own flag: what came before it is not part of the trajectory.
+    """
+    flags = np.asarray(collision, dtype=bool)
+    keep = np.asarray(keep, dtype=np.int64)
+    out = flags[keep].copy()
+    if len(keep) > 1:
+        counts = np.concatenate([[0], np.cumsum(flags)])
+        out[1:] = counts[keep[1:] + 1] > counts[keep[:-1] + 1]
+    return out
 
 
 def encode_jpeg(image: np.ndarray, quality: int = 95) -> bytes:
@@ -241,10 +293,12 @@ def write_trajectory(
     position: np.ndarray,
     yaw: np.ndarray,
     jpeg_quality: int = 95,
+    collision: np.ndarray | None = None,
 ) -> Trajectory:
     """Write one trajectory in the GNM layout, atomically (the folder appears complete or not at all).
 
-    ``images`` are uint8 [H, W, 3] arrays or already-encoded JPEG bytes.
+    ``images`` are uint8 [H, W, 3] arrays or already-encoded JPEG bytes. ``collision`` (bool
+    [T]) is written as the file's ``collision`` key only when given.
     """
     traj_dir = Path(traj_dir)
     position = np.asarray(position, dtype=np.float64)
@@ -255,6 +309,9 @@ def write_trajectory(
         )
     if position.shape[0] == 0:
         raise DataError(f"{traj_dir}: refusing to write an empty trajectory")
+    fields: dict[str, np.ndarray] = {"position": position, "yaw": yaw}
+    if collision is not None:
+        collision = fields[COLLISION_KEY] = checked_collision(collision, position.shape[0], str(traj_dir))
     with atomic_directory(traj_dir) as tmp:
         count = 0
         for i, img in enumerate(images):
@@ -264,8 +321,8 @@ def write_trajectory(
         if count != position.shape[0]:
             raise DataError(f"{traj_dir}: {count} images for {position.shape[0]} poses; they must match")
         with (tmp / TRAJ_DATA_NAME).open("wb") as fh:
-            pickle.dump({"position": position, "yaw": yaw}, fh)
-    return Trajectory(name=traj_dir.name, path=traj_dir, position=position, yaw=yaw)
+            pickle.dump(fields, fh)
+    return Trajectory(name=traj_dir.name, path=traj_dir, position=position, yaw=yaw, collision=collision)
 
 
 def is_trajectory_dir(path: Path) -> bool:
@@ -324,6 +381,8 @@ class CheckReport:
     keyframes: int
     path_length_m: float
     spacing: dict[str, float]
+    collision_trajectories: int = 0  # trajectories whose traj_data.pkl has a `collision` field
+    contact_keyframes: int = 0  # keyframes flagged as in contact, over those trajectories
 
     @property
     def errors(self) -> list[Problem]:
@@ -342,6 +401,10 @@ class CheckReport:
                 f"spacing      median {s['median']:.3f} m, mean {s['mean']:.3f} m, "
                 f"p5 {s['p5']:.3f} m, p95 {s['p95']:.3f} m, max {s['max']:.3f} m"
             )
+        lines.append(
+            f"collision    field in {self.collision_trajectories} of {self.trajectories} trajectories, "
+            f"{self.contact_keyframes} contact keyframe(s)"
+        )
         n_err = len(self.errors)
         n_warn = len(self.problems) - n_err
         lines.append(f"problems     {n_err} error(s), {n_warn} warning(s)")
@@ -447,6 +510,8 @@ def check_dataset(dataset_dir: Path, max_jump_m: float | None = None, verify_ima
         keyframes=int(sum(len(t) for t in trajs)),
         path_length_m=float(sum(t.path_length() for t in trajs)),
         spacing=spacing_stats,
+        collision_trajectories=sum(t.collision is not None for t in trajs),
+        contact_keyframes=int(sum(t.collision.sum() for t in trajs if t.collision is not None)),
     )
 
 
@@ -462,7 +527,8 @@ def resample_trajectory(traj: Trajectory, out_dir: Path, spacing_m: float) -> Tr
     """Write ``traj`` keeping a keyframe after every ``spacing_m`` of travel (images copied as-is)."""
     keep = keyframe_indices(traj.position, spacing_m)
     images = (traj.image_path(int(i)).read_bytes() for i in keep)
-    return write_trajectory(out_dir, images, traj.position[keep], traj.yaw[keep])
+    collision = fold_contact(traj.collision, keep) if traj.collision is not None else None
+    return write_trajectory(out_dir, images, traj.position[keep], traj.yaw[keep], collision=collision)
 
 
 def resample_dataset(src: Path, dst: Path, spacing_m: float, progress: bool = True) -> dict[str, int]:

@@ -27,6 +27,7 @@ from lwmnav.data.trajectory import (
     MANIFEST_NAME,
     DataError,
     DatasetManifest,
+    fold_contact,
     is_trajectory_dir,
     keyframe_indices,
     read_manifest,
@@ -126,7 +127,9 @@ class FileResult:
     unpaired: int = 0  # images without a pose close enough in time, skipped
     not_forward: int = 0  # samples outside forward-moving segments (reversing, standing, turning in place)
     short_dropped: int = 0  # samples in segments shorter than `min_frames`, dropped
+    short_segments: int = 0  # segments shorter than `min_frames`, dropped
     image_size: list[int] | None = None  # [width, height] of the written frames
+    contact_frames: int | None = None  # keyframes written with the collision flag set; None: no collision source
 
 
 def finish_trajectories(
@@ -140,12 +143,17 @@ def finish_trajectories(
     min_frames: int,
     result: FileResult,
     numbered: bool,
+    collision: np.ndarray | None = None,
 ) -> None:
     """Keyframe-resample each segment, drop short ones, write the rest as ``base_name_k`` (numbered) or ``base_name``.
 
     ``base_name_k`` (k = 0, 1, … over the written segments) is NoMaD's naming of cut bags;
-    RECON files are not cut and keep NoMaD's name, the file's stem.
+    RECON files are not cut and keep NoMaD's name, the file's stem. ``collision`` (bool, one
+    per frame) becomes each trajectory's contact flags, folded over the frames that
+    resampling drops (:func:`fold_contact`).
     """
+    if collision is not None and result.contact_frames is None:
+        result.contact_frames = 0
     if not numbered and len(segments) > 1:
         raise ValueError(f"{base_name}: {len(segments)} segments need numbered names")
     for start, stop in segments:
@@ -154,9 +162,13 @@ def finish_trajectories(
             idx = idx[keyframe_indices(position[idx], keyframe_spacing)]
         if len(idx) < min_frames:
             result.short_dropped += stop - start
+            result.short_segments += 1
             continue
         name = f"{base_name}_{len(result.trajectories)}" if numbered else base_name
-        write_trajectory(out_dir / name, (frames[i] for i in idx), position[idx], yaw[idx])
+        flags = fold_contact(collision, idx) if collision is not None else None
+        write_trajectory(out_dir / name, (frames[i] for i in idx), position[idx], yaw[idx], collision=flags)
+        if flags is not None:
+            result.contact_frames += int(flags.sum())
         result.trajectories.append(name)
         result.frames += len(idx)
         if result.image_size is None:
@@ -179,13 +191,18 @@ class ConvertSummary:
     unpaired: int = 0
     not_forward: int = 0
     short_dropped: int = 0
+    short_segments: int = 0
+    contact_frames: int | None = None  # None: no file had a collision source
     seconds: float = 0.0
     warnings: list[str] = dataclasses.field(default_factory=list)
 
     def add(self, r: FileResult) -> None:
         self.trajectories += len(r.trajectories)
-        for key in ("frames", "samples", "corrupt_frames", "corrupt_poses", "unpaired", "not_forward", "short_dropped"):
+        for key in ("frames", "samples", "corrupt_frames", "corrupt_poses", "unpaired", "not_forward", "short_dropped",
+                    "short_segments"):
             setattr(self, key, getattr(self, key) + getattr(r, key))
+        if r.contact_frames is not None:
+            self.contact_frames = (self.contact_frames or 0) + r.contact_frames
 
     def text(self) -> str:
         lines = [
@@ -194,9 +211,12 @@ class ConvertSummary:
             f"  trajectories {self.trajectories}, frames {self.frames} (from {self.samples} samples)",
             f"  skipped {self.corrupt_frames} corrupt frame(s), {self.corrupt_poses} corrupt pose(s), "
             f"{self.unpaired} frame(s) without a pose in time",
-            f"  dropped {self.not_forward} sample(s) not moving forward, {self.short_dropped} in too short segments",
-            f"  {self.seconds:.1f} s",
+            f"  dropped {self.not_forward} sample(s) not moving forward, {self.short_dropped} in "
+            f"{self.short_segments} segment(s) shorter than min_frames",
         ]
+        if self.contact_frames is not None:
+            lines.append(f"  collision field written: {self.contact_frames} contact keyframe(s)")
+        lines.append(f"  {self.seconds:.1f} s")
         lines += [f"  failed: {src}: {msg}" for src, msg in sorted(self.failed.items())]
         lines += [f"  warning: {w}" for w in self.warnings]
         return "\n".join(lines)

@@ -4,7 +4,10 @@ RECON (Shah et al., 2021) ships one hdf5 file per trajectory with ``jackal/posit
 (odometry, metres), ``jackal/yaw`` [T] (radians) and ``images/rgb_left`` (one encoded JPEG
 per step). As NoMaD's ``process_recon.py``, every file becomes one trajectory named by the
 file's stem, its positions the x, y of ``jackal/position``; unlike it, unreadable frames are
-skipped and counted, and keyframe resampling (``keyframe_spacing``) is optional.
+skipped and counted, and keyframe resampling (``keyframe_spacing``) is optional. RECON's
+per-step collision flags (``collision/any``, else the OR of ``collision/physical``, ``close``,
+``flipped``, ``stuck`` and ``outside_geofence`` that the file has) become the trajectory's
+``collision`` field; a file with none of them gets no such field.
 """
 
 from __future__ import annotations
@@ -32,11 +35,15 @@ from lwmnav.data.convert.common import (
     settings_of,
     spacing_for_manifest,
 )
-from lwmnav.data.trajectory import DataError, DatasetManifest
+from lwmnav.data.trajectory import DataError, DatasetManifest, fold_contact
 
 POSITION_KEY = "jackal/position"
 YAW_KEY = "jackal/yaw"
 IMAGE_KEY = "images/rgb_left"
+COLLISION_ANY_KEY = "collision/any"
+COLLISION_PART_KEYS = tuple(
+    f"collision/{k}" for k in ("physical", "close", "flipped", "stuck", "outside_geofence")
+)
 RECON_SPACING_M = 0.25  # GNM/NoMaD's data_config.yaml: recon metric_waypoint_spacing
 HDF5_SUFFIXES = (".hdf5", ".h5")
 
@@ -87,8 +94,22 @@ def _frame_bytes(value) -> bytes:
     raise CorruptFrame(f"not encoded image bytes ({type(value).__name__})")
 
 
+def _read_collision(fh, path: Path, length: int) -> np.ndarray | None:
+    """RECON's contact flags per step: ``collision/any``, else the OR of the parts present; None without any."""
+    from lwmnav.data.trajectory import checked_collision
+
+    keys = [COLLISION_ANY_KEY] if COLLISION_ANY_KEY in fh else [k for k in COLLISION_PART_KEYS if k in fh]
+    if not keys:
+        return None
+    flags = np.zeros(length, dtype=bool)
+    for key in keys:
+        flags |= checked_collision(fh[key][()], length, f"{path}: `{key}`")
+    return flags
+
+
 def _read_recon(path: Path):
-    """(position [T, 2], yaw [T], images): ``images`` a sequence of JPEG bytes or a uint8 [T, H, W, 3] array."""
+    """(position [T, 2], yaw [T], images, collision [T] or None): ``images`` a sequence of JPEG bytes or a uint8
+    [T, H, W, 3] array."""
     import h5py
 
     try:
@@ -113,6 +134,7 @@ def _read_recon(path: Path):
                 f"{path}: `{IMAGE_KEY}` must hold one encoded JPEG per step (or uint8 [T, H, W, 3]); "
                 f"got {images_ds.dtype} {list(images_ds.shape)}"
             )
+        collision = _read_collision(fh, path, len(fh[POSITION_KEY]))
     if position.ndim != 2 or position.shape[1] < 2:
         raise DataError(f"{path}: `{POSITION_KEY}` must have shape [T, 3] (x, y, z); got {list(position.shape)}")
     if yaw.ndim == 2 and yaw.shape[1] == 1:
@@ -122,7 +144,7 @@ def _read_recon(path: Path):
     lengths = {POSITION_KEY: len(position), YAW_KEY: len(yaw), IMAGE_KEY: len(images)}
     if len(set(lengths.values())) != 1:
         raise DataError(f"{path}: the per-step keys have different lengths {lengths}; they must match")
-    return position[:, :2], yaw, images
+    return position[:, :2], yaw, images, collision
 
 
 def convert_recon_file(job: Job) -> FileResult:
@@ -130,7 +152,7 @@ def convert_recon_file(job: Job) -> FileResult:
     size = tuple(s["image_size"]) if s["image_size"] else None
     crop = float(s["crop_aspect"])
     reencode = size is not None or crop > 0
-    position, yaw, images = _read_recon(Path(job.path))
+    position, yaw, images, collision = _read_recon(Path(job.path))
     result = FileResult(source=job.source, samples=len(position))
     frames: list[bytes] = []
     keep: list[int] = []
@@ -152,9 +174,11 @@ def convert_recon_file(job: Job) -> FileResult:
         frames.append(data)
         keep.append(i)
     idx = np.asarray(keep, dtype=np.int64)
+    # A step skipped for a corrupt frame or pose keeps its contact: it moves to the next kept step.
+    flags = fold_contact(collision, idx) if collision is not None and len(idx) else None
     finish_trajectories(
         Path(job.out), job.name, frames, position[idx], yaw[idx], [(0, len(frames))] if frames else [],
-        float(s["keyframe_spacing"]), int(s["min_frames"]), result, numbered=False,
+        float(s["keyframe_spacing"]), int(s["min_frames"]), result, numbered=False, collision=flags,
     )
     return result
 

@@ -9,6 +9,13 @@ quaternion, plus ``yaw_offset``); the stream is cut into forward-moving segments
 a trajectory ``<bag>_<k>``. Unlike NoMaD, sampling is anchored on the images (NoMaD takes the
 latest image and odometry whenever 1/rate has passed on either topic), and undecodable
 messages are skipped and counted instead of stopping the run.
+
+With ``collision_topic`` (a bumper or contact topic: ``std_msgs/Bool``, or any message with
+a boolean or 0/1 ``data`` or ``state`` field, such as kobuki's ``BumperEvent``), each
+written keyframe's ``collision`` flag is the OR of that topic's messages since the previous
+kept frame (for a trajectory's first keyframe: since the previous sampled frame). Contact
+messages are timed by their header stamp when ``stamp`` is header and they have one, else
+by bag time.
 """
 
 from __future__ import annotations
@@ -94,6 +101,10 @@ class RosbagConvertConfig:
         0.0, help="spacing recorded in the manifest when not resampling (0: the measured median step)"
     )
     min_frames: int = field(2, help="drop segments with fewer keyframes than this")
+    collision_topic: str = field(
+        "", help="bumper/contact topic (std_msgs/Bool, or a message with a boolean `data` or `state` field) "
+        "recorded as each keyframe's collision flag ('': none)"
+    )
     jpeg_quality: int = field(95, help="JPEG quality of the written frames")
     ros2_typestore: str = field(
         "ros2_humble", help="message definitions for ROS 2 bags that carry none (recorded before Iron)"
@@ -199,8 +210,22 @@ def _open_reader(path: Path, ros2_typestore: str):
     return reader
 
 
-def read_bag(path: Path, s: dict[str, Any], result: FileResult) -> tuple[list[bytes], np.ndarray, np.ndarray]:
-    """Sampled frames (JPEG bytes) paired with odometry: (frames, position [N, 2], yaw [N])."""
+def contact_value(msg: Any, msgtype: str, topic: str) -> bool:
+    """Whether a bumper/contact message says "in contact": its ``data`` or ``state`` field, nonzero."""
+    for name in ("data", "state"):
+        value = getattr(msg, name, None)
+        if isinstance(value, (bool, int, np.bool_, np.integer)):
+            return bool(value)
+    raise DataError(
+        f"collision topic {topic} carries {msgtype}, which has no boolean `data` or `state` field; "
+        f"use a std_msgs/Bool topic or a bumper event with a `state` field"
+    )
+
+
+def read_bag(
+    path: Path, s: dict[str, Any], result: FileResult
+) -> tuple[list[bytes], np.ndarray, np.ndarray, np.ndarray | None]:
+    """Sampled frames (JPEG bytes) paired with odometry: (frames, position [N, 2], yaw [N], collision [N] or None)."""
     size = tuple(s["image_size"]) if s["image_size"] else None
     crop = float(s["crop_aspect"])
     header_time = s["stamp"] == "header"
@@ -210,7 +235,13 @@ def read_bag(path: Path, s: dict[str, Any], result: FileResult) -> tuple[list[by
         topics = reader.topics
         image_topic = _pick_topic(topics, s["image_topic"], IMAGE_TYPES, "image", path)
         odom_topic = _pick_topic(topics, s["odom_topic"], ODOM_TYPES, "odometry", path)
-        connections = [c for c in reader.connections if c.topic in (image_topic, odom_topic)]
+        contact_topic = s.get("collision_topic") or None
+        if contact_topic is not None and contact_topic not in topics:
+            have = ", ".join(f"{n} ({i.msgtype})" for n, i in sorted(topics.items()))
+            raise DataError(f"{path}: collision topic {contact_topic} is not in the bag; the bag has: {have}")
+        connections = [c for c in reader.connections if c.topic in (image_topic, odom_topic, contact_topic)]
+        contact_t: list[int] = []
+        contact: list[bool] = []
         frames: list[bytes] = []
         frame_t: list[int] = []
         odom_t: list[int] = []
@@ -220,6 +251,15 @@ def read_bag(path: Path, s: dict[str, Any], result: FileResult) -> tuple[list[by
         t_first: int | None = None
         used: set[int] = set()
         for conn, t, raw in reader.messages(connections=connections):
+            if conn.topic == contact_topic:
+                try:
+                    msg = reader.deserialize(raw, conn.msgtype)
+                except Exception:  # noqa: BLE001 - an undecodable contact message says nothing
+                    continue
+                value = contact_value(msg, conn.msgtype, contact_topic)
+                contact_t.append(_header_ns(msg) if header_time and hasattr(msg, "header") else t)
+                contact.append(value)
+                continue
             if conn.topic == odom_topic:
                 try:
                     msg = reader.deserialize(raw, conn.msgtype)
@@ -260,16 +300,44 @@ def read_bag(path: Path, s: dict[str, Any], result: FileResult) -> tuple[list[by
             used.add(slot)
     finally:
         reader.close()
-    return _pair(frames, np.asarray(frame_t, dtype=np.int64), np.asarray(odom_t, dtype=np.int64), odom, s, result)
+    frame_t_all = np.sort(np.asarray(frame_t, dtype=np.int64), kind="stable")
+    frames, position, yaw, kept_t = _pair(
+        frames, np.asarray(frame_t, dtype=np.int64), np.asarray(odom_t, dtype=np.int64), odom, s, result
+    )
+    if contact_topic is None:
+        return frames, position, yaw, None
+    return frames, position, yaw, contact_since_previous(kept_t, frame_t_all, np.asarray(contact_t, dtype=np.int64),
+                                                          np.asarray(contact, dtype=bool))
+
+
+def contact_since_previous(kept_t: np.ndarray, sampled_t: np.ndarray, contact_t: np.ndarray, contact: np.ndarray) -> np.ndarray:
+    """Per kept frame: any contact message in (previous kept frame, this frame].
+
+    The first kept frame looks back to the sampled frame before it (or the bag's start), so
+    a contact while images were unpaired is not lost and one long before is not counted.
+    """
+    flags = np.zeros(len(kept_t), dtype=bool)
+    if not len(kept_t) or not len(contact_t):
+        return flags
+    order = np.argsort(contact_t, kind="stable")
+    contact_t, hits = contact_t[order], np.concatenate([[0], np.cumsum(contact[order])])
+    before_first = sampled_t[sampled_t < kept_t[0]]
+    starts = np.concatenate([[before_first[-1] if len(before_first) else np.iinfo(np.int64).min], kept_t[:-1]])
+    lo = np.searchsorted(contact_t, starts, side="right")
+    hi = np.searchsorted(contact_t, kept_t, side="right")
+    flags[:] = hits[hi] > hits[lo]
+    return flags
 
 
 def _pair(
     frames: list[bytes], frame_t: np.ndarray, odom_t: np.ndarray, odom: list, s: dict[str, Any], result: FileResult
-) -> tuple[list[bytes], np.ndarray, np.ndarray]:
-    """Each frame with the odometry sample nearest in time; frames without one within ``max_odom_gap_s`` dropped."""
+) -> tuple[list[bytes], np.ndarray, np.ndarray, np.ndarray]:
+    """Each frame with the odometry sample nearest in time; frames without one within ``max_odom_gap_s`` dropped.
+
+    Returns (frames, position [N, 2], yaw [N], frame times [N]) in time order."""
     if not len(odom_t):
         result.unpaired += len(frames)
-        return [], np.zeros((0, 2)), np.zeros(0)
+        return [], np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.int64)
     order = np.argsort(odom_t, kind="stable")  # header stamps need not arrive in order
     odom_t = odom_t[order]
     pose = np.asarray(odom, dtype=np.float64)[order]
@@ -283,13 +351,13 @@ def _pair(
     result.unpaired += int((~ok).sum())
     pose = pose[nearest[ok]]
     yaw = wrap_angle(pose[:, 2] + float(s["yaw_offset"]))
-    return [f for f, k in zip(frames, ok) if k], pose[:, :2], np.asarray(yaw, dtype=np.float64).reshape(-1)
+    return [f for f, k in zip(frames, ok) if k], pose[:, :2], np.asarray(yaw, dtype=np.float64).reshape(-1), frame_t[ok]
 
 
 def convert_bag(job: Job) -> FileResult:
     s = job.settings
     result = FileResult(source=job.source)
-    frames, position, yaw = read_bag(Path(job.path), s, result)
+    frames, position, yaw, collision = read_bag(Path(job.path), s, result)
     result.samples = len(frames)
     if s["cut_backwards"]:
         segments = forward_segments(position, yaw, float(s["min_forward_m"]))
@@ -298,7 +366,7 @@ def convert_bag(job: Job) -> FileResult:
         segments = [(0, len(frames))] if frames else []
     finish_trajectories(
         Path(job.out), job.name, frames, position, yaw, segments,
-        float(s["keyframe_spacing"]), int(s["min_frames"]), result, numbered=True,
+        float(s["keyframe_spacing"]), int(s["min_frames"]), result, numbered=True, collision=collision,
     )
     return result
 
@@ -307,7 +375,9 @@ def convert_rosbags(cfg: RosbagConvertConfig) -> ConvertSummary:
     root = Path(cfg.input)
     out = Path(cfg.out)
     bags = find_bags(root)
-    settings = settings_of(cfg)
+    # Without a collision topic the settings are those of conversions made before the option
+    # existed, so their resume markers still match.
+    settings = settings_of(cfg, exclude=("input", "out", "workers", "progress") + (() if cfg.collision_topic else ("collision_topic",)))
     jobs = make_jobs(bags, root, out, settings)
 
     def manifest(results: list[FileResult]) -> DatasetManifest:

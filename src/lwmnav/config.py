@@ -21,10 +21,12 @@ from typing import Any, TypeVar
 
 import yaml
 
+from lwmnav.errors import LwmnavError
+
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class ConfigError(LwmnavError, ValueError):
     """A config value has the wrong type or is out of range; the message names the field."""
 
 
@@ -209,12 +211,15 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
         dashed = "--" + dotted.replace("_", "-")
         flags = [dashed] if dashed == "--" + dotted else [dashed, "--" + dotted]
         help_text = f.metadata.get("help", "")
+        # A bare boolean flag (`--train.resume`) means true; `--train.resume false` still works.
+        bare = {"nargs": "?", "const": "true"} if tp is bool else {}
         group.add_argument(
             *flags,
             dest="cfg__" + dotted,
             default=argparse.SUPPRESS,
             metavar=_metavar(tp),
             help=f"{help_text} (default: {_default_repr(f)})",
+            **bare,
         )
 
 

@@ -30,13 +30,14 @@ from lwmnav.data.trajectory import (
     write_name_list,
 )
 from lwmnav.config import ConfigError, field
+from lwmnav.errors import LwmnavError
 from lwmnav.io import atomic_write_json
 
 SPLITS = ("train_a", "train_b", "test")
 SPLIT_FILES = {"train_a": "splits/train_a.txt", "train_b": "splits/train_b.txt", "test": "splits/test.txt"}
 
 
-class PoseAccessError(PermissionError):
+class PoseAccessError(LwmnavError, PermissionError):
     """Training code asked for the poses of a split treated as unlabeled video."""
 
 

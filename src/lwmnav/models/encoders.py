@@ -24,6 +24,7 @@ import torch
 from torch import nn
 
 from lwmnav.config import ConfigError, field
+from lwmnav.errors import LwmnavError
 
 
 @dataclass
@@ -143,7 +144,7 @@ def dinov2_small(image_size: int = 224) -> nn.Module:
     return timm.create_model("vit_small_patch14_dinov2", pretrained=False, img_size=image_size, num_classes=0)
 
 
-class EncoderWeightsError(ValueError):
+class EncoderWeightsError(LwmnavError, ValueError):
     """A weights file does not fit the encoder it was given to."""
 
 

@@ -87,9 +87,11 @@ def test_resume_continues_at_the_same_step_and_learning_rate(tmp_path):
 
     with pytest.raises(KeyboardInterrupt):
         train(cfg(tmp_path / "b"), toy_model(), ToyData(), crashing_loss)
+    # the interruption writes a checkpoint of the 12 steps done; the one of step 10 is kept as the older
     state = json.loads((tmp_path / "b" / "checkpoint" / "state.json").read_text())
-    assert state["step"] == 10
-    expected_lr = 0.5 * lr_factor(10, 24, 2, 0.05)  # the rate of the next step
+    assert state["step"] == 12
+    assert json.loads((tmp_path / "b" / "checkpoint.prev" / "state.json").read_text())["step"] == 10
+    expected_lr = 0.5 * lr_factor(12, 24, 2, 0.05)  # the rate of the next step
     assert state["lr"] == pytest.approx(expected_lr)
     torch.manual_seed(123)  # a different global state must not matter
     resumed = train(cfg(tmp_path / "b", resume=True), torch.nn.Linear(4, 1), ToyData(), toy_loss)

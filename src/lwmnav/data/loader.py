@@ -26,6 +26,15 @@ from lwmnav.data.dataset import LabeledTrajectories, UnlabeledTrajectories, Wayp
 from lwmnav.data.trajectory import DataError
 
 
+class UnreadableFrameError(DataError):
+    """A frame that does not decode (missing, truncated, not an image); ``path`` names it, so
+    training can skip the sample and count it (``train.bad_frame_budget``)."""
+
+    def __init__(self, path: Path, reason: object):
+        super().__init__(f"{path}: unreadable image ({reason})")
+        self.path = path
+
+
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
@@ -63,7 +72,7 @@ class FrameCache:
         try:
             st = os.stat(path)
         except OSError as exc:
-            raise DataError(f"{path}: unreadable image ({exc})") from None
+            raise UnreadableFrameError(path, exc) from None
         key = (os.fspath(path), st.st_size, st.st_mtime_ns, cfg.size, cfg.crop_aspect)
         frame = self._frames.get(key)
         if frame is not None:
@@ -113,7 +122,7 @@ def _decode(path: Path, cfg: ImageConfig) -> np.ndarray:
                 im.draft("RGB", (2 * w, 2 * h))
             return fit_image(im.convert("RGB"), cfg)
     except OSError as exc:
-        raise DataError(f"{path}: unreadable image ({exc})") from None
+        raise UnreadableFrameError(path, exc) from None
 
 
 def fit_image(im, cfg: ImageConfig) -> np.ndarray:

@@ -5,6 +5,12 @@ nothing hidden in callbacks. Started with ``torchrun --nproc_per_node N`` it run
 on CPU, nccl on GPUs); started plainly it runs one process. Checkpoints hold the model
 (safetensors), optimiser, schedule and sampler position, so ``resume`` continues at the same
 step, learning rate and batch.
+
+A run folder belongs to one run: training refuses a folder that holds one unless told to
+continue it (``resume``, with the settings it started with) or to replace it
+(``overwrite``). The last two checkpoints are kept (``checkpoint/``, ``checkpoint.prev/``),
+so a checkpoint that does not load falls back to the one before. Any exception in the loop
+writes a checkpoint before it propagates; unreadable frames are skipped up to a budget.
 """
 
 from __future__ import annotations
@@ -12,6 +18,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
+import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,12 +31,44 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
-from lwmnav.config import ConfigError, field, save_config
-from lwmnav.data.loader import loader_start_method
-from lwmnav.io import atomic_directory, atomic_path
+from lwmnav.config import ConfigError, field, load_yaml, save_config, to_dict
+from lwmnav.data.loader import UnreadableFrameError, loader_start_method
+from lwmnav.errors import LwmnavError
+from lwmnav.io import atomic_path
+from lwmnav.progress import progress
 
 CHECKPOINT_DIR = "checkpoint"
+PREVIOUS_CHECKPOINT_DIR = "checkpoint.prev"
+STATE_FILE = "state.json"
+OPTIMIZER_FILE = "optimizer.pt"
 MODEL_FILE = "model.safetensors"
+SUMMARY_FILE = "summary.json"
+CONFIG_FILE = "config.yaml"
+EVAL_HISTORY_FILE = "eval_history.json"
+TENSORBOARD_DIR = "tb"
+# What makes a folder hold a run, and what `overwrite` removes.
+RUN_FILES = (CHECKPOINT_DIR, PREVIOUS_CHECKPOINT_DIR, SUMMARY_FILE, MODEL_FILE)
+TRAINER_FILES = RUN_FILES + (EVAL_HISTORY_FILE, TENSORBOARD_DIR)
+# Settings a resumed run may change: they decide when to stop, log, save and evaluate, and how
+# data is loaded, never what a step computes. Anything else differs from the run being resumed.
+RESUMABLE_CHANGES = (
+    "train.out", "train.max_minutes", "train.workers", "train.log_every", "train.eval_every", "train.checkpoint_every",
+    "train.resume", "train.overwrite", "train.bad_frame_budget",
+)
+# The trainer's clock; tests replace it to reach a wall-time limit without waiting.
+clock = time.perf_counter
+
+
+class CheckpointError(LwmnavError, ValueError):
+    """A checkpoint file does not load; the message names the file."""
+
+
+class RunFolderError(LwmnavError):
+    """A run folder holds a run this command would replace, or one resume cannot continue as asked."""
+
+
+def warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr, flush=True)
 
 
 @dataclass
@@ -50,8 +91,11 @@ class TrainConfig:
     seed: int = field(0, help="seed of initialisation, sample order and sample randomness")
     log_every: int = field(10, help="steps between TensorBoard scalars")
     eval_every: int = field(0, help="steps between evaluations, when the run has one (0: only at the end)")
-    checkpoint_every: int = field(500, help="steps between checkpoints (one is always written at the end)")
-    resume: bool = field(False, help="continue from the run folder's checkpoint")
+    checkpoint_every: int = field(500, help="steps between checkpoints (the last two are kept; one is always written at the end)")
+    resume: bool = field(False, help="continue the run in `out` from its checkpoint; only max_minutes, workers, log_every, "
+                         "eval_every, checkpoint_every and bad_frame_budget may differ from the run's config.yaml")
+    overwrite: bool = field(False, help="replace the run in `out` (its checkpoints, model, summary, logs) with a new one")
+    bad_frame_budget: int = field(10, help="unreadable frames to skip (each with a warning) before training stops")
 
     def __post_init__(self) -> None:
         if self.epochs < 1 and self.max_steps < 1:
@@ -62,6 +106,14 @@ class TrainConfig:
             raise ConfigError(f"`lr` must be > 0. Got {self.lr}")
         if not 0 <= self.warmup_fraction < 1:
             raise ConfigError(f"`warmup_fraction` must be in [0, 1). Got {self.warmup_fraction}")
+        for name in ("log_every", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"`train.{name}` must be ≥ 1 (steps). Got {getattr(self, name)}")
+        for name in ("eval_every", "workers", "bad_frame_budget", "max_steps", "max_minutes"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"`train.{name}` must be ≥ 0. Got {getattr(self, name)}")
+        if self.resume and self.overwrite:
+            raise ConfigError("`train.resume` continues the run in `train.out` and `train.overwrite` replaces it: give one, not both")
 
 
 def check_run_paths(dataset: str, out: str) -> None:
@@ -70,6 +122,223 @@ def check_run_paths(dataset: str, out: str) -> None:
         raise ConfigError("`data.dataset` must name a dataset folder. Got ''")
     if not out:
         raise ConfigError("`train.out` must name a run folder. Got ''")
+
+
+# ---------------------------------------------------------------------------------------
+# The run folder
+
+
+def run_files(out: str | Path) -> list[str]:
+    """The files of ``out`` that make it hold a run (checkpoints, summary, model)."""
+    return [name for name in RUN_FILES if (Path(out) / name).exists()]
+
+
+def has_checkpoint(out: str | Path) -> bool:
+    """Whether ``out`` holds a checkpoint a ``resume`` can continue from (the newer or the older)."""
+    return any((Path(out) / d / STATE_FILE).is_file() for d in (CHECKPOINT_DIR, PREVIOUS_CHECKPOINT_DIR))
+
+
+def _flat(mapping: dict, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in mapping.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[prefix + key] = value
+    return out
+
+
+def changed_settings(saved_config: Path, run_config: Any) -> list[str]:
+    """``field: old → new`` for each setting of ``run_config`` that differs from the run's
+    config.yaml and that resume cannot honour (see :data:`RESUMABLE_CHANGES`)."""
+    if not saved_config.is_file():
+        return []
+    old = _flat(load_yaml(saved_config))
+    new = _flat(to_dict(run_config))
+    # A field absent from an older run's config.yaml did not exist when it started: not a change.
+    return [f"{key}: {old[key]!r} → {new[key]!r}" for key in new
+            if key in old and key not in RESUMABLE_CHANGES and old[key] != new[key]]
+
+
+def check_run_dir(cfg: TrainConfig, run_config: Any = None) -> None:
+    """Refuse to start a run that would replace one in ``cfg.out``, or to resume one with settings
+    it did not start with. Training calls it; a command that writes into the run folder before
+    training (model configs, action artefacts) calls it first."""
+    out = Path(cfg.out)
+    found = run_files(out)
+    if found and not (cfg.resume or cfg.overwrite):
+        raise RunFolderError(f"{out}: holds a run ({', '.join(found)}); pass --train.resume to continue it "
+                             "or --train.overwrite to replace it")
+    if cfg.resume and run_config is not None:
+        changed = changed_settings(out / CONFIG_FILE, run_config)
+        if changed:
+            raise RunFolderError(f"{out}: --train.resume cannot honour changed settings: {'; '.join(changed)} "
+                                 "(a resumed run may change only max_minutes, workers, log_every, eval_every, checkpoint_every, "
+                                 "bad_frame_budget; pass --train.overwrite to start a new run instead)")
+
+
+def _clear_run(out: Path) -> None:
+    removed = [name for name in TRAINER_FILES if (out / name).exists()]
+    for name in removed:
+        path = out / name
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
+    if removed:
+        print(f"{out}: overwriting the run there (removed {', '.join(removed)})", flush=True)
+    stale = sorted(p.name for p in out.glob("eval_*.json"))
+    if stale:
+        warn(f"{out}: kept {', '.join(stale)}, which evaluated the replaced model")
+
+
+# ---------------------------------------------------------------------------------------
+# Checkpoints: the newest in checkpoint/, the one before in checkpoint.prev/
+
+
+def write_checkpoint(out: Path, write: Callable[[Path], None], discard_newest: bool = False) -> None:
+    """Write a checkpoint with ``write(folder)`` into a temporary folder, then rotate: the newest
+    becomes the older (``discard_newest``: it is dropped, as one known not to load) and the new one
+    the newest. At every moment one complete checkpoint exists under one of the two names."""
+    newest, older = out / CHECKPOINT_DIR, out / PREVIOUS_CHECKPOINT_DIR
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{CHECKPOINT_DIR}.", suffix=".tmp", dir=out))
+    trash = Path(tempfile.mkdtemp(prefix=f".{CHECKPOINT_DIR}.", suffix=".old", dir=out))
+    try:
+        write(tmp)
+        if newest.exists():
+            if discard_newest:
+                os.replace(newest, trash / CHECKPOINT_DIR)
+            else:
+                if older.exists():
+                    os.replace(older, trash / PREVIOUS_CHECKPOINT_DIR)
+                os.replace(newest, older)
+        os.replace(tmp, newest)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.rmtree(trash, ignore_errors=True)
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}"
+
+
+def read_checkpoint(folder: Path, device: torch.device | str = "cpu") -> dict[str, Any]:
+    """A checkpoint's state, weights and optimiser state, or a CheckpointError naming the file that does not load."""
+    from safetensors.torch import load_file
+
+    state_path, model_path, opt_path = folder / STATE_FILE, folder / MODEL_FILE, folder / OPTIMIZER_FILE
+    try:
+        state = json.loads(state_path.read_text())
+        step = int(state["step"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise CheckpointError(f"{state_path}: not a readable checkpoint state ({_first_line(exc)})") from None
+    try:
+        weights = load_file(str(model_path))
+    except Exception as exc:  # noqa: BLE001 - whatever safetensors raises, the file is unusable
+        raise CheckpointError(f"{model_path}: unreadable model weights ({_first_line(exc)})") from None
+    try:
+        saved = torch.load(opt_path, map_location=device, weights_only=True)
+        optimizer, scheduler = saved["optimizer"], saved["scheduler"]
+    except Exception as exc:  # noqa: BLE001 - a truncated or foreign file fails in many ways
+        raise CheckpointError(f"{opt_path}: unreadable optimiser state ({_first_line(exc)})") from None
+    return {"step": step, "state": state, "weights": weights, "optimizer": optimizer, "scheduler": scheduler, "folder": folder}
+
+
+def _apply_checkpoint(loaded: dict[str, Any], model: nn.Module, opt: torch.optim.Optimizer, sched: Any) -> None:
+    folder = loaded["folder"]
+    missing, unexpected = model.load_state_dict(loaded["weights"], strict=False)
+    if missing or unexpected:
+        raise CheckpointError(f"{folder / MODEL_FILE}: weights do not match the model: missing {missing[:5]}, unexpected {unexpected[:5]}")
+    try:
+        opt.load_state_dict(loaded["optimizer"])
+        sched.load_state_dict(loaded["scheduler"])
+    except (ValueError, KeyError, RuntimeError) as exc:
+        raise CheckpointError(f"{folder / OPTIMIZER_FILE}: does not match this optimiser ({_first_line(exc)})") from None
+
+
+def restore_checkpoint(out: Path, model: nn.Module, opt: torch.optim.Optimizer, sched: Any, device: torch.device) -> tuple[dict, bool]:
+    """Load the newest checkpoint of ``out``, or the older with a warning when the newest does not
+    load; returns its state.json and whether the newest was passed over."""
+    newest, older = out / CHECKPOINT_DIR, out / PREVIOUS_CHECKPOINT_DIR
+    if not newest.exists() and not older.exists():
+        raise FileNotFoundError(f"{newest}: no checkpoint to resume from")
+    failures: list[CheckpointError] = []
+    for folder in (newest, older):
+        if not folder.exists():
+            continue
+        try:
+            loaded = read_checkpoint(folder, device)
+            _apply_checkpoint(loaded, model, opt, sched)
+        except CheckpointError as exc:
+            failures.append(exc)
+            if folder == newest and older.exists():
+                warn(f"{exc}; resuming from the older checkpoint {older}")
+            continue
+        return loaded["state"], folder != newest
+    raise CheckpointError("; ".join(str(f) for f in failures) + " (no checkpoint left to resume from)")
+
+
+# ---------------------------------------------------------------------------------------
+# Unreadable frames
+
+BAD_FRAMES_KEY = "bad_frames"
+
+
+class BadFrameSkipper(torch.utils.data.Dataset):
+    """``dataset`` with items whose frames do not decode replaced by other items.
+
+    The replacement is drawn from (seed, epoch, index, attempt), so a resumed run skips the same
+    way as an uninterrupted one. Each item (a dict) reports the files it skipped under
+    :data:`BAD_FRAMES_KEY`, which the training loop counts against the budget; a loader worker
+    stops by itself once it has skipped more than the budget.
+    """
+
+    def __init__(self, dataset: torch.utils.data.Dataset, seed: int, budget: int):
+        self.dataset, self.seed, self.budget = dataset, seed, budget
+        self.skipped = 0  # in this process (a loader worker holds its own count)
+
+    def __len__(self) -> int:
+        return len(self.dataset)  # type: ignore[arg-type]
+
+    def __getitem__(self, key: tuple[int, int]) -> Any:
+        epoch, index = key
+        skipped: list[str] = []
+        attempt, current = 0, key
+        while True:
+            try:
+                item = self.dataset[current]
+                break
+            except UnreadableFrameError as exc:
+                self.skipped += 1
+                skipped.append(str(exc.path))
+                if self.skipped > self.budget:
+                    raise BadFrameBudgetError(bad_frame_budget_message(exc.path, self.budget)) from None
+                warn(f"{exc.path}: unreadable frame, skipped (sample {index} of epoch {epoch} replaced)")
+                attempt += 1
+                draw = np.random.default_rng([self.seed, epoch, index, attempt]).integers(len(self))
+                current = (epoch, int(draw))
+        if isinstance(item, dict):
+            item[BAD_FRAMES_KEY] = "\n".join(skipped)
+        return item
+
+
+class BadFrameBudgetError(LwmnavError):
+    """More frames failed to decode than ``train.bad_frame_budget`` allows."""
+
+
+def bad_frame_budget_message(path: Any, budget: int) -> str:
+    return (f"{path}: unreadable frame, past the budget of {budget} skipped frames (--train.bad-frame-budget); "
+            "`lwmnav data check` lists the dataset's unreadable frames")
+
+
+def _project_error_from_worker(exc: BaseException) -> BaseException | None:
+    """A project error raised in a loader worker arrives with the worker's traceback as its
+    message; the error as raised (its last line), or None for anything else."""
+    if not isinstance(exc, LwmnavError) or "Original Traceback" not in str(exc):
+        return None
+    last = str(exc).strip().splitlines()[-1]
+    prefix = f"{type(exc).__name__}: "
+    message = last.split(prefix, 1)[1] if prefix in last else last
+    return type(exc)(message)
 
 
 # ---------------------------------------------------------------------------------------
@@ -190,9 +459,13 @@ def load_weights(model: nn.Module, path: Path) -> None:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no model weights")
-    missing, unexpected = model.load_state_dict(load_file(str(path)), strict=False)
+    try:
+        weights = load_file(str(path))
+    except Exception as exc:  # noqa: BLE001 - whatever safetensors raises, the file is unusable
+        raise CheckpointError(f"{path}: unreadable model weights ({_first_line(exc)})") from None
+    missing, unexpected = model.load_state_dict(weights, strict=False)
     if missing or unexpected:
-        raise ValueError(f"{path}: weights do not match the model: missing {missing[:5]}, unexpected {unexpected[:5]}")
+        raise CheckpointError(f"{path}: weights do not match the model: missing {missing[:5]}, unexpected {unexpected[:5]}")
 
 
 def train(
@@ -209,16 +482,19 @@ def train(
     ``evaluate(model)`` (main process only) runs every ``eval_every`` steps and at the end;
     its numbers go to TensorBoard under ``eval/`` and to the summary's ``eval`` history.
     """
-    from tqdm import tqdm
-
     ddp = setup_distributed()
     out = Path(cfg.out)
+    check_run_dir(cfg, run_config)
     torch.manual_seed(cfg.seed)
     model = model.to(ddp.device)
     if ddp.main:
         out.mkdir(parents=True, exist_ok=True)
+        if cfg.overwrite:
+            _clear_run(out)
         if run_config is not None:
-            save_config(run_config, out / "config.yaml")
+            save_config(run_config, out / CONFIG_FILE)
+    if ddp.world > 1:
+        dist.barrier()  # no rank looks at the folder before the main one has cleared it
 
     per_rank_batch = cfg.batch_size // ddp.world
     if per_rank_batch * ddp.world != cfg.batch_size:
@@ -237,16 +513,11 @@ def train(
         opt = torch.optim.Adam(params, lr=cfg.lr)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, total, warmup, cfg.min_lr_ratio))
 
-    step = 0
-    ckpt = out / CHECKPOINT_DIR
+    step, bad_frames = 0, 0
+    newest_unloadable = False
     if cfg.resume:
-        if not (ckpt / "state.json").is_file():
-            raise FileNotFoundError(f"{ckpt}: no checkpoint to resume from")
-        load_weights(model, ckpt / MODEL_FILE)
-        saved = torch.load(ckpt / "optimizer.pt", map_location=ddp.device, weights_only=True)
-        opt.load_state_dict(saved["optimizer"])
-        sched.load_state_dict(saved["scheduler"])
-        step = json.loads((ckpt / "state.json").read_text())["step"]
+        state, newest_unloadable = restore_checkpoint(out, model, opt, sched, ddp.device)
+        step, bad_frames = int(state["step"]), int(state.get("bad_frames", 0))
 
     wrapped = model
     if ddp.world > 1:
@@ -256,19 +527,27 @@ def train(
     if ddp.main:
         from torch.utils.tensorboard import SummaryWriter
 
-        writer = SummaryWriter(str(out / "tb"))
+        writer = SummaryWriter(str(out / TENSORBOARD_DIR))
+
+    saved_step = step if cfg.resume else -1
 
     def checkpoint() -> None:
-        if not ddp.main:
+        nonlocal saved_step, newest_unloadable
+        if not ddp.main or saved_step == step:
             return
-        with atomic_directory(ckpt) as tmp:
-            save_weights(model, tmp / MODEL_FILE)
-            torch.save({"optimizer": opt.state_dict(), "scheduler": sched.state_dict()}, tmp / "optimizer.pt")
-            (tmp / "state.json").write_text(json.dumps({"step": step, "total_steps": total, "lr": sched.get_last_lr()[0]}))
+
+        def write(folder: Path) -> None:
+            save_weights(model, folder / MODEL_FILE)
+            torch.save({"optimizer": opt.state_dict(), "scheduler": sched.state_dict()}, folder / OPTIMIZER_FILE)
+            state = {"step": step, "total_steps": total, "lr": sched.get_last_lr()[0], "bad_frames": bad_frames}
+            (folder / STATE_FILE).write_text(json.dumps(state))
+
+        write_checkpoint(out, write, discard_newest=newest_unloadable)
+        saved_step, newest_unloadable = step, False
 
     eval_history: list[dict[str, float]] = []
-    if cfg.resume and (out / "eval_history.json").is_file():
-        eval_history = [e for e in json.loads((out / "eval_history.json").read_text()) if e["step"] <= step]
+    if cfg.resume and (out / EVAL_HISTORY_FILE).is_file():
+        eval_history = [e for e in json.loads((out / EVAL_HISTORY_FILE).read_text()) if e["step"] <= step]
 
     def run_evaluation() -> None:
         if evaluate is None or not ddp.main or (eval_history and eval_history[-1]["step"] == step):
@@ -280,66 +559,100 @@ def train(
         for k, v in result.items():
             if k != "step" and writer is not None:
                 writer.add_scalar(f"eval/{k}", v, step)
-        with atomic_path(out / "eval_history.json") as tmp:
+        with atomic_path(out / EVAL_HISTORY_FILE) as tmp:
             tmp.write_text(json.dumps(eval_history, indent=2))
 
+    if cfg.max_minutes and ddp.main:
+        warn(f"train.max_minutes {cfg.max_minutes:g} may end this run before its {total}-step schedule does "
+             f"(warm-up to the peak lr {cfg.lr:g} over {warmup} steps, then cosine decay to {cfg.min_lr_ratio:g}x the peak at step "
+             f"{total}); the end of the run says where it stopped")
     use_amp = cfg.amp and ddp.device.type == "cuda"
     if step == 0:
         run_evaluation()  # the starting point, for curves that begin where training began
-    start, losses = time.perf_counter(), []
+    start, losses = clock(), []
     interval: list[dict[str, float]] = []
     stopped_early = False
-    bar = tqdm(total=total, initial=step, desc=progress_desc, unit="step", disable=not ddp.main, dynamic_ncols=True)
+    data = BadFrameSkipper(dataset, cfg.seed, cfg.bad_frame_budget)
+    bar = progress(total=total, initial=step, desc=progress_desc, unit="step", disable=not ddp.main)
     model.train()
-    while step < total and not stopped_early:
-        epoch, offset = divmod(step, steps_per_epoch)
-        sampler.set_position(epoch, offset * per_rank_batch)
-        loader = torch.utils.data.DataLoader(
-            dataset,
-            batch_size=per_rank_batch,
-            sampler=sampler,
-            num_workers=cfg.workers,
-            drop_last=True,
-            persistent_workers=False,
-            multiprocessing_context=loader_start_method() if cfg.workers else None,
-        )
-        for batch in loader:
-            batch = _to(batch, ddp.device)
-            with torch.autocast(ddp.device.type, dtype=torch.bfloat16, enabled=use_amp):
-                loss, metrics = loss_fn(wrapped, batch)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            grad_norm = torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip) if cfg.grad_clip else None
-            opt.step()
-            sched.step()
-            step += 1
-            losses.append(loss.item())
-            bar.update(1)
-            bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{sched.get_last_lr()[0]:.2e}", **{k: f"{v:.3g}" for k, v in metrics.items()})
-            # TensorBoard gets the mean over the steps since the last log: one batch is noisy.
-            interval.append({"loss": losses[-1], **({"grad_norm": float(grad_norm)} if grad_norm is not None else {}), **metrics})
-            if writer is not None and step % cfg.log_every == 0:
-                writer.add_scalar("train/lr", sched.get_last_lr()[0], step)
-                for k in interval[-1]:
-                    writer.add_scalar(f"train/{k}", float(np.mean([m[k] for m in interval if k in m])), step)
-            if step % cfg.log_every == 0:
-                interval = []
-            if cfg.eval_every and step % cfg.eval_every == 0:
-                run_evaluation()
-            if step % cfg.checkpoint_every == 0:
-                checkpoint()
-            out_of_time = cfg.max_minutes and time.perf_counter() - start > 60 * cfg.max_minutes
-            if ddp.world > 1 and cfg.max_minutes:
-                flag = torch.tensor(float(bool(out_of_time)), device=ddp.device)
-                dist.all_reduce(flag, op=dist.ReduceOp.MAX)  # every rank stops at the same step
-                out_of_time = bool(flag.item())
-            if step >= total or out_of_time:
-                stopped_early = bool(out_of_time) and step < total
-                break
+    # The model, optimiser and step agree between steps; an exception in the middle of an
+    # update (after opt.step, before step += 1) leaves nothing a checkpoint could record.
+    consistent = True
+    try:
+        while step < total and not stopped_early:
+            epoch, offset = divmod(step, steps_per_epoch)
+            sampler.set_position(epoch, offset * per_rank_batch)
+            loader = torch.utils.data.DataLoader(
+                data,
+                batch_size=per_rank_batch,
+                sampler=sampler,
+                num_workers=cfg.workers,
+                drop_last=True,
+                persistent_workers=False,
+                multiprocessing_context=loader_start_method() if cfg.workers else None,
+            )
+            for batch in loader:
+                if isinstance(batch, dict) and BAD_FRAMES_KEY in batch:
+                    skipped = [p for report in batch.pop(BAD_FRAMES_KEY) for p in report.split("\n") if p]
+                    bad_frames += len(skipped)
+                    if skipped and writer is not None:
+                        writer.add_scalar("train/bad_frames", bad_frames, step)
+                    if bad_frames > cfg.bad_frame_budget:
+                        raise BadFrameBudgetError(bad_frame_budget_message(skipped[-1], cfg.bad_frame_budget))
+                batch = _to(batch, ddp.device)
+                with torch.autocast(ddp.device.type, dtype=torch.bfloat16, enabled=use_amp):
+                    loss, metrics = loss_fn(wrapped, batch)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip) if cfg.grad_clip else None
+                consistent = False
+                opt.step()
+                sched.step()
+                step += 1
+                consistent = True
+                losses.append(loss.item())
+                bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{sched.get_last_lr()[0]:.2e}", **{k: f"{v:.3g}" for k, v in metrics.items()})
+                bar.update(1)
+                # TensorBoard gets the mean over the steps since the last log: one batch is noisy.
+                interval.append({"loss": losses[-1], **({"grad_norm": float(grad_norm)} if grad_norm is not None else {}), **metrics})
+                if writer is not None and step % cfg.log_every == 0:
+                    writer.add_scalar("train/lr", sched.get_last_lr()[0], step)
+                    for k in interval[-1]:
+                        writer.add_scalar(f"train/{k}", float(np.mean([m[k] for m in interval if k in m])), step)
+                if step % cfg.log_every == 0:
+                    interval = []
+                if cfg.eval_every and step % cfg.eval_every == 0:
+                    run_evaluation()
+                if step % cfg.checkpoint_every == 0:
+                    checkpoint()
+                out_of_time = cfg.max_minutes and clock() - start > 60 * cfg.max_minutes
+                if ddp.world > 1 and cfg.max_minutes:
+                    flag = torch.tensor(float(bool(out_of_time)), device=ddp.device)
+                    dist.all_reduce(flag, op=dist.ReduceOp.MAX)  # every rank stops at the same step
+                    out_of_time = bool(flag.item())
+                if step >= total or out_of_time:
+                    stopped_early = bool(out_of_time) and step < total
+                    break
+    except BaseException as exc:
+        bar.close()
+        if consistent:
+            try:
+                checkpoint()  # the steps since the last checkpoint are not lost
+            except Exception as save_error:  # noqa: BLE001 - the original error matters more
+                warn(f"{out / CHECKPOINT_DIR}: could not write a checkpoint after the error ({_first_line(save_error)})")
+        clean = _project_error_from_worker(exc)
+        if clean is not None:
+            raise clean from None
+        raise
     bar.close()
     checkpoint()
-    seconds = time.perf_counter() - start
+    seconds = clock() - start
     run_evaluation()
+    lr = sched.get_last_lr()[0]
+    if stopped_early and ddp.main:
+        where = "still inside the warm-up" if step < warmup else "before the cosine decay ended"
+        warn(f"stopped at the train.max_minutes limit ({cfg.max_minutes:g} min) at step {step} of {total} "
+             f"({100 * step / total:.0f} %), learning rate {lr:.3g} ({lr / cfg.lr:.2f}x the peak), {where}")
     summary = {
         "steps": step,
         "total_steps": total,
@@ -347,13 +660,15 @@ def train(
         "seconds": seconds,
         "samples_per_second": (len(losses) * cfg.batch_size / seconds) if seconds else 0.0,
         "final_loss": float(np.mean(losses[-20:])) if losses else None,
+        "final_lr": lr,
         "processes": ddp.world,
+        "bad_frames": bad_frames,
     }
     if eval_history:
         summary["eval"] = eval_history
     if ddp.main:
         save_weights(model, out / MODEL_FILE)
-        with atomic_path(out / "summary.json") as tmp:
+        with atomic_path(out / SUMMARY_FILE) as tmp:
             tmp.write_text(json.dumps(summary, indent=2))
     if writer is not None:
         writer.close()

@@ -15,20 +15,15 @@ from PIL import Image
 
 from lwmnav.actions import CandidateSet, to_robot_frame
 from lwmnav.config import ConfigError, add_config_arguments, config_from_args, save_config
-from lwmnav.eval.navigate import (
-    EvalNavConfig,
-    NavConfig,
+from lwmnav.eval.episode import EvalNavConfig, NavConfig, eval_nav, nav_episodes, run_episode, run_eval_nav
+from lwmnav.eval.navigators import (
     Navigator,
     OracleNavigator,
     PlannerNavigator,
     PolicyNavigator,
     StillNavigator,
     build_navigator,
-    eval_nav,
     prepare_image,
-    nav_episodes,
-    run_episode,
-    run_eval_nav,
 )
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy_api import PolicyOutput
@@ -289,7 +284,7 @@ def test_route_mode_hands_over_subgoal_images_one_at_a_time(tmp_path):
     assert (tmp_path / "nav" / "nav.md").read_text() == md
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(ValueError, match="bad.json: not a readable nav.json"):
-        from lwmnav.eval.navigate import rescore_nav
+        from lwmnav.eval.episode import rescore_nav
 
         rescore_nav(tmp_path / "bad.json")
     # Without subgoals the route progress is the success rate and the table has no such column.
@@ -347,7 +342,7 @@ def test_driving_at_a_wall_counts_one_contact_and_stops_at_the_wall(tmp_path):
 
 
 def test_plan_blocked_checks_the_first_metre_against_walls_and_landmarks():
-    from lwmnav.eval.navigate import plan_blocked
+    from lwmnav.eval.episode import plan_blocked
 
     world = box_room()  # a 0.5 m box at (3, 0), walls at ±5 m
     # from (1.5, 0) facing +x the box's footprint (a 0.354 m circle) starts 1.146 m ahead: a 0.25 m

@@ -11,7 +11,8 @@ import torch
 
 from lwmnav.cli import main
 from lwmnav.data.synthetic import write_synthetic_dataset
-from lwmnav.eval.navigate import NavConfig, OracleNavigator, run_eval_nav
+from lwmnav.eval.episode import NavConfig, run_eval_nav
+from lwmnav.eval.navigators import OracleNavigator
 from lwmnav.figures import compatibility_grid, straight_sequences
 from lwmnav.sim import WorldConfig
 

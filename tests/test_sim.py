@@ -40,7 +40,7 @@ from lwmnav.sim import (
     train_world_seed,
 )
 from lwmnav.sim.explore import trajectory_rng
-from lwmnav.sim.world import MESH_LANDMARKS
+from lwmnav.sim.layout import MESH_LANDMARKS
 
 TINY_PRESET = Path(__file__).resolve().parents[1] / "configs" / "sim" / "tiny.yaml"
 SMALL_WORLD = WorldConfig(min_rooms=3, max_rooms=4)
@@ -506,7 +506,8 @@ def test_a_process_can_render_then_train(tmp_path):
 
     script = tmp_path / "render_then_train.py"
     script.write_text(
-        "from lwmnav.sim.world import Renderer, generate_world\n"
+        "from lwmnav.sim.layout import generate_world\n"
+        "from lwmnav.sim.render import Renderer\n"
         "import torch\n"
         "w = generate_world(1)\n"
         "Renderer(w, (32, 32)).render((1.0, 1.0, 0.0))\n"

@@ -275,7 +275,7 @@ def _cmd_label(args: argparse.Namespace) -> int:
 
 
 def _eval_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.eval.navigate import EvalNavConfig
+    from lwmnav.eval.episode import EvalNavConfig
     from lwmnav.eval.policy_metrics import EvalPolicyConfig
     from lwmnav.eval.wm_metrics import EvalWMConfig
 
@@ -288,7 +288,7 @@ def _eval_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_eval_nav(args: argparse.Namespace) -> int:
-    from lwmnav.eval.navigate import EvalNavConfig, eval_nav
+    from lwmnav.eval.episode import EvalNavConfig, eval_nav
 
     eval_nav(config_from_args(EvalNavConfig, args))
     return 0
@@ -353,7 +353,7 @@ def _cmd_report_grpo(args: argparse.Namespace) -> int:
 
 
 def _cmd_report_nav(args: argparse.Namespace) -> int:
-    from lwmnav.eval.navigate import rescore_nav
+    from lwmnav.eval.episode import rescore_nav
 
     rescore_nav(args.nav_json)
     print(f"rewritten: {args.nav_json} and nav.md beside it")

@@ -78,7 +78,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     from lwmnav.data.dataset import NavDataset
     from lwmnav.data.trajectory import check_dataset, read_manifest
     from lwmnav.eval import policy_metrics as pm
-    from lwmnav.eval.navigate import EvalNavConfig, eval_nav
+    from lwmnav.eval.episode import EvalNavConfig, eval_nav
     from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
     from lwmnav.label import LabelConfig
     from lwmnav.sim.explore import GenerateConfig, generate_dataset
@@ -235,8 +235,8 @@ def run_demo(cfg: DemoConfig) -> Path:
             navigators=["oracle", f"LWM policy + GRPO=policy:{grpo_dir}", f"LWM planner=planner:{wm_dir}", f"BC=bc:{bc_dir}"],
             episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(nav_dir),
             image_size=int(gen.image_size[0]), camera_height_m=gen.camera_height_m, fov_deg=gen.fov_deg, robot_radius_m=gen.robot_radius_m))
-    from lwmnav.eval.navigate import length_table
-    from lwmnav.eval.navigate import markdown_table as nav_markdown
+    from lwmnav.eval.nav_metrics import length_table
+    from lwmnav.eval.nav_metrics import markdown_table as nav_markdown
 
     nav_table = nav_markdown(nav["metrics"])
     # nav.json of runs older than the breakdown has none

@@ -2,7 +2,7 @@
 and navigation episodes (SPEC §8).
 
 World frame: x/y in metres, yaw in radians counter-clockwise from +x ("x forward, y left" in
-the robot frame); see :mod:`lwmnav.sim.world` for the mapping to MiniWorld's X/Z axes.
+the robot frame); see :mod:`lwmnav.sim.layout` for the mapping to MiniWorld's X/Z axes.
 Training worlds use seeds 0 … 999 999 and held-out worlds seeds ≥ 1 000 000
 (:func:`train_world_seed`, :func:`held_out_world_seed`).
 
@@ -21,27 +21,23 @@ from lwmnav.sim.explore import (
     world_name,
 )
 from lwmnav.sim.topdown import MapConfig, draw_map, render_world_map
-from lwmnav.sim.world import (
+from lwmnav.sim.layout import (
     HELD_OUT_SEED_START,
     TRAIN_SEED_COUNT,
     Area,
-    Camera,
     Landmark,
-    NavGrid,
     Portal,
     Rect,
-    Renderer,
-    Robot,
-    StepResult,
     World,
     WorldConfig,
     generate_world,
     held_out_world_seed,
     is_held_out_seed,
-    render,
     train_world_seed,
-    wrap_angle,
 )
+from lwmnav.sim.navgrid import NavGrid
+from lwmnav.sim.render import Camera, Renderer, render
+from lwmnav.sim.robot import Robot, StepResult, wrap_angle
 
 __all__ = [
     "HELD_OUT_SEED_START",

@@ -22,7 +22,8 @@ from typing import Literal
 import numpy as np
 
 from lwmnav.config import ConfigError, field
-from lwmnav.sim.world import Renderer, World
+from lwmnav.sim.layout import World
+from lwmnav.sim.render import Renderer
 
 
 @dataclass

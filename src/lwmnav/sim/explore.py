@@ -25,19 +25,17 @@ import numpy as np
 
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.trajectory import DatasetManifest, encode_jpeg, read_manifest, write_manifest, write_trajectory
-from lwmnav.sim.world import (
+from lwmnav.sim.layout import (
     HELD_OUT_SEED_START,
     TRAIN_SEED_COUNT,
-    Camera,
-    Renderer,
-    Robot,
     World,
     WorldConfig,
     generate_world,
     held_out_world_seed,
     train_world_seed,
-    wrap_angle,
 )
+from lwmnav.sim.render import Camera, Renderer
+from lwmnav.sim.robot import Robot, wrap_angle
 
 SIM_DATASET_VERSION = 1
 

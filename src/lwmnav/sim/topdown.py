@@ -11,7 +11,7 @@ import numpy as np
 
 from lwmnav.config import ConfigError, field, from_dict
 from lwmnav.io import atomic_path
-from lwmnav.sim.world import BOX_COLORS, World, WorldConfig, generate_world, is_held_out_seed
+from lwmnav.sim.layout import BOX_COLORS, World, WorldConfig, generate_world, is_held_out_seed
 
 _BOX_RGB = {
     "blue": (0.0, 0.0, 1.0),

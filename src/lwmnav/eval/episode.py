@@ -1,20 +1,6 @@
-"""Closed-loop navigation in the embedded simulator (SPEC §7): navigators, episodes, metrics.
-
-The deployment API
-------------------
-A :class:`Navigator` is what runs on a robot, simulated or real::
-
-    nav.reset(goal_image)            # uint8 [H, W, 3]: the picture of where to go
-    while not arrived:
-        waypoints = nav.act(image)   # uint8 [H, W, 3] current view → float [K, 3]
-        follow(waypoints[:2])        # metric (x forward, y left, yaw) in the current robot frame
-
-Learned navigators (:class:`PlannerNavigator`, :class:`PolicyNavigator`) see nothing but the
-images. Privileged ones (the :class:`OracleNavigator`, used to check that the benchmark is
-solvable) also need the simulator's state: the episode runner calls the optional hook
-:meth:`Navigator.bind` with the world, the episode and a function returning the robot's
-current world pose before every episode. Its default does nothing, so a learned navigator
-never overrides it and a real robot never calls it.
+"""The closed-loop navigation benchmark in the embedded simulator (SPEC §7): its config, the
+episodes, the controller that drives the robot towards a navigator's waypoints, the episode
+runner, and ``lwmnav eval nav`` (``nav.json``, ``nav.md``, maps; rescoring a saved run).
 
 The benchmark
 -------------
@@ -40,11 +26,8 @@ once the robot is within ``subgoal_radius_m`` of the current subgoal the control
 pose (known progress along the route, where ViNT localises with its distance head), the
 same for every navigator; success is still judged on the goal alone.
 
-Metrics per navigator: SR; SPL = success · L* / max(L*, path taken), L* the episode's
-shortest-path length on the navigation grid; mean final distance to the goal; collisions per
-episode (contacts: ticks that collide after one that did not); SSIM of the last view to the
-goal image; median and p90 time of one ``act`` call. LPIPS is not computed: it needs
-pretrained backbone and calibration weights that nothing here ships.
+The navigators are in :mod:`lwmnav.eval.navigators`, the metrics, tables and maps in
+:mod:`lwmnav.eval.nav_metrics`.
 """
 
 from __future__ import annotations
@@ -54,292 +37,27 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Literal, Mapping, NamedTuple, Sequence
+from typing import Any, Literal, Mapping, NamedTuple, Sequence
 
 import numpy as np
-import torch
 
-from lwmnav.actions import CandidateSet, to_robot_frame, to_world_frame
+from lwmnav.actions import to_world_frame
 from lwmnav.config import ConfigError, field, to_dict
-from lwmnav.data.loader import ImageConfig, fit_image, to_tensor
-from lwmnav.eval.wm_metrics import Precision, bin_members, check_precision, load_scorer
+from lwmnav.eval.nav_metrics import draw_episode, length_bins, length_table, markdown_table, nav_metrics, sr_by_length
+from lwmnav.eval.navigators import Navigator, build_navigator
+from lwmnav.eval.wm_metrics import Precision, check_precision
 from lwmnav.io import atomic_write_json, atomic_write_text
-from lwmnav.models.policy_api import WaypointPolicy
 from lwmnav.sim.episodes import Episode, EpisodeConfig, arc_length, points_along, sample_episodes
-from lwmnav.train.trainer import run_crop_aspect
-from lwmnav.sim.world import (
+from lwmnav.sim.layout import (
     TRAIN_SEED_COUNT,
-    Camera,
-    Renderer,
-    Robot,
     World,
     WorldConfig,
     generate_world,
     held_out_world_seed,
     train_world_seed,
-    wrap_angle,
 )
-
-PoseFn = Callable[[], Sequence[float]]
-
-
-# ---------------------------------------------------------------------------------------
-# Navigators
-
-
-def check_image(image: np.ndarray, what: str = "image") -> np.ndarray:
-    """Validate a camera image: uint8 [H, W, 3]."""
-    image = np.asarray(image)
-    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
-        raise ValueError(f"{what} must be uint8 [H, W, 3]; got {image.dtype} {list(image.shape)}")
-    return image
-
-
-def prepare_image(image: np.ndarray, size: int, crop_aspect: float | None = None) -> torch.Tensor:
-    """uint8 [H, W, 3] → normalised [3, size, size], as :func:`lwmnav.data.loader.load_image`
-    prepares training frames (centre-crop to ``crop_aspect``, bilinear resize)."""
-    cfg = ImageConfig(size=(size, size), crop_aspect=crop_aspect)
-    return to_tensor(fit_image(check_image(image), cfg), cfg)
-
-
-class Navigator:
-    """Image-goal navigation behind one interface, for the simulator and for a real robot.
-
-    * :meth:`reset` starts a new task with the goal image (uint8 [H, W, 3]).
-    * :meth:`act` takes the current camera image (uint8 [H, W, 3]) and returns waypoints
-      float [K, 3], K ≥ 1: metric (x forward, y left, yaw) in the robot frame of that image
-      (:mod:`lwmnav.actions`). The caller drives towards the first few of them and calls
-      :meth:`act` again.
-    * :meth:`bind` (optional, simulator only) hands a privileged navigator the ground truth.
-
-    Subclasses implement :meth:`reset` and :meth:`act`; only privileged ones override
-    :meth:`bind`.
-    """
-
-    #: True for navigators that need :meth:`bind` (they cannot run on a real robot).
-    privileged: bool = False
-
-    def bind(self, world: World, episode: Episode, pose: PoseFn) -> None:
-        """Called by the simulator's episode runner before :meth:`reset` of every episode:
-        the world, the episode (start, goal, shortest path) and ``pose()``, the robot's
-        current world pose (x, y, yaw). Learned navigators ignore it (the default)."""
-
-    def reset(self, goal_image: np.ndarray) -> None:
-        raise NotImplementedError
-
-    def act(self, image: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-
-class StillNavigator(Navigator):
-    """Never moves: answers every view with one zero waypoint (the lower bound)."""
-
-    def reset(self, goal_image: np.ndarray) -> None:
-        check_image(goal_image, "goal_image")
-
-    def act(self, image: np.ndarray) -> np.ndarray:
-        check_image(image)
-        return np.zeros((1, 3))
-
-
-class OracleNavigator(Navigator):
-    """Follows the navigation grid's shortest path to the goal (privileged: needs :meth:`bind`).
-
-    One Dijkstra run from the goal cell per episode (steps near walls cost more, so the path
-    keeps to the middle of doorways); each :meth:`act` reads the path from the robot's
-    current cell, shortcuts it where the straight line keeps ``comfort_m`` of clearance, and
-    returns ``waypoints`` points ``spacing_m`` apart along it. It succeeds on every sampled
-    episode (the benchmark is solvable). Its SPL comes out at 1: the reference length is the
-    8-connected grid path to the goal, a little longer than the shortcut path it drives, and
-    it stops ``success_radius_m`` short of the goal.
-    """
-
-    privileged = True
-
-    def __init__(self, robot_radius_m: float = 0.25, margin_m: float = 0.05, comfort_m: float = 0.3,
-                 spacing_m: float = 0.2, waypoints: int = 8):
-        if spacing_m <= 0 or waypoints < 1:
-            raise ValueError(f"need spacing_m > 0 and waypoints ≥ 1. Got {spacing_m}, {waypoints}")
-        self.robot_radius_m = robot_radius_m
-        self.margin_m = margin_m
-        self.comfort_m = comfort_m
-        self.spacing_m = spacing_m
-        self.waypoints = waypoints
-        self._pose: PoseFn | None = None
-
-    def bind(self, world: World, episode: Episode, pose: PoseFn) -> None:
-        self._grid = world.nav_grid(self.robot_radius_m, self.margin_m)
-        goal_cell = self._grid.cell_of(*episode.goal[:2])
-        if not self._grid.is_free_cell(*goal_cell):
-            goal_cell = self._grid.nearest_free_cell(*episode.goal[:2])
-        self._tree = self._grid.paths_from(goal_cell, comfort_m=self.comfort_m)
-        self._goal = np.asarray(episode.goal[:2], dtype=np.float64)
-        self._pose = pose
-
-    def reset(self, goal_image: np.ndarray) -> None:
-        check_image(goal_image, "goal_image")
-        if self._pose is None:
-            raise RuntimeError("OracleNavigator is privileged: the episode runner must call bind(world, episode, pose) first")
-
-    def act(self, image: np.ndarray) -> np.ndarray:
-        check_image(image)
-        if self._pose is None:
-            raise RuntimeError("OracleNavigator is privileged: the episode runner must call bind(world, episode, pose) first")
-        x, y, yaw = (float(v) for v in self._pose())
-        grid = self._grid
-        cell = grid.nearest_free_cell(x, y, max_m=1.5)
-        if cell is None or not np.isfinite(self._tree.distance[cell]):
-            points = np.array([[x, y], self._goal])  # off the grid: head straight for the goal
-        else:
-            path = self._tree.path_to(cell)[0][::-1]  # robot's cell → goal
-            # Only the stretch the waypoints reach matters (plus room for shortcuts).
-            steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
-            reach = int(np.searchsorted(np.cumsum(steps), self.waypoints * self.spacing_m + 2.0)) + 1
-            points = np.vstack([[x, y], path[1 : reach + 1]]) if len(path) > 1 else np.vstack([[x, y], path])
-            points = grid.shortcut(points, min_clearance=grid.robot_radius + min(self.comfort_m, 0.2))
-        xy = _resample(points, self.spacing_m, self.waypoints)
-        delta = np.diff(np.vstack([[x, y], xy]), axis=0)
-        heading = np.arctan2(delta[:, 1], delta[:, 0])
-        for j in range(1, len(heading)):  # points piled up at the goal keep the last heading
-            if not delta[j].any():
-                heading[j] = heading[j - 1]
-        return to_robot_frame(np.array([x, y]), yaw, xy, heading)
-
-
-def _resample(points: np.ndarray, spacing: float, count: int) -> np.ndarray:
-    """``count`` points every ``spacing`` metres along a polyline from its first point (the
-    last ones stay at its end)."""
-    return points_along(points, spacing * np.arange(1, count + 1))
-
-
-class PlannerNavigator(Navigator):
-    """A world model planning every step: the best (i*, j*) of the candidate sequences
-    (``plan`` of the LWM, DINO-WM or NWM), i.e. candidate i* up to step j*.
-
-    Images are resized to the model's ``image_size`` (centre-cropped first to
-    ``crop_aspect`` when the model was trained so). The goal image is prepared once per
-    :meth:`reset`; :attr:`last_plan` keeps the latest plan (scores included).
-    """
-
-    def __init__(self, world_model: torch.nn.Module, candidates: CandidateSet | np.ndarray | torch.Tensor,
-                 device: str = "cpu", crop_aspect: float | None = None):
-        self.model = world_model.to(device).eval()
-        seqs = candidates.sequences if isinstance(candidates, CandidateSet) else candidates
-        seqs = torch.as_tensor(np.asarray(seqs) if not isinstance(seqs, torch.Tensor) else seqs).float()
-        if seqs.dim() != 3 or seqs.shape[-1] != 3:
-            raise ValueError(f"candidates must be [M, H, 3]; got {list(seqs.shape)}")
-        self.candidates = seqs.to(device)
-        self.device = device
-        self.crop_aspect = crop_aspect
-        self.image_size = int(world_model.image_size)
-        self._goal: torch.Tensor | None = None
-        self.last_plan = None
-
-    def _tensor(self, image: np.ndarray) -> torch.Tensor:
-        return prepare_image(image, self.image_size, self.crop_aspect).to(self.device)
-
-    def reset(self, goal_image: np.ndarray) -> None:
-        self._goal = self._tensor(check_image(goal_image, "goal_image"))
-
-    def act(self, image: np.ndarray) -> np.ndarray:
-        if self._goal is None:
-            raise RuntimeError("call reset(goal_image) before act(image)")
-        plan = self.model.plan(self._tensor(image), self._goal, self.candidates)
-        self.last_plan = plan
-        return plan.waypoints.detach().cpu().double().numpy()
-
-
-class PolicyNavigator(Navigator):
-    """Any :class:`lwmnav.models.policy_api.WaypointPolicy` (LWM policy, BC, NoMaD): its
-    real waypoints ``waypoints[0, :lengths[0]]`` for the current view and the goal."""
-
-    def __init__(self, policy: WaypointPolicy, device: str = "cpu", crop_aspect: float | None = None):
-        if not isinstance(policy, WaypointPolicy):
-            raise TypeError(f"policy must have `image_size` and `predict(obs, goal)`; got {type(policy).__name__}")
-        if isinstance(policy, torch.nn.Module):
-            policy = policy.to(device).eval()
-        self.policy = policy
-        self.device = device
-        self.crop_aspect = crop_aspect
-        self._goal: torch.Tensor | None = None
-
-    def _tensor(self, image: np.ndarray) -> torch.Tensor:
-        return prepare_image(image, int(self.policy.image_size), self.crop_aspect).to(self.device)
-
-    def reset(self, goal_image: np.ndarray) -> None:
-        self._goal = self._tensor(check_image(goal_image, "goal_image"))[None]
-
-    def act(self, image: np.ndarray) -> np.ndarray:
-        if self._goal is None:
-            raise RuntimeError("call reset(goal_image) before act(image)")
-        with torch.no_grad():
-            out = self.policy.predict(self._tensor(image)[None], self._goal)
-        n = max(1, int(out.lengths[0]))
-        return out.waypoints[0, :n].detach().cpu().double().numpy()
-
-
-# ---------------------------------------------------------------------------------------
-# Navigator specs (the command line's --navigators)
-
-NAVIGATOR_SPECS = (
-    "oracle",
-    "still",
-    "planner:RUN_DIR",
-    "policy:RUN_DIR",
-    "bc:RUN_DIR",
-    "nomad:RUN_DIR",
-)
-_POLICY_KINDS = ("policy", "bc", "nomad")
-
-
-def _spec_error(spec: str, why: str) -> ConfigError:
-    return ConfigError(
-        f"navigator spec {spec!r}: {why}. Valid forms: {', '.join(NAVIGATOR_SPECS)}, each optionally "
-        f"prefixed with NAME= (e.g. lwm-planner=planner:runs/demo/wm)"
-    )
-
-
-def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0.25, precision: Precision = "float32") -> tuple[str, Navigator]:
-    """A navigator from its spec, and its name.
-
-    Specs: ``oracle``, ``still``, ``planner:RUN_DIR`` (a world-model run folder from
-    ``lwmnav train wm``, ``train dino-wm`` or ``train nwm``: its model and candidate set), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
-    ``nomad:RUN_DIR`` (a policy run folder, loaded by
-    :func:`lwmnav.train.policy.load_policy_run`). ``NAME=SPEC`` names it; the default name
-    is ``oracle``, ``still`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
-    planner (:func:`lwmnav.eval.wm_metrics.load_scorer`).
-    """
-    raw = spec.strip()
-    name = ""
-    if "=" in raw and ":" not in raw.split("=", 1)[0]:  # NAME=SPEC (a run folder may hold '=')
-        name, raw = (part.strip() for part in raw.split("=", 1))
-        if not name:
-            raise _spec_error(spec, "the name before '=' is empty")
-    kind, _, arg = raw.partition(":")
-    kind = kind.strip().lower()
-    if kind in ("oracle", "still"):
-        if arg:
-            raise _spec_error(spec, f"`{kind}` takes no run folder")
-        nav: Navigator = OracleNavigator(robot_radius_m=robot_radius_m) if kind == "oracle" else StillNavigator()
-        return name or kind, nav
-    if kind not in ("planner", *_POLICY_KINDS):
-        raise _spec_error(spec, f"unknown navigator kind {kind!r}")
-    if not arg.strip():
-        raise _spec_error(spec, f"`{kind}` needs a run folder after the colon")
-    run_dir = Path(arg.strip())
-    if not run_dir.is_dir():
-        raise FileNotFoundError(f"navigator spec {spec!r}: run folder {run_dir} does not exist")
-    default_name = f"{kind}:{run_dir.name}"
-    if kind == "planner":
-        from lwmnav.train.vocabulary import CANDIDATES_FILE
-
-        model, _ = load_scorer(run_dir, precision)  # the LWM, DINO-WM or NWM of the run folder
-        candidates = CandidateSet.load(run_dir / CANDIDATES_FILE)
-        return name or default_name, PlannerNavigator(model, candidates, device, run_crop_aspect(run_dir))
-    from lwmnav.train.policy import load_policy_run
-
-    policy = load_policy_run(run_dir)
-    return name or default_name, PolicyNavigator(policy, device, run_crop_aspect(run_dir))
+from lwmnav.sim.render import Camera, Renderer
+from lwmnav.sim.robot import Robot, wrap_angle
 
 
 # ---------------------------------------------------------------------------------------
@@ -557,6 +275,8 @@ class EpisodeRecord:
     subgoals_reached: int = 0
     plans_checked: int = 0  # answers given with the robot clear of obstacles
     plans_blocked: int = 0  # of those, answers whose first PLAN_CHECK_M pass through an obstacle
+    goal_in_sight: bool | None = None  # no wall or landmark on the line from start to goal (None: older records)
+    ended_in_contact: bool | None = None  # the last control step ended against an obstacle
     act_ms: list[float] = dataclasses.field(default_factory=list, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -724,92 +444,14 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         subgoals_reached=len(route_xy) if success else current,
         plans_checked=plans_checked,
         plans_blocked=plans_blocked,
+        goal_in_sight=world.line_of_sight(episode.start, episode.goal),
+        ended_in_contact=bool(in_contact),
         act_ms=act_ms,
     )
 
 
 # ---------------------------------------------------------------------------------------
-# Metrics and outputs
-
-
-def nav_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
-    """SR, SPL, final distance, collisions, SSIM and act time of one navigator's episodes."""
-    if not records:
-        raise ValueError("no episodes to score")
-    times = [t for r in records for t in r.act_ms]
-    goal_distance = [np.linalg.norm(np.asarray(r.path)[:, :2] - np.asarray(r.goal[:2]), axis=1) for r in records]
-    return {
-        "episodes": len(records),
-        "sr": float(np.mean([r.success for r in records])),
-        "spl": float(np.mean([r.spl for r in records])),
-        "final_distance_m": float(np.mean([r.final_distance_m for r in records])),
-        "start_distance_m": float(np.mean([r.start_distance_m for r in records])),
-        "collisions_per_episode": float(np.mean([r.collisions for r in records])),
-        # how failures look: pinned against an obstacle, or never near the goal
-        "contact_step_fraction": float(np.mean([r.collision_steps / max(r.steps, 1) for r in records])),
-        "closest_distance_m": float(np.mean([d.min() for d in goal_distance])),
-        # answers (given clear of obstacles) whose first PLAN_CHECK_M run into one
-        # (None for records older than the check)
-        "blocked_plan_fraction": (sum(r.plans_blocked for r in records) / checked) if (checked := sum(r.plans_checked for r in records)) else None,
-        "ssim": float(np.mean([r.ssim for r in records])),
-        "path_length_m": float(np.mean([r.path_length_m for r in records])),
-        "steps": float(np.mean([r.steps for r in records])),
-        "step_ms_median": float(np.median(times)) if times else 0.0,
-        "step_ms_p90": float(np.percentile(times, 90)) if times else 0.0,
-        # route mode: subgoals and the goal reached, as a fraction of all of them
-        "route_progress": float(np.mean([(r.subgoals_reached + r.success) / (r.subgoals + 1) for r in records])),
-    }
-
-
-def length_bins(cfg: NavConfig) -> list[tuple[float, float]]:
-    """The shortest-path-length bins: ``min_m``, the inner edges inside (min_m, max_m), ``max_m``."""
-    edges = [cfg.min_m, *[e for e in cfg.length_edges_m if cfg.min_m < e < cfg.max_m], cfg.max_m]
-    return list(zip(edges[:-1], edges[1:]))
-
-
-def sr_by_length(records: Sequence[EpisodeRecord], bins: Sequence[tuple[float, float]]) -> list[dict[str, float]]:
-    """SR per shortest-path-length bin [lo, hi) (the last bin includes hi); None for an empty bin
-    (nav.json stays valid JSON, as for ``blocked_plan_fraction``)."""
-    success = np.array([r.success for r in records], dtype=np.float64)
-    rows = []
-    for (lo, hi), inside in zip(bins, bin_members([r.shortest_path_m for r in records], bins)):
-        rows.append({"min_m": lo, "max_m": hi, "episodes": int(inside.sum()),
-                     "sr": float(success[inside].mean()) if inside.any() else None})
-    return rows
-
-
-def length_table(by_length: Mapping[str, Sequence[Mapping[str, float]]]) -> str:
-    """SR (%) per navigator and shortest-path-length bin, with the episodes per bin."""
-    first = next(iter(by_length.values()))
-    heads = [f"{b['min_m']:g}–{b['max_m']:g} m ({b['episodes']} ep.)" for b in first]
-    lines = ["| navigator | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
-    for name, rows in by_length.items():
-        lines.append(f"| {name} | " + " | ".join("—" if not b["episodes"] else f"{100 * b['sr']:.0f}" for b in rows) + " |")
-    return "\n".join(lines)
-
-
-def _percent(fraction: float | None) -> str:
-    return "—" if fraction is None else f"{100 * fraction:.0f}"
-
-
-def markdown_table(metrics: Mapping[str, Mapping[str, float]], route: bool = False) -> str:
-    """One row per navigator: SR, SPL, final and closest distance, collisions, steps spent in
-    contact, SSIM, time per control step (and with ``route``, the fraction of subgoals and goal
-    reached)."""
-    lines = [
-        "| navigator | SR (%) | SPL | final dist. (m) | closest dist. (m) | collisions / ep. | steps in contact (%) "
-        "| plans into obstacles (%) | SSIM | step ms (median) | step ms (p90) |" + (" route progress (%) |" if route else ""),
-        "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if route else ""),
-    ]
-    for name, m in metrics.items():
-        lines.append(
-            f"| {name} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {m['final_distance_m']:.2f} | {m['closest_distance_m']:.2f} | "
-            f"{m['collisions_per_episode']:.2f} | {100 * m['contact_step_fraction']:.0f} | "
-            f"{_percent(m.get('blocked_plan_fraction'))} | {m['ssim']:.3f} | "
-            f"{m['step_ms_median']:.1f} | {m['step_ms_p90']:.1f} |"
-            + (f" {100 * m['route_progress']:.1f} |" if route else "")
-        )
-    return "\n".join(lines)
+# Outputs
 
 
 def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) -> list[str]:
@@ -861,7 +503,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
 
     maps = []
     for k in range(min(cfg.maps, len(episodes))):
-        maps.append(_draw_episode(out, k, *episodes[k], {name: done[name][k] for name in navigators}))
+        maps.append(draw_episode(out, k, *episodes[k], {name: done[name][k] for name in navigators}))
     result = {
         "config": to_dict(cfg),
         "navigators": list(navigators),
@@ -920,19 +562,6 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
     return result
 
 
-def _draw_episode(out: Path, k: int, world: World, episode: Episode, recs: Mapping[str, EpisodeRecord]) -> str:
-    from lwmnav.sim.topdown import render_world_map
-
-    paths = {name: np.asarray(r.path)[:, :2] for name, r in recs.items()}
-    paths["shortest path"] = episode.shortest_path
-    outcome = ", ".join(f"{name} {'reached' if r.success else 'failed'}" for name, r in recs.items())
-    rel = f"maps/episode_{k:03d}.png"
-    render_world_map(world, out / rel, paths, dpi=90,
-                     title=f"episode {k} (world {world.seed}, #{episode.index}), shortest path "
-                           f"{episode.shortest_path_m:.1f} m: {outcome}")
-    return rel
-
-
 def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
     """`lwmnav eval nav`: build the navigators from their specs and run the benchmark."""
     navigators: dict[str, Navigator] = {}
@@ -947,25 +576,12 @@ def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
 __all__ = [
     "EvalNavConfig",
     "EpisodeRecord",
-    "NAVIGATOR_SPECS",
     "NavConfig",
-    "Navigator",
-    "OracleNavigator",
-    "PlannerNavigator",
-    "PolicyNavigator",
-    "StillNavigator",
-    "build_navigator",
-    "check_image",
+    "PLAN_CHECK_M",
     "eval_nav",
-    "length_bins",
-    "length_table",
-    "markdown_table",
     "nav_episodes",
-    "nav_metrics",
     "plan_blocked",
-    "prepare_image",
     "rescore_nav",
     "run_episode",
     "run_eval_nav",
-    "sr_by_length",
 ]

@@ -1,4 +1,5 @@
-"""Procedural indoor worlds on MiniWorld: floor plans, a unicycle robot, rendering at a pose.
+"""Procedural floor plans: world seeds, the generator's config, geometry (rooms, corridors,
+doorways, walls, landmarks) and :class:`World` with its clearance queries.
 
 Frame convention
 ----------------
@@ -19,15 +20,13 @@ lattice, grown as a random spanning tree (plus a few loops), and corridors joini
 neighbouring slots through doorways. Walls are the rectangle edges minus the doorways, so the
 floor plan's boundary is exactly its walls. Rooms get distinct wall/floor textures and static
 landmarks (boxes, furniture meshes, pictures on the walls). The geometry is plain numpy and
-needs no OpenGL; :class:`Renderer` turns it into a MiniWorld scene.
+needs no OpenGL; :class:`lwmnav.sim.render.Renderer` turns it into a MiniWorld scene.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import importlib.util
-import io
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -37,6 +36,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from lwmnav.config import ConfigError, field
+from lwmnav.sim.navgrid import CLEARANCE_CAP_M, ClearanceGrid, NavGrid
 
 # ---------------------------------------------------------------------------------------
 # Seeds: training and held-out worlds never share one.
@@ -148,8 +148,6 @@ class WorldConfig:
 
 # A doorway keeps this much wall on either side, so corridors never meet a room at its corner.
 _DOOR_MARGIN_M = 0.3
-# Clearances are exact up to this distance (m); beyond it only "far enough" matters.
-CLEARANCE_CAP_M = 1.0
 
 # MiniWorld textures (``textures/<name>_1.png``); each room draws a distinct wall texture.
 WALL_TEXTURES = (
@@ -311,30 +309,6 @@ def wall_segments(areas: Sequence[Area]) -> np.ndarray:
     return np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
 
 
-@dataclass
-class ClearanceGrid:
-    """Clearance (m) at the centres of a regular grid: distance to the nearest wall or landmark
-    footprint, capped at ``CLEARANCE_CAP_M``; negative off the floor or inside a landmark.
-
-    Cell ``[i, j]`` has its centre at ``(origin_x + (j + ½)·cell, origin_y + (i + ½)·cell)``.
-    """
-
-    origin_x: float
-    origin_y: float
-    cell: float
-    values: np.ndarray  # [ny, nx] float64
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.values.shape  # type: ignore[return-value]
-
-    def cell_of(self, x: float, y: float) -> tuple[int, int]:
-        return int((y - self.origin_y) / self.cell), int((x - self.origin_x) / self.cell)
-
-    def center(self, i: int, j: int) -> tuple[float, float]:
-        return self.origin_x + (j + 0.5) * self.cell, self.origin_y + (i + 0.5) * self.cell
-
-
 class World:
     """The geometry of one world: areas, walls and landmarks, with clearance queries.
 
@@ -429,6 +403,34 @@ class World:
             np.maximum(block, d, out=block)
         return ClearanceGrid(origin_x, origin_y, cell, values)
 
+    def line_of_sight(self, a: Sequence[float], b: Sequence[float]) -> bool:
+        """Whether the straight line from ``a`` to ``b`` (x, y) crosses no wall and no landmark
+        footprint: a camera at ``a`` could see ``b`` if it looked that way. Landmarks occlude
+        whatever their height (a conservative reading for the benchmark's goal classes)."""
+        ax, ay, bx, by = float(a[0]), float(a[1]), float(b[0]), float(b[1])
+        if len(self.walls):
+            p, q = self.walls[:, 0], self.walls[:, 1]
+            d = np.array([bx - ax, by - ay])
+            e = q - p
+            denom = d[0] * e[:, 1] - d[1] * e[:, 0]
+            rel = p - np.array([ax, ay])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (rel[:, 0] * e[:, 1] - rel[:, 1] * e[:, 0]) / denom  # along a → b
+                u = (rel[:, 0] * d[1] - rel[:, 1] * d[0]) / denom  # along the wall
+            if np.any((np.abs(denom) > 1e-12) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)):
+                return False
+        solid = [lm for lm in self.landmarks if lm.radius > 0]
+        if solid:
+            centres = np.array([[lm.x, lm.y] for lm in solid])
+            radii = np.array([lm.radius for lm in solid])
+            if (ax, ay) == (bx, by):
+                gap = np.hypot(centres[:, 0] - ax, centres[:, 1] - ay)
+            else:
+                gap = _point_segment_distance(centres[:, 0], centres[:, 1], np.array([[ax, ay], [bx, by]]))
+            if np.any(gap < radii):
+                return False
+        return True
+
     def disc_free(self, x: float, y: float, radius: float) -> bool:
         """Whether a disc of ``radius`` at (x, y) lies on the floor, clear of walls and landmarks."""
         grid = self.clearance_grid
@@ -450,205 +452,6 @@ class World:
         if key not in self._nav_grids:
             self._nav_grids[key] = NavGrid(self, robot_radius, margin_m)
         return self._nav_grids[key]
-
-
-# ---------------------------------------------------------------------------------------
-# Navigation grid
-
-
-class NavGrid:
-    """8-connected grid of the cells where a robot of ``robot_radius`` fits (with ``margin_m``
-    to spare), with shortest paths (Dijkstra) and connected components.
-
-    Diagonal steps are allowed only when both cells they cut past are free, so a path never
-    squeezes between two obstacles touching at a corner.
-    """
-
-    def __init__(self, world: World, robot_radius: float, margin_m: float = 0.05):
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        if not 0 < robot_radius + margin_m < CLEARANCE_CAP_M - world.config.grid_cell_m:
-            raise ValueError(
-                f"robot radius + margin must be in (0, {CLEARANCE_CAP_M - world.config.grid_cell_m:.2f}) m. "
-                f"Got {robot_radius + margin_m}"
-            )
-        self.world = world
-        self.robot_radius = float(robot_radius)
-        self.margin_m = float(margin_m)
-        self.clearance = world.clearance_grid
-        self.cell = self.clearance.cell
-        self.free = self.clearance.values >= robot_radius + margin_m
-        ny, nx = self.free.shape
-        self.cells = np.flatnonzero(self.free.ravel())
-        self.node_of = np.full(ny * nx, -1, dtype=np.int64)
-        self.node_of[self.cells] = np.arange(self.cells.size)
-        node = self.node_of.reshape(ny, nx)
-        sources, targets, weights = [], [], []
-        ii, jj = np.nonzero(self.free)
-        for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
-            ti, tj = ii + di, jj + dj
-            ok = (ti < ny) & (tj >= 0) & (tj < nx)
-            ok[ok] = self.free[ti[ok], tj[ok]]
-            if di and dj:
-                ok[ok] &= self.free[ti[ok], jj[ok]] & self.free[ii[ok], tj[ok]]
-            sources.append(node[ii[ok], jj[ok]])
-            targets.append(node[ti[ok], tj[ok]])
-            weights.append(np.full(int(ok.sum()), self.cell * math.hypot(di, dj)))
-        n = self.cells.size
-        self._edges = (np.concatenate(sources), np.concatenate(targets), np.concatenate(weights))
-        self.graph = coo_matrix((self._edges[2], (self._edges[0], self._edges[1])), shape=(n, n)).tocsr()
-        self._comfort_graphs: dict[tuple[float, float], Any] = {}
-        self.n_components, labels = connected_components(self.graph, directed=False)
-        self.component = np.full((ny, nx), -1, dtype=np.int64)
-        self.component.ravel()[self.cells] = labels
-        sizes = np.bincount(labels, minlength=1) if n else np.zeros(1, dtype=np.int64)
-        self.largest_component = int(np.argmax(sizes)) if n else -1
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.free.shape  # type: ignore[return-value]
-
-    def cell_of(self, x: float, y: float) -> tuple[int, int]:
-        return self.clearance.cell_of(x, y)
-
-    def center(self, i: int, j: int) -> tuple[float, float]:
-        return self.clearance.center(i, j)
-
-    def is_free_cell(self, i: int, j: int) -> bool:
-        ny, nx = self.free.shape
-        return 0 <= i < ny and 0 <= j < nx and bool(self.free[i, j])
-
-    def nearest_free_cell(self, x: float, y: float, max_m: float = 1.0) -> tuple[int, int] | None:
-        """The free cell whose centre is nearest to (x, y), within ``max_m``."""
-        i, j = self.cell_of(x, y)
-        if self.is_free_cell(i, j):
-            return i, j
-        reach = int(math.ceil(max_m / self.cell))
-        ny, nx = self.free.shape
-        i0, i1, j0, j1 = max(0, i - reach), min(ny, i + reach + 1), max(0, j - reach), min(nx, j + reach + 1)
-        ii, jj = np.nonzero(self.free[i0:i1, j0:j1])
-        if ii.size == 0:
-            return None
-        cx = self.clearance.origin_x + (jj + j0 + 0.5) * self.cell
-        cy = self.clearance.origin_y + (ii + i0 + 0.5) * self.cell
-        k = int(np.argmin(np.hypot(cx - x, cy - y)))
-        return int(ii[k] + i0), int(jj[k] + j0)
-
-    def paths_from(self, cell: tuple[int, int], comfort_m: float = 0.0, wall_cost: float = 4.0) -> "PathTree":
-        """All shortest paths from a free ``cell`` (one Dijkstra run).
-
-        With ``comfort_m`` > 0, steps through cells closer than ``robot_radius + comfort_m``
-        to a wall cost up to ``1 + wall_cost`` times their length, so paths keep to the middle
-        of doorways and corridors; ``distance`` is then that weighted cost, not metres.
-        """
-        from scipy.sparse.csgraph import dijkstra
-
-        nx = self.free.shape[1]
-        source = int(self.node_of[cell[0] * nx + cell[1]])
-        if source < 0:
-            raise ValueError(f"cell {cell} is not free")
-        graph = self.graph if comfort_m <= 0 else self._comfort_graph(comfort_m, wall_cost)
-        dist, pred = dijkstra(graph, directed=False, indices=source, return_predecessors=True)
-        return PathTree(self, cell, dist, pred)
-
-    def _comfort_graph(self, comfort_m: float, wall_cost: float) -> Any:
-        from scipy.sparse import coo_matrix
-
-        key = (float(comfort_m), float(wall_cost))
-        if key not in self._comfort_graphs:
-            clearance = self.clearance.values.ravel()[self.cells]
-            shortfall = np.clip((self.robot_radius + comfort_m - clearance) / comfort_m, 0.0, 1.0)
-            sources, targets, lengths = self._edges
-            weights = lengths * (1.0 + wall_cost * 0.5 * (shortfall[sources] + shortfall[targets]))
-            n = self.cells.size
-            self._comfort_graphs[key] = coo_matrix((weights, (sources, targets)), shape=(n, n)).tocsr()
-        return self._comfort_graphs[key]
-
-    def distance_field(self, cell: tuple[int, int]) -> np.ndarray:
-        """Shortest-path distance (m) from ``cell`` to every cell; inf where unreachable."""
-        return self.paths_from(cell).distance
-
-    def shortest_path(self, start: tuple[int, int], goal: tuple[int, int]) -> tuple[np.ndarray, float]:
-        """Cell centres [K, 2] from ``start`` to ``goal`` and the path length (m).
-
-        Raises ValueError when the goal cannot be reached.
-        """
-        return self.paths_from(start).path_to(goal)
-
-    def line_of_sight(self, a: Sequence[float], b: Sequence[float], min_clearance: float | None = None) -> bool:
-        """Whether the straight segment a→b stays on free cells (sampled every half cell), or
-        on cells with at least ``min_clearance`` when given."""
-        length = math.hypot(b[0] - a[0], b[1] - a[1])
-        n = max(2, int(math.ceil(length / (0.5 * self.cell))) + 1)
-        t = np.linspace(0.0, 1.0, n)
-        xs = a[0] + t * (b[0] - a[0])
-        ys = a[1] + t * (b[1] - a[1])
-        ii = ((ys - self.clearance.origin_y) / self.cell).astype(np.int64)
-        jj = ((xs - self.clearance.origin_x) / self.cell).astype(np.int64)
-        ny, nx = self.free.shape
-        if ii.min() < 0 or jj.min() < 0 or ii.max() >= ny or jj.max() >= nx:
-            return False
-        if min_clearance is None:
-            return bool(self.free[ii, jj].all())
-        return bool((self.clearance.values[ii, jj] >= min_clearance).all())
-
-    def shortcut(self, points: np.ndarray, min_clearance: float | None = None) -> np.ndarray:
-        """Drop the intermediate points of a path wherever a straight line stays free (or keeps
-        ``min_clearance``); consecutive points are always kept."""
-        if len(points) <= 2:
-            return points
-        kept = [0]
-        anchor = 0
-        while anchor < len(points) - 1:
-            reach = anchor + 1
-            while reach + 1 < len(points) and self.line_of_sight(points[anchor], points[reach + 1], min_clearance):
-                reach += 1
-            kept.append(reach)
-            anchor = reach
-        return points[kept]
-
-    def random_free_cell(self, rng: np.random.Generator, component: int | None = None) -> tuple[int, int]:
-        """A uniformly drawn free cell (of ``component``; default: the largest one)."""
-        component = self.largest_component if component is None else component
-        candidates = np.flatnonzero(self.component.ravel() == component)
-        if candidates.size == 0:
-            raise ValueError("the navigation grid has no free cell")
-        flat = int(candidates[rng.integers(candidates.size)])
-        return divmod(flat, self.free.shape[1])
-
-
-class PathTree:
-    """Shortest paths from one source cell of a :class:`NavGrid` to every other cell."""
-
-    def __init__(self, grid: NavGrid, source: tuple[int, int], node_distance: np.ndarray, predecessors: np.ndarray):
-        self.grid = grid
-        self.source = source
-        self._node_distance = node_distance
-        self._predecessors = predecessors
-
-    @cached_property
-    def distance(self) -> np.ndarray:
-        """[ny, nx] distance (m) from the source; inf where unreachable."""
-        out = np.full(self.grid.free.size, np.inf)
-        out[self.grid.cells] = self._node_distance
-        return out.reshape(self.grid.free.shape)
-
-    def path_to(self, goal: tuple[int, int]) -> tuple[np.ndarray, float]:
-        """Cell centres [K, 2] from the source to ``goal`` and the path length (m)."""
-        grid = self.grid
-        nx = grid.free.shape[1]
-        goal_node = int(grid.node_of[goal[0] * nx + goal[1]])
-        if goal_node < 0 or not np.isfinite(self._node_distance[goal_node]):
-            raise ValueError(f"no path from cell {self.source} to cell {goal}")
-        nodes = [goal_node]
-        while self._predecessors[nodes[-1]] >= 0:
-            nodes.append(int(self._predecessors[nodes[-1]]))
-        ii, jj = np.divmod(grid.cells[np.asarray(nodes[::-1])], nx)
-        points = np.stack(
-            [grid.clearance.origin_x + (jj + 0.5) * grid.cell, grid.clearance.origin_y + (ii + 0.5) * grid.cell], axis=1
-        )
-        return points, float(self._node_distance[goal_node])
 
 
 # ---------------------------------------------------------------------------------------
@@ -821,329 +624,3 @@ def _place_landmarks(rng: np.random.Generator, config: WorldConfig, areas: Seque
                     landmarks.append(Landmark("picture", name, x, y, _FACING_YAW[side], 0.0, (width, elevation, 0.0), index))
                     break
     return landmarks
-
-
-# ---------------------------------------------------------------------------------------
-# Robot
-
-
-def wrap_angle(angle: float) -> float:
-    """Wrap to (-π, π]."""
-    wrapped = math.remainder(angle, 2 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
-
-
-@dataclass
-class StepResult:
-    collided: bool
-    distance_m: float
-
-
-class Robot:
-    """A disc robot with unicycle kinematics that cannot pass through walls or landmarks.
-
-    :meth:`step` integrates (v, ω) exactly along arcs in sub-steps of at most
-    ``max_substep_m`` / ``max_substep_rad``. A sub-step that would overlap an obstacle is cut
-    short at the last free point (bisection to ~1 mm) and the remaining forward motion of the
-    command is dropped; turning in place is always possible for a disc.
-
-    With ``slide`` the blocked part of a sub-step moves along the obstacle instead, as
-    Habitat's default ``allow_sliding`` does: the sub-step's displacement is tried along x
-    only, then along y only (the worlds' walls are axis-aligned), and the command goes on.
-    The sub-step still counts as a collision.
-    """
-
-    def __init__(
-        self,
-        world: World,
-        pose: Sequence[float],
-        radius: float = 0.25,
-        max_substep_m: float = 0.05,
-        max_substep_rad: float = 0.2,
-        slide: bool = False,
-    ):
-        self.world = world
-        self.slide = slide
-        self.radius = float(radius)
-        self.max_substep_m = max_substep_m
-        self.max_substep_rad = max_substep_rad
-        x, y, yaw = (float(v) for v in pose)
-        if not world.disc_free(x, y, self.radius):
-            raise ValueError(f"pose ({x:.2f}, {y:.2f}) is not free for a robot of radius {self.radius} m")
-        self.x, self.y, self.yaw = x, y, wrap_angle(yaw)
-
-    @property
-    def pose(self) -> tuple[float, float, float]:
-        return (self.x, self.y, self.yaw)
-
-    def step(self, v: float, omega: float, dt: float) -> StepResult:
-        n = max(1, int(math.ceil(max(abs(v) * dt / self.max_substep_m, abs(omega) * dt / self.max_substep_rad))))
-        h = dt / n
-        travelled = 0.0
-        collided = False
-        for _ in range(n):
-            x, y, yaw = self.x, self.y, self.yaw
-            nx, ny, nyaw = _arc(x, y, yaw, v, omega, h)
-            if v != 0.0 and not self.world.disc_free(nx, ny, self.radius):
-                lo, hi = 0.0, 1.0
-                while (hi - lo) * abs(v) * h > 1e-3:
-                    mid = (lo + hi) / 2
-                    mx, my, _ = _arc(x, y, yaw, v, omega, h * mid)
-                    if self.world.disc_free(mx, my, self.radius):
-                        lo = mid
-                    else:
-                        hi = mid
-                fx, fy, _ = _arc(x, y, yaw, v, omega, h * lo)
-                collided = True
-                if self.slide:
-                    rx, ry = nx - fx, ny - fy  # the blocked rest of the sub-step
-                    nx, ny = fx, fy
-                    for sx, sy in sorted(((rx, 0.0), (0.0, ry)), key=lambda d: -abs(d[0] + d[1])):
-                        if self.world.disc_free(fx + sx, fy + sy, self.radius):
-                            nx, ny = fx + sx, fy + sy
-                            break
-                else:
-                    nx, ny = fx, fy
-                    v = 0.0
-            travelled += math.hypot(nx - x, ny - y)
-            self.x, self.y, self.yaw = nx, ny, wrap_angle(nyaw)
-        return StepResult(collided, travelled)
-
-
-def _arc(x: float, y: float, yaw: float, v: float, omega: float, t: float) -> tuple[float, float, float]:
-    """Pose after driving (v, ω) for t seconds from (x, y, yaw), along the exact arc."""
-    if abs(omega) < 1e-9:
-        return x + v * t * math.cos(yaw), y + v * t * math.sin(yaw), yaw
-    new_yaw = yaw + omega * t
-    r = v / omega
-    return x + r * (math.sin(new_yaw) - math.sin(yaw)), y - r * (math.cos(new_yaw) - math.cos(yaw)), new_yaw
-
-
-# ---------------------------------------------------------------------------------------
-# Rendering
-
-
-@dataclass(frozen=True)
-class Camera:
-    """A pinhole camera on the robot, looking straight ahead (no pitch).
-
-    ``fov_deg`` is the *vertical* field of view (MiniWorld's convention); for square images
-    the horizontal one is the same.
-    """
-
-    height_m: float = 0.5
-    fov_deg: float = 90.0
-
-    def horizontal_fov_deg(self, image_size: tuple[int, int]) -> float:
-        width, height = image_size
-        return math.degrees(2 * math.atan(math.tan(math.radians(self.fov_deg) / 2) * width / height))
-
-    def describe(self, image_size: tuple[int, int]) -> dict[str, Any]:
-        """The manifest's ``camera`` entry."""
-        return {
-            "height_m": self.height_m,
-            "fov_deg": self.fov_deg,
-            "fov_axis": "vertical",
-            "horizontal_fov_deg": round(self.horizontal_fov_deg(image_size), 4),
-            "pitch_deg": 0.0,
-            "model": "pinhole",
-            "renderer": "miniworld",
-        }
-
-
-# MiniWorld keeps the static scene in OpenGL display list 1, shared by every env in a process,
-# and leaks memory when envs are created and closed. So each process has exactly one env,
-# re-used for every world: it is rebuilt whenever a different world is rendered.
-_SHARED_SCENE: Any = None
-
-
-def _scene() -> Any:
-    global _SHARED_SCENE
-    if _SHARED_SCENE is None:
-        _SHARED_SCENE = _make_scene_class(_gl_load())()
-    return _SHARED_SCENE
-
-
-def _gl_load() -> Any:
-    from lwmnav.sim._gl import load_miniworld
-
-    return load_miniworld()
-
-
-def _load_texture_with_pil(tex_path: str) -> Any:
-    """Upload a PNG as MiniWorld's ``Texture.load`` does (RGB, mipmapped, trilinear), but decode
-    it with PIL: pyglet converts pixel formats with a per-pixel regex, ~0.5 s per texture.
-
-    Rows go bottom-up, as pyglet's ``get_data`` returns them, so the texels are identical.
-    """
-    from ctypes import byref
-
-    from PIL import Image
-    from pyglet import gl
-
-    rgba = np.ascontiguousarray(np.asarray(Image.open(tex_path).convert("RGBA"))[::-1])
-    height, width = rgba.shape[:2]
-    tex_id = gl.GLuint(0)
-    gl.glGenTextures(1, byref(tex_id))
-    gl.glBindTexture(gl.GL_TEXTURE_2D, tex_id)
-    gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 1)
-    gl.glTexImage2D(gl.GL_TEXTURE_2D, 0, gl.GL_RGB, width, height, 0, gl.GL_RGBA, gl.GL_UNSIGNED_BYTE, rgba.ctypes.data)
-    gl.glHint(gl.GL_GENERATE_MIPMAP_HINT, gl.GL_NICEST)
-    gl.glGenerateMipmap(gl.GL_TEXTURE_2D)
-    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAG_FILTER, gl.GL_LINEAR)
-    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR_MIPMAP_LINEAR)
-    gl.glBindTexture(gl.GL_TEXTURE_2D, 0)
-    return _UploadedTexture(gl.GL_TEXTURE_2D, tex_id.value, width, height)
-
-
-@dataclass(frozen=True)
-class _UploadedTexture:
-    """What MiniWorld's ``Texture`` reads from a pyglet texture."""
-
-    target: int
-    id: int
-    width: int
-    height: int
-
-
-def _make_scene_class(mw: Any) -> type:
-    from miniworld.entity import Box, ImageFrame, MeshEnt
-    from miniworld.opengl import FrameBuffer, Texture
-    from miniworld.params import DEFAULT_PARAMS
-
-    Texture.load = classmethod(lambda cls, tex_path: _load_texture_with_pil(tex_path))
-
-    class StaticBox(Box):
-        """A box drawn into the static display list (MiniWorld redraws plain boxes every frame)."""
-
-        @property
-        def is_static(self) -> bool:
-            return True
-
-    class Scene(mw.MiniWorldEnv):
-        def __init__(self) -> None:
-            self._world: World | None = None
-            self._loaded_key: tuple | None = None
-            self._framebuffers: dict[tuple[int, int], Any] = {}
-            # MiniWorld prints a line whenever the GPU has fewer MSAA samples than it asks for.
-            with contextlib.redirect_stdout(io.StringIO()):
-                super().__init__(
-                    obs_width=8, obs_height=8, window_width=8, window_height=8,
-                    params=DEFAULT_PARAMS.no_random(), domain_rand=False,
-                )
-
-        def _gen_world(self) -> None:
-            world = self._world
-            if world is None:  # MiniWorldEnv.__init__ resets once before any world is given
-                self.add_rect_room(0, 1, 0, 1)
-                self.place_agent(pos=np.array([0.5, 0.0, 0.5]), dir=0.0)
-                return
-            for area in world.areas:
-                r = area.rect
-                room = self.add_rect_room(
-                    min_x=r.min_x, max_x=r.max_x, min_z=-r.max_y, max_z=-r.min_y,
-                    wall_height=area.wall_height, wall_tex=area.wall_texture,
-                    floor_tex=area.floor_texture, ceil_tex=area.ceiling_texture,
-                )
-                for portal in area.portals:
-                    edge, start, end = _portal_on_edge(r, portal)
-                    room.add_portal(edge, start_pos=start, end_pos=end, max_y=min(portal.top, area.wall_height))
-            for lm in world.landmarks:
-                if lm.kind == "box":
-                    ent = StaticBox(lm.name, size=[lm.size[0], lm.size[1], lm.size[2]])
-                    self.place_entity(ent, pos=np.array([lm.x, 0.0, -lm.y]), dir=lm.yaw)
-                elif lm.kind == "mesh":
-                    ent = MeshEnt(lm.name, height=lm.size[1], static=True)
-                    self.place_entity(ent, pos=np.array([lm.x, 0.0, -lm.y]), dir=lm.yaw)
-                else:
-                    if lm.name not in Texture.tex_paths:
-                        # Portrait files lack the `_1` suffix Texture.get looks for.
-                        Texture.tex_paths[lm.name] = [str(miniworld_asset_dir() / "textures" / f"{lm.name}.png")]
-                    self.entities.append(
-                        ImageFrame(pos=[lm.x, lm.size[1], -lm.y], dir=lm.yaw, tex_name=lm.name, width=lm.size[0])
-                    )
-            cx, cy = world.bounds.center
-            self.place_agent(pos=np.array([cx, 0.0, -cy]), dir=0.0)
-
-        def load(self, world: World) -> None:
-            if self._loaded_key != world.key:
-                self._world = world
-                self._loaded_key = None
-                self.reset(seed=0)
-                self._loaded_key = world.key
-
-        def framebuffer(self, size: tuple[int, int]) -> Any:
-            if size not in self._framebuffers:
-                self._framebuffers[size] = FrameBuffer(size[0], size[1], 4)
-            return self._framebuffers[size]
-
-        def render_pose(self, pose: Sequence[float], size: tuple[int, int], camera: Camera) -> np.ndarray:
-            x, y, yaw = (float(v) for v in pose)
-            agent = self.agent
-            agent.pos = np.array([x, 0.0, -y])
-            agent.dir = yaw
-            agent.cam_height = camera.height_m
-            agent.cam_fov_y = camera.fov_deg
-            agent.cam_pitch = 0.0
-            agent.cam_fwd_disp = 0.0
-            return self.render_obs(self.framebuffer(size))
-
-    return Scene
-
-
-def _portal_on_edge(r: Rect, portal: Portal) -> tuple[int, float, float]:
-    """MiniWorld edge index and (start, end) along it for a portal of rectangle ``r``.
-
-    ``add_rect_room`` lists corners (max_x, max_z), (max_x, min_z), (min_x, min_z),
-    (min_x, max_z); with Z = -y its edges run east (+y), north (-x), west (-y), south (+x).
-    Positions are given along the edge (not as coordinates) so that a doorway spanning a whole
-    edge does not trip MiniWorld's bounds check by a rounding error.
-    """
-    if portal.side == "east":
-        edge, start, end, length = 0, portal.lo - r.min_y, portal.hi - r.min_y, r.height
-    elif portal.side == "north":
-        edge, start, end, length = 1, r.max_x - portal.hi, r.max_x - portal.lo, r.width
-    elif portal.side == "west":
-        edge, start, end, length = 2, r.max_y - portal.hi, r.max_y - portal.lo, r.height
-    else:
-        edge, start, end, length = 3, portal.lo - r.min_x, portal.hi - r.min_x, r.width
-    return edge, max(0.0, start), min(length, end)
-
-
-def _normalize_size(image_size: int | Sequence[int]) -> tuple[int, int]:
-    if isinstance(image_size, int):
-        return (image_size, image_size)
-    width, height = (int(v) for v in image_size)
-    return (width, height)
-
-
-class Renderer:
-    """Renders a world from any robot pose: ``render((x, y, yaw)) -> uint8 [H, W, 3]``.
-
-    Deterministic: the same world and pose give the same bytes, whatever was rendered before.
-    All renderers of a process share one MiniWorld scene, rebuilt when the world changes
-    (~50 ms once textures are loaded), so alternate between worlds sparingly. A process that
-    has rendered must not ``fork`` (the child hangs in OpenGL); start workers with ``spawn``.
-    """
-
-    def __init__(self, world: World, image_size: int | Sequence[int] = 64, camera: Camera | None = None):
-        self.world = world
-        self.image_size = _normalize_size(image_size)
-        self.camera = camera or Camera()
-
-    def render(self, pose: Sequence[float]) -> np.ndarray:
-        scene = _scene()
-        scene.load(self.world)
-        return scene.render_pose(pose, self.image_size, self.camera)
-
-    def miniworld_wall_segments(self) -> np.ndarray:
-        """MiniWorld's own collision segments for this world, in world (x, y): [N, 2, 2]."""
-        scene = _scene()
-        scene.load(self.world)
-        segs = np.asarray(scene.wall_segs, dtype=np.float64)
-        return np.stack([segs[:, :, 0], -segs[:, :, 2]], axis=-1)
-
-
-def render(world: World, pose: Sequence[float], image_size: int | Sequence[int] = 64, camera: Camera | None = None) -> np.ndarray:
-    """One image of ``world`` seen from ``pose`` = (x, y, yaw)."""
-    return Renderer(world, image_size, camera).render(pose)

@@ -1,0 +1,312 @@
+"""The navigation API and its navigators (SPEC §7): what runs on a robot, simulated or real.
+
+The deployment API
+------------------
+A :class:`Navigator` is what runs on a robot, simulated or real::
+
+    nav.reset(goal_image)            # uint8 [H, W, 3]: the picture of where to go
+    while not arrived:
+        waypoints = nav.act(image)   # uint8 [H, W, 3] current view → float [K, 3]
+        follow(waypoints[:2])        # metric (x forward, y left, yaw) in the current robot frame
+
+Learned navigators (:class:`PlannerNavigator`, :class:`PolicyNavigator`) see nothing but the
+images. Privileged ones (the :class:`OracleNavigator`, used to check that the benchmark is
+solvable) also need the simulator's state: the episode runner calls the optional hook
+:meth:`Navigator.bind` with the world, the episode and a function returning the robot's
+current world pose before every episode. Its default does nothing, so a learned navigator
+never overrides it and a real robot never calls it.
+
+:func:`build_navigator` makes one from its command-line spec (``oracle``, ``planner:RUN_DIR``, …).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from lwmnav.actions import CandidateSet, to_robot_frame
+from lwmnav.config import ConfigError
+from lwmnav.data.loader import ImageConfig, fit_image, to_tensor
+from lwmnav.eval.wm_metrics import Precision, load_scorer
+from lwmnav.models.policy_api import WaypointPolicy
+from lwmnav.sim.episodes import Episode, points_along
+from lwmnav.sim.layout import World
+from lwmnav.train.trainer import run_crop_aspect
+
+PoseFn = Callable[[], Sequence[float]]
+
+
+# ---------------------------------------------------------------------------------------
+# Navigators
+
+
+def check_image(image: np.ndarray, what: str = "image") -> np.ndarray:
+    """Validate a camera image: uint8 [H, W, 3]."""
+    image = np.asarray(image)
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"{what} must be uint8 [H, W, 3]; got {image.dtype} {list(image.shape)}")
+    return image
+
+
+def prepare_image(image: np.ndarray, size: int, crop_aspect: float | None = None) -> torch.Tensor:
+    """uint8 [H, W, 3] → normalised [3, size, size], as :func:`lwmnav.data.loader.load_image`
+    prepares training frames (centre-crop to ``crop_aspect``, bilinear resize)."""
+    cfg = ImageConfig(size=(size, size), crop_aspect=crop_aspect)
+    return to_tensor(fit_image(check_image(image), cfg), cfg)
+
+
+class Navigator:
+    """Image-goal navigation behind one interface, for the simulator and for a real robot.
+
+    * :meth:`reset` starts a new task with the goal image (uint8 [H, W, 3]).
+    * :meth:`act` takes the current camera image (uint8 [H, W, 3]) and returns waypoints
+      float [K, 3], K ≥ 1: metric (x forward, y left, yaw) in the robot frame of that image
+      (:mod:`lwmnav.actions`). The caller drives towards the first few of them and calls
+      :meth:`act` again.
+    * :meth:`bind` (optional, simulator only) hands a privileged navigator the ground truth.
+
+    Subclasses implement :meth:`reset` and :meth:`act`; only privileged ones override
+    :meth:`bind`.
+    """
+
+    #: True for navigators that need :meth:`bind` (they cannot run on a real robot).
+    privileged: bool = False
+
+    def bind(self, world: World, episode: Episode, pose: PoseFn) -> None:
+        """Called by the simulator's episode runner before :meth:`reset` of every episode:
+        the world, the episode (start, goal, shortest path) and ``pose()``, the robot's
+        current world pose (x, y, yaw). Learned navigators ignore it (the default)."""
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+class StillNavigator(Navigator):
+    """Never moves: answers every view with one zero waypoint (the lower bound)."""
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        check_image(goal_image, "goal_image")
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        check_image(image)
+        return np.zeros((1, 3))
+
+
+class OracleNavigator(Navigator):
+    """Follows the navigation grid's shortest path to the goal (privileged: needs :meth:`bind`).
+
+    One Dijkstra run from the goal cell per episode (steps near walls cost more, so the path
+    keeps to the middle of doorways); each :meth:`act` reads the path from the robot's
+    current cell, shortcuts it where the straight line keeps ``comfort_m`` of clearance, and
+    returns ``waypoints`` points ``spacing_m`` apart along it. It succeeds on every sampled
+    episode (the benchmark is solvable). Its SPL comes out at 1: the reference length is the
+    8-connected grid path to the goal, a little longer than the shortcut path it drives, and
+    it stops ``success_radius_m`` short of the goal.
+    """
+
+    privileged = True
+
+    def __init__(self, robot_radius_m: float = 0.25, margin_m: float = 0.05, comfort_m: float = 0.3,
+                 spacing_m: float = 0.2, waypoints: int = 8):
+        if spacing_m <= 0 or waypoints < 1:
+            raise ValueError(f"need spacing_m > 0 and waypoints ≥ 1. Got {spacing_m}, {waypoints}")
+        self.robot_radius_m = robot_radius_m
+        self.margin_m = margin_m
+        self.comfort_m = comfort_m
+        self.spacing_m = spacing_m
+        self.waypoints = waypoints
+        self._pose: PoseFn | None = None
+
+    def bind(self, world: World, episode: Episode, pose: PoseFn) -> None:
+        self._grid = world.nav_grid(self.robot_radius_m, self.margin_m)
+        goal_cell = self._grid.cell_of(*episode.goal[:2])
+        if not self._grid.is_free_cell(*goal_cell):
+            goal_cell = self._grid.nearest_free_cell(*episode.goal[:2])
+        self._tree = self._grid.paths_from(goal_cell, comfort_m=self.comfort_m)
+        self._goal = np.asarray(episode.goal[:2], dtype=np.float64)
+        self._pose = pose
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        check_image(goal_image, "goal_image")
+        if self._pose is None:
+            raise RuntimeError("OracleNavigator is privileged: the episode runner must call bind(world, episode, pose) first")
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        check_image(image)
+        if self._pose is None:
+            raise RuntimeError("OracleNavigator is privileged: the episode runner must call bind(world, episode, pose) first")
+        x, y, yaw = (float(v) for v in self._pose())
+        grid = self._grid
+        cell = grid.nearest_free_cell(x, y, max_m=1.5)
+        if cell is None or not np.isfinite(self._tree.distance[cell]):
+            points = np.array([[x, y], self._goal])  # off the grid: head straight for the goal
+        else:
+            path = self._tree.path_to(cell)[0][::-1]  # robot's cell → goal
+            # Only the stretch the waypoints reach matters (plus room for shortcuts).
+            steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
+            reach = int(np.searchsorted(np.cumsum(steps), self.waypoints * self.spacing_m + 2.0)) + 1
+            points = np.vstack([[x, y], path[1 : reach + 1]]) if len(path) > 1 else np.vstack([[x, y], path])
+            points = grid.shortcut(points, min_clearance=grid.robot_radius + min(self.comfort_m, 0.2))
+        xy = _resample(points, self.spacing_m, self.waypoints)
+        delta = np.diff(np.vstack([[x, y], xy]), axis=0)
+        heading = np.arctan2(delta[:, 1], delta[:, 0])
+        for j in range(1, len(heading)):  # points piled up at the goal keep the last heading
+            if not delta[j].any():
+                heading[j] = heading[j - 1]
+        return to_robot_frame(np.array([x, y]), yaw, xy, heading)
+
+
+def _resample(points: np.ndarray, spacing: float, count: int) -> np.ndarray:
+    """``count`` points every ``spacing`` metres along a polyline from its first point (the
+    last ones stay at its end)."""
+    return points_along(points, spacing * np.arange(1, count + 1))
+
+
+class PlannerNavigator(Navigator):
+    """A world model planning every step: the best (i*, j*) of the candidate sequences
+    (``plan`` of the LWM, DINO-WM or NWM), i.e. candidate i* up to step j*.
+
+    Images are resized to the model's ``image_size`` (centre-cropped first to
+    ``crop_aspect`` when the model was trained so). The goal image is prepared once per
+    :meth:`reset`; :attr:`last_plan` keeps the latest plan (scores included).
+    """
+
+    def __init__(self, world_model: torch.nn.Module, candidates: CandidateSet | np.ndarray | torch.Tensor,
+                 device: str = "cpu", crop_aspect: float | None = None):
+        self.model = world_model.to(device).eval()
+        seqs = candidates.sequences if isinstance(candidates, CandidateSet) else candidates
+        seqs = torch.as_tensor(np.asarray(seqs) if not isinstance(seqs, torch.Tensor) else seqs).float()
+        if seqs.dim() != 3 or seqs.shape[-1] != 3:
+            raise ValueError(f"candidates must be [M, H, 3]; got {list(seqs.shape)}")
+        self.candidates = seqs.to(device)
+        self.device = device
+        self.crop_aspect = crop_aspect
+        self.image_size = int(world_model.image_size)
+        self._goal: torch.Tensor | None = None
+        self.last_plan = None
+
+    def _tensor(self, image: np.ndarray) -> torch.Tensor:
+        return prepare_image(image, self.image_size, self.crop_aspect).to(self.device)
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        self._goal = self._tensor(check_image(goal_image, "goal_image"))
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        if self._goal is None:
+            raise RuntimeError("call reset(goal_image) before act(image)")
+        plan = self.model.plan(self._tensor(image), self._goal, self.candidates)
+        self.last_plan = plan
+        return plan.waypoints.detach().cpu().double().numpy()
+
+
+class PolicyNavigator(Navigator):
+    """Any :class:`lwmnav.models.policy_api.WaypointPolicy` (LWM policy, BC, NoMaD): its
+    real waypoints ``waypoints[0, :lengths[0]]`` for the current view and the goal."""
+
+    def __init__(self, policy: WaypointPolicy, device: str = "cpu", crop_aspect: float | None = None):
+        if not isinstance(policy, WaypointPolicy):
+            raise TypeError(f"policy must have `image_size` and `predict(obs, goal)`; got {type(policy).__name__}")
+        if isinstance(policy, torch.nn.Module):
+            policy = policy.to(device).eval()
+        self.policy = policy
+        self.device = device
+        self.crop_aspect = crop_aspect
+        self._goal: torch.Tensor | None = None
+
+    def _tensor(self, image: np.ndarray) -> torch.Tensor:
+        return prepare_image(image, int(self.policy.image_size), self.crop_aspect).to(self.device)
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        self._goal = self._tensor(check_image(goal_image, "goal_image"))[None]
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        if self._goal is None:
+            raise RuntimeError("call reset(goal_image) before act(image)")
+        with torch.no_grad():
+            out = self.policy.predict(self._tensor(image)[None], self._goal)
+        n = max(1, int(out.lengths[0]))
+        return out.waypoints[0, :n].detach().cpu().double().numpy()
+
+
+# ---------------------------------------------------------------------------------------
+# Navigator specs (the command line's --navigators)
+
+NAVIGATOR_SPECS = (
+    "oracle",
+    "still",
+    "planner:RUN_DIR",
+    "policy:RUN_DIR",
+    "bc:RUN_DIR",
+    "nomad:RUN_DIR",
+)
+_POLICY_KINDS = ("policy", "bc", "nomad")
+
+
+def _spec_error(spec: str, why: str) -> ConfigError:
+    return ConfigError(
+        f"navigator spec {spec!r}: {why}. Valid forms: {', '.join(NAVIGATOR_SPECS)}, each optionally "
+        f"prefixed with NAME= (e.g. lwm-planner=planner:runs/demo/wm)"
+    )
+
+
+def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0.25, precision: Precision = "float32") -> tuple[str, Navigator]:
+    """A navigator from its spec, and its name.
+
+    Specs: ``oracle``, ``still``, ``planner:RUN_DIR`` (a world-model run folder from
+    ``lwmnav train wm``, ``train dino-wm`` or ``train nwm``: its model and candidate set), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
+    ``nomad:RUN_DIR`` (a policy run folder, loaded by
+    :func:`lwmnav.train.policy.load_policy_run`). ``NAME=SPEC`` names it; the default name
+    is ``oracle``, ``still`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
+    planner (:func:`lwmnav.eval.wm_metrics.load_scorer`).
+    """
+    raw = spec.strip()
+    name = ""
+    if "=" in raw and ":" not in raw.split("=", 1)[0]:  # NAME=SPEC (a run folder may hold '=')
+        name, raw = (part.strip() for part in raw.split("=", 1))
+        if not name:
+            raise _spec_error(spec, "the name before '=' is empty")
+    kind, _, arg = raw.partition(":")
+    kind = kind.strip().lower()
+    if kind in ("oracle", "still"):
+        if arg:
+            raise _spec_error(spec, f"`{kind}` takes no run folder")
+        nav: Navigator = OracleNavigator(robot_radius_m=robot_radius_m) if kind == "oracle" else StillNavigator()
+        return name or kind, nav
+    if kind not in ("planner", *_POLICY_KINDS):
+        raise _spec_error(spec, f"unknown navigator kind {kind!r}")
+    if not arg.strip():
+        raise _spec_error(spec, f"`{kind}` needs a run folder after the colon")
+    run_dir = Path(arg.strip())
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"navigator spec {spec!r}: run folder {run_dir} does not exist")
+    default_name = f"{kind}:{run_dir.name}"
+    if kind == "planner":
+        from lwmnav.train.vocabulary import CANDIDATES_FILE
+
+        model, _ = load_scorer(run_dir, precision)  # the LWM, DINO-WM or NWM of the run folder
+        candidates = CandidateSet.load(run_dir / CANDIDATES_FILE)
+        return name or default_name, PlannerNavigator(model, candidates, device, run_crop_aspect(run_dir))
+    from lwmnav.train.policy import load_policy_run
+
+    policy = load_policy_run(run_dir)
+    return name or default_name, PolicyNavigator(policy, device, run_crop_aspect(run_dir))
+
+
+__all__ = [
+    "NAVIGATOR_SPECS",
+    "Navigator",
+    "OracleNavigator",
+    "PlannerNavigator",
+    "PolicyNavigator",
+    "PoseFn",
+    "StillNavigator",
+    "build_navigator",
+    "check_image",
+    "prepare_image",
+]

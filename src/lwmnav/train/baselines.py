@@ -20,7 +20,7 @@ from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ActionSamples, ImageConfig, checked_mirror
 from lwmnav.models.baselines.bc import BCConfig, BCPolicy, bc_loss
 from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDPolicy, nomad_loss
-from lwmnav.train.trainer import MODEL_FILE, TrainConfig, check_run_paths, load_weights, train
+from lwmnav.train.trainer import MODEL_FILE, TrainConfig, check_run_dir, check_run_paths, load_weights, train
 
 MODEL_CONFIG_FILE = "baseline.yaml"
 KINDS = {"bc": (BCConfig, BCPolicy), "nomad": (NoMaDConfig, NoMaDPolicy)}
@@ -133,6 +133,7 @@ def nomad_loss_fn(goal_mask_prob: float, distance_weight: float):
 def _train(run, kind: str, loss_fn) -> dict:
     out = Path(run.train.out)
     samples = action_samples(run)
+    check_run_dir(run.train, run)  # before the run folder gets the model config
     torch.manual_seed(run.train.seed)
     model = KINDS[kind][1](run.model)
     out.mkdir(parents=True, exist_ok=True)

@@ -30,7 +30,7 @@ from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, UnlabeledPairs
 from lwmnav.models.policy import LWMPolicy
 from lwmnav.train.policy import POLICY_CONFIG_FILE, load_policy
-from lwmnav.train.trainer import TrainConfig, train
+from lwmnav.train.trainer import TrainConfig, check_run_dir, train
 
 
 @dataclass
@@ -175,6 +175,7 @@ def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, flo
     ds = NavDataset(run.data.dataset)
     pairs = UnlabeledPairs(ds.unlabeled(run.data.split), ImageConfig(size=(size, size)), run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed)
     out = Path(run.train.out)
+    check_run_dir(run.train, run)  # before the run folder gets the policy config
     out.mkdir(parents=True, exist_ok=True)
     save_config(policy.cfg, out / POLICY_CONFIG_FILE)
     loss = GRPOLoss(reward_model, reference, run.grpo, run.train.seed)

@@ -20,7 +20,7 @@ from lwmnav.data.loader import ImageConfig, checked_mirror
 from lwmnav.label import LabelSamples, read_labels
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.policy_api import WaypointPolicy
-from lwmnav.train.trainer import TrainConfig, load_trained, train
+from lwmnav.train.trainer import TrainConfig, check_run_dir, load_trained, train
 
 POLICY_CONFIG_FILE = "policy.yaml"
 
@@ -77,6 +77,7 @@ def train_policy(run: PolicyTrainRun) -> dict:
     torch.manual_seed(run.train.seed)
     model = LWMPolicy(run.model, torch.from_numpy(labels.centres).float())
     out = Path(run.train.out)
+    check_run_dir(run.train, run)  # before the run folder gets the model config
     out.mkdir(parents=True, exist_ok=True)
     save_config(dataclasses.replace(run.model, encoder=run.model.encoder.without_weights()), out / POLICY_CONFIG_FILE)
     summary = train(run.train, model, samples, token_cross_entropy, run_config=run, progress_desc="train policy")

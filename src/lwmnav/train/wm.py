@@ -12,8 +12,8 @@ from lwmnav.config import ConfigError, field
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, WorldModelSamples, checked_mirror
 from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, event_loss, goal_distances
-from lwmnav.train.trainer import TrainConfig, check_run_paths, load_trained, train
-from lwmnav.train.vocabulary import CANDIDATES_FILE, TOKENIZER_FILE, VocabularyConfig, fit_vocabulary
+from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, load_trained, train
+from lwmnav.train.vocabulary import VocabularyConfig, ensure_vocabulary
 
 MODEL_CONFIG_FILE = "world_model.yaml"
 
@@ -103,8 +103,8 @@ def train_world_model(run: WMTrainRun) -> dict:
     out = Path(run.train.out)
     ds = NavDataset(run.data.dataset)
     run.model.action_scale = ds.manifest.metric_waypoint_spacing
-    if not (out / CANDIDATES_FILE).is_file() or not (out / TOKENIZER_FILE).is_file():
-        fit_vocabulary(VocabularyConfig(dataset=run.data.dataset, out=str(out), horizon=run.model.horizon, seed=run.train.seed))
+    check_run_dir(run.train, run)  # before the run folder gets the artefacts and the model config
+    ensure_vocabulary(VocabularyConfig(dataset=run.data.dataset, out=str(out), horizon=run.model.horizon, seed=run.train.seed), run.train.resume)
     image = ImageConfig(size=(run.model.encoder.image_size,) * 2, crop_aspect=run.data.crop_aspect or None)
     samples = WorldModelSamples(
         ds.labeled("train_a"),

@@ -29,13 +29,8 @@ from lwmnav.data.dataset import LabeledTrajectories, NavDataset, WaypointIndex
 from lwmnav.data.loader import ImageConfig, _SeededDataset, load_image, to_tensor
 from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig, dino_wm_loss
 from lwmnav.models.baselines.nwm import NWM, NWMConfig, nwm_loss
-from lwmnav.train.trainer import MODEL_FILE, TrainConfig, check_run_paths, load_weights, train
-from lwmnav.train.vocabulary import (
-    CANDIDATES_FILE,
-    TOKENIZER_FILE,
-    VocabularyConfig,
-    fit_vocabulary,
-)
+from lwmnav.train.trainer import MODEL_FILE, TrainConfig, check_run_dir, check_run_paths, load_weights, train
+from lwmnav.train.vocabulary import VocabularyConfig, ensure_vocabulary
 
 MODEL_CONFIG_FILE = "wm_baseline.yaml"
 KINDS: dict[str, tuple[type, type[nn.Module]]] = {"dino_wm": (DinoWMConfig, DinoWM), "nwm": (NWMConfig, NWM)}
@@ -151,8 +146,8 @@ def _prepare(run: DinoWMTrainRun | NWMTrainRun, size: int) -> tuple[NavDataset, 
     out = Path(run.train.out)
     ds = NavDataset(run.data.dataset)
     run.model.action_scale = ds.manifest.metric_waypoint_spacing
-    if not (out / CANDIDATES_FILE).is_file() or not (out / TOKENIZER_FILE).is_file():
-        fit_vocabulary(VocabularyConfig(dataset=run.data.dataset, out=str(out), horizon=run.model.horizon, seed=run.train.seed))
+    check_run_dir(run.train, run)  # before the run folder gets the artefacts and the model config
+    ensure_vocabulary(VocabularyConfig(dataset=run.data.dataset, out=str(out), horizon=run.model.horizon, seed=run.train.seed), run.train.resume)
     return ds, ImageConfig(size=(size, size), crop_aspect=run.data.crop_aspect or None), out
 
 

@@ -299,3 +299,114 @@ def test_rosbag_collision_topic_errors_name_topic_and_type(tmp_path):
         convert_rosbags(rosbag_config(tmp_path / "run.bag", tmp_path / "o1", collision_topic="/contact"))
     with pytest.raises(DataError, match=r"collision topic /cam/compressed carries sensor_msgs/msg/CompressedImage, which has no boolean"):
         convert_rosbags(rosbag_config(tmp_path / "run.bag", tmp_path / "o2", collision_topic="/cam/compressed"))
+
+
+# ---------------------------------------------------------------------------------------
+# Items 6 and 11: ACC without distractors; sample lists keyed by split and horizon
+
+
+@pytest.fixture
+def small_dataset(tmp_path):
+    """Five straight-ish synthetic trajectories of 24 keyframes, test = one trajectory."""
+    from lwmnav.data.dataset import NavDataset, Splits
+    from lwmnav.data.synthetic import write_synthetic_dataset
+
+    root = write_synthetic_dataset(tmp_path / "ds", num_trajectories=5, length=24, image_size=(16, 16), seed=3)
+    ds = NavDataset(root)
+    ds.splits = Splits(train_a=["traj_000", "traj_001"], train_b=["traj_003", "traj_004"], test=["traj_002"])
+    ds.write_splits()
+    return root
+
+
+class ForwardScorer:
+    """Scores a candidate step by how far forward it goes: deterministic, no images used."""
+
+    def score(self, obs, goal, candidates):
+        import torch
+
+        c = candidates if candidates.dim() == 4 else candidates.expand(obs.shape[0], *candidates.shape)
+        return c[..., 0].clone().to(torch.float32)
+
+
+def score_samples(root, samples, split="test"):
+    from lwmnav.actions import CandidateSet
+    from lwmnav.data.dataset import NavDataset
+    from lwmnav.data.loader import ImageConfig
+    from lwmnav.eval.wm_metrics import evaluate_world_model
+
+    horizon = 6
+    x = np.linspace(0.2, 1.2, horizon)
+    cand = CandidateSet(np.stack([np.stack([s * x, np.zeros(horizon), np.zeros(horizon)], axis=1) for s in (0.5, 1.0, 1.5)]))
+    return evaluate_world_model(ForwardScorer(), cand, NavDataset(root), samples, ImageConfig(size=(16, 16)), split,
+                                batch_size=4, progress=False)
+
+
+def test_acc_is_absent_when_the_test_split_has_no_distractors(small_dataset, capsys):
+    from lwmnav.data.dataset import NavDataset, make_eval_samples
+    from lwmnav.eval.wm_metrics import markdown_table
+
+    samples = make_eval_samples(NavDataset(small_dataset).poses_for_evaluation("test"), 6, 4, 2, 6, seed=0)
+    assert samples and all(s.distractors == [] for s in samples)  # a single test trajectory: nothing to tell apart
+    m = score_samples(small_dataset, samples)
+    assert m["acc3"] is None and m["acc5"] is None and m["acc3_samples"] == m["acc5_samples"] == 0
+    out = capsys.readouterr().out
+    assert f"{len(samples)} of {len(samples)} sample(s) have fewer than 2 distractors and are left out of ACC3, so ACC3 is not reported" in out
+    assert all(row["acc3"] is None for row in m["by_goal_bearing"])
+    table = markdown_table(m, "run")
+    assert "ACC3 — (chance 33.3 %), ACC5 — (chance 20 %)" in table
+    assert np.isfinite(m["pe"]) and m["samples"] == len(samples)
+
+
+def test_acc_counts_only_samples_with_their_full_candidate_set(small_dataset, capsys):
+    from lwmnav.data.dataset import EvalSample
+
+    samples = [
+        EvalSample("traj_000", 0, 4, [("traj_001", 0), ("traj_001", 3), ("traj_001", 5), ("traj_001", 7)], 1),
+        EvalSample("traj_000", 4, 8, [("traj_001", 2), ("traj_001", 9)], 2),  # ACC3 only
+        EvalSample("traj_001", 0, 5, [], 0),  # neither
+    ]
+    m = score_samples(small_dataset, samples, split="train_a")
+    assert (m["acc3_samples"], m["acc5_samples"]) == (2, 1)
+    assert m["acc3"] in (0.0, 0.5, 1.0) and m["acc5"] in (0.0, 1.0)
+    out = capsys.readouterr().out
+    assert "1 of 3 sample(s) have fewer than 2 distractors and are left out of ACC3 (" in out
+    assert "2 of 3 sample(s) have fewer than 4 distractors and are left out of ACC5 (" in out
+
+
+def test_empty_bins_and_an_empty_sample_list(small_dataset, tmp_path):
+    from lwmnav.data.dataset import read_eval_samples
+    from lwmnav.eval.wm_metrics import by_goal_bearing
+
+    rows = by_goal_bearing(np.array([[1.0, 0.0, 0.0]]), {"pe": [0.3], "acc3": [float("nan")]})
+    assert rows[0]["samples"] == 1 and rows[0]["pe"] == 0.3 and rows[0]["acc3"] is None
+    assert all(r["samples"] == 0 and r["pe"] is None for r in rows[1:])
+    (tmp_path / "empty.json").write_text('{"meta": {}, "samples": []}')
+    with pytest.raises(DataError, match=r"empty\.json: the sample list has no samples"):
+        read_eval_samples(tmp_path / "empty.json")
+
+
+def test_sample_lists_are_keyed_by_split_and_horizon(small_dataset, capsys):
+    from lwmnav.data.dataset import NavDataset, read_eval_samples
+    from lwmnav.eval.wm_metrics import EvalWMConfig, standard_samples
+
+    root = small_dataset
+    ds = NavDataset(root)
+    assert main(["data", "samples", "--dataset", str(root), "--horizon", "6", "--gap-min", "2", "--gap-max", "6", "--stride", "4"]) == 0
+    assert (root / "eval_samples_test_h6.json").is_file() and not (root / "eval_samples.json").exists()
+    written, meta = read_eval_samples(root / "eval_samples_test_h6.json")
+    assert meta["split"] == "test" and meta["horizon"] == 6
+    # eval reads the list `data samples` wrote ...
+    cfg = EvalWMConfig(checkpoint="run", dataset=str(root), gap_min=2)
+    samples, path = standard_samples(cfg, ds, 6)
+    assert path == root / "eval_samples_test_h6.json" and samples == written
+    # ... another split gets a list of its own, drawn from its trajectories ...
+    samples_b, path_b = standard_samples(EvalWMConfig(checkpoint="run", dataset=str(root), split="train_b", gap_min=2), ds, 6)
+    assert path_b == root / "eval_samples_train_b_h6.json"
+    assert {s.traj for s in samples_b} == {"traj_003", "traj_004"}
+    # ... a list of another split given by hand is refused by name, not a KeyError ...
+    with pytest.raises(DataError, match=r"eval_samples_test_h6\.json: the sample list was drawn from split 'test' and cannot score split 'train_b'"):
+        standard_samples(EvalWMConfig(checkpoint="run", dataset=str(root), split="train_b", samples=str(path)), ds, 6)
+    # ... and the test list under its older name is still read.
+    (root / "eval_samples_test_h6.json").rename(root / "eval_samples_h6.json")
+    samples_old, path_old = standard_samples(cfg, ds, 6)
+    assert path_old == root / "eval_samples_h6.json" and samples_old == written

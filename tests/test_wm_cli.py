@@ -19,7 +19,8 @@ TINY = [
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
     root = write_synthetic_dataset(tmp_path_factory.mktemp("wm") / "ds", num_trajectories=24, length=40, image_size=(32, 32))
-    assert main(["data", "split", "--dataset", str(root)]) == 0
+    # Four test trajectories: a test sample's ACC distractors come from the others (one would leave ACC undefined).
+    assert main(["data", "split", "--dataset", str(root), "--test-fraction", "0.15"]) == 0
     return root
 
 
@@ -38,7 +39,8 @@ def test_train_then_eval(data, tmp_path, capsys):
     for key in ("pe", "pe_random", "pe_prior", "pe_shuffled"):
         assert m["pe_oracle"] <= m[key]
     assert 0 <= m["acc5"] <= 1 and 0 <= m["acc3"] <= 1 and -1 <= m["spearman"] <= 1
-    samples, meta = read_eval_samples(data / "eval_samples_h8.json")
+    assert m["acc3_samples"] == m["acc5_samples"] == m["samples"]
+    samples, meta = read_eval_samples(data / "eval_samples_test_h8.json")
     assert m["samples"] == len(samples) and meta["horizon"] == 8
     assert all(2 <= s.gap <= 8 for s in samples)
     # a second model is scored on the same, already written, sample list

@@ -194,7 +194,7 @@ def _label(root: Path, path: Path) -> str:
 
 def _world_model_section(root: Path, run: Path, out: Path, cfg: RunReportConfig, problems: list[str]) -> list[str]:
     from lwmnav.actions import ActionTokenizer, CandidateSet, future_waypoints
-    from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame, read_eval_samples
+    from lwmnav.data.dataset import NavDataset, eval_samples_path, find_eval_samples, goal_pose_in_robot_frame, read_eval_samples
     from lwmnav.data.loader import ImageConfig, load_image, to_tensor
     from lwmnav.eval.wm_metrics import load_scorer
     from lwmnav.figures import PlanPanel, compatibility_grid, plot_candidates, plot_compatibility_surface, plot_plans
@@ -226,7 +226,8 @@ def _world_model_section(root: Path, run: Path, out: Path, cfg: RunReportConfig,
         return lines + [f"*(compatibility surface and plans skipped: dataset {dataset!r} not found)*", ""]
     ds = NavDataset(dataset)
     horizon = candidates.shape[1]
-    samples_path = Path(samples_file) if samples_file else Path(dataset) / f"eval_samples_h{horizon}.json"
+    samples_path = Path(samples_file) if samples_file else (
+        find_eval_samples(dataset, "test", horizon) or eval_samples_path(dataset, "test", horizon))
     if not samples_path.is_file():
         problems.append(f"{samples_path}: no test sample list (run `lwmnav eval wm` first), so the surface and plans figures are skipped")
         return lines + [f"*(compatibility surface and plans skipped: {samples_path} not found)*", ""]

@@ -339,7 +339,7 @@ class EvalSamplesConfig:
     """`lwmnav data samples`: the standard test sample list every model is scored on (SPEC §3)."""
 
     dataset: str = field("", help="dataset folder")
-    out: str = field("", help="output JSON file (default: DATASET/eval_samples.json)")
+    out: str = field("", help="output JSON file (default: DATASET/eval_samples_{split}_h{horizon}.json, the list eval reads)")
     split: str = field("test", help="split to draw from (test, train_a, train_b)")
     horizon: int = field(63, help="waypoint horizon H = K-1")
     stride: int = field(5, help="observation keyframes every `stride` keyframes")
@@ -414,6 +414,49 @@ def make_eval_samples(
     return samples
 
 
+def eval_samples_path(dataset_dir: Path, split: str, horizon: int) -> Path:
+    """Where a dataset's standard sample list for ``split`` and ``horizon`` lives: one file per
+    split and horizon, so scoring another split never reuses the test split's list."""
+    return Path(dataset_dir) / f"eval_samples_{split}_h{horizon}.json"
+
+
+def legacy_eval_samples_path(dataset_dir: Path, horizon: int) -> Path:
+    """The test split's list as lwmnav named it before lists were keyed by split."""
+    return Path(dataset_dir) / f"eval_samples_h{horizon}.json"
+
+
+def find_eval_samples(dataset_dir: Path, split: str, horizon: int) -> Path | None:
+    """The existing standard sample list of ``split`` and ``horizon`` (the older test-split name too), or None."""
+    path = eval_samples_path(dataset_dir, split, horizon)
+    if path.is_file():
+        return path
+    legacy = legacy_eval_samples_path(dataset_dir, horizon)
+    if split == "test" and legacy.is_file():
+        return legacy
+    return None
+
+
+def samples_split(meta: dict) -> str | None:
+    """The split a sample list was drawn from, as its meta records it (eval's or `data samples`' form)."""
+    split = meta.get("split", meta.get("config", {}).get("split") if isinstance(meta.get("config"), dict) else None)
+    return split if isinstance(split, str) else None
+
+
+def check_samples_for_split(path: Path, samples: list[EvalSample], meta: dict, trajectories: SplitView) -> None:
+    """DataError unless every trajectory a sample list names is in ``trajectories``' split."""
+    made_for = samples_split(meta)
+    names = set(trajectories.names)
+    foreign = sorted({s.traj for s in samples if s.traj not in names} | {d[0] for s in samples for d in s.distractors if d[0] not in names})
+    if (made_for is not None and made_for != trajectories.split) or foreign:
+        what = f"was drawn from split {made_for!r}" if made_for else "names trajectories"
+        raise DataError(
+            f"{path}: the sample list {what} and cannot score split {trajectories.split!r}"
+            + (f" ({len(foreign)} of its trajectories are not in that split, e.g. {foreign[:3]})" if foreign else "")
+            + f"; give --samples a list of that split, or leave --samples out to use the dataset's "
+            f"eval_samples_{trajectories.split}_h{{H}}.json"
+        )
+
+
 def write_eval_samples(path: Path, samples: list[EvalSample], meta: dict) -> None:
     atomic_write_json(Path(path), {"meta": meta, "samples": [asdict(s) for s in samples]})
 
@@ -430,6 +473,8 @@ def read_eval_samples(path: Path) -> tuple[list[EvalSample], dict]:
         raise FileNotFoundError(f"{path}: no such sample list") from None
     except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
         raise DataError(f"{path}: not a valid sample list ({type(exc).__name__}: {exc})") from None
+    if not samples:
+        raise DataError(f"{path}: the sample list has no samples; delete it, or write it again with `lwmnav data samples`")
     return samples, data.get("meta", {})
 
 

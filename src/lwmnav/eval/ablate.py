@@ -203,7 +203,7 @@ def _row(label: str, rec: dict, limit: int) -> list[str]:
 
     m = rec["evals"][str(limit)]["metrics"]
     deg = 180 / math.pi
-    return [label, f"{m['pe']:.3f}", f"{m['oe'] * deg:.1f}", f"{100 * m['acc3']:.1f}", f"{100 * m['acc5']:.1f}", f"{m['pe_shuffled']:.3f}",
+    return [label, f"{m['pe']:.3f}", f"{m['oe'] * deg:.1f}", *("—" if m[k] is None else f"{100 * m[k]:.1f}" for k in ("acc3", "acc5")), f"{m['pe_shuffled']:.3f}",
             f"{m['score_ms_per_sample']:.1f}", str(rec["train"]["steps"]), f"{rec['train_wall_seconds'] / 60:.1f}", str(m["samples"]),
             str(rec["settings"]["seed"])]
 

@@ -37,7 +37,7 @@ class EvalPolicyConfig:
 
     checkpoint: str = field("", help="policy run folder (`lwmnav train policy`, `train bc`, `train nomad`)")
     dataset: str = field("", help="dataset folder (its test split is scored)")
-    samples: str = field("", help="sample list JSON (default: DATASET/eval_samples_h{H}.json, shared with `eval wm`)")
+    samples: str = field("", help="sample list JSON (default: DATASET/eval_samples_{split}_h{H}.json, shared with `eval wm`)")
     horizon: int = field(16, help="horizon of the default sample list (the world model's H)")
     split: str = field("test", help="split to score")
     gap_min: int = field(5, help="smallest goal gap, when the sample list is made here")

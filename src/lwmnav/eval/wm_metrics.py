@@ -23,12 +23,16 @@ from lwmnav.data.dataset import (
     EvalSample,
     LabeledTrajectories,
     NavDataset,
+    check_samples_for_split,
+    eval_samples_path,
+    find_eval_samples,
     goal_pose_in_robot_frame,
     make_eval_samples,
     read_eval_samples,
     write_eval_samples,
 )
 from lwmnav.data.loader import ImageConfig, load_image, to_tensor
+from lwmnav.data.trajectory import DataError
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.world_model import LABEL_EPS
 
@@ -52,7 +56,7 @@ class EvalWMConfig:
 
     checkpoint: str = field("", help="world-model run folder (from `lwmnav train wm`)")
     dataset: str = field("", help="dataset folder (its test split is scored)")
-    samples: str = field("", help="sample list JSON (default: DATASET/eval_samples_h{H}.json, written if missing)")
+    samples: str = field("", help="sample list JSON (default: DATASET/eval_samples_{split}_h{H}.json, written if missing)")
     split: str = field("test", help="split to score")
     gap_min: int = field(5, help="smallest goal gap, when the sample list is made here")
     gap_max: int = field(0, help="largest goal gap, when the sample list is made here (0: the horizon)")
@@ -88,7 +92,8 @@ def by_goal_bearing(goals: np.ndarray, values: dict[str, list[float]]) -> list[d
     Where the goal is out of view (or behind), the goal image shares little or nothing
     with the observation and only a model that knows the place can locate it; this shows
     how much of an error comes from those samples. ``goals``: [N, 3] in the observation's
-    robot frame. A bin without samples has None for every value.
+    robot frame. A value that is NaN for a sample (an ACC without its full candidate set) is
+    left out of that value's mean; a bin without samples, or without a defined value, has None.
     """
     bearing = np.degrees(np.abs(np.arctan2(goals[:, 1], goals[:, 0])))
     bins = list(zip(BEARING_EDGES_DEG[:-1], BEARING_EDGES_DEG[1:]))
@@ -96,9 +101,16 @@ def by_goal_bearing(goals: np.ndarray, values: dict[str, list[float]]) -> list[d
     for (lo, hi), k in zip(bins, bin_members(bearing, bins)):
         row = {"bearing_deg": [lo, hi], "samples": int(k.sum())}
         for name, v in values.items():
-            row[name] = float(np.asarray(v)[k].mean()) if k.any() else None
+            row[name] = defined_mean(np.asarray(v, dtype=np.float64)[k])
         out.append(row)
     return out
+
+
+def defined_mean(values: Sequence[float]) -> float | None:
+    """Mean of the non-NaN values; None when there is none (never a number that means nothing)."""
+    v = np.asarray(values, dtype=np.float64)
+    v = v[~np.isnan(v)]
+    return float(v.mean()) if v.size else None
 
 
 def bearing_table(rows: list[dict], columns: dict[str, str]) -> str:
@@ -169,6 +181,17 @@ def acc_sequences(trajs: LabeledTrajectories, sample: EvalSample, horizon: int) 
     return np.stack([w for w, _ in seqs]), np.stack([m for _, m in seqs])
 
 
+def padded_acc_sequences(trajs: LabeledTrajectories, sample: EvalSample, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`acc_sequences` padded to 5 with all-invalid sequences, so that samples with fewer
+    distractors batch with the others (their padding never counts: see the ACC rows)."""
+    wp, mask = acc_sequences(trajs, sample, horizon)
+    missing = 5 - len(wp)
+    if missing:
+        wp = np.concatenate([wp, np.zeros((missing, horizon, 3))])
+        mask = np.concatenate([mask, np.zeros((missing, horizon), dtype=bool)])
+    return wp, mask
+
+
 def prior_index(candidates: np.ndarray, trajs: LabeledTrajectories, horizon: int, gap_min: int, gap_max: int, seed: int) -> tuple[int, int]:
     """The single (i, j) closest to the goal on average over half-A samples (no images used)."""
     samples = make_eval_samples(trajs, horizon, stride=3, gap_min=gap_min, gap_max=gap_max, seed=seed + 17, num_distractors=0)
@@ -206,6 +229,8 @@ def evaluate_world_model(
     cand = candidates.sequences
     horizon = candidates.horizon
     cand_t = torch.from_numpy(cand).float()
+    if not samples:
+        raise DataError("the sample list is empty: nothing to score (make it again with `lwmnav data samples`)")
     gaps = [s.gap for s in samples]
     if max(gaps) > horizon:
         raise ValueError(f"sample list has goal gaps up to {max(gaps)} but the candidates' horizon is {horizon}")
@@ -227,7 +252,7 @@ def evaluate_world_model(
         scores = model.score(obs, goal, cand_t).float().numpy()
         score_seconds += time.perf_counter() - t0
         scores_shuffled = model.score(obs, shuffled, cand_t).float().numpy()
-        acc_wp, acc_mask = zip(*(acc_sequences(trajs, s, horizon) for s in batch))
+        acc_wp, acc_mask = zip(*(padded_acc_sequences(trajs, s, horizon) for s in batch))
         acc_scores = model.score(obs, goal, torch.from_numpy(np.stack(acc_wp)).float()).float().numpy()
         for k, s in enumerate(batch):
             g = goal_pose_in_robot_frame(trajs.by_name(s.traj), s.t, s.goal)
@@ -249,11 +274,23 @@ def evaluate_world_model(
                 rows["oe" + key].append(oe)
             seq_scores = np.where(acc_mask[k], acc_scores[k], -np.inf).max(axis=1)
             # Strictly highest: a tie (e.g. NWM's unscored −inf steps everywhere) is not a success.
-            rows["acc3"].append(float(seq_scores[0] > np.max(seq_scores[1:3], initial=-np.inf)))
-            rows["acc5"].append(float(seq_scores[0] > np.max(seq_scores[1:5], initial=-np.inf)))
+            # A sample without its 2 (ACC3) or 4 (ACC5) distractors would win against nothing:
+            # NaN, left out of the mean (a test split of one trajectory has none).
+            n_seq = 1 + len(s.distractors[:4])
+            rows["acc3"].append(float(seq_scores[0] > seq_scores[1:3].max()) if n_seq >= 3 else float("nan"))
+            rows["acc5"].append(float(seq_scores[0] > seq_scores[1:5].max()) if n_seq >= 5 else float("nan"))
             finite = np.isfinite(scores[k].ravel())  # NWM scores only some steps
             rows["spearman"].append(_spearman(scores[k].ravel()[finite], -np.log(d.ravel()[finite] + LABEL_EPS)))
-    metrics = {k: float(np.mean(v)) for k, v in rows.items()}
+    metrics = {k: float(np.mean(v)) for k, v in rows.items() if k not in ("acc3", "acc5")}
+    for k in ("acc3", "acc5"):
+        metrics[k] = defined_mean(rows[k])
+        metrics[f"{k}_samples"] = int(np.count_nonzero(~np.isnan(rows[k])))
+        excluded = len(scored) - metrics[f"{k}_samples"]
+        if excluded:
+            need = 2 if k == "acc3" else 4
+            print(f"eval wm: {excluded} of {len(scored)} sample(s) have fewer than {need} distractors and are left out of "
+                  f"{k.upper()}" + ("" if metrics[k] is not None else f", so {k.upper()} is not reported")
+                  + " (distractors come from other trajectories of the split: use a split with more trajectories)")
     metrics["pe_median"] = float(np.median(rows["pe"]))
     metrics["by_goal_bearing"] = by_goal_bearing(np.asarray(goals), {k: rows[k] for k in ("pe", "pe_oracle", "pe_prior", "acc3", "acc5")})
     metrics["samples"] = len(scored)
@@ -261,6 +298,11 @@ def evaluate_world_model(
     metrics["seconds"] = time.perf_counter() - start
     metrics["score_ms_per_sample"] = 1000 * score_seconds / len(scored)
     return metrics
+
+
+def percent_or_absent(value: float | None) -> str:
+    """An ACC as a percentage, or "—" when no sample had its full candidate set."""
+    return "—" if value is None else f"{100 * value:.1f} %"
 
 
 def markdown_table(metrics: dict, name: str) -> str:
@@ -274,9 +316,13 @@ def markdown_table(metrics: dict, name: str) -> str:
         f"| random candidate | {metrics['pe_random']:.3f} | {metrics['oe_random'] * deg:.1f} |",
         f"| oracle (best in set) | {metrics['pe_oracle']:.3f} | {metrics['oe_oracle'] * deg:.1f} |",
         "",
-        f"ACC3 {100 * metrics['acc3']:.1f} % (chance 33.3 %), ACC5 {100 * metrics['acc5']:.1f} % (chance 20 %), "
+        f"ACC3 {percent_or_absent(metrics['acc3'])} (chance 33.3 %), ACC5 {percent_or_absent(metrics['acc5'])} (chance 20 %), "
         f"Spearman(C, −log d) {metrics['spearman']:.3f}, {metrics['samples']} samples",
     ]
+    for k in ("acc3", "acc5"):
+        counted = metrics.get(f"{k}_samples", metrics["samples"])
+        if counted < metrics["samples"]:
+            lines.append(f"{k.upper()} over {counted} of {metrics['samples']} samples (the others lack their distractors)")
     if metrics.get("by_goal_bearing"):
         columns = {"pe": "PE (m)", "pe_oracle": "oracle PE (m)", "pe_prior": "prior PE (m)", "acc3": "ACC3 (%)", "acc5": "ACC5 (%)"}
         lines += ["", "By the goal's bearing from the observation (a 90° camera sees up to 45°):", "",
@@ -288,12 +334,15 @@ def standard_samples(cfg, ds: NavDataset, horizon: int) -> tuple[list[EvalSample
     """The fixed test sample list (SPEC §3) that every evaluation of a dataset shares.
 
     ``cfg`` names ``samples``, ``dataset``, ``split``, ``gap_min``, ``gap_max``, ``stride``
-    and ``seed``; the list is DATASET/eval_samples_h{H}.json unless ``samples`` names one,
-    and is written there the first time.
+    and ``seed``; the list is DATASET/eval_samples_{split}_h{H}.json (for the test split, the
+    older eval_samples_h{H}.json when only that exists) unless ``samples`` names one, and is
+    written there the first time. A list drawn from another split is refused.
     """
-    path = Path(cfg.samples) if cfg.samples else Path(cfg.dataset) / f"eval_samples_h{horizon}.json"
+    found = find_eval_samples(cfg.dataset, cfg.split, horizon)
+    path = Path(cfg.samples) if cfg.samples else (found or eval_samples_path(cfg.dataset, cfg.split, horizon))
     if path.is_file():
-        samples, _ = read_eval_samples(path)
+        samples, meta = read_eval_samples(path)
+        check_samples_for_split(path, samples, meta, ds.poses_for_evaluation(cfg.split))
         return samples, path
     gap_max = cfg.gap_max or horizon
     samples = make_eval_samples(ds.poses_for_evaluation(cfg.split), horizon, cfg.stride, min(cfg.gap_min, gap_max), gap_max, cfg.seed)

@@ -7,10 +7,13 @@ Every subcommand takes its config as a dataclass: ``--config PRESET.yaml`` then
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
-from typing import Callable
+from dataclasses import dataclass
+from typing import Any, Callable
 
-from lwmnav.config import ConfigError, add_config_arguments, config_from_args
+from lwmnav.config import add_config_arguments, config_from_args
+from lwmnav.errors import LwmnavError
 
 
 def _config_command(group: argparse._SubParsersAction, name: str, help: str, config: type, func) -> argparse.ArgumentParser:
@@ -139,62 +142,83 @@ def _cmd_actions_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+@dataclass(frozen=True)
+class TrainCommand:
+    """One `lwmnav train NAME`: its run config (``module:Class``), the function that trains it
+    (``module:function``, or a callable taking the run) and what it prints after the summary."""
+
+    name: str
+    help: str
+    run: str
+    train: str | Callable[[Any], dict]
+    report: Callable[[Any, dict], None] | None = None
+
+
+def _report_encoder(run: Any, summary: dict) -> None:
+    print(f"encoder weights: {summary['encoder_file']} (use it as --model.encoder.weights)")
+
+
+def _train_grpo(run: Any) -> dict:
+    from pathlib import Path
+
+    from lwmnav.config import load_yaml
+    from lwmnav.eval.policy_metrics import true_pe_tracker
+    from lwmnav.train.grpo import train_grpo
+    from lwmnav.train.policy import POLICY_CONFIG_FILE
+
+    horizon = load_yaml(Path(run.policy) / POLICY_CONFIG_FILE)["horizon"]  # train_grpo loads the weights
+    evaluate = true_pe_tracker(run.data.dataset, horizon, run.eval.samples) if run.eval.samples else None
+    return train_grpo(run, evaluate)
+
+
+def _report_grpo(run: Any, summary: dict) -> None:
+    if summary.get("eval"):
+        first, last = summary["eval"][0], summary["eval"][-1]
+        print(f"  true PE on {run.eval.samples} test samples: {first['true_pe']:.3f} m at step {first['step']} → "
+              f"{last['true_pe']:.3f} m at step {last['step']}")
+
+
+TRAIN_COMMANDS = [
+    TrainCommand("encoder", "pretrain a from-scratch encoder on unlabeled frames (masked image / cross-view completion)",
+                 "lwmnav.train.encoder:EncoderPretrainRun", "lwmnav.train.encoder:pretrain_encoder", _report_encoder),
+    TrainCommand("wm", "train a latent world model with counterfactual sequences (SPEC §2)",
+                 "lwmnav.train.wm:WMTrainRun", "lwmnav.train.wm:train_world_model"),
+    TrainCommand("dino-wm", "train the DINO-WM baseline: frozen pretrained encoder, next-feature predictor (SPEC §4)",
+                 "lwmnav.train.wm_baselines:DinoWMTrainRun", "lwmnav.train.wm_baselines:train_dino_wm"),
+    TrainCommand("nwm", "train the scaled-down NWM baseline: a conditional diffusion transformer of future frames (SPEC §4)",
+                 "lwmnav.train.wm_baselines:NWMTrainRun", "lwmnav.train.wm_baselines:train_nwm"),
+    TrainCommand("policy", "train the LWM token policy on a labels file (SPEC §5)",
+                 "lwmnav.train.policy:PolicyTrainRun", "lwmnav.train.policy:train_policy"),
+    TrainCommand("grpo", "reinforce a token policy inside a frozen world model (SPEC §6)",
+                 "lwmnav.train.grpo:GRPORun", _train_grpo, _report_grpo),
+    TrainCommand("bc", "train the BC (ViNT/GNM-like) baseline on half A's true actions (SPEC §5)",
+                 "lwmnav.train.baselines:BCTrainRun", "lwmnav.train.baselines:train_bc"),
+    TrainCommand("nomad", "train the NoMaD baseline (goal-masked diffusion policy) on half A's true actions (SPEC §5)",
+                 "lwmnav.train.baselines:NoMaDTrainRun", "lwmnav.train.baselines:train_nomad"),
+]
+
+
+def _resolve(target: str) -> Any:
+    module, name = target.split(":")
+    return getattr(importlib.import_module(module), name)
+
+
 def _train_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.train.wm import WMTrainRun
-
-    from lwmnav.train.encoder import EncoderPretrainRun
-    from lwmnav.train.wm_baselines import DinoWMTrainRun, NWMTrainRun
-    from lwmnav.train.baselines import BCTrainRun, NoMaDTrainRun
-    from lwmnav.train.grpo import GRPORun
-    from lwmnav.train.policy import PolicyTrainRun
-
     train = sub.add_parser("train", help="train world models and policies (torchrun-ready)")
     tsub = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
-    _config_command(tsub, "encoder", "pretrain a from-scratch encoder on unlabeled frames (masked image / cross-view completion)",
-                    EncoderPretrainRun, _cmd_train_encoder)
-    _config_command(tsub, "wm", "train a latent world model with counterfactual sequences (SPEC §2)", WMTrainRun, _cmd_train_wm)
-    _config_command(tsub, "dino-wm", "train the DINO-WM baseline: frozen pretrained encoder, next-feature predictor (SPEC §4)",
-                    DinoWMTrainRun, _cmd_train_dino_wm)
-    _config_command(tsub, "nwm", "train the scaled-down NWM baseline: a conditional diffusion transformer of future frames (SPEC §4)",
-                    NWMTrainRun, _cmd_train_nwm)
-    _config_command(tsub, "policy", "train the LWM token policy on a labels file (SPEC §5)", PolicyTrainRun, _cmd_train_policy)
-    _config_command(tsub, "grpo", "reinforce a token policy inside a frozen world model (SPEC §6)", GRPORun, _cmd_train_grpo)
-    _config_command(tsub, "bc", "train the BC (ViNT/GNM-like) baseline on half A's true actions (SPEC §5)", BCTrainRun, _cmd_train_bc)
-    _config_command(tsub, "nomad", "train the NoMaD baseline (goal-masked diffusion policy) on half A's true actions (SPEC §5)",
-                    NoMaDTrainRun, _cmd_train_nomad)
+    for command in TRAIN_COMMANDS:
+        parser = _config_command(tsub, command.name, command.help, _resolve(command.run), _cmd_train)
+        parser.set_defaults(train_command_spec=command)
 
 
-def _cmd_train_encoder(args: argparse.Namespace) -> int:
-    from lwmnav.train.encoder import EncoderPretrainRun, pretrain_encoder
-
-    run = config_from_args(EncoderPretrainRun, args)
-    summary = pretrain_encoder(run)
+def _cmd_train(args: argparse.Namespace) -> int:
+    command: TrainCommand = args.train_command_spec
+    run = config_from_args(_resolve(command.run), args)
+    train = _resolve(command.train) if isinstance(command.train, str) else command.train
+    summary = train(run)
     _print_train_summary(run.train.out, summary)
-    print(f"encoder weights: {summary['encoder_file']} (use it as --model.encoder.weights)")
-    return 0
-
-
-def _cmd_train_dino_wm(args: argparse.Namespace) -> int:
-    from lwmnav.train.wm_baselines import DinoWMTrainRun, train_dino_wm
-
-    run = config_from_args(DinoWMTrainRun, args)
-    _print_train_summary(run.train.out, train_dino_wm(run))
-    return 0
-
-
-def _cmd_train_nwm(args: argparse.Namespace) -> int:
-    from lwmnav.train.wm_baselines import NWMTrainRun, train_nwm
-
-    run = config_from_args(NWMTrainRun, args)
-    _print_train_summary(run.train.out, train_nwm(run))
-    return 0
-
-
-def _cmd_train_wm(args: argparse.Namespace) -> int:
-    from lwmnav.train.wm import WMTrainRun, train_world_model
-
-    run = config_from_args(WMTrainRun, args)
-    _print_train_summary(run.train.out, train_world_model(run))
+    if command.report is not None:
+        command.report(run, summary)
     return 0
 
 
@@ -206,51 +230,8 @@ def _print_train_summary(out: str, s: dict) -> None:
         + (f"{s['parameters'] / 1e6:.2f} M parameters, " if "parameters" in s else "")
         + f"{s['train_samples']} training samples"
         + (" — stopped at the time limit" if s["stopped_early"] else "")
+        + (f", {s['bad_frames']} unreadable frame(s) skipped" if s.get("bad_frames") else "")
     )
-
-
-def _cmd_train_policy(args: argparse.Namespace) -> int:
-    from lwmnav.train.policy import PolicyTrainRun, train_policy
-
-    run = config_from_args(PolicyTrainRun, args)
-    _print_train_summary(run.train.out, train_policy(run))
-    return 0
-
-
-def _cmd_train_grpo(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from lwmnav.config import load_yaml
-    from lwmnav.eval.policy_metrics import true_pe_tracker
-    from lwmnav.train.grpo import GRPORun, train_grpo
-    from lwmnav.train.policy import POLICY_CONFIG_FILE
-
-    run = config_from_args(GRPORun, args)
-    horizon = load_yaml(Path(run.policy) / POLICY_CONFIG_FILE)["horizon"]  # train_grpo loads the weights
-    evaluate = true_pe_tracker(run.data.dataset, horizon, run.eval.samples) if run.eval.samples else None
-    s = train_grpo(run, evaluate)
-    _print_train_summary(run.train.out, s)
-    if s.get("eval"):
-        first, last = s["eval"][0], s["eval"][-1]
-        print(f"  true PE on {run.eval.samples} test samples: {first['true_pe']:.3f} m at step {first['step']} → "
-              f"{last['true_pe']:.3f} m at step {last['step']}")
-    return 0
-
-
-def _cmd_train_bc(args: argparse.Namespace) -> int:
-    from lwmnav.train.baselines import BCTrainRun, train_bc
-
-    run = config_from_args(BCTrainRun, args)
-    _print_train_summary(run.train.out, train_bc(run))
-    return 0
-
-
-def _cmd_train_nomad(args: argparse.Namespace) -> int:
-    from lwmnav.train.baselines import NoMaDTrainRun, train_nomad
-
-    run = config_from_args(NoMaDTrainRun, args)
-    _print_train_summary(run.train.out, train_nomad(run))
-    return 0
 
 
 def _label_commands(sub: argparse._SubParsersAction) -> None:
@@ -455,6 +436,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="lwmnav",
         description="Visual robot navigation with latent world models.",
     )
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of input errors too (anywhere on the command line; other errors always show it)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for register in COMMAND_GROUPS:
         register(sub)
@@ -467,12 +450,18 @@ REPORT_COMMANDS = ("run", "grpo", "nav", "-h", "--help")
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     if len(argv) > 1 and argv[0] == "report" and argv[1] not in REPORT_COMMANDS:
         argv.insert(1, "run")  # `lwmnav report RUN_DIR` is `lwmnav report run RUN_DIR`
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, ValueError, FileNotFoundError, PermissionError) as exc:
+    except (LwmnavError, FileNotFoundError, PermissionError) as exc:
+        # Input the user can fix (a config value, a dataset or run file, a path): one line.
+        # Any other exception is a bug and keeps its traceback.
+        if debug:
+            raise
         print(f"lwmnav: error: {exc}", file=sys.stderr)
         return 2
 

@@ -320,7 +320,7 @@ def load_pose_pretrainer(run_dir: str | Path, device: str = "cpu") -> PosePretra
         raise FileNotFoundError(f"{path}: not an encoder pretraining run folder (no config.yaml)")
     run = from_dict(EncoderPretrainRun, load_yaml(path))
     if run.pretrain.objective != "relative_pose":
-        raise ValueError(f"{run_dir}: pretrained with {run.pretrain.objective!r}, which has no pose head (relative_pose has)")
+        raise ConfigError(f"{run_dir}: pretrained with {run.pretrain.objective!r}, which has no pose head (relative_pose has)")
     model = PosePretrainer(run.encoder)
     load_weights(model, Path(run_dir) / MODEL_FILE)
     return model.to(device).eval()

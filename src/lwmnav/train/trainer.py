@@ -385,7 +385,7 @@ class EpochSampler(torch.utils.data.Sampler):
         self.size, self.seed, self.rank, self.world, self.shuffle = size, seed, rank, world, shuffle
         self.per_rank = size // world
         if self.per_rank == 0:
-            raise ValueError(f"{size} samples cannot be shared by {world} processes")
+            raise ConfigError(f"{size} training samples cannot be shared by {world} processes")
         self.epoch, self.offset = 0, 0
 
     def set_position(self, epoch: int, offset: int) -> None:

@@ -116,3 +116,20 @@ def test_event_head_config_pairs_with_its_loss(tmp_path):
                    loss=WMLossConfig(event_weight=0.0), train=TrainConfig(out=str(tmp_path / "run")))
     with pytest.raises(ConfigError, match="contact_weight"):
         WorldModelConfig(contact_weight=-1.0)
+
+
+def test_grpo_reward_subtracts_the_contact_risk_at_the_last_step():
+    from lwmnav.train.grpo import GRPOLoss
+
+    model = tiny_events().eval()
+    obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
+    wp = torch.randn(2, 3, 4, 3)  # 3 sequences of 4 steps each, shorter than the horizon 6
+    lengths = torch.tensor([[4, 2, 1], [3, 4, 4]])
+    loss = GRPOLoss(model, reference=torch.nn.Identity(), cfg=None, seed=0)
+    rewards = loss.rewards(obs, goal, wp, lengths)
+    padded = torch.cat([wp, wp[:, :, -1:].expand(-1, -1, 2, -1)], dim=2)
+    c, p = model.score_events(obs, goal, padded)
+    expected = contact_aware(c, p, 1.0).gather(2, (lengths - 1)[..., None])[..., 0]
+    torch.testing.assert_close(rewards, expected, atol=1e-5, rtol=1e-5)
+    model.cfg.contact_weight = 0.0
+    torch.testing.assert_close(loss.rewards(obs, goal, wp, lengths), c.gather(2, (lengths - 1)[..., None])[..., 0], atol=1e-5, rtol=1e-5)

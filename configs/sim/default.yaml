@@ -14,3 +14,11 @@ keyframe_spacing_m: 0.2
 camera_height_m: 0.5
 fov_deg: 90.0
 robot_radius_m: 0.25
+# Contacts and recoveries (SPEC §9), as RECON's robot bumps into things: half the legs drive
+# into a wall or landmark ahead, touch it, back up 0.4 m and turn away; 30 % are driven with
+# 3x the steering noise while the controller keeps correcting (DART). Every keyframe carries
+# the `collision` flag. Measured on world 0: 29 contact keyframes and 56 keyframes within
+# 0.1 m of an obstacle per 1 608, against 0 and 0 without (8 trajectories of 40 m).
+explore:
+  bump_share: 0.5
+  perturb_share: 0.3

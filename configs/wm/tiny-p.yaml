@@ -17,7 +17,11 @@ model:
   discriminator_layers: 2
   heads: 4
   ffn: 512
-loss: {kind: mse_log}
+  # The contact event head (SPEC §9), trained on the collision flags of the demo's dataset;
+  # plans and the GRPO reward maximise C + 1.0 * log(1 - p + 0.001).
+  event_head: true
+  contact_weight: 1.0
+loss: {kind: mse_log, event_weight: 1.0}
 train:
   # ~25 min on 2 cores: measured 49 samples/s with the loader on the demo dataset
   epochs: 8

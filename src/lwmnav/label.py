@@ -44,7 +44,7 @@ class LabelConfig:
         "world_model", help="world_model: the model's best candidate; true_poses: the upper bound from the split's poses"
     )
     tokenizer: str = field("", help="token vocabulary file (default: WORLD_MODEL/tokenizer.safetensors)")
-    gap_min: int = field(5, help="smallest goal gap in keyframes")
+    gap_min: int = field(1, help="smallest goal gap in keyframes (1: the last metre before a goal is in the data)")
     gap_max: int = field(0, help="largest goal gap in keyframes (0: the candidates' horizon)")
     stride: int = field(1, help="take an observation every `stride` keyframes")
     max_pairs: int = field(0, help="label at most this many pairs, evenly spread (0: all)")
@@ -138,7 +138,7 @@ def _select_pairs(pairs: UnlabeledPairs, max_pairs: int) -> np.ndarray:
 
 def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     """Write the labels file; returns a summary (also written as a JSON beside it)."""
-    from tqdm import tqdm
+    from lwmnav.progress import progress
 
     from lwmnav.io import atomic_write_json
     from lwmnav.train.vocabulary import CANDIDATES_FILE
@@ -199,7 +199,7 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
 
     truth = ds.poses_for_evaluation(cfg.split) if cfg.source == "true_poses" else None
     cand_t = torch.from_numpy(candidates.sequences).float() if candidates is not None else None
-    bar = tqdm(total=len(selected), initial=done, desc="label", unit="pair", disable=not progress)
+    bar = progress(total=len(selected), initial=done, desc="label", unit="pair", disable=not progress)
     while done < len(selected):
         stop = min(len(selected), done + cfg.chunk)
         for lo in range(done, stop, cfg.batch_size):

@@ -45,6 +45,9 @@ def render_frame(x: float, y: float, yaw: float, size: tuple[int, int]) -> np.nd
     return (np.stack([r, g, b], axis=-1) * 255).astype(np.uint8)
 
 
+WALL_M = 6.0
+
+
 def write_synthetic_dataset(
     root: Path,
     num_trajectories: int = 6,
@@ -52,14 +55,18 @@ def write_synthetic_dataset(
     image_size: tuple[int, int] = (64, 64),
     seed: int = 0,
     spacing: float = 0.2,
+    collision: bool = True,
 ) -> Path:
+    """``collision``: flag the keyframes outside a 12 m square as contacts (SPEC §9), so the
+    event head has labels to train on; the frames show no wall."""
     root = Path(root)
     rng = np.random.default_rng(seed)
     for k in range(num_trajectories):
         n = int(rng.integers(max(2, length // 2), length + 1)) if k % 3 == 2 else length
         position, yaw = smooth_drive(rng, n, spacing)
         frames = (render_frame(px, py, pyaw, image_size) for (px, py), pyaw in zip(position, yaw))
-        write_trajectory(root / f"traj_{k:03d}", frames, position, yaw)
+        contact = (np.abs(position) > WALL_M).any(axis=1) if collision else None
+        write_trajectory(root / f"traj_{k:03d}", frames, position, yaw, collision=contact)
     write_manifest(
         root,
         DatasetManifest(

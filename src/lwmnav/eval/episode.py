@@ -43,7 +43,19 @@ import numpy as np
 
 from lwmnav.actions import to_world_frame
 from lwmnav.config import ConfigError, field, to_dict
-from lwmnav.eval.nav_metrics import draw_episode, length_bins, length_table, markdown_table, nav_metrics, sr_by_length
+from lwmnav.eval.nav_metrics import (
+    FAILURE_NOTE,
+    draw_episode,
+    failure_table,
+    failure_taxonomy,
+    length_bins,
+    length_table,
+    markdown_table,
+    nav_metrics,
+    sight_metrics,
+    sight_table,
+    sr_by_length,
+)
 from lwmnav.eval.navigators import Navigator, build_navigator
 from lwmnav.eval.wm_metrics import Precision, check_precision
 from lwmnav.io import atomic_write_json, atomic_write_text
@@ -475,7 +487,7 @@ def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) ->
 def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[str, Any]:
     """Run every navigator on the same episodes; write ``nav.json``, ``nav.md`` and maps into
     ``cfg.out``; print the table. Returns what ``nav.json`` holds."""
-    from tqdm import tqdm
+    from lwmnav.progress import progress
 
     if not navigators:
         raise ValueError("no navigators to evaluate")
@@ -483,7 +495,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
     out = Path(cfg.out)
     episodes = nav_episodes(cfg)
     records: dict[str, list[EpisodeRecord | None]] = {name: [None] * len(episodes) for name in navigators}
-    bar = tqdm(total=len(episodes) * len(navigators), desc="eval nav", unit="episode", disable=not cfg.progress)
+    bar = progress(total=len(episodes) * len(navigators), desc="eval nav", unit="episode", disable=not cfg.progress)
     # World by world: the shared MiniWorld scene is rebuilt only when the world changes.
     order = sorted(range(len(episodes)), key=lambda k: (k % cfg.worlds, k))
     for w in range(cfg.worlds):
@@ -509,6 +521,8 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
         "navigators": list(navigators),
         "metrics": metrics,
         "sr_by_length": {name: sr_by_length(recs, length_bins(cfg)) for name, recs in done.items()},
+        "by_sight": {name: sight_metrics(recs) for name, recs in done.items()},
+        "failures": {name: failure_taxonomy(recs) for name, recs in done.items()},
         "episodes": [
             {"episode": k, "world_seed": ep.world_seed, "index": ep.index, "start": ep.start.tolist(), "goal": ep.goal.tolist(),
              "shortest_path_m": ep.shortest_path_m, "subgoals": ep.subgoals.tolist()}
@@ -527,8 +541,13 @@ def _write_nav_markdown(cfg: NavConfig, result: Mapping[str, Any], path: Path) -
     """nav.md from what nav.json holds; returns the main table."""
     table = markdown_table(result["metrics"], route=cfg.subgoal_spacing_m > 0)
     seeds = sorted({e["world_seed"] for e in result["episodes"]})
+    diagnosis = ""
+    if "by_sight" in result:
+        diagnosis = ("Goal in line of sight at the start, occluded, and all episodes:\n\n" + sight_table(result["by_sight"]) + "\n\n"
+                     + "Failed episodes by class:\n\n" + failure_table(result["failures"]) + "\n\n" + FAILURE_NOTE + "\n\n")
     atomic_write_text(path, "# Closed-loop navigation\n\n" + table + "\n\n"
                       + "SR (%) by shortest-path length:\n\n" + length_table(result["sr_by_length"]) + "\n\n"
+                      + diagnosis
                       + "\n".join(_summary_lines(cfg, seeds, result["maps"])) + "\n")
     return table
 
@@ -553,10 +572,19 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
                    for name in result["navigators"]}
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{path}: not a readable nav.json of `lwmnav eval nav` ({type(exc).__name__}: {exc})") from None
+    worlds: dict[int, World] = {}
+    for recs in records.values():
+        for r in recs:
+            if r.goal_in_sight is None:  # older than the mark: the world's geometry gives it
+                world = worlds.setdefault(r.world_seed, generate_world(r.world_seed, cfg.world))
+                r.goal_in_sight = world.line_of_sight(r.start, r.goal)
     for name, recs in records.items():
         old = result["metrics"].get(name, {})
         result["metrics"][name] = {**nav_metrics(recs), **{k: old[k] for k in ("step_ms_median", "step_ms_p90") if k in old}}
     result["sr_by_length"] = {name: sr_by_length(recs, length_bins(cfg)) for name, recs in records.items()}
+    result["by_sight"] = {name: sight_metrics(recs) for name, recs in records.items()}
+    result["failures"] = {name: failure_taxonomy(recs) for name, recs in records.items()}
+    result["records"] = [r.to_json() for recs in records.values() for r in recs]
     atomic_write_json(path, result)
     print(_write_nav_markdown(cfg, result, path.with_name("nav.md")))
     return result

@@ -54,6 +54,94 @@ def nav_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
     }
 
 
+#: a failed episode ended within this distance of the goal at some control step: "near goal"
+NEAR_GOAL_M = 1.0
+#: a failed episode whose last step ended in contact, or that spent at least this share of its
+#: steps in contact, is "pinned"
+PINNED_STEP_SHARE = 0.5
+#: failure classes in the order they are tested: the first that applies names the failure
+FAILURE_KINDS = ("pinned", "near_goal", "out_of_view", "wandered")
+SIGHT_CLASSES = ("in_sight", "occluded", "all")
+
+
+def failure_kind(record: EpisodeRecord) -> str | None:
+    """Why an episode failed (None for a success), the first that applies of:
+
+    - ``pinned``: the last control step ended against an obstacle, or ≥ PINNED_STEP_SHARE of
+      the steps did;
+    - ``near_goal``: timed out after coming within NEAR_GOAL_M of the goal;
+    - ``out_of_view``: the goal was hidden behind a wall or landmark at the start;
+    - ``wandered``: timed out away from a goal it could see from the start.
+    """
+    if record.success:
+        return None
+    if record.ended_in_contact or record.collision_steps >= PINNED_STEP_SHARE * max(record.steps, 1):
+        return "pinned"
+    closest = float(np.linalg.norm(np.asarray(record.path)[:, :2] - np.asarray(record.goal[:2]), axis=1).min())
+    if closest <= NEAR_GOAL_M:
+        return "near_goal"
+    if record.goal_in_sight is False:
+        return "out_of_view"
+    return "wandered"
+
+
+def failure_taxonomy(records: Sequence[EpisodeRecord]) -> dict[str, int]:
+    """Episodes per failure class (and ``failed`` in all) of one navigator."""
+    kinds = [failure_kind(r) for r in records]
+    return {"failed": sum(k is not None for k in kinds), **{kind: kinds.count(kind) for kind in FAILURE_KINDS}}
+
+
+def sight_metrics(records: Sequence[EpisodeRecord]) -> dict[str, dict[str, float | int | None]]:
+    """SR, SPL and share of control steps in contact for episodes whose goal was in line of
+    sight at the start, for those where it was hidden, and for all (None for an empty class;
+    records older than the line-of-sight mark count in ``all`` only)."""
+    groups = {
+        "in_sight": [r for r in records if r.goal_in_sight is True],
+        "occluded": [r for r in records if r.goal_in_sight is False],
+        "all": list(records),
+    }
+    out = {}
+    for name, recs in groups.items():
+        out[name] = {
+            "episodes": len(recs),
+            "sr": float(np.mean([r.success for r in recs])) if recs else None,
+            "spl": float(np.mean([r.spl for r in recs])) if recs else None,
+            "contact_step_fraction": float(np.mean([r.collision_steps / max(r.steps, 1) for r in recs])) if recs else None,
+        }
+    return out
+
+
+def sight_table(by_sight: Mapping[str, Mapping[str, Mapping[str, float | int | None]]]) -> str:
+    """SR / SPL / steps in contact per navigator, for goal in sight, occluded and all."""
+    first = next(iter(by_sight.values()))
+    heads = [f"{cls.replace('_', ' ')} ({first[cls]['episodes']} ep.): SR % / SPL / contact %" for cls in SIGHT_CLASSES]
+    lines = ["| navigator | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
+    for name, classes in by_sight.items():
+        cells = []
+        for cls in SIGHT_CLASSES:
+            m = classes[cls]
+            cells.append("—" if not m["episodes"] else f"{100 * m['sr']:.0f} / {m['spl']:.2f} / {100 * m['contact_step_fraction']:.0f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def failure_table(failures: Mapping[str, Mapping[str, int]]) -> str:
+    """Failed episodes per navigator by class (:func:`failure_kind`)."""
+    lines = ["| navigator | failed | pinned | near goal | goal out of view | wandered off |", "|---|---|---|---|---|---|"]
+    for name, f in failures.items():
+        lines.append(f"| {name} | {f['failed']} | " + " | ".join(str(f[k]) for k in FAILURE_KINDS) + " |")
+    return "\n".join(lines)
+
+
+FAILURE_NOTE = (
+    "Failure classes, the first that applies: *pinned* (the last control step ended against an obstacle, or at least "
+    f"{PINNED_STEP_SHARE:.0%} of the steps did); *near goal* (timed out after coming within {NEAR_GOAL_M:g} m); *goal out "
+    "of view* (a wall or landmark stood on the line from start to goal); *wandered off* (timed out away from a goal it "
+    "could see). Goal in sight / occluded: the line from start to goal crosses no wall or landmark (simulator geometry, "
+    "evaluation only)."
+)
+
+
 def length_bins(cfg: NavConfig) -> list[tuple[float, float]]:
     """The shortest-path-length bins: ``min_m``, the inner edges inside (min_m, max_m), ``max_m``."""
     edges = [cfg.min_m, *[e for e in cfg.length_edges_m if cfg.min_m < e < cfg.max_m], cfg.max_m]
@@ -121,7 +209,14 @@ def draw_episode(out: Path, k: int, world: World, episode: Episode, recs: Mappin
 
 
 __all__ = [
+    "FAILURE_KINDS",
+    "FAILURE_NOTE",
     "draw_episode",
+    "failure_kind",
+    "failure_table",
+    "failure_taxonomy",
+    "sight_metrics",
+    "sight_table",
     "length_bins",
     "length_table",
     "markdown_table",

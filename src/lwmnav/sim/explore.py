@@ -69,6 +69,16 @@ class ExploreConfig:
             shortcuts must keep this clearance.
         backoff_m: after a collision the robot reverses this far, straight, then replans
             (reversing moves away from whatever it drove into).
+        perturb_share: share of legs driven with DART-style noise injection: the steering
+            noise is ``perturb_gain`` times larger while the expert controller keeps
+            correcting, so the data shows the robot off its path, near walls, and how it
+            gets back.
+        perturb_gain: factor on the steering noise of a perturbed leg.
+        bump_share: share of legs that drive straight into a wall or landmark seen ahead
+            (at ``bump_distance_m``), touch it, reverse ``recovery_backoff_m`` and turn away
+            by 90–180° before the next leg, as RECON's robot bumps and recovers.
+        bump_distance_m: [min, max] distance (m) to the obstacle a bump leg drives into.
+        recovery_backoff_m: how far (m) a bump leg reverses after the contact.
     """
 
     dt_s: float = field(0.025, help="control period (s); one pose is simulated per period")
@@ -85,6 +95,11 @@ class ExploreConfig:
     plan_margin_m: float = field(0.1, help="clearance (m) beyond the robot radius the planner keeps from walls")
     comfort_m: float = field(0.35, help="clearance (m) beyond the robot radius the planner prefers (keeps to the middle of doorways)")
     backoff_m: float = field(0.15, help="distance (m) the robot reverses after a collision before replanning")
+    perturb_share: float = field(0.0, help="share of legs with DART-style noise injection (steering noise x perturb_gain, the controller keeps correcting)")
+    perturb_gain: float = field(3.0, help="factor on the steering noise of a perturbed leg")
+    bump_share: float = field(0.0, help="share of legs that drive into an obstacle ahead, touch it, back up and turn away")
+    bump_distance_m: tuple[float, float] = field((0.4, 2.5), help="[min, max] distance (m) to the obstacle a bump leg drives into")
+    recovery_backoff_m: float = field(0.4, help="distance (m) a bump leg reverses after touching the obstacle")
 
     def __post_init__(self) -> None:
         if not 0 < self.dt_s <= 0.2:
@@ -103,6 +118,18 @@ class ExploreConfig:
         t_lo, t_hi = self.target_distance_m
         if not 0 < t_lo <= t_hi:
             raise ConfigError(f"`target_distance_m` must be [min, max] with 0 < min ≤ max. Got {list(self.target_distance_m)}")
+        for name in ("perturb_share", "bump_share"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ConfigError(f"`{name}` must be in [0, 1]. Got {getattr(self, name)}")
+        if self.perturb_share + self.bump_share > 1:
+            raise ConfigError(f"`perturb_share` + `bump_share` must be ≤ 1. Got {self.perturb_share} + {self.bump_share}")
+        if self.perturb_gain < 1:
+            raise ConfigError(f"`perturb_gain` must be ≥ 1. Got {self.perturb_gain}")
+        b_lo, b_hi = self.bump_distance_m
+        if not 0 < b_lo <= b_hi:
+            raise ConfigError(f"`bump_distance_m` must be [min, max] with 0 < min ≤ max. Got {list(self.bump_distance_m)}")
+        if self.recovery_backoff_m <= 0:
+            raise ConfigError(f"`recovery_backoff_m` must be > 0. Got {self.recovery_backoff_m}")
 
 
 @dataclass
@@ -219,6 +246,8 @@ class Exploration:
 
     ``keyframes`` [T, 3] are (x, y, yaw) poses every ``spacing`` of travel; ``path`` [N, 3] is
     every simulated pose (one per control period) and ``keyframe_index`` [T] points into it.
+    ``collision`` [T] flags the keyframes whose preceding control periods touched an
+    obstacle (SPEC §9); ``contact`` [N] flags the control periods themselves.
     """
 
     keyframes: np.ndarray
@@ -227,6 +256,10 @@ class Exploration:
     collisions: int
     legs: int
     complete: bool
+    collision: np.ndarray
+    contact: np.ndarray
+    bump_legs: int = 0
+    perturbed_legs: int = 0
 
 
 def explore(
@@ -254,10 +287,25 @@ def explore(
     record = _KeyframeRecorder(robot.pose, spacing_m)
     collisions = 0
     legs = 0
+    bump_legs = perturbed_legs = 0
     fruitless_legs = 0
     steer_noise = 0.0
     speed_noise = 0.0
     while record.keyframes < wanted and record.steps < max_steps and fruitless_legs < _MAX_FRUITLESS_LEGS:
+        # No draw when both shares are 0, so such datasets stay as they were before bumps existed.
+        kind_draw = float(rng.random()) if config.bump_share or config.perturb_share else 1.0
+        if kind_draw < config.bump_share:
+            heading = _obstacle_ahead(world, robot, rng, config)
+            if heading is not None:
+                legs += 1
+                bump_legs += 1
+                travelled, touched = _bump_and_recover(robot, record, rng, config, heading, wanted)
+                collisions += touched
+                fruitless_legs = fruitless_legs + 1 if travelled < 0.05 else 0
+                continue
+        perturbed = config.bump_share <= kind_draw < config.bump_share + config.perturb_share
+        perturbed_legs += perturbed
+        steer_std = config.steer_noise * (config.perturb_gain if perturbed else 1.0)
         leg = _plan_leg(grid, robot, rng, config)
         if leg is None:
             break
@@ -276,7 +324,7 @@ def explore(
             segment, along = _project(points, cumulative, segment, x, y)
             look_x, look_y = _point_at(points, cumulative, min(along + config.lookahead_m, cumulative[-1]))
             heading_error = wrap_angle(math.atan2(look_y - y, look_x - x) - yaw)
-            steer_noise = noise_decay * steer_noise + noise_scale * config.steer_noise * float(rng.standard_normal())
+            steer_noise = noise_decay * steer_noise + noise_scale * steer_std * float(rng.standard_normal())
             speed_noise = noise_decay * speed_noise + noise_scale * config.speed_noise * float(rng.standard_normal())
             if abs(heading_error) > turn_threshold or (turning and abs(heading_error) > turn_threshold / 3):
                 turning = True
@@ -289,13 +337,13 @@ def explore(
                 limit = min(config.max_turn_rate, v / config.min_turn_radius_m)
                 omega = max(-limit, min(limit, omega))
             result = robot.step(v, omega, dt)
-            record.add(robot.pose)
+            record.add(robot.pose, result.collided)
             leg_travel += result.distance_m
             if result.collided:
                 collisions += 1
                 for _ in range(int(math.ceil(config.backoff_m / (_BACKOFF_SPEED_MPS * dt)))):
                     backing = robot.step(-_BACKOFF_SPEED_MPS, 0.0, dt)
-                    record.add(robot.pose)
+                    record.add(robot.pose, backing.collided)
                     leg_travel += backing.distance_m
                     if backing.collided or record.keyframes >= wanted:
                         break
@@ -307,6 +355,7 @@ def explore(
         fruitless_legs = fruitless_legs + 1 if leg_travel < 0.05 else 0
     poses = np.asarray(record.path, dtype=np.float64)
     index = np.asarray(record.keyframe_index, dtype=np.int64)
+    contact = np.asarray(record.contact, dtype=bool)
     return Exploration(
         keyframes=poses[index],
         path=poses,
@@ -314,7 +363,75 @@ def explore(
         collisions=collisions,
         legs=legs,
         complete=len(index) >= wanted,
+        collision=keyframe_contacts(contact, index),
+        contact=contact,
+        bump_legs=bump_legs,
+        perturbed_legs=perturbed_legs,
     )
+
+
+def keyframe_contacts(contact: np.ndarray, keyframe_index: np.ndarray) -> np.ndarray:
+    """Keyframe k is flagged when a control period after keyframe k−1, up to and including
+    k's own, touched an obstacle (SPEC §9); keyframe 0 has no past."""
+    touched = np.concatenate([[0], np.cumsum(contact[1:].astype(np.int64))])  # contacts up to each pose
+    flags = np.zeros(len(keyframe_index), dtype=bool)
+    flags[1:] = touched[keyframe_index[1:]] > touched[keyframe_index[:-1]]
+    return flags
+
+
+def _obstacle_ahead(world: World, robot: Robot, rng: np.random.Generator, config: ExploreConfig) -> float | None:
+    """A heading within ±45° of the robot's along which an obstacle lies at a distance in
+    ``bump_distance_m`` (ray marched at 5 cm with the robot's disc), or None."""
+    lo, hi = config.bump_distance_m
+    for _attempt in range(_AHEAD_TRIES * 2):
+        heading = robot.yaw + float(rng.uniform(-math.pi / 4, math.pi / 4))
+        c, s = math.cos(heading), math.sin(heading)
+        d = 0.05
+        while d <= hi + 0.05 and world.disc_free(robot.x + d * c, robot.y + d * s, robot.radius):
+            d += 0.05
+        if lo <= d <= hi + 0.05:
+            return heading
+    return None
+
+
+def _bump_and_recover(robot: Robot, record: "_KeyframeRecorder", rng: np.random.Generator, config: ExploreConfig,
+                      heading: float, wanted: int) -> tuple[float, int]:
+    """Turn to ``heading``, drive straight until the robot touches what lies there, reverse
+    ``recovery_backoff_m``, turn away by 90–180°: (distance travelled, contacts)."""
+    dt = config.dt_s
+    travelled = 0.0
+    for _ in range(int(math.pi / (config.max_turn_rate * dt)) + 2):
+        error = wrap_angle(heading - robot.yaw)
+        if abs(error) < config.max_turn_rate * dt:
+            break
+        robot.step(0.0, math.copysign(config.max_turn_rate, error), dt)
+        record.add(robot.pose)
+    speed = float(rng.uniform(*config.speed_mps))
+    touched = False
+    for _ in range(int((config.bump_distance_m[1] + 0.5) / (speed * dt)) + 1):
+        if record.keyframes >= wanted:
+            return travelled, 0
+        result = robot.step(speed, 0.0, dt)
+        record.add(robot.pose, result.collided)
+        travelled += result.distance_m
+        if result.collided:
+            touched = True
+            break
+    if not touched:
+        return travelled, 0
+    reversed_m = 0.0
+    while reversed_m < config.recovery_backoff_m and record.keyframes < wanted:
+        backing = robot.step(-_BACKOFF_SPEED_MPS, 0.0, dt)
+        record.add(robot.pose, backing.collided)
+        reversed_m += backing.distance_m
+        travelled += backing.distance_m
+        if backing.collided or backing.distance_m < 1e-4:
+            break
+    turn = float(rng.uniform(math.pi / 2, math.pi)) * (1 if rng.random() < 0.5 else -1)
+    for _ in range(int(abs(turn) / (config.max_turn_rate * dt))):
+        robot.step(0.0, math.copysign(config.max_turn_rate, turn), dt)
+        record.add(robot.pose)
+    return travelled, 1
 
 
 class _KeyframeRecorder:
@@ -323,6 +440,7 @@ class _KeyframeRecorder:
 
     def __init__(self, pose: tuple[float, float, float], spacing: float):
         self.path = [pose]
+        self.contact = [False]
         self.keyframe_index = [0]
         self.spacing = spacing
         self._travelled = 0.0
@@ -335,9 +453,10 @@ class _KeyframeRecorder:
     def keyframes(self) -> int:
         return len(self.keyframe_index)
 
-    def add(self, pose: tuple[float, float, float]) -> None:
+    def add(self, pose: tuple[float, float, float], contact: bool = False) -> None:
         previous = self.path[-1]
         self.path.append(pose)
+        self.contact.append(bool(contact))
         self._travelled += math.hypot(pose[0] - previous[0], pose[1] - previous[1])
         if self._travelled >= self.spacing:
             self.keyframe_index.append(len(self.path) - 1)
@@ -412,11 +531,15 @@ def generate_trajectory(world: World, trajectory_index: int, cfg: GenerateConfig
     renderer = Renderer(world, cfg.image_size, cfg.camera)
     images = (encode_jpeg(renderer.render(pose), cfg.jpeg_quality) for pose in run.keyframes)
     name = trajectory_name(world.seed, trajectory_index)
-    write_trajectory(Path(out_dir) / name, images, run.keyframes[:, :2], run.keyframes[:, 2], cfg.jpeg_quality)
+    write_trajectory(Path(out_dir) / name, images, run.keyframes[:, :2], run.keyframes[:, 2], cfg.jpeg_quality,
+                     collision=run.collision)
     return {
         "name": name,
         "keyframes": int(len(run.keyframes)),
         "collisions": run.collisions,
+        "contact_keyframes": int(run.collision.sum()),
+        "bump_legs": run.bump_legs,
+        "perturbed_legs": run.perturbed_legs,
         "complete": run.complete,
         "seconds": time.perf_counter() - started,
     }
@@ -518,7 +641,7 @@ def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
     Trajectory folders appear atomically, so an existing one is complete and is skipped.
     Returns a summary: trajectories written and skipped, keyframes, seconds, keyframes/s.
     """
-    from tqdm import tqdm
+    from lwmnav.progress import progress
 
     if not cfg.out:
         raise ConfigError("`out` must be a dataset folder path. Got ''")
@@ -540,7 +663,7 @@ def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
     keyframes = 0
     collisions = 0
     incomplete: list[str] = []
-    with tqdm(total=len(tasks), unit="traj", desc=f"sim {name}", disable=not cfg.progress or not tasks) as bar:
+    with progress(total=len(tasks), unit="traj", desc=f"sim {name}", disable=not cfg.progress or not tasks) as bar:
         for result in _run_tasks(cfg, out, tasks):
             keyframes += result["keyframes"]
             collisions += result["collisions"]

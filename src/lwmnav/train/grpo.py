@@ -2,7 +2,7 @@
 
 For each (observation, goal) pair of half B (frames only, no poses): sample ``group_size``
 sequences from the policy at ``temperature``; the reward of a sequence is the frozen world
-model's compatibility at its last step; advantages are normalised within the group; the loss
+model's selection score at its last step (compatibility, minus the contact risk when it has an event head, SPEC §9); advantages are normalised within the group; the loss
 is the clipped sequence-level ratio objective plus β·KL to the frozen initial policy (k3
 estimator, per token).
 
@@ -29,6 +29,7 @@ from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, UnlabeledPairs
 from lwmnav.models.policy import LWMPolicy
+from lwmnav.models.world_model import contact_aware, contact_probability
 from lwmnav.train.policy import POLICY_CONFIG_FILE, load_policy
 from lwmnav.train.trainer import TrainConfig, check_run_dir, train
 
@@ -51,7 +52,7 @@ class GRPOConfig:
 class GRPODataConfig:
     dataset: str = field("", help="dataset folder")
     split: str = field("train_b", help="video split the pairs come from (poses are not read)")
-    gap_min: int = field(5, help="smallest goal gap in keyframes")
+    gap_min: int = field(1, help="smallest goal gap in keyframes (1: the last metre before a goal is in the data)")
     gap_max: int = field(16, help="largest goal gap in keyframes (≤ the world model's horizon)")
     stride: int = field(1, help="an observation every `stride` keyframes")
 
@@ -115,13 +116,21 @@ class GRPOLoss:
         self.seed = seed
 
     def rewards(self, obs: torch.Tensor, goal: torch.Tensor, waypoints: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
-        """Compatibility at each sequence's last step: waypoints [B, G, L, 3], lengths [B, G] → [B, G]."""
-        horizon = self.reward_model.cfg.horizon
-        if waypoints.shape[2] > horizon:
-            raise ConfigError(f"policy sequences of {waypoints.shape[2]} steps exceed the reward model's horizon {horizon}")
-        pad = waypoints[:, :, -1:].expand(-1, -1, horizon - waypoints.shape[2], -1)  # never read: the model is causal
-        c = self.reward_model(obs, goal, torch.cat([waypoints, pad], dim=2))  # [B, G, H]
-        return c.gather(2, (lengths.clamp(min=1) - 1)[..., None])[..., 0]
+        """The planner's selection score at each sequence's last step: compatibility, and with
+        an event head C + λ·log(1 − p + ε), p = P(contact by that step) (SPEC §9), so the
+        policy is rewarded for what the planner would choose. waypoints [B, G, L, 3],
+        lengths [B, G] → [B, G]."""
+        cfg = self.reward_model.cfg
+        if waypoints.shape[2] > cfg.horizon:
+            raise ConfigError(f"policy sequences of {waypoints.shape[2]} steps exceed the reward model's horizon {cfg.horizon}")
+        pad = waypoints[:, :, -1:].expand(-1, -1, cfg.horizon - waypoints.shape[2], -1)  # never read: the model is causal
+        last = (lengths.clamp(min=1) - 1)[..., None]
+        sequences = torch.cat([waypoints, pad], dim=2)
+        if not (getattr(cfg, "event_head", False) and cfg.contact_weight):  # any compatibility scorer may reward
+            return self.reward_model(obs, goal, sequences).gather(2, last)[..., 0]  # [B, G, H] → [B, G]
+        c, hazards = self.reward_model(obs, goal, sequences, with_events=True)
+        selection = contact_aware(c, contact_probability(hazards), cfg.contact_weight)
+        return selection.gather(2, last)[..., 0]
 
     def __call__(self, model: torch.nn.Module, batch: dict[str, torch.Tensor]):
         policy: LWMPolicy = model.module if hasattr(model, "module") else model

@@ -16,7 +16,7 @@ LINE_INTERVAL_S = 30.0
 LINE_FRACTION = 0.1
 
 
-def progress(
+def progress_bar(
     iterable: Iterable | None = None,
     *,
     total: int | None = None,

@@ -534,7 +534,7 @@ def resample_trajectory(traj: Trajectory, out_dir: Path, spacing_m: float) -> Tr
 
 def resample_dataset(src: Path, dst: Path, spacing_m: float, progress: bool = True) -> dict[str, int]:
     """Keyframe-resample every trajectory of ``src`` into ``dst`` (resumable: done ones are skipped)."""
-    from tqdm import tqdm
+    from lwmnav.progress import progress_bar
 
     src, dst = Path(src), Path(dst)
     if src.resolve() == dst.resolve():
@@ -543,7 +543,7 @@ def resample_dataset(src: Path, dst: Path, spacing_m: float, progress: bool = Tr
     if not dirs:
         raise DataError(f"{src}: no trajectory folders (folders with traj_data.pkl)")
     before = after = skipped = 0
-    for d in tqdm(dirs, desc="resample", unit="traj", disable=not progress):
+    for d in progress_bar(dirs, desc="resample", unit="traj", disable=not progress):
         traj = read_trajectory(d)
         before += len(traj)
         out = dst / d.name

@@ -65,7 +65,7 @@ def evaluate_policy(
     progress: bool = True,
     crop_aspect: float | None = None,
 ) -> dict:
-    from tqdm import tqdm
+    from lwmnav.progress import progress_bar
 
     trajs = dataset.poses_for_evaluation(split)
     image = ImageConfig(size=(policy.image_size, policy.image_size), crop_aspect=crop_aspect)
@@ -76,7 +76,7 @@ def evaluate_policy(
     rows: dict[str, list[float]] = {k: [] for k in ("pe", "oe", "pe_at_goal_step", "oe_at_goal_step", "steps")}
     goals: list[np.ndarray] = []
     start = time.perf_counter()
-    for lo in tqdm(range(0, len(samples), batch_size), desc="eval policy", unit="batch", disable=not progress):
+    for lo in progress_bar(range(0, len(samples), batch_size), desc="eval policy", unit="batch", disable=not progress):
         batch = samples[lo : lo + batch_size]
         with torch.no_grad():
             out = policy.predict(images([(s.traj, s.t) for s in batch]), images([(s.traj, s.goal) for s in batch]))

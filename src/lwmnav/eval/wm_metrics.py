@@ -223,7 +223,7 @@ def evaluate_world_model(
 ) -> dict:
     """PE/OE/ACC3/ACC5, the four controls and Spearman(C, −log d) on ``samples`` (or the
     indices ``only`` of it; shuffled goals still come from the whole list)."""
-    from tqdm import tqdm
+    from lwmnav.progress import progress_bar
 
     trajs = dataset.poses_for_evaluation(split)
     cand = candidates.sequences
@@ -243,7 +243,7 @@ def evaluate_world_model(
     start = time.perf_counter()
     score_seconds = 0.0
     scored = samples if only is None else [samples[i] for i in only]
-    for lo in tqdm(range(0, len(scored), batch_size), desc="eval wm", unit="batch", disable=not progress):
+    for lo in progress_bar(range(0, len(scored), batch_size), desc="eval wm", unit="batch", disable=not progress):
         batch = scored[lo : lo + batch_size]
         obs = _images(trajs, [(s.traj, s.t) for s in batch], image)
         goal = _images(trajs, [(s.traj, s.goal) for s in batch], image)

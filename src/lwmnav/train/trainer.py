@@ -35,7 +35,7 @@ from lwmnav.config import ConfigError, field, load_yaml, save_config, to_dict
 from lwmnav.data.loader import UnreadableFrameError, loader_start_method
 from lwmnav.errors import LwmnavError
 from lwmnav.io import atomic_path
-from lwmnav.progress import progress
+from lwmnav.progress import progress_bar
 
 CHECKPOINT_DIR = "checkpoint"
 PREVIOUS_CHECKPOINT_DIR = "checkpoint.prev"
@@ -573,7 +573,7 @@ def train(
     interval: list[dict[str, float]] = []
     stopped_early = False
     data = BadFrameSkipper(dataset, cfg.seed, cfg.bad_frame_budget)
-    bar = progress(total=total, initial=step, desc=progress_desc, unit="step", disable=not ddp.main)
+    bar = progress_bar(total=total, initial=step, desc=progress_desc, unit="step", disable=not ddp.main)
     model.train()
     # The model, optimiser and step agree between steps; an exception in the middle of an
     # update (after opt.step, before step += 1) leaves nothing a checkpoint could record.

@@ -296,7 +296,7 @@ def run_conversion(
     A file that fails is reported in ``summary.failed`` and the others go on; when every
     file fails the first error is raised, so a wrong topic or key stops the run plainly.
     """
-    from tqdm import tqdm
+    from lwmnav.progress import progress_bar
 
     t0 = time.perf_counter()
     out = Path(out)
@@ -315,7 +315,7 @@ def run_conversion(
             results[job.name] = done
             summary.already_done += 1
     errors: dict[str, BaseException] = {}
-    bar = tqdm(total=len(todo), desc=desc, unit="file", disable=not progress)
+    bar = progress_bar(total=len(todo), desc=desc, unit="file", disable=not progress)
     try:
         if workers == 1 or len(todo) <= 1:
             for job in todo:

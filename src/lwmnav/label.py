@@ -138,7 +138,7 @@ def _select_pairs(pairs: UnlabeledPairs, max_pairs: int) -> np.ndarray:
 
 def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     """Write the labels file; returns a summary (also written as a JSON beside it)."""
-    from lwmnav.progress import progress
+    from lwmnav.progress import progress_bar
 
     from lwmnav.io import atomic_write_json
     from lwmnav.train.vocabulary import CANDIDATES_FILE
@@ -199,7 +199,7 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
 
     truth = ds.poses_for_evaluation(cfg.split) if cfg.source == "true_poses" else None
     cand_t = torch.from_numpy(candidates.sequences).float() if candidates is not None else None
-    bar = progress(total=len(selected), initial=done, desc="label", unit="pair", disable=not progress)
+    bar = progress_bar(total=len(selected), initial=done, desc="label", unit="pair", disable=not progress)
     while done < len(selected):
         stop = min(len(selected), done + cfg.chunk)
         for lo in range(done, stop, cfg.batch_size):

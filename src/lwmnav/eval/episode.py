@@ -487,7 +487,7 @@ def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) ->
 def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[str, Any]:
     """Run every navigator on the same episodes; write ``nav.json``, ``nav.md`` and maps into
     ``cfg.out``; print the table. Returns what ``nav.json`` holds."""
-    from lwmnav.progress import progress
+    from lwmnav.progress import progress_bar
 
     if not navigators:
         raise ValueError("no navigators to evaluate")
@@ -495,7 +495,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
     out = Path(cfg.out)
     episodes = nav_episodes(cfg)
     records: dict[str, list[EpisodeRecord | None]] = {name: [None] * len(episodes) for name in navigators}
-    bar = progress(total=len(episodes) * len(navigators), desc="eval nav", unit="episode", disable=not cfg.progress)
+    bar = progress_bar(total=len(episodes) * len(navigators), desc="eval nav", unit="episode", disable=not cfg.progress)
     # World by world: the shared MiniWorld scene is rebuilt only when the world changes.
     order = sorted(range(len(episodes)), key=lambda k: (k % cfg.worlds, k))
     for w in range(cfg.worlds):

@@ -641,7 +641,7 @@ def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
     Trajectory folders appear atomically, so an existing one is complete and is skipped.
     Returns a summary: trajectories written and skipped, keyframes, seconds, keyframes/s.
     """
-    from lwmnav.progress import progress
+    from lwmnav.progress import progress_bar
 
     if not cfg.out:
         raise ConfigError("`out` must be a dataset folder path. Got ''")
@@ -663,7 +663,7 @@ def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
     keyframes = 0
     collisions = 0
     incomplete: list[str] = []
-    with progress(total=len(tasks), unit="traj", desc=f"sim {name}", disable=not cfg.progress or not tasks) as bar:
+    with progress_bar(total=len(tasks), unit="traj", desc=f"sim {name}", disable=not cfg.progress or not tasks) as bar:
         for result in _run_tasks(cfg, out, tasks):
             keyframes += result["keyframes"]
             collisions += result["collisions"]

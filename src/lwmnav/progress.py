@@ -68,6 +68,9 @@ class ProgressLines:
     def set_postfix(self, refresh: bool = True, **values: Any) -> None:
         self.postfix = ", ".join(f"{k}={v}" for k, v in values.items())
 
+    def set_postfix_str(self, s: str = "", refresh: bool = True) -> None:
+        self.postfix = s
+
     def update(self, n: int = 1) -> None:
         self.n += n
         now = self.clock()

@@ -327,3 +327,22 @@ def test_lwm_b_frozen_encoder_goal_only_in_discriminator(vitb):
         ctx = model.encode(obs, torch.randn(1, 3, 32, 32))
         assert torch.equal(ctx.obs, model.encode(obs, torch.randn(1, 3, 32, 32)).obs)  # the observation ignores the goal
         assert model(obs, torch.randn(1, 3, 32, 32), torch.randn(1, 3, 4, 3)).shape == (1, 3, 4)
+
+
+def test_sparse_croco_kwargs_take_crocos_own_defaults(tmp_path):
+    # The released CroCo_V2_ViTBase_SmallDecoder.pth lists only what differs from CroCoNet's
+    # defaults; naver/croco builds CroCoNet(**croco_kwargs), so the rest is the Small decoder.
+    state = random_state(VIT_B_SMALL_DEC)
+    path = tmp_path / "CroCo_V2_ViTBase_SmallDecoder.pth"
+    torch.save({"model": state, "croco_kwargs": {"pos_embed": "RoPE100"}}, path)
+    model = load_croco_weights(path)
+    arch = model.arch
+    assert (arch.dec_embed_dim, arch.dec_depth, arch.dec_num_heads) == (512, 8, 16)
+    assert (arch.enc_embed_dim, arch.enc_depth, arch.enc_num_heads, arch.patch_size) == (768, 12, 12, 16)
+    own = model.state_dict()
+    assert set(own) == set(state)
+    assert all(torch.equal(own[k], v) for k, v in state.items())
+    # without pos_embed CroCoNet's default is the v1 cosine embedding: refused, and the message says why
+    torch.save({"model": state, "croco_kwargs": {"enc_depth": 12}}, tmp_path / "v1.pth")
+    with pytest.raises(EncoderWeightsError, match=r"v1\.pth: croco_kwargs: pos_embed='cosine' is CroCo v1.*no pos_embed given"):
+        load_croco_weights(tmp_path / "v1.pth")

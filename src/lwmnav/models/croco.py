@@ -54,7 +54,11 @@ LN_EPS = 1e-6  # CroCo's LayerNorms; the default 1e-5 would shift every pretrain
 
 @dataclass
 class CroCoArchitecture:
-    """The official ``croco_kwargs`` (CroCoNet's constructor arguments that shape parameters)."""
+    """The official ``croco_kwargs`` (CroCoNet's constructor arguments that shape parameters).
+
+    The defaults here build lwmnav's own model (Base decoder, RoPE100); a checkpoint's kwargs
+    are read with :meth:`from_kwargs`, which fills gaps with CroCoNet's defaults instead.
+    """
 
     img_size: Any = field(224, help="pretraining image size, int or (h, w); no parameter depends on it with RoPE")
     patch_size: int = field(16, help="square patch size in pixels")
@@ -92,11 +96,27 @@ class CroCoArchitecture:
 
     @classmethod
     def from_kwargs(cls, kwargs: dict, where: str = "croco_kwargs") -> "CroCoArchitecture":
+        """The architecture a checkpoint's ``croco_kwargs`` describe. naver/croco builds the
+        network as ``CroCoNet(**croco_kwargs)``, so a key the file leaves out takes
+        CroCoNet's default (:data:`CROCONET_DEFAULTS`), not this dataclass's."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(kwargs) - known)
         if unknown:
             raise EncoderWeightsError(f"{where}: unknown CroCo arguments {unknown} (known: {sorted(known)})")
-        return cls(**kwargs)
+        filled = {**CROCONET_DEFAULTS, **kwargs}
+        try:
+            return cls(**filled)
+        except EncoderWeightsError as exc:
+            implied = "" if "pos_embed" in kwargs else " (no pos_embed given, so CroCoNet's default 'cosine' applies)"
+            raise EncoderWeightsError(f"{where}: {exc}{implied}") from None
+
+
+#: CroCoNet.__init__'s defaults in naver/croco (models/croco.py): the Small decoder and the
+#: v1 cosine embedding. A released v2 file names only what differs, so the gaps read as these.
+CROCONET_DEFAULTS: dict[str, Any] = dict(
+    img_size=224, patch_size=16, mask_ratio=0.9, enc_embed_dim=768, enc_depth=12, enc_num_heads=12,
+    dec_embed_dim=512, dec_depth=8, dec_num_heads=16, mlp_ratio=4.0, norm_im2_in_dec=True, pos_embed="cosine",
+)
 
 
 # CroCo v2 ViT-Base releases. The paper's 217M-parameter "CroCo-v2-base" matches ViT-B with the

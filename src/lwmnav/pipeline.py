@@ -5,6 +5,11 @@ frame pairs) → world model → planning metrics → pseudo-labels of
 half B → LWM policy → GRPO in the world model → BC baseline → policy metrics → closed-loop
 navigation → report. Every stage is resumable: one whose outputs exist is skipped, so an
 interrupted demo continues where it stopped.
+
+:data:`STAGES` lists the stages in order; each is a function of the :class:`Demo` that reads
+what the earlier ones left in it and adds its own results. Training stages are capped by wall
+time (``*_minutes``) as well as steps, so on a busy machine they reach fewer steps; the report
+opens with the stages that hit their cap, and ``--steps-only`` lifts every cap.
 """
 
 from __future__ import annotations
@@ -13,9 +18,11 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Callable
 
 from lwmnav.config import ConfigError, field, from_dict, load_yaml, merge, to_dict
 from lwmnav.io import atomic_write_text
+from lwmnav.train.trainer import SUMMARY_FILE, has_checkpoint
 
 ROOT = Path(__file__).resolve().parents[2]
 DEG = 57.29577951308232
@@ -45,6 +52,8 @@ class DemoConfig:
     nav_worlds: int = field(10, help="held-out worlds the episodes are spread over")
     nav_max_steps: int = field(60, help="control steps per episode (each drives ≤ 2 s at ≤ 0.5 m/s)")
     seed: int = field(0, help="seed of every stage")
+    steps_only: bool = field(False, help="run every training stage to its step count, ignoring the *_minutes caps "
+                             "(results comparable across machines; a fresh --out, since capped stages are not continued)")
 
     def __post_init__(self) -> None:
         for name in ("encoder_minutes", "wm_minutes", "policy_minutes", "grpo_minutes", "bc_minutes"):
@@ -61,198 +70,255 @@ def _preset(path: str) -> dict:
     return load_yaml(p if p.is_absolute() or p.exists() else ROOT / p)
 
 
-def _done(run_dir: Path) -> dict | None:
-    """A finished training run's summary, or None (a partial run resumes from its checkpoint)."""
-    summary = run_dir / "summary.json"
-    if summary.is_file():
+class Demo:
+    """One demo run: its config, its folders, and what each stage leaves for the later ones."""
+
+    def __init__(self, cfg: DemoConfig):
+        self.cfg = cfg
+        self.out = Path(cfg.out)
+        self.data_dir, self.encoder_dir, self.wm_dir = self.out / "data", self.out / "encoder", self.out / "wm"
+        self.labels_path = self.out / "labels" / "labels_train_b.safetensors"
+        self.policy_dir, self.grpo_dir, self.bc_dir = self.out / "policy", self.out / "policy-grpo", self.out / "bc"
+        self.nav_dir = self.out / "nav"
+        self.start = time.perf_counter()
+        self.timings: dict[str, float] = {}
+        # name → (training summary, its wall-time cap in minutes), for the report's cap lines
+        self.training: dict[str, tuple[dict, float]] = {}
+        self.results: dict[str, Any] = {}
+
+    def done(self, run_dir: Path) -> dict | None:
+        """A finished training run's summary, or None (a partial run resumes from its checkpoint)."""
+        path = run_dir / SUMMARY_FILE
+        if not path.is_file():
+            return None
+        summary = json.loads(path.read_text())
+        if self.cfg.steps_only and summary.get("stopped_early"):
+            raise ConfigError(f"{run_dir}: an earlier demo stopped this stage at its wall-time cap ({summary['steps']} of "
+                              f"{summary['total_steps']} steps); --steps-only needs a fresh --out (or that folder removed)")
         print(f"{run_dir}: trained already, skipped")
-        return json.loads(summary.read_text())
-    return None
+        return summary
 
-
-def _resume(run_dir: Path) -> bool:
-    return (run_dir / "checkpoint" / "state.json").is_file()
-
-
-def run_demo(cfg: DemoConfig) -> Path:
-    from lwmnav.data.dataset import NavDataset
-    from lwmnav.data.trajectory import check_dataset, read_manifest
-    from lwmnav.eval import policy_metrics as pm
-    from lwmnav.eval.episode import EvalNavConfig, eval_nav
-    from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
-    from lwmnav.label import LabelConfig
-    from lwmnav.sim.explore import GenerateConfig, generate_dataset
-    from lwmnav.train.baselines import BCTrainRun, train_bc
-    from lwmnav.train.encoder import ENCODER_FILE, EncoderPretrainRun, pretrain_encoder
-    from lwmnav.train.grpo import GRPORun, train_grpo
-    from lwmnav.train.policy import PolicyTrainRun, train_policy
-    from lwmnav.train.wm import WMTrainRun, train_world_model
-
-    out = Path(cfg.out)
-    data_dir, encoder_dir, wm_dir = out / "data", out / "encoder", out / "wm"
-    labels_path = out / "labels" / "labels_train_b.safetensors"
-    policy_dir, grpo_dir, bc_dir, nav_dir = out / "policy", out / "policy-grpo", out / "bc", out / "nav"
-    names = ["simulator dataset", "data check and split", "encoder pretraining (train encoder)", "world model (train wm)", "planning metrics (eval wm)",
-             "pseudo-labels of half B (label)", "LWM policy (train policy)", "GRPO in the world model (train grpo)",
-             "BC baseline (train bc)", "policy metrics (eval policy)", "closed-loop navigation (eval nav)", "report"]
-    timings: dict[str, float] = {}
-    demo_start = time.perf_counter()
-
-    def stage(k: int) -> float:
-        elapsed = (time.perf_counter() - demo_start) / 60
-        print(f"\n[{k}/{len(names)}] {names[k - 1]}  (demo at {elapsed:.1f} min)", flush=True)
-        return time.perf_counter()
-
-    def trained(preset: str | dict | None, overrides: dict, steps: int = 0, model: dict | None = None) -> dict:
-        """A run config: the preset (a path or its loaded dict), then ``overrides`` and, when given
-        (the pretrained encoder), ``model``; training resumes when a checkpoint exists."""
-        overrides["train"]["resume"] = _resume(Path(overrides["train"]["out"]))
+    def run_config(self, preset: str | dict | None, overrides: dict, steps: int = 0, model: dict | None = None) -> dict:
+        """A training run's config: the preset (a path or its loaded dict), then ``overrides`` and,
+        when given (the pretrained encoder), ``model``; it resumes when a checkpoint exists."""
+        train_overrides = overrides["train"]
+        train_overrides["resume"] = has_checkpoint(train_overrides["out"])
+        if self.cfg.steps_only:
+            train_overrides["max_minutes"] = 0.0
         if steps:
-            overrides["train"]["max_steps"] = steps
+            train_overrides["max_steps"] = steps
         if model:
             overrides["model"] = model
         if not preset:
             return overrides
         return merge(preset if isinstance(preset, dict) else _preset(preset), overrides)
 
-    t = stage(1)
-    gen = from_dict(GenerateConfig, merge(_preset(cfg.sim_preset), {"out": str(data_dir), "seed": cfg.seed}))
-    generation = generate_dataset(gen)
-    timings["dataset"] = time.perf_counter() - t
+    def trained(self, name: str, run_dir: Path, minutes: float, train: Callable[[], dict]) -> dict:
+        """The summary of the stage's training run: read when finished, else from ``train()``."""
+        summary = self.done(run_dir)
+        if summary is None:
+            summary = train()
+        self.training[name] = (summary, 0.0 if self.cfg.steps_only else minutes)
+        return summary
 
-    t = stage(2)
-    report = check_dataset(data_dir)
+
+# ---------------------------------------------------------------------------------------
+# The stages, in order
+
+
+def generate_data(demo: Demo) -> None:
+    from lwmnav.sim.explore import GenerateConfig, generate_dataset
+
+    gen = from_dict(GenerateConfig, merge(_preset(demo.cfg.sim_preset), {"out": str(demo.data_dir), "seed": demo.cfg.seed}))
+    demo.results["generator"] = gen
+    demo.results["generation"] = generate_dataset(gen)
+
+
+def check_and_split(demo: Demo) -> None:
+    from lwmnav.data.dataset import NavDataset
+    from lwmnav.data.trajectory import check_dataset, read_manifest
+
+    report = check_dataset(demo.data_dir)
     print(report.summary())
     if report.errors:
-        raise RuntimeError(f"{data_dir}: the generated dataset has {len(report.errors)} error(s); see above")
-    if not read_manifest(data_dir).splits:
-        NavDataset(data_dir, split_seed=cfg.seed).write_splits(seed=cfg.seed)
-    ds = NavDataset(data_dir)
-    splits = ds.splits
+        raise RuntimeError(f"{demo.data_dir}: the generated dataset has {len(report.errors)} error(s); see above")
+    if not read_manifest(demo.data_dir).splits:
+        NavDataset(demo.data_dir, split_seed=demo.cfg.seed).write_splits(seed=demo.cfg.seed)
+    splits = NavDataset(demo.data_dir).splits
     print(f"splits: test {len(splits.test)}, half A {len(splits.train_a)}, half B {len(splits.train_b)} trajectories")
-    timings["check"] = time.perf_counter() - t
+    demo.results.update(check=report, splits=splits)
 
-    t = stage(3)
-    wm_preset = _preset(cfg.wm_preset)
-    encoder_summary = None
-    if cfg.encoder_preset:
-        encoder_summary = _done(encoder_dir)
-        if encoder_summary is None:
-            # The pretrained encoder is the world model's own: its architecture comes from the
-            # world-model preset, so the two cannot disagree.
-            encoder = {**wm_preset.get("model", {}).get("encoder", {}), "in_chans": 6}
-            run = from_dict(EncoderPretrainRun, trained(cfg.encoder_preset, {
-                "data": {"dataset": str(data_dir)}, "encoder": encoder,
-                "train": {"out": str(encoder_dir), "max_minutes": cfg.encoder_minutes, "seed": cfg.seed}}))
-            encoder_summary = pretrain_encoder(run)
-    else:
-        print("no encoder pretraining: the encoders start from scratch")
+
+def pretrain_encoder(demo: Demo) -> None:
+    from lwmnav.train.encoder import ENCODER_FILE, EncoderPretrainRun
+    from lwmnav.train.encoder import pretrain_encoder as pretrain
+
+    cfg = demo.cfg
+    demo.results["wm_preset"] = wm_preset = _preset(cfg.wm_preset)
+    demo.results["encoder_summary"] = None
     # The world model, the LWM policy and BC all start from this encoder: the same half-A poses
     # supervised it, and every one of them may use those.
-    pretrained = str(encoder_dir / ENCODER_FILE) if cfg.encoder_preset else ""
-    timings["encoder"] = time.perf_counter() - t
+    demo.results["pretrained"] = str(demo.encoder_dir / ENCODER_FILE) if cfg.encoder_preset else ""
+    if not cfg.encoder_preset:
+        print("no encoder pretraining: the encoders start from scratch")
+        return
 
-    t = stage(4)
-    wm_summary = _done(wm_dir)
-    if wm_summary is None:
-        run = from_dict(WMTrainRun, trained(wm_preset, {
-            "data": {"dataset": str(data_dir)},
-            "train": {"out": str(wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed}},
-            cfg.wm_steps, pretrained and {"encoder": {"weights": pretrained}}))
-        wm_summary = train_world_model(run)
-    horizon = load_yaml(wm_dir / "world_model.yaml")["horizon"]
-    timings["world_model"] = time.perf_counter() - t
+    def train() -> dict:
+        # The pretrained encoder is the world model's own: its architecture comes from the
+        # world-model preset, so the two cannot disagree.
+        encoder = {**wm_preset.get("model", {}).get("encoder", {}), "in_chans": 6}
+        return pretrain(from_dict(EncoderPretrainRun, demo.run_config(cfg.encoder_preset, {
+            "data": {"dataset": str(demo.data_dir)}, "encoder": encoder,
+            "train": {"out": str(demo.encoder_dir), "max_minutes": cfg.encoder_minutes, "seed": cfg.seed}})))
 
-    t = stage(5)
-    eval_json = wm_dir / "eval_wm.json"
+    demo.results["encoder_summary"] = demo.trained("encoder pretraining", demo.encoder_dir, cfg.encoder_minutes, train)
+
+
+def train_world_model(demo: Demo) -> None:
+    from lwmnav.train.wm import MODEL_CONFIG_FILE, WMTrainRun
+    from lwmnav.train.wm import train_world_model as train_wm
+
+    cfg, pretrained = demo.cfg, demo.results["pretrained"]
+    demo.results["wm_summary"] = demo.trained("world model", demo.wm_dir, cfg.wm_minutes, lambda: train_wm(from_dict(
+        WMTrainRun, demo.run_config(demo.results["wm_preset"], {
+            "data": {"dataset": str(demo.data_dir)},
+            "train": {"out": str(demo.wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed}},
+            cfg.wm_steps, pretrained and {"encoder": {"weights": pretrained}}))))
+    demo.results["horizon"] = load_yaml(demo.wm_dir / MODEL_CONFIG_FILE)["horizon"]
+
+
+def evaluate_world_model(demo: Demo) -> None:
+    from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
+
+    eval_json = demo.wm_dir / "eval_wm.json"
     wm_eval = json.loads(eval_json.read_text()) if eval_json.is_file() else run_eval_wm(
-        EvalWMConfig(checkpoint=str(wm_dir), dataset=str(data_dir), seed=cfg.seed))
-    wm_table = markdown_table(wm_eval["metrics"], "LWM " + Path(cfg.wm_preset).stem)
-    print(wm_table)
-    timings["eval_wm"] = time.perf_counter() - t
+        EvalWMConfig(checkpoint=str(demo.wm_dir), dataset=str(demo.data_dir), seed=demo.cfg.seed))
+    demo.results["wm_table"] = markdown_table(wm_eval["metrics"], "LWM " + Path(demo.cfg.wm_preset).stem)
+    print(demo.results["wm_table"])
 
-    t = stage(6)
+
+def pseudo_label(demo: Demo) -> None:
+    from lwmnav.eval import policy_metrics as pm
+    from lwmnav.label import LabelConfig
+
+    cfg, labels_path = demo.cfg, demo.labels_path
     quality_json = labels_path.with_suffix(".json")
     if quality_json.is_file() and "quality" in json.loads(quality_json.read_text()):
         label_summary = json.loads(quality_json.read_text())
         print(f"{labels_path}: labelled already, skipped")
     else:
-        label_summary = pm.label_with_quality(LabelConfig(world_model=str(wm_dir), dataset=str(data_dir), max_pairs=cfg.label_pairs,
-                                                          seed=cfg.seed, out=str(labels_path)))
+        label_summary = pm.label_with_quality(LabelConfig(world_model=str(demo.wm_dir), dataset=str(demo.data_dir),
+                                                          max_pairs=cfg.label_pairs, seed=cfg.seed, out=str(labels_path)))
     q = label_summary["quality"]
     print(f"{label_summary['pairs']} labels, quality against the true poses: PE {q['pe']:.3f} m, OE {q['oe'] * DEG:.1f}°")
-    timings["label"] = time.perf_counter() - t
+    demo.results["label_summary"] = label_summary
 
-    t = stage(7)
-    policy_summary = _done(policy_dir)
-    if policy_summary is None:
-        run = from_dict(PolicyTrainRun, trained(cfg.policy_preset, {
-            "data": {"labels": str(labels_path), "dataset": str(data_dir)},
-            "train": {"out": str(policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed}},
-            cfg.policy_steps, pretrained and {"encoder": {"weights": pretrained}}))
-        policy_summary = train_policy(run)
-    timings["policy"] = time.perf_counter() - t
 
-    t = stage(8)
-    grpo_summary = _done(grpo_dir)
-    if grpo_summary is None:
-        run = from_dict(GRPORun, trained(None, {
-            "policy": str(policy_dir), "reward_model": str(wm_dir),
-            "data": {"dataset": str(data_dir), "gap_max": horizon},
-            "train": {"out": str(grpo_dir), "max_steps": cfg.grpo_steps, "max_minutes": cfg.grpo_minutes, "seed": cfg.seed,
+def train_lwm_policy(demo: Demo) -> None:
+    from lwmnav.train.policy import PolicyTrainRun, train_policy
+
+    cfg, pretrained = demo.cfg, demo.results["pretrained"]
+    demo.results["policy_summary"] = demo.trained("LWM policy", demo.policy_dir, cfg.policy_minutes, lambda: train_policy(from_dict(
+        PolicyTrainRun, demo.run_config(cfg.policy_preset, {
+            "data": {"labels": str(demo.labels_path), "dataset": str(demo.data_dir)},
+            "train": {"out": str(demo.policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed}},
+            cfg.policy_steps, pretrained and {"encoder": {"weights": pretrained}}))))
+
+
+def train_grpo_policy(demo: Demo) -> None:
+    from lwmnav.eval import policy_metrics as pm
+    from lwmnav.train.grpo import GRPORun, train_grpo
+
+    cfg, horizon = demo.cfg, demo.results["horizon"]
+
+    def train() -> dict:
+        run = from_dict(GRPORun, demo.run_config(None, {
+            "policy": str(demo.policy_dir), "reward_model": str(demo.wm_dir),
+            "data": {"dataset": str(demo.data_dir), "gap_max": horizon},
+            "train": {"out": str(demo.grpo_dir), "max_steps": cfg.grpo_steps, "max_minutes": cfg.grpo_minutes, "seed": cfg.seed,
                       "lr": cfg.grpo_lr, "batch_size": 8, "warmup_fraction": 0.0, "eval_every": 25, "workers": 1}}))
-        grpo_summary = train_grpo(run, pm.true_pe_tracker(str(data_dir), horizon, run.eval.samples))
-    timings["grpo"] = time.perf_counter() - t
+        return train_grpo(run, pm.true_pe_tracker(str(demo.data_dir), horizon, run.eval.samples))
 
-    t = stage(9)
-    bc_summary = _done(bc_dir)
-    if bc_summary is None:
-        run = from_dict(BCTrainRun, trained(cfg.bc_preset, {
-            "data": {"dataset": str(data_dir)},
-            "train": {"out": str(bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed}},
-            cfg.bc_steps, pretrained and {"context": {"goal_weights": pretrained}}))  # BC's (observation, goal) encoder
-        bc_summary = train_bc(run)
-    timings["bc"] = time.perf_counter() - t
+    demo.results["grpo_summary"] = demo.trained("GRPO", demo.grpo_dir, cfg.grpo_minutes, train)
 
-    t = stage(10)
-    policy_rows = {}
-    for name, run_dir in (("LWM policy", policy_dir), ("LWM policy + GRPO", grpo_dir), ("BC", bc_dir)):
+
+def train_bc_baseline(demo: Demo) -> None:
+    from lwmnav.train.baselines import BCTrainRun, train_bc
+
+    cfg, pretrained = demo.cfg, demo.results["pretrained"]
+    demo.results["bc_summary"] = demo.trained("BC", demo.bc_dir, cfg.bc_minutes, lambda: train_bc(from_dict(
+        BCTrainRun, demo.run_config(cfg.bc_preset, {
+            "data": {"dataset": str(demo.data_dir)},
+            "train": {"out": str(demo.bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed}},
+            cfg.bc_steps, pretrained and {"context": {"goal_weights": pretrained}}))))  # BC's (observation, goal) encoder
+
+
+def evaluate_policies(demo: Demo) -> None:
+    from lwmnav.eval import policy_metrics as pm
+
+    rows = {}
+    for name, run_dir in (("LWM policy", demo.policy_dir), ("LWM policy + GRPO", demo.grpo_dir), ("BC", demo.bc_dir)):
         path = run_dir / "eval_policy.json"
         result = json.loads(path.read_text()) if path.is_file() else pm.run_eval_policy(
-            pm.EvalPolicyConfig(checkpoint=str(run_dir), dataset=str(data_dir), horizon=horizon, seed=cfg.seed))
-        policy_rows[name] = result["metrics"]
-    policy_table = pm.TABLE_HEADER + "\n" + "\n".join(pm.markdown_row(n, m) for n, m in policy_rows.items())
-    print(policy_table)
-    timings["eval_policy"] = time.perf_counter() - t
+            pm.EvalPolicyConfig(checkpoint=str(run_dir), dataset=str(demo.data_dir), horizon=demo.results["horizon"], seed=demo.cfg.seed))
+        rows[name] = result["metrics"]
+    demo.results["policy_table"] = pm.TABLE_HEADER + "\n" + "\n".join(pm.markdown_row(n, m) for n, m in rows.items())
+    print(demo.results["policy_table"])
 
-    t = stage(11)
-    nav_json = nav_dir / "nav.json"
+
+def navigate(demo: Demo) -> None:
+    from lwmnav.eval.episode import EvalNavConfig, eval_nav
+    from lwmnav.eval.nav_metrics import length_table
+    from lwmnav.eval.nav_metrics import markdown_table as nav_markdown
+
+    cfg, gen, nav_json = demo.cfg, demo.results["generator"], demo.nav_dir / "nav.json"
     if nav_json.is_file():
         nav = json.loads(nav_json.read_text())
         print(f"{nav_json}: evaluated already, skipped")
     else:
         nav = eval_nav(EvalNavConfig(
-            navigators=["oracle", f"LWM policy + GRPO=policy:{grpo_dir}", f"LWM planner=planner:{wm_dir}", f"BC=bc:{bc_dir}"],
-            episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(nav_dir),
+            navigators=["oracle", f"LWM policy + GRPO=policy:{demo.grpo_dir}", f"LWM planner=planner:{demo.wm_dir}", f"BC=bc:{demo.bc_dir}"],
+            episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(demo.nav_dir),
             image_size=int(gen.image_size[0]), camera_height_m=gen.camera_height_m, fov_deg=gen.fov_deg, robot_radius_m=gen.robot_radius_m))
-    from lwmnav.eval.nav_metrics import length_table
-    from lwmnav.eval.nav_metrics import markdown_table as nav_markdown
-
-    nav_table = nav_markdown(nav["metrics"])
+    demo.results["nav"] = nav
+    demo.results["nav_table"] = nav_markdown(nav["metrics"])
     # nav.json of runs older than the breakdown has none
-    nav_length_lines = ["SR (%) by shortest-path length:", "", length_table(nav["sr_by_length"]), ""] if "sr_by_length" in nav else []
-    timings["eval_nav"] = time.perf_counter() - t
+    demo.results["nav_length_lines"] = (
+        ["SR (%) by shortest-path length:", "", length_table(nav["sr_by_length"]), ""] if "sr_by_length" in nav else [])
 
-    t = stage(12)
+
+def cap_lines(training: dict[str, tuple[dict, float]], steps_only: bool) -> list[str]:
+    """The report's opening lines: which training stages their wall-time cap stopped, and how far they got."""
+    capped = [(name, s, minutes) for name, (s, minutes) in training.items() if s.get("stopped_early")]
+    if capped:
+        return ["**Wall-time caps reached**: " + "; ".join(
+            f"{name} stopped at its {minutes:g}-min cap after {s['steps']} of {s['total_steps']} steps "
+            f"({100 * s['steps'] / s['total_steps']:.0f} %)" for name, s, minutes in capped)
+            + ". Their numbers depend on this machine's speed and load; `lwmnav demo --steps-only` runs every stage to its "
+            "step count, for results comparable across machines.", ""]
+    if steps_only:
+        return ["Every training stage ran to its step count (`--steps-only`: no wall-time caps).", ""]
+    return ["No training stage reached its wall-time cap: every one ran to its step count.", ""]
+
+
+def write_report(demo: Demo) -> None:
+    from lwmnav.report import RunReportConfig, build_run_report
+
+    cfg, r, out = demo.cfg, demo.results, demo.out
+    report, splits, generation, gen = r["check"], r["splits"], r["generation"], r["generator"]
+    encoder_summary, wm_summary, label_summary = r["encoder_summary"], r["wm_summary"], r["label_summary"]
+    policy_summary, grpo_summary, bc_summary = r["policy_summary"], r["grpo_summary"], r["bc_summary"]
+    q = label_summary["quality"]
     grpo_eval = grpo_summary.get("eval", [])
     lines = [
         "# lwmnav demo report",
         "",
+        *cap_lines(demo.training, cfg.steps_only),
         f"Config: `{json.dumps(to_dict(cfg))}`",
         "",
         "## Dataset",
         "",
-        f"`{data_dir}`: {report.trajectories} trajectories, {report.keyframes} keyframes, {report.path_length_m:.0f} m of travel, "
+        f"`{demo.data_dir}`: {report.trajectories} trajectories, {report.keyframes} keyframes, {report.path_length_m:.0f} m of travel, "
         f"{gen.worlds} training worlds; split test {len(splits.test)} / A {len(splits.train_a)} / B {len(splits.train_b)}. "
         + (
             f"Generated {generation['trajectories']} trajectories in this run at {generation['keyframes_per_s']:.0f} keyframes/s."
@@ -264,10 +330,10 @@ def run_demo(cfg: DemoConfig) -> Path:
         "",
         (f"Encoder pretrained on the relative pose of half A's frame pairs (`{cfg.encoder_preset}`): "
          f"{encoder_summary['steps']} steps, {encoder_summary['seconds'] / 60:.1f} min. " if encoder_summary else "Encoder from scratch. ")
-        + f"`{wm_dir}` ({Path(cfg.wm_preset).name}): {wm_summary['steps']} steps, {wm_summary['seconds'] / 60:.1f} min, "
+        + f"`{demo.wm_dir}` ({Path(cfg.wm_preset).name}): {wm_summary['steps']} steps, {wm_summary['seconds'] / 60:.1f} min, "
         f"{wm_summary['samples_per_second']:.1f} samples/s.",
         "",
-        wm_table,
+        r["wm_table"],
         "",
         "## Pseudo-labels of half B",
         "",
@@ -279,10 +345,10 @@ def run_demo(cfg: DemoConfig) -> Path:
         "## Policies on the test samples",
         "",
         f"LWM policy: {policy_summary['steps']} steps on the pseudo-labels ({policy_summary['seconds'] / 60:.1f} min). "
-        f"GRPO: {grpo_summary['steps']} steps ({grpo_summary['seconds'] / 60:.1f} min), reward model `{wm_dir}`. "
+        f"GRPO: {grpo_summary['steps']} steps ({grpo_summary['seconds'] / 60:.1f} min), reward model `{demo.wm_dir}`. "
         f"BC: {bc_summary['steps']} steps on half A's true actions ({bc_summary['seconds'] / 60:.1f} min).",
         "",
-        policy_table,
+        r["policy_table"],
         "",
         "PE/OE score each policy's final waypoint; BC always predicts 8 waypoints, so its final one is 8 steps ahead; "
         "\"at goal step\" scores the waypoint at the true goal's step instead (information a deployed policy does not have).",
@@ -300,25 +366,50 @@ def run_demo(cfg: DemoConfig) -> Path:
     lines += [
         "## Closed-loop navigation in held-out worlds",
         "",
-        nav_table,
+        r["nav_table"],
         "",
-        *nav_length_lines,
-        *[f"![episode {k}]({nav_dir.name}/{p})" for k, p in enumerate(nav.get("maps", []))],
+        *r["nav_length_lines"],
+        *[f"![episode {k}]({demo.nav_dir.name}/{p})" for k, p in enumerate(r["nav"].get("maps", []))],
         "",
         "## Wall time per stage",
         "",
         "| stage | seconds |",
         "|---|---|",
-        *[f"| {k} | {v:.0f} |" for k, v in timings.items()],
-        f"| total | {sum(timings.values()):.0f} |",
+        *[f"| {k} | {v:.0f} |" for k, v in demo.timings.items()],
+        f"| total | {sum(demo.timings.values()):.0f} |",
     ]
-    from lwmnav.report import RunReportConfig, build_run_report
-
     figures = build_run_report(RunReportConfig(run=str(out)))
     lines += ["", f"Figures (compatibility surface, candidates, plans, training curves, episode maps): "
               f"`{Path(figures['markdown']).relative_to(out)}` and its self-contained copy `{Path(figures['html']).relative_to(out)}`."]
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
-    print("\n" + wm_table + "\n\n" + policy_table + "\n\n" + nav_table)
-    print(f"\nreport: {path} (demo took {(time.perf_counter() - demo_start) / 60:.1f} min)")
-    return path
+    print("\n" + r["wm_table"] + "\n\n" + r["policy_table"] + "\n\n" + r["nav_table"])
+    print(f"\nreport: {path} (demo took {(time.perf_counter() - demo.start) / 60:.1f} min)")
+    r["report"] = path
+
+
+# (title, key of the wall-time table, stage): the demo, top to bottom.
+STAGES: list[tuple[str, str, Callable[[Demo], None]]] = [
+    ("simulator dataset", "dataset", generate_data),
+    ("data check and split", "check", check_and_split),
+    ("encoder pretraining (train encoder)", "encoder", pretrain_encoder),
+    ("world model (train wm)", "world_model", train_world_model),
+    ("planning metrics (eval wm)", "eval_wm", evaluate_world_model),
+    ("pseudo-labels of half B (label)", "label", pseudo_label),
+    ("LWM policy (train policy)", "policy", train_lwm_policy),
+    ("GRPO in the world model (train grpo)", "grpo", train_grpo_policy),
+    ("BC baseline (train bc)", "bc", train_bc_baseline),
+    ("policy metrics (eval policy)", "eval_policy", evaluate_policies),
+    ("closed-loop navigation (eval nav)", "eval_nav", navigate),
+    ("report", "report", write_report),
+]
+
+
+def run_demo(cfg: DemoConfig) -> Path:
+    demo = Demo(cfg)
+    for k, (title, key, stage) in enumerate(STAGES, 1):
+        print(f"\n[{k}/{len(STAGES)}] {title}  (demo at {(time.perf_counter() - demo.start) / 60:.1f} min)", flush=True)
+        started = time.perf_counter()
+        stage(demo)
+        demo.timings[key] = time.perf_counter() - started
+    return demo.results["report"]

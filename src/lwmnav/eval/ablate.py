@@ -29,6 +29,7 @@ from typing import Any, Literal
 
 from lwmnav.config import ConfigError, field, from_dict, load_yaml, merge, nest_dotted, to_dict
 from lwmnav.io import atomic_write_json, atomic_write_text
+from lwmnav.train.trainer import has_checkpoint
 
 import re
 
@@ -160,7 +161,7 @@ def _pretrain_encoder(cfg: AblateConfig, root: Path, name: str, preset: str) -> 
         print(f"[ablate] pretraining encoder {name} ({preset})", flush=True)
         budget = {"train.seed": cfg.seed, "train.out": str(out), "data.dataset": cfg.dataset}
         run = from_dict(EncoderPretrainRun, merge(load_yaml(preset), nest_dotted({**cfg.encoder_overrides, **budget})))
-        run.train.resume = (out / "checkpoint" / "state.json").is_file()
+        run.train.resume = has_checkpoint(out)
         start = time.perf_counter()
         summary = pretrain_encoder(run)
         atomic_write_json(done, {"config": to_dict(run), "summary": summary, "wall_seconds": time.perf_counter() - start})
@@ -176,7 +177,7 @@ def run_cell(cfg: AblateConfig, cell: Cell, root: Path, encoders: dict[str, str]
     record_path = out / "cell.json"
     record = json.loads(record_path.read_text()) if record_path.is_file() else None
     if record is None or "train" not in record:
-        run.train.resume = (out / "checkpoint" / "state.json").is_file()  # an interrupted cell continues
+        run.train.resume = has_checkpoint(out)  # an interrupted cell continues
         start = time.perf_counter()
         summary = train_fn(run)
         record = {"settings": cell.settings(cfg), "config": to_dict(run), "train": summary, "train_wall_seconds": time.perf_counter() - start,

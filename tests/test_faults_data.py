@@ -410,3 +410,149 @@ def test_sample_lists_are_keyed_by_split_and_horizon(small_dataset, capsys):
     (root / "eval_samples_test_h6.json").rename(root / "eval_samples_h6.json")
     samples_old, path_old = standard_samples(cfg, ds, 6)
     assert path_old == root / "eval_samples_h6.json" and samples_old == written
+
+
+# ---------------------------------------------------------------------------------------
+# Items 8, 9, 10: data check reports every problem; small splits; the k-means error
+
+
+def write_manifest_for(root, spacing=0.2, size=(16, 12)):
+    from lwmnav.data.trajectory import DatasetManifest, write_manifest
+
+    write_manifest(root, DatasetManifest(name=root.name, source="test", metric_waypoint_spacing=spacing, image_size=size))
+
+
+def problems_of(report, severity=None):
+    return [str(p) for p in report.problems if severity is None or p.severity == severity]
+
+
+def test_a_pose_error_does_not_hide_image_problems(tmp_path):
+    root = tmp_path / "ds"
+    position, yaw = straight(5)
+    write_trajectory(root / "good", frames(5), position, yaw)
+    write_trajectory(root / "bad", frames(5), position, yaw)
+    (root / "bad" / "traj_data.pkl").write_bytes(b"not a pickle")
+    (root / "bad" / "2.jpg").unlink()
+    (root / "bad" / "3.jpg").write_bytes(b"\xff\xd8 truncated")
+    errors = problems_of(check_dataset(root), "error")
+    assert any("bad/traj_data.pkl: cannot be unpickled" in e for e in errors)
+    assert any("bad/2.jpg: missing image (images 0 … 4 are numbered)" in e for e in errors)
+    assert any("bad/3.jpg: unreadable image" in e for e in errors)
+    assert not any("/good" in e for e in errors)
+
+
+def test_image_modes_and_sizes_are_reported(tmp_path):
+    from PIL import Image
+
+    root = tmp_path / "ds"
+    position, yaw = straight(4)
+    for name in ("rgb", "gray", "cmyk", "rgba", "mixed", "big"):
+        write_trajectory(root / name, frames(4), position, yaw)
+    Image.fromarray(frames(1)[0]).convert("L").save(root / "gray" / "1.jpg", format="JPEG")
+    Image.fromarray(frames(1)[0]).convert("CMYK").save(root / "cmyk" / "0.jpg", format="JPEG")
+    Image.fromarray(frames(1)[0]).convert("RGBA").save(root / "rgba" / "2.jpg", format="PNG")  # a PNG named .jpg
+    Image.fromarray(frames(1, size=(20, 12))[0]).save(root / "mixed" / "3.jpg", format="JPEG")
+    for k, img in enumerate(frames(4, size=(32, 24))):
+        Image.fromarray(img).save(root / "big" / f"{k}.jpg", format="JPEG")
+    write_manifest_for(root)
+    report = check_dataset(root)
+    assert not report.errors
+    warnings = problems_of(report, "warning")
+    assert any("gray/1.jpg: 1 of 4 frame(s) of gray are not RGB (grayscale" in w for w in warnings)
+    assert any("cmyk/0.jpg: 1 of 4 frame(s) of cmyk are not RGB (CMYK" in w for w in warnings)
+    assert any("rgba/2.jpg: 1 of 4 frame(s) of rgba are not RGB (RGBA: the alpha channel is dropped" in w for w in warnings)
+    assert any("mixed: frames have 2 sizes: 16x12 (3), 20x12 (1)" in w for w in warnings)
+    assert any("lwmnav_dataset.yaml: 1 trajectory(ies) have frames of 32x24 but `image_size` is 16x12, e.g. ['big']" in w
+               for w in warnings)
+    assert not any("/rgb/" in w or w.endswith("/rgb") for w in warnings)
+
+
+def test_sizes_differing_across_trajectories_without_a_manifest(tmp_path):
+    root = tmp_path / "ds"
+    position, yaw = straight(4)
+    write_trajectory(root / "a", frames(4), position, yaw)
+    write_trajectory(root / "b", frames(4), position, yaw)
+    write_trajectory(root / "c", frames(4, size=(24, 12)), position, yaw)
+    warnings = problems_of(check_dataset(root), "warning")
+    assert any("frames have several sizes across trajectories: 16x12 (2 trajectories, e.g. a), 24x12 (1 trajectories, e.g. c)" in w
+               for w in warnings)
+
+
+def test_keyframe_spacing_far_from_the_manifest_is_reported(tmp_path):
+    root = tmp_path / "ds"
+    position, yaw = straight(6, spacing=1.0)
+    write_trajectory(root / "a", frames(6), position, yaw)
+    write_trajectory(root / "b", frames(6), position + [0, 1], yaw)
+    write_manifest_for(root, spacing=0.2)
+    warnings = problems_of(check_dataset(root), "warning")
+    assert any("lwmnav_dataset.yaml: the median keyframe step is 1.000 m but `metric_waypoint_spacing` is 0.2 m" in w
+               and "lwmnav data resample --keyframe-spacing 0.2" in w for w in warnings)
+    write_manifest_for(root, spacing=1.0)
+    assert not any("median keyframe step" in w for w in problems_of(check_dataset(root)))
+
+
+def test_too_small_to_train_is_reported_with_the_minimum(tmp_path, capsys):
+    from lwmnav.data.synthetic import write_synthetic_dataset
+
+    root = write_synthetic_dataset(tmp_path / "ds", num_trajectories=3, length=20, image_size=(16, 16))
+    report = check_dataset(root)
+    assert not report.errors
+    warnings = problems_of(report, "warning")
+    assert any("half A (train_a) has 1 trajectory(ies); training needs ≥ 2" in w for w in warnings)
+    assert any("half A has too few keyframes for the k-means candidates (4 with a 16-keyframe future, 0 with a 63-keyframe "
+               "future; each horizon H needs ≥ 64" in w for w in warnings)
+    assert any("the test split has 1 trajectory: ACC3/ACC5" in w for w in warnings)
+    assert report.training["full_horizon_keyframes"] == {16: 4, 63: 0} and report.training["train_a"] == 1
+    assert "training     test 1, half A 1, half B 1 trajectories; half A: 4 with a full 16-keyframe future" in report.summary()
+    # A dataset large enough has none of these warnings.
+    big = write_synthetic_dataset(tmp_path / "big", num_trajectories=8, length=100, image_size=(16, 16))
+    from lwmnav.cli import main as cli
+
+    assert cli(["data", "split", "--dataset", str(big), "--test-fraction", "0.25"]) == 0
+    assert "warning" not in capsys.readouterr().out
+    assert not any("training needs" in w or "k-means" in w or "test split" in w for w in problems_of(check_dataset(big)))
+
+
+def test_data_split_warns_when_a_split_is_too_small(tmp_path, capsys):
+    from lwmnav.data.synthetic import write_synthetic_dataset
+
+    root = write_synthetic_dataset(tmp_path / "ds", num_trajectories=3, length=20, image_size=(16, 16))
+    assert main(["data", "split", "--dataset", str(root)]) == 0
+    out = capsys.readouterr().out
+    assert "test 1, half A 1, half B 1 trajectories" in out
+    assert "warning: half A (train_a) has 1 trajectory(ies); training needs ≥ 2" in out
+    assert "warning: the test split has 1 trajectory" in out and "it needs ≥ 2 test trajectories" in out
+    other = write_synthetic_dataset(tmp_path / "ds0", num_trajectories=3, length=20, image_size=(16, 16))
+    assert main(["data", "split", "--dataset", str(other), "--test-fraction", "0"]) == 0
+    assert "warning: the test split is empty" in capsys.readouterr().out
+
+
+def test_a_folder_of_frames_without_poses_is_refused_by_training_as_check_reports_it(tmp_path):
+    from lwmnav.data.dataset import NavDataset
+
+    root = tmp_path / "ds"
+    position, yaw = straight(5)
+    for name in ("a", "b", "c"):
+        write_trajectory(root / name, frames(5), position, yaw)
+    (root / "b" / "traj_data.pkl").unlink()
+    (root / "notes").mkdir()  # no frames, no poses: not a trajectory, ignored by both
+    (root / "notes" / "readme.txt").write_text("hello")
+    assert any("b/traj_data.pkl: missing" in e for e in problems_of(check_dataset(root), "error"))
+    with pytest.raises(DataError, match=r"ds/b/traj_data\.pkl: missing, though the folder holds frames; every trajectory folder "
+                                        r"needs its traj_data\.pkl: restore it, or move the folder out of"):
+        NavDataset(root)
+    (root / "b" / "0.jpg").rename(tmp_path / "moved.jpg")
+    for k in range(1, 5):
+        (root / "b" / f"{k}.jpg").unlink()
+    assert NavDataset(root).names == ["a", "c"]
+
+
+def test_kmeans_error_names_what_is_counted_and_the_fix():
+    from lwmnav.actions import CandidateSet
+
+    with pytest.raises(DataError) as exc:
+        CandidateSet.fit(np.zeros((54, 16, 3)))
+    msg = str(exc.value)
+    assert "k-means with 64 centres needs at least 64 samples (waypoint sequences of 16 steps: one per half-A keyframe with 16 " \
+           "keyframes after it in its trajectory); got 54" in msg
+    assert "more or longer trajectories" in msg and "shorter horizon (--model.horizon)" in msg and "fewer candidates" in msg

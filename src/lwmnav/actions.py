@@ -82,11 +82,17 @@ def sequence_features(waypoints: np.ndarray) -> np.ndarray:
     return np.concatenate([wp[..., :2], np.cos(wp[..., 2:3]), np.sin(wp[..., 2:3])], axis=-1).reshape(len(wp), -1)
 
 
-def _kmeans(features: np.ndarray, k: int, seed: int) -> np.ndarray:
+def _kmeans(features: np.ndarray, k: int, seed: int, counted: str = "", fix: str = "") -> np.ndarray:
+    """k-means centres; ``counted`` says what a sample is and ``fix`` how to get more, for the error."""
     from sklearn.cluster import KMeans
 
+    from lwmnav.data.trajectory import DataError
+
     if len(features) < k:
-        raise ValueError(f"k-means with {k} centres needs at least {k} samples; got {len(features)}")
+        raise DataError(
+            f"k-means with {k} centres needs at least {k} samples" + (f" ({counted})" if counted else "")
+            + f"; got {len(features)}" + (f". {fix}" if fix else "")
+        )
     km = KMeans(n_clusters=k, n_init=4, random_state=seed)
     km.fit(features)
     return km.cluster_centers_
@@ -104,7 +110,13 @@ class CandidateSet:
         wp = np.asarray(waypoints, dtype=np.float64)
         if wp.ndim != 3 or wp.shape[-1] != 3:
             raise ValueError(f"waypoints must be [N, H, 3]; got {list(wp.shape)}")
-        centres = _kmeans(sequence_features(wp), k, seed).reshape(k, wp.shape[1], 4)
+        h = wp.shape[1]
+        centres = _kmeans(
+            sequence_features(wp), k, seed,
+            counted=f"waypoint sequences of {h} steps: one per half-A keyframe with {h} keyframes after it in its trajectory",
+            fix="Add more or longer trajectories to half A, train with a shorter horizon (--model.horizon), "
+            "or fit fewer candidates (`lwmnav actions fit --centres`)",
+        ).reshape(k, h, 4)
         theta = np.arctan2(centres[..., 3], centres[..., 2])
         return cls(np.concatenate([centres[..., :2], theta[..., None]], axis=-1))
 
@@ -153,7 +165,8 @@ class ActionTokenizer:
     @classmethod
     def fit(cls, increments_xy: np.ndarray, k: int = NUM_CENTRES, seed: int = 0) -> "ActionTokenizer":
         inc = np.asarray(increments_xy, dtype=np.float64).reshape(-1, 2)
-        return cls(_kmeans(inc, k, seed))
+        return cls(_kmeans(inc, k, seed, counted="waypoint increments of half A's sequences",
+                           fix="Add more or longer trajectories to half A, or fit fewer tokens (`lwmnav actions fit --centres`)"))
 
     def encode(self, waypoints: np.ndarray, add_special: bool = True) -> np.ndarray:
         """Waypoints [L, ≥2] (robot frame) → tokens, carrying each step's quantisation error.

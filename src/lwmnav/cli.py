@@ -74,6 +74,8 @@ def _cmd_data_split(args: argparse.Namespace) -> int:
     ds.write_splits(seed=cfg.seed)
     s = ds.splits
     print(f"{cfg.dataset}: test {len(s.test)}, half A {len(s.train_a)}, half B {len(s.train_b)} trajectories (seed {cfg.seed})")
+    for problem in ds.split_size_problems():
+        print(f"warning: {problem}")
     return 0
 
 
@@ -81,14 +83,16 @@ def _cmd_data_samples(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from lwmnav.config import to_dict
-    from lwmnav.data.dataset import EvalSamplesConfig, NavDataset, make_eval_samples, write_eval_samples
+    from lwmnav.data.dataset import EvalSamplesConfig, NavDataset, eval_samples_path, make_eval_samples, write_eval_samples
 
     cfg = config_from_args(EvalSamplesConfig, args)
     ds = NavDataset(cfg.dataset)
     trajs = ds.poses_for_evaluation(cfg.split)
     samples = make_eval_samples(trajs, cfg.horizon, cfg.stride, cfg.gap_min, cfg.gap_max, cfg.seed, cfg.distractors)
-    out = Path(cfg.out) if cfg.out else Path(cfg.dataset) / "eval_samples.json"
-    write_eval_samples(out, samples, {"config": to_dict(cfg), "dataset": ds.manifest.name})
+    out = Path(cfg.out) if cfg.out else eval_samples_path(cfg.dataset, cfg.split, cfg.horizon)
+    meta = {"split": cfg.split, "horizon": cfg.horizon, "gap_min": cfg.gap_min, "gap_max": cfg.gap_max, "stride": cfg.stride,
+            "seed": cfg.seed, "config": to_dict(cfg), "dataset": ds.manifest.name}
+    write_eval_samples(out, samples, meta)
     print(f"{out}: {len(samples)} samples from {len(trajs)} {cfg.split} trajectories")
     return 0
 

@@ -87,6 +87,60 @@ def make_splits(names: Sequence[str], seed: int = 0, test_fraction: float = 0.05
     return Splits(train_a=a, train_b=b, test=test)
 
 
+#: What training needs of half A: two trajectories (counterfactual sequences come from another
+#: trajectory) and, for the k-means candidates, as many keyframes with a full horizon ahead as
+#: there are candidates, at the horizons of the shipped presets (tiny: 16, lwm-s/lwm-b: 63).
+MIN_TRAIN_A_TRAJECTORIES = 2
+PRESET_HORIZONS = (16, 63)
+
+
+def full_horizon_keyframes(lengths: Sequence[int], horizon: int) -> int:
+    """Keyframes with ``horizon`` keyframes after them in their trajectory: k-means's samples."""
+    return int(sum(max(0, n - horizon) for n in lengths))
+
+
+def split_sizes(splits: Splits, lengths: dict[str, int]) -> dict:
+    """Trajectories per split and half A's full-horizon keyframes at the preset horizons."""
+    from lwmnav.actions import NUM_CENTRES
+
+    a = [lengths[n] for n in splits.train_a]
+    return {
+        "test": len(splits.test), "train_a": len(splits.train_a), "train_b": len(splits.train_b),
+        "full_horizon_keyframes": {h: full_horizon_keyframes(a, h) for h in PRESET_HORIZONS},
+        "min_train_a": MIN_TRAIN_A_TRAJECTORIES, "min_sequences": NUM_CENTRES,
+    }
+
+
+def split_size_problems(splits: Splits, lengths: dict[str, int]) -> list[str]:
+    """What the split is too small for, with the minimum and what to change (empty: large enough)."""
+    sizes = split_sizes(splits, lengths)
+    out = []
+    if sizes["train_a"] < MIN_TRAIN_A_TRAJECTORIES:
+        out.append(
+            f"half A (train_a) has {sizes['train_a']} trajectory(ies); training needs ≥ {MIN_TRAIN_A_TRAJECTORIES} "
+            "(counterfactual sequences come from other trajectories): add trajectories"
+        )
+    need = sizes["min_sequences"]
+    short = {h: c for h, c in sizes["full_horizon_keyframes"].items() if c < need}
+    if short:
+        counted = ", ".join(f"{c} with a {h}-keyframe future" for h, c in short.items())
+        out.append(
+            f"half A has too few keyframes for the k-means candidates ({counted}; each horizon H needs ≥ {need} "
+            "keyframes with H keyframes after them): add more or longer trajectories, or train with a shorter "
+            "horizon (--model.horizon) or fewer candidates"
+        )
+    if sizes["test"] == 0:
+        out.append("the test split is empty: eval wm / eval policy have nothing to score (split with --test-fraction > 0)")
+    elif sizes["test"] == 1:
+        out.append(
+            "the test split has 1 trajectory: ACC3/ACC5 take their distractors from other test trajectories, so eval wm "
+            "reports no ACC (it needs ≥ 2 test trajectories: raise --test-fraction)"
+        )
+    if sizes["train_b"] == 0:
+        out.append("half B (train_b) is empty: pseudo-labelling and the LWM policy have no unlabeled video to use")
+    return out
+
+
 def find_gnm_split_dir(root: Path) -> Path | None:
     """``root/data_splits/<name>`` when a dataset ships exactly one GNM split folder."""
     base = Path(root) / "data_splits"
@@ -240,6 +294,13 @@ class NavDataset:
     def names(self) -> list[str]:
         return sorted(self._trajectories)
 
+    def split_sizes(self) -> dict:
+        return split_sizes(self.splits, {n: len(t) for n, t in self._trajectories.items()})
+
+    def split_size_problems(self) -> list[str]:
+        """What this dataset's split is too small for (see :func:`split_size_problems`)."""
+        return split_size_problems(self.splits, {n: len(t) for n, t in self._trajectories.items()})
+
     def labeled(self, split: str) -> LabeledTrajectories:
         """Trajectories with poses, for training on half A or for test-time metrics."""
         if split == "train_b":
@@ -302,7 +363,9 @@ class WaypointIndex:
                 out.append(wp)
         if not out:
             raise DataError(
-                f"split {self.trajectories.split!r} has no trajectory longer than the horizon ({self.horizon} keyframes)"
+                f"split {self.trajectories.split!r} has no trajectory longer than the horizon ({self.horizon} keyframes), "
+                "so no keyframe has a full waypoint sequence: add longer trajectories or train with a shorter horizon "
+                "(--model.horizon)"
             )
         return np.stack(out)
 

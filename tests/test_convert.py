@@ -225,8 +225,10 @@ SEGMENT_1 = list(range(32, 60, 2))
 
 def bag_config(tmp_path, src, out, **kw):
     # The first odometry topic is absent: the second one is used.
+    # min_frames 2: the recorded drive's forward segments are shorter than the default keeps.
     args = dict(input=str(src), out=str(out), image_topic=["/camera/image/compressed"],
-                odom_topic=["/jackal_velocity_controller/odom", "/odom"], sample_rate=5.0, image_size=(32, 24), progress=False)
+                odom_topic=["/jackal_velocity_controller/odom", "/odom"], sample_rate=5.0, image_size=(32, 24),
+                min_frames=2, progress=False)
     args.update(kw)
     return RosbagConvertConfig(**args)
 

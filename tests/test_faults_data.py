@@ -556,3 +556,75 @@ def test_kmeans_error_names_what_is_counted_and_the_fix():
     assert "k-means with 64 centres needs at least 64 samples (waypoint sequences of 16 steps: one per half-A keyframe with 16 " \
            "keyframes after it in its trajectory); got 54" in msg
     assert "more or longer trajectories" in msg and "shorter horizon (--model.horizon)" in msg and "fewer candidates" in msg
+
+
+# ---------------------------------------------------------------------------------------
+# Items 12 and 13: converting into a foreign folder; the rosbag converter's short segments
+
+
+def test_convert_refuses_a_folder_holding_another_dataset(tmp_path):
+    pytest.importorskip("h5py")
+    from lwmnav.config import ConfigError
+    from lwmnav.data.convert.recon import ReconConvertConfig, convert_recon
+    from lwmnav.data.convert.rosbag import convert_rosbags
+    from lwmnav.data.synthetic import write_synthetic_dataset
+    from lwmnav.data.trajectory import read_manifest
+
+    raw = tmp_path / "raw"
+    raw.mkdir()
+    write_recon_file(raw / "a.hdf5", 6, {})
+
+    def recon(out, **kw):
+        return convert_recon(ReconConvertConfig(input=str(raw), out=str(out), progress=False, **kw))
+
+    other = write_synthetic_dataset(tmp_path / "other", num_trajectories=2, length=5, image_size=(16, 16))
+    before = (other / "lwmnav_dataset.yaml").read_text()
+    with pytest.raises(DataError, match=r"other: holds 3 file\(s\) or folder\(s\) that are not an earlier run of this conversion, "
+                                        r"e\.g\. \['lwmnav_dataset\.yaml', 'traj_000', 'traj_001'\]; convert into a new or empty --out"):
+        recon(other)
+    assert (other / "lwmnav_dataset.yaml").read_text() == before and not (other / "a").exists()
+
+    (tmp_path / "empty").mkdir()
+    assert recon(tmp_path / "empty").trajectories == 1  # an empty folder is fine
+    again = recon(tmp_path / "empty")  # so is an earlier run of the same conversion: it resumes
+    assert (again.already_done, again.converted) == (1, 0)
+    with pytest.raises(ConfigError, match=r"converted with other settings \(jpeg_quality: 95 then, 80 now\)"):
+        recon(tmp_path / "empty", jpeg_quality=80)
+    # A conversion made before the record existed is recognised by its manifest.
+    (tmp_path / "empty" / ".lwmnav_conversion.json").unlink()
+    assert recon(tmp_path / "empty").already_done == 1
+    assert read_manifest(tmp_path / "empty").source == "recon"
+
+    # Another converter's output is refused by name.
+    pytest.importorskip("rosbags")
+    write_contact_bag(tmp_path / "run.bag", 20, [])
+    with pytest.raises(DataError, match=r"empty: holds a dataset converted by `lwmnav data convert recon`, not `lwmnav data convert rosbag`"):
+        convert_rosbags(rosbag_config(tmp_path / "run.bag", tmp_path / "empty", collision_topic=""))
+
+
+def test_a_failed_first_conversion_does_not_claim_the_folder_for_its_settings(tmp_path):
+    pytest.importorskip("rosbags")
+    from lwmnav.data.convert.rosbag import convert_rosbags
+
+    write_contact_bag(tmp_path / "run.bag", 20, [])
+    out = tmp_path / "out"
+    with pytest.raises(DataError, match="none of the image topic"):
+        convert_rosbags(rosbag_config(tmp_path / "run.bag", out, image_topic=["/wrong"], collision_topic=""))
+    s = convert_rosbags(rosbag_config(tmp_path / "run.bag", out, collision_topic=""))  # corrected settings, same folder
+    assert s.trajectories == 1
+
+
+def test_rosbag_default_min_frames_drops_segments_training_cannot_use_and_reports_them(tmp_path):
+    pytest.importorskip("rosbags")
+    from lwmnav.data.convert.rosbag import RosbagConvertConfig, convert_rosbags
+    from lwmnav.data.dataset import MIN_TRAINING_KEYFRAMES, PRESET_HORIZONS
+
+    assert RosbagConvertConfig.__dataclass_fields__["min_frames"].default == MIN_TRAINING_KEYFRAMES == min(PRESET_HORIZONS) + 1 == 17
+    # Reversing at frames 10 and 11 cuts the drive into frames 0…9 (10) and 11…29 (19).
+    write_contact_bag(tmp_path / "run.bag", 30, [], reverse=(10, 11))
+    cfg = rosbag_config(tmp_path / "run.bag", tmp_path / "out", collision_topic="")
+    cfg.min_frames = RosbagConvertConfig.__dataclass_fields__["min_frames"].default
+    s = convert_rosbags(cfg)
+    assert (s.trajectories, s.frames, s.short_segments, s.short_dropped) == (1, 19, 1, 10)
+    assert "dropped 1 sample(s) not moving forward, 10 in 1 segment(s) shorter than min_frames" in s.text()  # frame 10
+    assert len(read_trajectory(tmp_path / "out" / "run_0")) == 19

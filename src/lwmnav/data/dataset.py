@@ -92,6 +92,9 @@ def make_splits(names: Sequence[str], seed: int = 0, test_fraction: float = 0.05
 #: there are candidates, at the horizons of the shipped presets (tiny: 16, lwm-s/lwm-b: 63).
 MIN_TRAIN_A_TRAJECTORIES = 2
 PRESET_HORIZONS = (16, 63)
+#: The shortest trajectory that gives one full waypoint sequence at the shortest preset horizon;
+#: a shorter one adds no k-means sample and only partial labels.
+MIN_TRAINING_KEYFRAMES = min(PRESET_HORIZONS) + 1
 
 
 def full_horizon_keyframes(lengths: Sequence[int], horizon: int) -> int:

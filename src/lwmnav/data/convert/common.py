@@ -6,6 +6,10 @@ file is written (each atomically, by ``write_trajectory``), a marker
 ``OUT/.lwmnav_convert/<name>.json`` records them with the settings used; a rerun skips
 files whose marker matches, so an interrupted conversion resumes where it stopped. The
 folder is hidden, so ``lwmnav data check`` and ``NavDataset`` never see it.
+
+``OUT/.lwmnav_conversion.json`` records which converter and settings own the folder, from the
+start of the first run: a conversion into a folder that holds anything else (another dataset,
+another converter's output) is refused rather than merged into it.
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ from lwmnav.data.trajectory import (
 from lwmnav.io import atomic_write_json
 
 MARKER_DIR = ".lwmnav_convert"
+CONVERSION_FILE = ".lwmnav_conversion.json"
 
 
 class CorruptFrame(Exception):
@@ -263,15 +268,79 @@ def _read_marker(out: Path, job: Job) -> FileResult | None:
     except (json.JSONDecodeError, KeyError, TypeError) as exc:
         raise DataError(f"{path}: unreadable resume marker ({exc}); delete it to convert {job.source} again") from None
     if settings != job.settings:
-        diff = sorted(k for k in set(settings) | set(job.settings) if settings.get(k) != job.settings.get(k))
-        changes = ", ".join(f"{k}: {settings.get(k)!r} then, {job.settings.get(k)!r} now" for k in diff)
-        raise ConfigError(
-            f"{out} was converted with other settings ({changes}); "
-            f"convert into a new --out folder, or delete {out} to start over"
-        )
+        raise _settings_changed(out, settings, job.settings)
     if not all(is_trajectory_dir(out / t) for t in result.trajectories):
         return None  # a trajectory was removed since: convert the file again
     return result
+
+
+def _settings_changed(out: Path, then: dict[str, Any], now: dict[str, Any]) -> ConfigError:
+    diff = sorted(k for k in set(then) | set(now) if then.get(k) != now.get(k))
+    changes = ", ".join(f"{k}: {then.get(k)!r} then, {now.get(k)!r} now" for k in diff)
+    return ConfigError(
+        f"{out} was converted with other settings ({changes}); convert into a new --out folder, or delete {out} to start over"
+    )
+
+
+def _converted_content(out: Path) -> list[Path]:
+    """What a folder holds besides the conversion record and an empty marker folder."""
+    if not out.is_dir():
+        return []
+    entries = [p for p in out.iterdir() if p.name != CONVERSION_FILE]
+    return [p for p in entries if not (p.name == MARKER_DIR and p.is_dir() and not any(p.iterdir()))]
+
+
+def _legacy_same_conversion(out: Path, converter: str, settings: dict[str, Any]) -> bool:
+    """Whether a folder without a conversion record is an earlier run of this conversion (made
+    before the record existed): its manifest names the converter, or its markers its settings."""
+    try:
+        manifest = read_manifest(out)
+    except DataError:
+        manifest = None
+    if manifest is not None:
+        if manifest.extra.get("converter") != converter:
+            return False
+        if manifest.extra.get("settings") != settings:
+            raise _settings_changed(out, manifest.extra.get("settings") or {}, settings)
+        return True
+    markers = sorted((out / MARKER_DIR).glob("*.json")) if (out / MARKER_DIR).is_dir() else []
+    for marker in markers:
+        try:
+            then = json.loads(marker.read_text())["settings"]
+        except (OSError, json.JSONDecodeError, KeyError, TypeError):
+            return False
+        if then != settings:
+            raise _settings_changed(out, then, settings)
+    return bool(markers)
+
+
+def claim_output(out: Path, converter: str, settings: dict[str, Any]) -> None:
+    """Refuse an output folder that holds anything but an earlier run of this conversion; record
+    the conversion in it (before any file is converted, so an interrupted run is recognised)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise DataError(f"{out}: exists and is not a folder; --out must name a dataset folder (new or empty)")
+    content = _converted_content(out)
+    record = out / CONVERSION_FILE
+    if record.is_file():
+        try:
+            data = json.loads(record.read_text())
+            then_converter, then_settings = data["converter"], data["settings"]
+        except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+            raise DataError(f"{record}: unreadable conversion record ({exc}); delete it if {out} holds only this conversion") from None
+        if content and then_converter != converter:
+            raise DataError(
+                f"{out}: holds a dataset converted by `{then_converter}`, not `{converter}`; convert into a new or empty --out folder"
+            )
+        if content and then_settings != settings:
+            raise _settings_changed(out, then_settings, settings)
+    elif content and not _legacy_same_conversion(out, converter, settings):
+        shown = sorted(p.name for p in content)[:3]
+        raise DataError(
+            f"{out}: holds {len(content)} file(s) or folder(s) that are not an earlier run of this conversion, e.g. {shown}; "
+            "convert into a new or empty --out folder (a finished or interrupted run of the same conversion resumes)"
+        )
+    atomic_write_json(record, {"converter": converter, "settings": settings})
 
 
 def _run_job(convert: Callable[[Job], FileResult], job: Job) -> FileResult:
@@ -290,8 +359,12 @@ def run_conversion(
     progress: bool,
     manifest: Callable[[list[FileResult]], DatasetManifest],
     desc: str,
+    converter: str,
 ) -> ConvertSummary:
     """Convert ``jobs`` (skipping those already done) with ``workers`` processes; write the manifest.
+
+    ``converter`` names the conversion (the manifest's ``extra.converter``); ``out`` must be
+    new, empty, or an earlier run of the same conversion with the same settings.
 
     A file that fails is reported in ``summary.failed`` and the others go on; when every
     file fails the first error is raised, so a wrong topic or key stops the run plainly.
@@ -305,6 +378,8 @@ def run_conversion(
     clash = sorted({n for n in names if names.count(n) > 1})
     if clash:
         raise DataError(f"several input files map to the same trajectory name(s) {clash[:3]}; rename or move them")
+    if jobs:
+        claim_output(out, converter, jobs[0].settings)
     results: dict[str, FileResult] = {}
     todo = []
     for job in jobs:

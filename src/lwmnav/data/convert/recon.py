@@ -201,4 +201,5 @@ def convert_recon(cfg: ReconConvertConfig) -> ConvertSummary:
             extra={"converter": "lwmnav data convert recon", "settings": settings},
         )
 
-    return run_conversion(convert_recon_file, jobs, out, resolve_workers(cfg.workers), cfg.progress, manifest, "recon")
+    return run_conversion(convert_recon_file, jobs, out, resolve_workers(cfg.workers), cfg.progress, manifest, "recon",
+                          converter="lwmnav data convert recon")

@@ -48,6 +48,7 @@ from lwmnav.data.convert.common import (
     settings_of,
     spacing_for_manifest,
 )
+from lwmnav.data.dataset import MIN_TRAINING_KEYFRAMES
 from lwmnav.data.trajectory import DataError, DatasetManifest
 
 IMAGE_TYPES = ("sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/Image")
@@ -100,7 +101,11 @@ class RosbagConvertConfig:
     metric_waypoint_spacing: float = field(
         0.0, help="spacing recorded in the manifest when not resampling (0: the measured median step)"
     )
-    min_frames: int = field(2, help="drop segments with fewer keyframes than this")
+    min_frames: int = field(
+        MIN_TRAINING_KEYFRAMES,
+        help=f"drop segments with fewer keyframes than this (default {MIN_TRAINING_KEYFRAMES}: one full waypoint sequence at "
+        f"the shortest preset horizon, {MIN_TRAINING_KEYFRAMES - 1}; 2 keeps every forward segment)",
+    )
     collision_topic: str = field(
         "", help="bumper/contact topic (std_msgs/Bool, or a message with a boolean `data` or `state` field) "
         "recorded as each keyframe's collision flag ('': none)"
@@ -391,4 +396,5 @@ def convert_rosbags(cfg: RosbagConvertConfig) -> ConvertSummary:
             extra={"converter": "lwmnav data convert rosbag", "settings": settings},
         )
 
-    return run_conversion(convert_bag, jobs, out, resolve_workers(cfg.workers), cfg.progress, manifest, "bags")
+    return run_conversion(convert_bag, jobs, out, resolve_workers(cfg.workers), cfg.progress, manifest, "bags",
+                          converter="lwmnav data convert rosbag")

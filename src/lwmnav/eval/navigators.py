@@ -178,8 +178,10 @@ class PlannerNavigator(Navigator):
     """
 
     def __init__(self, world_model: torch.nn.Module, candidates: CandidateSet | np.ndarray | torch.Tensor,
-                 device: str = "cpu", crop_aspect: float | None = None):
+                 device: str = "cpu", crop_aspect: float | None = None, contact_weight: float | None = None):
         self.model = world_model.to(device).eval()
+        # λ of contact-aware selection (SPEC §9) for an LWM with an event head; None: the model's own
+        self.contact_weight = contact_weight
         seqs = candidates.sequences if isinstance(candidates, CandidateSet) else candidates
         seqs = torch.as_tensor(np.asarray(seqs) if not isinstance(seqs, torch.Tensor) else seqs).float()
         if seqs.dim() != 3 or seqs.shape[-1] != 3:
@@ -200,7 +202,8 @@ class PlannerNavigator(Navigator):
     def act(self, image: np.ndarray) -> np.ndarray:
         if self._goal is None:
             raise RuntimeError("call reset(goal_image) before act(image)")
-        plan = self.model.plan(self._tensor(image), self._goal, self.candidates)
+        options = {} if self.contact_weight is None else {"contact_weight": self.contact_weight}
+        plan = self.model.plan(self._tensor(image), self._goal, self.candidates, **options)
         self.last_plan = plan
         return plan.waypoints.detach().cpu().double().numpy()
 
@@ -240,7 +243,7 @@ class PolicyNavigator(Navigator):
 NAVIGATOR_SPECS = (
     "oracle",
     "still",
-    "planner:RUN_DIR",
+    "planner:RUN_DIR[:contact_weight=λ]",
     "policy:RUN_DIR",
     "bc:RUN_DIR",
     "nomad:RUN_DIR",
@@ -259,7 +262,9 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     """A navigator from its spec, and its name.
 
     Specs: ``oracle``, ``still``, ``planner:RUN_DIR`` (a world-model run folder from
-    ``lwmnav train wm``, ``train dino-wm`` or ``train nwm``: its model and candidate set), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
+    ``lwmnav train wm``, ``train dino-wm`` or ``train nwm``: its model and candidate set;
+    ``planner:RUN_DIR:contact_weight=0`` plans an LWM with an event head by another λ, 0 by
+    compatibility alone), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
     ``nomad:RUN_DIR`` (a policy run folder, loaded by
     :func:`lwmnav.train.policy.load_policy_run`). ``NAME=SPEC`` names it; the default name
     is ``oracle``, ``still`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
@@ -282,6 +287,16 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
         raise _spec_error(spec, f"unknown navigator kind {kind!r}")
     if not arg.strip():
         raise _spec_error(spec, f"`{kind}` needs a run folder after the colon")
+    contact_weight = None
+    folder, _, option = arg.rpartition(":")
+    if kind == "planner" and folder and option.strip().startswith("contact_weight="):
+        try:
+            contact_weight = float(option.split("=", 1)[1])
+        except ValueError:
+            raise _spec_error(spec, f"contact_weight must be a number ≥ 0, got {option.split('=', 1)[1]!r}") from None
+        if contact_weight < 0:
+            raise _spec_error(spec, f"contact_weight must be ≥ 0, got {contact_weight}")
+        arg = folder
     run_dir = Path(arg.strip())
     if not run_dir.is_dir():
         raise FileNotFoundError(f"navigator spec {spec!r}: run folder {run_dir} does not exist")
@@ -291,7 +306,9 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
 
         model, _ = load_scorer(run_dir, precision)  # the LWM, DINO-WM or NWM of the run folder
         candidates = CandidateSet.load(run_dir / CANDIDATES_FILE)
-        return name or default_name, PlannerNavigator(model, candidates, device, run_crop_aspect(run_dir))
+        if contact_weight is not None and not getattr(getattr(model, "cfg", None), "event_head", False):
+            raise _spec_error(spec, f"contact_weight needs an LWM with an event head; {run_dir} has none")
+        return name or default_name, PlannerNavigator(model, candidates, device, run_crop_aspect(run_dir), contact_weight)
     from lwmnav.train.policy import load_policy_run
 
     policy = load_policy_run(run_dir)

@@ -31,7 +31,7 @@ from lwmnav.data.dataset import (
     read_eval_samples,
     write_eval_samples,
 )
-from lwmnav.data.loader import ImageConfig, load_image, to_tensor
+from lwmnav.data.loader import ImageConfig, future_contacts, load_image, to_tensor
 from lwmnav.data.trajectory import DataError
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.world_model import LABEL_EPS
@@ -240,6 +240,8 @@ def evaluate_world_model(
         "pe", "oe", "pe_random", "oe_random", "pe_oracle", "oe_oracle", "pe_prior", "oe_prior", "pe_shuffled", "oe_shuffled",
         "acc3", "acc5", "spearman")}
     goals: list[np.ndarray] = []
+    with_events = bool(getattr(getattr(model, "cfg", None), "event_head", False))
+    event_rows: list[tuple[np.ndarray, np.ndarray]] = []  # per sample: contact by step j (known steps), p_j
     start = time.perf_counter()
     score_seconds = 0.0
     scored = samples if only is None else [samples[i] for i in only]
@@ -253,7 +255,17 @@ def evaluate_world_model(
         score_seconds += time.perf_counter() - t0
         scores_shuffled = model.score(obs, shuffled, cand_t).float().numpy()
         acc_wp, acc_mask = zip(*(padded_acc_sequences(trajs, s, horizon) for s in batch))
-        acc_scores = model.score(obs, goal, torch.from_numpy(np.stack(acc_wp)).float()).float().numpy()
+        acc_t = torch.from_numpy(np.stack(acc_wp)).float()
+        if with_events:
+            # the ACC set's first sequence is the observation's own future: the one whose contacts are known
+            acc_c, acc_p = model.score_events(obs, goal, acc_t)
+            acc_scores = acc_c.float().numpy()
+            for k, s in enumerate(batch):
+                contact, known = future_contacts(trajs.by_name(s.traj), s.t, horizon)
+                valid = known & acc_mask[k][0]
+                event_rows.append((np.cumsum(contact & valid)[valid] > 0, acc_p[k, 0].float().numpy()[valid]))
+        else:
+            acc_scores = model.score(obs, goal, acc_t).float().numpy()
         for k, s in enumerate(batch):
             g = goal_pose_in_robot_frame(trajs.by_name(s.traj), s.t, s.goal)
             goals.append(g)
@@ -291,6 +303,8 @@ def evaluate_world_model(
             print(f"eval wm: {excluded} of {len(scored)} sample(s) have fewer than {need} distractors and are left out of "
                   f"{k.upper()}" + ("" if metrics[k] is not None else f", so {k.upper()} is not reported")
                   + " (distractors come from other trajectories of the split: use a split with more trajectories)")
+    if with_events:
+        metrics["events"] = event_metrics(event_rows)
     metrics["pe_median"] = float(np.median(rows["pe"]))
     metrics["by_goal_bearing"] = by_goal_bearing(np.asarray(goals), {k: rows[k] for k in ("pe", "pe_oracle", "pe_prior", "acc3", "acc5")})
     metrics["samples"] = len(scored)
@@ -298,6 +312,44 @@ def evaluate_world_model(
     metrics["seconds"] = time.perf_counter() - start
     metrics["score_ms_per_sample"] = 1000 * score_seconds / len(scored)
     return metrics
+
+
+def event_metrics(rows: Sequence[tuple[np.ndarray, np.ndarray]], threshold: float = 0.5) -> dict:
+    """The event head against the test samples' own futures (SPEC §9): every known (sample,
+    step j) pair is one case, positive when the robot touched an obstacle by step j. AUROC of
+    p over the cases, precision and recall of p ≥ ``threshold``, and the same per sample at its
+    last known step (would the sequence as a whole touch?). None where a class is empty."""
+    from sklearn.metrics import roc_auc_score
+
+    def scores(labels: np.ndarray, p: np.ndarray) -> dict:
+        positives = int(labels.sum())
+        predicted = p >= threshold
+        both = labels.size and 0 < positives < labels.size
+        return {
+            "cases": int(labels.size),
+            "positives": positives,
+            "auroc": float(roc_auc_score(labels, p)) if both else None,
+            "precision": float((labels & predicted).sum() / predicted.sum()) if predicted.any() else None,
+            "recall": float((labels & predicted).sum() / positives) if positives else None,
+        }
+
+    rows = [(y, p) for y, p in rows if len(y)]
+    steps = scores(np.concatenate([y for y, _ in rows]), np.concatenate([p for _, p in rows])) if rows else scores(np.zeros(0, bool), np.zeros(0))
+    last = scores(np.array([y[-1] for y, _ in rows], dtype=bool), np.array([p[-1] for _, p in rows])) if rows else steps
+    return {"threshold": threshold, **steps, "by_sequence": last}
+
+
+def event_lines(events: dict) -> list[str]:
+    """The event head's row of an eval wm table."""
+    def fmt(value: float | None, percent: bool = False) -> str:
+        return "—" if value is None else (f"{100 * value:.1f} %" if percent else f"{value:.3f}")
+
+    seq = events["by_sequence"]
+    return [f"Event head (P(contact by step j) on the samples' own futures, {events['cases']} known steps, "
+            f"{events['positives']} after a contact): AUROC {fmt(events['auroc'])}, precision {fmt(events['precision'], True)}, "
+            f"recall {fmt(events['recall'], True)} at p ≥ {events['threshold']:g}; per sequence ({seq['cases']}, "
+            f"{seq['positives']} touching): AUROC {fmt(seq['auroc'])}, precision {fmt(seq['precision'], True)}, "
+            f"recall {fmt(seq['recall'], True)}"]
 
 
 def percent_or_absent(value: float | None) -> str:
@@ -323,6 +375,8 @@ def markdown_table(metrics: dict, name: str) -> str:
         counted = metrics.get(f"{k}_samples", metrics["samples"])
         if counted < metrics["samples"]:
             lines.append(f"{k.upper()} over {counted} of {metrics['samples']} samples (the others lack their distractors)")
+    if metrics.get("events"):
+        lines += [""] + event_lines(metrics["events"])
     if metrics.get("by_goal_bearing"):
         columns = {"pe": "PE (m)", "pe_oracle": "oracle PE (m)", "pe_prior": "prior PE (m)", "acc3": "ACC3 (%)", "acc5": "ACC5 (%)"}
         lines += ["", "By the goal's bearing from the observation (a 90° camera sees up to 45°):", "",

@@ -628,3 +628,50 @@ def test_rosbag_default_min_frames_drops_segments_training_cannot_use_and_report
     assert (s.trajectories, s.frames, s.short_segments, s.short_dropped) == (1, 19, 1, 10)
     assert "dropped 1 sample(s) not moving forward, 10 in 1 segment(s) shorter than min_frames" in s.text()  # frame 10
     assert len(read_trajectory(tmp_path / "out" / "run_0")) == 19
+
+
+# ---------------------------------------------------------------------------------------
+# Item 18: outputs get the mode the umask gives, not mkstemp's 0600 / mkdtemp's 0700
+
+
+@pytest.fixture
+def umask_022():
+    before = os.umask(0o022)
+    yield
+    os.umask(before)
+
+
+def mode(path):
+    return os.stat(path).st_mode & 0o777
+
+
+def test_atomic_outputs_and_dataset_folders_get_the_umask_mode(tmp_path, umask_022):
+    from lwmnav.actions import CandidateSet
+    from lwmnav.data.synthetic import write_synthetic_dataset
+    from lwmnav.io import atomic_path, atomic_write_json, atomic_write_text, current_umask
+
+    assert current_umask() == 0o022
+    atomic_write_text(tmp_path / "report.html", "<html></html>")
+    atomic_write_json(tmp_path / "out" / "eval.json", {"pe": 1.0})
+    CandidateSet(np.zeros((2, 3, 3))).save(tmp_path / "candidates.safetensors")
+    with atomic_path(tmp_path / "figure.png") as tmp:
+        tmp.write_bytes(b"png")  # what a figure writer does with the path it is given
+    for name in ("report.html", "out/eval.json", "candidates.safetensors", "figure.png"):
+        assert mode(tmp_path / name) == 0o644, name
+    root = write_synthetic_dataset(tmp_path / "ds", num_trajectories=2, length=4, image_size=(8, 8))
+    assert mode(root) == 0o755 and mode(root / "traj_000") == 0o755
+    assert mode(root / "traj_000" / "traj_data.pkl") == 0o644 and mode(root / "traj_000" / "0.jpg") == 0o644
+    assert mode(root / "lwmnav_dataset.yaml") == 0o644
+
+    os.umask(0o077)  # a private umask is honoured too
+    atomic_write_text(tmp_path / "private.txt", "x")
+    write_trajectory(tmp_path / "ds" / "private_traj", frames(2), *straight(2))
+    assert mode(tmp_path / "private.txt") == 0o600 and mode(tmp_path / "ds" / "private_traj") == 0o700
+
+
+def test_checkpoint_folders_get_the_umask_mode(tmp_path, umask_022):
+    from lwmnav.train.trainer import write_checkpoint
+
+    write_checkpoint(tmp_path / "run", lambda folder: (folder / "state.json").write_text("{}"))
+    ckpt = [p for p in (tmp_path / "run").iterdir() if not p.name.startswith(".")]
+    assert len(ckpt) == 1 and mode(ckpt[0]) == 0o755 and mode(ckpt[0] / "state.json") == 0o644

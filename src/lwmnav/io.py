@@ -1,4 +1,10 @@
-"""Atomic file output: a reader never sees a half-written file, a crash leaves the old one."""
+"""Atomic file output: a reader never sees a half-written file, a crash leaves the old one.
+
+Outputs get the mode any other new file gets under the process's umask (0644 files and 0755
+folders under umask 022): ``mkstemp`` and ``mkdtemp`` make their temporaries private (0600,
+0700), and a rename keeps that mode, which would hide datasets, runs and reports from the
+colleagues and web servers a shared machine's umask lets read them.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +17,26 @@ from pathlib import Path
 from typing import Any, Iterator
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where Linux shows it (``os.umask`` can only
+    be read by setting it, briefly changing it for every thread)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def apply_umask_mode(path: Path, directory: bool = False) -> None:
+    """Give ``path`` the mode a plain ``open`` / ``mkdir`` would have given it (0666 / 0777 less the umask)."""
+    os.chmod(path, (0o777 if directory else 0o666) & ~current_umask())
+
+
 @contextlib.contextmanager
 def atomic_path(path: Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success."""
@@ -21,6 +47,8 @@ def atomic_path(path: Path) -> Iterator[Path]:
     tmp_path = Path(tmp)
     try:
         yield tmp_path
+        # After the caller wrote: some writers (safetensors) replace the file with a private one of their own.
+        apply_umask_mode(tmp_path)
         os.replace(tmp_path, path)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
@@ -51,6 +79,7 @@ def atomic_directory(path: Path) -> Iterator[Path]:
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
         yield tmp
+        apply_umask_mode(tmp, directory=True)
         if path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
             os.replace(path, old / path.name)

@@ -34,7 +34,7 @@ from torch import nn
 from lwmnav.config import ConfigError, field, load_yaml, save_config, to_dict
 from lwmnav.data.loader import UnreadableFrameError, loader_start_method
 from lwmnav.errors import LwmnavError
-from lwmnav.io import atomic_path
+from lwmnav.io import apply_umask_mode, atomic_path
 from lwmnav.progress import progress_bar
 
 CHECKPOINT_DIR = "checkpoint"
@@ -203,6 +203,7 @@ def write_checkpoint(out: Path, write: Callable[[Path], None], discard_newest: b
     trash = Path(tempfile.mkdtemp(prefix=f".{CHECKPOINT_DIR}.", suffix=".old", dir=out))
     try:
         write(tmp)
+        apply_umask_mode(tmp, directory=True)  # mkdtemp's 0700 would keep the checkpoint from colleagues
         if newest.exists():
             if discard_newest:
                 os.replace(newest, trash / CHECKPOINT_DIR)

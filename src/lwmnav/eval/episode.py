@@ -56,6 +56,7 @@ from lwmnav.eval.nav_metrics import (
     sight_table,
     sr_by_length,
 )
+from lwmnav.eval.lpips_metric import LpipsMetric
 from lwmnav.eval.navigators import Navigator, build_navigator
 from lwmnav.eval.wm_metrics import Precision, check_precision
 from lwmnav.io import atomic_write_json, atomic_write_text
@@ -116,6 +117,9 @@ class NavConfig:
         length_edges_m: inner edges of the shortest-path-length bins SR is also broken down
             by (the outer edges are ``min_m`` and ``max_m``).
         maps: top-down PNGs of the first episodes, every navigator's path drawn.
+        lpips_backbone: a torchvision AlexNet state dict (``features.*``); given, every episode
+            records the smallest LPIPS of any view to the goal image, and each navigator the mean
+            of it over its successful episodes (the paper's metric). Empty: no LPIPS.
         out: output folder (nav.json, nav.md, maps/).
         progress: show a progress bar.
         world: how worlds are laid out (as in the training dataset).
@@ -153,6 +157,7 @@ class NavConfig:
     length_edges_m: list[float] = field(default_factory=lambda: [3.0, 4.0, 6.0],
                                         help="inner edges (m) of the shortest-path-length bins SR is broken down by")
     maps: int = field(4, help="top-down PNGs of the first episodes with every navigator's path")
+    lpips_backbone: str = field("", help="torchvision AlexNet state dict (features.*) for LPIPS to the goal image (empty: no LPIPS)")
     out: str = field("runs/eval-nav", help="output folder (nav.json, nav.md, maps/)")
     progress: bool = field(True, help="show a progress bar")
     world: WorldConfig = field(default_factory=WorldConfig, help="how worlds are laid out")
@@ -289,6 +294,7 @@ class EpisodeRecord:
     plans_blocked: int = 0  # of those, answers whose first PLAN_CHECK_M pass through an obstacle
     goal_in_sight: bool | None = None  # no wall or landmark on the line from start to goal (None: older records)
     ended_in_contact: bool | None = None  # the last control step ended against an obstacle
+    lpips_min: float | None = None  # smallest LPIPS of any view to the goal image (None: no backbone given)
     act_ms: list[float] = dataclasses.field(default_factory=list, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -379,8 +385,10 @@ def _ssim(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavConfig, renderer: Renderer | None = None,
-                name: str = "", position: int = 0) -> EpisodeRecord:
-    """One closed-loop episode of ``navigator`` (see the module docstring for the rules)."""
+                name: str = "", position: int = 0, lpips: LpipsMetric | None = None) -> EpisodeRecord:
+    """One closed-loop episode of ``navigator`` (see the module docstring for the rules);
+    with ``lpips``, the record holds the smallest LPIPS of any view (the start's included) to
+    the goal image."""
     renderer = renderer or Renderer(world, cfg.image_size, cfg.camera)
     robot = Robot(world, episode.start, radius=cfg.robot_radius_m, slide=cfg.slide_on_contact)
     goal_xy = np.asarray(episode.goal[:2], dtype=np.float64)
@@ -402,6 +410,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
     plans_checked = plans_blocked = 0
     success = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y) <= cfg.success_radius_m
     view = _camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
+    views = [view] if lpips is not None else None
     steps = 0
     while not success and steps < cfg.max_steps:
         t0 = time.perf_counter()
@@ -429,6 +438,8 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
                 navigator.reset(route_images[current])
         path.append(list(robot.pose))
         view = _camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
+        if views is not None:
+            views.append(view)
     final = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y)
     shortest = float(episode.shortest_path_m)
     spl = float(success) * shortest / max(shortest, travelled) if shortest > 0 else float(success)
@@ -458,6 +469,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         plans_blocked=plans_blocked,
         goal_in_sight=world.line_of_sight(episode.start, episode.goal),
         ended_in_contact=bool(in_contact),
+        lpips_min=lpips.min_distance(views, goal_image) if lpips is not None else None,
         act_ms=act_ms,
     )
 
@@ -478,8 +490,10 @@ def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) ->
         "SPL = success × shortest / max(shortest, path taken); closest dist. is the nearest the robot came to the goal "
         "(at the end of a control step); collisions are contacts with walls or landmarks; steps in contact are the "
         f"control steps that ended against one; plans into obstacles: answers, given clear of obstacles, whose first "
-        f"{PLAN_CHECK_M:g} m would touch one; SSIM compares the last view with the goal image; step ms is one `act` "
-        "call (image in, waypoints out).",
+        f"{PLAN_CHECK_M:g} m would touch one; SSIM compares the last view with the goal image; "
+        + ("LPIPS is the smallest of any view to the goal image, averaged over the successful episodes (AlexNet "
+           f"backbone {Path(cfg.lpips_backbone).name}); " if cfg.lpips_backbone else "")
+        + "step ms is one `act` call (image in, waypoints out).",
         *([""] + [f"![{Path(m).stem}]({m})" for m in maps] if maps else []),
     ]
 
@@ -493,6 +507,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
         raise ValueError("no navigators to evaluate")
     start_time = time.perf_counter()
     out = Path(cfg.out)
+    lpips = LpipsMetric(cfg.lpips_backbone) if cfg.lpips_backbone else None  # a wrong file fails before any episode
     episodes = nav_episodes(cfg)
     records: dict[str, list[EpisodeRecord | None]] = {name: [None] * len(episodes) for name in navigators}
     bar = progress_bar(total=len(episodes) * len(navigators), desc="eval nav", unit="episode", disable=not cfg.progress)
@@ -507,7 +522,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
         for name, navigator in navigators.items():
             bar.set_postfix_str(f"{name}, world {world.seed}")
             for k in ks:
-                records[name][k] = run_episode(navigator, world, episodes[k][1], cfg, renderer, name, k)
+                records[name][k] = run_episode(navigator, world, episodes[k][1], cfg, renderer, name, k, lpips)
                 bar.update(1)
     bar.close()
     done = {name: [r for r in recs if r is not None] for name, recs in records.items()}

@@ -3,8 +3,9 @@
 Metrics per navigator: SR; SPL = success · L* / max(L*, path taken), L* the episode's
 shortest-path length on the navigation grid; mean final distance to the goal; collisions per
 episode (contacts: ticks that collide after one that did not); SSIM of the last view to the
-goal image; median and p90 time of one ``act`` call. LPIPS is not computed: it needs
-pretrained backbone and calibration weights that nothing here ships.
+goal image; median and p90 time of one ``act`` call; with an LPIPS backbone given
+(:mod:`lwmnav.eval.lpips_metric`), the paper's LPIPS: each successful episode's smallest LPIPS
+of a view to the goal image, averaged (absent from the metrics without a backbone).
 
 The records come from :mod:`lwmnav.eval.episode`, which imports this module; this module
 names the record and config types in annotations only, so nothing here imports it back.
@@ -26,11 +27,16 @@ if TYPE_CHECKING:
 
 
 def nav_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
-    """SR, SPL, final distance, collisions, SSIM and act time of one navigator's episodes."""
+    """SR, SPL, final distance, collisions, SSIM and act time of one navigator's episodes, and
+    LPIPS when the records carry it (None when no episode succeeded)."""
     if not records:
         raise ValueError("no episodes to score")
     times = [t for r in records for t in r.act_ms]
     goal_distance = [np.linalg.norm(np.asarray(r.path)[:, :2] - np.asarray(r.goal[:2]), axis=1) for r in records]
+    lpips = {}
+    if any(r.lpips_min is not None for r in records):
+        reached = [r.lpips_min for r in records if r.success and r.lpips_min is not None]
+        lpips = {"lpips": float(np.mean(reached)) if reached else None}
     return {
         "episodes": len(records),
         "sr": float(np.mean([r.success for r in records])),
@@ -51,6 +57,7 @@ def nav_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
         "step_ms_p90": float(np.percentile(times, 90)) if times else 0.0,
         # route mode: subgoals and the goal reached, as a fraction of all of them
         "route_progress": float(np.mean([(r.subgoals_reached + r.success) / (r.subgoals + 1) for r in records])),
+        **lpips,
     }
 
 
@@ -175,19 +182,23 @@ def _percent(fraction: float | None) -> str:
 
 def markdown_table(metrics: Mapping[str, Mapping[str, float]], route: bool = False) -> str:
     """One row per navigator: SR, SPL, final and closest distance, collisions, steps spent in
-    contact, SSIM, time per control step (and with ``route``, the fraction of subgoals and goal
-    reached)."""
+    contact, SSIM, LPIPS where the metrics have it, time per control step (and with ``route``,
+    the fraction of subgoals and goal reached)."""
+    with_lpips = any("lpips" in m for m in metrics.values())
     lines = [
         "| navigator | SR (%) | SPL | final dist. (m) | closest dist. (m) | collisions / ep. | steps in contact (%) "
-        "| plans into obstacles (%) | SSIM | step ms (median) | step ms (p90) |" + (" route progress (%) |" if route else ""),
-        "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if route else ""),
+        "| plans into obstacles (%) | SSIM |" + (" LPIPS (min, successes) |" if with_lpips else "")
+        + " step ms (median) | step ms (p90) |" + (" route progress (%) |" if route else ""),
+        "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if with_lpips else "") + ("---|" if route else ""),
     ]
     for name, m in metrics.items():
+        lpips = m.get("lpips")
         lines.append(
             f"| {name} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {m['final_distance_m']:.2f} | {m['closest_distance_m']:.2f} | "
             f"{m['collisions_per_episode']:.2f} | {100 * m['contact_step_fraction']:.0f} | "
             f"{_percent(m.get('blocked_plan_fraction'))} | {m['ssim']:.3f} | "
-            f"{m['step_ms_median']:.1f} | {m['step_ms_p90']:.1f} |"
+            + (("— | " if lpips is None else f"{lpips:.3f} | ") if with_lpips else "")
+            + f"{m['step_ms_median']:.1f} | {m['step_ms_p90']:.1f} |"
             + (f" {100 * m['route_progress']:.1f} |" if route else "")
         )
     return "\n".join(lines)

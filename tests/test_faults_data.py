@@ -675,3 +675,19 @@ def test_checkpoint_folders_get_the_umask_mode(tmp_path, umask_022):
     write_checkpoint(tmp_path / "run", lambda folder: (folder / "state.json").write_text("{}"))
     ckpt = [p for p in (tmp_path / "run").iterdir() if not p.name.startswith(".")]
     assert len(ckpt) == 1 and mode(ckpt[0]) == 0o755 and mode(ckpt[0] / "state.json") == 0o644
+
+
+def test_user_fixable_file_errors_are_lwmnav_errors(tmp_path, capsys):
+    from lwmnav.actions import ActionTokenizer, CandidateSet
+    from lwmnav.errors import LwmnavError
+
+    (tmp_path / "c.safetensors").write_bytes(b"not safetensors")
+    with pytest.raises(LwmnavError, match=r"c\.safetensors: not a readable safetensors file"):
+        CandidateSet.load(tmp_path / "c.safetensors")
+    CandidateSet(np.zeros((2, 3, 3))).save(tmp_path / "c.safetensors")
+    with pytest.raises(LwmnavError, match=r"c\.safetensors: holds a 'candidate_set', expected a 'action_tokenizer'"):
+        ActionTokenizer.load(tmp_path / "c.safetensors")
+    position, yaw = straight(4)
+    write_trajectory(tmp_path / "ds" / "t", frames(4), position, yaw)
+    assert main(["data", "resample", str(tmp_path / "ds"), str(tmp_path / "out"), "--keyframe-spacing", "0"]) == 2
+    assert "`--keyframe-spacing` must be > 0 metres" in capsys.readouterr().err

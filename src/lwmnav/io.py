@@ -16,6 +16,12 @@ import tempfile
 from pathlib import Path
 from typing import Any, Iterator
 
+from lwmnav.errors import LwmnavError
+
+
+class ArtefactFileError(LwmnavError, ValueError):
+    """A saved arrays file (candidates, tokenizer, labels …) is unreadable, of another kind, or incomplete."""
+
 
 def current_umask() -> int:
     """The process's umask, read without changing it where Linux shows it (``os.umask`` can only
@@ -113,10 +119,10 @@ def load_arrays(path: Path, kind: str, keys: list[str], what: str | None = None)
             meta = fh.metadata() or {}
             arrays = {k: fh.get_tensor(k) for k in fh.keys()}
     except Exception as exc:  # noqa: BLE001
-        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from None
+        raise ArtefactFileError(f"{path}: not a readable safetensors file ({exc}); write it again or restore it") from None
     if meta.get("kind") != kind:
-        raise ValueError(f"{path}: holds a {meta.get('kind', 'unknown')!r}, expected a {kind!r}")
+        raise ArtefactFileError(f"{path}: holds a {meta.get('kind', 'unknown')!r}, expected a {kind!r}")
     missing = [k for k in keys if k not in arrays]
     if missing:
-        raise ValueError(f"{path}: missing array(s) {missing}")
+        raise ArtefactFileError(f"{path}: missing array(s) {missing}")
     return arrays, meta

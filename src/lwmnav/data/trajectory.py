@@ -680,6 +680,10 @@ def resample_dataset(src: Path, dst: Path, spacing_m: float, progress: bool = Tr
     from lwmnav.progress import progress_bar
 
     src, dst = Path(src), Path(dst)
+    if not spacing_m > 0:
+        from lwmnav.config import ConfigError
+
+        raise ConfigError(f"`--keyframe-spacing` must be > 0 metres of travel between keyframes. Got {spacing_m}")
     if src.resolve() == dst.resolve():
         raise DataError(f"{dst}: resampling in place would overwrite the source; choose another output folder")
     dirs = list_trajectory_dirs(src)

@@ -233,7 +233,10 @@ def evaluate_world_model(
         raise DataError("the sample list is empty: nothing to score (make it again with `lwmnav data samples`)")
     gaps = [s.gap for s in samples]
     if max(gaps) > horizon:
-        raise ValueError(f"sample list has goal gaps up to {max(gaps)} but the candidates' horizon is {horizon}")
+        raise DataError(
+            f"the sample list has goal gaps up to {max(gaps)} keyframes but the model's candidates reach {horizon}; "
+            f"use the list of horizon {horizon} (eval_samples_{split}_h{horizon}.json) or make one with `lwmnav data samples --horizon {horizon}`"
+        )
     prior = prior_index(cand, dataset.labeled("train_a"), horizon, min(gaps), max(gaps), seed)
     rng = np.random.default_rng(seed)
     rows: dict[str, list[float]] = {k: [] for k in (

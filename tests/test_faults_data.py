@@ -691,3 +691,15 @@ def test_user_fixable_file_errors_are_lwmnav_errors(tmp_path, capsys):
     write_trajectory(tmp_path / "ds" / "t", frames(4), position, yaw)
     assert main(["data", "resample", str(tmp_path / "ds"), str(tmp_path / "out"), "--keyframe-spacing", "0"]) == 2
     assert "`--keyframe-spacing` must be > 0 metres" in capsys.readouterr().err
+
+
+def test_contact_value_reads_data_or_state_fields():
+    from types import SimpleNamespace
+
+    from lwmnav.data.convert.rosbag import contact_value
+
+    assert contact_value(SimpleNamespace(data=True), "std_msgs/msg/Bool", "/b") is True
+    assert contact_value(SimpleNamespace(bumper=1, state=1), "kobuki_msgs/msg/BumperEvent", "/b") is True  # PRESSED
+    assert contact_value(SimpleNamespace(bumper=1, state=0), "kobuki_msgs/msg/BumperEvent", "/b") is False  # RELEASED
+    with pytest.raises(DataError, match=r"collision topic /b carries geometry_msgs/msg/Point, which has no boolean `data` or `state`"):
+        contact_value(SimpleNamespace(x=1.0), "geometry_msgs/msg/Point", "/b")

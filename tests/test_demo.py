@@ -56,6 +56,12 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     assert set(nav["metrics"]) == {"oracle", "LWM policy + GRPO", "LWM planner", "BC"}
     assert all(m["episodes"] == 2 for m in nav["metrics"].values())
     assert "SR (%) by shortest-path length" in report and "| LWM planner | " in report.split("by shortest-path length")[1]
+    # the diagnosis: SR / SPL / contact by goal class and the failure taxonomy, for every navigator
+    diagnosis = report.split("Goal in line of sight at the start")[1]
+    for name, failures in nav["failures"].items():
+        assert f"| {name} | {failures['failed']} | {failures['pinned']} |" in diagnosis
+        assert failures["failed"] == sum(not r["success"] for r in nav["records"] if r["navigator"] == name)
+    assert nav["by_sight"]["oracle"]["all"]["episodes"] == 2
     assert "](nav/maps/episode_000.png)" in report and (out / "nav" / "maps" / "episode_000.png").is_file()
     figures = {p.name for p in (out / "report").glob("*.png")}
     assert {"surface_wm.png", "candidates_wm.png", "plans_wm.png", "curves_policy-grpo.png"} <= figures

@@ -268,7 +268,7 @@ def evaluate_policies(demo: Demo) -> None:
 
 def navigate(demo: Demo) -> None:
     from lwmnav.eval.episode import EvalNavConfig, eval_nav
-    from lwmnav.eval.nav_metrics import length_table
+    from lwmnav.eval.nav_metrics import FAILURE_NOTE, failure_table, length_table, sight_table
     from lwmnav.eval.nav_metrics import markdown_table as nav_markdown
 
     cfg, gen, nav_json = demo.cfg, demo.results["generator"], demo.nav_dir / "nav.json"
@@ -285,6 +285,10 @@ def navigate(demo: Demo) -> None:
     # nav.json of runs older than the breakdown has none
     demo.results["nav_length_lines"] = (
         ["SR (%) by shortest-path length:", "", length_table(nav["sr_by_length"]), ""] if "sr_by_length" in nav else [])
+    if "by_sight" in nav:  # the contact-aware benchmark's diagnosis (SPEC §9)
+        demo.results["nav_length_lines"] += [
+            "Goal in line of sight at the start, occluded, and all episodes:", "", sight_table(nav["by_sight"]), "",
+            "Failed episodes by class:", "", failure_table(nav["failures"]), "", FAILURE_NOTE, ""]
 
 
 def cap_lines(training: dict[str, tuple[dict, float]], steps_only: bool) -> list[str]:

@@ -149,7 +149,9 @@ def test_grpo_cli_runs_logs_and_resumes_identically(policy_run, tmp_path, capsys
     with pytest.raises(KeyboardInterrupt):
         main(_grpo_args(data, wm, policy, split, 4, "--train.checkpoint-every", "2", "--train.eval-every", "2"))
     monkeypatch.setattr(grpo_mod.GRPOLoss, "__call__", real_call)
-    assert json.loads((split / "checkpoint" / "state.json").read_text())["step"] == 2
+    # the interruption saved its 3 steps; the checkpoint of step 2 is kept as the older one
+    assert json.loads((split / "checkpoint" / "state.json").read_text())["step"] == 3
+    assert json.loads((split / "checkpoint.prev" / "state.json").read_text())["step"] == 2
     assert main(_grpo_args(data, wm, policy, split, 4, "--train.eval-every", "2", "--train.resume", "true")) == 0
     assert [h["step"] for h in json.loads((split / "eval_history.json").read_text())] == [0, 2, 4]
     a, b = load_policy(straight), load_policy(split)

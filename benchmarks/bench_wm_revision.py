@@ -26,7 +26,7 @@ import torch
 from bench_world_model import preset, training_step
 from common import alternate_ms, machine_line
 
-from lwmnav.models.world_model import WorldModel
+from lwmnav.models.world_model import WorldModel, WorldModelOutput
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_FILE = "src/lwmnav/models/world_model.py"
@@ -42,7 +42,17 @@ def model_class_at(revision: str):
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # dataclasses look their module up here
     spec.loader.exec_module(module)
-    return module.WorldModel
+    if hasattr(module, "WorldModelOutput"):
+        return module.WorldModel
+
+    class ScoresAsOutput(module.WorldModel):
+        """Before WorldModelOutput, forward returned C alone (or a tuple); the training loss reads ``.scores``."""
+
+        def forward(self, *args, **kwargs):
+            out = super().forward(*args, **kwargs)
+            return out if isinstance(out, tuple) else WorldModelOutput(out)
+
+    return ScoresAsOutput
 
 
 def main() -> None:

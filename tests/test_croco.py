@@ -326,7 +326,7 @@ def test_lwm_b_frozen_encoder_goal_only_in_discriminator(vitb):
     with torch.no_grad():
         ctx = model.encode(obs, torch.randn(1, 3, 32, 32))
         assert torch.equal(ctx.obs, model.encode(obs, torch.randn(1, 3, 32, 32)).obs)  # the observation ignores the goal
-        assert model(obs, torch.randn(1, 3, 32, 32), torch.randn(1, 3, 4, 3)).shape == (1, 3, 4)
+        assert model(obs, torch.randn(1, 3, 32, 32), torch.randn(1, 3, 4, 3)).scores.shape == (1, 3, 4)
 
 
 def test_sparse_croco_kwargs_take_crocos_own_defaults(tmp_path):

@@ -54,7 +54,7 @@ def test_event_loss_falls_on_a_tiny_batch():
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
     losses = []
     for _ in range(40):
-        _, hazards = model(obs, goal, wp, with_events=True)
+        hazards = model(obs, goal, wp, with_events=True).events
         loss = event_loss(hazards[:, 0], contact, mask)
         opt.zero_grad()
         loss.backward()
@@ -71,11 +71,12 @@ def test_forward_with_events_shapes_for_several_goals():
     for prompting in ("none", "early_fusion"):
         model = tiny_events(prompting).eval()
         obs, goals, wp = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 3, 32, 32), torch.randn(2, 4, 6, 3)
-        c, hazards = model(obs, goals, wp, with_events=True)
-        assert c.shape == hazards.shape == (2, 3, 4, 6)
-        torch.testing.assert_close(c, model(obs, goals, wp))
+        c, pose, hazards = model(obs, goals, wp, with_events=True)
+        assert c.shape == hazards.shape == (2, 3, 4, 6) and pose is None
+        torch.testing.assert_close(c, model(obs, goals, wp).scores)
+        assert model(obs, goals, wp).events is None
         # one goal at a time gives the same hazards
-        _, single = model(obs, goals[:, 1], wp, with_events=True)
+        single = model(obs, goals[:, 1], wp, with_events=True).events
         torch.testing.assert_close(hazards[:, 1], single, atol=1e-5, rtol=1e-5)
 
 

@@ -9,6 +9,7 @@ import torch
 
 from lwmnav.cli import main
 from lwmnav.data.synthetic import write_synthetic_dataset
+from lwmnav.models.world_model import WorldModelOutput
 from lwmnav.train.grpo import GRPOConfig, GRPOLoss, clipped_objective, group_advantages, k3_kl
 
 from test_policy import POLICY_TINY, WM_TINY, tiny_policy
@@ -52,7 +53,7 @@ class PreferTokenReward(torch.nn.Module):
         self.target = torch.as_tensor(target_xy).float()
 
     def forward(self, obs, goal, waypoints):
-        return -torch.linalg.norm(waypoints[..., :2] - self.target, dim=-1)
+        return WorldModelOutput(-torch.linalg.norm(waypoints[..., :2] - self.target, dim=-1))
 
 
 def test_policy_learns_a_preferred_token_with_beta_zero():

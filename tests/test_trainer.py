@@ -114,7 +114,11 @@ SCRIPT = textwrap.dedent(
     from test_trainer import ToyData, toy_loss, toy_model, cfg
     from lwmnav.train.trainer import train
     model = toy_model()
-    summary = train(cfg({out!r}, epochs=2), model, ToyData(), toy_loss)
+    def loss(m, batch):
+        # under DDP the loss still reads the plain module's attributes (nn.Linear's, not DDP's)
+        assert m.in_features == 4 and m.weight is model.weight
+        return toy_loss(m, batch)
+    summary = train(cfg({out!r}, epochs=2), model, ToyData(), loss)
     rank = dist.get_rank()
     save_file({{k: v.contiguous() for k, v in model.state_dict().items()}}, {out!r} + f"/rank{{rank}}.safetensors")
     print("steps", summary["steps"], "processes", summary["processes"])

@@ -29,19 +29,19 @@ def test_shapes_and_causal_masking(prompting, kind):
     model = tiny(prompting, kind)
     obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
     wp = torch.randn(2, 4, 6, 3)
-    c = model(obs, goal, wp)
+    c = model(obs, goal, wp).scores
     assert c.shape == (2, 4, 6)
     j = 3
     changed = wp.clone()
     changed[:, :, j] += 5.0
-    c2 = model(obs, goal, changed)
+    c2 = model(obs, goal, changed).scores
     torch.testing.assert_close(c2[..., :j], c[..., :j])  # steps before j never see step j
     assert not torch.allclose(c2[..., j:], c[..., j:])
     # several goals per observation = the same as one goal at a time
     goals = torch.randn(2, 3, 3, 32, 32)
-    cg = model(obs, goals, wp)
+    cg = model(obs, goals, wp).scores
     assert cg.shape == (2, 3, 4, 6)
-    torch.testing.assert_close(cg[:, 1], model(obs, goals[:, 1], wp), atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(cg[:, 1], model(obs, goals[:, 1], wp).scores, atol=1e-5, rtol=1e-5)
     # scoring: one observation against M candidates
     assert model.score(obs[0], goal[0], wp[0]).shape == (4, 6)
     plan = model.plan(obs[0], goal[0], wp[0])
@@ -51,10 +51,20 @@ def test_shapes_and_causal_masking(prompting, kind):
 
 
 def test_goal_matters_only_where_it_should():
-    model = tiny("none")
     obs, wp = torch.randn(1, 3, 32, 32), torch.randn(1, 2, 6, 3)
-    a, b = model(obs, torch.randn(1, 3, 32, 32), wp), model(obs, torch.randn(1, 3, 32, 32), wp)
-    assert not torch.allclose(a, b)
+    goal_a, goal_b = torch.randn(1, 3, 32, 32), torch.randn(1, 3, 32, 32)
+    model = tiny("none")
+    with torch.no_grad():
+        assert not torch.allclose(model(obs, goal_a, wp).scores, model(obs, goal_b, wp).scores)
+        # without goal prompting the goal reaches the scores through the discriminator only:
+        # the observation's tokens and the predicted latents are the same for any goal
+        ctx_a, ctx_b = model.encode(obs, goal_a), model.encode(obs, goal_b)
+        assert torch.equal(ctx_a.obs, ctx_b.obs) and not torch.allclose(ctx_a.goal, ctx_b.goal)
+        assert torch.equal(model.predict(ctx_a.obs, wp), model.predict(ctx_b.obs, wp))
+        # with goal prompting the observation's tokens do see the goal
+        for prompting in ("cross_view", "early_fusion"):
+            prompted = tiny(prompting)
+            assert not torch.allclose(prompted.encode(obs, goal_a).obs, prompted.encode(obs, goal_b).obs)
 
 
 def test_labels_hand_computed():
@@ -82,7 +92,7 @@ def test_each_loss_decreases_on_a_tiny_batch(kind):
     g = torch.Generator().manual_seed(0)
     losses = []
     for _ in range(40):
-        loss = compatibility_loss(model(obs, goal, wp), d, mask, steps, kind, generator=g)
+        loss = compatibility_loss(model(obs, goal, wp).scores, d, mask, steps, kind, generator=g)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -172,9 +182,9 @@ def test_pose_head_learns_the_goal_pose_beside_the_scores():
     wp = torch.randn(4, 3, 6, 3) * 0.5
     batch = {"obs": obs, "goal": goal, "waypoints": wp, "mask": torch.ones(4, 3, 6, dtype=torch.bool),
              "goal_step": torch.tensor([[2], [3], [6], [1]])}
-    scores, pose = model(obs, goal, wp, with_pose=True)
-    assert scores.shape == (4, 1, 3, 6) and pose.shape == (4, 1, 4)
-    torch.testing.assert_close(scores, model(obs, goal, wp))  # the head changes no score
+    scores, pose, events = model(obs, goal, wp, with_pose=True)
+    assert scores.shape == (4, 1, 3, 6) and pose.shape == (4, 1, 4) and events is None
+    torch.testing.assert_close(scores, model(obs, goal, wp).scores)  # the head changes no score
     loss_fn = world_model_loss("mse_log", 0.0, pose_weight=1.0)
     opt = torch.optim.Adam(model.parameters(), lr=2e-3)
     first = None
@@ -232,7 +242,7 @@ def test_scoring_shared_candidates_reuses_their_tokens_until_the_weights_change(
     obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
     cand = torch.randn(5, 6, 3)
     with torch.no_grad():
-        direct = model(obs, goal, cand.expand(2, *cand.shape))
+        direct = model(obs, goal, cand.expand(2, *cand.shape)).scores
     first = model.score(obs, goal, cand)
     torch.testing.assert_close(first, direct, atol=1e-5, rtol=1e-5)
     remembered = model._candidate_memo[2]
@@ -240,15 +250,15 @@ def test_scoring_shared_candidates_reuses_their_tokens_until_the_weights_change(
     assert model._candidate_memo[2] is remembered  # the same candidates: not recomputed
     other = cand + 0.5
     with torch.no_grad():
-        torch.testing.assert_close(model.score(obs[0], goal[0], other), model(obs[:1], goal[:1], other[None])[0], atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(model.score(obs[0], goal[0], other), model(obs[:1], goal[:1], other[None]).scores[0], atol=1e-5, rtol=1e-5)
     # an optimiser step changes the action encoder in place: the remembered tokens must go
     model.train()
     opt = torch.optim.SGD(model.parameters(), lr=0.5)
-    model(obs, goal, cand.expand(2, *cand.shape)).sum().backward()
+    model(obs, goal, cand.expand(2, *cand.shape)).scores.sum().backward()
     opt.step()
     model.eval()
     with torch.no_grad():
-        after = model(obs, goal, cand.expand(2, *cand.shape))
+        after = model(obs, goal, cand.expand(2, *cand.shape)).scores
     assert not torch.allclose(after, first)
     torch.testing.assert_close(model.score(obs, goal, cand), after, atol=1e-5, rtol=1e-5)
     # so must a load_state_dict of other weights

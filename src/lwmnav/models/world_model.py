@@ -170,10 +170,22 @@ class Context(NamedTuple):
     goal: torch.Tensor  # [B, N, D] memory of the discriminator
 
 
+class WorldModelOutput(NamedTuple):
+    """What :meth:`WorldModel.forward` returns, whichever heads were asked for."""
+
+    scores: torch.Tensor  # compatibility C [B, (G,) M, H]
+    pose: torch.Tensor | None = None  # goal-pose head [B, (G,) 4] (x/scale, y/scale, cos θ, sin θ), with_pose only
+    events: torch.Tensor | None = None  # event-head hazard logits [B, (G,) M, H], with_events only
+
+
 class WorldModel(nn.Module):
     def __init__(self, cfg: WorldModelConfig):
         super().__init__()
         self.cfg = cfg
+        # Tokens of the last candidate set scored through :meth:`score` (planners score the same
+        # one at every control step): (parameter key, candidates, tokens), see
+        # :meth:`_shared_candidate_tokens` for when it is dropped. Not a buffer: never saved.
+        self._candidate_memo: tuple[tuple[tuple[int, int], ...], torch.Tensor, torch.Tensor] | None = None
         # Early fusion stacks observation and goal into one 6-channel image.
         in_chans = 6 if cfg.goal_prompting == "early_fusion" else 3
         if self.croco_cross_view:
@@ -253,43 +265,38 @@ class WorldModel(nn.Module):
         return self.event(z).squeeze(-1)
 
     def forward(self, obs: torch.Tensor, goal: torch.Tensor, waypoints: torch.Tensor, with_pose: bool = False,
-                with_events: bool = False):
-        """Compatibility of every candidate step with the goal.
+                with_events: bool = False) -> WorldModelOutput:
+        """Compatibility of every candidate step with the goal, as ``WorldModelOutput.scores``.
 
         goal [B, 3, h, w] → C [B, M, H]; several goals per observation, goal [B, G, 3, h, w]
         → C [B, G, M, H] (without goal prompting the prediction pass is shared by the G goals).
-        ``with_pose`` (models with a pose head) adds the goal-pose head's output [B, (G,) 4], and
-        ``with_events`` (models with an event head) the hazard logits [B, (G,) M, H], both from
-        the same passes; the result is then a tuple (C, pose?, events?) in that order.
+        ``with_pose`` (models with a pose head) fills ``pose`` [B, (G,) 4], and ``with_events``
+        (models with an event head) ``events``, the hazard logits [B, (G,) M, H], both from the
+        same passes; a head not asked for is None.
         """
         if goal.dim() == 5:
             return self._forward_goals(obs, goal, waypoints, with_pose, with_events)
         ctx = self.encode(obs, goal)
         z = self.predict(ctx.obs, waypoints)
-        scores = self.discriminate(z, ctx.goal)
-        extras = ((self.goal_pose(ctx),) if with_pose else ()) + ((self.event_logits(z),) if with_events else ())
-        return (scores, *extras) if extras else scores
+        return WorldModelOutput(self.discriminate(z, ctx.goal), self.goal_pose(ctx) if with_pose else None,
+                                self.event_logits(z) if with_events else None)
 
     def _forward_goals(self, obs: torch.Tensor, goals: torch.Tensor, waypoints: torch.Tensor, with_pose: bool = False,
-                       with_events: bool = False):
+                       with_events: bool = False) -> WorldModelOutput:
         b, g = goals.shape[:2]
         if self.goal_in_encoder:
             obs_rep = obs.repeat_interleave(g, dim=0)
             out = self.forward(obs_rep, goals.flatten(0, 1), waypoints.repeat_interleave(g, dim=0), with_pose, with_events)
-            outs = out if isinstance(out, tuple) else (out,)
-            shaped = tuple(o.reshape(b, g, *o.shape[1:]) for o in outs)
-            return shaped if len(shaped) > 1 else shaped[0]
+            return WorldModelOutput(*(None if o is None else o.reshape(b, g, *o.shape[1:]) for o in out))
         if with_pose:
             raise ValueError("with_pose needs goal prompting (a pose head)")
         obs_tokens = self._tokens(obs)
         goal_tokens = self._tokens(goals.flatten(0, 1))
         z = self.predict(obs_tokens, waypoints)  # [B, M, H, D], once for all goals
         c = self.discriminate(z.repeat_interleave(g, dim=0), goal_tokens).reshape(b, g, *z.shape[1:3])
-        if not with_events:
-            return c
         # Without goal prompting ẑ does not see the goal, so the events are the same for every goal.
-        events = self.event_logits(z)[:, None].expand(b, g, *z.shape[1:3])
-        return c, events
+        events = self.event_logits(z)[:, None].expand(b, g, *z.shape[1:3]) if with_events else None
+        return WorldModelOutput(c, None, events)
 
     @torch.no_grad()
     def score(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
@@ -336,13 +343,19 @@ class WorldModel(nn.Module):
         return contact_aware(c, p, weight)
 
     def _shared_candidate_tokens(self, candidates: torch.Tensor) -> torch.Tensor:
-        """candidates [M, H, 3] → their tokens after the predictor's first self-attention [1, M, H, D]."""
+        """candidates [M, H, 3] → their tokens after the predictor's first self-attention [1, M, H, D].
+
+        The tokens are remembered in ``_candidate_memo`` and reused while the candidates are
+        equal and the parameters they come from are unchanged. Parameters change in place
+        (optimiser steps, ``load_state_dict``: the tensor's version counter moves) or are
+        replaced (``.to``, ``.half``: its storage pointer moves), so the memo is keyed on both
+        and dropped when either differs; in training mode it is never read (dropout).
+        """
         layer = self.predictor.layers[0]
         params = [*self.actions.parameters(), *layer.norm1.parameters(), *layer.self_attn.parameters()]
-        # Parameters change in place (optimiser steps, load_state_dict) or by replacement (.to):
-        # either changes a pointer or a version counter, and the remembered tokens are dropped.
+        # torch's version counter (Tensor._version) is the one record of in-place writes.
         key = tuple((q.data_ptr(), q._version) for q in params)
-        memo = getattr(self, "_candidate_memo", None)
+        memo = self._candidate_memo
         if (not self.training and memo is not None and memo[0] == key and memo[1].shape == candidates.shape
                 and memo[1].dtype == candidates.dtype and torch.equal(memo[1], candidates)):
             return memo[2]

@@ -117,7 +117,7 @@ def action_samples(run: BCTrainRun | NoMaDTrainRun) -> ActionSamples:
 def bc_loss_fn(distance_weight: float):
     def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
         actions, distance = model(batch["obs"], batch["goal"])
-        scale = getattr(model, "module", model).cfg.action_scale
+        scale = model.cfg.action_scale
         return bc_loss(actions, distance, batch["waypoints"], batch["mask"], batch["gap"], scale, distance_weight)
 
     return loss_fn

@@ -189,9 +189,8 @@ class MaskedPretrainer(nn.Module):
 
 
 def pretrain_loss(model: nn.Module, batch: dict[str, torch.Tensor]):
-    core = model.module if hasattr(model, "module") else model
-    grid = (core.cfg.image_size // core.patch) ** 2
-    mask = random_patch_masks(batch["mask_seed"], grid, core.pretrain_cfg.mask_ratio).to(batch["image"].device)
+    grid = (model.cfg.image_size // model.patch) ** 2
+    mask = random_patch_masks(batch["mask_seed"], grid, model.pretrain_cfg.mask_ratio).to(batch["image"].device)
     return model(batch["image"], mask, batch.get("view")), {}
 
 

@@ -127,13 +127,13 @@ class GRPOLoss:
         last = (lengths.clamp(min=1) - 1)[..., None]
         sequences = torch.cat([waypoints, pad], dim=2)
         if not (getattr(cfg, "event_head", False) and cfg.contact_weight):  # any compatibility scorer may reward
-            return self.reward_model(obs, goal, sequences).gather(2, last)[..., 0]  # [B, G, H] → [B, G]
-        c, hazards = self.reward_model(obs, goal, sequences, with_events=True)
-        selection = contact_aware(c, contact_probability(hazards), cfg.contact_weight)
+            return self.reward_model(obs, goal, sequences).scores.gather(2, last)[..., 0]  # [B, G, H] → [B, G]
+        out = self.reward_model(obs, goal, sequences, with_events=True)
+        selection = contact_aware(out.scores, contact_probability(out.events), cfg.contact_weight)
         return selection.gather(2, last)[..., 0]
 
     def __call__(self, model: torch.nn.Module, batch: dict[str, torch.Tensor]):
-        policy: LWMPolicy = model.module if hasattr(model, "module") else model
+        policy: LWMPolicy = model
         obs, goal = batch["obs"], batch["goal"]
         b, g = obs.shape[0], self.cfg.group_size
         self.reward_model.to(obs.device)

@@ -53,7 +53,7 @@ class PolicyTrainRun:
 def token_cross_entropy(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
     tokens = batch["tokens"]  # [B, H+2]: [START] actions [END] [PAD]…
     logits = model(batch["obs"], batch["goal"], tokens[:, :-1])
-    pad = model.module.pad if hasattr(model, "module") else model.pad
+    pad = model.pad
     targets = tokens[:, 1:]
     loss = F.cross_entropy(logits.flatten(0, 1).float(), targets.flatten(), ignore_index=pad)
     with torch.no_grad():

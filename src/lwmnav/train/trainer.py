@@ -413,7 +413,26 @@ def lr_factor(step: int, total: int, warmup: int, min_ratio: float) -> float:
     return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
+#: ``loss_fn(model, batch) → (loss, logged numbers)``. ``model`` is the module being trained as
+#: the loss would see it on one process; under DDP it is a :class:`SyncedModule`, so no loss
+#: ever unwraps DDP.
 LossFn = Callable[[nn.Module, dict[str, torch.Tensor]], tuple[torch.Tensor, dict[str, float]]]
+
+
+class SyncedModule:
+    """The trained module as a loss sees it under DDP: calling it runs the
+    DistributedDataParallel forward (whose backward all-reduces the gradients); every other
+    attribute (``cfg``, ``generate``, ``pad`` …) is the plain module's, where no gradient
+    sync is needed. A loss uses it exactly as it uses the module on one process."""
+
+    def __init__(self, module: nn.Module, ddp: nn.parallel.DistributedDataParallel):
+        self.module_, self.ddp_ = module, ddp
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.ddp_(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:  # only for names not set in __init__
+        return getattr(self.module_, name)
 
 
 def _to(batch: Any, device: torch.device) -> Any:
@@ -520,9 +539,9 @@ def train(
         state, newest_unloadable = restore_checkpoint(out, model, opt, sched, ddp.device)
         step, bad_frames = int(state["step"]), int(state.get("bad_frames", 0))
 
-    wrapped = model
+    wrapped: nn.Module | SyncedModule = model
     if ddp.world > 1:
-        wrapped = nn.parallel.DistributedDataParallel(model, device_ids=[ddp.local_rank] if ddp.device.type == "cuda" else None)
+        wrapped = SyncedModule(model, nn.parallel.DistributedDataParallel(model, device_ids=[ddp.local_rank] if ddp.device.type == "cuda" else None))
 
     writer = None
     if ddp.main:

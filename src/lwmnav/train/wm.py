@@ -68,10 +68,7 @@ def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0, eve
         wp, mask, steps = batch["waypoints"], batch["mask"], batch["goal_step"]  # [B,M,H,3] [B,M,H] [B,G]
         b, g = steps.shape
         out = model(batch["obs"], batch["goal"], wp, with_pose=bool(pose_weight), with_events=bool(event_weight))
-        outs = list(out) if isinstance(out, tuple) else [out]
-        scores = outs.pop(0)  # [B, G, M, H]
-        pred_pose = outs.pop(0) if pose_weight else None  # [B, G, 4]
-        hazards = outs.pop(0) if event_weight else None  # [B, G, M, H]
+        scores, pred_pose, hazards = out.scores, out.pose, out.events  # [B, G, M, H], [B, G, 4], [B, G, M, H]
         gt = wp[:, 0]  # ground truth is candidate 0
         goal_pose = gt.gather(1, (steps - 1)[..., None].expand(b, g, 3))  # [B, G, 3]
         wp_g = wp[:, None].expand(b, g, *wp.shape[1:])
@@ -81,9 +78,8 @@ def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0, eve
         )
         logged = {}
         if pose_weight:
-            core = model.module if hasattr(model, "module") else model  # DDP wraps it
             pose = goal_pose.flatten(0, 1)
-            target = torch.cat([pose[:, :2] / core.cfg.action_scale, torch.cos(pose[:, 2:]), torch.sin(pose[:, 2:])], dim=1)
+            target = torch.cat([pose[:, :2] / model.cfg.action_scale, torch.cos(pose[:, 2:]), torch.sin(pose[:, 2:])], dim=1)
             pose_loss = torch.nn.functional.smooth_l1_loss(pred_pose.flatten(0, 1), target)
             loss = loss + pose_weight * pose_loss
             logged["pose_loss"] = float(pose_loss.detach())

@@ -266,16 +266,15 @@ def nomad_loss(
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """NoMaD's training loss: masked ε-MSE on noised increments + λ·distance MSE (unmasked goals only).
 
-    ``model`` is a :class:`NoMaDPolicy` or its DDP wrapper; ``batch`` holds obs, goal,
+    ``model`` is a :class:`NoMaDPolicy` (as the trainer hands it, DDP or not); ``batch`` holds obs, goal,
     increments [B, H, 2] (metres), mask [B, H] and gap [B] (keyframes). Noise is added with
     the model's DDPMScheduler; goal masks, noise and diffusion steps come from torch's global RNG.
     """
-    inner = getattr(model, "module", model)
-    scheduler = inner.scheduler
+    scheduler = model.scheduler
     obs, goal = batch["obs"], batch["goal"]
     b, device = obs.shape[0], obs.device
     goal_mask = torch.rand(b, device=device) < goal_mask_prob
-    x0 = inner.normalise(batch["increments"].float())
+    x0 = model.normalise(batch["increments"].float())
     noise = torch.randn_like(x0)
     steps = torch.randint(0, scheduler.config.num_train_timesteps, (b,), device=device)
     noisy = scheduler.add_noise(x0, noise, steps)

@@ -328,10 +328,9 @@ class NWM(nn.Module):
 def nwm_loss(model: nn.Module, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
     """ε-MSE on the noised target frame; ``batch`` holds obs, target [B, 3, s, s] (normalised),
     waypoint [B, 3] and offset [B]. Noise and diffusion steps come from torch's global RNG."""
-    inner = getattr(model, "module", model)
-    x0 = inner.to_unit(batch["target"])
+    x0 = model.to_unit(batch["target"])
     noise = torch.randn_like(x0)
-    steps = torch.randint(0, inner.cfg.train_timesteps, (x0.shape[0],), device=x0.device)
-    noisy = inner.train_scheduler.add_noise(x0, noise, steps)
+    steps = torch.randint(0, model.cfg.train_timesteps, (x0.shape[0],), device=x0.device)
+    noisy = model.train_scheduler.add_noise(x0, noise, steps)
     eps = model(noisy, steps, batch["obs"], batch["waypoint"], batch["offset"])
     return F.mse_loss(eps.float(), noise), {}

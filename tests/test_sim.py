@@ -145,7 +145,7 @@ def test_collision_geometry_matches_miniworld_walls():
 
 
 def test_mesh_footprints_match_miniworld():
-    from lwmnav.sim._gl import load_miniworld
+    from lwmnav.sim.headless import load_miniworld
 
     Renderer(box_room_world()).render((0.0, 0.0, 0.0))  # MiniWorld meshes need the GL context
     load_miniworld()

@@ -59,7 +59,7 @@ def _scene() -> Any:
 
 
 def _gl_load() -> Any:
-    from lwmnav.sim._gl import load_miniworld
+    from lwmnav.sim.headless import load_miniworld
 
     return load_miniworld()
 

@@ -14,7 +14,7 @@ import types
 
 _HEADLESS_HINT = (
     "MiniWorld was imported before lwmnav.sim configured pyglet for headless rendering; "
-    "import lwmnav.sim (or call lwmnav.sim._gl.load_miniworld()) before importing miniworld"
+    "import lwmnav.sim (or call lwmnav.sim.headless.load_miniworld()) before importing miniworld"
 )
 
 

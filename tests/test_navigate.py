@@ -413,14 +413,14 @@ def test_planner_navigator_plans_with_the_candidates_every_step(tmp_path):
 
 def test_baseline_world_models_plan_as_navigators(tmp_path):
     from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig
-    from lwmnav.train.wm_baselines import _save_model_config
+    from lwmnav.train.wm_baselines import save_model_config
 
     torch.manual_seed(0)
     model = DinoWM(DinoWMConfig(encoder=EncoderConfig(image_size=32, width=32, depth=1, heads=2, frozen=True),
                                 width=32, depth=1, heads=2, ffn=64, horizon=6, action_dim=4)).eval()
     run = tmp_path / "dino-run"
     run.mkdir()
-    _save_model_config("dino_wm", model, run)
+    save_model_config("dino_wm", model, run)
     save_weights(model, run / MODEL_FILE)
     candidates = arc_candidates()
     candidates.save(run / CANDIDATES_FILE)
@@ -475,7 +475,7 @@ def test_navigator_specs_and_their_errors(tmp_path):
     assert build_navigator("oracle")[0] == "oracle" and isinstance(build_navigator("oracle")[1], OracleNavigator)
     assert build_navigator("STILL")[0] == "still"
     assert build_navigator("baseline=still")[0] == "baseline"
-    with pytest.raises(ConfigError, match=r"unknown navigator kind 'foo'.*Valid forms: oracle, still, planner:RUN_DIR, policy:RUN_DIR, bc:RUN_DIR, nomad:RUN_DIR"):
+    with pytest.raises(ConfigError, match=r"unknown navigator kind 'foo'.*Valid forms: oracle, still, planner:RUN_DIR\[:contact_weight=λ\], policy:RUN_DIR, bc:RUN_DIR, nomad:RUN_DIR"):
         build_navigator("foo")
     with pytest.raises(ConfigError, match="`planner` needs a run folder"):
         build_navigator("planner")

@@ -24,12 +24,16 @@ import torch
 from common import machine_line, median_rate
 
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig, WorldModelSamples, frame_cache, load_image, make_loader
+from lwmnav.data.loader import ImageConfig, frame_cache, load_image, loader_start_method
+from lwmnav.data.samples import WorldModelSamples
 from lwmnav.data.synthetic import write_synthetic_dataset
+from lwmnav.train.trainer import EpochSampler
 
 
 def loader_rate(samples, batch_size: int, workers: int, batches: int, repeats: int) -> float:
-    loader = make_loader(samples, batch_size=batch_size, workers=workers, shuffle=True, seed=0, drop_last=True)
+    # the loader the trainer builds
+    loader = torch.utils.data.DataLoader(samples, batch_size=batch_size, sampler=EpochSampler(len(samples), 0, 0, 1), num_workers=workers,
+                                         drop_last=True, multiprocessing_context=loader_start_method() if workers else None)
     it = iter(loader)
     next(it)  # worker start-up is not throughput
     rates = []

@@ -9,7 +9,8 @@ import torch
 
 from lwmnav.config import ConfigError, from_dict, load_yaml, merge
 from lwmnav.data.dataset import LabeledTrajectories, NavDataset
-from lwmnav.data.loader import ActionSamples, ImageConfig
+from lwmnav.data.loader import ImageConfig
+from lwmnav.data.samples import ActionSamples
 from lwmnav.data.synthetic import render_frame, write_synthetic_dataset
 from lwmnav.data.trajectory import read_trajectory, write_trajectory
 from lwmnav.models.baselines import BCConfig, BCPolicy, ContextEncoderConfig, NoMaDConfig, NoMaDPolicy
@@ -253,10 +254,10 @@ def test_action_samples_match_hand_computed_waypoints(tmp_path):
     gap = int(item["gap"])
     assert 2 <= gap <= 4 and samples.pair(6) == (0, 6, 6 + gap)
     assert item["obs"].shape == item["goal"].shape == (3, SIZE, SIZE)
-    from lwmnav.data.loader import load_image, to_tensor
+    from lwmnav.data.loader import load_tensor
 
     cfg = ImageConfig(size=(SIZE, SIZE))
-    torch.testing.assert_close(item["goal"], to_tensor(load_image(tmp_path / "line" / f"{6 + gap}.jpg", cfg), cfg))
+    torch.testing.assert_close(item["goal"], load_tensor(tmp_path / "line" / f"{6 + gap}.jpg", cfg))
     # near the end the gap is capped by the frames left: keyframe 9 has 2
     assert all(int(samples[(e, 9)]["gap"]) == 2 for e in range(5))
 

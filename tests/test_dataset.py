@@ -18,9 +18,11 @@ from lwmnav.data.dataset import (
     write_eval_samples,
 )
 from lwmnav.config import ConfigError
-from lwmnav.data.loader import ImageConfig, UnlabeledPairs, WorldModelSamples, load_image, make_loader
+from lwmnav.data.loader import ImageConfig, load_image, load_tensor, loader_start_method
+from lwmnav.data.samples import UnlabeledPairs, WorldModelSamples
 from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.data.trajectory import read_manifest
+from lwmnav.train.trainer import EpochSampler
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +142,7 @@ def test_frame_cache_serves_decoded_frames_within_its_budget(tmp_path):
 
     from PIL import Image
 
-    from lwmnav.data.loader import FrameCache, _decode, to_tensor
+    from lwmnav.data.loader import FrameCache, decode_image, to_tensor
 
     rng = np.random.default_rng(0)
     for name in "abc":
@@ -152,11 +154,11 @@ def test_frame_cache_serves_decoded_frames_within_its_budget(tmp_path):
     assert (cache.misses, cache.hits, cache.bytes) == (4, 2, 2 * 192)  # c did not fit: decoded both times
     assert again[0] is first[0] and again[2] is not first[2]
     for n, frame in zip("abc", again):
-        np.testing.assert_array_equal(frame, _decode(tmp_path / f"{n}.png", cfg))
+        np.testing.assert_array_equal(frame, decode_image(tmp_path / f"{n}.png", cfg))
     with pytest.raises(ValueError, match="read-only"):
         again[0][0, 0, 0] = 1  # a cached frame cannot be changed under other readers
     to_tensor(again[0], cfg).add_(1.0)  # tensors made from it are copies
-    np.testing.assert_array_equal(cache.get(tmp_path / "a.png", cfg), _decode(tmp_path / "a.png", cfg))
+    np.testing.assert_array_equal(cache.get(tmp_path / "a.png", cfg), decode_image(tmp_path / "a.png", cfg))
     # another size is another entry; a rewritten file is decoded afresh
     assert cache.get(tmp_path / "a.png", ImageConfig(size=(4, 4))).shape == (4, 4, 3)
     Image.fromarray(np.zeros((16, 16, 3), dtype=np.uint8)).save(tmp_path / "a.png")
@@ -170,13 +172,13 @@ def test_frame_cache_serves_decoded_frames_within_its_budget(tmp_path):
 
 
 def test_frame_cache_budget_from_environment(monkeypatch):
-    from lwmnav.data.loader import _cache_budget
+    from lwmnav.data.loader import cache_budget_bytes
 
     monkeypatch.setenv("LWMNAV_FRAME_CACHE_MB", "1.5")
-    assert _cache_budget() == int(1.5 * 2**20)
+    assert cache_budget_bytes() == int(1.5 * 2**20)
     monkeypatch.setenv("LWMNAV_FRAME_CACHE_MB", "lots")
     with pytest.raises(ValueError, match="LWMNAV_FRAME_CACHE_MB must be a number of megabytes"):
-        _cache_budget()
+        cache_budget_bytes()
 
 
 def test_world_model_samples_and_loader_determinism(dataset_dir):
@@ -191,13 +193,14 @@ def test_world_model_samples_and_loader_determinism(dataset_dir):
     ti, t = samples.index.entries[0]
     traj = samples.index.trajectories[int(ti)]
     g = int(item["goal_step"][0])
-    from lwmnav.data.loader import to_tensor
 
-    expected = to_tensor(load_image(traj.image_path(int(t) + g), samples.image), samples.image)
+    expected = load_tensor(traj.image_path(int(t) + g), samples.image)
     torch.testing.assert_close(item["goal"][0], expected)
 
     def batches(workers):
-        loader = make_loader(samples, batch_size=4, workers=workers, shuffle=True, seed=11)
+        # as the trainer loads: (epoch, index) keys from its sampler, any number of workers
+        loader = torch.utils.data.DataLoader(samples, batch_size=4, sampler=EpochSampler(len(samples), 11, 0, 1), num_workers=workers,
+                                             multiprocessing_context=loader_start_method() if workers else None)
         return [b["waypoints"] for _, b in zip(range(3), loader)]
 
     serial, parallel = batches(0), batches(2)
@@ -209,7 +212,7 @@ def test_world_model_samples_and_loader_determinism(dataset_dir):
 
 def test_mirrored_samples_are_exact_mirrors_with_unchanged_labels(dataset_dir):
     from lwmnav.models.world_model import goal_distances
-    from lwmnav.train.encoder import PosePairs
+    from lwmnav.data.samples import PosePairs
 
     ds = NavDataset(dataset_dir)
     kw = dict(horizon=12, counterfactuals=4, goals_per_obs=2, seed=3)
@@ -251,7 +254,7 @@ def test_mirrored_samples_are_exact_mirrors_with_unchanged_labels(dataset_dir):
 
 
 def test_mirrored_action_samples(dataset_dir):
-    from lwmnav.data.loader import ActionSamples
+    from lwmnav.data.samples import ActionSamples
 
     ds = NavDataset(dataset_dir)
     plain = ActionSamples(ds.labeled("train_a"), ImageConfig(size=(32, 32)), gap_min=1, gap_max=8, horizon=6, seed=1)

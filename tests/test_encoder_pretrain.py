@@ -121,7 +121,7 @@ def test_pretraining_learns_and_loads_into_models(data, tmp_path, objective, cha
         assert torch.equal(wm.encoder.stem[0].weight, state["stem.0.weight"])
     # pretraining frames come from both halves, never from the test split
     from lwmnav.data.dataset import NavDataset
-    from lwmnav.train.encoder import VideoFrames
+    from lwmnav.data.samples import VideoFrames
     from lwmnav.data.loader import ImageConfig
 
     ds = NavDataset(str(data))

@@ -164,11 +164,12 @@ def test_label_with_a_baseline_world_model(trained, tmp_path):
     """DINO-WM (any scorer) labels half B like the LWM: its best (i*, j*) per pair."""
     import shutil
 
-    from lwmnav.data.loader import ImageConfig, UnlabeledPairs
+    from lwmnav.data.loader import ImageConfig
+    from lwmnav.data.samples import UnlabeledPairs
     from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig
     from lwmnav.models.encoders import EncoderConfig
     from lwmnav.train.trainer import MODEL_FILE, save_weights
-    from lwmnav.train.wm_baselines import _save_model_config
+    from lwmnav.train.wm_baselines import save_model_config
 
     data, wm = trained
     torch.manual_seed(3)
@@ -176,7 +177,7 @@ def test_label_with_a_baseline_world_model(trained, tmp_path):
                                 width=32, depth=1, heads=2, ffn=64, horizon=8, action_dim=4)).eval()
     run = tmp_path / "dino"
     run.mkdir()
-    _save_model_config("dino_wm", model, run)
+    save_model_config("dino_wm", model, run)
     save_weights(model, run / MODEL_FILE)
     for name in ("candidates.safetensors", "tokenizer.safetensors"):
         shutil.copyfile(wm / name, run / name)
@@ -250,7 +251,7 @@ def test_label_train_eval_policy_cli(trained, tmp_path, capsys):
 
 def test_mirrored_label_samples(trained, tmp_path):
     from lwmnav.data.loader import ImageConfig
-    from lwmnav.label import LabelSamples
+    from lwmnav.data.samples import LabelSamples
 
     data, wm = trained
     out = label_video(LabelConfig(world_model=str(wm), dataset=str(data), gap_min=2, stride=3, source="true_poses",

@@ -91,7 +91,7 @@ def randomise(model: torch.nn.Module, seed: int = 0) -> torch.nn.Module:
 
 def save_run(kind: str, model: torch.nn.Module, out) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    wm_baselines._save_model_config(kind, model, out)
+    wm_baselines.save_model_config(kind, model, out)
     save_weights(model, out / MODEL_FILE)
 
 

@@ -27,7 +27,8 @@ import torch
 from lwmnav.actions import ActionTokenizer, CandidateSet, future_waypoints
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig, UnlabeledPairs, _SeededDataset, checked_mirror, draw_mirror, load_image, mirror_waypoints, to_tensor
+from lwmnav.data.loader import ImageConfig
+from lwmnav.data.samples import UnlabeledPairs
 from lwmnav.io import load_arrays, save_arrays
 
 LABELS_KIND = "pseudo_labels"
@@ -239,50 +240,3 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     return summary
 
 
-def mirrored_label_tokens(labels: LabelSet) -> np.ndarray:
-    """Every label path mirrored (y → −y) and tokenised again with its vocabulary, padded as
-    the original: [N, H+2]."""
-    tokenizer = ActionTokenizer(labels.centres)
-    out = np.full_like(labels.tokens, tokenizer.pad)
-    for n, tokens in enumerate(labels.tokens):
-        encoded = tokenizer.encode(mirror_waypoints(tokenizer.decode(tokens)))
-        out[n, : len(encoded)] = encoded
-    return out
-
-
-class LabelSamples(_SeededDataset):
-    """Policy training items from a labels file: observation, goal, tokens (teacher forcing).
-
-    With ``mirror`` > 0 an item is mirrored left-right with that probability: both images
-    flipped and the label path's y negated, then tokenised again with the labels'
-    vocabulary (its centres are not symmetric, so the mirrored tokens carry their own
-    quantisation error, as every label does).
-    """
-
-    def __init__(self, labels: LabelSet, dataset: NavDataset, image: ImageConfig, mirror: float = 0.0, seed: int = 0):
-        split = labels.meta.get("split", "train_b")
-        video = dataset.unlabeled(split)
-        have = {t.name for t in video.trajectories}
-        missing = [n for n in labels.names if n not in have]
-        if missing:
-            raise ConfigError(f"labels name trajectories {missing[:3]} that the dataset's split {split!r} does not have")
-        self.labels = labels
-        self.video = video
-        self.image = image
-        self.mirror, self.seed = checked_mirror(mirror), seed
-        # Tokenising costs ~0.2 ms a label; every label is drawn many times, so once here.
-        self.mirrored_tokens = mirrored_label_tokens(labels) if self.mirror else None
-
-    def __len__(self) -> int:
-        return len(self.labels)
-
-    def __getitem__(self, key: int | tuple[int, int]) -> dict:
-        n = self.split_key(key)[1]
-        ti, t, g = (int(v) for v in self.labels.pairs[n])
-        traj = self.video.by_name(self.labels.names[ti])
-        obs = to_tensor(load_image(traj.image_path(t), self.image), self.image)
-        goal = to_tensor(load_image(traj.image_path(g), self.image), self.image)
-        tokens = self.labels.tokens[n]
-        if draw_mirror(self.rng(key), self.mirror):
-            obs, goal, tokens = obs.flip(-1), goal.flip(-1), self.mirrored_tokens[n]
-        return {"obs": obs, "goal": goal, "tokens": torch.from_numpy(np.ascontiguousarray(tokens))}

@@ -25,7 +25,7 @@ import torch
 from lwmnav.actions import wrap_angle
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import EvalSample, NavDataset, goal_pose_in_robot_frame
-from lwmnav.data.loader import ImageConfig, load_image, to_tensor
+from lwmnav.data.loader import ImageConfig, load_tensor
 from lwmnav.eval.wm_metrics import bearing_table, by_goal_bearing
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.policy_api import WaypointPolicy
@@ -71,7 +71,7 @@ def evaluate_policy(
     image = ImageConfig(size=(policy.image_size, policy.image_size), crop_aspect=crop_aspect)
 
     def images(refs):
-        return torch.stack([to_tensor(load_image(trajs.by_name(n).image_path(i), image), image) for n, i in refs])
+        return torch.stack([load_tensor(trajs.by_name(n).image_path(i), image) for n, i in refs])
 
     rows: dict[str, list[float]] = {k: [] for k in ("pe", "oe", "pe_at_goal_step", "oe_at_goal_step", "steps")}
     goals: list[np.ndarray] = []

@@ -31,7 +31,7 @@ from lwmnav.data.dataset import (
     read_eval_samples,
     write_eval_samples,
 )
-from lwmnav.data.loader import ImageConfig, future_contacts, load_image, to_tensor
+from lwmnav.data.loader import ImageConfig, future_contacts, load_tensor
 from lwmnav.data.trajectory import DataError
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.world_model import LABEL_EPS
@@ -167,7 +167,7 @@ def load_scorer(run_dir: str | Path, precision: Precision = "float32") -> tuple[
 
 
 def _images(trajs: LabeledTrajectories, refs: list[tuple[str, int]], image: ImageConfig) -> torch.Tensor:
-    return torch.stack([to_tensor(load_image(trajs.by_name(n).image_path(i), image), image) for n, i in refs])
+    return torch.stack([load_tensor(trajs.by_name(n).image_path(i), image) for n, i in refs])
 
 
 def acc_sequences(trajs: LabeledTrajectories, sample: EvalSample, horizon: int) -> tuple[np.ndarray, np.ndarray]:

@@ -17,7 +17,8 @@ import torch
 
 from lwmnav.config import ConfigError, field, from_dict, load_yaml, save_config, to_dict
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ActionSamples, ImageConfig, checked_mirror
+from lwmnav.data.loader import ImageConfig, checked_mirror
+from lwmnav.data.samples import ActionSamples
 from lwmnav.models.baselines.bc import BCConfig, BCPolicy, bc_loss
 from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDPolicy, nomad_loss
 from lwmnav.train.trainer import MODEL_FILE, TrainConfig, check_run_dir, check_run_paths, load_weights, train

@@ -31,14 +31,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
 import torch
 from torch import nn
 
 from lwmnav.config import ConfigError, field, save_config
-from lwmnav.data.dataset import LabeledTrajectories, NavDataset, UnlabeledTrajectories, goal_pose_in_robot_frame
-from lwmnav.data.loader import ImageConfig, _SeededDataset, checked_mirror, draw_mirror, load_image, mirror_waypoints, to_tensor
-from lwmnav.data.trajectory import DataError
+from lwmnav.data.dataset import NavDataset
+from lwmnav.data.loader import ImageConfig, checked_mirror
+from lwmnav.data.samples import PosePairs, SeededDataset, VideoFrames
 from lwmnav.io import atomic_path
 from lwmnav.models.encoders import EncoderConfig, build_encoder
 from lwmnav.models.policy_api import PolicyOutput
@@ -104,35 +103,6 @@ class EncoderPretrainRun:
             raise ConfigError(f"`encoder.kind` {self.encoder.kind} is pretrained already: load its weights with `encoder.weights`")
 
 
-class VideoFrames(_SeededDataset):
-    """Frames of unlabeled videos; with ``pairs``, a second frame of the same video a random
-    gap ahead (redrawn every epoch: pretraining has no per-pair label to keep fixed)."""
-
-    def __init__(self, videos: list[UnlabeledTrajectories], image: ImageConfig, pairs: bool, gap_min: int, gap_max: int, stride: int, seed: int):
-        self.videos = [v for split in videos for v in split.trajectories]
-        self.image, self.pairs, self.gap_min, self.gap_max, self.seed = image, pairs, gap_min, gap_max, seed
-        last = gap_min if pairs else 0
-        self.entries = np.asarray(
-            [(vi, t) for vi, v in enumerate(self.videos) for t in range(0, v.num_frames - last, stride)], dtype=np.int64
-        ).reshape(-1, 2)
-        if not len(self.entries):
-            raise DataError(f"no video with more than {last} frames in splits {[s.split for s in videos]}")
-
-    def __len__(self) -> int:
-        return len(self.entries)
-
-    def __getitem__(self, key) -> dict:
-        rng = self.rng(key)
-        i = self.split_key(key)[1]
-        vi, t = (int(v) for v in self.entries[i])
-        video = self.videos[vi]
-        item = {"image": to_tensor(load_image(video.image_path(t), self.image), self.image), "mask_seed": torch.tensor(int(rng.integers(2**31)))}
-        if self.pairs:
-            gap = int(rng.integers(self.gap_min, min(self.gap_max, video.num_frames - 1 - t) + 1))
-            item["view"] = to_tensor(load_image(video.image_path(t + gap), self.image), self.image)
-        return item
-
-
 def patchify(images: torch.Tensor, patch: int) -> torch.Tensor:
     """[B, C, h, w] → [B, (h/p)·(w/p), p·p·C], row-major over the patch grid."""
     b, c, h, w = images.shape
@@ -194,40 +164,6 @@ def pretrain_loss(model: nn.Module, batch: dict[str, torch.Tensor]):
     return model(batch["image"], mask, batch.get("view")), {}
 
 
-class PosePairs(_SeededDataset):
-    """(frame, later frame, relative pose) pairs of half A; the gap is redrawn every epoch."""
-
-    def __init__(
-        self, trajectories: LabeledTrajectories, image: ImageConfig, gap_min: int, gap_max: int, stride: int, seed: int, mirror: float = 0.0
-    ):
-        self.trajectories, self.image, self.gap_min, self.gap_max, self.seed = trajectories, image, gap_min, gap_max, seed
-        self.mirror = checked_mirror(mirror)
-        self.entries = np.asarray(
-            [(ti, t) for ti, tr in enumerate(trajectories.trajectories) for t in range(0, len(tr) - gap_min, stride)], dtype=np.int64
-        ).reshape(-1, 2)
-        if not len(self.entries):
-            raise DataError(f"split {trajectories.split!r} has no trajectory longer than {gap_min} keyframes")
-
-    def __len__(self) -> int:
-        return len(self.entries)
-
-    def __getitem__(self, key) -> dict:
-        rng = self.rng(key)
-        ti, t = (int(v) for v in self.entries[self.split_key(key)[1]])
-        traj = self.trajectories[ti]
-        g = t + int(rng.integers(self.gap_min, min(self.gap_max, len(traj) - 1 - t) + 1))
-        pose = goal_pose_in_robot_frame(traj, t, g)
-        image = to_tensor(load_image(traj.image_path(t), self.image), self.image)
-        view = to_tensor(load_image(traj.image_path(g), self.image), self.image)
-        if draw_mirror(rng, self.mirror):
-            image, view, pose = image.flip(-1), view.flip(-1), mirror_waypoints(pose)
-        return {
-            "image": image,
-            "view": view,
-            "pose": torch.tensor([pose[0], pose[1], np.cos(pose[2]), np.sin(pose[2])], dtype=torch.float32),
-        }
-
-
 class PosePretrainer(nn.Module):
     """Early-fusion encoder + MLP on its mean-pooled tokens → (x, y, cos θ, sin θ).
 
@@ -285,7 +221,7 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
     image = ImageConfig(size=(run.encoder.image_size,) * 2, crop_aspect=run.data.crop_aspect or None)
     torch.manual_seed(run.train.seed)
     if run.pretrain.objective == "relative_pose":
-        frames: _SeededDataset = PosePairs(
+        frames: SeededDataset = PosePairs(
             ds.labeled("train_a"), image, run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed, mirror=run.data.mirror
         )
         model: nn.Module = PosePretrainer(run.encoder)

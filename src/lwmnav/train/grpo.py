@@ -27,7 +27,8 @@ import torch
 
 from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig, UnlabeledPairs
+from lwmnav.data.loader import ImageConfig
+from lwmnav.data.samples import UnlabeledPairs
 from lwmnav.models.policy import LWMPolicy
 from lwmnav.models.world_model import contact_aware, contact_probability
 from lwmnav.train.policy import POLICY_CONFIG_FILE, load_policy

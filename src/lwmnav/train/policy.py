@@ -17,7 +17,8 @@ import torch.nn.functional as F
 from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, checked_mirror
-from lwmnav.label import LabelSamples, read_labels
+from lwmnav.data.samples import LabelSamples
+from lwmnav.label import read_labels
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.policy_api import WaypointPolicy
 from lwmnav.train.trainer import TrainConfig, check_run_dir, load_trained, train

@@ -10,7 +10,8 @@ import torch
 
 from lwmnav.config import ConfigError, field
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig, WorldModelSamples, checked_mirror
+from lwmnav.data.loader import ImageConfig, checked_mirror
+from lwmnav.data.samples import WorldModelSamples
 from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, event_loss, goal_distances
 from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, load_trained, train
 from lwmnav.train.vocabulary import VocabularyConfig, ensure_vocabulary

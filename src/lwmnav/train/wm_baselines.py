@@ -20,13 +20,13 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import torch
 from torch import nn
 
 from lwmnav.config import ConfigError, field, from_dict, load_yaml, save_config, to_dict
-from lwmnav.data.dataset import LabeledTrajectories, NavDataset, WaypointIndex
-from lwmnav.data.loader import ImageConfig, _SeededDataset, load_image, to_tensor
+from lwmnav.data.dataset import NavDataset
+from lwmnav.data.loader import ImageConfig
+from lwmnav.data.samples import FrameWindows, FutureFrames
 from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig, dino_wm_loss
 from lwmnav.models.baselines.nwm import NWM, NWMConfig, nwm_loss
 from lwmnav.train.trainer import MODEL_FILE, TrainConfig, check_run_dir, check_run_paths, load_weights, train
@@ -87,56 +87,6 @@ class NWMTrainRun:
 # Samples
 
 
-class FrameWindows(_SeededDataset):
-    """DINO-WM's training windows on a labeled split: ``frames`` [T+1, 3, s, s] (keyframes t…t+T)
-    and ``waypoints`` [T, 3] (keyframes t+1…t+T in the robot frame of t), T = ``history``."""
-
-    def __init__(self, trajectories: LabeledTrajectories, image: ImageConfig, history: int, stride: int = 1, seed: int = 0):
-        # min_future = history: every window is whole, so every prediction has a true target.
-        self.index = WaypointIndex(trajectories, history, stride=stride, min_future=history)
-        self.image = image
-        self.history = history
-        self.seed = seed
-
-    def __len__(self) -> int:
-        return len(self.index)
-
-    def __getitem__(self, key: int | tuple[int, int]) -> dict:
-        i = self.split_key(key)[1]
-        ti, t = (int(v) for v in self.index.entries[i])
-        traj = self.index.trajectories[ti]
-        wp, _ = self.index.waypoints(i)
-        frames = [to_tensor(load_image(traj.image_path(t + k), self.image), self.image) for k in range(self.history + 1)]
-        return {"frames": torch.stack(frames), "waypoints": torch.from_numpy(wp.astype(np.float32))}
-
-
-class FutureFrames(_SeededDataset):
-    """NWM's training pairs on a labeled split: ``obs`` (keyframe t), ``target`` (keyframe t+k),
-    ``waypoint`` [3] (keyframe t+k in the robot frame of t) and ``offset`` k, drawn per
-    (seed, epoch, index) uniformly in [1, min(horizon, keyframes left)]."""
-
-    def __init__(self, trajectories: LabeledTrajectories, image: ImageConfig, horizon: int, stride: int = 1, seed: int = 0):
-        self.index = WaypointIndex(trajectories, horizon, stride=stride, min_future=1)
-        self.image = image
-        self.seed = seed
-
-    def __len__(self) -> int:
-        return len(self.index)
-
-    def __getitem__(self, key: int | tuple[int, int]) -> dict:
-        i = self.split_key(key)[1]
-        ti, t = (int(v) for v in self.index.entries[i])
-        traj = self.index.trajectories[ti]
-        wp, mask = self.index.waypoints(i)
-        k = int(self.rng(key).integers(1, int(mask.sum()) + 1))
-        return {
-            "obs": to_tensor(load_image(traj.image_path(t), self.image), self.image),
-            "target": to_tensor(load_image(traj.image_path(t + k), self.image), self.image),
-            "waypoint": torch.from_numpy(wp[k - 1].astype(np.float32)),
-            "offset": torch.tensor(k, dtype=torch.int64),
-        }
-
-
 # ---------------------------------------------------------------------------------------
 # Training
 
@@ -157,7 +107,7 @@ def _check_weights_file(path: str, name: str) -> None:
 
 
 def _fit(kind: str, run, model: nn.Module, samples: torch.utils.data.Dataset, loss_fn, out: Path) -> dict:
-    _save_model_config(kind, model, out)
+    save_model_config(kind, model, out)
     summary = train(run.train, model, samples, loss_fn, run_config=run, progress_desc=f"train {kind.replace('_', '-')}")
     summary["train_samples"] = len(samples)
     summary["parameters"] = sum(p.numel() for p in model.parameters())
@@ -186,7 +136,8 @@ def train_nwm(run: NWMTrainRun) -> dict:
     return _fit("nwm", run, model, samples, nwm_loss, out)
 
 
-def _save_model_config(kind: str, model: nn.Module, out: Path) -> None:
+def save_model_config(kind: str, model: nn.Module, out: Path) -> None:
+    """``wm_baseline.yaml`` of a DINO-WM or NWM run folder: what :func:`load_wm_baseline` rebuilds the model from."""
     # The trained weights hold the frozen encoders too: loading the run needs no pretrained file.
     cfg = model.cfg
     if kind == "dino_wm":

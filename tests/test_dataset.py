@@ -142,7 +142,7 @@ def test_frame_cache_serves_decoded_frames_within_its_budget(tmp_path):
 
     from PIL import Image
 
-    from lwmnav.data.loader import FrameCache, decode_image, to_tensor
+    from lwmnav.data.loader import FrameCache, decode_frame, to_tensor
 
     rng = np.random.default_rng(0)
     for name in "abc":
@@ -154,11 +154,11 @@ def test_frame_cache_serves_decoded_frames_within_its_budget(tmp_path):
     assert (cache.misses, cache.hits, cache.bytes) == (4, 2, 2 * 192)  # c did not fit: decoded both times
     assert again[0] is first[0] and again[2] is not first[2]
     for n, frame in zip("abc", again):
-        np.testing.assert_array_equal(frame, decode_image(tmp_path / f"{n}.png", cfg))
+        np.testing.assert_array_equal(frame, decode_frame(tmp_path / f"{n}.png", cfg))
     with pytest.raises(ValueError, match="read-only"):
         again[0][0, 0, 0] = 1  # a cached frame cannot be changed under other readers
     to_tensor(again[0], cfg).add_(1.0)  # tensors made from it are copies
-    np.testing.assert_array_equal(cache.get(tmp_path / "a.png", cfg), decode_image(tmp_path / "a.png", cfg))
+    np.testing.assert_array_equal(cache.get(tmp_path / "a.png", cfg), decode_frame(tmp_path / "a.png", cfg))
     # another size is another entry; a rewritten file is decoded afresh
     assert cache.get(tmp_path / "a.png", ImageConfig(size=(4, 4))).shape == (4, 4, 3)
     Image.fromarray(np.zeros((16, 16, 3), dtype=np.uint8)).save(tmp_path / "a.png")

@@ -63,7 +63,7 @@ class FrameCache:
     def get(self, path: Path, cfg: ImageConfig) -> np.ndarray:
         """uint8 [H, W, 3], read-only (callers copy before changing it)."""
         if self.max_bytes <= 0:
-            return decode_image(path, cfg)
+            return decode_frame(path, cfg)
         try:
             st = os.stat(path)
         except OSError as exc:
@@ -74,7 +74,7 @@ class FrameCache:
             self.hits += 1
             return frame
         self.misses += 1
-        frame = decode_image(path, cfg)
+        frame = decode_frame(path, cfg)
         if self.bytes + frame.nbytes <= self.max_bytes:
             frame.flags.writeable = False
             self._frames[key] = frame
@@ -107,7 +107,7 @@ def load_image(path: Path, cfg: ImageConfig) -> np.ndarray:
     return frame_cache.get(path, cfg)
 
 
-def decode_image(path: Path, cfg: ImageConfig) -> np.ndarray:
+def decode_frame(path: Path, cfg: ImageConfig) -> np.ndarray:
     """Decode, centre-crop and resize a frame file, bypassing the cache (:class:`UnreadableFrameError` if it does not decode)."""
     from PIL import Image
 
@@ -122,25 +122,34 @@ def decode_image(path: Path, cfg: ImageConfig) -> np.ndarray:
         raise UnreadableFrameError(path, exc) from None
 
 
+def crop_and_resize(im, size: tuple[int, int] | None, crop_aspect: float | None = None):
+    """An RGB PIL image centre-cropped to ``crop_aspect`` (width / height; None: no crop), then
+    resized bilinearly to ``size`` (width, height; None: kept). The one implementation, for
+    training frames and for the converters writing them."""
+    from PIL import Image
+
+    if crop_aspect is not None:
+        iw, ih = im.size
+        if iw / ih > crop_aspect:
+            cw = int(round(ih * crop_aspect))
+            left = (iw - cw) // 2
+            im = im.crop((left, 0, left + cw, ih))
+        elif iw / ih < crop_aspect:
+            ch = int(round(iw / crop_aspect))
+            top = (ih - ch) // 2
+            im = im.crop((0, top, iw, top + ch))
+    if size is not None and im.size != tuple(size):
+        im = im.resize(tuple(size), Image.BILINEAR)
+    return im
+
+
 def fit_image(im, cfg: ImageConfig) -> np.ndarray:
-    """An RGB PIL image (or uint8 [H, W, 3] array) centre-cropped to ``crop_aspect`` and resized: uint8 [H, W, 3]."""
+    """An RGB PIL image (or uint8 [H, W, 3] array) prepared as ``cfg`` says (:func:`crop_and_resize`): uint8 [H, W, 3]."""
     from PIL import Image
 
     if isinstance(im, np.ndarray):
         im = Image.fromarray(np.ascontiguousarray(im))
-    if cfg.crop_aspect is not None:
-        iw, ih = im.size
-        if iw / ih > cfg.crop_aspect:
-            cw = int(round(ih * cfg.crop_aspect))
-            left = (iw - cw) // 2
-            im = im.crop((left, 0, left + cw, ih))
-        else:
-            ch = int(round(iw / cfg.crop_aspect))
-            top = (ih - ch) // 2
-            im = im.crop((0, top, iw, top + ch))
-    if im.size != tuple(cfg.size):
-        im = im.resize(tuple(cfg.size), Image.BILINEAR)
-    return np.array(im, dtype=np.uint8)
+    return np.array(crop_and_resize(im, cfg.size, cfg.crop_aspect), dtype=np.uint8)
 
 
 @functools.lru_cache(maxsize=16)

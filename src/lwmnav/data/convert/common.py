@@ -68,23 +68,6 @@ def decode_image(data: bytes, target: tuple[int, int] | None = None) -> tuple[Im
         raise CorruptFrame(f"undecodable image ({type(exc).__name__}: {exc})") from None
 
 
-def fit_image(im: Image.Image, size: tuple[int, int] | None, crop_aspect: float) -> Image.Image:
-    """Centre-crop to ``crop_aspect`` (width / height; 0: no crop), then resize to ``size`` (width, height)."""
-    if crop_aspect > 0:
-        iw, ih = im.size
-        if iw / ih > crop_aspect:
-            cw = int(round(ih * crop_aspect))
-            left = (iw - cw) // 2
-            im = im.crop((left, 0, left + cw, ih))
-        elif iw / ih < crop_aspect:
-            ch = int(round(iw / crop_aspect))
-            top = (ih - ch) // 2
-            im = im.crop((0, top, iw, top + ch))
-    if size is not None and im.size != tuple(size):
-        im = im.resize(tuple(size), Image.BILINEAR)
-    return im
-
-
 def encode_jpeg(im: Image.Image, quality: int) -> bytes:
     buf = io.BytesIO()
     im.save(buf, format="JPEG", quality=quality)

@@ -28,13 +28,13 @@ from lwmnav.data.convert.common import (
     decode_image,
     encode_jpeg,
     finish_trajectories,
-    fit_image,
     make_jobs,
     resolve_workers,
     run_conversion,
     settings_of,
     spacing_for_manifest,
 )
+from lwmnav.data.loader import crop_and_resize
 from lwmnav.data.trajectory import DataError, DatasetManifest, fold_contact
 
 POSITION_KEY = "jackal/position"
@@ -162,12 +162,12 @@ def convert_recon_file(job: Job) -> FileResult:
             continue
         try:
             if isinstance(images, np.ndarray):
-                data = encode_jpeg(fit_image(Image.fromarray(images[i]), size, crop), s["jpeg_quality"])
+                data = encode_jpeg(crop_and_resize(Image.fromarray(images[i]), size, crop or None), s["jpeg_quality"])
             else:
                 data = _frame_bytes(images[i])
                 im, fmt = decode_image(data, size)  # decoded even when copied: a corrupt frame is found here
                 if reencode or fmt != "JPEG":
-                    data = encode_jpeg(fit_image(im, size, crop), s["jpeg_quality"])
+                    data = encode_jpeg(crop_and_resize(im, size, crop or None), s["jpeg_quality"])
         except CorruptFrame:
             result.corrupt_frames += 1
             continue

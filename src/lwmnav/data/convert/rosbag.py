@@ -39,7 +39,6 @@ from lwmnav.data.convert.common import (
     decode_image,
     encode_jpeg,
     finish_trajectories,
-    fit_image,
     make_jobs,
     forward_segments,
     quat_to_yaw,
@@ -48,6 +47,7 @@ from lwmnav.data.convert.common import (
     settings_of,
     spacing_for_manifest,
 )
+from lwmnav.data.loader import crop_and_resize
 from lwmnav.data.dataset import MIN_TRAINING_KEYFRAMES
 from lwmnav.data.trajectory import DataError, DatasetManifest
 
@@ -300,7 +300,7 @@ def read_bag(
                 continue
             except DataError as exc:  # an unsupported encoding: every frame of the topic would fail
                 raise DataError(f"{path}: {image_topic}: {exc}") from None
-            frames.append(encode_jpeg(fit_image(im, size, crop), int(s["jpeg_quality"])))
+            frames.append(encode_jpeg(crop_and_resize(im, size, crop or None), int(s["jpeg_quality"])))
             frame_t.append(stamp)
             used.add(slot)
     finally:

@@ -223,6 +223,9 @@ def test_nomad_checkpoint_round_trip(data, tmp_path, monkeypatch):
     assert load_yaml(tmp_path / "nomad" / "baseline.yaml")["kind"] == "nomad"
     with pytest.raises(FileNotFoundError, match="not a BC/NoMaD run folder"):
         load_baseline(tmp_path)
+    (tmp_path / "baseline.yaml").write_text("kind: dino_wm\nmodel: {}\n")
+    with pytest.raises(ConfigError, match=r"baseline.yaml: `kind` must be one of \['bc', 'nomad'\].*Got kind 'dino_wm'"):
+        load_baseline(tmp_path)
 
 
 # ---------------------------------------------------------------------------------------

@@ -15,13 +15,13 @@ from pathlib import Path
 
 import torch
 
-from lwmnav.config import ConfigError, field, from_dict, load_yaml, save_config, to_dict
+from lwmnav.config import ConfigError, field, save_config, to_dict
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, checked_mirror
 from lwmnav.data.samples import ActionSamples
 from lwmnav.models.baselines.bc import BCConfig, BCPolicy, bc_loss
 from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDPolicy, nomad_loss
-from lwmnav.train.trainer import MODEL_FILE, TrainConfig, check_run_dir, check_run_paths, load_weights, train
+from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, load_trained, train
 
 MODEL_CONFIG_FILE = "baseline.yaml"
 KINDS = {"bc": (BCConfig, BCPolicy), "nomad": (NoMaDConfig, NoMaDPolicy)}
@@ -164,15 +164,4 @@ def _save_model_config(kind: str, cfg: BCConfig | NoMaDConfig, out: Path) -> Non
 
 def load_baseline(run_dir: str | Path, device: str = "cpu") -> BCPolicy | NoMaDPolicy:
     """A trained BC or NoMaD policy from its run folder (``baseline.yaml`` + safetensors weights)."""
-    run_dir = Path(run_dir)
-    cfg_path = run_dir / MODEL_CONFIG_FILE
-    if not cfg_path.is_file():
-        raise FileNotFoundError(f"{cfg_path}: not a BC/NoMaD run folder (no {MODEL_CONFIG_FILE})")
-    saved = load_yaml(cfg_path)
-    kind = saved.get("kind")
-    if kind not in KINDS or not isinstance(saved.get("model"), dict):
-        raise ConfigError(f"{cfg_path}: `kind` must be one of {sorted(KINDS)} with a `model` mapping. Got kind {kind!r}")
-    config_cls, model_cls = KINDS[kind]
-    model = model_cls(from_dict(config_cls, saved["model"], prefix="model."))
-    load_weights(model, run_dir / MODEL_FILE)
-    return model.to(device).eval()
+    return load_trained(run_dir, MODEL_CONFIG_FILE, KINDS, "a BC/NoMaD", device)

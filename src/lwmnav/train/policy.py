@@ -90,7 +90,7 @@ def train_policy(run: PolicyTrainRun) -> dict:
 
 def load_policy(run_dir: str | Path, device: str = "cpu") -> LWMPolicy:
     """A trained LWM token policy from its run folder (policy.yaml + safetensors weights)."""
-    return load_trained(run_dir, POLICY_CONFIG_FILE, PolicyConfig, LWMPolicy, "an LWM policy", device)
+    return load_trained(run_dir, POLICY_CONFIG_FILE, (PolicyConfig, LWMPolicy), "an LWM policy", device)
 
 
 def load_policy_run(run_dir: str | Path, device: str = "cpu") -> WaypointPolicy:

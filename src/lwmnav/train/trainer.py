@@ -443,14 +443,34 @@ def _to(batch: Any, device: torch.device) -> Any:
     return batch
 
 
-def load_trained(run_dir: str | Path, config_file: str, config_cls: type, model_cls: type, what: str, device: str = "cpu") -> nn.Module:
-    """A trained model from its run folder: ``config_file`` (the model's dataclass) + safetensors weights."""
+#: a model's (config dataclass, nn.Module class)
+ModelClasses = tuple[type, type]
+
+
+def load_trained(run_dir: str | Path, config_file: str, classes: ModelClasses | dict[str, ModelClasses], what: str,
+                 device: str = "cpu") -> nn.Module:
+    """A trained model from its run folder: ``config_file`` + safetensors weights, in eval mode.
+
+    ``classes`` is the model's (config, module) pair, and ``config_file`` its config; or a
+    mapping kind → pair, for run folders of several model families, whose ``config_file``
+    holds ``{kind, model}`` (the baselines' ``baseline.yaml`` and ``wm_baseline.yaml``).
+    """
     from lwmnav.config import from_dict, load_yaml
 
     cfg_path = Path(run_dir) / config_file
     if not cfg_path.is_file():
         raise FileNotFoundError(f"{cfg_path}: not {what} run folder (no {config_file})")
-    model = model_cls(from_dict(config_cls, load_yaml(cfg_path)))
+    saved = load_yaml(cfg_path)
+    if isinstance(classes, dict):
+        kind = saved.get("kind") if isinstance(saved, dict) else None
+        if kind not in classes or not isinstance(saved.get("model"), dict):
+            raise ConfigError(f"{cfg_path}: `kind` must be one of {sorted(classes)} with a `model` mapping. Got kind {kind!r}")
+        config_cls, model_cls = classes[kind]
+        cfg = from_dict(config_cls, saved["model"], prefix="model.")
+    else:
+        config_cls, model_cls = classes
+        cfg = from_dict(config_cls, saved)
+    model = model_cls(cfg)
     load_weights(model, Path(run_dir) / MODEL_FILE)
     return model.to(device).eval()
 

@@ -135,4 +135,4 @@ def _save_model_config(run: WMTrainRun, out: Path) -> None:
 
 def load_world_model(run_dir: str | Path, device: str = "cpu") -> WorldModel:
     """A trained world model from its run folder (config + safetensors weights)."""
-    return load_trained(run_dir, MODEL_CONFIG_FILE, WorldModelConfig, WorldModel, "a world-model", device)
+    return load_trained(run_dir, MODEL_CONFIG_FILE, (WorldModelConfig, WorldModel), "a world-model", device)

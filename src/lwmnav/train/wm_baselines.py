@@ -23,13 +23,13 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from lwmnav.config import ConfigError, field, from_dict, load_yaml, save_config, to_dict
+from lwmnav.config import ConfigError, field, save_config, to_dict
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig
 from lwmnav.data.samples import FrameWindows, FutureFrames
 from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig, dino_wm_loss
 from lwmnav.models.baselines.nwm import NWM, NWMConfig, nwm_loss
-from lwmnav.train.trainer import MODEL_FILE, TrainConfig, check_run_dir, check_run_paths, load_weights, train
+from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, load_trained, train
 from lwmnav.train.vocabulary import VocabularyConfig, ensure_vocabulary
 
 MODEL_CONFIG_FILE = "wm_baseline.yaml"
@@ -152,15 +152,4 @@ def save_model_config(kind: str, model: nn.Module, out: Path) -> None:
 
 def load_wm_baseline(run_dir: str | Path, device: str = "cpu") -> DinoWM | NWM:
     """A trained DINO-WM or NWM from its run folder (``wm_baseline.yaml`` + safetensors weights)."""
-    run_dir = Path(run_dir)
-    cfg_path = run_dir / MODEL_CONFIG_FILE
-    if not cfg_path.is_file():
-        raise FileNotFoundError(f"{cfg_path}: not a DINO-WM/NWM run folder (no {MODEL_CONFIG_FILE})")
-    saved = load_yaml(cfg_path)
-    kind = saved.get("kind")
-    if kind not in KINDS or not isinstance(saved.get("model"), dict):
-        raise ConfigError(f"{cfg_path}: `kind` must be one of {sorted(KINDS)} with a `model` mapping. Got kind {kind!r}")
-    config_cls, model_cls = KINDS[kind]
-    model = model_cls(from_dict(config_cls, saved["model"], prefix="model."))
-    load_weights(model, run_dir / MODEL_FILE)
-    return model.to(device).eval()
+    return load_trained(run_dir, MODEL_CONFIG_FILE, KINDS, "a DINO-WM/NWM", device)

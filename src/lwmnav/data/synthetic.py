@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lwmnav.actions import wrap_angle
 from lwmnav.data.trajectory import DatasetManifest, write_manifest, write_trajectory
 
 
@@ -29,7 +30,7 @@ def smooth_drive(
     speed = 1.0 + speed_jitter * np.tanh(speed - speed.mean())
     steps = (spacing * speed)[:, None] * np.stack([np.cos(yaw[:-1]), np.sin(yaw[:-1])], axis=1)
     position = np.concatenate([rng.uniform(-5, 5, size=(1, 2)), steps]).cumsum(axis=0)
-    return position, np.mod(yaw + np.pi, 2 * np.pi) - np.pi
+    return position, wrap_angle(yaw)
 
 
 def render_frame(x: float, y: float, yaw: float, size: tuple[int, int]) -> np.ndarray:

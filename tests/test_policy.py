@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+import lwmnav.train.policy as policy_mod
 from lwmnav.actions import ActionTokenizer
 from lwmnav.cli import main
 from lwmnav.data.dataset import NavDataset, PoseAccessError
@@ -219,20 +220,38 @@ def test_label_resumes_from_partial(trained, tmp_path, monkeypatch):
     assert np.array_equal(resumed.tokens, full.tokens) and not (tmp_path / "l.safetensors.partial").exists()
 
 
-def test_label_train_eval_policy_cli(trained, tmp_path, capsys):
+def test_label_train_eval_policy_cli(trained, tmp_path, capsys, monkeypatch):
     data, wm = trained
     labels = tmp_path / "labels.safetensors"
     assert main(["label", "--world-model", str(wm), "--dataset", str(data), "--gap-min", "2", "--stride", "3", "--out", str(labels)]) == 0
     out = capsys.readouterr().out
     assert "label quality" in out
     quality = json.loads(labels.with_suffix(".json").read_text())["quality"]
-    assert quality["pe"] >= 0 and quality["pairs"] > 10
+    # the quality is the mean distance of each label's last waypoint to the true goal pose, recomputed here from the poses
+    written = read_labels(labels)
+    video = NavDataset(data).poses_for_evaluation(written.meta.get("split", "train_b"))
+    errors = []
+    for n in range(len(written)):
+        ti, t, g = (int(v) for v in written.pairs[n])
+        traj = video.by_name(written.names[ti])
+        dx, dy = traj.position[g] - traj.position[t]
+        c, s_ = np.cos(traj.yaw[t]), np.sin(traj.yaw[t])
+        errors.append(np.hypot(written.decoded(n)[-1][0] - (c * dx + s_ * dy), written.decoded(n)[-1][1] - (-s_ * dx + c * dy)))
+    assert quality["pairs"] == len(written) > 10 and quality["pe"] == pytest.approx(float(np.mean(errors)), rel=1e-6)
     truth = tmp_path / "truth.safetensors"
     assert main(["label", "--world-model", str(wm), "--dataset", str(data), "--source", "true_poses", "--gap-min", "2", "--stride", "3",
                  "--out", str(truth)]) == 0
     truth_quality = json.loads(truth.with_suffix(".json").read_text())["quality"]
-    assert truth_quality["pe"] < 0.1  # true-pose labels are exact up to tokenisation
+    assert truth_quality["pe"] < 0.1 < quality["pe"]  # true-pose labels are exact up to tokenisation; a 5-step model's are not
     run = tmp_path / "policy"
+    trained_models = []
+    real_train = policy_mod.train
+
+    def keep_model(cfg, model, *args, **kwargs):
+        trained_models.append(model)
+        return real_train(cfg, model, *args, **kwargs)
+
+    monkeypatch.setattr(policy_mod, "train", keep_model)
     assert main(["train", "policy", "--config", "configs/policy/lwm-tiny.yaml", "--data.labels", str(truth), "--data.dataset", str(data),
                  "--train.out", str(run), "--train.max-steps", "5", *POLICY_TINY]) == 0
     assert (run / "model.safetensors").is_file() and (run / "policy.yaml").is_file()
@@ -241,12 +260,13 @@ def test_label_train_eval_policy_cli(trained, tmp_path, capsys):
     m = result["metrics"]
     assert m["samples"] > 0 and m["pe"] > 0 and 1 <= m["steps"] <= 8
     assert "PE at goal step" in (run / "eval_policy.md").read_text()
-    # save -> load gives the same predictions
+    # save -> load gives the predictions of the model that was trained and saved
     from lwmnav.train.policy import load_policy_run
 
-    p1, p2 = load_policy_run(run), load_policy_run(run)
+    loaded, trained_model = load_policy_run(run), trained_models[0].eval()
     obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
-    torch.testing.assert_close(p1.predict(obs, goal).waypoints, p2.predict(obs, goal).waypoints)
+    torch.testing.assert_close(loaded.predict(obs, goal).waypoints, trained_model.predict(obs, goal).waypoints, rtol=0, atol=0)
+    assert not torch.equal(loaded.predict(obs, goal).waypoints, tiny_policy().predict(obs, goal).waypoints)
 
 
 def test_mirrored_label_samples(trained, tmp_path):

@@ -38,8 +38,11 @@ def test_train_then_eval(data, tmp_path, capsys):
     m = result["metrics"]
     for key in ("pe", "pe_random", "pe_prior", "pe_shuffled"):
         assert m["pe_oracle"] <= m[key]
-    assert 0 <= m["acc5"] <= 1 and 0 <= m["acc3"] <= 1 and -1 <= m["spearman"] <= 1
     assert m["acc3_samples"] == m["acc5_samples"] == m["samples"]
+    # ACC is a share of samples, and ACC5's candidates hold ACC3's: a sample right among 5 is right among 3
+    for k in ("acc3", "acc5"):
+        assert m[k] * m["samples"] == pytest.approx(round(m[k] * m["samples"]), abs=1e-6)
+    assert m["acc5"] <= m["acc3"] and -1 <= m["spearman"] <= 1
     samples, meta = read_eval_samples(data / "eval_samples_test_h8.json")
     assert m["samples"] == len(samples) and meta["horizon"] == 8
     assert all(2 <= s.gap <= 8 for s in samples)

@@ -422,6 +422,26 @@ def _cmd_ablate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_commands(sub: argparse._SubParsersAction) -> None:
+    from lwmnav.deploy.export import ExportOnnxConfig
+
+    export = sub.add_parser("export", help="trained navigators for a robot's computer (ONNX Runtime, no torch)")
+    xsub = export.add_subparsers(dest="export_command", required=True, metavar="FORMAT")
+    _config_command(xsub, "onnx", "an LWM world-model or BC run as one .onnx file, checked against PyTorch before it is written "
+                    "(run it with `eval nav --navigators onnx:FILE` or lwmnav.deploy.runtime.OnnxNavigator)", ExportOnnxConfig,
+                    _cmd_export_onnx)
+
+
+def _cmd_export_onnx(args: argparse.Namespace) -> int:
+    from lwmnav.deploy.export import ExportOnnxConfig, export_onnx
+
+    result = export_onnx(config_from_args(ExportOnnxConfig, args))
+    parity = result["parity"]
+    print(f"wrote {result['out']} ({result['model']} {result['kind']}, {result['bytes'] / 1e6:.1f} MB): max |ONNX − PyTorch| "
+          f"{parity['max_abs_diff']:.2g} on {parity['inputs']}")
+    return 0
+
+
 COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _data_commands,
     _sim_commands,
@@ -431,6 +451,7 @@ COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _eval_commands,
     _ablate_commands,
     _report_commands,
+    _export_commands,
     _demo_commands,
 ]
 

@@ -30,6 +30,7 @@ import torch
 from lwmnav.actions import CandidateSet, to_robot_frame
 from lwmnav.config import ConfigError
 from lwmnav.data.loader import ImageConfig, fit_image, to_tensor
+from lwmnav.deploy.runtime import OnnxNavigator
 from lwmnav.eval.wm_metrics import Precision, load_scorer
 from lwmnav.models.policy_api import WaypointPolicy
 from lwmnav.sim.episodes import Episode, points_along
@@ -237,6 +238,11 @@ class PolicyNavigator(Navigator):
         return out.waypoints[0, :n].detach().cpu().double().numpy()
 
 
+class OnnxRuntimeNavigator(OnnxNavigator, Navigator):
+    """A file from ``lwmnav export onnx`` run by onnxruntime (:class:`lwmnav.deploy.runtime.OnnxNavigator`,
+    which a robot uses without torch), as a :class:`Navigator` of the simulator's benchmark."""
+
+
 # ---------------------------------------------------------------------------------------
 # Navigator specs (the command line's --navigators)
 
@@ -247,6 +253,7 @@ NAVIGATOR_SPECS = (
     "policy:RUN_DIR",
     "bc:RUN_DIR",
     "nomad:RUN_DIR",
+    "onnx:FILE.onnx[:threads=N]",
 )
 _POLICY_KINDS = ("policy", "bc", "nomad")
 
@@ -266,7 +273,8 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     ``planner:RUN_DIR:contact_weight=0`` plans an LWM with an event head by another λ, 0 by
     compatibility alone), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
     ``nomad:RUN_DIR`` (a policy run folder, loaded by
-    :func:`lwmnav.train.policy.load_policy_run`). ``NAME=SPEC`` names it; the default name
+    :func:`lwmnav.train.policy.load_policy_run`), ``onnx:FILE.onnx[:threads=N]`` (a file
+    from ``lwmnav export onnx``, run by onnxruntime). ``NAME=SPEC`` names it; the default name
     is ``oracle``, ``still`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
     planner (:func:`lwmnav.eval.wm_metrics.load_scorer`).
     """
@@ -283,6 +291,8 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
             raise _spec_error(spec, f"`{kind}` takes no run folder")
         nav: Navigator = OracleNavigator(robot_radius_m=robot_radius_m) if kind == "oracle" else StillNavigator()
         return name or kind, nav
+    if kind == "onnx":
+        return _onnx_navigator(spec, name, arg)
     if kind not in ("planner", *_POLICY_KINDS):
         raise _spec_error(spec, f"unknown navigator kind {kind!r}")
     if not arg.strip():
@@ -315,9 +325,27 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     return name or default_name, PolicyNavigator(policy, device, run_crop_aspect(run_dir))
 
 
+def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:
+    """``onnx:FILE[:threads=N]``: N onnxruntime intra-op threads (default: one per physical core)."""
+    threads = None
+    path, _, option = arg.rpartition(":")
+    if path and option.strip().startswith("threads="):
+        value = option.split("=", 1)[1].strip()
+        if not value.isdigit() or int(value) < 1:
+            raise _spec_error(spec, f"threads must be an integer ≥ 1, got {value!r}")
+        threads, arg = int(value), path
+    file = Path(arg.strip())
+    if not arg.strip():
+        raise _spec_error(spec, "`onnx` needs a .onnx file after the colon")
+    if not file.is_file():
+        raise FileNotFoundError(f"navigator spec {spec!r}: ONNX file {file} does not exist")
+    return name or f"onnx:{file.stem}", OnnxRuntimeNavigator(file, intra_op_threads=threads)
+
+
 __all__ = [
     "NAVIGATOR_SPECS",
     "Navigator",
+    "OnnxRuntimeNavigator",
     "OracleNavigator",
     "PlannerNavigator",
     "PolicyNavigator",

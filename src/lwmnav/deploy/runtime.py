@@ -1,0 +1,258 @@
+"""The ONNX Runtime navigator: a file from ``lwmnav export onnx`` run on a robot's computer.
+
+It needs onnxruntime, numpy and pillow (``pip install lwmnav[deploy]``) and never imports
+torch: a test runs this module with torch hidden. The deployment loop::
+
+    from lwmnav.deploy.runtime import OnnxNavigator
+
+    nav = OnnxNavigator("lwm.onnx", intra_op_threads=2)
+    nav.reset(goal_image)                # uint8 [H, W, 3]
+    while not arrived:
+        waypoints = nav.act(camera())    # uint8 [H, W, 3] → float [K, 3] (x, y, yaw), robot frame
+        follow(waypoints[:2])
+
+An exported file is one ONNX graph with its weights and, under the metadata key ``lwmnav``,
+the JSON the runtime needs (:class:`ExportInfo`): what the graph returns, the input size
+and crop, and a planner's candidate set. The graph takes the two images as uint8
+[S, S, 3] and normalises them itself; here they are only centre-cropped and resized, exactly
+as :func:`lwmnav.data.loader.fit_image` prepares training frames.
+
+Two kinds of graph:
+
+* ``planner`` (the LWM world model): selection scores [M, H] of the fixed candidate set, the
+  compatibility C or, with an event head, C + λ·log(1 − p + ε). :meth:`OnnxNavigator.act`
+  returns candidate i* up to step j*, the argmax, as ``WorldModel.plan`` does.
+* ``waypoints`` (BC): the waypoints [K, 3] themselves.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lwmnav.errors import LwmnavError
+
+METADATA_KEY = "lwmnav"
+#: Version of the metadata layout; a file of a newer version is refused, not misread.
+FORMAT_VERSION = 1
+KINDS = ("planner", "waypoints")
+INPUT_NAMES = ("observation", "goal")
+OUTPUT_NAMES = {"planner": "scores", "waypoints": "waypoints"}
+
+
+class DeployError(LwmnavError, ValueError):
+    """An exported navigator file is unreadable, not written by ``lwmnav export onnx``, or its
+    graph disagrees with its own metadata; or an export failed its parity check."""
+
+
+@dataclass(frozen=True)
+class ExportInfo:
+    """What the runtime needs besides the graph (stored as JSON in the ONNX metadata)."""
+
+    kind: str  # planner | waypoints
+    model: str  # lwm | bc: the model family that was exported
+    image_size: int  # S: the graph's inputs are uint8 [S, S, 3]
+    crop_aspect: float | None  # width/height to centre-crop to before resizing (None: no crop)
+    mean: tuple[float, float, float]  # the normalisation inside the graph (recorded, not applied here)
+    std: tuple[float, float, float]
+    action_scale: float  # metres per unit of network input
+    candidates: np.ndarray | None = None  # planner: [M, H, 3] metres/radians, float32 values
+    contact_weight: float | None = None  # planner with an event head: λ baked into its scores
+    source: str = ""  # the run folder it was exported from
+    parity: dict[str, Any] = field(default_factory=dict)  # what the export's parity check measured
+    format: int = FORMAT_VERSION
+
+    def to_json(self) -> str:
+        data = asdict(self)
+        data["candidates"] = None if self.candidates is None else np.asarray(self.candidates, dtype=np.float32).tolist()
+        return json.dumps(data)
+
+    @classmethod
+    def from_json(cls, text: str, where: str) -> "ExportInfo":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise DeployError(f"{where}: metadata '{METADATA_KEY}' is not JSON ({exc})") from None
+        if not isinstance(data, dict):
+            raise DeployError(f"{where}: metadata '{METADATA_KEY}' must be a JSON object. Got {type(data).__name__}")
+        version = data.get("format")
+        if not isinstance(version, int) or version > FORMAT_VERSION:
+            raise DeployError(f"{where}: metadata format {version!r}; this lwmnav reads format ≤ {FORMAT_VERSION} (upgrade lwmnav)")
+        if data.get("kind") not in KINDS:
+            raise DeployError(f"{where}: metadata field `kind` must be one of {list(KINDS)}. Got {data.get('kind')!r}")
+        missing = [k for k in ("model", "image_size", "crop_aspect", "mean", "std", "action_scale") if k not in data]
+        if missing:
+            raise DeployError(f"{where}: metadata lacks the field(s) {missing}")
+        size = data["image_size"]
+        if not isinstance(size, int) or size < 1:
+            raise DeployError(f"{where}: metadata field `image_size` must be a positive integer. Got {size!r}")
+        crop = data["crop_aspect"]
+        if crop is not None and not (isinstance(crop, (int, float)) and crop > 0):
+            raise DeployError(f"{where}: metadata field `crop_aspect` must be null or a positive number. Got {crop!r}")
+        candidates = data.get("candidates")
+        if data["kind"] == "planner":
+            try:
+                candidates = np.asarray(candidates, dtype=np.float32)
+            except (TypeError, ValueError):
+                raise DeployError(f"{where}: metadata field `candidates` must be a [M, H, 3] array of numbers") from None
+            if candidates.ndim != 3 or candidates.shape[-1] != 3 or candidates.size == 0 or not np.isfinite(candidates).all():
+                raise DeployError(f"{where}: metadata field `candidates` must be a finite [M, H, 3] array. Got shape {list(candidates.shape)}")
+        else:
+            candidates = None
+        return cls(
+            kind=data["kind"], model=str(data["model"]), image_size=size, crop_aspect=None if crop is None else float(crop),
+            mean=tuple(data["mean"]), std=tuple(data["std"]), action_scale=float(data["action_scale"]),
+            candidates=candidates, contact_weight=data.get("contact_weight"), source=str(data.get("source", "")),
+            parity=dict(data.get("parity") or {}), format=version,
+        )
+
+
+def session_options(intra_op_threads: int | None = None):
+    """ORT_ENABLE_ALL graph optimisations (constant folding of the precomputed candidate
+    tokens, fused attention and layer norms), sequential execution; ``intra_op_threads``
+    None leaves onnxruntime's default (one per physical core)."""
+    import onnxruntime as ort
+
+    if intra_op_threads is not None and intra_op_threads < 1:
+        raise DeployError(f"intra_op_threads must be ≥ 1 (or None for onnxruntime's default). Got {intra_op_threads}")
+    so = ort.SessionOptions()
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    so.inter_op_num_threads = 1
+    if intra_op_threads is not None:
+        so.intra_op_num_threads = int(intra_op_threads)
+    return so
+
+
+def open_session(model: str | Path | bytes, intra_op_threads: int | None = None, where: str | None = None):
+    """An onnxruntime session of an exported file (a path, or the file's bytes) and its
+    :class:`ExportInfo`, after checking that the graph's inputs and output are those the
+    metadata describes."""
+    import onnxruntime as ort
+
+    if isinstance(model, bytes):
+        where = where or "exported model"
+        source: Any = model
+    else:
+        path = Path(model)
+        where = where or str(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such ONNX file")
+        source = str(path)
+    try:
+        session = ort.InferenceSession(source, session_options(intra_op_threads), providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own pybind types (InvalidProtobuf, Fail, …) for unreadable files
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DeployError(f"{where}: not a readable ONNX model ({first})") from None
+    props = session.get_modelmeta().custom_metadata_map
+    if METADATA_KEY not in props:
+        raise DeployError(f"{where}: no '{METADATA_KEY}' metadata: not a navigator written by `lwmnav export onnx`")
+    info = ExportInfo.from_json(props[METADATA_KEY], where)
+    _check_signature(session, info, where)
+    return session, info
+
+
+def _check_signature(session, info: ExportInfo, where: str) -> None:
+    s = info.image_size
+    inputs = {i.name: i for i in session.get_inputs()}
+    if sorted(inputs) != sorted(INPUT_NAMES):
+        raise DeployError(f"{where}: graph inputs {sorted(inputs)}; an lwmnav navigator takes {list(INPUT_NAMES)}")
+    for name in INPUT_NAMES:
+        spec = inputs[name]
+        if spec.type != "tensor(uint8)" or list(spec.shape) != [s, s, 3]:
+            raise DeployError(f"{where}: graph input '{name}' is {spec.type} {list(spec.shape)}; the metadata's "
+                              f"image_size {s} needs tensor(uint8) {[s, s, 3]}")
+    outputs = session.get_outputs()
+    wanted = OUTPUT_NAMES[info.kind]
+    if len(outputs) != 1 or outputs[0].name != wanted:
+        raise DeployError(f"{where}: graph outputs {[o.name for o in outputs]}; a {info.kind} graph returns ['{wanted}']")
+    shape = list(outputs[0].shape)
+    if info.kind == "planner":
+        expected = list(info.candidates.shape[:2])
+        if shape != expected:
+            raise DeployError(f"{where}: graph output 'scores' is {shape}; the metadata's candidate set needs [M, H] = {expected}")
+    elif len(shape) != 2 or shape[1] != 3:
+        raise DeployError(f"{where}: graph output 'waypoints' is {shape}; expected [K, 3]")
+
+
+def check_image(image: np.ndarray, what: str = "image") -> np.ndarray:
+    """A camera image must be uint8 [H, W, 3]."""
+    image = np.asarray(image)
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"{what} must be uint8 [H, W, 3]; got {image.dtype} {list(image.shape)}")
+    return image
+
+
+def fit_image(image: np.ndarray, size: int, crop_aspect: float | None = None) -> np.ndarray:
+    """uint8 [H, W, 3] centre-cropped to ``crop_aspect`` and bilinearly resized to [size, size, 3]:
+    the same pixels as :func:`lwmnav.data.loader.fit_image` (which imports torch, hence this copy;
+    a test compares the two)."""
+    from PIL import Image
+
+    im = Image.fromarray(np.ascontiguousarray(image))
+    if crop_aspect is not None:
+        iw, ih = im.size
+        if iw / ih > crop_aspect:
+            cw = int(round(ih * crop_aspect))
+            left = (iw - cw) // 2
+            im = im.crop((left, 0, left + cw, ih))
+        else:
+            ch = int(round(iw / crop_aspect))
+            top = (ih - ch) // 2
+            im = im.crop((0, top, iw, top + ch))
+    if im.size != (size, size):
+        im = im.resize((size, size), Image.BILINEAR)
+    return np.array(im, dtype=np.uint8)
+
+
+class OnnxNavigator:
+    """An exported navigator behind the :class:`lwmnav.eval.navigators.Navigator` interface:
+    :meth:`reset` with the goal image, then :meth:`act` with each camera image.
+
+    ``intra_op_threads``: onnxruntime's threads for one call (None: one per physical core).
+    :attr:`last_scores` keeps a planner's latest selection scores [M, H] and
+    :attr:`last_choice` its (i*, j*).
+    """
+
+    privileged = False
+
+    def __init__(self, path: str | Path | bytes, intra_op_threads: int | None = None):
+        self.session, self.info = open_session(path, intra_op_threads)
+        self.path = None if isinstance(path, bytes) else Path(path)
+        self._goal: np.ndarray | None = None
+        self.last_scores: np.ndarray | None = None
+        self.last_choice: tuple[int, int] | None = None
+
+    @property
+    def image_size(self) -> int:
+        return self.info.image_size
+
+    def prepare(self, image: np.ndarray, what: str = "image") -> np.ndarray:
+        """A camera image as the graph takes it: uint8 [S, S, 3]."""
+        return fit_image(check_image(image, what), self.info.image_size, self.info.crop_aspect)
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        self._goal = self.prepare(goal_image, "goal_image")
+        self.last_scores = self.last_choice = None
+
+    def run(self, image: np.ndarray) -> np.ndarray:
+        """The graph's raw output for the current view: scores [M, H] or waypoints [K, 3]."""
+        if self._goal is None:
+            raise RuntimeError("call reset(goal_image) before act(image)")
+        return self.session.run(None, {"observation": self.prepare(image), "goal": self._goal})[0]
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        out = self.run(image)
+        if self.info.kind == "waypoints":
+            return out.astype(np.float64)
+        self.last_scores = out
+        i, j = divmod(int(np.argmax(out)), out.shape[1])
+        self.last_choice = (i, j)
+        return self.info.candidates[i, : j + 1].astype(np.float64)
+
+
+__all__ = ["DeployError", "ExportInfo", "OnnxNavigator", "check_image", "fit_image", "open_session", "session_options"]

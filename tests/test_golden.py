@@ -39,7 +39,15 @@ def golden_numbers(root: Path) -> dict:
     from lwmnav.cli import main
     from lwmnav.data.synthetic import write_synthetic_dataset
 
+    threads = torch.get_num_threads()
     torch.set_num_threads(1)
+    try:
+        return _run(root, main, write_synthetic_dataset)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run(root: Path, main, write_synthetic_dataset) -> dict:
     data = write_synthetic_dataset(root / "ds", num_trajectories=24, length=40, image_size=(32, 32))
     assert main(["data", "split", "--dataset", str(data), "--test-fraction", "0.15"]) == 0
     run = root / "wm"

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The runs behind docs/results/contacts.md (issue #21), after `make demo` (or `lwmnav demo
+# --out runs/demo`): the demo's own models, with the navigators the demo does not run, on
+# the same 100 episodes (seed 0), a second draw (seed 1), and 200 episodes in 40 other held-out
+# worlds (worlds 10-49, `--first-world 10`) that no choice was tuned on. One CPU job at a time.
+set -euo pipefail
+L=${LWMNAV:-.venv/bin/lwmnav}
+R=${DEMO:-runs/demo}
+OUT=${OUT:-runs/contacts}
+for run in $R/wm $R/policy $R/policy-grpo $R/bc; do
+  [ -f "$run/summary.json" ] || { echo "missing $run: run the demo first" >&2; exit 1; }
+done
+mkdir -p $OUT
+log() { echo "[$(date -u +%H:%M:%S)] $*"; }
+NAV="--image-size 64 --max-steps 60"
+ALL="LWM planner=planner:$R/wm,LWM planner λ=0=planner:$R/wm:contact_weight=0,LWM policy + GRPO=policy:$R/policy-grpo,BC=bc:$R/bc"
+
+# 1. the demo's 100 episodes (seed 0): the rows the demo does not run (λ = 0, the policy before GRPO)
+[ -f $OUT/seed0-extra/nav.json ] || { log "seed 0, extra rows"; $L eval nav $NAV --episodes 100 --worlds 10 --seed 0 \
+  --navigators "LWM planner λ=0=planner:$R/wm:contact_weight=0,LWM policy=policy:$R/policy" --out $OUT/seed0-extra; }
+# 2. a second draw of the standard benchmark (seed 1), every learned navigator
+[ -f $OUT/seed1/nav.json ] || { log "seed 1"; $L eval nav $NAV --episodes 100 --worlds 10 --seed 1 --navigators "$ALL" --out $OUT/seed1; }
+# 3. 200 episodes over 40 other held-out worlds
+[ -f $OUT/worlds10-49/nav.json ] || { log "worlds 10-49"; $L eval nav $NAV --episodes 200 --worlds 40 --first-world 10 --seed 0 \
+  --navigators "$ALL" --out $OUT/worlds10-49; }
+log done

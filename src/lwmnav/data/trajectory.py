@@ -7,6 +7,9 @@ marks the keyframes at or just before which the robot was in contact with an obs
 GNM and NoMaD readers take only the keys they know, so files with it still load there. A
 dataset is a folder of trajectory folders plus ``lwmnav_dataset.yaml`` (optional for GNM
 datasets).
+
+Over 600 lines because the on-disk format, its safe reading (a restricted unpickler) and
+``data check``'s validation of it describe one thing and change together when the format does.
 """
 
 from __future__ import annotations

@@ -27,7 +27,10 @@ pose (known progress along the route, where ViNT localises with its distance hea
 same for every navigator; success is still judged on the goal alone.
 
 The navigators are in :mod:`lwmnav.eval.navigators`, the metrics, tables and maps in
-:mod:`lwmnav.eval.nav_metrics`.
+:mod:`lwmnav.eval.nav_metrics`, LPIPS in :mod:`lwmnav.eval.lpips_metric`.
+
+Over 600 lines because the benchmark's protocol is one piece: its config (some 40 documented
+fields and their checks), the controller, the episode runner and the files it writes.
 """
 
 from __future__ import annotations

@@ -9,6 +9,10 @@ image is rendered at every keyframe's pose.
 
 Everything random is drawn from ``SeedSequence([seed, world_seed, trajectory_index])``, so a
 trajectory's bytes do not depend on which worker made it or in which order.
+
+Over 600 lines because the driving (legs, bump and perturbed legs), the keyframe recorder and
+the parallel, resumable dataset writer share that seeding and the record layout: split apart,
+a reader would follow one trajectory's draws across files.
 """
 
 from __future__ import annotations

@@ -21,6 +21,10 @@ neighbouring slots through doorways. Walls are the rectangle edges minus the doo
 floor plan's boundary is exactly its walls. Rooms get distinct wall/floor textures and static
 landmarks (boxes, furniture meshes, pictures on the walls). The geometry is plain numpy and
 needs no OpenGL; :class:`lwmnav.sim.render.Renderer` turns it into a MiniWorld scene.
+
+Over 600 lines because the geometry types, :class:`World` (about 140 lines of clearance and
+line-of-sight queries) and the generator that builds them share the frame convention above and
+are read together.
 """
 
 from __future__ import annotations

@@ -11,6 +11,10 @@ continue it (``resume``, with the settings it started with) or to replace it
 (``overwrite``). The last two checkpoints are kept (``checkpoint/``, ``checkpoint.prev/``),
 so a checkpoint that does not load falls back to the one before. Any exception in the loop
 writes a checkpoint before it propagates; unreadable frames are skipped up to a budget.
+
+Over 600 lines because the loop and what it keeps consistent (run-folder ownership,
+checkpoints with their fallback, the ranks' agreement on stopping, the bad-frame budget) are
+read together; ``train`` itself is about 200 lines, setup first and the loop after.
 """
 
 from __future__ import annotations

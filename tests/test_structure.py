@@ -1,0 +1,53 @@
+"""The code's structure (issue #23): what a reader can rely on without reading every file."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src" / "lwmnav"
+MAX_LINES = 600
+#: a file over MAX_LINES says why in its opening docstring, in a sentence starting so
+LENGTH_REASON = "Over 600 lines because"
+
+
+def python_files(*folders: Path) -> list[Path]:
+    return sorted(p for folder in folders for p in folder.rglob("*.py"))
+
+
+def private_imports(path: Path, root: Path = ROOT) -> list[str]:
+    """``from lwmnav.x import _name`` (and ``import lwmnav.x._y``) anywhere in ``path``."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] in ("lwmnav", "test_policy"):
+            found += [f"{path.relative_to(root)}:{node.lineno} from {node.module} import {a.name}"
+                      for a in node.names if a.name.startswith("_")]
+        modules = [node.module or ""] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names] if isinstance(node, ast.Import) else []
+        for module in modules:
+            parts = module.split(".")
+            if parts[0] == "lwmnav" and any(p.startswith("_") and not p.startswith("__") for p in parts):
+                found.append(f"{path.relative_to(root)}:{node.lineno} import {module}")
+    return found
+
+
+def test_no_module_or_test_imports_a_private_name_of_another_module():
+    found = [hit for path in python_files(SRC, ROOT / "tests", ROOT / "benchmarks") for hit in private_imports(path)]
+    assert found == []
+
+
+def test_the_checker_sees_private_imports(tmp_path):
+    sample = tmp_path / "sample.py"
+    sample.write_text("from lwmnav.data.loader import ImageConfig, _decode\nimport lwmnav.sim._gl\nfrom os import _exit\n")
+    assert [h.split(" ", 1)[1] for h in private_imports(sample, tmp_path)] == [
+        "from lwmnav.data.loader import _decode", "import lwmnav.sim._gl"]
+
+
+def test_long_files_say_why():
+    unexplained = []
+    for path in python_files(SRC):
+        lines = len(path.read_text().splitlines())
+        doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+        if lines > MAX_LINES and LENGTH_REASON not in " ".join(doc.split()):
+            unexplained.append(f"{path.relative_to(ROOT)}: {lines} lines")
+    assert unexplained == []

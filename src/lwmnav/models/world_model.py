@@ -421,11 +421,17 @@ def event_loss(hazard_logits: torch.Tensor, contact: torch.Tensor, mask: torch.T
 LABEL_EPS = 0.01
 
 
+def wrap_angle_tensor(angle: torch.Tensor) -> torch.Tensor:
+    """Radians wrapped to [−π, π), on tensors (differentiable; :func:`lwmnav.actions.wrap_angle`
+    is the NumPy one, closed at +π)."""
+    return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
+
+
 def goal_distances(waypoints: torch.Tensor, goal_xy: torch.Tensor, yaw_weight: float = 0.0, goal_yaw: torch.Tensor | None = None) -> torch.Tensor:
     """d_ij = ‖w^i_j[xy] − w^gt_g[xy]‖ (+ λ·|wrap(Δθ)|): waypoints [..., M, H, 3], goal_xy [..., 2]."""
     d = torch.linalg.norm(waypoints[..., :2] - goal_xy[..., None, None, :], dim=-1)
     if yaw_weight and goal_yaw is not None:
-        dtheta = torch.remainder(waypoints[..., 2] - goal_yaw[..., None, None] + math.pi, 2 * math.pi) - math.pi
+        dtheta = wrap_angle_tensor(waypoints[..., 2] - goal_yaw[..., None, None])
         d = d + yaw_weight * dtheta.abs()
     return d
 

@@ -23,7 +23,6 @@ ground-truth windows only (no counterfactuals); the encoder never changes.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
@@ -33,7 +32,7 @@ from torch import nn
 from lwmnav.config import ConfigError, field
 from lwmnav.models.baselines.bc import check_images
 from lwmnav.models.encoders import EncoderConfig, build_encoder, encoder_width
-from lwmnav.models.world_model import Plan
+from lwmnav.models.world_model import Plan, wrap_angle_tensor
 
 
 @dataclass
@@ -96,7 +95,7 @@ def step_actions(waypoints: torch.Tensor) -> torch.Tensor:
     prev = torch.cat([torch.zeros_like(waypoints[..., :1, :]), waypoints[..., :-1, :]], dim=-2)
     d = waypoints[..., :2] - prev[..., :2]
     c, s = torch.cos(prev[..., 2]), torch.sin(prev[..., 2])
-    dtheta = torch.remainder(waypoints[..., 2] - prev[..., 2] + math.pi, 2 * math.pi) - math.pi
+    dtheta = wrap_angle_tensor(waypoints[..., 2] - prev[..., 2])
     return torch.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], dtheta], dim=-1)
 
 

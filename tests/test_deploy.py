@@ -20,9 +20,12 @@ from lwmnav.deploy.runtime import METADATA_KEY, DeployError, OnnxNavigator, fit_
 from lwmnav.eval.episode import EvalNavConfig, eval_nav
 from lwmnav.eval.navigators import OnnxRuntimeNavigator, build_navigator
 from lwmnav.models.baselines.bc import BCConfig, BCPolicy, ContextEncoderConfig
+from lwmnav.config import save_config
 from lwmnav.models.encoders import EncoderConfig
+from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.train.baselines import BCTrainRun, PolicyDataConfig, train_bc
-from lwmnav.train.trainer import TrainConfig
+from lwmnav.train.policy import POLICY_CONFIG_FILE
+from lwmnav.train.trainer import MODEL_FILE, TrainConfig, save_weights
 
 TINY = [
     "--model.encoder.image-size", "32", "--model.encoder.width", "32", "--model.encoder.depth", "1", "--model.encoder.heads", "2",
@@ -119,6 +122,37 @@ def test_exported_bc_gives_the_pytorch_waypoints(runs, tmp_path, capsys):
         assert np.abs(got - want).max() <= 1e-4
 
 
+def test_exported_token_policy_decodes_as_pytorch(tmp_path):
+    # A policy run folder as `train policy` leaves it (policy.yaml + weights); with these random
+    # weights and token centres and [END] a little favoured, some of the views below end their
+    # sequence with [END] at once and the others run to H.
+    torch.manual_seed(0)
+    cfg = PolicyConfig(encoder=EncoderConfig(image_size=32, width=32, depth=1, heads=2, in_chans=6), num_actions=16, horizon=8,
+                       width=32, layers=1, heads=2, ffn=64)
+    policy = LWMPolicy(cfg, torch.randn(16, 2) * 0.2).eval()
+    with torch.no_grad():
+        policy.head.bias[policy.end] += 0.1
+    run = tmp_path / "policy"
+    run.mkdir()
+    save_config(cfg, run / POLICY_CONFIG_FILE)
+    save_weights(policy, run / MODEL_FILE)
+    out = tmp_path / "policy.onnx"
+    result = export_onnx(ExportOnnxConfig(run=str(run), out=str(out), parity_samples=4))
+    assert result["parity"]["inputs"] == "4 seeded random image pairs (no readable dataset)"
+    nav = OnnxNavigator(out)
+    assert (nav.info.kind, nav.info.model) == ("waypoints", "lwm_policy")
+    _, torch_nav = build_navigator(f"policy:{run}")
+    lengths = set()
+    for goal, view in zip(camera_images(12, seed=5), camera_images(12, seed=6)):
+        nav.reset(goal)
+        torch_nav.reset(goal)
+        got, want = nav.act(view), torch_nav.act(view)
+        assert got.shape == want.shape
+        assert np.abs(got - want).max() <= 1e-4
+        lengths.add(len(want))
+    assert lengths == {1, 8}  # sequences that end early were decoded too
+
+
 def test_runtime_fit_image_matches_the_training_loader():
     for shape, crop in (((45, 61, 3), None), ((48, 64, 3), 4 / 3), ((64, 40, 3), 4 / 3), ((32, 32, 3), None)):
         image = camera_images(1, shape=shape)[0]
@@ -185,7 +219,7 @@ def test_corrupt_and_mismatched_files_are_named_with_the_problem(planner_file, t
     with pytest.raises(DeployError, match="metadata format 99; this lwmnav reads format ≤ 1"):
         OnnxNavigator(newer)
     kind = _rewrite_metadata(planner_file, tmp_path / "kind.onnx", lambda d: d.update(kind="waypoints"))
-    with pytest.raises(DeployError, match=r"graph outputs \['scores'\]; a waypoints graph returns \['waypoints'\]"):
+    with pytest.raises(DeployError, match=r"graph outputs \['scores'\]; a waypoints graph returns \['waypoints'\] or \['waypoints', 'length'\]"):
         OnnxNavigator(kind)
     # through the command line: one line naming the file
     assert main(["eval", "nav", "--navigators", f"onnx:{truncated}", "--out", str(tmp_path / "nav")]) == 2

@@ -7,6 +7,8 @@
   (``WorldModel._shared_candidate_tokens``, what PyTorch remembers between calls). With an
   event head the graph returns C + λ·log(1 − p + ε), what ``WorldModel.plan`` maximises.
 * A BC run (``train bc``) becomes a ``waypoints`` graph: the images → waypoints [H, 3].
+* An LWM token-policy run (``train policy``) becomes a ``waypoints`` graph too: its greedy
+  decoding unrolled over the H + 1 positions, → waypoints [H + 1, 3] and the real count.
 
 The graph normalises the images itself (ImageNet mean/std), so the runtime only crops and
 resizes. Before writing, the exported graph is run through onnxruntime on a fixed batch of
@@ -38,7 +40,7 @@ from lwmnav.io import atomic_write_bytes
 
 @dataclass
 class ExportOnnxConfig:
-    run: str = field("", help="run folder to export: an LWM world model (`train wm`) or BC (`train bc`)")
+    run: str = field("", help="run folder to export: an LWM world model (`train wm`), an LWM policy (`train policy`) or BC (`train bc`)")
     out: str = field("", help="the .onnx file to write (graph, weights and metadata in one file)")
     dataset: str = field("", help="dataset whose test frames check parity (default: the run's own data.dataset when readable, else seeded random images)")
     contact_weight: float | None = field(None, help="λ baked into an event-head planner's scores (default: the model's own contact_weight; 0: compatibility alone)")
@@ -76,6 +78,8 @@ class Normalise(nn.Module):
 class PlannerGraph(nn.Module):
     """An LWM's selection scores [M, H] for one fixed candidate set."""
 
+    output_names = ["scores"]
+
     def __init__(self, model, candidates: torch.Tensor, contact_weight: float, mean, std):
         super().__init__()
         self.model = model
@@ -102,6 +106,8 @@ class PlannerGraph(nn.Module):
 class WaypointGraph(nn.Module):
     """A BC policy's metric waypoints [H, 3]."""
 
+    output_names = ["waypoints"]
+
     def __init__(self, policy, mean, std):
         super().__init__()
         self.policy = policy
@@ -112,6 +118,37 @@ class WaypointGraph(nn.Module):
 
         actions, _ = self.policy(self.normalise(observation), self.normalise(goal))
         return decode_actions(actions, self.policy.cfg.action_scale)[0]
+
+
+class TokenPolicyGraph(nn.Module):
+    """The LWM token policy's greedy decoding (``LWMPolicy.predict``) unrolled over its H + 1
+    positions: waypoints [H + 1, 3] and how many are real, length [1].
+
+    One graph call instead of H + 1 from Python. Every position is decoded, where ``generate``
+    stops once [END] is out: the positions after it are [PAD] either way.
+    """
+
+    output_names = ["waypoints", "length"]
+
+    def __init__(self, policy, mean, std):
+        super().__init__()
+        self.policy = policy
+        self.normalise = Normalise(mean, std)
+
+    def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        p = self.policy
+        memory = p.encode(self.normalise(observation), self.normalise(goal))
+        inputs = torch.full((1, 1), p.start, dtype=torch.long)
+        done = torch.zeros(1, dtype=torch.bool)
+        tokens = []
+        for pos in range(p.cfg.horizon + 1):
+            logits = p._allowed(p.logits(memory, inputs)[:, -1].float(), pos)
+            nxt = torch.where(done, torch.full((1,), p.pad, dtype=torch.long), logits.argmax(dim=-1))
+            tokens.append(nxt)
+            done = done | (nxt == p.end)
+            inputs = torch.cat([inputs, nxt[:, None]], dim=1)
+        out = p.decode(torch.stack(tokens, dim=1))
+        return out.waypoints[0], out.lengths
 
 
 @dataclass
@@ -177,9 +214,30 @@ def _bc(run: Path) -> Exported:
     return Exported(WaypointGraph(policy, IMAGENET_MEAN, IMAGENET_STD).eval(), info, reference)
 
 
+def _token_policy(run: Path) -> Exported:
+    from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
+    from lwmnav.eval.navigators import prepare_image
+    from lwmnav.train.policy import load_policy
+    from lwmnav.train.trainer import run_crop_aspect
+
+    policy = load_policy(run)
+    crop = run_crop_aspect(run)
+    size = policy.image_size
+
+    def reference(obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        out = policy.predict(prepare_image(obs, size, crop)[None], prepare_image(goal, size, crop)[None])
+        return out.waypoints[0, : max(1, int(out.lengths[0]))].numpy()
+
+    # action_scale: the token centres are metric already; the policy has no input scale.
+    info = ExportInfo(kind="waypoints", model="lwm_policy", image_size=size, crop_aspect=crop, mean=tuple(IMAGENET_MEAN),
+                      std=tuple(IMAGENET_STD), action_scale=1.0, source=str(run))
+    return Exported(TokenPolicyGraph(policy, IMAGENET_MEAN, IMAGENET_STD).eval(), info, reference)
+
+
 def exportable(run: str | Path, contact_weight: float | None = None) -> Exported:
     """The graph, metadata and PyTorch reference of a run folder."""
     from lwmnav.train.baselines import MODEL_CONFIG_FILE as BASELINE_FILE
+    from lwmnav.train.policy import POLICY_CONFIG_FILE
     from lwmnav.train.wm import MODEL_CONFIG_FILE as WM_FILE
 
     run = Path(run)
@@ -191,8 +249,10 @@ def exportable(run: str | Path, contact_weight: float | None = None) -> Exported
         raise ConfigError(f"`contact_weight` is for LWM world-model runs; {run} is not one")
     if (run / BASELINE_FILE).is_file():
         return _bc(run)
-    raise DeployError(f"{run}: `export onnx` takes an LWM world-model run (with {WM_FILE}) or a BC run (with {BASELINE_FILE}); "
-                      f"this folder has neither")
+    if (run / POLICY_CONFIG_FILE).is_file():
+        return _token_policy(run)
+    raise DeployError(f"{run}: `export onnx` takes an LWM world-model run (with {WM_FILE}), an LWM policy run (with "
+                      f"{POLICY_CONFIG_FILE}) or a BC run (with {BASELINE_FILE}); this folder has none of them")
 
 
 def to_onnx(graph: nn.Module, image_size: int, opset: int) -> bytes:
@@ -206,7 +266,7 @@ def to_onnx(graph: nn.Module, image_size: int, opset: int) -> bytes:
         warnings.simplefilter("ignore", category=DeprecationWarning)
         warnings.simplefilter("ignore", category=torch.jit.TracerWarning)
         torch.onnx.export(graph, (example, example.clone()), buffer, input_names=["observation", "goal"],
-                          output_names=["scores" if isinstance(graph, PlannerGraph) else "waypoints"],
+                          output_names=graph.output_names,
                           opset_version=opset, dynamo=False, do_constant_folding=True)
     return buffer.getvalue()
 
@@ -270,10 +330,11 @@ def check_parity(model_bytes: bytes, exported: Exported, pairs, tolerance: float
     worst, mismatched = 0.0, []
     for k, (obs, goal) in enumerate(pairs):
         size, crop = info.image_size, info.crop_aspect
-        got = session.run(None, {"observation": fit_image(obs, size, crop), "goal": fit_image(goal, size, crop)})[0]
+        outputs = session.run(None, {"observation": fit_image(obs, size, crop), "goal": fit_image(goal, size, crop)})
+        got = outputs[0] if len(outputs) == 1 else outputs[0][: max(1, int(outputs[1][0]))]  # a token policy's real waypoints
         want = exported.reference(obs, goal)
         if got.shape != want.shape:
-            raise DeployError(f"{where}: ONNX output {list(got.shape)} against PyTorch's {list(want.shape)}")
+            raise DeployError(f"{where}: parity check failed on pair {k}: ONNX output {list(got.shape)} against PyTorch's {list(want.shape)}")
         worst = max(worst, float(np.abs(got.astype(np.float64) - want).max()))
         if info.kind == "planner" and int(np.argmax(got)) != int(np.argmax(want)):
             h = want.shape[1]
@@ -307,5 +368,5 @@ def export_onnx(cfg: ExportOnnxConfig) -> dict:
     return {"out": str(out), "kind": info.kind, "model": info.model, "bytes": len(data), "parity": info.parity}
 
 
-__all__ = ["ExportOnnxConfig", "PlannerGraph", "WaypointGraph", "check_parity", "export_onnx", "exportable", "parity_pairs",
+__all__ = ["ExportOnnxConfig", "PlannerGraph", "TokenPolicyGraph", "WaypointGraph", "check_parity", "export_onnx", "exportable", "parity_pairs",
            "to_onnx", "with_metadata"]

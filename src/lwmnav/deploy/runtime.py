@@ -22,7 +22,8 @@ Two kinds of graph:
 * ``planner`` (the LWM world model): selection scores [M, H] of the fixed candidate set, the
   compatibility C or, with an event head, C + λ·log(1 − p + ε). :meth:`OnnxNavigator.act`
   returns candidate i* up to step j*, the argmax, as ``WorldModel.plan`` does.
-* ``waypoints`` (BC): the waypoints [K, 3] themselves.
+* ``waypoints`` (BC, the LWM token policy): the waypoints [K, 3] themselves (the token
+  policy's greedy decoding unrolled in the graph, with the count of real ones).
 """
 
 from __future__ import annotations
@@ -41,7 +42,9 @@ METADATA_KEY = "lwmnav"
 FORMAT_VERSION = 1
 KINDS = ("planner", "waypoints")
 INPUT_NAMES = ("observation", "goal")
-OUTPUT_NAMES = {"planner": "scores", "waypoints": "waypoints"}
+#: What each kind of graph returns; a waypoints graph of the LWM token policy also says how many
+#: of its waypoints are real (``length`` [1]), the rest repeating the last one.
+OUTPUT_NAMES = {"planner": (["scores"],), "waypoints": (["waypoints"], ["waypoints", "length"])}
 
 
 class DeployError(LwmnavError, ValueError):
@@ -167,9 +170,10 @@ def _check_signature(session, info: ExportInfo, where: str) -> None:
             raise DeployError(f"{where}: graph input '{name}' is {spec.type} {list(spec.shape)}; the metadata's "
                               f"image_size {s} needs tensor(uint8) {[s, s, 3]}")
     outputs = session.get_outputs()
-    wanted = OUTPUT_NAMES[info.kind]
-    if len(outputs) != 1 or outputs[0].name != wanted:
-        raise DeployError(f"{where}: graph outputs {[o.name for o in outputs]}; a {info.kind} graph returns ['{wanted}']")
+    names = [o.name for o in outputs]
+    if names not in OUTPUT_NAMES[info.kind]:
+        wanted = " or ".join(str(n) for n in OUTPUT_NAMES[info.kind])
+        raise DeployError(f"{where}: graph outputs {names}; a {info.kind} graph returns {wanted}")
     shape = list(outputs[0].shape)
     if info.kind == "planner":
         expected = list(info.candidates.shape[:2])
@@ -240,10 +244,11 @@ class OnnxNavigator:
         self.last_scores = self.last_choice = None
 
     def run(self, image: np.ndarray) -> np.ndarray:
-        """The graph's raw output for the current view: scores [M, H] or waypoints [K, 3]."""
+        """The graph's output for the current view: scores [M, H] or the real waypoints [K, 3]."""
         if self._goal is None:
             raise RuntimeError("call reset(goal_image) before act(image)")
-        return self.session.run(None, {"observation": self.prepare(image), "goal": self._goal})[0]
+        outputs = self.session.run(None, {"observation": self.prepare(image), "goal": self._goal})
+        return outputs[0] if len(outputs) == 1 else outputs[0][: max(1, int(outputs[1][0]))]
 
     def act(self, image: np.ndarray) -> np.ndarray:
         out = self.run(image)

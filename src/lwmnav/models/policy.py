@@ -193,7 +193,8 @@ class LWMPolicy(nn.Module):
     def decode(self, tokens: torch.Tensor) -> PolicyOutput:
         """Tokens [B, L] → metric waypoints [B, L, 3] (cumulative centres; yaw = increment heading)."""
         is_action = tokens < self.cfg.num_actions
-        valid = torch.cumprod(is_action.long(), dim=1).bool()  # actions before the first [END]/[PAD]
+        # Actions before the first [END]/[PAD]; a cumulative sum, not cumprod, which ONNX lacks (lwmnav export onnx).
+        valid = torch.cumsum((~is_action).long(), dim=1) == 0
         inc = self.centres[tokens.clamp(max=self.cfg.num_actions - 1)] * valid[..., None]
         xy = torch.cumsum(inc, dim=1)
         yaw = torch.atan2(inc[..., 1], inc[..., 0])

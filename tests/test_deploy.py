@@ -18,7 +18,7 @@ from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.deploy.export import ExportOnnxConfig, export_onnx, exportable
 from lwmnav.deploy.runtime import METADATA_KEY, DeployError, OnnxNavigator, fit_image, open_session
 from lwmnav.eval.episode import EvalNavConfig, eval_nav
-from lwmnav.eval.navigators import OnnxRuntimeNavigator, build_navigator
+from lwmnav.eval.navigators import OnnxRuntimeNavigator, build_navigator, prepare_image
 from lwmnav.models.baselines.bc import BCConfig, BCPolicy, ContextEncoderConfig
 from lwmnav.config import save_config
 from lwmnav.models.encoders import EncoderConfig
@@ -85,8 +85,7 @@ def test_exported_planner_scores_and_plans_as_pytorch(runs, planner_file):
         assert nav.last_choice == (torch_nav.last_plan.index, torch_nav.last_plan.step)
         np.testing.assert_array_equal(got, want)  # the same candidate prefix, to the bit
     # the contact term is in the graph: compatibility alone scores differently
-    model = torch_nav.model
-    c = model.score(torch_nav._tensor(views[0]), torch_nav._goal, torch_nav.candidates).numpy()
+    c = torch_nav.model.score(prepare_image(views[0], 32), prepare_image(goal, 32), torch_nav.candidates).numpy()
     assert np.abs(nav.run(views[0]) - c).max() > 1e-2
 
 
@@ -101,7 +100,7 @@ def test_contact_weight_zero_exports_compatibility_alone(runs, tmp_path):
     goal, view = camera_images(2, seed=3)
     nav.reset(goal)
     torch_nav.reset(goal)
-    c = torch_nav.model.score(torch_nav._tensor(view), torch_nav._goal, torch_nav.candidates).numpy()
+    c = torch_nav.model.score(prepare_image(view, 32), prepare_image(goal, 32), torch_nav.candidates).numpy()
     assert np.abs(nav.run(view) - c).max() <= 1e-4
 
 

@@ -4,7 +4,7 @@
   images (uint8 [S, S, 3]) → the selection scores [M, H] of the run's fixed candidate set.
   The candidates' action tokens after the predictor's first self-attention depend on the
   candidates alone, so they are computed once here and stored in the graph as a constant
-  (``WorldModel._shared_candidate_tokens``, what PyTorch remembers between calls). With an
+  (what ``WorldModel.score`` remembers between calls). With an
   event head the graph returns C + λ·log(1 − p + ε), what ``WorldModel.plan`` maximises.
 * A BC run (``train bc``) becomes a ``waypoints`` graph: the images → waypoints [H, 3].
 * An LWM token-policy run (``train policy``) becomes a ``waypoints`` graph too: its greedy
@@ -86,7 +86,8 @@ class PlannerGraph(nn.Module):
         self.normalise = Normalise(mean, std)
         self.contact_weight = float(contact_weight)
         with torch.no_grad():
-            self.register_buffer("tokens", model._shared_candidate_tokens(candidates).detach().clone())
+            # What WorldModel._shared_candidate_tokens remembers between PyTorch calls.
+            self.register_buffer("tokens", model.predictor.attend_first(model.actions(candidates[None])).detach().clone())
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         from lwmnav.models.world_model import CONTACT_EPS
@@ -142,6 +143,7 @@ class TokenPolicyGraph(nn.Module):
         done = torch.zeros(1, dtype=torch.bool)
         tokens = []
         for pos in range(p.cfg.horizon + 1):
+            # generate's own masking rules, not a copy of them
             logits = p._allowed(p.logits(memory, inputs)[:, -1].float(), pos)
             nxt = torch.where(done, torch.full((1,), p.pad, dtype=torch.long), logits.argmax(dim=-1))
             tokens.append(nxt)

@@ -24,7 +24,7 @@ from lwmnav.config import save_config
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.train.baselines import BCTrainRun, PolicyDataConfig, train_bc
-from lwmnav.train.policy import POLICY_CONFIG_FILE
+from lwmnav.runs import RunDir
 from lwmnav.train.trainer import MODEL_FILE, TrainConfig, save_weights
 
 TINY = [
@@ -133,7 +133,7 @@ def test_exported_token_policy_decodes_as_pytorch(tmp_path):
         policy.head.bias[policy.end] += 0.1
     run = tmp_path / "policy"
     run.mkdir()
-    save_config(cfg, run / POLICY_CONFIG_FILE)
+    save_config(cfg, RunDir(run).model_config_file("policy"))
     save_weights(policy, run / MODEL_FILE)
     out = tmp_path / "policy.onnx"
     result = export_onnx(ExportOnnxConfig(run=str(run), out=str(out), parity_samples=4))

@@ -9,8 +9,8 @@ from lwmnav.config import ConfigError
 from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.models.encoders import EncoderConfig, build_encoder
 from lwmnav.models.world_model import WorldModel, WorldModelConfig
+from lwmnav.runs import RunDir
 from lwmnav.train.encoder import (
-    ENCODER_FILE,
     EncoderDataConfig,
     EncoderPretrainRun,
     MaskedPretrainConfig,
@@ -109,13 +109,14 @@ def test_pretraining_learns_and_loads_into_models(data, tmp_path, objective, cha
     losses = [e.value for e in acc.Scalars("train/loss")]
     assert sum(losses[-3:]) / 3 < 0.9 * sum(losses[:3]) / 3, losses
 
-    state = load_file(str(out / ENCODER_FILE))
-    enc_cfg = EncoderConfig(image_size=32, width=32, depth=1, heads=2, in_chans=chans, weights=str(out / ENCODER_FILE))
+    encoder_file = RunDir(out).encoder_file
+    state = load_file(str(encoder_file))
+    enc_cfg = EncoderConfig(image_size=32, width=32, depth=1, heads=2, in_chans=chans, weights=str(encoder_file))
     enc = build_encoder(enc_cfg)
     assert all(torch.equal(enc.state_dict()[k], v) for k, v in state.items())
     if chans == 6:
         # the early-fusion world model starts from the cross-view encoder
-        wm = WorldModel(WorldModelConfig(encoder=EncoderConfig(image_size=32, width=32, depth=1, heads=2, weights=str(out / ENCODER_FILE)),
+        wm = WorldModel(WorldModelConfig(encoder=EncoderConfig(image_size=32, width=32, depth=1, heads=2, weights=str(encoder_file)),
                                          goal_prompting="early_fusion", width=32, heads=2, ffn=64, horizon=4,
                                          predictor_layers=1, discriminator_layers=1, action_hidden=32))
         assert torch.equal(wm.encoder.stem[0].weight, state["stem.0.weight"])

@@ -28,10 +28,10 @@ from lwmnav.eval.navigators import (
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy_api import PolicyOutput
 from lwmnav.models.world_model import WorldModel, WorldModelConfig
+from lwmnav.runs import RunDir
 from lwmnav.sim import Area, Episode, Landmark, Rect, World, WorldConfig, held_out_world_seed
 from lwmnav.train.trainer import MODEL_FILE, save_weights
 from lwmnav.train.vocabulary import CANDIDATES_FILE
-from lwmnav.train.wm import MODEL_CONFIG_FILE
 
 SMALL_WORLD = WorldConfig(min_rooms=3, max_rooms=4)
 
@@ -398,7 +398,7 @@ def test_planner_navigator_plans_with_the_candidates_every_step(tmp_path):
 
     # The same planner from a run folder (what `planner:RUN_DIR` loads), named or not.
     run = tmp_path / "wm-run"
-    save_config(model.cfg, run / MODEL_CONFIG_FILE)
+    save_config(model.cfg, RunDir(run).model_config_file("world_model"))
     save_weights(model, run / MODEL_FILE)
     candidates.save(run / CANDIDATES_FILE)
     name, loaded = build_navigator(f"planner:{run}")

@@ -16,6 +16,7 @@ from lwmnav.models.baselines import NWM, DinoWM, DinoWMConfig, NWMConfig
 from lwmnav.models.baselines.dino_wm import dino_wm_loss, step_actions
 from lwmnav.models.baselines.nwm import nwm_loss
 from lwmnav.models.encoders import EncoderConfig, build_encoder
+from lwmnav.runs import RunDir
 from lwmnav.train import wm_baselines
 from lwmnav.train.trainer import MODEL_FILE, TrainConfig, save_weights
 from lwmnav.train.vocabulary import CANDIDATES_FILE, VocabularyConfig, fit_vocabulary
@@ -157,7 +158,7 @@ def test_dino_wm_score_shapes_and_save_load(tmp_path, encoder_file):
         model.score(images(2)[..., :16], goal[..., :16], cand)
 
     save_run("dino_wm", model, tmp_path / "run")
-    saved = load_yaml(tmp_path / "run" / wm_baselines.MODEL_CONFIG_FILE)
+    saved = load_yaml(RunDir(tmp_path / "run").model_config_file("wm_baseline"))
     assert saved["kind"] == "dino_wm" and saved["model"]["encoder"]["weights"] == ""
     loaded = load_wm_baseline(tmp_path / "run")
     assert isinstance(loaded, DinoWM) and loaded.image_size == SIZE
@@ -173,7 +174,7 @@ def test_train_dino_wm_keeps_the_encoder_and_learns(data, encoder_file, tmp_path
     summary = train_dino_wm(run)
     out = tmp_path / "run"
     assert summary["steps"] == 40 and 0 < summary["trainable_parameters"] < summary["parameters"]
-    for f in (MODEL_FILE, wm_baselines.MODEL_CONFIG_FILE, "config.yaml", CANDIDATES_FILE, "tokenizer.safetensors"):
+    for f in (MODEL_FILE, "wm_baseline.yaml", "config.yaml", CANDIDATES_FILE, "tokenizer.safetensors"):
         assert (out / f).is_file(), f
     # the same 64 candidates an LWM run on this dataset and horizon scores
     fit_vocabulary(VocabularyConfig(dataset=str(data), out=str(tmp_path / "lwm"), horizon=H, seed=run.train.seed))
@@ -279,7 +280,7 @@ def test_nwm_save_load_gives_identical_scores(tmp_path, encoder_file, distance):
     obs, goal, cand = images(2), images(2, 1), candidates(2, 3)
     scores = model.score(obs, goal, cand)
     save_run("nwm", model, tmp_path / "run")
-    saved = load_yaml(tmp_path / "run" / wm_baselines.MODEL_CONFIG_FILE)
+    saved = load_yaml(RunDir(tmp_path / "run").model_config_file("wm_baseline"))
     assert saved["kind"] == "nwm" and saved["model"]["distance"] == distance
     assert saved["model"]["distance_encoder"]["weights"] == ""
     loaded = load_wm_baseline(tmp_path / "run")
@@ -292,7 +293,7 @@ def test_train_nwm_learns(data, tmp_path):
     summary = train_nwm(run)
     out = tmp_path / "run"
     assert summary["steps"] == 80 and summary["trainable_parameters"] == summary["parameters"]
-    for f in (MODEL_FILE, wm_baselines.MODEL_CONFIG_FILE, "config.yaml", CANDIDATES_FILE, "tokenizer.safetensors"):
+    for f in (MODEL_FILE, "wm_baseline.yaml", "config.yaml", CANDIDATES_FILE, "tokenizer.safetensors"):
         assert (out / f).is_file(), f
     assert CandidateSet.load(out / CANDIDATES_FILE).sequences.shape == (64, H, 3)
 
@@ -326,6 +327,6 @@ def test_nwm_config_and_run_folder_errors(tmp_path, data):
         NWMTrainRun(model=tiny_nwm(), train=train_cfg(tmp_path, 1))
     with pytest.raises(FileNotFoundError, match="not a DINO-WM/NWM run folder"):
         load_wm_baseline(tmp_path)
-    (tmp_path / wm_baselines.MODEL_CONFIG_FILE).write_text("kind: lwm\nmodel: {}\n")
+    RunDir(tmp_path).model_config_file("wm_baseline").write_text("kind: lwm\nmodel: {}\n")
     with pytest.raises(ConfigError, match="`kind` must be one of"):
         load_wm_baseline(tmp_path)

@@ -163,14 +163,11 @@ def _report_encoder(run: Any, summary: dict) -> None:
 
 
 def _train_grpo(run: Any) -> dict:
-    from pathlib import Path
-
-    from lwmnav.config import load_yaml
     from lwmnav.eval.policy_metrics import true_pe_tracker
+    from lwmnav.runs import RunDir
     from lwmnav.train.grpo import train_grpo
-    from lwmnav.train.policy import POLICY_CONFIG_FILE
 
-    horizon = load_yaml(Path(run.policy) / POLICY_CONFIG_FILE)["horizon"]  # train_grpo loads the weights
+    horizon = RunDir(run.policy).model_config("policy")["horizon"]  # train_grpo loads the weights
     evaluate = true_pe_tracker(run.data.dataset, horizon, run.eval.samples) if run.eval.samples else None
     return train_grpo(run, evaluate)
 

@@ -24,12 +24,12 @@ from typing import Literal
 import numpy as np
 import torch
 
-from lwmnav.actions import ActionTokenizer, CandidateSet, future_waypoints
+from lwmnav.actions import ActionTokenizer, future_waypoints
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig
 from lwmnav.data.samples import UnlabeledPairs
 from lwmnav.io import load_arrays, save_arrays
+from lwmnav.runs import RunDir, image_preparation
 
 LABELS_KIND = "pseudo_labels"
 
@@ -69,12 +69,10 @@ class LabelConfig:
             raise ConfigError("`batch_size`, `chunk` and `stride` must be ≥ 1 and `max_pairs` ≥ 0")
 
     def out_path(self) -> Path:
-        return Path(self.out) if self.out else Path(self.world_model) / f"labels_{self.split}.safetensors"
+        return Path(self.out) if self.out else RunDir(self.world_model).labels_file(self.split)
 
     def tokenizer_path(self) -> Path:
-        from lwmnav.train.vocabulary import TOKENIZER_FILE
-
-        return Path(self.tokenizer) if self.tokenizer else Path(self.world_model) / TOKENIZER_FILE
+        return Path(self.tokenizer) if self.tokenizer else RunDir(self.world_model).tokenizer_file
 
 
 @dataclass
@@ -142,7 +140,6 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     from lwmnav.progress import progress_bar
 
     from lwmnav.io import atomic_write_json
-    from lwmnav.train.vocabulary import CANDIDATES_FILE
 
     start_time = time.perf_counter()
     out = cfg.out_path()
@@ -153,27 +150,25 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
 
     model = candidates = None
     meta: dict = {"label_config": to_dict(cfg), "source": cfg.source, "dataset": str(cfg.dataset), "split": cfg.split}
-    horizon, image_size = cfg.gap_max, 64  # true_poses reads no images
+    horizon = cfg.gap_max
+    image = image_preparation(64, None)  # true_poses reads no images
     if cfg.world_model:
-        candidates = CandidateSet.load(Path(cfg.world_model) / CANDIDATES_FILE)
+        candidates = RunDir(cfg.world_model).candidates()
         horizon = candidates.horizon
     if cfg.source == "world_model":
         from lwmnav.eval.wm_metrics import load_scorer
-        from lwmnav.train.trainer import MODEL_FILE
-        from lwmnav.train.wm import MODEL_CONFIG_FILE
-        from lwmnav.train.wm_baselines import MODEL_CONFIG_FILE as BASELINE_CONFIG_FILE
 
-        run = Path(cfg.world_model)
-        model, image_size = load_scorer(run)  # any world model with the scoring interface: LWM, DINO-WM, NWM
-        config_file = run / MODEL_CONFIG_FILE if (run / MODEL_CONFIG_FILE).is_file() else run / BASELINE_CONFIG_FILE
-        meta["world_model"] = {"run": str(run), "id": file_id(run / MODEL_FILE), "config": config_file.read_text()}
+        run = RunDir(cfg.world_model)
+        model, image_size = load_scorer(run.path)  # any world model with the scoring interface: LWM, DINO-WM, NWM
+        image = run.image(image_size)  # the frames as the world model saw them in training
+        config_file = run.model_config_file(run.model_kind("world_model", "wm_baseline"))
+        meta["world_model"] = {"run": str(run.path), "id": file_id(run.model_file), "config": config_file.read_text()}
     else:
         meta["world_model"] = None
         meta["warning"] = "upper bound: labels from the split's true poses (poses_for_evaluation)"
     gap_max = cfg.gap_max or horizon
     if gap_max > horizon:
         raise ConfigError(f"`gap_max` ({gap_max}) exceeds the candidates' horizon {horizon}")
-    image = ImageConfig(size=(image_size, image_size))
     pairs = UnlabeledPairs(video, image, cfg.gap_min, gap_max, stride=cfg.stride, seed=cfg.seed)
     selected = _select_pairs(pairs, cfg.max_pairs)
     meta.update(horizon=horizon, gap_min=cfg.gap_min, gap_max=gap_max, tokenizer_id=file_id(cfg.tokenizer_path()))

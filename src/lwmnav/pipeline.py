@@ -22,7 +22,7 @@ from typing import Any, Callable
 
 from lwmnav.config import ConfigError, field, from_dict, load_yaml, merge, to_dict
 from lwmnav.io import atomic_write_text
-from lwmnav.train.trainer import SUMMARY_FILE, has_checkpoint
+from lwmnav.runs import RunDir
 
 ROOT = Path(__file__).resolve().parents[2]
 DEG = 57.29577951308232
@@ -88,10 +88,9 @@ class Demo:
 
     def done(self, run_dir: Path) -> dict | None:
         """A finished training run's summary, or None (a partial run resumes from its checkpoint)."""
-        path = run_dir / SUMMARY_FILE
-        if not path.is_file():
+        summary = RunDir(run_dir).summary()
+        if summary is None:
             return None
-        summary = json.loads(path.read_text())
         if self.cfg.steps_only and summary.get("stopped_early"):
             raise ConfigError(f"{run_dir}: an earlier demo stopped this stage at its wall-time cap ({summary['steps']} of "
                               f"{summary['total_steps']} steps); --steps-only needs a fresh --out (or that folder removed)")
@@ -102,7 +101,7 @@ class Demo:
         """A training run's config: the preset (a path or its loaded dict), then ``overrides`` and,
         when given (the pretrained encoder), ``model``; it resumes when a checkpoint exists."""
         train_overrides = overrides["train"]
-        train_overrides["resume"] = has_checkpoint(train_overrides["out"])
+        train_overrides["resume"] = RunDir(train_overrides["out"]).has_checkpoint()
         if self.cfg.steps_only:
             train_overrides["max_minutes"] = 0.0
         if steps:
@@ -150,7 +149,7 @@ def check_and_split(demo: Demo) -> None:
 
 
 def pretrain_encoder(demo: Demo) -> None:
-    from lwmnav.train.encoder import ENCODER_FILE, EncoderPretrainRun
+    from lwmnav.train.encoder import EncoderPretrainRun
     from lwmnav.train.encoder import pretrain_encoder as pretrain
 
     cfg = demo.cfg
@@ -158,7 +157,7 @@ def pretrain_encoder(demo: Demo) -> None:
     demo.results["encoder_summary"] = None
     # The world model, the LWM policy and BC all start from this encoder: the same half-A poses
     # supervised it, and every one of them may use those.
-    demo.results["pretrained"] = str(demo.encoder_dir / ENCODER_FILE) if cfg.encoder_preset else ""
+    demo.results["pretrained"] = str(RunDir(demo.encoder_dir).encoder_file) if cfg.encoder_preset else ""
     if not cfg.encoder_preset:
         print("no encoder pretraining: the encoders start from scratch")
         return
@@ -175,7 +174,7 @@ def pretrain_encoder(demo: Demo) -> None:
 
 
 def train_world_model(demo: Demo) -> None:
-    from lwmnav.train.wm import MODEL_CONFIG_FILE, WMTrainRun
+    from lwmnav.train.wm import WMTrainRun
     from lwmnav.train.wm import train_world_model as train_wm
 
     cfg, pretrained = demo.cfg, demo.results["pretrained"]
@@ -184,13 +183,13 @@ def train_world_model(demo: Demo) -> None:
             "data": {"dataset": str(demo.data_dir)},
             "train": {"out": str(demo.wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed}},
             cfg.wm_steps, pretrained and {"encoder": {"weights": pretrained}}))))
-    demo.results["horizon"] = load_yaml(demo.wm_dir / MODEL_CONFIG_FILE)["horizon"]
+    demo.results["horizon"] = RunDir(demo.wm_dir).model_config("world_model")["horizon"]
 
 
 def evaluate_world_model(demo: Demo) -> None:
     from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
 
-    eval_json = demo.wm_dir / "eval_wm.json"
+    eval_json = RunDir(demo.wm_dir).eval_file("wm")
     wm_eval = json.loads(eval_json.read_text()) if eval_json.is_file() else run_eval_wm(
         EvalWMConfig(checkpoint=str(demo.wm_dir), dataset=str(demo.data_dir), seed=demo.cfg.seed))
     demo.results["wm_table"] = markdown_table(wm_eval["metrics"], "LWM " + Path(demo.cfg.wm_preset).stem)
@@ -258,7 +257,7 @@ def evaluate_policies(demo: Demo) -> None:
 
     rows = {}
     for name, run_dir in (("LWM policy", demo.policy_dir), ("LWM policy + GRPO", demo.grpo_dir), ("BC", demo.bc_dir)):
-        path = run_dir / "eval_policy.json"
+        path = RunDir(run_dir).eval_file("policy")
         result = json.loads(path.read_text()) if path.is_file() else pm.run_eval_policy(
             pm.EvalPolicyConfig(checkpoint=str(run_dir), dataset=str(demo.data_dir), horizon=demo.results["horizon"], seed=demo.cfg.seed))
         rows[name] = result["metrics"]

@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lwmnav.config import ConfigError, field, load_yaml
+from lwmnav.config import ConfigError, field
 from lwmnav.figures import smooth
 from lwmnav.io import atomic_path, atomic_write_json, atomic_write_text
+from lwmnav.runs import MODEL_CONFIG_FILES, TENSORBOARD_DIR, RunDir
 
 DEG = 180 / np.pi
 
@@ -26,7 +27,7 @@ def tensorboard_scalars(run_dir: str | Path, tags: list[str]) -> dict[str, tuple
     """(steps, values) of each tag found in ``RUN/tb``; tags not logged are left out."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    tb = Path(run_dir) / "tb"
+    tb = RunDir(run_dir).tensorboard_dir
     if not tb.is_dir():
         raise FileNotFoundError(f"{tb}: no TensorBoard logs")
     acc = EventAccumulator(str(tb), size_guidance={"scalars": 0})
@@ -75,7 +76,7 @@ def grpo_comparison(runs: dict[str, tuple[str, str]], out_dir: str | Path) -> di
                 rows[name][f"{key}_last"] = float(values[-3:].mean())
                 half = values[steps >= steps[-1] / 2]
                 rows[name][f"{key}_second_half_range"] = [float(half.min()), float(half.max())]
-        history_path = Path(grpo) / "eval_history.json"
+        history_path = RunDir(grpo).eval_history_file
         history = json.loads(history_path.read_text()) if history_path.is_file() else []
         curves[name] = {"scalars": scalars, "history": history}
 
@@ -123,7 +124,7 @@ def grpo_comparison(runs: dict[str, tuple[str, str]], out_dir: str | Path) -> di
 
 
 def _eval_metrics(run_dir: str | Path) -> dict:
-    path = Path(run_dir) / "eval_policy.json"
+    path = RunDir(run_dir).eval_file("policy")
     if not path.is_file():
         raise FileNotFoundError(f"{path}: evaluate the policy first (`lwmnav eval policy --checkpoint {run_dir} ...`)")
     return json.loads(path.read_text())["metrics"]
@@ -181,9 +182,7 @@ CURVE_TAGS = ["train/loss", "train/lr", "train/reward", "train/kl", "eval/true_p
 
 
 def _world_model_runs(root: Path, out: Path) -> list[Path]:
-    from lwmnav.train.wm import MODEL_CONFIG_FILE
-
-    found = [p.parent for p in sorted(root.rglob(MODEL_CONFIG_FILE)) if out not in p.parents]
+    found = [p.parent for p in sorted(root.rglob(MODEL_CONFIG_FILES["world_model"][0])) if out not in p.parents]
     return found
 
 
@@ -195,21 +194,20 @@ def _label(root: Path, path: Path) -> str:
 def _world_model_section(root: Path, run: Path, out: Path, cfg: RunReportConfig, problems: list[str]) -> list[str]:
     from lwmnav.actions import ActionTokenizer, CandidateSet, future_waypoints
     from lwmnav.data.dataset import NavDataset, eval_samples_path, find_eval_samples, goal_pose_in_robot_frame, read_eval_samples
-    from lwmnav.data.loader import ImageConfig, load_image, to_tensor
+    from lwmnav.data.loader import load_image, to_tensor
     from lwmnav.eval.wm_metrics import load_scorer
     from lwmnav.figures import PlanPanel, compatibility_grid, plot_candidates, plot_compatibility_surface, plot_plans
-    from lwmnav.train.trainer import run_crop_aspect
-    from lwmnav.train.vocabulary import CANDIDATES_FILE, TOKENIZER_FILE
 
     name = _label(root, run)
     stem = name.replace("/", "_")
     lines = [f"## World model `{name}`", ""]
-    cand_path = run / CANDIDATES_FILE
+    run_dir = RunDir(run)
+    cand_path = run_dir.candidates_file
     if not cand_path.is_file():
         problems.append(f"{cand_path}: missing, so the candidate-set, surface and plans figures of `{name}` are skipped")
         return lines + [f"*(skipped: {cand_path} is missing)*", ""]
     candidates = CandidateSet.load(cand_path).sequences
-    tok_path = run / TOKENIZER_FILE
+    tok_path = run_dir.tokenizer_file
     centres = ActionTokenizer.load(tok_path).centres if tok_path.is_file() else None
     if centres is None:
         problems.append(f"{tok_path}: missing, the candidate figure shows no increment tokens")
@@ -217,9 +215,9 @@ def _world_model_section(root: Path, run: Path, out: Path, cfg: RunReportConfig,
     lines += ["### Candidate set and action tokens", "", f"From `{cand_path}`" + (f" and `{tok_path}`." if centres is not None else "."), "",
               f"![candidates]({png.name})", ""]
 
-    config_path = run / "config.yaml"
-    dataset = load_yaml(config_path).get("data", {}).get("dataset", "") if config_path.is_file() else ""
-    eval_json = run / "eval_wm.json"
+    config_path = run_dir.config_file
+    dataset = run_dir.config().get("data", {}).get("dataset", "") if config_path.is_file() else ""
+    eval_json = run_dir.eval_file("wm")
     samples_file = json.loads(eval_json.read_text()).get("samples_file", "") if eval_json.is_file() else ""
     if not dataset or not Path(dataset).is_dir():
         problems.append(f"{config_path}: its dataset {dataset!r} is not there, so the surface and plans figures of `{name}` are skipped")
@@ -233,7 +231,7 @@ def _world_model_section(root: Path, run: Path, out: Path, cfg: RunReportConfig,
         return lines + [f"*(compatibility surface and plans skipped: {samples_path} not found)*", ""]
     samples, _ = read_eval_samples(samples_path)
     model, size = load_scorer(run)
-    image = ImageConfig(size=(size, size), crop_aspect=run_crop_aspect(run))
+    image = run_dir.image(size)
     trajs = ds.poses_for_evaluation("test")
 
     def pictures(traj, t):
@@ -314,7 +312,7 @@ def build_run_report(cfg: RunReportConfig) -> dict:
         except (OSError, ValueError, KeyError) as exc:
             problems.append(f"world model `{run}`: {type(exc).__name__}: {exc}")
 
-    tb_runs = [p.parent for p in sorted(root.rglob("tb")) if p.is_dir() and out not in p.parents]
+    tb_runs = [p.parent for p in sorted(root.rglob(TENSORBOARD_DIR)) if p.is_dir() and out not in p.parents]
     if tb_runs:
         lines += ["## Training curves", ""]
         for run in tb_runs:
@@ -322,13 +320,13 @@ def build_run_report(cfg: RunReportConfig) -> dict:
             try:
                 curves = tensorboard_scalars(run, CURVE_TAGS)
             except (OSError, ValueError) as exc:
-                problems.append(f"{run / 'tb'}: unreadable ({exc})")
+                problems.append(f"{RunDir(run).tensorboard_dir}: unreadable ({exc})")
                 continue
             if not curves:
-                problems.append(f"{run / 'tb'}: none of {CURVE_TAGS} logged")
+                problems.append(f"{RunDir(run).tensorboard_dir}: none of {CURVE_TAGS} logged")
                 continue
             png = plot_curves({name: curves}, out / f"curves_{name.replace('/', '_')}.png")
-            lines += [f"`{name}` (from `{run / 'tb'}`): {', '.join(curves)}.", "", f"![curves {name}]({png.name})", ""]
+            lines += [f"`{name}` (from `{RunDir(run).tensorboard_dir}`): {', '.join(curves)}.", "", f"![curves {name}]({png.name})", ""]
             sections += 1
 
     tables = [p for p in sorted(root.rglob("*.md")) if p.name in TABLE_FILES and out not in p.parents]

@@ -163,11 +163,9 @@ class Exported:
 
 
 def _planner(run: Path, contact_weight: float | None) -> Exported:
-    from lwmnav.actions import CandidateSet
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
     from lwmnav.eval.navigators import prepare_image
-    from lwmnav.train.trainer import run_crop_aspect
-    from lwmnav.train.vocabulary import CANDIDATES_FILE
+    from lwmnav.runs import RunDir
     from lwmnav.train.wm import load_world_model
 
     model = load_world_model(run).eval()
@@ -175,12 +173,10 @@ def _planner(run: Path, contact_weight: float | None) -> Exported:
     if contact_weight is not None and not cfg.event_head:
         raise ConfigError(f"`contact_weight` needs an LWM with an event head; {run} has none (model.event_head: false)")
     weight = (cfg.contact_weight if contact_weight is None else contact_weight) if cfg.event_head else 0.0
-    if not (run / CANDIDATES_FILE).is_file():
-        raise FileNotFoundError(f"{run / CANDIDATES_FILE}: the run's candidate set is missing")
-    candidates = torch.as_tensor(CandidateSet.load(run / CANDIDATES_FILE).sequences).float()
+    candidates = torch.as_tensor(RunDir(run).candidates().sequences).float()
     if candidates.shape[1] != cfg.horizon:
-        raise DeployError(f"{run / CANDIDATES_FILE}: candidates of {candidates.shape[1]} steps; the model's horizon is {cfg.horizon}")
-    crop = run_crop_aspect(run)
+        raise DeployError(f"{RunDir(run).candidates_file}: candidates of {candidates.shape[1]} steps; the model's horizon is {cfg.horizon}")
+    crop = RunDir(run).crop_aspect
     size = model.image_size
 
     def reference(obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -197,14 +193,14 @@ def _bc(run: Path) -> Exported:
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
     from lwmnav.eval.navigators import prepare_image
     from lwmnav.models.baselines.bc import BCPolicy
+    from lwmnav.runs import RunDir
     from lwmnav.train.baselines import load_baseline
-    from lwmnav.train.trainer import run_crop_aspect
 
     policy = load_baseline(run)
     if not isinstance(policy, BCPolicy):
         raise DeployError(f"{run}: a {type(policy).__name__} run; `export onnx` takes LWM world-model and BC runs "
                           f"(NoMaD's diffusion sampling is not exported)")
-    crop = run_crop_aspect(run)
+    crop = RunDir(run).crop_aspect
     size = policy.image_size
 
     def reference(obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -219,11 +215,11 @@ def _bc(run: Path) -> Exported:
 def _token_policy(run: Path) -> Exported:
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
     from lwmnav.eval.navigators import prepare_image
+    from lwmnav.runs import RunDir
     from lwmnav.train.policy import load_policy
-    from lwmnav.train.trainer import run_crop_aspect
 
     policy = load_policy(run)
-    crop = run_crop_aspect(run)
+    crop = RunDir(run).crop_aspect
     size = policy.image_size
 
     def reference(obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -238,23 +234,22 @@ def _token_policy(run: Path) -> Exported:
 
 def exportable(run: str | Path, contact_weight: float | None = None) -> Exported:
     """The graph, metadata and PyTorch reference of a run folder."""
-    from lwmnav.train.baselines import MODEL_CONFIG_FILE as BASELINE_FILE
-    from lwmnav.train.policy import POLICY_CONFIG_FILE
-    from lwmnav.train.wm import MODEL_CONFIG_FILE as WM_FILE
+    from lwmnav.runs import MODEL_CONFIG_FILES, RunDir
 
     run = Path(run)
     if not run.is_dir():
         raise FileNotFoundError(f"{run}: run folder does not exist")
-    if (run / WM_FILE).is_file():
+    if RunDir(run).holds("world_model"):
         return _planner(run, contact_weight)
     if contact_weight is not None:
         raise ConfigError(f"`contact_weight` is for LWM world-model runs; {run} is not one")
-    if (run / BASELINE_FILE).is_file():
+    if RunDir(run).holds("baseline"):
         return _bc(run)
-    if (run / POLICY_CONFIG_FILE).is_file():
+    if RunDir(run).holds("policy"):
         return _token_policy(run)
-    raise DeployError(f"{run}: `export onnx` takes an LWM world-model run (with {WM_FILE}), an LWM policy run (with "
-                      f"{POLICY_CONFIG_FILE}) or a BC run (with {BASELINE_FILE}); this folder has none of them")
+    wm_file, policy_file, baseline_file = (MODEL_CONFIG_FILES[k][0] for k in ("world_model", "policy", "baseline"))
+    raise DeployError(f"{run}: `export onnx` takes an LWM world-model run (with {wm_file}), an LWM policy run (with "
+                      f"{policy_file}) or a BC run (with {baseline_file}); this folder has none of them")
 
 
 def to_onnx(graph: nn.Module, image_size: int, opset: int) -> bytes:

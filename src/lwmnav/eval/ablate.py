@@ -29,7 +29,7 @@ from typing import Any, Literal
 
 from lwmnav.config import ConfigError, field, from_dict, load_yaml, merge, nest_dotted, to_dict
 from lwmnav.io import atomic_write_json, atomic_write_text
-from lwmnav.train.trainer import has_checkpoint
+from lwmnav.runs import RunDir
 
 import re
 
@@ -153,7 +153,7 @@ def _build_run(cfg: AblateConfig, cell: Cell, out: str, encoders: dict[str, str]
 
 
 def _pretrain_encoder(cfg: AblateConfig, root: Path, name: str, preset: str) -> str:
-    from lwmnav.train.encoder import ENCODER_FILE, EncoderPretrainRun, pretrain_encoder
+    from lwmnav.train.encoder import EncoderPretrainRun, pretrain_encoder
 
     out = root / "encoders" / name
     done = out / "cell.json"
@@ -161,11 +161,11 @@ def _pretrain_encoder(cfg: AblateConfig, root: Path, name: str, preset: str) -> 
         print(f"[ablate] pretraining encoder {name} ({preset})", flush=True)
         budget = {"train.seed": cfg.seed, "train.out": str(out), "data.dataset": cfg.dataset}
         run = from_dict(EncoderPretrainRun, merge(load_yaml(preset), nest_dotted({**cfg.encoder_overrides, **budget})))
-        run.train.resume = has_checkpoint(out)
+        run.train.resume = RunDir(out).has_checkpoint()
         start = time.perf_counter()
         summary = pretrain_encoder(run)
         atomic_write_json(done, {"config": to_dict(run), "summary": summary, "wall_seconds": time.perf_counter() - start})
-    return str(out / ENCODER_FILE)
+    return str(RunDir(out).encoder_file)
 
 
 def run_cell(cfg: AblateConfig, cell: Cell, root: Path, encoders: dict[str, str]) -> dict:
@@ -177,7 +177,7 @@ def run_cell(cfg: AblateConfig, cell: Cell, root: Path, encoders: dict[str, str]
     record_path = out / "cell.json"
     record = json.loads(record_path.read_text()) if record_path.is_file() else None
     if record is None or "train" not in record:
-        run.train.resume = has_checkpoint(out)  # an interrupted cell continues
+        run.train.resume = RunDir(out).has_checkpoint()  # an interrupted cell continues
         start = time.perf_counter()
         summary = train_fn(run)
         record = {"settings": cell.settings(cfg), "config": to_dict(run), "train": summary, "train_wall_seconds": time.perf_counter() - start,
@@ -187,7 +187,7 @@ def run_cell(cfg: AblateConfig, cell: Cell, root: Path, encoders: dict[str, str]
     if limit_key not in record["evals"]:
         start = time.perf_counter()
         result = run_eval_wm(EvalWMConfig(checkpoint=str(out), dataset=cfg.dataset, batch_size=cfg.eval_batch_size, seed=cfg.seed,
-                                          limit=cell.eval_limit, out=str(out / f"eval_wm_limit{cell.eval_limit}.json")))
+                                          limit=cell.eval_limit, out=str(RunDir(out).eval_file(f"wm_limit{cell.eval_limit}"))))
         record["evals"][limit_key] = {"metrics": result["metrics"], "wall_seconds": time.perf_counter() - start}
         atomic_write_json(record_path, record)
     return {"folder": str(out), **record}

@@ -34,8 +34,8 @@ from lwmnav.deploy.runtime import OnnxNavigator
 from lwmnav.eval.wm_metrics import Precision, load_scorer
 from lwmnav.models.policy_api import WaypointPolicy
 from lwmnav.sim.episodes import Episode, points_along
+from lwmnav.runs import RunDir
 from lwmnav.sim.layout import World
-from lwmnav.train.trainer import run_crop_aspect
 
 PoseFn = Callable[[], Sequence[float]]
 
@@ -311,18 +311,17 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     if not run_dir.is_dir():
         raise FileNotFoundError(f"navigator spec {spec!r}: run folder {run_dir} does not exist")
     default_name = f"{kind}:{run_dir.name}"
+    run = RunDir(run_dir)
     if kind == "planner":
-        from lwmnav.train.vocabulary import CANDIDATES_FILE
-
         model, _ = load_scorer(run_dir, precision)  # the LWM, DINO-WM or NWM of the run folder
-        candidates = CandidateSet.load(run_dir / CANDIDATES_FILE)
+        candidates = run.candidates()
         if contact_weight is not None and not getattr(getattr(model, "cfg", None), "event_head", False):
             raise _spec_error(spec, f"contact_weight needs an LWM with an event head; {run_dir} has none")
-        return name or default_name, PlannerNavigator(model, candidates, device, run_crop_aspect(run_dir), contact_weight)
+        return name or default_name, PlannerNavigator(model, candidates, device, run.crop_aspect, contact_weight)
     from lwmnav.train.policy import load_policy_run
 
     policy = load_policy_run(run_dir)
-    return name or default_name, PolicyNavigator(policy, device, run_crop_aspect(run_dir))
+    return name or default_name, PolicyNavigator(policy, device, run.crop_aspect)
 
 
 def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:

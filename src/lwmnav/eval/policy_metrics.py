@@ -122,19 +122,19 @@ TABLE_HEADER = (
 
 def run_eval_policy(cfg: EvalPolicyConfig) -> dict:
     from lwmnav.eval.wm_metrics import standard_samples
+    from lwmnav.runs import RunDir
     from lwmnav.train.policy import load_policy_run
-    from lwmnav.train.trainer import run_crop_aspect
 
-    run = Path(cfg.checkpoint)
-    policy = load_policy_run(run)
+    run = RunDir(cfg.checkpoint)
+    policy = load_policy_run(run.path)
     ds = NavDataset(cfg.dataset)
     samples, samples_path = standard_samples(cfg, ds, cfg.horizon)
     torch.manual_seed(cfg.seed)  # sampling policies (NoMaD) draw from the global generator
-    metrics = evaluate_policy(policy, ds, samples, cfg.split, cfg.batch_size, crop_aspect=run_crop_aspect(run))
-    result = {"checkpoint": str(run), "dataset": str(cfg.dataset), "samples_file": str(samples_path), "config": to_dict(cfg), "metrics": metrics}
-    out = Path(cfg.out) if cfg.out else run / "eval_policy.json"
+    metrics = evaluate_policy(policy, ds, samples, cfg.split, cfg.batch_size, crop_aspect=run.crop_aspect)
+    result = {"checkpoint": str(run.path), "dataset": str(cfg.dataset), "samples_file": str(samples_path), "config": to_dict(cfg), "metrics": metrics}
+    out = Path(cfg.out) if cfg.out else run.eval_file("policy")
     atomic_write_json(out, result)
-    atomic_write_text(out.with_suffix(".md"), TABLE_HEADER + "\n" + markdown_row(run.name, metrics) + "\n\n" + bearing_markdown(metrics) + "\n")
+    atomic_write_text(out.with_suffix(".md"), TABLE_HEADER + "\n" + markdown_row(run.path.name, metrics) + "\n\n" + bearing_markdown(metrics) + "\n")
     return result
 
 

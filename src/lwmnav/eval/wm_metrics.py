@@ -35,6 +35,7 @@ from lwmnav.data.loader import ImageConfig, future_contacts, load_tensor
 from lwmnav.data.trajectory import DataError
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.world_model import LABEL_EPS
+from lwmnav.runs import RunDir
 
 
 class Scorer(Protocol):
@@ -147,19 +148,16 @@ def load_scorer(run_dir: str | Path, precision: Precision = "float32") -> tuple[
     BF16 run its matrix products faster; `benchmarks/bench_world_model.py` measures the
     latency and `eval wm --precision bfloat16` the metrics). It takes float32 images either way.
     """
-    from lwmnav.train.wm import MODEL_CONFIG_FILE, load_world_model
+    from lwmnav.train.wm import load_world_model
+    from lwmnav.train.wm_baselines import load_wm_baseline
 
     check_precision(precision)
     run = Path(run_dir)
-    if (run / MODEL_CONFIG_FILE).is_file():
+    if RunDir(run).model_kind("world_model", "wm_baseline", what="a world-model") == "world_model":
         model = load_world_model(run)
         if precision == "bfloat16":
             model = model.to(torch.bfloat16)
         return model, model.image_size
-    from lwmnav.train.wm_baselines import MODEL_CONFIG_FILE as BASELINE_FILE, load_wm_baseline
-
-    if not (run / BASELINE_FILE).is_file():
-        raise FileNotFoundError(f"{run}: not a world-model run folder (no {MODEL_CONFIG_FILE} or {BASELINE_FILE})")
     if precision != "float32":
         raise ConfigError(f"{run}: `precision` {precision} is for LWM world models; DINO-WM and NWM run in float32")
     model = load_wm_baseline(run)
@@ -409,20 +407,17 @@ def standard_samples(cfg, ds: NavDataset, horizon: int) -> tuple[list[EvalSample
 
 
 def run_eval_wm(cfg: EvalWMConfig) -> dict:
-    from lwmnav.train.trainer import run_crop_aspect
-    from lwmnav.train.vocabulary import CANDIDATES_FILE
-
-    run = Path(cfg.checkpoint)
-    model, size = load_scorer(run, cfg.precision)
-    candidates = CandidateSet.load(run / CANDIDATES_FILE)
+    run = RunDir(cfg.checkpoint)
+    model, size = load_scorer(run.path, cfg.precision)
+    candidates = run.candidates()
     horizon = candidates.horizon
     ds = NavDataset(cfg.dataset)
     samples, samples_path = standard_samples(cfg, ds, horizon)
-    image = ImageConfig(size=(size, size), crop_aspect=run_crop_aspect(run))  # as in training
+    image = run.image(size)
     metrics = evaluate_world_model(model, candidates, ds, samples, image, cfg.split, cfg.batch_size, cfg.seed,
                                    only=spaced_subset(len(samples), cfg.limit))
-    result = {"checkpoint": str(run), "dataset": str(cfg.dataset), "samples_file": str(samples_path), "config": to_dict(cfg), "metrics": metrics}
-    out = Path(cfg.out) if cfg.out else run / "eval_wm.json"
+    result = {"checkpoint": str(run.path), "dataset": str(cfg.dataset), "samples_file": str(samples_path), "config": to_dict(cfg), "metrics": metrics}
+    out = Path(cfg.out) if cfg.out else run.eval_file("wm")
     atomic_write_json(out, result)
-    atomic_write_text(out.with_suffix(".md"), markdown_table(metrics, run.name) + "\n")
+    atomic_write_text(out.with_suffix(".md"), markdown_table(metrics, run.path.name) + "\n")
     return result

@@ -16,14 +16,13 @@ from pathlib import Path
 import torch
 
 from lwmnav.config import ConfigError, field, save_config, to_dict
-from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig, checked_mirror
+from lwmnav.data.loader import checked_mirror
 from lwmnav.data.samples import ActionSamples
 from lwmnav.models.baselines.bc import BCConfig, BCPolicy, bc_loss
 from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDPolicy, nomad_loss
+from lwmnav.runs import RunDir, image_preparation, training_dataset
 from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, load_trained, train
 
-MODEL_CONFIG_FILE = "baseline.yaml"
 KINDS = {"bc": (BCConfig, BCPolicy), "nomad": (NoMaDConfig, NoMaDPolicy)}
 
 
@@ -99,10 +98,8 @@ class NoMaDTrainRun:
 
 def action_samples(run: BCTrainRun | NoMaDTrainRun) -> ActionSamples:
     """Half A's samples for a run; sets ``run.model.action_scale`` to the dataset's waypoint spacing."""
-    ds = NavDataset(run.data.dataset)
-    run.model.action_scale = ds.manifest.metric_waypoint_spacing
-    size = run.model.context.encoder.image_size
-    image = ImageConfig(size=(size, size), crop_aspect=run.data.crop_aspect or None)
+    ds = training_dataset(run)
+    image = image_preparation(run.model.context.encoder.image_size, run.data.crop_aspect)
     return ActionSamples(
         ds.labeled("train_a"),
         image,
@@ -159,9 +156,9 @@ def _save_model_config(kind: str, cfg: BCConfig | NoMaDConfig, out: Path) -> Non
     # The trained weights hold the encoders too: loading the run needs no pretrained file.
     encoder = cfg.context.encoder.without_weights()
     cfg = dataclasses.replace(cfg, context=dataclasses.replace(cfg.context, encoder=encoder, goal_weights=""))
-    save_config({"kind": kind, "model": to_dict(cfg)}, out / MODEL_CONFIG_FILE)
+    save_config({"kind": kind, "model": to_dict(cfg)}, RunDir(out).model_config_file("baseline"))
 
 
 def load_baseline(run_dir: str | Path, device: str = "cpu") -> BCPolicy | NoMaDPolicy:
     """A trained BC or NoMaD policy from its run folder (``baseline.yaml`` + safetensors weights)."""
-    return load_trained(run_dir, MODEL_CONFIG_FILE, KINDS, "a BC/NoMaD", device)
+    return load_trained(run_dir, "baseline", KINDS, device)

@@ -36,15 +36,13 @@ from torch import nn
 
 from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig, checked_mirror
+from lwmnav.data.loader import checked_mirror
 from lwmnav.data.samples import PosePairs, SeededDataset, VideoFrames
 from lwmnav.io import atomic_path
 from lwmnav.models.encoders import EncoderConfig, build_encoder
 from lwmnav.models.policy_api import PolicyOutput
+from lwmnav.runs import RunDir, image_preparation
 from lwmnav.train.trainer import TrainConfig, check_run_paths, train
-
-ENCODER_FILE = "encoder.safetensors"
-ENCODER_CONFIG_FILE = "encoder.yaml"
 
 
 @dataclass
@@ -218,7 +216,7 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
     ds = NavDataset(run.data.dataset)
     if run.encoder.image_size % run.encoder.patch_size:
         raise ConfigError(f"`encoder.image_size` must be a multiple of `encoder.patch_size`. Got {run.encoder.image_size}, {run.encoder.patch_size}")
-    image = ImageConfig(size=(run.encoder.image_size,) * 2, crop_aspect=run.data.crop_aspect or None)
+    image = image_preparation(run.encoder.image_size, run.data.crop_aspect)
     torch.manual_seed(run.train.seed)
     if run.pretrain.objective == "relative_pose":
         frames: SeededDataset = PosePairs(
@@ -241,34 +239,32 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
     summary = train(run.train, model, frames, loss_fn, run_config=run, progress_desc=f"pretrain {run.pretrain.objective}")
     save_pretrained_encoder(model.encoder, dataclasses.replace(run.encoder.without_weights(), frozen=False), out)
     summary["train_samples"] = len(frames)
-    summary["encoder_file"] = str(out / ENCODER_FILE)
+    summary["encoder_file"] = str(RunDir(out).encoder_file)
     return summary
 
 
 def load_pose_pretrainer(run_dir: str | Path, device: str = "cpu") -> PosePretrainer:
     """The encoder and pose head of a relative-pose pretraining run (its ``model.safetensors``)."""
-    from lwmnav.config import from_dict, load_yaml
-    from lwmnav.train.trainer import MODEL_FILE, load_weights
+    from lwmnav.config import from_dict
+    from lwmnav.train.trainer import load_weights
 
-    path = Path(run_dir) / "config.yaml"
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: not an encoder pretraining run folder (no config.yaml)")
-    run = from_dict(EncoderPretrainRun, load_yaml(path))
+    folder = RunDir(run_dir)
+    run = from_dict(EncoderPretrainRun, folder.config())
     if run.pretrain.objective != "relative_pose":
         raise ConfigError(f"{run_dir}: pretrained with {run.pretrain.objective!r}, which has no pose head (relative_pose has)")
     model = PosePretrainer(run.encoder)
-    load_weights(model, Path(run_dir) / MODEL_FILE)
+    load_weights(model, folder.model_file)
     return model.to(device).eval()
 
 
 def is_pose_pretraining_run(run_dir: str | Path) -> bool:
-    return (Path(run_dir) / ENCODER_CONFIG_FILE).is_file() and (Path(run_dir) / "config.yaml").is_file()
+    return RunDir(run_dir).holds("encoder") and RunDir(run_dir).config_file.is_file()
 
 
 def save_pretrained_encoder(encoder: nn.Module, cfg: EncoderConfig, out: Path) -> None:
     from safetensors.torch import save_file
 
     state = {k: v.detach().cpu().contiguous() for k, v in encoder.state_dict().items()}
-    with atomic_path(out / ENCODER_FILE) as tmp:
+    with atomic_path(RunDir(out).encoder_file) as tmp:
         save_file(state, str(tmp))
-    save_config(cfg, out / ENCODER_CONFIG_FILE)
+    save_config(cfg, RunDir(out).model_config_file("encoder"))

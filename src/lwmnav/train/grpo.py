@@ -31,7 +31,8 @@ from lwmnav.data.loader import ImageConfig
 from lwmnav.data.samples import UnlabeledPairs
 from lwmnav.models.policy import LWMPolicy
 from lwmnav.models.world_model import contact_aware, contact_probability
-from lwmnav.train.policy import POLICY_CONFIG_FILE, load_policy
+from lwmnav.runs import RunDir
+from lwmnav.train.policy import load_policy
 from lwmnav.train.trainer import TrainConfig, check_run_dir, train
 
 
@@ -187,7 +188,7 @@ def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, flo
     out = Path(run.train.out)
     check_run_dir(run.train, run)  # before the run folder gets the policy config
     out.mkdir(parents=True, exist_ok=True)
-    save_config(policy.cfg, out / POLICY_CONFIG_FILE)
+    save_config(policy.cfg, RunDir(out).model_config_file("policy"))
     loss = GRPOLoss(reward_model, reference, run.grpo, run.train.seed)
     summary = train(run.train, policy, pairs, loss, run_config=run, progress_desc="train grpo", evaluate=evaluate)
     summary["train_samples"] = len(pairs)

@@ -21,9 +21,8 @@ from lwmnav.data.samples import LabelSamples
 from lwmnav.label import read_labels
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.policy_api import WaypointPolicy
+from lwmnav.runs import RunDir
 from lwmnav.train.trainer import TrainConfig, check_run_dir, load_trained, train
-
-POLICY_CONFIG_FILE = "policy.yaml"
 
 
 @dataclass
@@ -80,7 +79,7 @@ def train_policy(run: PolicyTrainRun) -> dict:
     out = Path(run.train.out)
     check_run_dir(run.train, run)  # before the run folder gets the model config
     out.mkdir(parents=True, exist_ok=True)
-    save_config(dataclasses.replace(run.model, encoder=run.model.encoder.without_weights()), out / POLICY_CONFIG_FILE)
+    save_config(dataclasses.replace(run.model, encoder=run.model.encoder.without_weights()), RunDir(out).model_config_file("policy"))
     summary = train(run.train, model, samples, token_cross_entropy, run_config=run, progress_desc="train policy")
     summary["train_samples"] = len(samples)
     summary["labels"] = str(run.data.labels)
@@ -90,21 +89,20 @@ def train_policy(run: PolicyTrainRun) -> dict:
 
 def load_policy(run_dir: str | Path, device: str = "cpu") -> LWMPolicy:
     """A trained LWM token policy from its run folder (policy.yaml + safetensors weights)."""
-    return load_trained(run_dir, POLICY_CONFIG_FILE, (PolicyConfig, LWMPolicy), "an LWM policy", device)
+    return load_trained(run_dir, "policy", (PolicyConfig, LWMPolicy), device)
 
 
 def load_policy_run(run_dir: str | Path, device: str = "cpu") -> WaypointPolicy:
     """Any trained policy (LWM token policy, BC or NoMaD), told apart by its run folder; also
     a relative-pose encoder pretraining run (the straight line to its goal-pose estimate)."""
-    from lwmnav.train.baselines import MODEL_CONFIG_FILE as BASELINE_CONFIG_FILE
     from lwmnav.train.baselines import load_baseline
     from lwmnav.train.encoder import is_pose_pretraining_run, load_pose_pretrainer
 
-    run_dir = Path(run_dir)
-    if (run_dir / POLICY_CONFIG_FILE).is_file():
+    run = RunDir(run_dir)
+    if run.holds("policy"):
         return load_policy(run_dir, device)
-    if (run_dir / BASELINE_CONFIG_FILE).is_file():
+    if run.holds("baseline"):
         return load_baseline(run_dir, device=device)
     if is_pose_pretraining_run(run_dir):
         return load_pose_pretrainer(run_dir, device)
-    raise FileNotFoundError(f"{run_dir}: not a policy run folder (no {POLICY_CONFIG_FILE} and no {BASELINE_CONFIG_FILE})")
+    raise run.not_a_run("policy", "baseline", what="a policy")

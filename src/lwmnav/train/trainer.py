@@ -40,19 +40,7 @@ from lwmnav.data.loader import UnreadableFrameError, loader_start_method
 from lwmnav.errors import LwmnavError
 from lwmnav.io import apply_umask_mode, atomic_path
 from lwmnav.progress import progress_bar
-
-CHECKPOINT_DIR = "checkpoint"
-PREVIOUS_CHECKPOINT_DIR = "checkpoint.prev"
-STATE_FILE = "state.json"
-OPTIMIZER_FILE = "optimizer.pt"
-MODEL_FILE = "model.safetensors"
-SUMMARY_FILE = "summary.json"
-CONFIG_FILE = "config.yaml"
-EVAL_HISTORY_FILE = "eval_history.json"
-TENSORBOARD_DIR = "tb"
-# What makes a folder hold a run, and what `overwrite` removes.
-RUN_FILES = (CHECKPOINT_DIR, PREVIOUS_CHECKPOINT_DIR, SUMMARY_FILE, MODEL_FILE)
-TRAINER_FILES = RUN_FILES + (EVAL_HISTORY_FILE, TENSORBOARD_DIR)
+from lwmnav.runs import CHECKPOINT_DIR, MODEL_FILE, OPTIMIZER_FILE, PREVIOUS_CHECKPOINT_DIR, STATE_FILE, TRAINER_FILES, RunDir
 # Settings a resumed run may change: they decide when to stop, log, save and evaluate, and how
 # data is loaded, never what a step computes. Anything else differs from the run being resumed.
 RESUMABLE_CHANGES = (
@@ -132,16 +120,6 @@ def check_run_paths(dataset: str, out: str) -> None:
 # The run folder
 
 
-def run_files(out: str | Path) -> list[str]:
-    """The files of ``out`` that make it hold a run (checkpoints, summary, model)."""
-    return [name for name in RUN_FILES if (Path(out) / name).exists()]
-
-
-def has_checkpoint(out: str | Path) -> bool:
-    """Whether ``out`` holds a checkpoint a ``resume`` can continue from (the newer or the older)."""
-    return any((Path(out) / d / STATE_FILE).is_file() for d in (CHECKPOINT_DIR, PREVIOUS_CHECKPOINT_DIR))
-
-
 def _flat(mapping: dict, prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in mapping.items():
@@ -168,15 +146,15 @@ def check_run_dir(cfg: TrainConfig, run_config: Any = None) -> None:
     """Refuse to start a run that would replace one in ``cfg.out``, or to resume one with settings
     it did not start with. Training calls it; a command that writes into the run folder before
     training (model configs, action artefacts) calls it first."""
-    out = Path(cfg.out)
-    found = run_files(out)
+    out = RunDir(cfg.out)
+    found = out.run_files()
     if found and not (cfg.resume or cfg.overwrite):
-        raise RunFolderError(f"{out}: holds a run ({', '.join(found)}); pass --train.resume to continue it "
+        raise RunFolderError(f"{out.path}: holds a run ({', '.join(found)}); pass --train.resume to continue it "
                              "or --train.overwrite to replace it")
     if cfg.resume and run_config is not None:
-        changed = changed_settings(out / CONFIG_FILE, run_config)
+        changed = changed_settings(out.config_file, run_config)
         if changed:
-            raise RunFolderError(f"{out}: --train.resume cannot honour changed settings: {'; '.join(changed)} "
+            raise RunFolderError(f"{out.path}: --train.resume cannot honour changed settings: {'; '.join(changed)} "
                                  "(a resumed run may change only max_minutes, workers, log_every, eval_every, checkpoint_every, "
                                  "bad_frame_budget; pass --train.overwrite to start a new run instead)")
 
@@ -188,7 +166,7 @@ def _clear_run(out: Path) -> None:
         shutil.rmtree(path) if path.is_dir() else path.unlink()
     if removed:
         print(f"{out}: overwriting the run there (removed {', '.join(removed)})", flush=True)
-    stale = sorted(p.name for p in out.glob("eval_*.json"))
+    stale = [p.name for p in RunDir(out).eval_files()]
     if stale:
         warn(f"{out}: kept {', '.join(stale)}, which evaluated the replaced model")
 
@@ -201,7 +179,7 @@ def write_checkpoint(out: Path, write: Callable[[Path], None], discard_newest: b
     """Write a checkpoint with ``write(folder)`` into a temporary folder, then rotate: the newest
     becomes the older (``discard_newest``: it is dropped, as one known not to load) and the new one
     the newest. At every moment one complete checkpoint exists under one of the two names."""
-    newest, older = out / CHECKPOINT_DIR, out / PREVIOUS_CHECKPOINT_DIR
+    newest, older = RunDir(out).checkpoint_dir, RunDir(out).previous_checkpoint_dir
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{CHECKPOINT_DIR}.", suffix=".tmp", dir=out))
     trash = Path(tempfile.mkdtemp(prefix=f".{CHECKPOINT_DIR}.", suffix=".old", dir=out))
@@ -263,7 +241,7 @@ def _apply_checkpoint(loaded: dict[str, Any], model: nn.Module, opt: torch.optim
 def restore_checkpoint(out: Path, model: nn.Module, opt: torch.optim.Optimizer, sched: Any, device: torch.device) -> tuple[dict, bool]:
     """Load the newest checkpoint of ``out``, or the older with a warning when the newest does not
     load; returns its state.json and whether the newest was passed over."""
-    newest, older = out / CHECKPOINT_DIR, out / PREVIOUS_CHECKPOINT_DIR
+    newest, older = RunDir(out).checkpoint_dir, RunDir(out).previous_checkpoint_dir
     if not newest.exists() and not older.exists():
         raise FileNotFoundError(f"{newest}: no checkpoint to resume from")
     failures: list[CheckpointError] = []
@@ -451,42 +429,32 @@ def _to(batch: Any, device: torch.device) -> Any:
 ModelClasses = tuple[type, type]
 
 
-def load_trained(run_dir: str | Path, config_file: str, classes: ModelClasses | dict[str, ModelClasses], what: str,
+def load_trained(run_dir: str | Path, family: str, classes: ModelClasses | dict[str, ModelClasses],
                  device: str = "cpu") -> nn.Module:
-    """A trained model from its run folder: ``config_file`` + safetensors weights, in eval mode.
+    """A trained model from its run folder: the model config of ``family`` (see
+    :data:`lwmnav.runs.MODEL_CONFIG_FILES`) + safetensors weights, in eval mode.
 
-    ``classes`` is the model's (config, module) pair, and ``config_file`` its config; or a
-    mapping kind → pair, for run folders of several model families, whose ``config_file``
-    holds ``{kind, model}`` (the baselines' ``baseline.yaml`` and ``wm_baseline.yaml``).
+    ``classes`` is the model's (config, module) pair; or a mapping kind → pair, for run
+    folders of several model families, whose config holds ``{kind, model}`` (the baselines'
+    ``baseline.yaml`` and ``wm_baseline.yaml``).
     """
-    from lwmnav.config import from_dict, load_yaml
+    from lwmnav.config import from_dict
 
-    cfg_path = Path(run_dir) / config_file
-    if not cfg_path.is_file():
-        raise FileNotFoundError(f"{cfg_path}: not {what} run folder (no {config_file})")
-    saved = load_yaml(cfg_path)
+    run = RunDir(run_dir)
+    saved = run.model_config(family)
     if isinstance(classes, dict):
-        kind = saved.get("kind") if isinstance(saved, dict) else None
+        kind = saved.get("kind")
         if kind not in classes or not isinstance(saved.get("model"), dict):
-            raise ConfigError(f"{cfg_path}: `kind` must be one of {sorted(classes)} with a `model` mapping. Got kind {kind!r}")
+            raise ConfigError(f"{run.model_config_file(family)}: `kind` must be one of {sorted(classes)} with a `model` mapping. "
+                              f"Got kind {kind!r}")
         config_cls, model_cls = classes[kind]
         cfg = from_dict(config_cls, saved["model"], prefix="model.")
     else:
         config_cls, model_cls = classes
         cfg = from_dict(config_cls, saved)
     model = model_cls(cfg)
-    load_weights(model, Path(run_dir) / MODEL_FILE)
+    load_weights(model, run.model_file)
     return model.to(device).eval()
-
-
-def run_crop_aspect(run_dir: str | Path) -> float | None:
-    """The centre-crop aspect a run trained with (``data.crop_aspect`` of its config.yaml), or None."""
-    from lwmnav.config import load_yaml
-
-    path = Path(run_dir) / "config.yaml"
-    data = load_yaml(path).get("data", {}) if path.is_file() else {}
-    crop = data.get("crop_aspect") if isinstance(data, dict) else None
-    return float(crop) if crop else None
 
 
 def save_weights(model: nn.Module, path: Path) -> None:
@@ -528,6 +496,7 @@ def train(
     """
     ddp = setup_distributed()
     out = Path(cfg.out)
+    run_dir = RunDir(out)
     check_run_dir(cfg, run_config)
     torch.manual_seed(cfg.seed)
     model = model.to(ddp.device)
@@ -536,7 +505,7 @@ def train(
         if cfg.overwrite:
             _clear_run(out)
         if run_config is not None:
-            save_config(run_config, out / CONFIG_FILE)
+            save_config(run_config, run_dir.config_file)
     if ddp.world > 1:
         dist.barrier()  # no rank looks at the folder before the main one has cleared it
 
@@ -571,7 +540,7 @@ def train(
     if ddp.main:
         from torch.utils.tensorboard import SummaryWriter
 
-        writer = SummaryWriter(str(out / TENSORBOARD_DIR))
+        writer = SummaryWriter(str(run_dir.tensorboard_dir))
 
     saved_step = step if cfg.resume else -1
 
@@ -590,8 +559,8 @@ def train(
         saved_step, newest_unloadable = step, False
 
     eval_history: list[dict[str, float]] = []
-    if cfg.resume and (out / EVAL_HISTORY_FILE).is_file():
-        eval_history = [e for e in json.loads((out / EVAL_HISTORY_FILE).read_text()) if e["step"] <= step]
+    if cfg.resume and run_dir.eval_history_file.is_file():
+        eval_history = [e for e in json.loads(run_dir.eval_history_file.read_text()) if e["step"] <= step]
 
     def run_evaluation() -> None:
         if evaluate is None or not ddp.main or (eval_history and eval_history[-1]["step"] == step):
@@ -603,7 +572,7 @@ def train(
         for k, v in result.items():
             if k != "step" and writer is not None:
                 writer.add_scalar(f"eval/{k}", v, step)
-        with atomic_path(out / EVAL_HISTORY_FILE) as tmp:
+        with atomic_path(run_dir.eval_history_file) as tmp:
             tmp.write_text(json.dumps(eval_history, indent=2))
 
     if cfg.max_minutes and ddp.main:
@@ -683,7 +652,7 @@ def train(
             try:
                 checkpoint()  # the steps since the last checkpoint are not lost
             except Exception as save_error:  # noqa: BLE001 - the original error matters more
-                warn(f"{out / CHECKPOINT_DIR}: could not write a checkpoint after the error ({_first_line(save_error)})")
+                warn(f"{run_dir.checkpoint_dir}: could not write a checkpoint after the error ({_first_line(save_error)})")
         clean = _project_error_from_worker(exc)
         if clean is not None:
             raise clean from None
@@ -711,8 +680,8 @@ def train(
     if eval_history:
         summary["eval"] = eval_history
     if ddp.main:
-        save_weights(model, out / MODEL_FILE)
-        with atomic_path(out / SUMMARY_FILE) as tmp:
+        save_weights(model, run_dir.model_file)
+        with atomic_path(run_dir.summary_file) as tmp:
             tmp.write_text(json.dumps(summary, indent=2))
     if writer is not None:
         writer.close()

@@ -23,10 +23,7 @@ from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.errors import LwmnavError
 from lwmnav.data.dataset import NavDataset, WaypointIndex
 from lwmnav.io import atomic_write_json
-
-CANDIDATES_FILE = "candidates.safetensors"
-TOKENIZER_FILE = "tokenizer.safetensors"
-VOCABULARY_FILE = "vocabulary.json"
+from lwmnav.runs import CANDIDATES_FILE, TOKENIZER_FILE, VOCABULARY_FILE, RunDir
 
 
 @dataclass
@@ -76,11 +73,12 @@ def ensure_vocabulary(cfg: VocabularyConfig, resume: bool = False) -> None:
     """The run folder's candidates and tokens, fitted on ``cfg.dataset`` with ``cfg``'s settings:
     fitted when missing, refitted (with a note saying why) when fitted on something else, and
     refused with an ArtefactMismatchError when ``resume`` continues a run on such artefacts."""
-    out = Path(cfg.out)
+    run = RunDir(cfg.out)
+    out = run.path
     ds = NavDataset(cfg.dataset)
     expected = artefact_binding(cfg, ds)
-    if (out / CANDIDATES_FILE).is_file() and (out / TOKENIZER_FILE).is_file():
-        recorded = _recorded_binding(out / VOCABULARY_FILE)
+    if run.candidates_file.is_file() and run.tokenizer_file.is_file():
+        recorded = _recorded_binding(run.vocabulary_file)
         if recorded == expected:
             return
         if recorded is None:
@@ -114,9 +112,9 @@ def fit_vocabulary(cfg: VocabularyConfig, ds: NavDataset | None = None) -> dict:
     candidates = CandidateSet.fit(sequences, k=cfg.centres, seed=cfg.seed)
     train_inc = increments(sequences).reshape(-1, 2)
     tokenizer = ActionTokenizer.fit(train_inc, k=cfg.centres, seed=cfg.seed)
-    out = Path(cfg.out)
-    candidates.save(out / CANDIDATES_FILE)
-    tokenizer.save(out / TOKENIZER_FILE)
+    run = RunDir(cfg.out)
+    candidates.save(run.candidates_file)
+    tokenizer.save(run.tokenizer_file)
 
     quantisation = np.sqrt(((train_inc[:, None] - tokenizer.centres[None]) ** 2).sum(-1).min(1))
     # Round-trip error of the tokenizer on test sequences, the error labels inherit.
@@ -145,5 +143,5 @@ def fit_vocabulary(cfg: VocabularyConfig, ds: NavDataset | None = None) -> dict:
         ),
         "seconds": time.perf_counter() - start,
     }
-    atomic_write_json(out / VOCABULARY_FILE, stats)
+    atomic_write_json(run.vocabulary_file, stats)
     return stats

@@ -9,14 +9,12 @@ from typing import Literal
 import torch
 
 from lwmnav.config import ConfigError, field
-from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig, checked_mirror
+from lwmnav.data.loader import checked_mirror
 from lwmnav.data.samples import WorldModelSamples
 from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, event_loss, goal_distances
+from lwmnav.runs import RunDir, image_preparation, training_dataset
 from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, load_trained, train
 from lwmnav.train.vocabulary import VocabularyConfig, ensure_vocabulary
-
-MODEL_CONFIG_FILE = "world_model.yaml"
 
 
 @dataclass
@@ -98,11 +96,10 @@ def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0, eve
 
 def train_world_model(run: WMTrainRun) -> dict:
     out = Path(run.train.out)
-    ds = NavDataset(run.data.dataset)
-    run.model.action_scale = ds.manifest.metric_waypoint_spacing
+    ds = training_dataset(run)
     check_run_dir(run.train, run)  # before the run folder gets the artefacts and the model config
     ensure_vocabulary(VocabularyConfig(dataset=run.data.dataset, out=str(out), horizon=run.model.horizon, seed=run.train.seed), run.train.resume)
-    image = ImageConfig(size=(run.model.encoder.image_size,) * 2, crop_aspect=run.data.crop_aspect or None)
+    image = image_preparation(run.model.encoder.image_size, run.data.crop_aspect)
     samples = WorldModelSamples(
         ds.labeled("train_a"),
         image,
@@ -130,9 +127,9 @@ def _save_model_config(run: WMTrainRun, out: Path) -> None:
 
     # The trained weights hold the encoder too: loading the run needs no pretrained file.
     encoder = run.model.encoder.without_weights()
-    save_config(dataclasses.replace(run.model, encoder=encoder), out / MODEL_CONFIG_FILE)
+    save_config(dataclasses.replace(run.model, encoder=encoder), RunDir(out).model_config_file("world_model"))
 
 
 def load_world_model(run_dir: str | Path, device: str = "cpu") -> WorldModel:
     """A trained world model from its run folder (config + safetensors weights)."""
-    return load_trained(run_dir, MODEL_CONFIG_FILE, (WorldModelConfig, WorldModel), "a world-model", device)
+    return load_trained(run_dir, "world_model", (WorldModelConfig, WorldModel), device)

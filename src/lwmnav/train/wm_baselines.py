@@ -29,10 +29,10 @@ from lwmnav.data.loader import ImageConfig
 from lwmnav.data.samples import FrameWindows, FutureFrames
 from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig, dino_wm_loss
 from lwmnav.models.baselines.nwm import NWM, NWMConfig, nwm_loss
+from lwmnav.runs import RunDir, image_preparation, training_dataset
 from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, load_trained, train
 from lwmnav.train.vocabulary import VocabularyConfig, ensure_vocabulary
 
-MODEL_CONFIG_FILE = "wm_baseline.yaml"
 KINDS: dict[str, tuple[type, type[nn.Module]]] = {"dino_wm": (DinoWMConfig, DinoWM), "nwm": (NWMConfig, NWM)}
 
 
@@ -94,11 +94,10 @@ class NWMTrainRun:
 def _prepare(run: DinoWMTrainRun | NWMTrainRun, size: int) -> tuple[NavDataset, ImageConfig, Path]:
     """Dataset, image config and run folder; fits the shared candidate set into the run folder when missing."""
     out = Path(run.train.out)
-    ds = NavDataset(run.data.dataset)
-    run.model.action_scale = ds.manifest.metric_waypoint_spacing
+    ds = training_dataset(run)
     check_run_dir(run.train, run)  # before the run folder gets the artefacts and the model config
     ensure_vocabulary(VocabularyConfig(dataset=run.data.dataset, out=str(out), horizon=run.model.horizon, seed=run.train.seed), run.train.resume)
-    return ds, ImageConfig(size=(size, size), crop_aspect=run.data.crop_aspect or None), out
+    return ds, image_preparation(size, run.data.crop_aspect), out
 
 
 def _check_weights_file(path: str, name: str) -> None:
@@ -147,9 +146,9 @@ def save_model_config(kind: str, model: nn.Module, out: Path) -> None:
         cfg = dataclasses.replace(
             cfg, distance=model.distance_kind, distance_encoder=cfg.distance_encoder.without_weights()
         )
-    save_config({"kind": kind, "model": to_dict(cfg)}, out / MODEL_CONFIG_FILE)
+    save_config({"kind": kind, "model": to_dict(cfg)}, RunDir(out).model_config_file("wm_baseline"))
 
 
 def load_wm_baseline(run_dir: str | Path, device: str = "cpu") -> DinoWM | NWM:
     """A trained DINO-WM or NWM from its run folder (``wm_baseline.yaml`` + safetensors weights)."""
-    return load_trained(run_dir, MODEL_CONFIG_FILE, KINDS, "a DINO-WM/NWM", device)
+    return load_trained(run_dir, "wm_baseline", KINDS, device)

@@ -14,13 +14,7 @@ from lwmnav.data.loader import future_contacts
 from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.eval.navigators import build_navigator
 from lwmnav.eval.wm_metrics import event_metrics
-
-TINY = [
-    "--model.encoder.image-size", "32", "--model.encoder.width", "32", "--model.encoder.depth", "1", "--model.encoder.heads", "2",
-    "--model.width", "32", "--model.heads", "2", "--model.ffn", "64", "--model.horizon", "8",
-    "--model.predictor-layers", "1", "--model.discriminator-layers", "1", "--model.action-hidden", "32",
-    "--data.counterfactuals", "3", "--train.batch-size", "8", "--train.workers", "0",
-]
+from test_wm_cli import TINY
 
 
 @pytest.fixture(scope="module")

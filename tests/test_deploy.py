@@ -12,17 +12,18 @@ import pytest
 import torch
 
 from lwmnav.cli import main
-from lwmnav.data.loader import ImageConfig
+from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD, ImageConfig
 from lwmnav.data.loader import fit_image as loader_fit_image
 from lwmnav.data.synthetic import write_synthetic_dataset
-from lwmnav.deploy.export import ExportOnnxConfig, export_onnx, exportable
-from lwmnav.deploy.runtime import METADATA_KEY, DeployError, OnnxNavigator, fit_image, open_session
+from lwmnav.deploy.export import ExportOnnxConfig, PlannerGraph, export_onnx, to_onnx, with_metadata
+from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, OnnxNavigator, fit_image, open_session
 from lwmnav.eval.episode import EvalNavConfig, eval_nav
 from lwmnav.eval.navigators import OnnxRuntimeNavigator, build_navigator, prepare_image
 from lwmnav.models.baselines.bc import BCConfig, BCPolicy, ContextEncoderConfig
 from lwmnav.config import save_config
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
+from lwmnav.models.world_model import WorldModel, WorldModelConfig
 from lwmnav.train.baselines import BCTrainRun, PolicyDataConfig, train_bc
 from lwmnav.runs import RunDir
 from lwmnav.train.trainer import MODEL_FILE, TrainConfig, save_weights
@@ -150,6 +151,25 @@ def test_exported_token_policy_decodes_as_pytorch(tmp_path):
         assert np.abs(got - want).max() <= 1e-4
         lengths.add(len(want))
     assert lengths == {1, 8}  # sequences that end early were decoded too
+
+
+@pytest.mark.parametrize("prompting,encoder,event_head", [("none", "conv", False), ("cross_view", "conv", True),
+                                                          ("early_fusion", "vit", True)])
+def test_planner_graph_matches_selection_scores_for_every_goal_prompting(prompting, encoder, event_head):
+    torch.manual_seed(0)
+    cfg = WorldModelConfig(encoder=EncoderConfig(kind=encoder, image_size=32, patch_size=8, width=32, depth=1, heads=2),
+                           goal_prompting=prompting, cross_view_layers=1, width=32, horizon=6, predictor_layers=2,
+                           discriminator_layers=1, heads=2, ffn=64, action_hidden=32, event_head=event_head, contact_weight=0.5)
+    model = WorldModel(cfg).eval()
+    candidates = torch.randn(12, 6, 3) * 0.5
+    weight = 0.5 if event_head else 0.0
+    info = ExportInfo(kind="planner", model="lwm", image_size=32, crop_aspect=None, mean=IMAGENET_MEAN, std=IMAGENET_STD,
+                      action_scale=cfg.action_scale, candidates=candidates.numpy())
+    session, _ = open_session(with_metadata(to_onnx(PlannerGraph(model, candidates, weight, IMAGENET_MEAN, IMAGENET_STD), 32, 17), info))
+    for obs, goal in zip(camera_images(3, seed=7, shape=(32, 32, 3)), camera_images(3, seed=8, shape=(32, 32, 3))):
+        got = session.run(None, {"observation": obs, "goal": goal})[0]
+        want = model.selection_scores(prepare_image(obs, 32), prepare_image(goal, 32), candidates).numpy()
+        assert np.abs(got - want).max() <= 1e-4 and np.argmax(got) == np.argmax(want)
 
 
 def test_runtime_fit_image_matches_the_training_loader():

@@ -41,6 +41,9 @@ def test_split_sizes_and_determinism():
     assert make_splits(names, seed=4).test != s.test
     small = make_splits(["a", "b", "c"], seed=0)
     assert len(small.test) == 1 and len(small.train_a) == 1 and len(small.train_b) == 1
+    # NavDataset(test_fraction=…) passes it here: a user's value, a project error
+    with pytest.raises(ConfigError, match=r"`test_fraction` must be in \[0, 1\). Got 1.0"):
+        make_splits(names, test_fraction=1.0)
 
 
 def test_half_b_exposes_no_poses(dataset_dir):
@@ -103,6 +106,9 @@ def test_eval_samples_fixed_and_round_trip(dataset_dir, tmp_path, capsys):
     a = make_eval_samples(trajs, horizon=30, stride=4, gap_min=3, gap_max=15, seed=1)
     b = make_eval_samples(trajs, horizon=30, stride=4, gap_min=3, gap_max=15, seed=1)
     assert a == b and make_eval_samples(trajs, 30, 4, 3, 15, seed=2) != a
+    # eval wm draws its list from the user's gaps and the run's horizon: gaps beyond it are a project error
+    with pytest.raises(ConfigError, match=r"`gap_min`/`gap_max` must satisfy 1 ≤ gap_min ≤ gap_max ≤ horizon \(30\). Got 3, 40"):
+        make_eval_samples(trajs, horizon=30, stride=4, gap_min=3, gap_max=40, seed=1)
     for s in a:
         assert 3 <= s.gap <= 15 and s.goal < len(trajs.by_name(s.traj))
         assert len(s.distractors) == 4 and all(d[0] != s.traj for d in s.distractors)

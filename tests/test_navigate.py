@@ -6,7 +6,7 @@ import argparse
 import io
 import json
 import math
-from contextlib import redirect_stdout
+from contextlib import redirect_stderr, redirect_stdout
 
 import numpy as np
 import pytest
@@ -15,6 +15,7 @@ from PIL import Image
 
 from lwmnav.actions import CandidateSet, to_robot_frame
 from lwmnav.config import ConfigError, add_config_arguments, config_from_args, save_config
+from lwmnav.data.trajectory import DataError
 from lwmnav.eval.episode import EvalNavConfig, NavConfig, eval_nav, nav_episodes, run_episode, run_eval_nav
 from lwmnav.eval.navigators import (
     Navigator,
@@ -283,10 +284,16 @@ def test_route_mode_hands_over_subgoal_images_one_at_a_time(tmp_path):
     assert json.loads(saved.read_text())["sr_by_length"] == json.loads(json.dumps(result["sr_by_length"]))
     assert (tmp_path / "nav" / "nav.md").read_text() == md
     (tmp_path / "bad.json").write_text("{}")
-    with pytest.raises(ValueError, match="bad.json: not a readable nav.json"):
+    with pytest.raises(DataError, match="bad.json: not a readable nav.json"):
         from lwmnav.eval.episode import rescore_nav
 
         rescore_nav(tmp_path / "bad.json")
+    errors = io.StringIO()
+    with redirect_stderr(errors):  # a project error: one line, no traceback
+        assert main(["report", "nav", str(tmp_path / "bad.json")]) == 2
+    assert "bad.json: not a readable nav.json" in errors.getvalue() and "Traceback" not in errors.getvalue()
+    with pytest.raises(ConfigError, match="`navigators` must hold at least one navigator"):
+        run_eval_nav(small_cfg(tmp_path, episodes=1, maps=0), {})
     # Without subgoals the route progress is the success rate and the table has no such column.
     with redirect_stdout(io.StringIO()):
         plain_result = run_eval_nav(small_cfg(tmp_path, episodes=2, maps=0), {"still": StillNavigator()})

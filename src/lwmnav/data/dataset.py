@@ -75,7 +75,7 @@ def make_splits(names: Sequence[str], seed: int = 0, test_fraction: float = 0.05
     At least one test trajectory whenever there are three or more trajectories.
     """
     if not 0.0 <= test_fraction < 1.0:
-        raise ValueError(f"`test_fraction` must be in [0, 1). Got {test_fraction}")
+        raise ConfigError(f"`test_fraction` must be in [0, 1). Got {test_fraction}")
     names = sorted(set(names))
     n = len(names)
     n_test = int(round(test_fraction * n))
@@ -456,7 +456,8 @@ def make_eval_samples(
     at a fixed-seed gap in [gap_min, gap_max] (≤ horizon), plus fixed distractor sequences
     from other trajectories (ACC3 uses the first 2, ACC5 all 4)."""
     if not 1 <= gap_min <= gap_max <= horizon:
-        raise ValueError(f"need 1 ≤ gap_min ≤ gap_max ≤ horizon; got {gap_min}, {gap_max}, {horizon}")
+        # eval wm makes its list here from the user's gap_min/gap_max and the run's horizon
+        raise ConfigError(f"`gap_min`/`gap_max` must satisfy 1 ≤ gap_min ≤ gap_max ≤ horizon ({horizon}). Got {gap_min}, {gap_max}")
     rng = np.random.default_rng(seed)
     samples: list[EvalSample] = []
     pool = [(ti, t) for ti, tr in enumerate(trajectories.trajectories) for t in range(len(tr) - 1)]

@@ -46,6 +46,7 @@ import numpy as np
 
 from lwmnav.actions import to_world_frame
 from lwmnav.config import ConfigError, field, to_dict
+from lwmnav.data.trajectory import DataError
 from lwmnav.eval.nav_metrics import (
     FAILURE_NOTE,
     draw_episode,
@@ -507,7 +508,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
     from lwmnav.progress import progress_bar
 
     if not navigators:
-        raise ValueError("no navigators to evaluate")
+        raise ConfigError("`navigators` must hold at least one navigator to evaluate. Got none")
     start_time = time.perf_counter()
     out = Path(cfg.out)
     lpips = LpipsMetric(cfg.lpips_backbone) if cfg.lpips_backbone else None  # a wrong file fails before any episode
@@ -589,7 +590,7 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
         records = {name: [EpisodeRecord(**{k: v for k, v in r.items() if k in fields}) for r in result["records"] if r["navigator"] == name]
                    for name in result["navigators"]}
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{path}: not a readable nav.json of `lwmnav eval nav` ({type(exc).__name__}: {exc})") from None
+        raise DataError(f"{path}: not a readable nav.json of `lwmnav eval nav` ({type(exc).__name__}: {exc})") from None
     worlds: dict[int, World] = {}
     for recs in records.values():
         for r in recs:

@@ -33,7 +33,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lwmnav.config import ConfigError, field, load_yaml
+from lwmnav.config import ConfigError, field
 from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, fit_image, open_session
 from lwmnav.io import atomic_write_bytes
 
@@ -293,11 +293,12 @@ def parity_pairs(run: Path, dataset: str, count: int, seed: int, image_size: int
     of the run's own dataset when it is readable), else seeded random images."""
     from lwmnav.data.dataset import NavDataset
     from lwmnav.errors import LwmnavError
+    from lwmnav.runs import RunDir
 
     rng = np.random.default_rng(seed)
     source, explicit = dataset, bool(dataset)
     if not source:
-        saved = load_yaml(run / "config.yaml") if (run / "config.yaml").is_file() else {}
+        saved = RunDir(run).config() if RunDir(run).config_file.is_file() else {}
         source = str((saved.get("data") or {}).get("dataset") or "") if isinstance(saved, dict) else ""
     if source:
         try:

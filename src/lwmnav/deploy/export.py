@@ -45,7 +45,7 @@ class ExportOnnxConfig:
     dataset: str = field("", help="dataset whose test frames check parity (default: the run's own data.dataset when readable, else seeded random images)")
     contact_weight: float | None = field(None, help="λ baked into an event-head planner's scores (default: the model's own contact_weight; 0: compatibility alone)")
     parity_samples: int = field(8, help="observation/goal pairs the parity check runs")
-    tolerance: float = field(1e-4, help="largest |ONNX − PyTorch| allowed in any score (planner) or waypoint coordinate (BC)")
+    tolerance: float = field(1e-4, help="largest |ONNX − PyTorch| allowed in any score (planner) or waypoint coordinate (BC, LWM policy)")
     opset: int = field(17, help="ONNX opset")
     seed: int = field(0, help="seed of the parity pairs' choice (and of the random images without a dataset)")
 

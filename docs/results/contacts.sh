@@ -6,7 +6,7 @@
 # The steps are independent: `STEPS=13` or `STEPS=24` runs some of them (two single-thread
 # processes, OMP_NUM_THREADS=1, use both cores of a 2-core machine).
 set -euo pipefail
-STEPS=${STEPS:-1234}
+STEPS=${STEPS:-12345}
 L=${LWMNAV:-.venv/bin/lwmnav}
 R=${DEMO:-runs/demo}
 OUT=${OUT:-runs/contacts}
@@ -29,4 +29,7 @@ ALL="LWM planner=planner:$R/wm,LWM planner λ0=planner:$R/wm:contact_weight=0,LW
 # 3. 200 episodes over 40 other held-out worlds (λ = 0 left out: its comparison is on 1 and 2)
 [[ $STEPS != *3* ]] || [ -f $OUT/worlds10-49/nav.json ] || { log "worlds 10-49"; $L eval nav $NAV --episodes 200 --worlds 40 --first-world 10 --seed 0 \
   --navigators "LWM planner=planner:$R/wm,LWM policy + GRPO=policy:$R/policy-grpo,BC=bc:$R/bc" --out $OUT/worlds10-49; }
+# 5. route mode (subgoal images every 2 m along the shortest path) for the LWM planner, seed 0
+[[ $STEPS != *5* ]] || [ -f $OUT/seed0-route/nav.json ] || { log "seed 0, route mode"; $L eval nav $NAV --episodes 100 --worlds 10 --seed 0 \
+  --subgoal-spacing-m 2 --navigators "LWM planner=planner:$R/wm" --out $OUT/seed0-route; }
 log done

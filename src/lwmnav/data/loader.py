@@ -19,6 +19,7 @@ import torch
 
 from lwmnav.config import ConfigError
 from lwmnav.data.trajectory import DataError
+from lwmnav.images import crop_and_resize
 
 
 class UnreadableFrameError(DataError):
@@ -120,27 +121,6 @@ def decode_frame(path: Path, cfg: ImageConfig) -> np.ndarray:
             return fit_image(im.convert("RGB"), cfg)
     except OSError as exc:
         raise UnreadableFrameError(path, exc) from None
-
-
-def crop_and_resize(im, size: tuple[int, int] | None, crop_aspect: float | None = None):
-    """An RGB PIL image centre-cropped to ``crop_aspect`` (width / height; None: no crop), then
-    resized bilinearly to ``size`` (width, height; None: kept). The one implementation, for
-    training frames and for the converters writing them."""
-    from PIL import Image
-
-    if crop_aspect is not None:
-        iw, ih = im.size
-        if iw / ih > crop_aspect:
-            cw = int(round(ih * crop_aspect))
-            left = (iw - cw) // 2
-            im = im.crop((left, 0, left + cw, ih))
-        elif iw / ih < crop_aspect:
-            ch = int(round(iw / crop_aspect))
-            top = (ih - ch) // 2
-            im = im.crop((0, top, iw, top + ch))
-    if size is not None and im.size != tuple(size):
-        im = im.resize(tuple(size), Image.BILINEAR)
-    return im
 
 
 def fit_image(im, cfg: ImageConfig) -> np.ndarray:

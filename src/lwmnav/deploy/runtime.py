@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from lwmnav.errors import LwmnavError
+from lwmnav.images import check_image, crop_and_resize
 
 METADATA_KEY = "lwmnav"
 #: Version of the metadata layout; a file of a newer version is refused, not misread.
@@ -183,34 +184,12 @@ def _check_signature(session, info: ExportInfo, where: str) -> None:
         raise DeployError(f"{where}: graph output 'waypoints' is {shape}; expected [K, 3]")
 
 
-def check_image(image: np.ndarray, what: str = "image") -> np.ndarray:
-    """A camera image must be uint8 [H, W, 3]."""
-    image = np.asarray(image)
-    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
-        raise ValueError(f"{what} must be uint8 [H, W, 3]; got {image.dtype} {list(image.shape)}")
-    return image
-
-
 def fit_image(image: np.ndarray, size: int, crop_aspect: float | None = None) -> np.ndarray:
     """uint8 [H, W, 3] centre-cropped to ``crop_aspect`` and bilinearly resized to [size, size, 3]:
-    the same pixels as :func:`lwmnav.data.loader.fit_image` (which imports torch, hence this copy;
-    a test compares the two)."""
+    :func:`lwmnav.images.crop_and_resize`, the same pixels as the training frames."""
     from PIL import Image
 
-    im = Image.fromarray(np.ascontiguousarray(image))
-    if crop_aspect is not None:
-        iw, ih = im.size
-        if iw / ih > crop_aspect:
-            cw = int(round(ih * crop_aspect))
-            left = (iw - cw) // 2
-            im = im.crop((left, 0, left + cw, ih))
-        else:
-            ch = int(round(iw / crop_aspect))
-            top = (ih - ch) // 2
-            im = im.crop((0, top, iw, top + ch))
-    if im.size != (size, size):
-        im = im.resize((size, size), Image.BILINEAR)
-    return np.array(im, dtype=np.uint8)
+    return np.array(crop_and_resize(Image.fromarray(np.ascontiguousarray(image)), (size, size), crop_aspect), dtype=np.uint8)
 
 
 class OnnxNavigator:

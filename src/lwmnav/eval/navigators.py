@@ -30,6 +30,7 @@ import torch
 from lwmnav.actions import CandidateSet, to_robot_frame
 from lwmnav.config import ConfigError
 from lwmnav.data.loader import ImageConfig, fit_image, to_tensor
+from lwmnav.images import check_image
 from lwmnav.deploy.runtime import OnnxNavigator
 from lwmnav.eval.wm_metrics import Precision, load_scorer
 from lwmnav.models.policy_api import WaypointPolicy
@@ -42,14 +43,6 @@ PoseFn = Callable[[], Sequence[float]]
 
 # ---------------------------------------------------------------------------------------
 # Navigators
-
-
-def check_image(image: np.ndarray, what: str = "image") -> np.ndarray:
-    """Validate a camera image: uint8 [H, W, 3]."""
-    image = np.asarray(image)
-    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
-        raise ValueError(f"{what} must be uint8 [H, W, 3]; got {image.dtype} {list(image.shape)}")
-    return image
 
 
 def prepare_image(image: np.ndarray, size: int, crop_aspect: float | None = None) -> torch.Tensor:

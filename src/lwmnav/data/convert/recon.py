@@ -34,7 +34,7 @@ from lwmnav.data.convert.common import (
     settings_of,
     spacing_for_manifest,
 )
-from lwmnav.data.loader import crop_and_resize
+from lwmnav.images import crop_and_resize
 from lwmnav.data.trajectory import DataError, DatasetManifest, fold_contact
 
 POSITION_KEY = "jackal/position"

@@ -47,7 +47,7 @@ from lwmnav.data.convert.common import (
     settings_of,
     spacing_for_manifest,
 )
-from lwmnav.data.loader import crop_and_resize
+from lwmnav.images import crop_and_resize
 from lwmnav.data.dataset import MIN_TRAINING_KEYFRAMES
 from lwmnav.data.trajectory import DataError, DatasetManifest
 

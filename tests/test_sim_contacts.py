@@ -66,3 +66,17 @@ def test_explore_config_checks_the_shares():
         ExploreConfig(bump_share=1.5)
     with pytest.raises(ConfigError, match="perturb_share"):
         ExploreConfig(bump_share=0.6, perturb_share=0.6)
+
+
+def test_sliding_bump_legs_flag_every_keyframe_along_the_obstacle(world):
+    cfg = ExploreConfig(bump_share=0.8, perturb_share=0.2, bump_slide_m=(0.6, 1.0))
+    sliding = explore(world, np.random.default_rng(3), 30.0, 0.2, RADIUS, cfg)
+    plain = explore(world, np.random.default_rng(3), 30.0, 0.2, RADIUS, ExploreConfig(bump_share=0.8, perturb_share=0.2))
+    # the slide is contact all along: more flagged periods and keyframes than stopping at once
+    assert sliding.contact.sum() > 2 * plain.contact.sum() and sliding.collision.sum() > plain.collision.sum()
+    gap = np.array([world.clearance(x, y) - RADIUS for x, y, _ in sliding.path])
+    assert (gap[sliding.contact] < 5e-3).all()  # a flagged period still ends against the obstacle
+    idx = sliding.keyframe_index
+    assert all(sliding.collision[k] == sliding.contact[idx[k - 1] + 1 : idx[k] + 1].any() for k in range(1, len(idx)))
+    with pytest.raises(ConfigError, match="bump_slide_m"):
+        ExploreConfig(bump_slide_m=(1.0, 0.5))

@@ -83,6 +83,9 @@ class ExploreConfig:
             by 90–180° before the next leg, as RECON's robot bumps and recovers.
         bump_distance_m: [min, max] distance (m) to the obstacle a bump leg drives into.
         recovery_backoff_m: how far (m) a bump leg reverses after the contact.
+        bump_slide_m: [min, max] distance (m) a bump leg keeps pushing after the contact,
+            sliding along the obstacle (as the benchmark's robot does, Habitat's
+            ``allow_sliding``) before it reverses; [0, 0]: it reverses at once.
     """
 
     dt_s: float = field(0.025, help="control period (s); one pose is simulated per period")
@@ -104,6 +107,7 @@ class ExploreConfig:
     bump_share: float = field(0.0, help="share of legs that drive into an obstacle ahead, touch it, back up and turn away")
     bump_distance_m: tuple[float, float] = field((0.4, 2.5), help="[min, max] distance (m) to the obstacle a bump leg drives into")
     recovery_backoff_m: float = field(0.4, help="distance (m) a bump leg reverses after touching the obstacle")
+    bump_slide_m: tuple[float, float] = field((0.0, 0.0), help="[min, max] distance (m) a bump leg slides along the obstacle after touching it, before it reverses ([0, 0]: none)")
 
     def __post_init__(self) -> None:
         if not 0 < self.dt_s <= 0.2:
@@ -134,6 +138,9 @@ class ExploreConfig:
             raise ConfigError(f"`bump_distance_m` must be [min, max] with 0 < min ≤ max. Got {list(self.bump_distance_m)}")
         if self.recovery_backoff_m <= 0:
             raise ConfigError(f"`recovery_backoff_m` must be > 0. Got {self.recovery_backoff_m}")
+        s_lo, s_hi = self.bump_slide_m
+        if not 0 <= s_lo <= s_hi:
+            raise ConfigError(f"`bump_slide_m` must be [min, max] with 0 ≤ min ≤ max. Got {list(self.bump_slide_m)}")
 
 
 @dataclass
@@ -423,6 +430,23 @@ def _bump_and_recover(robot: Robot, record: "_KeyframeRecorder", rng: np.random.
             break
     if not touched:
         return travelled, 0
+    if config.bump_slide_m[1] > 0:
+        # Keep pushing, sliding along the obstacle: the contact states a closed-loop robot
+        # that slides (the benchmark's, Habitat's) spends its failures in.
+        slide_m, slid = float(rng.uniform(*config.bump_slide_m)), 0.0
+        robot.slide = True
+        try:
+            for _ in range(int(slide_m / (speed * dt)) + 1):
+                if slid >= slide_m or record.keyframes >= wanted:
+                    break
+                result = robot.step(speed, 0.0, dt)
+                record.add(robot.pose, result.collided)
+                slid += result.distance_m
+                travelled += result.distance_m
+                if result.distance_m < 1e-4:
+                    break  # head-on: nothing to slide along
+        finally:
+            robot.slide = False
     reversed_m = 0.0
     while reversed_m < config.recovery_backoff_m and record.keyframes < wanted:
         backing = robot.step(-_BACKOFF_SPEED_MPS, 0.0, dt)

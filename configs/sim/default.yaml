@@ -19,6 +19,10 @@ robot_radius_m: 0.25
 # 3x the steering noise while the controller keeps correcting (DART). Every keyframe carries
 # the `collision` flag. Measured on world 0: 29 contact keyframes and 56 keyframes within
 # 0.1 m of an obstacle per 1 608, against 0 and 0 without (8 trajectories of 40 m).
+# A bump leg then keeps pushing for 0.2-1.2 m, sliding along the obstacle, before it backs up:
+# the benchmark's robot slides on contact, and its failures end in that state (contacts.md:
+# the planner's share of steps in contact 53.5 -> 43.5 % over 200 episodes).
 explore:
   bump_share: 0.5
   perturb_share: 0.3
+  bump_slide_m: [0.2, 1.2]

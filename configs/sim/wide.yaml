@@ -25,3 +25,4 @@ robot_radius_m: 0.25
 explore:
   bump_share: 0.5
   perturb_share: 0.3
+  bump_slide_m: [0.2, 1.2]

@@ -55,6 +55,9 @@ class PreferTokenReward(torch.nn.Module):
     def forward(self, obs, goal, waypoints):
         return WorldModelOutput(-torch.linalg.norm(waypoints[..., :2] - self.target, dim=-1))
 
+    def selection_scores(self, obs, goal, waypoints):  # what GRPO rewards, as WorldModel.selection_scores
+        return self(obs, goal, waypoints).scores
+
 
 def test_policy_learns_a_preferred_token_with_beta_zero():
     import copy

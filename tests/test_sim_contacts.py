@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from lwmnav.config import ConfigError
-from lwmnav.sim.explore import ExploreConfig, explore, keyframe_contacts
+from lwmnav.data.trajectory import fold_contact
+from lwmnav.sim.explore import ExploreConfig, explore
 from lwmnav.sim.layout import generate_world, train_world_seed
 
 RADIUS = 0.25
@@ -57,8 +58,8 @@ def test_without_bumps_or_perturbations_exploration_is_unchanged(world):
 
 def test_keyframe_contacts_by_hand():
     contact = np.array([False, False, True, False, False, False, True])
-    assert keyframe_contacts(contact, np.array([0, 2, 4, 6])).tolist() == [False, True, False, True]
-    assert keyframe_contacts(contact, np.array([0, 1, 5])).tolist() == [False, False, True]
+    assert fold_contact(contact, np.array([0, 2, 4, 6])).tolist() == [False, True, False, True]
+    assert fold_contact(contact, np.array([0, 1, 5])).tolist() == [False, False, True]
 
 
 def test_explore_config_checks_the_shares():

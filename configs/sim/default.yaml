@@ -15,13 +15,13 @@ camera_height_m: 0.5
 fov_deg: 90.0
 robot_radius_m: 0.25
 # Contacts and recoveries (SPEC §9), as RECON's robot bumps into things: half the legs drive
-# into a wall or landmark ahead, touch it, back up 0.4 m and turn away; 30 % are driven with
-# 3x the steering noise while the controller keeps correcting (DART). Every keyframe carries
-# the `collision` flag. Measured on world 0: 29 contact keyframes and 56 keyframes within
-# 0.1 m of an obstacle per 1 608, against 0 and 0 without (8 trajectories of 40 m).
-# A bump leg then keeps pushing for 0.2-1.2 m, sliding along the obstacle, before it backs up:
-# the benchmark's robot slides on contact, and its failures end in that state (contacts.md:
-# the planner's share of steps in contact 53.5 -> 43.5 % over 200 episodes).
+# into a wall or landmark ahead, touch it, keep pushing for 0.2-1.2 m, sliding along it as the
+# benchmark's robot does (its failures end in that state), back up 0.4 m and turn away; 30 %
+# are driven with 3x the steering noise while the controller keeps correcting (DART). Every
+# keyframe carries the `collision` flag. Measured on world 0 (8 trajectories of 40 m, 1 608
+# keyframes): 70 contact keyframes, 29 without the slide, 0 without bumps. Over the whole
+# dataset: 2 429 of 51 456. The slide lowered the planner's share of steps in contact from
+# 53.5 to 43.5 % over 200 episodes (docs/results/contacts.md).
 explore:
   bump_share: 0.5
   perturb_share: 0.3

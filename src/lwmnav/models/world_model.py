@@ -312,8 +312,7 @@ class WorldModel(nn.Module):
     def score_events(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """As :meth:`score`, plus the event head's P(contact by step j) for every candidate
         step, from the same pass: (C, p), both [(B,) M, H]."""
-        c, p = self._score(obs, goal, candidates, events=True)
-        return c, p
+        return self._score(obs, goal, candidates, events=True)
 
     def _score(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor, events: bool):
         single = obs.dim() == 3

@@ -28,7 +28,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from lwmnav.config import ConfigError, field, to_dict
-from lwmnav.data.trajectory import DatasetManifest, encode_jpeg, read_manifest, write_manifest, write_trajectory
+from lwmnav.data.trajectory import DatasetManifest, encode_jpeg, fold_contact, read_manifest, write_manifest, write_trajectory
 from lwmnav.sim.layout import (
     HELD_OUT_SEED_START,
     TRAIN_SEED_COUNT,
@@ -374,20 +374,11 @@ def explore(
         collisions=collisions,
         legs=legs,
         complete=len(index) >= wanted,
-        collision=keyframe_contacts(contact, index),
+        collision=fold_contact(contact, index),  # contact[0] is the start: never flagged
         contact=contact,
         bump_legs=bump_legs,
         perturbed_legs=perturbed_legs,
     )
-
-
-def keyframe_contacts(contact: np.ndarray, keyframe_index: np.ndarray) -> np.ndarray:
-    """Keyframe k is flagged when a control period after keyframe k−1, up to and including
-    k's own, touched an obstacle (SPEC §9); keyframe 0 has no past."""
-    touched = np.concatenate([[0], np.cumsum(contact[1:].astype(np.int64))])  # contacts up to each pose
-    flags = np.zeros(len(keyframe_index), dtype=bool)
-    flags[1:] = touched[keyframe_index[1:]] > touched[keyframe_index[:-1]]
-    return flags
 
 
 def _obstacle_ahead(world: World, robot: Robot, rng: np.random.Generator, config: ExploreConfig) -> float | None:

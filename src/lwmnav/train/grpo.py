@@ -30,7 +30,6 @@ from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig
 from lwmnav.data.samples import UnlabeledPairs
 from lwmnav.models.policy import LWMPolicy
-from lwmnav.models.world_model import contact_aware, contact_probability
 from lwmnav.runs import RunDir
 from lwmnav.train.policy import load_policy
 from lwmnav.train.trainer import TrainConfig, check_run_dir, train
@@ -122,17 +121,12 @@ class GRPOLoss:
         an event head C + λ·log(1 − p + ε), p = P(contact by that step) (SPEC §9), so the
         policy is rewarded for what the planner would choose. waypoints [B, G, L, 3],
         lengths [B, G] → [B, G]."""
-        cfg = self.reward_model.cfg
-        if waypoints.shape[2] > cfg.horizon:
-            raise ConfigError(f"policy sequences of {waypoints.shape[2]} steps exceed the reward model's horizon {cfg.horizon}")
-        pad = waypoints[:, :, -1:].expand(-1, -1, cfg.horizon - waypoints.shape[2], -1)  # never read: the model is causal
-        last = (lengths.clamp(min=1) - 1)[..., None]
-        sequences = torch.cat([waypoints, pad], dim=2)
-        if not (getattr(cfg, "event_head", False) and cfg.contact_weight):  # any compatibility scorer may reward
-            return self.reward_model(obs, goal, sequences).scores.gather(2, last)[..., 0]  # [B, G, H] → [B, G]
-        out = self.reward_model(obs, goal, sequences, with_events=True)
-        selection = contact_aware(out.scores, contact_probability(out.events), cfg.contact_weight)
-        return selection.gather(2, last)[..., 0]
+        horizon = self.reward_model.cfg.horizon
+        if waypoints.shape[2] > horizon:
+            raise ConfigError(f"policy sequences of {waypoints.shape[2]} steps exceed the reward model's horizon {horizon}")
+        pad = waypoints[:, :, -1:].expand(-1, -1, horizon - waypoints.shape[2], -1)  # never read: the model is causal
+        selection = self.reward_model.selection_scores(obs, goal, torch.cat([waypoints, pad], dim=2))  # [B, G, H]
+        return selection.gather(2, (lengths.clamp(min=1) - 1)[..., None])[..., 0]
 
     def __call__(self, model: torch.nn.Module, batch: dict[str, torch.Tensor]):
         policy: LWMPolicy = model

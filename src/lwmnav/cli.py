@@ -434,8 +434,41 @@ def _cmd_export_onnx(args: argparse.Namespace) -> int:
 
     result = export_onnx(config_from_args(ExportOnnxConfig, args))
     parity = result["parity"]
-    print(f"wrote {result['out']} ({result['model']} {result['kind']}, {result['bytes'] / 1e6:.1f} MB): max |ONNX − PyTorch| "
-          f"{parity['max_abs_diff']:.2g} on {parity['inputs']}")
+    if result["precision"] == "float32":
+        print(f"wrote {result['out']} ({result['model']} {result['kind']}, {result['bytes'] / 1e6:.1f} MB): max |ONNX − PyTorch| "
+              f"{parity['max_abs_diff']:.2g} on {parity['inputs']}")
+        return 0
+    a = result["agreement"]
+    print(f"wrote {result['out']} ({result['model']} {result['kind']}, {result['precision']}, {result['bytes'] / 1e6:.1f} MB): "
+          f"the float32 graph within {parity['max_abs_diff']:.2g} of PyTorch; int8 against PyTorch float32 on {a['inputs']}: "
+          f"|Δscore| max {a['max_abs_diff']:.3g}, median {a['median_abs_diff']:.2g}; the same plan (i*, j*) on {a['argmax_agree']} of "
+          f"{a['pairs']} ({a['argmax_agree_share']:.0%}); the plan's goal pose moved {a['goal_shift_m_mean']:.3f} m on average "
+          f"(at most {a['max_goal_shift_m']:.3f} m allowed), {a['goal_shift_m_max']:.3f} m on its worst pair")
+    return 0
+
+
+def _map_commands(sub: argparse._SubParsersAction) -> None:
+    from lwmnav.topomap.build import MapBuildConfig
+    from lwmnav.topomap.show import MapShowConfig
+
+    maps = sub.add_parser("map", help="topological maps for long-range navigation: build from recorded traversals, draw")
+    msub = maps.add_subparsers(dest="map_command", required=True, metavar="COMMAND")
+    _config_command(msub, "build", "a graph file from traversals (GNM layout) and a world-model run: keyframe nodes, sequential edges, "
+                    "world-model shortcuts", MapBuildConfig, _cmd_map_build)
+    _config_command(msub, "show", "draw a graph file as a PNG (over recorded poses, or as a graph layout)", MapShowConfig, _cmd_map_show)
+
+
+def _cmd_map_build(args: argparse.Namespace) -> int:
+    from lwmnav.topomap.build import MapBuildConfig, map_build
+
+    map_build(config_from_args(MapBuildConfig, args))
+    return 0
+
+
+def _cmd_map_show(args: argparse.Namespace) -> int:
+    from lwmnav.topomap.show import MapShowConfig, show_map
+
+    show_map(config_from_args(MapShowConfig, args))
     return 0
 
 
@@ -449,6 +482,7 @@ COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _ablate_commands,
     _report_commands,
     _export_commands,
+    _map_commands,
     _demo_commands,
 ]
 

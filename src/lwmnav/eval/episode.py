@@ -74,6 +74,7 @@ from lwmnav.sim.layout import (
     train_world_seed,
 )
 from lwmnav.sim.render import Camera, Renderer
+from lwmnav.topomap.evaluate import TopomapEvalConfig
 from lwmnav.sim.robot import Robot, wrap_angle
 
 
@@ -225,12 +226,20 @@ class EvalNavConfig(NavConfig):
                                   help="navigator specs: oracle, still, planner:RUN[:contact_weight=λ], policy:RUN, bc:RUN, nomad:RUN, onnx:FILE.onnx[:threads=N] (NAME=SPEC names one)")
     device: str = field("cpu", help="torch device of the learned navigators")
     precision: Precision = field("float32", help="inference precision of LWM planners: float32 or bfloat16 (faster on CPUs with AMX)")
+    mode: Literal["standard", "topomap"] = field("standard", help="standard: goal image only; topomap: maps from a prior traversal "
+                                                 "of each world (lwmnav.topomap.evaluate; preset configs/nav/topomap.yaml)")
+    topomap: TopomapEvalConfig = field(default_factory=TopomapEvalConfig, help="topomap mode: prior traversals, maps, navigator")
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not self.navigators:
             raise ConfigError("`navigators` must list at least one navigator spec. Got []")
         check_precision(self.precision)
+        if self.mode not in ("standard", "topomap"):
+            raise ConfigError(f"`mode` must be standard or topomap. Got {self.mode!r}")
+        if self.mode == "topomap" and self.subgoal_spacing_m > 0:
+            raise ConfigError("topomap mode gives route handover per navigator (route:SPEC, `topomap.route_spacing_m`); "
+                              "leave `subgoal_spacing_m` at 0")
 
 
 # ---------------------------------------------------------------------------------------
@@ -255,7 +264,8 @@ def nav_episodes(cfg: NavConfig, render_goals: bool = True) -> list[tuple[World,
     return [(worlds[k % cfg.worlds], by_world[k % cfg.worlds][k // cfg.worlds]) for k in range(cfg.episodes)]
 
 
-def _camera_image(image: np.ndarray, quality: int) -> np.ndarray:
+def camera_image(image: np.ndarray, quality: int) -> np.ndarray:
+    """A render as the camera delivers it: through JPEG at ``quality``, as the dataset's keyframes (0: raw)."""
     if not quality:
         return image
     import io
@@ -397,13 +407,13 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
     robot = Robot(world, episode.start, radius=cfg.robot_radius_m, slide=cfg.slide_on_contact)
     goal_xy = np.asarray(episode.goal[:2], dtype=np.float64)
     goal_image = episode.goal_image if episode.goal_image is not None else renderer.render(episode.goal)
-    goal_image = _camera_image(goal_image, cfg.jpeg_quality)
+    goal_image = camera_image(goal_image, cfg.jpeg_quality)
     # Route mode: the subgoals' images, then the goal's, handed over one at a time.
     subgoal_images = episode.subgoal_images
     if len(subgoal_images) != len(episode.subgoals):
         subgoal_images = [renderer.render(pose) for pose in episode.subgoals]
     route_xy = [np.asarray(pose[:2], dtype=np.float64) for pose in episode.subgoals]
-    route_images = [_camera_image(im, cfg.jpeg_quality) for im in subgoal_images] + [goal_image]
+    route_images = [camera_image(im, cfg.jpeg_quality) for im in subgoal_images] + [goal_image]
     current = 0  # index into route_images; route_xy[current] while a subgoal is current
     navigator.bind(world, episode, lambda: robot.pose)
     navigator.reset(route_images[0])
@@ -413,7 +423,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
     travelled, contacts, collision_steps, in_contact = 0.0, 0, 0, False
     plans_checked = plans_blocked = 0
     success = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y) <= cfg.success_radius_m
-    view = _camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
+    view = camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
     views = [view] if lpips is not None else None
     steps = 0
     while not success and steps < cfg.max_steps:
@@ -441,7 +451,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
                 current += 1
                 navigator.reset(route_images[current])
         path.append(list(robot.pose))
-        view = _camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
+        view = camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
         if views is not None:
             views.append(view)
     final = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y)
@@ -610,7 +620,12 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
 
 
 def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
-    """`lwmnav eval nav`: build the navigators from their specs and run the benchmark."""
+    """`lwmnav eval nav`: build the navigators from their specs and run the benchmark (or, in
+    topomap mode, :func:`lwmnav.topomap.evaluate.run_topomap_eval`)."""
+    if cfg.mode == "topomap":
+        from lwmnav.topomap.evaluate import run_topomap_eval
+
+        return run_topomap_eval(cfg)
     navigators: dict[str, Navigator] = {}
     for spec in cfg.navigators:
         name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision)
@@ -622,6 +637,7 @@ def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
 
 __all__ = [
     "EvalNavConfig",
+    "camera_image",
     "EpisodeRecord",
     "NavConfig",
     "PLAN_CHECK_M",

@@ -1,0 +1,93 @@
+"""Localisation on a topological map by place scores (SPEC §10).
+
+Each step the current view is scored against the nodes within ``window_hops`` edges of the
+last estimate (either direction), as ViNT searches a window of its topomap; the best one is
+the new estimate. When its residual stays above ``lost_residual_m`` for ``lost_steps``
+steps in a row the robot is lost and the whole map is searched, every step, until a node
+comes within ``found_residual_m`` (below the lost threshold: hysteresis, so one good score
+does not end a search that one bad score started). The first step searches the whole map.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from lwmnav.config import ConfigError, field
+from lwmnav.topomap.graph import TopoMap
+from lwmnav.topomap.scoring import PlaceScorer
+
+
+@dataclass
+class LocaliseConfig:
+    window_hops: int = field(3, help="nodes within this many edges of the last estimate are searched each step")
+    lost_residual_m: float = field(0.8, help="a windowed best residual above this counts towards being lost")
+    lost_steps: int = field(3, help="consecutive such steps before the whole map is searched")
+    found_residual_m: float = field(0.4, help="a global search ends once a node's residual is below this")
+
+    def __post_init__(self) -> None:
+        if self.window_hops < 0 or self.lost_steps < 1:
+            raise ConfigError(f"need `window_hops` ≥ 0 and `lost_steps` ≥ 1. Got {self.window_hops}, {self.lost_steps}")
+        if not 0 < self.found_residual_m <= self.lost_residual_m:
+            raise ConfigError("need 0 < `found_residual_m` ≤ `lost_residual_m` (hysteresis). "
+                              f"Got {self.found_residual_m}, {self.lost_residual_m}")
+
+
+class Estimate(NamedTuple):
+    node: int
+    residual_m: float
+    lost: bool  # the robot counts as lost after this step (the next one searches the whole map)
+    searched: int  # nodes scored this step
+    global_search: bool
+
+
+class Localiser:
+    """Windowed localisation with a global fallback; ``prepared_nodes`` are the map's images
+    as ``scorer.prepare`` returns them (prepared once per map)."""
+
+    def __init__(self, topomap: TopoMap, scorer: PlaceScorer, cfg: LocaliseConfig | None = None, prepared_nodes=None):
+        self.map = topomap
+        self.scorer = scorer
+        self.cfg = cfg or LocaliseConfig()
+        self.nodes = prepared_nodes if prepared_nodes is not None else scorer.prepare(topomap.images)
+        self.windows = topomap.hop_neighbourhood(self.cfg.window_hops)
+        self.reset()
+
+    def reset(self) -> None:
+        self.node: int | None = None
+        self.lost = True  # nothing known yet: the first step searches the whole map
+        self._bad_steps = 0
+
+    def scores_for(self, view, candidates: np.ndarray):
+        """Place scores of the prepared ``view`` [1, …] towards ``candidates`` (node ids)."""
+        obs = view[np.zeros(len(candidates), dtype=np.int64)]
+        return self.scorer.compare(obs, self.nodes[candidates])
+
+    def step(self, image: np.ndarray) -> Estimate:
+        view = self.scorer.prepare(np.asarray(image)[None])
+        global_search = self.lost or self.node is None
+        candidates = np.arange(len(self.map)) if global_search else self.windows[self.node]
+        scores = self.scores_for(view, candidates)
+        best = int(np.argmin(scores.residual_m))
+        node, residual = int(candidates[best]), float(scores.residual_m[best])
+        self.node = node
+        if global_search:
+            self.lost = residual > self.cfg.found_residual_m
+            self._bad_steps = 0
+        else:
+            self._bad_steps = self._bad_steps + 1 if residual > self.cfg.lost_residual_m else 0
+            self.lost = self._bad_steps >= self.cfg.lost_steps
+        return Estimate(node, residual, self.lost, len(candidates), global_search)
+
+    def locate_goal(self, image: np.ndarray) -> tuple[int, float]:
+        """The node from which the goal view is nearest in reach (score node → goal over the
+        whole map): (node, residual)."""
+        goal = self.scorer.prepare(np.asarray(image)[None])
+        scores = self.scorer.compare(self.nodes, goal[np.zeros(len(self.map), dtype=np.int64)])
+        best = int(np.argmin(scores.residual_m))
+        return best, float(scores.residual_m[best])
+
+
+__all__ = ["Estimate", "LocaliseConfig", "Localiser"]

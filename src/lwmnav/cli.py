@@ -257,22 +257,22 @@ def _cmd_label(args: argparse.Namespace) -> int:
 
 
 def _eval_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.eval.episode import EvalNavConfig
     from lwmnav.eval.policy_metrics import EvalPolicyConfig
     from lwmnav.eval.wm_metrics import EvalWMConfig
+    from lwmnav.topomap.evaluate import EvalNavModesConfig
 
     ev = sub.add_parser("eval", help="evaluate world models, policies and navigators")
     esub = ev.add_subparsers(dest="eval_command", required=True, metavar="COMMAND")
     _config_command(esub, "wm", "PE, OE, ACC3, ACC5 and controls of a world model on the fixed test samples", EvalWMConfig, _cmd_eval_wm)
     _config_command(esub, "policy", "PE/OE of a policy's final waypoint on the fixed test samples", EvalPolicyConfig, _cmd_eval_policy)
-    _config_command(esub, "nav", "closed-loop navigation in held-out simulator worlds (SR, SPL, collisions, SSIM)", EvalNavConfig,
-                    _cmd_eval_nav)
+    _config_command(esub, "nav", "closed-loop navigation in held-out simulator worlds (SR, SPL, collisions, SSIM; --mode topomap: "
+                    "long-range on maps built from prior traversals)", EvalNavModesConfig, _cmd_eval_nav)
 
 
 def _cmd_eval_nav(args: argparse.Namespace) -> int:
-    from lwmnav.eval.episode import EvalNavConfig, eval_nav
+    from lwmnav.topomap.evaluate import EvalNavModesConfig, eval_nav_modes
 
-    eval_nav(config_from_args(EvalNavConfig, args))
+    eval_nav_modes(config_from_args(EvalNavModesConfig, args))
     return 0
 
 

@@ -74,7 +74,6 @@ from lwmnav.sim.layout import (
     train_world_seed,
 )
 from lwmnav.sim.render import Camera, Renderer
-from lwmnav.topomap.evaluate import TopomapEvalConfig
 from lwmnav.sim.robot import Robot, wrap_angle
 
 
@@ -226,20 +225,12 @@ class EvalNavConfig(NavConfig):
                                   help="navigator specs: oracle, still, planner:RUN[:contact_weight=λ], policy:RUN, bc:RUN, nomad:RUN, onnx:FILE.onnx[:threads=N] (NAME=SPEC names one)")
     device: str = field("cpu", help="torch device of the learned navigators")
     precision: Precision = field("float32", help="inference precision of LWM planners: float32 or bfloat16 (faster on CPUs with AMX)")
-    mode: Literal["standard", "topomap"] = field("standard", help="standard: goal image only; topomap: maps from a prior traversal "
-                                                 "of each world (lwmnav.topomap.evaluate; preset configs/nav/topomap.yaml)")
-    topomap: TopomapEvalConfig = field(default_factory=TopomapEvalConfig, help="topomap mode: prior traversals, maps, navigator")
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not self.navigators:
             raise ConfigError("`navigators` must list at least one navigator spec. Got []")
         check_precision(self.precision)
-        if self.mode not in ("standard", "topomap"):
-            raise ConfigError(f"`mode` must be standard or topomap. Got {self.mode!r}")
-        if self.mode == "topomap" and self.subgoal_spacing_m > 0:
-            raise ConfigError("topomap mode gives route handover per navigator (route:SPEC, `topomap.route_spacing_m`); "
-                              "leave `subgoal_spacing_m` at 0")
 
 
 # ---------------------------------------------------------------------------------------
@@ -620,12 +611,8 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
 
 
 def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
-    """`lwmnav eval nav`: build the navigators from their specs and run the benchmark (or, in
-    topomap mode, :func:`lwmnav.topomap.evaluate.run_topomap_eval`)."""
-    if cfg.mode == "topomap":
-        from lwmnav.topomap.evaluate import run_topomap_eval
-
-        return run_topomap_eval(cfg)
+    """`lwmnav eval nav`: build the navigators from their specs and run the benchmark (the
+    command's topomap mode is :func:`lwmnav.topomap.evaluate.eval_nav_modes`)."""
     navigators: dict[str, Navigator] = {}
     for spec in cfg.navigators:
         name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision)

@@ -31,11 +31,12 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Literal, Mapping, Sequence
 
 import numpy as np
 
 from lwmnav.config import ConfigError, field, to_dict
+from lwmnav.eval.episode import EvalNavConfig, eval_nav
 from lwmnav.topomap.build import MapConfig, Traversal, build_map
 from lwmnav.topomap.graph import TopoMap
 from lwmnav.topomap.navigator import TopologicalNavigator, TopoNavConfig
@@ -55,6 +56,30 @@ class TopomapEvalConfig:
             raise ConfigError(f"need `traversals` ≥ 1 and `traversal_m` > 0. Got {self.traversals}, {self.traversal_m}")
         if self.route_spacing_m <= 0:
             raise ConfigError(f"`route_spacing_m` must be > 0. Got {self.route_spacing_m}")
+
+
+@dataclass
+class EvalNavModesConfig(EvalNavConfig):
+    """`lwmnav eval nav`: the standard benchmark, or long-range navigation on topological maps."""
+
+    mode: Literal["standard", "topomap"] = field("standard", help="standard: the benchmark; topomap: maps from prior traversals of "
+                                                 "each world, topomap:RUN and route:SPEC navigators (preset configs/nav/topomap.yaml)")
+    topomap: TopomapEvalConfig = field(default_factory=TopomapEvalConfig, help="topomap mode: prior traversals, maps, navigator")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.mode not in ("standard", "topomap"):
+            raise ConfigError(f"`mode` must be standard or topomap. Got {self.mode!r}")
+        if self.mode == "topomap" and self.subgoal_spacing_m > 0:
+            raise ConfigError("topomap mode gives route handover per navigator (route:SPEC, `topomap.route_spacing_m`); "
+                              "leave `subgoal_spacing_m` at 0")
+
+
+def eval_nav_modes(cfg: EvalNavModesConfig) -> dict[str, Any]:
+    """`lwmnav eval nav` in either mode."""
+    if cfg.mode == "topomap":
+        return run_topomap_eval(cfg)
+    return eval_nav(EvalNavConfig(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(EvalNavConfig)}))
 
 
 @dataclass
@@ -148,8 +173,8 @@ def route_progress(world, record, cfg) -> float:
     return float(np.clip(1.0 - left / max(record.shortest_path_m, 1e-6), 0.0, 1.0))
 
 
-def run_topomap_eval(cfg) -> dict[str, Any]:
-    """`lwmnav eval nav --mode topomap` (``cfg``: :class:`lwmnav.eval.episode.EvalNavConfig`)."""
+def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
+    """`lwmnav eval nav --mode topomap`."""
     from lwmnav.eval.episode import camera_image, nav_episodes, run_episode
     from lwmnav.eval.nav_metrics import (
         failure_taxonomy,
@@ -338,5 +363,5 @@ def _map_lines(maps_info: Sequence[Mapping[str, Any]], cfg) -> list[str]:
             f"will search the whole map next. Geodesic progress: the share of the shortest path's length the robot closed."]
 
 
-__all__ = ["TopomapEvalConfig", "parse_specs", "record_traversals", "route_progress", "run_topomap_eval", "topomap_metrics",
+__all__ = ["EvalNavModesConfig", "TopomapEvalConfig", "eval_nav_modes", "parse_specs", "record_traversals", "route_progress", "run_topomap_eval", "topomap_metrics",
            "topomap_table"]

@@ -1,7 +1,9 @@
 """ONNX export and the torch-free ONNX Runtime navigator (issue #25): `lwmnav export onnx` on
-tiny trained runs, the runtime against PyTorch, bad files, and `eval nav` with `onnx:` specs."""
+tiny trained runs, the runtime against PyTorch, bad files, `eval nav` with `onnx:` specs, and
+the int8 export (`--quantize int8`) with its measured agreement and PE."""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -15,7 +17,9 @@ from lwmnav.cli import main
 from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD, ImageConfig
 from lwmnav.data.loader import fit_image as loader_fit_image
 from lwmnav.data.synthetic import write_synthetic_dataset
-from lwmnav.deploy.export import ExportOnnxConfig, PlannerGraph, export_onnx, to_onnx, with_metadata
+from lwmnav.deploy.evaluate import evaluate_planner_file
+from lwmnav.deploy.export import (ExportOnnxConfig, PlannerGraph, export_onnx, median_step_m, parity_pairs, plan_agreement, to_onnx,
+                                  with_metadata)
 from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, OnnxNavigator, fit_image, open_session
 from lwmnav.eval.episode import EvalNavConfig, eval_nav
 from lwmnav.eval.navigators import OnnxRuntimeNavigator, build_navigator, prepare_image
@@ -61,6 +65,14 @@ def planner_file(runs, tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def int8_file(runs, tmp_path_factory):
+    _, wm, _ = runs
+    out = tmp_path_factory.mktemp("onnx8") / "lwm-int8.onnx"
+    assert main(["export", "onnx", "--run", str(wm), "--out", str(out), "--quantize", "int8"]) == 0
+    return out
+
+
 def camera_images(n: int, seed: int = 0, shape=(45, 61, 3)) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
     return [rng.integers(0, 256, shape, dtype=np.uint8) for _ in range(n)]
@@ -71,6 +83,8 @@ def test_exported_planner_scores_and_plans_as_pytorch(runs, planner_file):
     nav = OnnxNavigator(planner_file, intra_op_threads=1)
     info = nav.info
     assert (info.kind, info.model, info.image_size, info.contact_weight) == ("planner", "lwm", 32, 1.0)
+    # a float32 file stays metadata format 1, which runtimes older than int8 files read
+    assert (nav.precision, nav.quantized, info.format, info.quantization) == ("float32", False, 1, {})
     # the parity check ran on the run's own test frames, and recorded what it measured
     assert info.parity["inputs"].startswith("8 test-frame pairs of") and info.parity["argmax_agree"] == 8
     assert 0 <= info.parity["max_abs_diff"] <= 1e-4
@@ -179,7 +193,9 @@ def test_runtime_fit_image_matches_the_training_loader():
         np.testing.assert_array_equal(fit_image(image, 32, crop), want)
 
 
-def test_runtime_module_imports_and_plans_without_torch(planner_file):
+@pytest.mark.parametrize("which", ["planner_file", "int8_file"])
+def test_runtime_module_imports_and_plans_without_torch(which, request):
+    planner_file = request.getfixturevalue(which)
     script = f"""
 import sys, importlib.abc
 class NoTorch(importlib.abc.MetaPathFinder):
@@ -235,7 +251,7 @@ def test_corrupt_and_mismatched_files_are_named_with_the_problem(planner_file, t
     with pytest.raises(DeployError, match=r"graph output 'scores' is \[\d+, 8\]; the metadata's candidate set needs \[M, H\] = \[10, 8\]"):
         OnnxNavigator(fewer)
     newer = _rewrite_metadata(planner_file, tmp_path / "newer.onnx", lambda d: d.update(format=99))
-    with pytest.raises(DeployError, match="metadata format 99; this lwmnav reads format ≤ 1"):
+    with pytest.raises(DeployError, match="metadata format 99; this lwmnav reads format ≤ 2"):
         OnnxNavigator(newer)
     kind = _rewrite_metadata(planner_file, tmp_path / "kind.onnx", lambda d: d.update(kind="waypoints"))
     with pytest.raises(DeployError, match=r"graph outputs \['scores'\]; a waypoints graph returns \['waypoints'\] or \['waypoints', 'length'\]"):
@@ -290,3 +306,158 @@ def test_eval_nav_runs_onnx_navigators_as_the_pytorch_planner(runs, planner_file
         np.testing.assert_allclose(a["path"], b["path"], atol=1e-9)
     with pytest.raises(Exception, match="threads must be an integer ≥ 1"):
         build_navigator(f"onnx:{planner_file}:threads=0")
+
+
+# ---------------------------------------------------------------------------------------
+# --quantize int8
+
+
+def test_int8_export_is_marked_quantised_and_records_what_it_measured(runs, planner_file, int8_file, capsys):
+    _, wm, _ = runs
+    nav = OnnxNavigator(int8_file, intra_op_threads=1)
+    info = nav.info
+    assert (nav.precision, nav.quantized, info.format) == ("int8", True, 2)
+    assert info.quantization["op_types"] == ["MatMul"]
+    # the graph really is quantised: integer matrix products, fewer bytes than the float32 file
+    ops = {n.op_type for n in onnx.load(str(int8_file)).graph.node}
+    assert {"MatMulInteger", "DynamicQuantizeLinear"} <= ops and "ConvInteger" not in ops
+    assert int8_file.stat().st_size < planner_file.stat().st_size
+    # the float32 graph passed its 1e-4 parity check first, on the same 64 pairs
+    assert info.parity["pairs"] == 64 and info.parity["max_abs_diff"] <= 1e-4
+    a = info.quantization["agreement"]
+    assert a["inputs"].startswith("64 test-frame pairs of") and a["pairs"] == 64
+    assert a["median_step_m"] == pytest.approx(median_step_m(info.candidates))
+    assert a["max_goal_shift_m"] == pytest.approx(a["median_step_m"] / 2) and a["goal_shift_m_mean"] <= a["max_goal_shift_m"]
+    # the recorded numbers are what the file gives against PyTorch float32 on those pairs, via the runtime
+    _, torch_nav = build_navigator(f"planner:{wm}")
+    got, want = [], []
+    for obs, goal in parity_pairs(wm, "", 64, 0, 32)[0]:
+        nav.reset(goal)
+        torch_nav.reset(goal)
+        got.append(nav.run(obs))
+        torch_nav.act(obs)
+        want.append(torch_nav.last_plan.scores.numpy())
+    again = plan_agreement(got, want, info.candidates)
+    for key in ("max_abs_diff", "median_abs_diff", "argmax_agree", "goal_shift_m_mean", "goal_shift_m_max"):
+        assert a[key] == pytest.approx(again[key], abs=1e-6), key
+    assert a["argmax_agree_share"] == a["argmax_agree"] / 64
+
+
+def test_int8_scores_stay_close_to_float32_but_not_within_its_tolerance(planner_file, int8_file):
+    f32, int8 = OnnxNavigator(planner_file), OnnxNavigator(int8_file)
+    goal, *views = camera_images(6, seed=11)
+    f32.reset(goal)
+    int8.reset(goal)
+    worst = 0.0
+    for view in views:
+        a, b = f32.run(view), int8.run(view)
+        # within 1 % of the range the scores span (measured: about 0.3 %)
+        assert np.abs(a - b).max() <= 0.01 * (a.max() - a.min())
+        worst = max(worst, float(np.abs(a - b).max()))
+        w = int8.act(view)
+        i, j = int8.last_choice
+        np.testing.assert_array_equal(w, int8.info.candidates[i, : j + 1])
+    assert worst > 1e-4  # what the float32 parity check would have refused
+
+
+def test_plan_agreement_counts_plans_and_measures_the_goal_shift():
+    candidates = np.zeros((3, 2, 3), dtype=np.float32)
+    candidates[0] = [[1, 0, 0], [2, 0, 0]]
+    candidates[1] = [[1, 0, 0], [2, 0, 0]]  # the same poses as candidate 0
+    candidates[2] = [[0, 1, 0], [0, 4, 0]]
+    def scores(i, j, bump=0.0):
+        s = np.zeros((3, 2), dtype=np.float32)
+        s[i, j] = 1.0 + bump
+        return s
+    want = [scores(0, 1), scores(0, 1), scores(2, 0), scores(2, 1)]
+    got = [scores(0, 1, 0.5), scores(1, 1), scores(2, 1), scores(2, 1)]
+    a = plan_agreement(got, want, candidates)
+    assert (a["pairs"], a["argmax_agree"], a["argmax_agree_share"]) == (4, 2, 0.5)
+    # a flip to a candidate with the same pose moves nothing; (2, 0) → (2, 1) moves the goal 3 m
+    assert a["goal_shift_m_mean"] == pytest.approx(0.75) and a["goal_shift_m_max"] == pytest.approx(3.0)
+    assert a["max_abs_diff"] == pytest.approx(1.0) and a["median_abs_diff"] == 0.0
+    assert median_step_m(candidates) == pytest.approx(1.0)  # steps 1, 1 | 1, 1 | 1, 3
+
+
+def test_int8_export_refuses_a_graph_whose_plans_move_and_writes_nothing(runs, tmp_path, monkeypatch):
+    _, wm, _ = runs
+    import lwmnav.deploy.export as export
+
+    real = export.quantize_int8
+
+    def broken(model_bytes):
+        # the int8 graph with its scores negated: every plan is the worst candidate, as a
+        # quantisation that destroys the scores would leave it
+        proto = onnx.load_from_string(real(model_bytes))
+        for node in proto.graph.node:
+            node.output[:] = ["scores_int8" if o == "scores" else o for o in node.output]
+        proto.graph.node.append(onnx.helper.make_node("Neg", ["scores_int8"], ["scores"]))
+        return proto.SerializeToString()
+
+    monkeypatch.setattr(export, "quantize_int8", broken)
+    out = tmp_path / "broken.onnx"
+    with pytest.raises(DeployError, match=r"broken\.onnx: int8 graph refused: its plan's goal pose lies \d+\.\d+ m from PyTorch "
+                                          r"float32's on average .* more than `max_goal_shift_m` 0\.100 m \(half the candidates' "
+                                          r"median step of 0\.200 m\)"):
+        export_onnx(ExportOnnxConfig(run=str(wm), out=str(out), quantize="int8", parity_samples=6))
+    assert not out.exists() and not list(tmp_path.glob(".broken.onnx*"))
+    # an explicit limit above the measured shift accepts the same graph, and the file records the limit
+    export_onnx(ExportOnnxConfig(run=str(wm), out=str(out), quantize="int8", parity_samples=6, max_goal_shift_m=100.0))
+    assert OnnxNavigator(out).info.quantization["agreement"]["max_goal_shift_m"] == 100.0
+
+
+def test_int8_export_keeps_the_float32_parity_check_and_takes_only_planners(runs, tmp_path, monkeypatch, capsys):
+    _, wm, bc = runs
+    assert main(["export", "onnx", "--run", str(bc), "--out", str(tmp_path / "bc.onnx"), "--quantize", "int8"]) == 2
+    assert "`quantize int8` is for LWM world-model runs (planner graphs)" in capsys.readouterr().err
+    import lwmnav.deploy.export as export
+
+    real = export.exportable
+
+    def shifted(run, contact_weight=None):
+        exp = real(run, contact_weight)
+        reference = exp.reference
+        exp.reference = lambda obs, goal: reference(obs, goal) + 1e-3
+        return exp
+
+    # the graph is checked in float32 against 1e-4 before it is quantised; int8 does not waive it
+    monkeypatch.setattr(export, "exportable", shifted)
+    out = tmp_path / "off8.onnx"
+    with pytest.raises(DeployError, match=r"parity check failed on 3 pairs: max \|ONNX − PyTorch\| score 0\.001 \(tolerance 0\.0001\)"):
+        export_onnx(ExportOnnxConfig(run=str(wm), out=str(out), quantize="int8", parity_samples=3))
+    assert not out.exists()
+
+
+def test_runtime_refuses_inconsistent_precision_metadata(int8_file, tmp_path):
+    old = _rewrite_metadata(int8_file, tmp_path / "old.onnx", lambda d: d.update(format=1))
+    with pytest.raises(DeployError, match=r"old\.onnx: metadata format 1 with `precision` int8; quantised graphs are format 2"):
+        OnnxNavigator(old)
+    odd = _rewrite_metadata(int8_file, tmp_path / "odd.onnx", lambda d: d.update(precision="fp16"))
+    with pytest.raises(DeployError, match=r"metadata field `precision` must be one of \['float32', 'int8'\]. Got 'fp16'"):
+        OnnxNavigator(odd)
+
+
+def test_planner_file_pe_is_eval_wm_pe_and_int8_has_its_own(runs, tmp_path, capsys):
+    data, wm, bc = runs
+    f32, int8 = tmp_path / "c.onnx", tmp_path / "c8.onnx"
+    export_onnx(ExportOnnxConfig(run=str(wm), out=str(f32), contact_weight=0.0))
+    assert main(["export", "onnx", "--run", str(wm), "--out", str(int8), "--contact-weight", "0", "--quantize", "int8"]) == 0
+    printed = capsys.readouterr().out
+    assert f"wrote {int8} (lwm planner, int8, " in printed and "int8 against PyTorch float32 on 64 test-frame pairs of" in printed
+    assert re.search(r"the same plan \(i\*, j\*\) on \d+ of 64 \(\d+%\); the plan's goal pose moved \d\.\d{3} m on average "
+                     r"\(at most 0\.100 m allowed\)", printed)
+    assert main(["eval", "wm", "--checkpoint", str(wm), "--dataset", str(data), "--out", str(tmp_path / "wm.json")]) == 0
+    want = json.loads((tmp_path / "wm.json").read_text())
+    got = evaluate_planner_file(f32, data)
+    # compatibility alone (λ = 0) is what eval wm ranks by: the same samples, the same plans
+    assert got["samples_file"] == want["samples_file"] and got["samples"] == want["metrics"]["samples"]
+    assert got["pe"] == pytest.approx(want["metrics"]["pe"], rel=1e-6)
+    assert got["pe_median"] == pytest.approx(want["metrics"]["pe_median"], rel=1e-6)
+    assert got["oe"] == pytest.approx(want["metrics"]["oe"], rel=1e-6)
+    q = evaluate_planner_file(int8, data)
+    assert (q["precision"], q["samples"], q["contact_weight"]) == ("int8", got["samples"], 0.0)
+    assert np.isfinite(q["pe"]) and q["pe"] > 0
+    bc_file = tmp_path / "bc.onnx"
+    export_onnx(ExportOnnxConfig(run=str(bc), out=str(bc_file), parity_samples=2))
+    with pytest.raises(DeployError, match=r"bc\.onnx: a bc waypoints graph; PE and OE are scored for planner graphs"):
+        evaluate_planner_file(bc_file, data)

@@ -17,16 +17,30 @@ navigator's own path (:func:`lwmnav.eval.navigators.prepare_image`, ``selection_
 ``predict``): the largest difference must be within ``tolerance`` and every planner argmax
 the same, else nothing is written and the error gives the numbers.
 
+``--quantize int8`` (planner graphs) then quantises the checked graph with onnxruntime's
+dynamic quantisation (:func:`quantize_int8`: int8 weights of the graph's MatMuls, uint8
+activations scaled per call). Its scores cannot meet 1e-4, so it is measured instead, on the
+same pairs against the same PyTorch outputs (:func:`plan_agreement`): max and median
+|Δscore|, the share of pairs with PyTorch's plan (i*, j*), and how far in metres the plan's
+goal pose (candidate i* at step j*) moves. Those numbers go into the file's metadata. The
+acceptance rule is on the last of them: nothing is written when the goal pose moves by more
+than ``max_goal_shift_m`` on average, by default half the candidates' median waypoint step
+(:func:`check_int8` says why that and not the share of identical plans).
+
 torch.onnx's TorchScript exporter (``dynamo=False``) is used: it exports the models'
 scaled-dot-product attention and cumulative sums at opset 17 without onnxscript.
 """
 
 from __future__ import annotations
 
+import contextlib
 import io
+import logging
+import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
@@ -37,6 +51,17 @@ from lwmnav.config import ConfigError, field
 from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, fit_image, open_session
 from lwmnav.io import atomic_write_bytes
 
+#: The operators ``--quantize int8`` quantises. Every linear layer of the exported graphs is a
+#: MatMul (torch exports 3-D nn.Linear as MatMul + Add; there is no Gemm, which onnxruntime's
+#: dynamic mode does not quantise anyway). Conv (the ViT patch embedding, the conv encoders)
+#: is left in float32: on tiny-p (initial weights, 1 thread, 16 random image pairs) quantising
+#: it too was 0.9 ms slower (22.3 against 21.5 ms) and moved scores more (max |Δ| 0.036 against
+#: 0.034); per-channel weight scales gained nothing either (0.035, 21.4 ms).
+INT8_OP_TYPES = ("MatMul",)
+#: Parity pairs when ``parity_samples`` is 0: float32 must match on every pair, so a few
+#: suffice; an int8 graph's agreement is a share of plans and a mean shift, which need more.
+DEFAULT_PAIRS = {"none": 8, "int8": 64}
+
 
 @dataclass
 class ExportOnnxConfig:
@@ -44,22 +69,36 @@ class ExportOnnxConfig:
     out: str = field("", help="the .onnx file to write (graph, weights and metadata in one file)")
     dataset: str = field("", help="dataset whose test frames check parity (default: the run's own data.dataset when readable, else seeded random images)")
     contact_weight: float | None = field(None, help="λ baked into an event-head planner's scores (default: the model's own contact_weight; 0: compatibility alone)")
-    parity_samples: int = field(8, help="observation/goal pairs the parity check runs")
-    tolerance: float = field(1e-4, help="largest |ONNX − PyTorch| allowed in any score (planner) or waypoint coordinate (BC, LWM policy)")
+    parity_samples: int = field(0, help="observation/goal pairs the parity check runs (0: 8, or 64 with `quantize` int8, whose agreement numbers are shares and means over them)")
+    tolerance: float = field(1e-4, help="largest |ONNX − PyTorch| allowed in any score (planner) or waypoint coordinate (BC, LWM policy); "
+                                        "with `quantize` int8, of the float32 graph before it is quantised")
+    quantize: Literal["none", "int8"] = field("none", help="int8: write the planner graph with dynamic int8 weights (onnxruntime.quantization; "
+                                                           "LWM world-model runs only), its agreement with PyTorch measured and recorded")
+    max_goal_shift_m: float = field(0.0, help="with `quantize` int8: the largest mean distance (m) between the int8 plan's goal pose and "
+                                              "PyTorch float32's over the parity pairs; above it nothing is written (0: half the "
+                                              "candidates' median waypoint step)")
     opset: int = field(17, help="ONNX opset")
     seed: int = field(0, help="seed of the parity pairs' choice (and of the random images without a dataset)")
 
     def __post_init__(self) -> None:
         if not self.run or not self.out:
             raise ConfigError("`run` and `out` are required: lwmnav export onnx --run RUN_DIR --out FILE.onnx")
-        if self.parity_samples < 1:
-            raise ConfigError(f"`parity_samples` must be ≥ 1. Got {self.parity_samples}")
+        if self.parity_samples < 0:
+            raise ConfigError(f"`parity_samples` must be ≥ 1 (or 0 for the default). Got {self.parity_samples}")
+        if self.quantize not in DEFAULT_PAIRS:
+            raise ConfigError(f"`quantize` must be one of {', '.join(DEFAULT_PAIRS)}. Got {self.quantize!r}")
+        if self.max_goal_shift_m < 0:
+            raise ConfigError(f"`max_goal_shift_m` must be ≥ 0 (0: half the candidates' median step). Got {self.max_goal_shift_m}")
         if not self.tolerance > 0:
             raise ConfigError(f"`tolerance` must be > 0. Got {self.tolerance}")
         if self.opset < 17:
             raise ConfigError(f"`opset` must be ≥ 17 (LayerNormalization). Got {self.opset}")
         if self.contact_weight is not None and self.contact_weight < 0:
             raise ConfigError(f"`contact_weight` must be ≥ 0. Got {self.contact_weight}")
+
+    @property
+    def pairs(self) -> int:
+        return self.parity_samples or DEFAULT_PAIRS[self.quantize]
 
 
 class Normalise(nn.Module):
@@ -321,16 +360,26 @@ def parity_pairs(run: Path, dataset: str, count: int, seed: int, image_size: int
     return pairs, f"{count} seeded random image pairs (no readable dataset)"
 
 
-def check_parity(model_bytes: bytes, exported: Exported, pairs, tolerance: float, where: str) -> dict:
-    """Run the exported graph and the PyTorch reference on every pair; raise DeployError
-    with the numbers unless they agree (|Δ| ≤ tolerance everywhere, the same planner argmax)."""
+def graph_outputs(model_bytes: bytes, pairs, where: str) -> tuple[list[np.ndarray], ExportInfo]:
+    """The exported graph's output on every pair (a token policy's real waypoints only), and its metadata."""
     session, info = open_session(model_bytes, where=where)
-    worst, mismatched = 0.0, []
-    for k, (obs, goal) in enumerate(pairs):
-        size, crop = info.image_size, info.crop_aspect
+    size, crop = info.image_size, info.crop_aspect
+    got = []
+    for obs, goal in pairs:
         outputs = session.run(None, {"observation": fit_image(obs, size, crop), "goal": fit_image(goal, size, crop)})
-        got = outputs[0] if len(outputs) == 1 else outputs[0][: max(1, int(outputs[1][0]))]  # a token policy's real waypoints
-        want = exported.reference(obs, goal)
+        got.append(outputs[0] if len(outputs) == 1 else outputs[0][: max(1, int(outputs[1][0]))])
+    return got, info
+
+
+def check_parity(model_bytes: bytes, exported: Exported, pairs, tolerance: float, where: str,
+                 want: list[np.ndarray] | None = None) -> dict:
+    """Run the exported graph and the PyTorch reference on every pair (``want``: the
+    reference's outputs, when already computed); raise DeployError with the numbers unless
+    they agree (|Δ| ≤ tolerance everywhere, the same planner argmax)."""
+    outputs, info = graph_outputs(model_bytes, pairs, where)
+    references = want if want is not None else [exported.reference(obs, goal) for obs, goal in pairs]
+    worst, mismatched = 0.0, []
+    for k, (got, want) in enumerate(zip(outputs, references, strict=True)):
         if got.shape != want.shape:
             raise DeployError(f"{where}: parity check failed on pair {k}: ONNX output {list(got.shape)} against PyTorch's {list(want.shape)}")
         worst = max(worst, float(np.abs(got.astype(np.float64) - want).max()))
@@ -346,8 +395,107 @@ def check_parity(model_bytes: bytes, exported: Exported, pairs, tolerance: float
             **({"argmax_agree": len(pairs)} if info.kind == "planner" else {})}
 
 
+@contextlib.contextmanager
+def _quiet_root_logger():
+    # quantize_dynamic logs on the root logger: a pre-processing advice, and a warning per uint8
+    # image input it rightly leaves alone.
+    previous = logging.root.manager.disable
+    logging.disable(logging.WARNING)
+    try:
+        yield
+    finally:
+        logging.disable(previous)
+
+
+def quantize_int8(model_bytes: bytes) -> bytes:
+    """The graph with int8 weights in its MatMuls (:data:`INT8_OP_TYPES`), by onnxruntime's
+    dynamic quantisation: symmetric int8 weights, one scale per tensor; uint8 activations
+    whose scale and zero point are computed on every call. Products of two activations
+    (attention's QKᵀ and AV) stay float32 (``MatMulConstBOnly``, onnxruntime's default in this
+    mode, set here so that a change of that default cannot change the files).
+
+    Not pre-processed with ``quant_pre_process``: its symbolic shape inference fails on these
+    graphs' reshapes; with that step skipped, pre-processing changed the median |Δscore| by
+    under 1 % and the time by 0.5 ms in 22 (tiny-p, 1 thread), within the noise."""
+    import onnx
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    with tempfile.TemporaryDirectory() as tmp, _quiet_root_logger():
+        out = Path(tmp) / "int8.onnx"
+        quantize_dynamic(onnx.load_from_string(model_bytes), out, op_types_to_quantize=list(INT8_OP_TYPES),
+                         per_channel=False, reduce_range=False, weight_type=QuantType.QInt8,
+                         extra_options={"MatMulConstBOnly": True})
+        return out.read_bytes()
+
+
+def _cpu_name() -> str:
+    import platform
+
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def plan_agreement(got: list[np.ndarray], want: list[np.ndarray], candidates: np.ndarray) -> dict:
+    """How closely planner scores ``got`` (e.g. the int8 graph's) follow ``want`` (PyTorch
+    float32's), pair by pair: max and median |Δscore| over every score, the pairs whose plan
+    (i*, j*) is the same, and the distance (m) between the two plans' goal poses, the (x, y)
+    of candidate i* at step j*, which a flip moves by anything from a neighbouring step to
+    the other side of the room."""
+    if len(got) != len(want) or not got:
+        raise ValueError(f"plan_agreement needs as many score arrays on each side, at least one. Got {len(got)} and {len(want)}")
+    h = candidates.shape[1]
+    diffs = np.concatenate([np.abs(g.astype(np.float64) - w).ravel() for g, w in zip(got, want)])
+    choices = [(divmod(int(np.argmax(g)), h), divmod(int(np.argmax(w)), h)) for g, w in zip(got, want)]
+    shifts = np.array([float(np.linalg.norm(candidates[a][:2] - candidates[b][:2])) for a, b in choices])
+    same = sum(a == b for a, b in choices)
+    return {"pairs": len(got), "max_abs_diff": float(diffs.max()), "median_abs_diff": float(np.median(diffs)),
+            "argmax_agree": int(same), "argmax_agree_share": same / len(got),
+            "goal_shift_m_mean": float(shifts.mean()), "goal_shift_m_max": float(shifts.max())}
+
+
+def median_step_m(candidates: np.ndarray) -> float:
+    """The candidates' median waypoint step (m): from the robot to the first waypoint, then between waypoints."""
+    xy = np.concatenate([np.zeros_like(candidates[:, :1, :2]), candidates[:, :, :2]], axis=1)
+    return float(np.median(np.linalg.norm(np.diff(xy, axis=1), axis=-1)))
+
+
+def check_int8(model_bytes: bytes, pairs, want: list[np.ndarray], max_goal_shift_m: float, where: str) -> dict:
+    """The int8 graph's :func:`plan_agreement` with PyTorch's outputs ``want`` on ``pairs``;
+    DeployError with every number when the plans' goal poses lie more than
+    ``max_goal_shift_m`` (0: half the candidates' median step) from PyTorch's on average.
+
+    Why the goal-pose shift and not the share of identical plans: candidates overlap, so many
+    (i, j) end within centimetres of each other and score within int8's error of each other.
+    On a tiny LWM trained 3 000 steps on synthetic data (0.2 m steps, 64 test-frame pairs) int8
+    kept float32's exact (i*, j*) on only 48 % of the pairs, yet its goal poses lay 0.045 m
+    from float32's on average (0.34 m at most); after 300 steps, 73 % and 0.008 m. A floor on
+    the share would refuse such files for flips that move the goal by less than a step. Half a
+    step on average means the int8 goal lies nearer float32's than the next waypoint along
+    the path does: under the resolution at which the candidate set can state a goal at all.
+    A quantisation that breaks the scores moves the goal by metres and is refused."""
+    got, info = graph_outputs(model_bytes, pairs, where)
+    agreement = plan_agreement(got, want, info.candidates)
+    step = median_step_m(info.candidates)
+    limit = max_goal_shift_m or step / 2
+    if agreement["goal_shift_m_mean"] > limit:
+        a = agreement
+        why = "" if max_goal_shift_m else f" (half the candidates' median step of {step:.3f} m)"
+        raise DeployError(
+            f"{where}: int8 graph refused: its plan's goal pose lies {a['goal_shift_m_mean']:.3f} m from PyTorch float32's on average "
+            f"(up to {a['goal_shift_m_max']:.3f} m) over {a['pairs']} pairs, more than `max_goal_shift_m` {limit:.3f} m{why}; the same "
+            f"plan (i*, j*) on {a['argmax_agree']} of {a['pairs']}, max |int8 − PyTorch| score {a['max_abs_diff']:.3g}, median "
+            f"{a['median_abs_diff']:.2g}. Export it in float32 (no --quantize), or accept these numbers with a larger --max-goal-shift-m")
+    return {**agreement, "max_goal_shift_m": limit, "median_step_m": step, "measured_on": _cpu_name()}
+
+
 def export_onnx(cfg: ExportOnnxConfig) -> dict:
-    """Export ``cfg.run`` to ``cfg.out`` after the parity check; → what was written and measured."""
+    """Export ``cfg.run`` to ``cfg.out`` after the parity check (and, quantised, its agreement
+    check); → what was written and measured."""
     import dataclasses
 
     try:
@@ -357,14 +505,31 @@ def export_onnx(cfg: ExportOnnxConfig) -> dict:
         raise DeployError(f"`export onnx` needs the onnx and onnxruntime packages ({exc}): pip install onnx onnxruntime") from None
     run, out = Path(cfg.run), Path(cfg.out)
     exported = exportable(run, cfg.contact_weight)
+    if cfg.quantize != "none" and exported.info.kind != "planner":
+        raise ConfigError(f"`quantize {cfg.quantize}` is for LWM world-model runs (planner graphs); {run} is a {exported.info.model} "
+                          f"run, whose waypoints have no plan agreement to check the quantised graph by")
     raw = to_onnx(exported.graph, exported.info.image_size, cfg.opset)
-    pairs, source = parity_pairs(run, cfg.dataset, cfg.parity_samples, cfg.seed, exported.info.image_size)
-    parity = check_parity(with_metadata(raw, exported.info), exported, pairs, cfg.tolerance, str(out))
+    pairs, source = parity_pairs(run, cfg.dataset, cfg.pairs, cfg.seed, exported.info.image_size)
+    want = [exported.reference(obs, goal) for obs, goal in pairs]
+    parity = check_parity(with_metadata(raw, exported.info), exported, pairs, cfg.tolerance, str(out), want=want)
     info = dataclasses.replace(exported.info, parity={**parity, "inputs": source})
-    data = with_metadata(raw, info)
+    graph = raw
+    if cfg.quantize == "int8":
+        import onnxruntime
+
+        graph = quantize_int8(raw)
+        recipe = {"method": "onnxruntime.quantization.quantize_dynamic", "onnxruntime": onnxruntime.__version__,
+                  "op_types": list(INT8_OP_TYPES), "weights": "int8, symmetric, one scale per tensor",
+                  "activations": "uint8, scale and zero point computed per call"}
+        info = dataclasses.replace(info, precision="int8", format=2, quantization=recipe)
+        agreement = check_int8(with_metadata(graph, info), pairs, want, cfg.max_goal_shift_m, str(out))
+        info = dataclasses.replace(info, quantization={**recipe, "agreement": {**agreement, "inputs": source}})
+    data = with_metadata(graph, info)
     atomic_write_bytes(out, data)
-    return {"out": str(out), "kind": info.kind, "model": info.model, "bytes": len(data), "parity": info.parity}
+    return {"out": str(out), "kind": info.kind, "model": info.model, "bytes": len(data), "parity": info.parity,
+            "precision": info.precision, **({"agreement": info.quantization["agreement"]} if info.quantization else {})}
 
 
-__all__ = ["ExportOnnxConfig", "PlannerGraph", "TokenPolicyGraph", "WaypointGraph", "check_parity", "export_onnx", "exportable", "parity_pairs",
+__all__ = ["DEFAULT_PAIRS", "INT8_OP_TYPES", "ExportOnnxConfig", "PlannerGraph", "TokenPolicyGraph", "WaypointGraph", "check_int8",
+           "check_parity", "export_onnx", "exportable", "graph_outputs", "median_step_m", "parity_pairs", "plan_agreement", "quantize_int8",
            "to_onnx", "with_metadata"]

@@ -17,6 +17,12 @@ and crop, and a planner's candidate set. The graph takes the two images as uint8
 [S, S, 3] and normalises them itself; here they are only centre-cropped and resized, exactly
 as :func:`lwmnav.data.loader.fit_image` prepares training frames.
 
+A file from ``lwmnav export onnx --quantize int8`` holds the planner graph with its matrix
+weights in int8 (onnxruntime's dynamic quantisation): ``precision`` "int8" in its metadata,
+which :attr:`OnnxNavigator.precision` reports, and the agreement with PyTorch float32 that the
+export measured under ``quantization``. Such files are metadata format 2, so that an lwmnav
+that knows only format 1 refuses them instead of taking them for float32.
+
 Two kinds of graph:
 
 * ``planner`` (the LWM world model): selection scores [M, H] of the fixed candidate set, the
@@ -39,9 +45,12 @@ from lwmnav.errors import LwmnavError
 from lwmnav.images import check_image, crop_and_resize
 
 METADATA_KEY = "lwmnav"
-#: Version of the metadata layout; a file of a newer version is refused, not misread.
-FORMAT_VERSION = 1
+#: Newest metadata layout this lwmnav reads; a file of a newer one is refused, not misread.
+#: 1: float32 graphs. 2: quantised graphs (``precision``, ``quantization``); float32 files are
+#: still written as 1, so that older runtimes keep reading them.
+FORMAT_VERSION = 2
 KINDS = ("planner", "waypoints")
+PRECISIONS = ("float32", "int8")
 INPUT_NAMES = ("observation", "goal")
 #: What each kind of graph returns; a waypoints graph of the LWM token policy also says how many
 #: of its waypoints are real (``length`` [1]), the rest repeating the last one.
@@ -67,8 +76,10 @@ class ExportInfo:
     candidates: np.ndarray | None = None  # planner: [M, H, 3] metres/radians, float32 values
     contact_weight: float | None = None  # planner with an event head: λ baked into its scores
     source: str = ""  # the run folder it was exported from
-    parity: dict[str, Any] = field(default_factory=dict)  # what the export's parity check measured
-    format: int = FORMAT_VERSION
+    parity: dict[str, Any] = field(default_factory=dict)  # what the export's parity check of the float32 graph measured
+    precision: str = "float32"  # float32 | int8: the graph's matrix weights
+    quantization: dict[str, Any] = field(default_factory=dict)  # int8: how it was quantised and its measured agreement with PyTorch
+    format: int = 1  # 2 for quantised graphs (see FORMAT_VERSION)
 
     def to_json(self) -> str:
         data = asdict(self)
@@ -97,6 +108,11 @@ class ExportInfo:
         crop = data["crop_aspect"]
         if crop is not None and not (isinstance(crop, (int, float)) and crop > 0):
             raise DeployError(f"{where}: metadata field `crop_aspect` must be null or a positive number. Got {crop!r}")
+        precision = data.get("precision", "float32")
+        if precision not in PRECISIONS:
+            raise DeployError(f"{where}: metadata field `precision` must be one of {list(PRECISIONS)}. Got {precision!r}")
+        if precision != "float32" and version < 2:
+            raise DeployError(f"{where}: metadata format {version} with `precision` {precision}; quantised graphs are format 2")
         candidates = data.get("candidates")
         if data["kind"] == "planner":
             try:
@@ -111,7 +127,8 @@ class ExportInfo:
             kind=data["kind"], model=str(data["model"]), image_size=size, crop_aspect=None if crop is None else float(crop),
             mean=tuple(data["mean"]), std=tuple(data["std"]), action_scale=float(data["action_scale"]),
             candidates=candidates, contact_weight=data.get("contact_weight"), source=str(data.get("source", "")),
-            parity=dict(data.get("parity") or {}), format=version,
+            parity=dict(data.get("parity") or {}), precision=precision, quantization=dict(data.get("quantization") or {}),
+            format=version,
         )
 
 
@@ -198,7 +215,9 @@ class OnnxNavigator:
 
     ``intra_op_threads``: onnxruntime's threads for one call (None: one per physical core).
     :attr:`last_scores` keeps a planner's latest selection scores [M, H] and
-    :attr:`last_choice` its (i*, j*).
+    :attr:`last_choice` its (i*, j*). :attr:`precision` is "int8" for a file from
+    ``export onnx --quantize int8`` (its measured agreement with float32 in
+    ``info.quantization["agreement"]``), else "float32".
     """
 
     privileged = False
@@ -213,6 +232,14 @@ class OnnxNavigator:
     @property
     def image_size(self) -> int:
         return self.info.image_size
+
+    @property
+    def precision(self) -> str:
+        return self.info.precision
+
+    @property
+    def quantized(self) -> bool:
+        return self.info.precision != "float32"
 
     def prepare(self, image: np.ndarray, what: str = "image") -> np.ndarray:
         """A camera image as the graph takes it: uint8 [S, S, 3]."""
@@ -239,4 +266,4 @@ class OnnxNavigator:
         return self.info.candidates[i, : j + 1].astype(np.float64)
 
 
-__all__ = ["DeployError", "ExportInfo", "OnnxNavigator", "check_image", "fit_image", "open_session", "session_options"]
+__all__ = ["DeployError", "ExportInfo", "FORMAT_VERSION", "OnnxNavigator", "PRECISIONS", "check_image", "fit_image", "open_session", "session_options"]

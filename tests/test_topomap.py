@@ -104,8 +104,20 @@ def test_retrieval_bounds_the_pairs_the_world_model_scores():
     scorer = TruePoseScorer()
     topomap = build_map(two_corridors(), scorer, MapConfig(retrieve=2, min_gap_nodes=2))
     n = len(topomap)
-    assert topomap.meta["shortcut_proposals"] <= 2 * n
-    assert scorer.pairs_scored == 2 * topomap.meta["shortcut_proposals"]  # both directions, nothing else
+    proposals = topomap.meta["shortcut_proposals"]
+    assert proposals <= 2 * n
+    # Both directions of every proposal, and of at most two neighbour pairs of each: linear in n.
+    assert 2 * proposals <= scorer.pairs_scored <= 6 * proposals
+
+
+def test_a_lone_matching_view_makes_no_shortcut_without_sequence_support():
+    """C glances along A's heading at one node only (x = 4.8), then turns north, away from A."""
+    trs = [traversal("A", [(0, 0), (10, 0)]), traversal("C", [(4.8, 0.0), (5.0, 0.0), (5.0, 3.0)])]
+    alone = build_map(trs, TruePoseScorer(), MapConfig(retrieve=40, max_residual_m=0.25, support_residual_m=0.0))
+    pairs = {tuple(sorted(p)) for p in alone.edges[alone.kinds == SHORTCUT].tolist()}
+    assert len(pairs) == 1 and np.allclose(sorted(alone.poses[list(pairs.pop()), 0]), [4.8, 5.0])
+    supported = build_map(trs, TruePoseScorer(), MapConfig(retrieve=40, max_residual_m=0.25, support_residual_m=0.3))
+    assert supported.shortcut_count == 0
 
 
 def test_without_odometry_nodes_are_every_nth_keyframe_and_lengths_are_estimated():

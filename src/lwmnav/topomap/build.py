@@ -8,10 +8,14 @@
    coarse colour layout; the retrieval step of place recognition, which keeps the pairs the
    world model scores linear in the map's size) are scored by the world model in both
    directions. A pair becomes two shortcut edges when both directions put the other view
-   within ``max_residual_m`` of reach, their two length estimates agree within
-   ``max_length_mismatch_m`` and, where both poses are in one odometry frame (one traversal,
-   or ``shared_frame``), the odometry's straight-line distance is no longer than the
-   estimate plus that tolerance. Pairs within ``min_gap_nodes`` of each other on one
+   within ``max_residual_m`` of reach, the next (or the previous) nodes of both traversals
+   are within ``support_residual_m`` of each other both ways too (sequence support), their two
+   length estimates agree within ``max_length_mismatch_m`` and, where both poses are in one
+   odometry frame (one traversal, or ``shared_frame``), the odometry's straight-line distance
+   is no longer than the estimate plus that tolerance. Measured on the demo's world model in
+   two held-out worlds (3525 proposals, 19 % of them true: within 1.5 m and in line of
+   sight): a residual of 0.3 m alone keeps 569 at 54 % precision, 0.15 m with sequence
+   support 116 at 98 %. Pairs within ``min_gap_nodes`` of each other on one
    traversal are joined already and are skipped.
 """
 
@@ -40,7 +44,9 @@ class MapConfig:
     node_every: int = field(5, help="without odometry: a node every this many keyframes")
     retrieve: int = field(8, help="shortcut partners per node, retrieved by image similarity, that the world model scores")
     min_gap_nodes: int = field(3, help="a shortcut within one traversal skips at least this many nodes")
-    max_residual_m: float = field(0.3, help="a shortcut needs each view within this distance of the other's reach, both ways")
+    max_residual_m: float = field(0.15, help="a shortcut needs each view within this distance of the other's reach, both ways")
+    support_residual_m: float = field(0.3, help="and the next or the previous nodes of both traversals within this, both ways "
+                                     "(sequence support; 0: not required)")
     max_length_mismatch_m: float = field(0.5, help="tolerance between the two directions' length estimates, and against odometry")
     loc_candidates: int = field(8, help="candidates of the short set that place scores use")
     loc_steps: int = field(4, help="steps of the short set that place scores use")
@@ -52,6 +58,8 @@ class MapConfig:
         for name in ("node_spacing_m", "max_residual_m", "max_length_mismatch_m"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
+        if self.support_residual_m < 0:
+            raise ConfigError(f"`support_residual_m` must be ≥ 0 (0: no sequence support). Got {self.support_residual_m}")
 
 
 @dataclass
@@ -160,7 +168,11 @@ def build_map(traversals: Sequence[Traversal], scorer: PlaceScorer, cfg: MapConf
         vs = np.array([p[1] for p in proposals])
         forward = scorer.compare(prepared[us], prepared[vs])
         backward = scorer.compare(prepared[vs], prepared[us])
+        supported = _sequence_support(us, vs, trav_a, prepared, scorer, cfg.support_residual_m,
+                                      np.maximum(forward.residual_m, backward.residual_m) <= cfg.max_residual_m)
         for idx, (u, v) in enumerate(proposals):
+            if not supported[idx]:
+                continue
             r_f, r_b = forward.residual_m[idx], backward.residual_m[idx]
             l_f, l_b = forward.length_m[idx], backward.length_m[idx]
             if r_f > cfg.max_residual_m or r_b > cfg.max_residual_m or abs(l_f - l_b) > cfg.max_length_mismatch_m:
@@ -187,6 +199,33 @@ def build_map(traversals: Sequence[Traversal], scorer: PlaceScorer, cfg: MapConf
     }
     return TopoMap(images_a, trav_a, keyf_a, poses_a, np.array(edges, dtype=np.int64).reshape(-1, 2), np.array(lengths),
                    np.array(kinds, dtype=np.int64), info)
+
+
+def _sequence_support(us: np.ndarray, vs: np.ndarray, traversal: np.ndarray, prepared, scorer: PlaceScorer, limit_m: float,
+                      candidates: np.ndarray) -> np.ndarray:
+    """Which of the pairs (us, vs) that pass their own check (``candidates``) also have their
+    next nodes, or their previous nodes, on both traversals within ``limit_m`` of each other
+    both ways: a revisited place is a stretch of matching views, not one lucky match (as
+    SeqSLAM matches sequences). ``limit_m`` 0: every candidate is supported."""
+    if not limit_m:
+        return candidates.copy()
+    n = len(traversal)
+    supported = np.zeros(len(us), dtype=bool)
+    idx = np.flatnonzero(candidates)
+    if not len(idx):
+        return supported
+    for step in (1, -1):
+        a, b = us[idx] + step, vs[idx] + step
+        inside = (a >= 0) & (a < n) & (b >= 0) & (b < n)
+        a, b = np.clip(a, 0, n - 1), np.clip(b, 0, n - 1)
+        inside &= (traversal[a] == traversal[us[idx]]) & (traversal[b] == traversal[vs[idx]]) & (a != b)
+        if not inside.any():
+            continue
+        forward = scorer.compare(prepared[a[inside]], prepared[b[inside]])
+        backward = scorer.compare(prepared[b[inside]], prepared[a[inside]])
+        ok = np.maximum(forward.residual_m, backward.residual_m) <= limit_m
+        supported[idx[inside][ok]] = True
+    return supported
 
 
 def read_traversals(data: str | Path, names: Sequence[str], size: int, crop_aspect: float | None) -> list[Traversal]:

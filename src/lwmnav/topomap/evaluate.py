@@ -48,6 +48,8 @@ class TopomapEvalConfig:
     traversal_m: float = field(150.0, help="length (m) of each prior traversal")
     traversal_seed: int = field(0, help="seed of the prior traversals")
     route_spacing_m: float = field(2.0, help="route:SPEC navigators: a privileged subgoal image every this many metres")
+    goal_candidates: int = field(16, help="candidates of the place scores that locate the goal's node (once per episode)")
+    goal_steps: int = field(16, help="steps of those candidates (the whole horizon: the goal may be metres from any node)")
     map: MapConfig = field(default_factory=MapConfig, help="how the maps are built")
     navigation: TopoNavConfig = field(default_factory=TopoNavConfig, help="the topological navigator")
 
@@ -208,9 +210,11 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
             scorer = WorldModelPlaceScorer(model, run.candidates().sequences, run.crop_aspect, cfg.topomap.map.loc_candidates,
                                            cfg.topomap.map.loc_steps, device=cfg.device)
             topo_runs.setdefault(s.spec, (scorer, run.crop_aspect))
+            goal_scorer = WorldModelPlaceScorer(model, run.candidates().sequences, run.crop_aspect, cfg.topomap.goal_candidates,
+                                                cfg.topomap.goal_steps, device=cfg.device)
             local = PlannerNavigator(model, run.candidates(), cfg.device, run.crop_aspect)
             nav_cfg = dataclasses.replace(cfg.topomap.navigation, shortcuts=s.shortcuts)
-            navigators[s.name] = TopologicalNavigator(local, topo_runs[s.spec][0], nav_cfg)
+            navigators[s.name] = TopologicalNavigator(local, topo_runs[s.spec][0], nav_cfg, goal_scorer=goal_scorer)
         else:
             name, nav = build_navigator(s.spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision)
             s.name = s.name or (f"{name} + route handover (privileged)" if s.kind == "route" else name)

@@ -47,9 +47,13 @@ class Localiser:
     """Windowed localisation with a global fallback; ``prepared_nodes`` are the map's images
     as ``scorer.prepare`` returns them (prepared once per map)."""
 
-    def __init__(self, topomap: TopoMap, scorer: PlaceScorer, cfg: LocaliseConfig | None = None, prepared_nodes=None):
+    def __init__(self, topomap: TopoMap, scorer: PlaceScorer, cfg: LocaliseConfig | None = None, prepared_nodes=None,
+                 goal_scorer: PlaceScorer | None = None):
         self.map = topomap
         self.scorer = scorer
+        # The goal is located once per task: a scorer with longer reach (more candidates, more
+        # steps) finds the node it can be reached from even when no node sits right at it.
+        self.goal_scorer = goal_scorer or scorer
         self.cfg = cfg or LocaliseConfig()
         self.nodes = prepared_nodes if prepared_nodes is not None else scorer.prepare(topomap.images)
         self.windows = topomap.hop_neighbourhood(self.cfg.window_hops)
@@ -64,6 +68,11 @@ class Localiser:
         """Place scores of the prepared ``view`` [1, …] towards ``candidates`` (node ids)."""
         obs = view[np.zeros(len(candidates), dtype=np.int64)]
         return self.scorer.compare(obs, self.nodes[candidates])
+
+    def _goal_nodes(self):
+        if getattr(self, "_goal_prepared", None) is None:
+            self._goal_prepared = self.goal_scorer.prepare(self.map.images)
+        return self._goal_prepared
 
     def step(self, image: np.ndarray) -> Estimate:
         view = self.scorer.prepare(np.asarray(image)[None])
@@ -84,8 +93,9 @@ class Localiser:
     def locate_goal(self, image: np.ndarray) -> tuple[int, float]:
         """The node from which the goal view is nearest in reach (score node → goal over the
         whole map): (node, residual)."""
-        goal = self.scorer.prepare(np.asarray(image)[None])
-        scores = self.scorer.compare(self.nodes, goal[np.zeros(len(self.map), dtype=np.int64)])
+        goal = self.goal_scorer.prepare(np.asarray(image)[None])
+        nodes = self.nodes if self.goal_scorer is self.scorer else self._goal_nodes()
+        scores = self.goal_scorer.compare(nodes, goal[np.zeros(len(self.map), dtype=np.int64)])
         best = int(np.argmin(scores.residual_m))
         return best, float(scores.residual_m[best])
 

@@ -68,9 +68,11 @@ class TopoStep:
 class TopologicalNavigator(Navigator):
     """Localise on a map, follow its shortest route with a local navigator (module docstring)."""
 
-    def __init__(self, local: Navigator, scorer: PlaceScorer, cfg: TopoNavConfig | None = None, topomap: TopoMap | None = None):
+    def __init__(self, local: Navigator, scorer: PlaceScorer, cfg: TopoNavConfig | None = None, topomap: TopoMap | None = None,
+                 goal_scorer: PlaceScorer | None = None):
         self.local = local
         self.scorer = scorer
+        self.goal_scorer = goal_scorer
         self.cfg = cfg or TopoNavConfig()
         self.map: TopoMap | None = None
         self.history: list[TopoStep] = []
@@ -81,7 +83,7 @@ class TopologicalNavigator(Navigator):
     def set_map(self, topomap: TopoMap) -> None:
         """Use ``topomap`` from the next :meth:`reset` on (its images are prepared once here)."""
         self.map = topomap if self.cfg.shortcuts else topomap.without_shortcuts()
-        self.localiser = Localiser(self.map, self.scorer, self.cfg.localise)
+        self.localiser = Localiser(self.map, self.scorer, self.cfg.localise, goal_scorer=self.goal_scorer)
 
     def reset(self, goal_image: np.ndarray) -> None:
         if self.map is None:

@@ -15,6 +15,7 @@ from lwmnav.topomap.graph import SEQUENTIAL, SHORTCUT, MapError, TopoMap
 from lwmnav.topomap.localise import LocaliseConfig, Localiser
 from lwmnav.topomap.navigator import GOAL, TopologicalNavigator, TopoNavConfig
 from lwmnav.topomap.scoring import PairScores, short_candidates
+from test_wm_cli import TINY  # the tiny world model every command test trains
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -305,12 +306,6 @@ def test_short_candidates_are_spread_and_cut():
 # The commands, with a tiny trained world model
 
 
-TINY = [
-    "--model.encoder.image-size", "32", "--model.encoder.width", "32", "--model.encoder.depth", "1", "--model.encoder.heads", "2",
-    "--model.width", "32", "--model.heads", "2", "--model.ffn", "64", "--model.horizon", "8",
-    "--model.predictor-layers", "1", "--model.discriminator-layers", "1", "--model.action-hidden", "32",
-    "--data.counterfactuals", "3", "--train.batch-size", "8", "--train.workers", "0",
-]
 
 
 @pytest.fixture(scope="module")
@@ -363,3 +358,31 @@ def test_eval_nav_topomap_mode_runs_every_kind_of_navigator(wm_run, tmp_path):
     assert all(r["subgoals"] == 0 for r in result["records"] if r["navigator"] != "route")
     assert result["maps"][0]["nodes"] >= 10 and "geodesic_progress" in result["metrics"]["topo"]
     assert "Long-range navigation" in (out / "nav.md").read_text()
+
+
+def test_odometry_following_drives_the_recorded_path_on_a_traversal_and_images_elsewhere():
+    topomap = build_map(two_corridors(), TruePoseScorer(), MapConfig(retrieve=40, min_gap_nodes=2))
+    local = RecordingNavigator()
+    nav = TopologicalNavigator(local, TruePoseScorer(), TopoNavConfig(lookahead=2, follow="odometry", final_m=1.5), topomap)
+    nav.reset(pose_image((9.4, 0.0, 0.0)))
+    waypoints = nav.act(pose_image((3.0, 0.0, 0.0)))  # at A's node x = 3: the next two hops are A's own edges
+    np.testing.assert_allclose(waypoints[:, 0], 0.2 * np.arange(1, 11), atol=1e-6)
+    np.testing.assert_allclose(waypoints[:, 1:], 0.0, atol=1e-6)
+    # At B's last node the route's first hop is the shortcut onto A: the local navigator drives.
+    turn = TopologicalNavigator(RecordingNavigator(), TruePoseScorer(), TopoNavConfig(lookahead=2, follow="odometry", final_m=0.5), topomap)
+    turn.reset(pose_image((9.9, 0.0, 0.0)))
+    out = turn.act(pose_image((8.0, 0.05, 0.0)))
+    route = turn._route
+    assert topomap.traversal[route[0]] == 1 and topomap.traversal[route[1]] == 0
+    np.testing.assert_allclose(out, [[0.2, 0.0, 0.0]])
+    np.testing.assert_allclose(turn.local.goals[-1][:2], topomap.poses[route[2], :2])
+
+
+def test_a_lost_robot_searches_the_whole_map_every_few_steps_only():
+    topomap = corridor_map()
+    loc = Localiser(topomap, TruePoseScorer(), LocaliseConfig(window_hops=1, lost_steps=1, lost_residual_m=0.8,
+                                                                found_residual_m=0.4, global_every=3))
+    loc.step(pose_image((5.0, 0.0, 0.0)))
+    nowhere = pose_image((5.0, 0.0, math.pi))  # facing the other way: no node matches
+    searches = [loc.step(nowhere).global_search for _ in range(7)]
+    assert searches == [False, True, False, False, True, False, False]

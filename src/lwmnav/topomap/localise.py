@@ -3,9 +3,10 @@
 Each step the current view is scored against the nodes within ``window_hops`` edges of the
 last estimate (either direction), as ViNT searches a window of its topomap; the best one is
 the new estimate. When its residual stays above ``lost_residual_m`` for ``lost_steps``
-steps in a row the robot is lost and the whole map is searched, every step, until a node
-comes within ``found_residual_m`` (below the lost threshold: hysteresis, so one good score
-does not end a search that one bad score started). The first step searches the whole map.
+steps in a row the robot is lost and the whole map is searched, every ``global_every``-th
+step (a windowed search around the latest guess in between), until a node comes within
+``found_residual_m`` (below the lost threshold: hysteresis, so one good score does not end a
+search that one bad score started). The first step searches the whole map.
 """
 
 from __future__ import annotations
@@ -26,10 +27,13 @@ class LocaliseConfig:
     lost_residual_m: float = field(0.8, help="a windowed best residual above this counts towards being lost")
     lost_steps: int = field(3, help="consecutive such steps before the whole map is searched")
     found_residual_m: float = field(0.4, help="a global search ends once a node's residual is below this")
+    global_every: int = field(4, help="while lost, the whole map is searched every this many steps (the others search the "
+                              "window): a global search over 500 nodes takes about a second, four control steps")
 
     def __post_init__(self) -> None:
-        if self.window_hops < 0 or self.lost_steps < 1:
-            raise ConfigError(f"need `window_hops` ≥ 0 and `lost_steps` ≥ 1. Got {self.window_hops}, {self.lost_steps}")
+        if self.window_hops < 0 or self.lost_steps < 1 or self.global_every < 1:
+            raise ConfigError(f"need `window_hops` ≥ 0, `lost_steps` ≥ 1 and `global_every` ≥ 1. "
+                              f"Got {self.window_hops}, {self.lost_steps}, {self.global_every}")
         if not 0 < self.found_residual_m <= self.lost_residual_m:
             raise ConfigError("need 0 < `found_residual_m` ≤ `lost_residual_m` (hysteresis). "
                               f"Got {self.found_residual_m}, {self.lost_residual_m}")
@@ -63,6 +67,7 @@ class Localiser:
         self.node: int | None = None
         self.lost = True  # nothing known yet: the first step searches the whole map
         self._bad_steps = 0
+        self._lost_steps = 0  # steps since the last global search while lost
 
     def scores_for(self, view, candidates: np.ndarray):
         """Place scores of the prepared ``view`` [1, …] towards ``candidates`` (node ids)."""
@@ -76,13 +81,14 @@ class Localiser:
 
     def step(self, image: np.ndarray) -> Estimate:
         view = self.scorer.prepare(np.asarray(image)[None])
-        global_search = self.lost or self.node is None
+        global_search = self.node is None or (self.lost and self._lost_steps % self.cfg.global_every == 0)
+        self._lost_steps = self._lost_steps + 1 if self.lost else 0
         candidates = np.arange(len(self.map)) if global_search else self.windows[self.node]
         scores = self.scores_for(view, candidates)
         best = int(np.argmin(scores.residual_m))
         node, residual = int(candidates[best]), float(scores.residual_m[best])
         self.node = node
-        if global_search:
+        if global_search or self.lost:
             self.lost = residual > self.cfg.found_residual_m
             self._bad_steps = 0
         else:

@@ -360,24 +360,6 @@ def test_eval_nav_topomap_mode_runs_every_kind_of_navigator(wm_run, tmp_path):
     assert "Long-range navigation" in (out / "nav.md").read_text()
 
 
-def test_odometry_following_drives_the_recorded_path_on_a_traversal_and_images_elsewhere():
-    topomap = build_map(two_corridors(), TruePoseScorer(), MapConfig(retrieve=40, min_gap_nodes=2))
-    local = RecordingNavigator()
-    nav = TopologicalNavigator(local, TruePoseScorer(), TopoNavConfig(lookahead=2, follow="odometry", final_m=1.5), topomap)
-    nav.reset(pose_image((9.4, 0.0, 0.0)))
-    waypoints = nav.act(pose_image((3.0, 0.0, 0.0)))  # at A's node x = 3: the next two hops are A's own edges
-    np.testing.assert_allclose(waypoints[:, 0], 0.2 * np.arange(1, 11), atol=1e-6)
-    np.testing.assert_allclose(waypoints[:, 1:], 0.0, atol=1e-6)
-    # At B's last node the route's first hop is the shortcut onto A: the local navigator drives.
-    turn = TopologicalNavigator(RecordingNavigator(), TruePoseScorer(), TopoNavConfig(lookahead=2, follow="odometry", final_m=0.5), topomap)
-    turn.reset(pose_image((9.9, 0.0, 0.0)))
-    out = turn.act(pose_image((8.0, 0.05, 0.0)))
-    route = turn._route
-    assert topomap.traversal[route[0]] == 1 and topomap.traversal[route[1]] == 0
-    np.testing.assert_allclose(out, [[0.2, 0.0, 0.0]])
-    np.testing.assert_allclose(turn.local.goals[-1][:2], topomap.poses[route[2], :2])
-
-
 def test_a_lost_robot_searches_the_whole_map_every_few_steps_only():
     topomap = corridor_map()
     loc = Localiser(topomap, TruePoseScorer(), LocaliseConfig(window_hops=1, lost_steps=1, lost_residual_m=0.8,

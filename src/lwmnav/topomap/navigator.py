@@ -9,9 +9,7 @@
 and the shortest route from every node to it (one Dijkstra run). :meth:`act` localises the
 view (:class:`lwmnav.topomap.localise.Localiser`), takes the node ``lookahead`` hops ahead on
 the route from there and hands its image to the local navigator (any :class:`Navigator`: LWM
-planner, policy, BC), or, with ``follow: odometry`` and where the next hops are the
-traversal's own edges, drives the path recorded between them (teach and repeat, in the
-localised node's frame). Leaving the route needs no special case: the route is read afresh
+planner, policy, BC). Leaving the route needs no special case: the route is read afresh
 from wherever the robot localises, and a step whose node is not on the previous route counts
 as a re-plan. Once the goal's node is within ``lookahead`` hops (or ``final_m`` of route) the
 goal image itself goes to the local navigator, and stays there until the route back to it
@@ -25,15 +23,13 @@ afterwards to score localisation against the true poses.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
-from lwmnav.actions import to_robot_frame
 from lwmnav.config import ConfigError, field
 from lwmnav.eval.navigators import Navigator
 from lwmnav.images import check_image
-from lwmnav.topomap.graph import SEQUENTIAL, RouteTree, TopoMap
+from lwmnav.topomap.graph import RouteTree, TopoMap
 from lwmnav.topomap.localise import LocaliseConfig, Localiser
 from lwmnav.topomap.scoring import PlaceScorer
 
@@ -46,18 +42,11 @@ class TopoNavConfig:
     final_m: float = field(2.0, help="within this much route of the goal's node, the goal image is the subgoal")
     release_m: float = field(4.0, help="the goal image stays the subgoal until the route to the goal's node exceeds this")
     shortcuts: bool = field(True, help="route over shortcut edges (false: a single-path topomap, as NoMaD)")
-    follow: Literal["image", "odometry"] = field("image", help="image: the next node's image goes to the local navigator; "
-                                                 "odometry: along a traversal's own edges, drive its recorded path (teach and repeat)")
-    spacing_m: float = field(0.2, help="odometry following: waypoint spacing (m) along the recorded path")
     localise: LocaliseConfig = field(default_factory=LocaliseConfig, help="localisation")
 
     def __post_init__(self) -> None:
         if self.lookahead < 1:
             raise ConfigError(f"`lookahead` must be ≥ 1. Got {self.lookahead}")
-        if self.follow not in ("image", "odometry"):
-            raise ConfigError(f"`follow` must be image or odometry. Got {self.follow!r}")
-        if self.spacing_m <= 0:
-            raise ConfigError(f"`spacing_m` must be > 0. Got {self.spacing_m}")
         if not 0 <= self.final_m <= self.release_m:
             raise ConfigError(f"need 0 ≤ `final_m` ≤ `release_m`. Got {self.final_m}, {self.release_m}")
 
@@ -95,7 +84,6 @@ class TopologicalNavigator(Navigator):
         """Use ``topomap`` from the next :meth:`reset` on (its images are prepared once here)."""
         self.map = topomap if self.cfg.shortcuts else topomap.without_shortcuts()
         self.localiser = Localiser(self.map, self.scorer, self.cfg.localise, goal_scorer=self.goal_scorer)
-        self._sequential = {(u, v) for (u, v), kind in zip(self.map.edges.tolist(), self.map.kinds.tolist()) if kind == SEQUENTIAL}
 
     def reset(self, goal_image: np.ndarray) -> None:
         if self.map is None:
@@ -131,31 +119,7 @@ class TopologicalNavigator(Navigator):
             self._subgoal = subgoal
         self.history.append(TopoStep(estimate.node, estimate.residual_m, estimate.lost, estimate.global_search, estimate.searched,
                                      subgoal, float(self.tree.distance[estimate.node]), replanned))
-        recorded = self._recorded_path(estimate.node) if self.cfg.follow == "odometry" and subgoal != GOAL else None
-        return recorded if recorded is not None else self.local.act(image)
-
-    def _recorded_path(self, node: int) -> np.ndarray | None:
-        """Teach and repeat: when the route's next ``lookahead`` hops from ``node`` are the
-        traversal's own edges with odometry, its recorded path to there in ``node``'s frame,
-        as waypoints every ``spacing_m`` (None otherwise: the local navigator drives)."""
-        route = self._route
-        if route is None or route[0] != node or len(route) <= self.cfg.lookahead:
-            return None
-        hops = route[: self.cfg.lookahead + 1]
-        if any((u, v) not in self._sequential for u, v in zip(hops[:-1], hops[1:])):
-            return None
-        poses = self.map.poses[hops]
-        if not np.isfinite(poses).all():
-            return None
-        local = to_robot_frame(poses[0, :2], float(poses[0, 2]), poses[1:, :2], poses[1:, 2])
-        points = np.vstack([[0.0, 0.0], local[:, :2]])
-        travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
-        s = np.arange(self.cfg.spacing_m, travelled[-1] + 1e-9, self.cfg.spacing_m)
-        if len(s) == 0:
-            return None
-        xy = np.stack([np.interp(s, travelled, points[:, 0]), np.interp(s, travelled, points[:, 1])], axis=1)
-        delta = np.diff(np.vstack([[0.0, 0.0], xy]), axis=0)
-        return np.concatenate([xy, np.arctan2(delta[:, 1], delta[:, 0])[:, None]], axis=1)
+        return self.local.act(image)
 
 
 __all__ = ["GOAL", "TopoNavConfig", "TopoStep", "TopologicalNavigator"]

@@ -93,9 +93,8 @@ def main() -> None:
         planner_ms.append(1000 * (time.perf_counter() - a))
     global_s = []
     for k in order[:5]:
-        nav.localiser.lost = True
         a = time.perf_counter()
-        nav.localiser.step(views[k])
+        nav.localiser.locate(views[k])  # the whole map
         global_s.append(time.perf_counter() - a)
     step, alone, glob = statistics.median(step_ms), statistics.median(planner_ms), statistics.median(global_s)
     print(f"machine: {machine_line()}")

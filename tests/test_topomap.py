@@ -344,7 +344,7 @@ def test_eval_nav_topomap_mode_runs_every_kind_of_navigator(wm_run, tmp_path):
     out = tmp_path / "nav"
     assert main(["eval", "nav", "--mode", "topomap", "--episodes", "2", "--worlds", "1", "--min-m", "6", "--max-m", "12",
                  "--max-steps", "4", "--image-size", "32", "--world.min-rooms", "3", "--world.max-rooms", "4",
-                 "--topomap.traversals", "1", "--topomap.traversal-m", "20", "--progress", "false", "--maps", "0",
+                 "--topomap.traversals", "1", "--topomap.traversal-m", "20", "--progress", "false", "--maps", "1",
                  "--navigators", f"topo=topomap:{wm},single=topomap:{wm}:shortcuts=false,planner:{wm},route=route:planner:{wm}",
                  "--out", str(out)]) == 0
     result = json.loads((out / "nav.json").read_text())
@@ -358,6 +358,9 @@ def test_eval_nav_topomap_mode_runs_every_kind_of_navigator(wm_run, tmp_path):
     assert all(r["subgoals"] == 0 for r in result["records"] if r["navigator"] != "route")
     assert result["maps"][0]["nodes"] >= 10 and "geodesic_progress" in result["metrics"]["topo"]
     assert "Long-range navigation" in (out / "nav.md").read_text()
+    assert (out / result["episode_maps"][0]).read_bytes()[:4] == b"\x89PNG"
+    graph = TopoMap.load(next((out / "graphs").glob("wm_world*.npz")))
+    assert len(graph) == result["maps"][0]["nodes"] and graph.meta["world_seed"] == result["episodes"][0]["world_seed"]
 
 
 def test_a_lost_robot_searches_the_whole_map_every_few_steps_only():

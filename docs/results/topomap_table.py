@@ -36,10 +36,13 @@ def main() -> None:
     print("\nLocalisation and routing:\n")
     print(topomap_table(long["metrics"], long["topomap"]))
     for e in long["shortcut_effect"]:
-        print(f"\nShortcuts: {e['episodes_both_reached']} episodes reached with and without; executed path "
-              f"{e['path_m_with'] if e['path_m_with'] is None else round(e['path_m_with'], 1)} m with, "
-              f"{e['path_m_without'] if e['path_m_without'] is None else round(e['path_m_without'], 1)} m without; "
-              f"SR {pct(e['sr_with'])} % with, {pct(e['sr_without'])} % without.")
+        if e["episodes_both_reached"]:
+            paths = f"executed path {e['path_m_with']:.1f} m with shortcuts against {e['path_m_without']:.1f} m without"
+        else:
+            paths = "no episode reached both with and without them, so no path lengths to compare"
+        print(f"\nShortcuts ({e['episodes_both_reached']} episodes reached by both): {paths}; SR {pct(e['sr_with'])} % with, "
+              f"{pct(e['sr_without'])} % without; geodesic progress {pct(long['metrics'][e['with']]['geodesic_progress'])} % "
+              f"against {pct(long['metrics'][e['without']]['geodesic_progress'])} %.")
     maps = long["maps"]
     print(f"\nMaps: {len(maps)}, {min(m['nodes'] for m in maps)}–{max(m['nodes'] for m in maps)} nodes, "
           f"{min(m['shortcuts'] for m in maps)}–{max(m['shortcuts'] for m in maps)} shortcut pairs "

@@ -50,6 +50,7 @@ class TopomapEvalConfig:
     route_spacing_m: float = field(2.0, help="route:SPEC navigators: a privileged subgoal image every this many metres")
     goal_candidates: int = field(16, help="candidates of the place scores that locate the goal's node (once per episode)")
     goal_steps: int = field(16, help="steps of those candidates (the whole horizon: the goal may be metres from any node)")
+    save_maps: bool = field(True, help="write the first world's maps to OUT/graphs/ (for `lwmnav map show`)")
     map: MapConfig = field(default_factory=MapConfig, help="how the maps are built")
     navigation: TopoNavConfig = field(default_factory=TopoNavConfig, help="the topological navigator")
 
@@ -179,6 +180,7 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
     """`lwmnav eval nav --mode topomap`."""
     from lwmnav.eval.episode import camera_image, nav_episodes, run_episode
     from lwmnav.eval.nav_metrics import (
+        draw_episode,
         failure_taxonomy,
         length_bins,
         length_table,
@@ -226,6 +228,7 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
     records: dict[str, list] = {s.name: [None] * len(episodes) for s in specs}
     histories: dict[str, list] = {s.name: [None] * len(episodes) for s in specs if s.kind == "topomap"}
     maps_info: list[dict[str, Any]] = []
+    last_maps: dict[str, TopoMap] = {}  # run folder → the first mapped world's map
     bar = progress_bar(total=len(episodes) * len(specs), desc="eval nav (topomap)", unit="episode", disable=not cfg.progress)
     for w in range(cfg.worlds):
         ks = [k for k in range(len(episodes)) if k % cfg.worlds == w]
@@ -243,6 +246,7 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
             maps_info.append({"world_seed": world.seed, "run": run_dir, **{k: built[run_dir].meta[k] for k in (
                 "nodes", "sequential_edges", "shortcuts", "shortcut_proposals", "seconds")},
                 "traversal_m": [float(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1).sum()) for _, p in recorded]})
+        last_maps = last_maps or dict(built)  # the first world's maps, kept for `save_maps`
         for s in specs:
             nav = navigators[s.name]
             if s.kind == "topomap":
@@ -263,6 +267,12 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
     bar.close()
 
     worlds = {ep.world_seed: world for world, ep in episodes}
+    drawn = [draw_episode(Path(cfg.out), k, *episodes[k], {s.name: records[s.name][k] for s in specs})
+             for k in range(min(cfg.maps, len(episodes)))]
+    if cfg.topomap.save_maps:
+        for run_dir, topomap in last_maps.items():
+            topomap.save(Path(cfg.out) / "graphs" / f"{Path(run_dir).name}_world{topomap.meta['world_seed']}.npz")
+    # `map show` draws a graph over its world's walls from the header's world seed
     metrics, topo, progress = {}, {}, {}
     for s in specs:
         recs = records[s.name]
@@ -282,6 +292,7 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
         "topomap": topo,
         "shortcut_effect": shortcut_effect,
         "maps": maps_info,
+        "episode_maps": drawn,
         "sr_by_length": {s.name: sr_by_length(records[s.name], length_bins(cfg)) for s in specs},
         "by_sight": {s.name: sight_metrics(records[s.name]) for s in specs},
         "failures": {s.name: failure_taxonomy(records[s.name]) for s in specs},
@@ -297,7 +308,8 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
     text = ["# Long-range navigation on topological maps", "", table, "",
             "SR (%) by shortest-path length:", "", length_table(result["sr_by_length"]), "",
             "Goal in line of sight at the start, occluded, and all episodes:", "", sight_table(result["by_sight"]), "",
-            topomap_table(metrics, topo), "", *_shortcut_lines(shortcut_effect), "", *_map_lines(maps_info, cfg)]
+            topomap_table(metrics, topo), "", *_shortcut_lines(shortcut_effect), "", *_map_lines(maps_info, cfg),
+            *([""] + [f"![{Path(m).stem}]({m})" for m in drawn] if drawn else [])]
     atomic_write_text(out / "nav.md", "\n".join(text) + "\n")
     print(table + "\n\n" + topomap_table(metrics, topo))
     return result

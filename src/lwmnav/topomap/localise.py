@@ -79,14 +79,20 @@ class Localiser:
             self._goal_prepared = self.goal_scorer.prepare(self.map.images)
         return self._goal_prepared
 
-    def step(self, image: np.ndarray) -> Estimate:
+    def locate(self, image: np.ndarray, candidates: np.ndarray | None = None) -> tuple[int, float]:
+        """The best of ``candidates`` (node ids; None: the whole map) for one view, without
+        touching the tracking state: (node, residual)."""
         view = self.scorer.prepare(np.asarray(image)[None])
+        candidates = np.arange(len(self.map)) if candidates is None else np.asarray(candidates)
+        scores = self.scores_for(view, candidates)
+        best = int(np.argmin(scores.residual_m))
+        return int(candidates[best]), float(scores.residual_m[best])
+
+    def step(self, image: np.ndarray) -> Estimate:
         global_search = self.node is None or (self.lost and self._lost_steps % self.cfg.global_every == 0)
         self._lost_steps = self._lost_steps + 1 if self.lost else 0
         candidates = np.arange(len(self.map)) if global_search else self.windows[self.node]
-        scores = self.scores_for(view, candidates)
-        best = int(np.argmin(scores.residual_m))
-        node, residual = int(candidates[best]), float(scores.residual_m[best])
+        node, residual = self.locate(image, candidates)
         self.node = node
         if global_search or self.lost:
             self.lost = residual > self.cfg.found_residual_m

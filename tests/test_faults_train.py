@@ -6,6 +6,7 @@ logs and the demo's cap report."""
 import io
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -352,7 +353,8 @@ def test_the_wall_time_stop_is_agreed_by_every_rank(tmp_path):
     proc = subprocess.run([str(torchrun), "--standalone", "--nproc_per_node", "2", str(script)], capture_output=True, text=True,
                           timeout=300, env=dict(os.environ, OMP_NUM_THREADS="1"))
     assert proc.returncode == 0, proc.stderr[-3000:]
-    results = sorted((json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")), key=lambda r: r["rank"])
+    # Two ranks share the pipe: one's line can land before the other's newline, so read objects, not lines.
+    results = sorted((json.loads(m) for m in re.findall(r'\{"rank"[^{}]*\}', proc.stdout)), key=lambda r: r["rank"])
     assert [r["rank"] for r in results] == [0, 1]
     assert results[0]["steps"] == results[1]["steps"] == 4 and all(r["stopped_early"] for r in results)
     assert json.loads((tmp_path / "ddp" / "summary.json").read_text())["steps"] == 4

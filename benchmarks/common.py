@@ -3,21 +3,11 @@
 from __future__ import annotations
 
 import os
-import platform
 import statistics
 import time
-from pathlib import Path
 from typing import Callable
 
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+from lwmnav.machine import cpu_model
 
 
 def machine_line() -> str:

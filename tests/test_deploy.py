@@ -262,13 +262,8 @@ def test_corrupt_and_mismatched_files_are_named_with_the_problem(planner_file, t
         build_navigator(f"onnx:{tmp_path / 'missing.onnx'}")
 
 
-def test_export_refuses_what_it_cannot_export_and_writes_nothing_without_parity(runs, tmp_path, monkeypatch, capsys):
-    data, wm, _ = runs
-    assert main(["export", "onnx", "--run", str(data), "--out", str(tmp_path / "x.onnx")]) == 2
-    assert "takes an LWM world-model run" in capsys.readouterr().err
-    assert main(["export", "onnx", "--run", str(wm)]) == 2
-    assert "`run` and `out` are required" in capsys.readouterr().err
-    # a graph that differs from PyTorch by 1e-3: refused with the difference, no file left behind
+def shift_reference(monkeypatch, offset: float) -> None:
+    """Make export's PyTorch reference differ from the graph it exports by ``offset``."""
     import lwmnav.deploy.export as export
 
     real = export.exportable
@@ -276,10 +271,20 @@ def test_export_refuses_what_it_cannot_export_and_writes_nothing_without_parity(
     def shifted(run, contact_weight=None):
         exp = real(run, contact_weight)
         reference = exp.reference
-        exp.reference = lambda obs, goal: reference(obs, goal) + 1e-3
+        exp.reference = lambda obs, goal: reference(obs, goal) + offset
         return exp
 
     monkeypatch.setattr(export, "exportable", shifted)
+
+
+def test_export_refuses_what_it_cannot_export_and_writes_nothing_without_parity(runs, tmp_path, monkeypatch, capsys):
+    data, wm, _ = runs
+    assert main(["export", "onnx", "--run", str(data), "--out", str(tmp_path / "x.onnx")]) == 2
+    assert "takes an LWM world-model run" in capsys.readouterr().err
+    assert main(["export", "onnx", "--run", str(wm)]) == 2
+    assert "`run` and `out` are required" in capsys.readouterr().err
+    # a graph that differs from PyTorch by 1e-3: refused with the difference, no file left behind
+    shift_reference(monkeypatch, 1e-3)
     out = tmp_path / "off.onnx"
     with pytest.raises(DeployError, match=r"parity check failed on 2 pairs: max \|ONNX − PyTorch\| score 0\.001 \(tolerance 0\.0001\)"):
         export_onnx(ExportOnnxConfig(run=str(wm), out=str(out), parity_samples=2))
@@ -410,18 +415,8 @@ def test_int8_export_keeps_the_float32_parity_check_and_takes_only_planners(runs
     _, wm, bc = runs
     assert main(["export", "onnx", "--run", str(bc), "--out", str(tmp_path / "bc.onnx"), "--quantize", "int8"]) == 2
     assert "`quantize int8` is for LWM world-model runs (planner graphs)" in capsys.readouterr().err
-    import lwmnav.deploy.export as export
-
-    real = export.exportable
-
-    def shifted(run, contact_weight=None):
-        exp = real(run, contact_weight)
-        reference = exp.reference
-        exp.reference = lambda obs, goal: reference(obs, goal) + 1e-3
-        return exp
-
     # the graph is checked in float32 against 1e-4 before it is quantised; int8 does not waive it
-    monkeypatch.setattr(export, "exportable", shifted)
+    shift_reference(monkeypatch, 1e-3)
     out = tmp_path / "off8.onnx"
     with pytest.raises(DeployError, match=r"parity check failed on 3 pairs: max \|ONNX − PyTorch\| score 0\.001 \(tolerance 0\.0001\)"):
         export_onnx(ExportOnnxConfig(run=str(wm), out=str(out), quantize="int8", parity_samples=3))

@@ -50,6 +50,7 @@ from torch import nn
 from lwmnav.config import ConfigError, field
 from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, fit_image, open_session
 from lwmnav.io import atomic_write_bytes
+from lwmnav.machine import cpu_model
 
 #: The operators ``--quantize int8`` quantises. Every linear layer of the exported graphs is a
 #: MatMul (torch exports 3-D nn.Linear as MatMul + Add; there is no Gemm, which onnxruntime's
@@ -428,18 +429,6 @@ def quantize_int8(model_bytes: bytes) -> bytes:
         return out.read_bytes()
 
 
-def _cpu_name() -> str:
-    import platform
-
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown"
-
-
 def plan_agreement(got: list[np.ndarray], want: list[np.ndarray], candidates: np.ndarray) -> dict:
     """How closely planner scores ``got`` (e.g. the int8 graph's) follow ``want`` (PyTorch
     float32's), pair by pair: max and median |Δscore| over every score, the pairs whose plan
@@ -490,7 +479,7 @@ def check_int8(model_bytes: bytes, pairs, want: list[np.ndarray], max_goal_shift
             f"(up to {a['goal_shift_m_max']:.3f} m) over {a['pairs']} pairs, more than `max_goal_shift_m` {limit:.3f} m{why}; the same "
             f"plan (i*, j*) on {a['argmax_agree']} of {a['pairs']}, max |int8 − PyTorch| score {a['max_abs_diff']:.3g}, median "
             f"{a['median_abs_diff']:.2g}. Export it in float32 (no --quantize), or accept these numbers with a larger --max-goal-shift-m")
-    return {**agreement, "max_goal_shift_m": limit, "median_step_m": step, "measured_on": _cpu_name()}
+    return {**agreement, "max_goal_shift_m": limit, "median_step_m": step, "measured_on": cpu_model()}
 
 
 def export_onnx(cfg: ExportOnnxConfig) -> dict:

@@ -258,6 +258,18 @@ def _spec_error(spec: str, why: str) -> ConfigError:
     )
 
 
+def split_name(spec: str) -> tuple[str, str]:
+    """``NAME=SPEC`` → (NAME, SPEC); a spec without a name → ("", SPEC). An '=' after the first
+    ':' belongs to the spec (a run folder or an option may hold one)."""
+    raw = spec.strip()
+    if "=" in raw and ":" not in raw.split("=", 1)[0]:
+        name, raw = (part.strip() for part in raw.split("=", 1))
+        if not name:
+            raise _spec_error(spec, "the name before '=' is empty")
+        return name, raw
+    return "", raw
+
+
 def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0.25, precision: Precision = "float32") -> tuple[str, Navigator]:
     """A navigator from its spec, and its name.
 
@@ -271,12 +283,7 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     is ``oracle``, ``still`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
     planner (:func:`lwmnav.eval.wm_metrics.load_scorer`).
     """
-    raw = spec.strip()
-    name = ""
-    if "=" in raw and ":" not in raw.split("=", 1)[0]:  # NAME=SPEC (a run folder may hold '=')
-        name, raw = (part.strip() for part in raw.split("=", 1))
-        if not name:
-            raise _spec_error(spec, "the name before '=' is empty")
+    name, raw = split_name(spec)
     kind, _, arg = raw.partition(":")
     kind = kind.strip().lower()
     if kind in ("oracle", "still"):
@@ -346,4 +353,5 @@ __all__ = [
     "build_navigator",
     "check_image",
     "prepare_image",
+    "split_name",
 ]

@@ -133,7 +133,7 @@ def build_map(traversals: Sequence[Traversal], scorer: PlaceScorer, cfg: MapConf
         for u in range(first, last - 1):
             edges.append((u, u + 1))
             kinds.append(SEQUENTIAL)
-            if np.isfinite(poses_a[u]).all() and tr.poses is not None and cfg.use_odometry:
+            if np.isfinite(poses_a[u]).all():  # NaN: no odometry recorded, or `use_odometry` false
                 k0, k1 = np.searchsorted(tr.keyframes, [keyf_a[u], keyf_a[u + 1]])
                 lengths.append(float(np.linalg.norm(np.diff(np.asarray(tr.poses)[k0 : k1 + 1, :2], axis=0), axis=1).sum()))
             else:
@@ -229,11 +229,11 @@ def _sequence_support(us: np.ndarray, vs: np.ndarray, traversal: np.ndarray, pre
 
 
 def read_traversals(data: str | Path, names: Sequence[str], size: int, crop_aspect: float | None) -> list[Traversal]:
-    """Traversals from a GNM-layout folder (all its trajectory folders, or ``names``)."""
-    from PIL import Image
-
+    """Traversals from a GNM-layout folder (all its trajectory folders, or ``names``), their
+    frames decoded as a map stores them."""
+    from lwmnav.data.loader import decode_frame
     from lwmnav.data.trajectory import DataError, list_trajectory_dirs, read_trajectory
-    from lwmnav.topomap.scoring import node_image
+    from lwmnav.topomap.scoring import node_image_config
 
     root = Path(data)
     if not root.is_dir():
@@ -247,18 +247,13 @@ def read_traversals(data: str | Path, names: Sequence[str], size: int, crop_aspe
         dirs = [by_name[nm] for nm in names]
     if not dirs:
         raise DataError(f"{root}: no trajectory folders (N.jpg + traj_data.pkl)")
+    image = node_image_config(size, crop_aspect)
     out = []
     for d in dirs:
         traj = read_trajectory(d)
-        frames = []
-        for i in range(len(traj)):
-            try:
-                with Image.open(traj.image_path(i)) as im:
-                    frames.append(node_image(np.asarray(im.convert("RGB")), size, crop_aspect))
-            except OSError as exc:
-                raise DataError(f"{traj.image_path(i)}: cannot be read as an image ({exc})") from None
+        frames = np.stack([decode_frame(traj.image_path(i), image) for i in range(len(traj))])
         poses = np.concatenate([traj.position, traj.yaw[:, None]], axis=1)
-        out.append(Traversal(d.name, np.stack(frames), np.arange(len(traj)), poses))
+        out.append(Traversal(d.name, frames, np.arange(len(traj)), poses))
     return out
 
 

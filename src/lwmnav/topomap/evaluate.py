@@ -36,10 +36,28 @@ from typing import Any, Literal, Mapping, Sequence
 import numpy as np
 
 from lwmnav.config import ConfigError, field, to_dict
-from lwmnav.eval.episode import EvalNavConfig, eval_nav
+from lwmnav.eval.episode import EvalNavConfig, camera_image, eval_nav, nav_episodes, run_episode
+from lwmnav.eval.nav_metrics import (
+    draw_episode,
+    failure_taxonomy,
+    length_bins,
+    length_table,
+    markdown_table,
+    nav_metrics,
+    sight_metrics,
+    sight_table,
+    sr_by_length,
+)
+from lwmnav.eval.navigators import PlannerNavigator, build_navigator, split_name
+from lwmnav.io import atomic_write_json, atomic_write_text
+from lwmnav.runs import RunDir
+from lwmnav.sim.episodes import route_subgoals
+from lwmnav.sim.explore import ExploreConfig, explore
+from lwmnav.sim.render import Renderer
 from lwmnav.topomap.build import MapConfig, Traversal, build_map
 from lwmnav.topomap.graph import TopoMap
 from lwmnav.topomap.navigator import TopologicalNavigator, TopoNavConfig
+from lwmnav.topomap.scoring import WorldModelPlaceScorer, node_image
 
 
 @dataclass
@@ -96,9 +114,7 @@ class _Spec:
 def parse_specs(specs: Sequence[str]) -> list[_Spec]:
     out = []
     for raw in specs:
-        name, body = "", raw.strip()
-        if "=" in body and ":" not in body.split("=", 1)[0]:
-            name, body = (p.strip() for p in body.split("=", 1))
+        name, body = split_name(raw)
         kind, _, arg = body.partition(":")
         if kind == "topomap":
             folder, _, option = arg.rpartition(":")
@@ -120,17 +136,16 @@ def parse_specs(specs: Sequence[str]) -> list[_Spec]:
     return out
 
 
-def record_traversals(world, renderer, cfg, jpeg) -> list[tuple[Traversal, np.ndarray]]:
-    """The prior traversals of one world: (Traversal with raw rendered views, world poses)."""
-    from lwmnav.sim.explore import ExploreConfig, explore
-
+def record_traversals(world, renderer, cfg) -> list[Traversal]:
+    """The prior traversals of one world, their views as the camera delivers them and their
+    world poses (the evaluation's: they score localisation, and stand in for odometry)."""
     explore_cfg = ExploreConfig(bump_share=0.0, perturb_share=0.0)
     out = []
     for t in range(cfg.topomap.traversals):
         rng = np.random.default_rng(np.random.SeedSequence([cfg.topomap.traversal_seed, world.seed, 7919, t]))
         run = explore(world, rng, cfg.topomap.traversal_m, robot_radius=cfg.robot_radius_m, config=explore_cfg)
-        views = np.stack([jpeg(renderer.render(pose), cfg.jpeg_quality) for pose in run.keyframes])
-        out.append((Traversal(f"{world.seed}_prior{t}", views, np.arange(len(run.keyframes)), run.keyframes.copy()), run.keyframes))
+        views = np.stack([camera_image(renderer.render(pose), cfg.jpeg_quality) for pose in run.keyframes])
+        out.append(Traversal(f"{world.seed}_prior{t}", views, np.arange(len(run.keyframes)), run.keyframes.copy()))
     return out
 
 
@@ -162,61 +177,49 @@ def topomap_metrics(history_by_episode: Sequence[tuple[list, list[list[float]]]]
     }
 
 
-def route_progress(world, record, cfg) -> float:
-    """1 − geodesic distance left / shortest path, clipped to [0, 1]."""
+def geodesic_left(world, goal, cfg):
+    """Geodesic distance to ``goal`` (x, y) from any point: a function of (x, y), None off the grid."""
     grid = world.nav_grid(cfg.robot_radius_m, cfg.margin_m)
-    goal_cell = grid.cell_of(*record.goal[:2])
-    if not grid.is_free_cell(*goal_cell):
-        goal_cell = grid.nearest_free_cell(*record.goal[:2])
-    tree = grid.paths_from(goal_cell)
-    cell = grid.nearest_free_cell(*record.path[-1][:2], max_m=1.5)
-    left = float(tree.distance[cell]) if cell is not None and np.isfinite(tree.distance[cell]) else record.shortest_path_m
-    if record.success:
-        left = 0.0
-    return float(np.clip(1.0 - left / max(record.shortest_path_m, 1e-6), 0.0, 1.0))
+    tree = grid.paths_from(grid.nearest_free_cell(*goal[:2]) or grid.cell_of(*goal[:2]))
+
+    def left(x: float, y: float) -> float | None:
+        cell = grid.nearest_free_cell(x, y, max_m=1.5)
+        return float(tree.distance[cell]) if cell is not None and np.isfinite(tree.distance[cell]) else None
+
+    return left
+
+
+def route_progress(record, left) -> float:
+    """1 − geodesic distance left / shortest path, clipped to [0, 1] (``left``: :func:`geodesic_left` of the episode)."""
+    remaining = 0.0 if record.success else left(*record.path[-1][:2])
+    remaining = record.shortest_path_m if remaining is None else remaining
+    return float(np.clip(1.0 - remaining / max(record.shortest_path_m, 1e-6), 0.0, 1.0))
 
 
 def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
     """`lwmnav eval nav --mode topomap`."""
-    from lwmnav.eval.episode import camera_image, nav_episodes, run_episode
-    from lwmnav.eval.nav_metrics import (
-        draw_episode,
-        failure_taxonomy,
-        length_bins,
-        length_table,
-        markdown_table,
-        nav_metrics,
-        sight_metrics,
-        sight_table,
-        sr_by_length,
-    )
-    from lwmnav.eval.navigators import PlannerNavigator, build_navigator
     from lwmnav.eval.wm_metrics import load_scorer
-    from lwmnav.io import atomic_write_json, atomic_write_text
     from lwmnav.progress import progress_bar
-    from lwmnav.runs import RunDir
-    from lwmnav.sim.episodes import route_subgoals
-    from lwmnav.sim.render import Renderer
-    from lwmnav.topomap.scoring import WorldModelPlaceScorer, node_image
 
     start_time = time.perf_counter()
     specs = parse_specs(cfg.navigators)
     navigators: dict[str, Any] = {}
-    topo_runs: dict[str, tuple[Any, float | None]] = {}  # run folder → (place scorer, crop aspect)
+    topo_runs: dict[str, tuple[WorldModelPlaceScorer, WorldModelPlaceScorer, PlannerNavigator]] = {}
     for s in specs:
         if s.kind == "topomap":
-            run = RunDir(s.spec)
-            model, _ = load_scorer(s.spec, cfg.precision)
-            if not hasattr(model, "cfg"):
-                raise ConfigError(f"navigator {s.name!r}: topomap needs an LWM run (its place scores); {s.spec} is a baseline")
-            scorer = WorldModelPlaceScorer(model, run.candidates().sequences, run.crop_aspect, cfg.topomap.map.loc_candidates,
-                                           cfg.topomap.map.loc_steps, device=cfg.device)
-            topo_runs.setdefault(s.spec, (scorer, run.crop_aspect))
-            goal_scorer = WorldModelPlaceScorer(model, run.candidates().sequences, run.crop_aspect, cfg.topomap.goal_candidates,
-                                                cfg.topomap.goal_steps, device=cfg.device)
-            local = PlannerNavigator(model, run.candidates(), cfg.device, run.crop_aspect)
+            if s.spec not in topo_runs:
+                run = RunDir(s.spec)
+                model, _ = load_scorer(s.spec, cfg.precision)
+                if not hasattr(model, "cfg"):
+                    raise ConfigError(f"navigator {s.name!r}: topomap needs an LWM run (its place scores); {s.spec} is a baseline")
+                candidates = run.candidates()
+                scorers = [WorldModelPlaceScorer(model, candidates.sequences, run.crop_aspect, count, steps, device=cfg.device)
+                           for count, steps in ((cfg.topomap.map.loc_candidates, cfg.topomap.map.loc_steps),
+                                                (cfg.topomap.goal_candidates, cfg.topomap.goal_steps))]
+                topo_runs[s.spec] = (*scorers, PlannerNavigator(model, candidates, cfg.device, run.crop_aspect))
+            scorer, goal_scorer, local = topo_runs[s.spec]
             nav_cfg = dataclasses.replace(cfg.topomap.navigation, shortcuts=s.shortcuts)
-            navigators[s.name] = TopologicalNavigator(local, topo_runs[s.spec][0], nav_cfg, goal_scorer=goal_scorer)
+            navigators[s.name] = TopologicalNavigator(local, scorer, nav_cfg, goal_scorer=goal_scorer)
         else:
             name, nav = build_navigator(s.spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision)
             s.name = s.name or (f"{name} + route handover (privileged)" if s.kind == "route" else name)
@@ -237,15 +240,15 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
         world = episodes[ks[0]][0]
         renderer = Renderer(world, cfg.image_size, cfg.camera)
         bar.set_postfix_str(f"recording and mapping world {world.seed}")
-        recorded = record_traversals(world, renderer, cfg, camera_image)
+        recorded = record_traversals(world, renderer, cfg)
         built: dict[str, TopoMap] = {}
-        for run_dir, (scorer, crop) in topo_runs.items():
-            size = int(scorer.image_size)
-            travs = [dataclasses.replace(tr, images=np.stack([node_image(im, size, crop) for im in tr.images])) for tr, _ in recorded]
+        for run_dir, (scorer, _, _) in topo_runs.items():
+            travs = [dataclasses.replace(tr, images=np.stack([node_image(im, scorer.image_size, scorer.crop_aspect) for im in tr.images]))
+                     for tr in recorded]
             built[run_dir] = build_map(travs, scorer, cfg.topomap.map, meta={"model_run": str(Path(run_dir).resolve()), "world_seed": world.seed})
             maps_info.append({"world_seed": world.seed, "run": run_dir, **{k: built[run_dir].meta[k] for k in (
                 "nodes", "sequential_edges", "shortcuts", "shortcut_proposals", "seconds")},
-                "traversal_m": [float(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1).sum()) for _, p in recorded]})
+                "traversal_m": [float(np.linalg.norm(np.diff(tr.poses[:, :2], axis=0), axis=1).sum()) for tr in recorded]})
         last_maps = last_maps or dict(built)  # the first world's maps, kept for `save_maps`
         for s in specs:
             nav = navigators[s.name]
@@ -261,28 +264,26 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
                 rec = run_episode(nav, world, episode, cfg, renderer, s.name, k)
                 records[s.name][k] = rec
                 if s.kind == "topomap":
-                    histories[s.name][k] = (list(nav.history), rec.path, nav.map.poses, nav.goal_node,
+                    histories[s.name][k] = (list(nav.history), rec.path, nav.map.poses,
                                             float(np.linalg.norm(nav.map.poses[nav.goal_node, :2] - episode.goal[:2])))
                 bar.update(1)
     bar.close()
 
-    worlds = {ep.world_seed: world for world, ep in episodes}
+    lefts = [geodesic_left(world, ep.goal, cfg) for world, ep in episodes]
     drawn = [draw_episode(Path(cfg.out), k, *episodes[k], {s.name: records[s.name][k] for s in specs})
              for k in range(min(cfg.maps, len(episodes)))]
     if cfg.topomap.save_maps:
         for run_dir, topomap in last_maps.items():
             topomap.save(Path(cfg.out) / "graphs" / f"{Path(run_dir).name}_world{topomap.meta['world_seed']}.npz")
     # `map show` draws a graph over its world's walls from the header's world seed
-    metrics, topo, progress = {}, {}, {}
+    metrics, topo = {}, {}
     for s in specs:
         recs = records[s.name]
-        metrics[s.name] = nav_metrics(recs)
-        progress[s.name] = float(np.mean([route_progress(worlds[r.world_seed], r, cfg) for r in recs]))
-        metrics[s.name]["geodesic_progress"] = progress[s.name]
+        metrics[s.name] = {**nav_metrics(recs), "geodesic_progress": float(np.mean([route_progress(r, lefts[r.episode]) for r in recs]))}
         if s.kind == "topomap":
             hs = histories[s.name]
             topo[s.name] = {**topomap_metrics([(h[0], h[1]) for h in hs], [h[2] for h in hs]),
-                            "goal_node_error_m_median": float(np.median([h[4] for h in hs]))}
+                            "goal_node_error_m_median": float(np.median([h[3] for h in hs]))}
     shortcut_effect = _shortcut_effect(specs, records)
     result = {
         "config": to_dict(cfg),
@@ -379,5 +380,5 @@ def _map_lines(maps_info: Sequence[Mapping[str, Any]], cfg) -> list[str]:
             f"will search the whole map next. Geodesic progress: the share of the shortest path's length the robot closed."]
 
 
-__all__ = ["EvalNavModesConfig", "TopomapEvalConfig", "eval_nav_modes", "parse_specs", "record_traversals", "route_progress", "run_topomap_eval", "topomap_metrics",
-           "topomap_table"]
+__all__ = ["EvalNavModesConfig", "TopomapEvalConfig", "eval_nav_modes", "geodesic_left", "parse_specs", "record_traversals",
+           "route_progress", "run_topomap_eval", "topomap_metrics", "topomap_table"]

@@ -48,10 +48,10 @@ class Estimate(NamedTuple):
 
 
 class Localiser:
-    """Windowed localisation with a global fallback; ``prepared_nodes`` are the map's images
-    as ``scorer.prepare`` returns them (prepared once per map)."""
+    """Windowed localisation with a global fallback. The map's images are prepared for the
+    scorer once, here; a separate ``goal_scorer`` prepares its own on the first goal."""
 
-    def __init__(self, topomap: TopoMap, scorer: PlaceScorer, cfg: LocaliseConfig | None = None, prepared_nodes=None,
+    def __init__(self, topomap: TopoMap, scorer: PlaceScorer, cfg: LocaliseConfig | None = None,
                  goal_scorer: PlaceScorer | None = None):
         self.map = topomap
         self.scorer = scorer
@@ -59,7 +59,8 @@ class Localiser:
         # steps) finds the node it can be reached from even when no node sits right at it.
         self.goal_scorer = goal_scorer or scorer
         self.cfg = cfg or LocaliseConfig()
-        self.nodes = prepared_nodes if prepared_nodes is not None else scorer.prepare(topomap.images)
+        self.nodes = scorer.prepare(topomap.images)
+        self._goal_nodes = self.nodes if goal_scorer is None else None
         self.windows = topomap.hop_neighbourhood(self.cfg.window_hops)
         self.reset()
 
@@ -69,22 +70,12 @@ class Localiser:
         self._bad_steps = 0
         self._lost_steps = 0  # steps since the last global search while lost
 
-    def scores_for(self, view, candidates: np.ndarray):
-        """Place scores of the prepared ``view`` [1, …] towards ``candidates`` (node ids)."""
-        obs = view[np.zeros(len(candidates), dtype=np.int64)]
-        return self.scorer.compare(obs, self.nodes[candidates])
-
-    def _goal_nodes(self):
-        if getattr(self, "_goal_prepared", None) is None:
-            self._goal_prepared = self.goal_scorer.prepare(self.map.images)
-        return self._goal_prepared
-
     def locate(self, image: np.ndarray, candidates: np.ndarray | None = None) -> tuple[int, float]:
         """The best of ``candidates`` (node ids; None: the whole map) for one view, without
         touching the tracking state: (node, residual)."""
         view = self.scorer.prepare(np.asarray(image)[None])
         candidates = np.arange(len(self.map)) if candidates is None else np.asarray(candidates)
-        scores = self.scores_for(view, candidates)
+        scores = self.scorer.compare(view[np.zeros(len(candidates), dtype=np.int64)], self.nodes[candidates])
         best = int(np.argmin(scores.residual_m))
         return int(candidates[best]), float(scores.residual_m[best])
 
@@ -105,9 +96,10 @@ class Localiser:
     def locate_goal(self, image: np.ndarray) -> tuple[int, float]:
         """The node from which the goal view is nearest in reach (score node → goal over the
         whole map): (node, residual)."""
+        if self._goal_nodes is None:
+            self._goal_nodes = self.goal_scorer.prepare(self.map.images)
         goal = self.goal_scorer.prepare(np.asarray(image)[None])
-        nodes = self.nodes if self.goal_scorer is self.scorer else self._goal_nodes()
-        scores = self.goal_scorer.compare(nodes, goal[np.zeros(len(self.map), dtype=np.int64)])
+        scores = self.goal_scorer.compare(self._goal_nodes, goal[np.zeros(len(self.map), dtype=np.int64)])
         best = int(np.argmin(scores.residual_m))
         return best, float(scores.residual_m[best])
 

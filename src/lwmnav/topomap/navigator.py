@@ -89,7 +89,7 @@ class TopologicalNavigator(Navigator):
         if self.map is None:
             raise RuntimeError("TopologicalNavigator needs a map: pass topomap= or call set_map first")
         self.goal_image = check_image(goal_image, "goal_image")
-        self.goal_node, self.goal_residual_m = self.localiser.locate_goal(self.goal_image)
+        self.goal_node, _ = self.localiser.locate_goal(self.goal_image)
         self.tree: RouteTree = self.map.routes_to(self.goal_node)
         self.localiser.reset()
         self.history = []

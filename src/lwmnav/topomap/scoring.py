@@ -20,12 +20,11 @@ a second on 2 cores (``benchmarks/bench_topomap.py``).
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from lwmnav.images import check_image, crop_and_resize
+from lwmnav.images import check_image
 from lwmnav.models.world_model import LABEL_EPS
 
 
@@ -47,15 +46,20 @@ class PlaceScorer(Protocol):
         """Place scores of pairs (obs[b], goals[b]) of prepared images."""
 
 
-def node_image(image: np.ndarray, size: int, crop_aspect: float | None) -> np.ndarray:
-    """A view as a map stores it: centre-cropped to the model's aspect (width / height) and
+def node_image_config(size: int, crop_aspect: float | None):
+    """How a map stores a view: centre-cropped to the model's aspect (width / height) and
     resized to ``size`` pixels high at that aspect, so that handing it to a navigator, which
     crops and resizes again, changes nothing."""
-    from PIL import Image
+    from lwmnav.data.loader import ImageConfig
 
-    aspect = crop_aspect or 1.0
-    out = crop_and_resize(Image.fromarray(np.ascontiguousarray(check_image(image))), (max(1, round(size * aspect)), size), crop_aspect)
-    return np.asarray(out, dtype=np.uint8)
+    return ImageConfig(size=(max(1, round(size * (crop_aspect or 1.0))), size), crop_aspect=crop_aspect)
+
+
+def node_image(image: np.ndarray, size: int, crop_aspect: float | None) -> np.ndarray:
+    """A camera view (uint8 [H, W, 3]) as a map stores it (:func:`node_image_config`)."""
+    from lwmnav.data.loader import fit_image
+
+    return fit_image(check_image(image), node_image_config(size, crop_aspect))
 
 
 def short_candidates(sequences: np.ndarray, count: int = 8, steps: int = 4) -> np.ndarray:
@@ -122,15 +126,5 @@ class WorldModelPlaceScorer:
         length = self.arc_m.reshape(-1)[best] + residual
         return PairScores(score, residual, length)
 
-    @property
-    def reach_m(self) -> float:
-        """How far the short set goes: the longest arc among its candidates."""
-        return float(self.arc_m[:, -1].max()) if self.arc_m.size else 0.0
 
-
-def residual_from_score(score: float) -> float:
-    """exp(−C) − ε, the distance a compatibility stands for."""
-    return max(math.exp(-score) - LABEL_EPS, 0.0)
-
-
-__all__ = ["PairScores", "PlaceScorer", "WorldModelPlaceScorer", "node_image", "residual_from_score", "short_candidates"]
+__all__ = ["PairScores", "PlaceScorer", "WorldModelPlaceScorer", "node_image", "node_image_config", "short_candidates"]

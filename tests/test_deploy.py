@@ -23,7 +23,7 @@ from lwmnav.deploy.export import (ExportOnnxConfig, PlannerGraph, export_onnx, m
 from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, OnnxNavigator, fit_image, open_session
 from lwmnav.eval.episode import EvalNavConfig, eval_nav
 from lwmnav.eval.navigators import OnnxRuntimeNavigator, build_navigator, prepare_image
-from lwmnav.models.baselines.bc import BCConfig, BCPolicy, ContextEncoderConfig
+from lwmnav.models.baselines.bc import BCConfig, ContextEncoderConfig
 from lwmnav.config import save_config
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy import LWMPolicy, PolicyConfig

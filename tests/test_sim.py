@@ -39,7 +39,7 @@ from lwmnav.sim import (
     sample_episodes,
     train_world_seed,
 )
-from lwmnav.sim.explore import trajectory_rng
+from lwmnav.sim.generate import trajectory_rng
 from lwmnav.sim.layout import MESH_LANDMARKS
 
 TINY_PRESET = Path(__file__).resolve().parents[1] / "configs" / "sim" / "tiny.yaml"

@@ -359,7 +359,7 @@ def _sim_commands(sub: argparse._SubParsersAction) -> None:
     """`lwmnav sim …` — the embedded simulator (owned by lwmnav.sim)."""
     # The config classes are imported here only to build the flags; lwmnav.sim loads OpenGL
     # lazily, on the first render.
-    from lwmnav.sim.explore import GenerateConfig
+    from lwmnav.sim.generate import GenerateConfig
     from lwmnav.sim.topdown import MapConfig
 
     sim = sub.add_parser("sim", help="embedded simulator: generate exploration datasets, draw world maps")
@@ -384,7 +384,7 @@ def _sim_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_sim_generate(args: argparse.Namespace) -> int:
-    from lwmnav.sim.explore import GenerateConfig, generate_dataset
+    from lwmnav.sim.generate import GenerateConfig, generate_dataset
 
     generate_dataset(config_from_args(GenerateConfig, args))
     return 0

@@ -126,7 +126,7 @@ class Demo:
 
 
 def generate_data(demo: Demo) -> None:
-    from lwmnav.sim.explore import GenerateConfig, generate_dataset
+    from lwmnav.sim.generate import GenerateConfig, generate_dataset
 
     gen = from_dict(GenerateConfig, merge(_preset(demo.cfg.sim_preset), {"out": str(demo.data_dir), "seed": demo.cfg.seed}))
     demo.results["generator"] = gen

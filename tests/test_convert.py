@@ -24,7 +24,8 @@ from lwmnav.data.convert.common import forward_segments
 from lwmnav.data.convert.recon import ReconConvertConfig, convert_recon
 from lwmnav.data.convert.rosbag import RosbagConvertConfig, convert_rosbags
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.trajectory import DataError, check_dataset, read_manifest, read_trajectory
+from lwmnav.data.check import check_dataset
+from lwmnav.data.trajectory import DataError, read_manifest, read_trajectory
 
 h5py = pytest.importorskip("h5py")
 pytest.importorskip("rosbags")

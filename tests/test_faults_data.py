@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from lwmnav.cli import main
-from lwmnav.data.trajectory import DataError, check_dataset, read_trajectory, write_trajectory
+from lwmnav.data.check import check_dataset
+from lwmnav.data.trajectory import DataError, read_trajectory, write_trajectory
 
 
 def frames(n, size=(16, 12), seed=0):

@@ -15,7 +15,8 @@ from PIL import Image
 
 from lwmnav.cli import main as cli_main
 from lwmnav.config import ConfigError, from_dict, load_yaml
-from lwmnav.data.trajectory import check_dataset, encode_jpeg, keyframe_indices, list_trajectory_dirs, read_manifest, read_traj_data
+from lwmnav.data.check import check_dataset
+from lwmnav.data.trajectory import encode_jpeg, keyframe_indices, list_trajectory_dirs, read_manifest, read_traj_data
 from lwmnav.sim import (
     HELD_OUT_SEED_START,
     Area,

@@ -9,10 +9,10 @@ from PIL import Image
 from lwmnav.cli import main
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.synthetic import render_frame, write_synthetic_dataset
+from lwmnav.data.check import check_dataset
 from lwmnav.data.trajectory import (
     DataError,
     DatasetManifest,
-    check_dataset,
     keyframe_indices,
     read_manifest,
     read_trajectory,

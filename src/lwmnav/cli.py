@@ -57,7 +57,7 @@ def _data_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_data_check(args: argparse.Namespace) -> int:
-    from lwmnav.data.trajectory import check_dataset
+    from lwmnav.data.check import check_dataset
 
     report = check_dataset(args.dataset, max_jump_m=args.max_jump_m, verify_images=not args.no_verify_images)
     for problem in report.problems:

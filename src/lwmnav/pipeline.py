@@ -135,7 +135,8 @@ def generate_data(demo: Demo) -> None:
 
 def check_and_split(demo: Demo) -> None:
     from lwmnav.data.dataset import NavDataset
-    from lwmnav.data.trajectory import check_dataset, read_manifest
+    from lwmnav.data.check import check_dataset
+    from lwmnav.data.trajectory import read_manifest
 
     report = check_dataset(demo.data_dir)
     print(report.summary())

@@ -53,7 +53,8 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     policy_pe = json.loads((out / "policy-grpo" / "eval_policy.json").read_text())["metrics"]["pe"]
     assert f"| LWM policy + GRPO | {policy_pe:.3f} |" in report
     nav = json.loads((out / "nav" / "nav.json").read_text())
-    assert set(nav["metrics"]) == {"oracle", "LWM policy + GRPO", "LWM planner", "BC"}
+    learned = {"LWM policy + GRPO", "LWM planner", "BC"}
+    assert set(nav["metrics"]) == {"oracle", *learned, *(f"{name} + reflex" for name in learned)}
     assert all(m["episodes"] == 2 for m in nav["metrics"].values())
     assert "SR (%) by shortest-path length" in report and "| LWM planner | " in report.split("by shortest-path length")[1]
     # the diagnosis: SR / SPL / contact by goal class and the failure taxonomy, for every navigator

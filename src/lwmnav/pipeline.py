@@ -276,8 +276,12 @@ def navigate(demo: Demo) -> None:
         nav = json.loads(nav_json.read_text())
         print(f"{nav_json}: evaluated already, skipped")
     else:
+        learned = {"LWM policy + GRPO": f"policy:{demo.grpo_dir}", "LWM planner": f"planner:{demo.wm_dir}", "BC": f"bc:{demo.bc_dir}"}
+        # Each learned navigator from images alone (the paper's setting), and with the robot's
+        # bumper reflex (lwmnav.eval.reflex), as it would run on a robot with a bumper.
         nav = eval_nav(EvalNavConfig(
-            navigators=["oracle", f"LWM policy + GRPO=policy:{demo.grpo_dir}", f"LWM planner=planner:{demo.wm_dir}", f"BC=bc:{demo.bc_dir}"],
+            navigators=["oracle", *(f"{name}={spec}" for name, spec in learned.items()),
+                        *(f"{name} + reflex=reflex:{spec}" for name, spec in learned.items())],
             episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(demo.nav_dir),
             image_size=int(gen.image_size[0]), camera_height_m=gen.camera_height_m, fov_deg=gen.fov_deg, robot_radius_m=gen.robot_radius_m))
     demo.results["nav"] = nav
@@ -371,6 +375,10 @@ def write_report(demo: Demo) -> None:
         "## Closed-loop navigation in held-out worlds",
         "",
         r["nav_table"],
+        "",
+        "Rows `+ reflex` are the same navigator with the robot's bumper reflex (`lwmnav.eval.reflex`): after a control "
+        "step that ends with the bumper pressed, one answer turns 110° off the touching side, towards where the navigator "
+        "wanted to go, and drives 0.4 m; every other answer is the navigator's own, from images alone.",
         "",
         *r["nav_length_lines"],
         *[f"![episode {k}]({demo.nav_dir.name}/{p})" for k, p in enumerate(r["nav"].get("maps", []))],

@@ -14,7 +14,9 @@ ticks of ``dt_s`` through :meth:`lwmnav.sim.Robot.step`, so walls and landmarks 
 every contact is counted. A control step ends when the last executed waypoint is reached or
 after ``max_step_time_s``. On contact the robot slides along the obstacle (Habitat's default,
 ``slide_on_contact``) and the step goes on; without sliding it stops on contact, as on a
-bumper, and the step ends there. Waypoint yaw is not tracked. The episode ends with
+bumper, and the step ends there. After every control step the navigator hears the robot's
+bumper (:meth:`Navigator.sense_contact`: the touching sector of three over the front half, or
+None); navigators that see only images ignore it. Waypoint yaw is not tracked. The episode ends with
 success as soon as the robot is within ``success_radius_m`` of the goal position (checked
 every tick), or after ``max_steps`` control steps.
 
@@ -222,7 +224,7 @@ class EvalNavConfig(NavConfig):
     """`lwmnav eval nav`: the navigators (specs, see :func:`build_navigator`) and the benchmark."""
 
     navigators: list[str] = field(default_factory=lambda: ["oracle", "still"],
-                                  help="navigator specs: oracle, still, planner:RUN[:contact_weight=λ], policy:RUN, bc:RUN, nomad:RUN, onnx:FILE.onnx[:threads=N] (NAME=SPEC names one)")
+                                  help="navigator specs: oracle, still, planner:RUN[:contact_weight=λ], policy:RUN, bc:RUN, nomad:RUN, onnx:FILE.onnx[:threads=N], reflex:SPEC (NAME=SPEC names one)")
     device: str = field("cpu", help="torch device of the learned navigators")
     precision: Precision = field("float32", help="inference precision of LWM planners: float32 or bfloat16 (faster on CPUs with AMX)")
 
@@ -358,6 +360,10 @@ def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarra
     return _Drive(travelled, contacts, in_contact, False)
 
 
+#: the simulated bumper's sectors over the robot's front half (left, centre, right, as on an
+#: iRobot Create or a TurtleBot 2), read by :meth:`Navigator.sense_contact` after every step
+BUMPER_SECTORS = 3
+
 #: how much of each answer :func:`plan_blocked` checks: what the robot drives in a step or two
 PLAN_CHECK_M = 1.0
 
@@ -441,6 +447,8 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
             if drive.reached_subgoal and not success:
                 current += 1
                 navigator.reset(route_images[current])
+        if not success:
+            navigator.sense_contact(robot.bumper(BUMPER_SECTORS))
         path.append(list(robot.pose))
         view = camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
         if views is not None:

@@ -61,6 +61,9 @@ class Navigator:
       (:mod:`lwmnav.actions`). The caller drives towards the first few of them and calls
       :meth:`act` again.
     * :meth:`bind` (optional, simulator only) hands a privileged navigator the ground truth.
+    * :meth:`sense_contact` (optional) passes on the robot's bumper after every control step:
+      the bearing of the bumper sector that touches an obstacle, or None. Navigators that
+      see only images ignore it (the default).
 
     Subclasses implement :meth:`reset` and :meth:`act`; only privileged ones override
     :meth:`bind`.
@@ -73,6 +76,11 @@ class Navigator:
         """Called by the simulator's episode runner before :meth:`reset` of every episode:
         the world, the episode (start, goal, shortest path) and ``pose()``, the robot's
         current world pose (x, y, yaw). Learned navigators ignore it (the default)."""
+
+    def sense_contact(self, bumper: float | None) -> None:
+        """The bumper after a control step: the touching sector's centre bearing (rad, robot
+        frame, left positive) or None (:meth:`lwmnav.sim.Robot.bumper` in the simulator, the
+        robot's bumper topic on a real one). Called before the next :meth:`act`."""
 
     def reset(self, goal_image: np.ndarray) -> None:
         raise NotImplementedError
@@ -247,6 +255,7 @@ NAVIGATOR_SPECS = (
     "bc:RUN_DIR",
     "nomad:RUN_DIR",
     "onnx:FILE.onnx[:threads=N]",
+    "reflex:SPEC",
 )
 _POLICY_KINDS = ("policy", "bc", "nomad")
 
@@ -279,13 +288,21 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     compatibility alone), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
     ``nomad:RUN_DIR`` (a policy run folder, loaded by
     :func:`lwmnav.train.policy.load_policy_run`), ``onnx:FILE.onnx[:threads=N]`` (a file
-    from ``lwmnav export onnx``, run by onnxruntime). ``NAME=SPEC`` names it; the default name
+    from ``lwmnav export onnx``, run by onnxruntime), ``reflex:SPEC`` (that navigator with a
+    bumper reflex, :class:`lwmnav.eval.reflex.BumperReflex`). ``NAME=SPEC`` names it; the default name
     is ``oracle``, ``still`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
     planner (:func:`lwmnav.eval.wm_metrics.load_scorer`).
     """
     name, raw = split_name(spec)
     kind, _, arg = raw.partition(":")
     kind = kind.strip().lower()
+    if kind == "reflex":
+        from lwmnav.eval.reflex import BumperReflex
+
+        if not arg.strip():
+            raise _spec_error(spec, "`reflex` needs the spec of the navigator it wraps after the colon")
+        inner_name, inner = build_navigator(arg, device, robot_radius_m=robot_radius_m, precision=precision)
+        return name or f"reflex:{inner_name}", BumperReflex(inner)
     if kind in ("oracle", "still"):
         if arg:
             raise _spec_error(spec, f"`{kind}` takes no run folder")

@@ -64,6 +64,28 @@ class Robot:
     def pose(self) -> tuple[float, float, float]:
         return (self.x, self.y, self.yaw)
 
+    def bumper(self, sectors: int = 3, reach_m: float = 0.01) -> float | None:
+        """What a front bumper of ``sectors`` equal sectors over the front half reports: the
+        centre bearing (rad, robot frame, left positive) of the sector touching an obstacle
+        within ``reach_m`` of the robot's edge, or None. The bearing of the contact is the
+        direction in which the distance to the nearest obstacle falls fastest (the clearance
+        field's gradient); a contact behind the front half reads as its nearest front sector.
+        """
+        if sectors < 1:
+            raise ValueError(f"a bumper needs ≥ 1 sector. Got {sectors}")
+        clearance = self.world.clearance(self.x, self.y)
+        if clearance >= self.radius + reach_m:
+            return None
+        h = 0.01
+        gx = self.world.clearance(self.x + h, self.y) - self.world.clearance(self.x - h, self.y)
+        gy = self.world.clearance(self.x, self.y + h) - self.world.clearance(self.x, self.y - h)
+        if gx == 0.0 and gy == 0.0:
+            return 0.0
+        bearing = wrap_angle(math.atan2(-gy, -gx) - self.yaw)
+        width = math.pi / sectors
+        bearing = max(-math.pi / 2 + width / 2, min(math.pi / 2 - width / 2, bearing))
+        return -math.pi / 2 + width * (math.floor((bearing + math.pi / 2) / width) + 0.5)
+
     def step(self, v: float, omega: float, dt: float) -> StepResult:
         n = max(1, int(math.ceil(max(abs(v) * dt / self.max_substep_m, abs(omega) * dt / self.max_substep_rad))))
         h = dt / n

@@ -1,0 +1,85 @@
+"""A bumper reflex around any navigator: on contact, turn clear of the obstacle, then go on.
+
+Learned navigators end most failed episodes pinned against a wall (issue #21): once touching
+it, the view is a close-up of the wall, the event head cannot tell which candidates leave it
+(AUROC ≈ 0.5 on those states, ``docs/results/contacts.md``), and the navigator keeps pushing.
+A robot with a bumper knows when it touches something and on which side, as RECON's and
+BADGR's robots detect their collisions and a Roomba turns away from what it hits.
+
+:class:`BumperReflex` wraps a navigator. After a control step that ends with the bumper
+pressed (:meth:`Navigator.sense_contact`), its next answer is an escape instead of the
+navigator's: one waypoint ``escape_m`` away along the heading ``escape_deg`` off the touching
+sector's bearing, on the side nearer to where the navigator itself wanted to go (its answer
+for the same view, which it still computes, so its own state stays current). The robot's
+controller turns in place towards it and drives off along the obstacle. Every other step is
+the navigator's own.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from lwmnav.eval.navigators import Navigator, PoseFn
+from lwmnav.sim.episodes import Episode
+from lwmnav.sim.layout import World
+from lwmnav.sim.robot import wrap_angle
+
+
+def intended_heading(waypoints: np.ndarray, reach_m: float = 0.3) -> float:
+    """Heading (rad, robot frame) towards the first waypoint at least ``reach_m`` away (the
+    last one if none is), 0 if every waypoint sits on the robot."""
+    xy = np.asarray(waypoints, dtype=np.float64)[:, :2]
+    far = np.flatnonzero(np.hypot(xy[:, 0], xy[:, 1]) >= reach_m)
+    x, y = xy[far[0]] if len(far) else xy[-1]
+    return math.atan2(y, x) if (x or y) else 0.0
+
+
+def escape_heading(bumper: float, intended: float, escape_deg: float) -> float:
+    """Of the two headings ``escape_deg`` either side of the touching bearing, the one nearer
+    the intended heading (rad, robot frame)."""
+    off = math.radians(escape_deg)
+    options = (wrap_angle(bumper + off), wrap_angle(bumper - off))
+    return min(options, key=lambda a: abs(wrap_angle(a - intended)))
+
+
+class BumperReflex(Navigator):
+    """``navigator`` with a bumper reflex (module docstring). ``escapes`` counts the escape
+    answers since the last :meth:`reset`."""
+
+    def __init__(self, navigator: Navigator, escape_deg: float = 110.0, escape_m: float = 0.4):
+        if not 90.0 <= escape_deg <= 180.0:
+            raise ValueError(f"escape_deg must be in [90, 180] (away from the obstacle). Got {escape_deg}")
+        if escape_m <= 0:
+            raise ValueError(f"escape_m must be > 0. Got {escape_m}")
+        self.navigator = navigator
+        self.privileged = navigator.privileged
+        self.escape_deg = escape_deg
+        self.escape_m = escape_m
+        self._bumper: float | None = None
+        self.escapes = 0
+
+    def bind(self, world: World, episode: Episode, pose: PoseFn) -> None:
+        self.navigator.bind(world, episode, pose)
+
+    def sense_contact(self, bumper: float | None) -> None:
+        self._bumper = bumper
+        self.navigator.sense_contact(bumper)
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        self._bumper = None
+        self.escapes = 0
+        self.navigator.reset(goal_image)
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        waypoints = self.navigator.act(image)
+        if self._bumper is None:
+            return waypoints
+        heading = escape_heading(self._bumper, intended_heading(waypoints), self.escape_deg)
+        self._bumper = None
+        self.escapes += 1
+        return np.array([[self.escape_m * math.cos(heading), self.escape_m * math.sin(heading), heading]])
+
+
+__all__ = ["BumperReflex", "escape_heading", "intended_heading"]

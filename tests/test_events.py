@@ -134,3 +134,31 @@ def test_grpo_reward_subtracts_the_contact_risk_at_the_last_step():
     torch.testing.assert_close(rewards, expected, atol=1e-5, rtol=1e-5)
     model.cfg.contact_weight = 0.0
     torch.testing.assert_close(loss.rewards(obs, goal, wp, lengths), c.gather(2, (lengths - 1)[..., None])[..., 0], atol=1e-5, rtol=1e-5)
+
+
+def test_intended_waypoints_carry_the_motion_before_a_contact_through_it():
+    import numpy as np
+
+    from lwmnav.data.loader import intended_waypoints
+
+    # straight at 0.2 m a step, blocked by a wall after 0.5 m (the realised steps stop short)
+    realised = np.array([[0.2, 0, 0], [0.4, 0, 0], [0.5, 0, 0], [0.5, 0, 0], [0.5, 0.1, 0]])
+    contact = np.array([False, False, True, True, True])
+    known = np.ones(5, dtype=bool)
+    meant = intended_waypoints(realised, contact, known)
+    np.testing.assert_allclose(meant[:, 0], [0.2, 0.4, 0.6, 0.8, 1.0], atol=1e-9)
+    np.testing.assert_allclose(meant[:, 1:], 0.0, atol=1e-9)
+    # a turning arc goes on turning at the same rate, in its own body frame
+    arc = np.array([[0.2, 0.0, 0.1], [0.4, 0.02, 0.2], [0.4, 0.02, 0.2]])
+    turned = intended_waypoints(arc, np.array([False, False, True]), np.ones(3, dtype=bool))
+    assert turned[2, 2] == pytest.approx(0.3)
+    c, s = math.cos(0.1), math.sin(0.1)
+    step = np.array([c * 0.2 + s * 0.02, -s * 0.2 + c * 0.02])  # step 0→1 in the frame of step 0
+    np.testing.assert_allclose(turned[2, :2], arc[1, :2] + [math.cos(0.2) * step[0] - math.sin(0.2) * step[1],
+                                                           math.sin(0.2) * step[0] + math.cos(0.2) * step[1]], atol=1e-9)
+    # a contact at the first step: straight ahead at the realised first step's length
+    first = intended_waypoints(np.array([[0.0, 0.15, 0.0], [0.0, 0.3, 0.0]]), np.array([True, True]), np.ones(2, dtype=bool))
+    np.testing.assert_allclose(first, [[0.15, 0, 0], [0.3, 0, 0]], atol=1e-9)
+    # no known contact, or one past the sequence's known end: unchanged
+    np.testing.assert_array_equal(intended_waypoints(realised, np.zeros(5, dtype=bool), known), realised)
+    np.testing.assert_array_equal(intended_waypoints(realised, contact, np.zeros(5, dtype=bool)), realised)

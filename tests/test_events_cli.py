@@ -48,6 +48,35 @@ def test_eval_wm_reports_the_event_head_on_the_samples_own_futures(trained, caps
     assert (events["cases"], events["positives"]) == (cases, positives)
     assert positives > 0 and events["auroc"] is not None and 0.0 <= events["auroc"] <= 1.0
     assert events["by_sequence"]["cases"] == len(samples)
+    # the same cases, scored on the own futures as meant
+    intended = json.loads((run / "eval_wm.json").read_text())["metrics"]["events_intended"]
+    assert (intended["cases"], intended["positives"]) == (cases, positives)
+
+
+def test_the_event_head_can_learn_from_the_intended_motion(trained, tmp_path):
+    from lwmnav.data.loader import ImageConfig, intended_waypoints
+    from lwmnav.data.samples import WorldModelSamples
+
+    data, _, _ = trained
+    labeled = NavDataset(data).labeled("train_a")
+    plain = WorldModelSamples(labeled, ImageConfig(size=(32, 32)), horizon=8, counterfactuals=2, events=True)
+    meant = WorldModelSamples(labeled, ImageConfig(size=(32, 32)), horizon=8, counterfactuals=2, events=True,
+                              event_sequence="intended", mirror=0.5)
+    changed = 0
+    for i in range(len(plain)):
+        a, b = plain[i], meant[i]
+        assert "event_waypoints" not in a and b["waypoints"].shape == a["waypoints"].shape
+        own = b["waypoints"][0].numpy()
+        expected = intended_waypoints(own, b["contact"].numpy(), b["contact_mask"].numpy())  # mirrored or not alike
+        np.testing.assert_allclose(b["event_waypoints"].numpy(), expected, atol=1e-5)
+        changed += not np.allclose(expected, own)
+    assert changed > 0  # the synthetic data has contacts, and their steps are replaced
+    with pytest.raises(ConfigError, match="event_sequence"):
+        WorldModelSamples(labeled, ImageConfig(size=(32, 32)), horizon=8, events=True, event_sequence="commanded")
+    run = tmp_path / "wm-intended"
+    assert main(["train", "wm", "--config", "configs/wm/tiny-p.yaml", "--data.dataset", str(data), "--train.out", str(run),
+                 "--train.max-steps", "3", "--loss.event-sequence", "intended", *TINY]) == 0
+    assert json.loads((run / "summary.json").read_text())["steps"] == 3
 
 
 def test_event_metrics_by_hand():

@@ -184,6 +184,40 @@ def future_contacts(traj, t: int, horizon: int) -> tuple[np.ndarray, np.ndarray]
     return np.asarray(collision, dtype=bool)[np.minimum(idx, len(collision) - 1)] & known, known
 
 
+def intended_waypoints(waypoints: np.ndarray, contact: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """The own future ``waypoints`` [H, 3] (robot frame) as the robot meant to drive it: from
+    the first known contact on, the motion before it carried on at constant body-frame
+    velocity instead of what the obstacle let through.
+
+    Odometry records the realised motion, and an obstacle changes it: pushing head-on
+    shortens the steps, sliding turns them sideways. An event head trained on realised
+    sequences learns those shapes as the sign of a contact (a planner's candidates never
+    show them); trained on the intended motion it has to see the obstacle in the image.
+    The step before the contact is the intent (the observation's own pose before the first
+    step, straight ahead at the realised first step's length for a contact at the first step).
+    """
+    wp = np.array(waypoints, dtype=np.float64, copy=True)
+    hits = np.flatnonzero(np.asarray(contact, dtype=bool) & np.asarray(known, dtype=bool))
+    if not len(hits):
+        return wp.astype(np.asarray(waypoints).dtype)
+    j = int(hits[0])
+    poses = np.vstack([[0.0, 0.0, 0.0], wp])  # poses[k + 1] is step k; poses[0] the observation
+    if j == 0:
+        step, turn = np.array([float(np.hypot(*wp[0, :2])), 0.0]), 0.0
+    else:
+        prev, last = poses[j - 1], poses[j]
+        c, s = np.cos(prev[2]), np.sin(prev[2])
+        d = last[:2] - prev[:2]
+        step, turn = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]]), float(last[2] - prev[2])
+    for k in range(j, len(wp)):
+        x, y, yaw = poses[k]
+        c, s = np.cos(yaw), np.sin(yaw)
+        poses[k + 1] = (x + c * step[0] - s * step[1], y + s * step[0] + c * step[1], yaw + turn)
+    out = poses[1:]
+    out[:, 2] = np.arctan2(np.sin(out[:, 2]), np.cos(out[:, 2]))
+    return out.astype(np.asarray(waypoints).dtype)
+
+
 def loader_start_method() -> str | None:
     """Worker start method: fork is fastest, but a process that imported MiniWorld hangs on fork."""
     return "spawn" if "miniworld" in sys.modules or "pyglet" in sys.modules else None

@@ -23,7 +23,7 @@ import torch.utils.data
 from lwmnav.actions import ActionTokenizer, increments
 from lwmnav.config import ConfigError
 from lwmnav.data.dataset import LabeledTrajectories, NavDataset, UnlabeledTrajectories, WaypointIndex, goal_pose_in_robot_frame
-from lwmnav.data.loader import ImageConfig, checked_mirror, draw_mirror, future_contacts, load_tensor, mirror_waypoints
+from lwmnav.data.loader import ImageConfig, checked_mirror, draw_mirror, future_contacts, intended_waypoints, load_tensor, mirror_waypoints
 from lwmnav.data.trajectory import DataError
 
 if TYPE_CHECKING:
@@ -78,7 +78,11 @@ class WorldModelSamples(SeededDataset):
         seed: int = 0,
         mirror: float = 0.0,
         events: bool = False,
+        event_sequence: str = "realised",
     ):
+        if event_sequence not in ("realised", "intended"):
+            raise ConfigError(f"`event_sequence` must be 'realised' or 'intended'. Got {event_sequence!r}")
+        self.event_sequence = event_sequence
         self.index = WaypointIndex(trajectories, horizon, stride=stride, min_future=1)
         self.image = image
         self.counterfactuals = counterfactuals
@@ -107,8 +111,16 @@ class WorldModelSamples(SeededDataset):
         obs = load_tensor(traj.image_path(t), self.image)
         goals = torch.stack([load_tensor(traj.image_path(t + int(g)), self.image) for g in goal_steps])
         sequences = np.concatenate([wp[None], cf_wp])
+        if self.events:
+            contact, known = future_contacts(traj, t, self.index.horizon)
+            known = known & mask
+            if self.event_sequence == "intended":  # the event head's own future, as meant (intended_waypoints)
+                sequences = np.concatenate([sequences, intended_waypoints(wp, contact, known)[None]])
         if draw_mirror(rng, self.mirror):
             obs, goals, sequences = obs.flip(-1), goals.flip(-1), mirror_waypoints(sequences)
+        event_wp = None
+        if self.events and self.event_sequence == "intended":
+            sequences, event_wp = sequences[:-1], sequences[-1]
         item = {
             "obs": obs,
             "goal": goals,
@@ -117,9 +129,10 @@ class WorldModelSamples(SeededDataset):
             "mask": torch.from_numpy(np.concatenate([mask[None], cf_mask])),
         }
         if self.events:
-            contact, known = future_contacts(traj, t, self.index.horizon)
             item["contact"] = torch.from_numpy(contact)
-            item["contact_mask"] = torch.from_numpy(known & mask)
+            item["contact_mask"] = torch.from_numpy(known)
+            if event_wp is not None:
+                item["event_waypoints"] = torch.from_numpy(event_wp.astype(np.float32))
         return item
 
 

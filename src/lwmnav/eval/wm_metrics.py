@@ -31,7 +31,7 @@ from lwmnav.data.dataset import (
     read_eval_samples,
     write_eval_samples,
 )
-from lwmnav.data.loader import ImageConfig, future_contacts, load_tensor
+from lwmnav.data.loader import ImageConfig, future_contacts, intended_waypoints, load_tensor
 from lwmnav.data.trajectory import DataError
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.world_model import LABEL_EPS
@@ -243,6 +243,7 @@ def evaluate_world_model(
     goals: list[np.ndarray] = []
     with_events = bool(getattr(getattr(model, "cfg", None), "event_head", False))
     event_rows: list[tuple[np.ndarray, np.ndarray]] = []  # per sample: contact by step j (known steps), p_j
+    intended_rows: list[tuple[np.ndarray, np.ndarray]] = []  # the same, p_j of the own future as meant (intended_waypoints)
     start = time.perf_counter()
     score_seconds = 0.0
     scored = samples if only is None else [samples[i] for i in only]
@@ -261,10 +262,14 @@ def evaluate_world_model(
             # the ACC set's first sequence is the observation's own future: the one whose contacts are known
             acc_c, acc_p = model.score_events(obs, goal, acc_t)
             acc_scores = acc_c.float().numpy()
-            for k, s in enumerate(batch):
-                contact, known = future_contacts(trajs.by_name(s.traj), s.t, horizon)
-                valid = known & acc_mask[k][0]
-                event_rows.append((np.cumsum(contact & valid)[valid] > 0, acc_p[k, 0].float().numpy()[valid]))
+            flags = [future_contacts(trajs.by_name(s.traj), s.t, horizon) for s in batch]
+            valid = [known & acc_mask[k][0] for k, (_, known) in enumerate(flags)]
+            meant = np.stack([intended_waypoints(acc_wp[k][0], contact, valid[k]) for k, (contact, _) in enumerate(flags)])
+            _, meant_p = model.score_events(obs, goal, torch.from_numpy(meant[:, None]).float())
+            for k, (contact, _) in enumerate(flags):
+                by_step = np.cumsum(contact & valid[k])[valid[k]] > 0
+                event_rows.append((by_step, acc_p[k, 0].float().numpy()[valid[k]]))
+                intended_rows.append((by_step, meant_p[k, 0].float().numpy()[valid[k]]))
         else:
             acc_scores = model.score(obs, goal, acc_t).float().numpy()
         for k, s in enumerate(batch):
@@ -306,6 +311,7 @@ def evaluate_world_model(
                   + " (distractors come from other trajectories of the split: use a split with more trajectories)")
     if with_events:
         metrics["events"] = event_metrics(event_rows)
+        metrics["events_intended"] = event_metrics(intended_rows)
     metrics["pe_median"] = float(np.median(rows["pe"]))
     metrics["by_goal_bearing"] = by_goal_bearing(np.asarray(goals), {k: rows[k] for k in ("pe", "pe_oracle", "pe_prior", "acc3", "acc5")})
     metrics["samples"] = len(scored)
@@ -340,8 +346,9 @@ def event_metrics(rows: Sequence[tuple[np.ndarray, np.ndarray]], threshold: floa
     return {"threshold": threshold, **steps, "by_sequence": last}
 
 
-def event_lines(events: dict) -> list[str]:
-    """The event head's row of an eval wm table."""
+def event_lines(events: dict, intended: dict | None = None) -> list[str]:
+    """The event head's rows of an eval wm table: on the own futures as driven, and (``intended``)
+    as meant (:func:`lwmnav.data.loader.intended_waypoints`)."""
     def fmt(value: float | None, percent: bool = False) -> str:
         return "—" if value is None else (f"{100 * value:.1f} %" if percent else f"{value:.3f}")
 
@@ -350,7 +357,10 @@ def event_lines(events: dict) -> list[str]:
             f"{events['positives']} after a contact): AUROC {fmt(events['auroc'])}, precision {fmt(events['precision'], True)}, "
             f"recall {fmt(events['recall'], True)} at p ≥ {events['threshold']:g}; per sequence ({seq['cases']}, "
             f"{seq['positives']} touching): AUROC {fmt(seq['auroc'])}, precision {fmt(seq['precision'], True)}, "
-            f"recall {fmt(seq['recall'], True)}"]
+            f"recall {fmt(seq['recall'], True)}"] + (
+        [f"The same on the own futures as meant (the motion before a contact carried on through it, as a planner's "
+         f"candidates are): AUROC {fmt(intended['auroc'])} per step, {fmt(intended['by_sequence']['auroc'])} per sequence; "
+         f"precision {fmt(intended['precision'], True)}, recall {fmt(intended['recall'], True)}"] if intended else [])
 
 
 def percent_or_absent(value: float | None) -> str:
@@ -377,7 +387,7 @@ def markdown_table(metrics: dict, name: str) -> str:
         if counted < metrics["samples"]:
             lines.append(f"{k.upper()} over {counted} of {metrics['samples']} samples (the others lack their distractors)")
     if metrics.get("events"):
-        lines += [""] + event_lines(metrics["events"])
+        lines += [""] + event_lines(metrics["events"], metrics.get("events_intended"))
     if metrics.get("by_goal_bearing"):
         columns = {"pe": "PE (m)", "pe_oracle": "oracle PE (m)", "pe_prior": "prior PE (m)", "acc3": "ACC3 (%)", "acc5": "ACC5 (%)"}
         lines += ["", "By the goal's bearing from the observation (a 90° camera sees up to 45°):", "",

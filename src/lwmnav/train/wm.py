@@ -36,6 +36,7 @@ class WMLossConfig:
     yaw_weight: float = field(0.0, help="λ: add λ·|Δθ| to the label distance")
     pose_weight: float = field(0.0, help="weight of the auxiliary goal-pose loss (needs model.pose_head; 0: none)")
     event_weight: float = field(0.0, help="weight of the contact event loss, BCE on the observation's own future only (needs model.event_head and a dataset with collision flags; 0: none)")
+    event_sequence: Literal["realised", "intended"] = field("realised", help="the own future the event head learns from: realised (odometry) or intended (the motion before a contact carried on through it, lwmnav.data.loader.intended_waypoints)")
 
 
 @dataclass
@@ -66,8 +67,12 @@ def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0, eve
     def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
         wp, mask, steps = batch["waypoints"], batch["mask"], batch["goal_step"]  # [B,M,H,3] [B,M,H] [B,G]
         b, g = steps.shape
-        out = model(batch["obs"], batch["goal"], wp, with_pose=bool(pose_weight), with_events=bool(event_weight))
-        scores, pred_pose, hazards = out.scores, out.pose, out.events  # [B, G, M, H], [B, G, 4], [B, G, M, H]
+        intended = batch.get("event_waypoints")  # [B, H, 3]: the own future as meant, for the event head only
+        with_intended = wp if intended is None else torch.cat([wp, intended[:, None]], dim=1)
+        out = model(batch["obs"], batch["goal"], with_intended, with_pose=bool(pose_weight), with_events=bool(event_weight))
+        scores, pred_pose, hazards = out.scores, out.pose, out.events  # [B, G, M(+1), H], [B, G, 4], [B, G, M(+1), H]
+        if intended is not None:
+            scores = scores[:, :, : wp.shape[1]]
         gt = wp[:, 0]  # ground truth is candidate 0
         goal_pose = gt.gather(1, (steps - 1)[..., None].expand(b, g, 3))  # [B, G, 3]
         wp_g = wp[:, None].expand(b, g, *wp.shape[1:])
@@ -85,7 +90,7 @@ def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0, eve
         if event_weight:
             # Only candidate 0, the observation's own future, has a known outcome (SPEC §9).
             contact, known = batch["contact"], batch["contact_mask"]  # [B, H]
-            own = hazards[:, :, 0]  # [B, G, H]
+            own = hazards[:, :, 0 if intended is None else -1]  # [B, G, H]
             events = event_loss(own, contact[:, None].expand_as(own), known[:, None].expand_as(own))
             loss = loss + event_weight * events
             logged["event_loss"] = float(events.detach())
@@ -110,6 +115,7 @@ def train_world_model(run: WMTrainRun) -> dict:
         seed=run.train.seed,
         mirror=run.data.mirror,
         events=run.model.event_head,
+        event_sequence=run.loss.event_sequence,
     )
     torch.manual_seed(run.train.seed)
     model = WorldModel(run.model)

@@ -236,6 +236,20 @@ def test_the_navigator_follows_the_route_replans_off_it_and_hands_over_the_goal(
     assert single.history[-1].subgoal == GOAL and math.isinf(single.history[-1].route_m)
 
 
+def test_the_local_navigator_hears_the_bumper_through_the_map():
+    from lwmnav.eval.reflex import BumperReflex
+
+    topomap = build_map(two_corridors(), TruePoseScorer(), MapConfig(retrieve=40, min_gap_nodes=2))
+    nav = TopologicalNavigator(BumperReflex(RecordingNavigator()), TruePoseScorer(), topomap=topomap)
+    nav.reset(pose_image((9.4, 0.0, 0.0)))
+    view = pose_image((2.0, 0.0, 0.0))
+    np.testing.assert_allclose(nav.act(view), [[0.2, 0.0, 0.0]])
+    nav.sense_contact(0.0)
+    escape = nav.act(view)  # the reflex's one answer: 0.4 m, 110° off the wall ahead
+    assert escape.shape == (1, 3) and abs(escape[0, 2]) == pytest.approx(math.radians(110))
+    np.testing.assert_allclose(nav.act(view), [[0.2, 0.0, 0.0]])
+
+
 def test_the_navigator_needs_a_map_and_a_goal():
     nav = TopologicalNavigator(RecordingNavigator(), TruePoseScorer())
     with pytest.raises(RuntimeError, match="map"):

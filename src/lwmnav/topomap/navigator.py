@@ -85,6 +85,9 @@ class TopologicalNavigator(Navigator):
         self.map = topomap if self.cfg.shortcuts else topomap.without_shortcuts()
         self.localiser = Localiser(self.map, self.scorer, self.cfg.localise, goal_scorer=self.goal_scorer)
 
+    def sense_contact(self, bumper: float | None) -> None:
+        self.local.sense_contact(bumper)  # a local navigator with a bumper reflex hears it
+
     def reset(self, goal_image: np.ndarray) -> None:
         if self.map is None:
             raise RuntimeError("TopologicalNavigator needs a map: pass topomap= or call set_map first")

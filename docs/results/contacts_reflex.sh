@@ -2,10 +2,11 @@
 # The bumper reflex (issue #21, docs/results/contacts.md): the demo's own models (runs/demo,
 # `lwmnav demo --out runs/demo --steps-only true`) with and without `reflex:` on the standard
 # episodes (seeds 0 and 1) and on 200 episodes in 40 other held-out worlds (10-49). The plain
-# rows of seed 1 and worlds 10-49 are in the same runs; seed 0's plain planner checks that the
-# demo's own nav stage (demo-bf3261c/nav) is reproduced. `STEPS=12` runs some of the steps.
+# rows of worlds 10-49 are in the same run; seed 0's plain planner checks that the
+# demo's own nav stage (demo-bf3261c/nav) is reproduced; step 4 adds seed 1's plain policies.
+# `STEPS=12` runs some of the steps.
 set -euo pipefail
-STEPS=${STEPS:-123}
+STEPS=${STEPS:-1234}
 L=${LWMNAV:-.venv/bin/lwmnav}
 R=${DEMO:-runs/demo}
 OUT=${OUT:-runs/contacts/reflex}
@@ -21,4 +22,7 @@ PLAIN="LWM planner=planner:$R/wm,LWM policy + GRPO=policy:$R/policy-grpo,BC=bc:$
   --navigators "$REFLEX" --out $OUT/seed1; }
 [[ $STEPS != *3* ]] || [ -f $OUT/worlds10-49/nav.json ] || { log "worlds 10-49"; $L eval nav $NAV --episodes 200 --worlds 40 --first-world 10 --seed 0 \
   --navigators "$PLAIN,$REFLEX" --out $OUT/worlds10-49; }
+# 4. seed 1 without the reflex: the policies (the demo's planner on seed 1 is contacts_infonce.sh's MSE-log row)
+[[ $STEPS != *4* ]] || [ -f $OUT/seed1-plain/nav.json ] || { log "seed 1, no reflex"; $L eval nav $NAV --episodes 100 --worlds 10 --seed 1 \
+  --navigators "LWM policy + GRPO=policy:$R/policy-grpo,BC=bc:$R/bc" --out $OUT/seed1-plain; }
 log done

@@ -2,10 +2,11 @@
 
 Runs the demo's LWM planner on the standard episodes and, at every control step, scores
 all 64 candidates twice: by the event head (P(contact) at the step where the candidate's
-path reaches 1 m) and by the simulator's geometry (`plan_blocked`, the first metre). It
-reports the head's AUROC on closed-loop states (robot clear of obstacles, and robot already
-touching one), how often the chosen plan is blocked while a clear candidate exists, and
-where the chosen plan ranks by risk.
+path reaches 1 m, and at step 4) and by the simulator's geometry (`plan_blocked` over the
+same stretch). It reports the head's AUROC on closed-loop states (robot clear of obstacles,
+and robot already touching one; over all candidates of those steps and, median, within one
+step's 64), how often the chosen plan is blocked while a clear candidate exists, and whether
+the head's ranking of the candidates changes with the view at all.
 
     .venv/bin/python docs/results/head_closed_loop.py --run runs/demo/wm --episodes 40 --out docs/results/contacts/head_closed_loop.json
 """
@@ -18,6 +19,7 @@ import time
 
 import numpy as np
 import torch
+from scipy.stats import spearmanr
 from sklearn.metrics import roc_auc_score
 
 from lwmnav.actions import CandidateSet
@@ -96,6 +98,7 @@ def main() -> None:
     any_clear = (~B).any(axis=1)
     risk_rank = np.array([(P[t] < P[t, chosen[t]]).sum() for t in range(len(rows))])  # candidates safer than the pick
     clear = ~touching
+    pairs = np.random.default_rng(0).integers(0, len(rows), (500, 2))
     out = {
         "run": args.run, "episodes": args.episodes, "seed": args.seed, "steps": len(rows), "sr": float(np.mean(success)),
         "share_touching": float(touching.mean()),
@@ -113,6 +116,11 @@ def main() -> None:
         "mean_p_picked_blocked": float(P[np.arange(len(rows)), chosen][picked_blocked].mean()) if picked_blocked.any() else None,
         "mean_p_blocked": float(P[B].mean()), "mean_p_clear": float(P[~B].mean()),
         "median_safer_candidates_than_pick": float(np.median(risk_rank)),
+        # Does the ranking come from the view or from the candidate's shape? The same ranking
+        # for every view means the head reads the shape alone.
+        "median_spearman_p_between_two_views": float(np.median([spearmanr(Pf[a], Pf[b])[0] for a, b in pairs if a != b])),
+        "spearman_mean_p_vs_forward_x": float(spearmanr(Pf.mean(axis=0), nav.seqs[:, FIXED_STEPS - 1, 0])[0]),
+        "spearman_blocked_rate_vs_forward_x": float(spearmanr(Bf.mean(axis=0), nav.seqs[:, FIXED_STEPS - 1, 0])[0]),
         "seconds": time.time() - t0,
     }
     atomic_write_json(args.out, out)

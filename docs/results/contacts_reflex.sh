@@ -3,10 +3,11 @@
 # `lwmnav demo --out runs/demo --steps-only true`) with and without `reflex:` on the standard
 # episodes (seeds 0 and 1) and on 200 episodes in 40 other held-out worlds (10-49). The plain
 # rows of worlds 10-49 are in the same run; seed 0's plain planner checks that the
-# demo's own nav stage (demo-bf3261c/nav) is reproduced; step 4 adds seed 1's plain policies.
+# demo's own nav stage (demo-bf3261c/nav) is reproduced; step 4 is seed 1 without it,
+# step 5 route mode.
 # `STEPS=12` runs some of the steps.
 set -euo pipefail
-STEPS=${STEPS:-1234}
+STEPS=${STEPS:-12345}
 L=${LWMNAV:-.venv/bin/lwmnav}
 R=${DEMO:-runs/demo}
 OUT=${OUT:-runs/contacts/reflex}
@@ -22,7 +23,10 @@ PLAIN="LWM planner=planner:$R/wm,LWM policy + GRPO=policy:$R/policy-grpo,BC=bc:$
   --navigators "$REFLEX" --out $OUT/seed1; }
 [[ $STEPS != *3* ]] || [ -f $OUT/worlds10-49/nav.json ] || { log "worlds 10-49"; $L eval nav $NAV --episodes 200 --worlds 40 --first-world 10 --seed 0 \
   --navigators "$PLAIN,$REFLEX" --out $OUT/worlds10-49; }
-# 4. seed 1 without the reflex: the policies (the demo's planner on seed 1 is contacts_infonce.sh's MSE-log row)
+# 4. seed 1 without the reflex
 [[ $STEPS != *4* ]] || [ -f $OUT/seed1-plain/nav.json ] || { log "seed 1, no reflex"; $L eval nav $NAV --episodes 100 --worlds 10 --seed 1 \
-  --navigators "LWM policy + GRPO=policy:$R/policy-grpo,BC=bc:$R/bc" --out $OUT/seed1-plain; }
+  --navigators "$PLAIN" --out $OUT/seed1-plain; }
+# 5. route mode (subgoal images every 2 m along the shortest path), the planner with and without the reflex, seed 0
+[[ $STEPS != *5* ]] || [ -f $OUT/seed0-route/nav.json ] || { log "seed 0, route mode"; $L eval nav $NAV --episodes 100 --worlds 10 --seed 0 \
+  --subgoal-spacing-m 2 --maps 0 --navigators "LWM planner=planner:$R/wm,LWM planner + reflex=reflex:planner:$R/wm" --out $OUT/seed0-route; }
 log done

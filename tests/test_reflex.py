@@ -112,3 +112,9 @@ def test_reflex_specs_wrap_any_navigator():
     assert name == "careful" and nav.privileged
     with pytest.raises(ConfigError, match="reflex"):
         build_navigator("reflex:")
+    _, tuned = build_navigator("reflex:escape_deg=90:escape_m=0.6:still")
+    assert (tuned.escape_deg, tuned.escape_m) == (90.0, 0.6) and isinstance(tuned.navigator, StillNavigator)
+    with pytest.raises(ConfigError, match="escape_deg"):
+        build_navigator("reflex:escape_deg=45:still")
+    with pytest.raises(ConfigError, match="number"):
+        build_navigator("reflex:escape_m=far:still")

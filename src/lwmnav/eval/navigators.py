@@ -255,7 +255,7 @@ NAVIGATOR_SPECS = (
     "bc:RUN_DIR",
     "nomad:RUN_DIR",
     "onnx:FILE.onnx[:threads=N]",
-    "reflex:SPEC",
+    "reflex[:escape_deg=D][:escape_m=M]:SPEC",
 )
 _POLICY_KINDS = ("policy", "bc", "nomad")
 
@@ -289,7 +289,8 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     ``nomad:RUN_DIR`` (a policy run folder, loaded by
     :func:`lwmnav.train.policy.load_policy_run`), ``onnx:FILE.onnx[:threads=N]`` (a file
     from ``lwmnav export onnx``, run by onnxruntime), ``reflex:SPEC`` (that navigator with a
-    bumper reflex, :class:`lwmnav.eval.reflex.BumperReflex`). ``NAME=SPEC`` names it; the default name
+    bumper reflex, :class:`lwmnav.eval.reflex.BumperReflex`; ``reflex:escape_deg=90:SPEC`` and
+    ``escape_m=`` set its escape). ``NAME=SPEC`` names it; the default name
     is ``oracle``, ``still`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
     planner (:func:`lwmnav.eval.wm_metrics.load_scorer`).
     """
@@ -299,10 +300,21 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     if kind == "reflex":
         from lwmnav.eval.reflex import BumperReflex
 
+        options = {}
+        while arg.split(":", 1)[0].strip().split("=", 1)[0] in ("escape_deg", "escape_m"):
+            option, _, arg = arg.partition(":")
+            key, _, value = option.strip().partition("=")
+            try:
+                options[key] = float(value)
+            except ValueError:
+                raise _spec_error(spec, f"{key} must be a number, got {value!r}") from None
         if not arg.strip():
             raise _spec_error(spec, "`reflex` needs the spec of the navigator it wraps after the colon")
         inner_name, inner = build_navigator(arg, device, robot_radius_m=robot_radius_m, precision=precision)
-        return name or f"reflex:{inner_name}", BumperReflex(inner)
+        try:
+            return name or f"reflex:{inner_name}", BumperReflex(inner, **options)
+        except ValueError as exc:
+            raise _spec_error(spec, str(exc)) from None
     if kind in ("oracle", "still"):
         if arg:
             raise _spec_error(spec, f"`{kind}` takes no run folder")

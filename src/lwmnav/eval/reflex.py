@@ -1,8 +1,9 @@
 """A bumper reflex around any navigator: on contact, turn clear of the obstacle, then go on.
 
 Learned navigators end most failed episodes pinned against a wall (issue #21): once touching
-it, the view is a close-up of the wall, the event head cannot tell which candidates leave it
-(AUROC ≈ 0.5 on those states, ``docs/results/contacts.md``), and the navigator keeps pushing.
+it, the view is a close-up of the wall, the event head does not tell which candidates leave
+it (in closed loop it ranks a view's candidates almost against the simulator's geometry,
+``docs/results/contacts.md``), and the navigator keeps pushing.
 A robot with a bumper knows when it touches something and on which side, as RECON's and
 BADGR's robots detect their collisions and a Roomba turns away from what it hits.
 

@@ -4,10 +4,10 @@
 # episodes (seeds 0 and 1) and on 200 episodes in 40 other held-out worlds (10-49). The plain
 # rows of worlds 10-49 are in the same run; seed 0's plain planner checks that the
 # demo's own nav stage (demo-bf3261c/nav) is reproduced; step 4 is seed 1 without it,
-# step 5 route mode.
+# step 5 route mode, step 6 the LWM policy before GRPO.
 # `STEPS=12` runs some of the steps.
 set -euo pipefail
-STEPS=${STEPS:-12345}
+STEPS=${STEPS:-123456}
 L=${LWMNAV:-.venv/bin/lwmnav}
 R=${DEMO:-runs/demo}
 OUT=${OUT:-runs/contacts/reflex}
@@ -29,4 +29,9 @@ PLAIN="LWM planner=planner:$R/wm,LWM policy + GRPO=policy:$R/policy-grpo,BC=bc:$
 # 5. route mode (subgoal images every 2 m along the shortest path), the planner with and without the reflex, seed 0
 [[ $STEPS != *5* ]] || [ -f $OUT/seed0-route/nav.json ] || { log "seed 0, route mode"; $L eval nav $NAV --episodes 100 --worlds 10 --seed 0 \
   --subgoal-spacing-m 2 --maps 0 --navigators "LWM planner=planner:$R/wm,LWM planner + reflex=reflex:planner:$R/wm" --out $OUT/seed0-route; }
+# 6. the LWM policy before GRPO, with and without the reflex (what GRPO adds), seeds 0 and 1
+for seed in 0 1; do
+  [[ $STEPS != *6* ]] || [ -f $OUT/seed$seed-policy/nav.json ] || { log "seed $seed, policy before GRPO"; $L eval nav $NAV --episodes 100 --worlds 10 \
+    --seed $seed --maps 0 --navigators "LWM policy=policy:$R/policy,LWM policy + reflex=reflex:policy:$R/policy" --out $OUT/seed$seed-policy; }
+done
 log done

@@ -310,6 +310,7 @@ def cap_lines(training: dict[str, tuple[dict, float]], steps_only: bool) -> list
 
 
 def write_report(demo: Demo) -> None:
+    from lwmnav.eval.reflex import ESCAPE_DEG, ESCAPE_M
     from lwmnav.report import RunReportConfig, build_run_report
 
     cfg, r, out = demo.cfg, demo.results, demo.out
@@ -377,8 +378,8 @@ def write_report(demo: Demo) -> None:
         r["nav_table"],
         "",
         "Rows `+ reflex` are the same navigator with the robot's bumper reflex (`lwmnav.eval.reflex`): after a control "
-        "step that ends with the bumper pressed, one answer turns 110° off the touching side, towards where the navigator "
-        "wanted to go, and drives 0.4 m; every other answer is the navigator's own, from images alone.",
+        f"step that ends with the bumper pressed, one answer turns {ESCAPE_DEG:g}° off the touching side, towards where the "
+        f"navigator wanted to go, and drives {ESCAPE_M:g} m; every other answer is the navigator's own, from images alone.",
         "",
         *r["nav_length_lines"],
         *[f"![episode {k}]({demo.nav_dir.name}/{p})" for k, p in enumerate(r["nav"].get("maps", []))],

@@ -298,23 +298,7 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     kind, _, arg = raw.partition(":")
     kind = kind.strip().lower()
     if kind == "reflex":
-        from lwmnav.eval.reflex import BumperReflex
-
-        options = {}
-        while arg.split(":", 1)[0].strip().split("=", 1)[0] in ("escape_deg", "escape_m"):
-            option, _, arg = arg.partition(":")
-            key, _, value = option.strip().partition("=")
-            try:
-                options[key] = float(value)
-            except ValueError:
-                raise _spec_error(spec, f"{key} must be a number, got {value!r}") from None
-        if not arg.strip():
-            raise _spec_error(spec, "`reflex` needs the spec of the navigator it wraps after the colon")
-        inner_name, inner = build_navigator(arg, device, robot_radius_m=robot_radius_m, precision=precision)
-        try:
-            return name or f"reflex:{inner_name}", BumperReflex(inner, **options)
-        except ValueError as exc:
-            raise _spec_error(spec, str(exc)) from None
+        return _reflex_navigator(spec, name, arg, device, robot_radius_m, precision)
     if kind in ("oracle", "still"):
         if arg:
             raise _spec_error(spec, f"`{kind}` takes no run folder")
@@ -327,15 +311,15 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     if not arg.strip():
         raise _spec_error(spec, f"`{kind}` needs a run folder after the colon")
     contact_weight = None
-    folder, _, option = arg.rpartition(":")
-    if kind == "planner" and folder and option.strip().startswith("contact_weight="):
-        try:
-            contact_weight = float(option.split("=", 1)[1])
-        except ValueError:
-            raise _spec_error(spec, f"contact_weight must be a number ≥ 0, got {option.split('=', 1)[1]!r}") from None
-        if contact_weight < 0:
-            raise _spec_error(spec, f"contact_weight must be ≥ 0, got {contact_weight}")
-        arg = folder
+    if kind == "planner":
+        arg, value = _trailing_option(arg, "contact_weight")
+        if value is not None:
+            try:
+                contact_weight = float(value)
+            except ValueError:
+                raise _spec_error(spec, f"contact_weight must be a number ≥ 0, got {value!r}") from None
+            if contact_weight < 0:
+                raise _spec_error(spec, f"contact_weight must be ≥ 0, got {contact_weight}")
     run_dir = Path(arg.strip())
     if not run_dir.is_dir():
         raise FileNotFoundError(f"navigator spec {spec!r}: run folder {run_dir} does not exist")
@@ -353,15 +337,48 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     return name or default_name, PolicyNavigator(policy, device, run.crop_aspect)
 
 
+def _trailing_option(arg: str, key: str) -> tuple[str, str | None]:
+    """``REST:key=VALUE`` → (REST, VALUE); anything else → (arg, None)."""
+    rest, _, option = arg.rpartition(":")
+    if rest and option.strip().startswith(f"{key}="):
+        return rest, option.split("=", 1)[1].strip()
+    return arg, None
+
+
+def _reflex_navigator(spec: str, name: str, arg: str, device: str, robot_radius_m: float,
+                      precision: Precision) -> tuple[str, Navigator]:
+    """``reflex[:escape_deg=D][:escape_m=M]:SPEC``: the navigator of SPEC with a bumper reflex.
+    Its options lead, because SPEC may end in options of its own."""
+    from lwmnav.eval.reflex import BumperReflex
+
+    options = {}
+    while True:
+        option, _, rest = arg.partition(":")
+        key, _, value = option.strip().partition("=")
+        if key not in ("escape_deg", "escape_m"):
+            break
+        try:
+            options[key] = float(value)
+        except ValueError:
+            raise _spec_error(spec, f"{key} must be a number, got {value!r}") from None
+        arg = rest
+    if not arg.strip():
+        raise _spec_error(spec, "`reflex` needs the spec of the navigator it wraps after the colon")
+    inner_name, inner = build_navigator(arg, device, robot_radius_m=robot_radius_m, precision=precision)
+    try:
+        return name or f"reflex:{inner_name}", BumperReflex(inner, **options)
+    except ValueError as exc:
+        raise _spec_error(spec, str(exc)) from None
+
+
 def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:
     """``onnx:FILE[:threads=N]``: N onnxruntime intra-op threads (default: one per physical core)."""
     threads = None
-    path, _, option = arg.rpartition(":")
-    if path and option.strip().startswith("threads="):
-        value = option.split("=", 1)[1].strip()
+    arg, value = _trailing_option(arg, "threads")
+    if value is not None:
         if not value.isdigit() or int(value) < 1:
             raise _spec_error(spec, f"threads must be an integer ≥ 1, got {value!r}")
-        threads, arg = int(value), path
+        threads = int(value)
     file = Path(arg.strip())
     if not arg.strip():
         raise _spec_error(spec, "`onnx` needs a .onnx file after the colon")

@@ -28,6 +28,12 @@ from lwmnav.sim.layout import World
 from lwmnav.sim.robot import wrap_angle
 
 
+#: the default escape: this far off the touching sector's bearing, this far along it
+#: (docs/results/contacts.md sweeps both)
+ESCAPE_DEG = 110.0
+ESCAPE_M = 0.4
+
+
 def intended_heading(waypoints: np.ndarray, reach_m: float = 0.3) -> float:
     """Heading (rad, robot frame) towards the first waypoint at least ``reach_m`` away (the
     last one if none is), 0 if every waypoint sits on the robot."""
@@ -49,7 +55,7 @@ class BumperReflex(Navigator):
     """``navigator`` with a bumper reflex (module docstring). ``escapes`` counts the escape
     answers since the last :meth:`reset`."""
 
-    def __init__(self, navigator: Navigator, escape_deg: float = 110.0, escape_m: float = 0.4):
+    def __init__(self, navigator: Navigator, escape_deg: float = ESCAPE_DEG, escape_m: float = ESCAPE_M):
         if not 90.0 <= escape_deg <= 180.0:
             raise ValueError(f"escape_deg must be in [90, 180] (away from the obstacle). Got {escape_deg}")
         if escape_m <= 0:
@@ -83,4 +89,4 @@ class BumperReflex(Navigator):
         return np.array([[self.escape_m * math.cos(heading), self.escape_m * math.sin(heading), heading]])
 
 
-__all__ = ["BumperReflex", "escape_heading", "intended_heading"]
+__all__ = ["ESCAPE_DEG", "ESCAPE_M", "BumperReflex", "escape_heading", "intended_heading"]

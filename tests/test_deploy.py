@@ -194,7 +194,7 @@ def test_runtime_fit_image_matches_the_training_loader():
 
 
 @pytest.mark.parametrize("which", ["planner_file", "int8_file"])
-def test_runtime_module_imports_and_plans_without_torch(which, request):
+def test_runtime_and_reflex_import_and_plan_without_torch(which, request):
     planner_file = request.getfixturevalue(which)
     script = f"""
 import sys, importlib.abc
@@ -204,18 +204,27 @@ class NoTorch(importlib.abc.MetaPathFinder):
             raise ImportError("torch is hidden")
 sys.meta_path.insert(0, NoTorch())
 import numpy as np
+from lwmnav.deploy.reflex import BumperReflex
 from lwmnav.deploy.runtime import OnnxNavigator
 nav = OnnxNavigator({str(planner_file)!r}, intra_op_threads=1)
 rng = np.random.default_rng(0)
 nav.reset(rng.integers(0, 256, (40, 50, 3), dtype=np.uint8))
-w = nav.act(rng.integers(0, 256, (40, 50, 3), dtype=np.uint8))
+view = rng.integers(0, 256, (40, 50, 3), dtype=np.uint8)
+w = nav.act(view)
+# the robot-side reflex around it: one escape after a bumped step, then the planner's own answer
+reflex = BumperReflex(nav)
+reflex.reset(rng.integers(0, 256, (40, 50, 3), dtype=np.uint8))
+reflex.sense_contact(0.0)
+escape = reflex.act(view)
+again = reflex.act(view)
 assert "torch" not in sys.modules
-print(w.shape[1], nav.last_choice[1] + 1 == len(w))
+print(w.shape[1], nav.last_choice[1] + 1 == len(w), len(escape), round(float(np.hypot(*escape[0, :2])), 3),
+      round(abs(float(np.degrees(escape[0, 2])))), len(again) == nav.last_choice[1] + 1, reflex.escapes)
 """
     env = {"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"}
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["3", "True"]
+    assert done.stdout.split() == ["3", "True", "1", "0.4", "110", "True", "1"]
     # and torch really is hidden by that finder
     hidden = subprocess.run([sys.executable, "-c", script.split("import numpy")[0] + "import torch"], capture_output=True, text=True,
                             timeout=60, env=env)

@@ -10,7 +10,7 @@ import pytest
 from lwmnav.config import ConfigError
 from lwmnav.eval.episode import NavConfig, run_episode
 from lwmnav.eval.navigators import Navigator, StillNavigator, build_navigator
-from lwmnav.eval.reflex import BumperReflex, escape_heading, intended_heading
+from lwmnav.deploy.reflex import BumperReflex, escape_heading, intended_heading
 from lwmnav.sim.episodes import Episode
 from lwmnav.sim.robot import Robot
 

@@ -237,7 +237,7 @@ def test_the_navigator_follows_the_route_replans_off_it_and_hands_over_the_goal(
 
 
 def test_the_local_navigator_hears_the_bumper_through_the_map():
-    from lwmnav.eval.reflex import BumperReflex
+    from lwmnav.deploy.reflex import BumperReflex
 
     topomap = build_map(two_corridors(), TruePoseScorer(), MapConfig(retrieve=40, min_gap_nodes=2))
     nav = TopologicalNavigator(BumperReflex(RecordingNavigator()), TruePoseScorer(), topomap=topomap)

@@ -8,6 +8,7 @@ Increments are ``Δw_j = w_j − w_{j−1}`` (xy, frame of the observation), ``w
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +24,18 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     wrapped = np.mod(np.asarray(angle, dtype=np.float64) + np.pi, 2.0 * np.pi) - np.pi
     # np.mod maps +π to -π; the interval is closed at +π.
     return np.where(wrapped == -np.pi, np.pi, wrapped)
+
+
+def wrap_heading(angle: float) -> float:
+    """One angle wrapped to (-π, π], exactly.
+
+    The scalar twin of :func:`wrap_angle`, kept apart on purpose: ``math.remainder`` is exact,
+    where the array version's ``(a + π) mod 2π − π`` rounds (about 1.5 % of angles come out one
+    ulp apart), and either one in the other's place would change the simulated robot's
+    integrated poses, and so every generated dataset, in their last bits.
+    """
+    wrapped = math.remainder(angle, 2 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped
 
 
 def to_robot_frame(

@@ -278,7 +278,7 @@ def navigate(demo: Demo) -> None:
     else:
         learned = {"LWM policy + GRPO": f"policy:{demo.grpo_dir}", "LWM planner": f"planner:{demo.wm_dir}", "BC": f"bc:{demo.bc_dir}"}
         # Each learned navigator from images alone (the paper's setting), and with the robot's
-        # bumper reflex (lwmnav.eval.reflex), as it would run on a robot with a bumper.
+        # bumper reflex (lwmnav.deploy.reflex), as it would run on a robot with a bumper.
         nav = eval_nav(EvalNavConfig(
             navigators=["oracle", *(f"{name}={spec}" for name, spec in learned.items()),
                         *(f"{name} + reflex=reflex:{spec}" for name, spec in learned.items())],
@@ -310,7 +310,7 @@ def cap_lines(training: dict[str, tuple[dict, float]], steps_only: bool) -> list
 
 
 def write_report(demo: Demo) -> None:
-    from lwmnav.eval.reflex import ESCAPE_DEG, ESCAPE_M
+    from lwmnav.deploy.reflex import ESCAPE_DEG, ESCAPE_M
     from lwmnav.report import RunReportConfig, build_run_report
 
     cfg, r, out = demo.cfg, demo.results, demo.out
@@ -377,7 +377,7 @@ def write_report(demo: Demo) -> None:
         "",
         r["nav_table"],
         "",
-        "Rows `+ reflex` are the same navigator with the robot's bumper reflex (`lwmnav.eval.reflex`): after a control "
+        "Rows `+ reflex` are the same navigator with the robot's bumper reflex (`lwmnav.deploy.reflex`): after a control "
         f"step that ends with the bumper pressed, one answer turns {ESCAPE_DEG:g}° off the touching side, towards where the "
         f"navigator wanted to go, and drives {ESCAPE_M:g} m; every other answer is the navigator's own, from images alone.",
         "",

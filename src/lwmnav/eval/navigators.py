@@ -289,7 +289,7 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     ``nomad:RUN_DIR`` (a policy run folder, loaded by
     :func:`lwmnav.train.policy.load_policy_run`), ``onnx:FILE.onnx[:threads=N]`` (a file
     from ``lwmnav export onnx``, run by onnxruntime), ``reflex:SPEC`` (that navigator with a
-    bumper reflex, :class:`lwmnav.eval.reflex.BumperReflex`; ``reflex:escape_deg=90:SPEC`` and
+    bumper reflex, :class:`lwmnav.deploy.reflex.BumperReflex`; ``reflex:escape_deg=90:SPEC`` and
     ``escape_m=`` set its escape). ``NAME=SPEC`` names it; the default name
     is ``oracle``, ``still`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
     planner (:func:`lwmnav.eval.wm_metrics.load_scorer`).
@@ -349,7 +349,7 @@ def _reflex_navigator(spec: str, name: str, arg: str, device: str, robot_radius_
                       precision: Precision) -> tuple[str, Navigator]:
     """``reflex[:escape_deg=D][:escape_m=M]:SPEC``: the navigator of SPEC with a bumper reflex.
     Its options lead, because SPEC may end in options of its own."""
-    from lwmnav.eval.reflex import BumperReflex
+    from lwmnav.deploy.reflex import BumperReflex
 
     options = {}
     while True:

@@ -6,19 +6,8 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
+from lwmnav.actions import wrap_heading as wrap_angle  # the simulator's name for it
 from lwmnav.sim.layout import World
-
-
-def wrap_angle(angle: float) -> float:
-    """Wrap to (-π, π].
-
-    The simulator's scalar twin of :func:`lwmnav.actions.wrap_angle`, kept apart on purpose:
-    ``math.remainder`` is exact, where the array version's ``(a + π) mod 2π − π`` rounds
-    (about 1.5 % of angles come out one ulp apart), and either one in the other's place would
-    change the robot's integrated poses, and so every generated dataset, in their last bits.
-    """
-    wrapped = math.remainder(angle, 2 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
 
 
 @dataclass

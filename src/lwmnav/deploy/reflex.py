@@ -14,18 +14,25 @@ sector's bearing, on the side nearer to where the navigator itself wanted to go 
 for the same view, which it still computes, so its own state stays current). The robot's
 controller turns in place towards it and drives off along the obstacle. Every other step is
 the navigator's own.
+
+It needs numpy alone, so that a robot runs it around :class:`lwmnav.deploy.runtime.OnnxNavigator`
+as the benchmark runs it around any :class:`lwmnav.eval.navigators.Navigator`::
+
+    nav = BumperReflex(OnnxNavigator("lwm.onnx"))
+    nav.reset(goal_image)
+    while not arrived:
+        follow(nav.act(camera())[:2])
+        nav.sense_contact(bumper())      # the touching sector's bearing (rad, left positive) or None
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any, Protocol
 
 import numpy as np
 
-from lwmnav.eval.navigators import Navigator, PoseFn
-from lwmnav.sim.episodes import Episode
-from lwmnav.sim.layout import World
-from lwmnav.sim.robot import wrap_angle
+from lwmnav.actions import wrap_heading
 
 
 #: the default escape: this far off the touching sector's bearing, this far along it
@@ -43,36 +50,48 @@ def intended_heading(waypoints: np.ndarray, reach_m: float = 0.3) -> float:
     return math.atan2(y, x) if (x or y) else 0.0
 
 
+class Answers(Protocol):
+    """What the reflex wraps: anything that takes a goal image and answers views with waypoints."""
+
+    def reset(self, goal_image: np.ndarray) -> None: ...
+
+    def act(self, image: np.ndarray) -> np.ndarray: ...
+
+
 def escape_heading(bumper: float, intended: float, escape_deg: float) -> float:
     """Of the two headings ``escape_deg`` either side of the touching bearing, the one nearer
     the intended heading (rad, robot frame)."""
     off = math.radians(escape_deg)
-    options = (wrap_angle(bumper + off), wrap_angle(bumper - off))
-    return min(options, key=lambda a: abs(wrap_angle(a - intended)))
+    options = (wrap_heading(bumper + off), wrap_heading(bumper - off))
+    return min(options, key=lambda a: abs(wrap_heading(a - intended)))
 
 
-class BumperReflex(Navigator):
+class BumperReflex:
     """``navigator`` with a bumper reflex (module docstring). ``escapes`` counts the escape
-    answers since the last :meth:`reset`."""
+    answers since the last :meth:`reset`. It is a navigator of the benchmark's protocol
+    (:class:`lwmnav.eval.navigators.Navigator`): it forwards :meth:`bind` and the bumper to the
+    navigator where that has them, and is privileged where the navigator is."""
 
-    def __init__(self, navigator: Navigator, escape_deg: float = ESCAPE_DEG, escape_m: float = ESCAPE_M):
+    def __init__(self, navigator: Answers, escape_deg: float = ESCAPE_DEG, escape_m: float = ESCAPE_M):
         if not 90.0 <= escape_deg <= 180.0:
             raise ValueError(f"escape_deg must be in [90, 180] (away from the obstacle). Got {escape_deg}")
         if escape_m <= 0:
             raise ValueError(f"escape_m must be > 0. Got {escape_m}")
         self.navigator = navigator
-        self.privileged = navigator.privileged
+        self.privileged = bool(getattr(navigator, "privileged", False))
         self.escape_deg = escape_deg
         self.escape_m = escape_m
         self._bumper: float | None = None
         self.escapes = 0
 
-    def bind(self, world: World, episode: Episode, pose: PoseFn) -> None:
-        self.navigator.bind(world, episode, pose)
+    def bind(self, world: Any, episode: Any, pose: Any) -> None:
+        if hasattr(self.navigator, "bind"):
+            self.navigator.bind(world, episode, pose)
 
     def sense_contact(self, bumper: float | None) -> None:
         self._bumper = bumper
-        self.navigator.sense_contact(bumper)
+        if hasattr(self.navigator, "sense_contact"):
+            self.navigator.sense_contact(bumper)
 
     def reset(self, goal_image: np.ndarray) -> None:
         self._bumper = None
@@ -89,4 +108,4 @@ class BumperReflex(Navigator):
         return np.array([[self.escape_m * math.cos(heading), self.escape_m * math.sin(heading), heading]])
 
 
-__all__ = ["ESCAPE_DEG", "ESCAPE_M", "BumperReflex", "escape_heading", "intended_heading"]
+__all__ = ["ESCAPE_DEG", "ESCAPE_M", "Answers", "BumperReflex", "escape_heading", "intended_heading"]

@@ -7,8 +7,10 @@ excluded (see bench_loader.py). The ratio column compares each preset with `tiny
 Planning is also timed with the weights cast to bfloat16 (`eval wm --precision bfloat16`,
 `eval nav --precision bfloat16`): on CPUs with AMX or AVX-512 BF16 its matrix products are
 faster; `bf16 ratio` is its time over float32's for the same preset in the same run.
+A preset written NAME@SIZE/PATCH runs at another image size and conv-stem patch (the larger
+image lever of issue #21: `tiny-p@128/16` keeps the 8 × 8 token grid of `tiny-p`'s 64/8).
 
-    .venv/bin/python benchmarks/bench_world_model.py [--presets tiny tiny-p] [--runs 50]
+    .venv/bin/python benchmarks/bench_world_model.py [--presets tiny tiny-p tiny-p@128/16] [--runs 50]
 """
 
 from __future__ import annotations
@@ -27,8 +29,14 @@ from lwmnav.train.wm import WMTrainRun, world_model_loss
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def preset(name: str) -> WMTrainRun:
-    return from_dict(WMTrainRun, merge(load_yaml(ROOT / "configs" / "wm" / f"{name}.yaml"), {"data": {"dataset": "-"}, "train": {"out": "-"}}))
+def preset(spec: str) -> WMTrainRun:
+    """``NAME`` or ``NAME@SIZE/PATCH``: configs/wm/NAME.yaml, with the encoder at another image size and patch."""
+    name, _, image = spec.partition("@")
+    overrides: dict = {"data": {"dataset": "-"}, "train": {"out": "-"}}
+    if image:
+        size, _, patch = image.partition("/")
+        overrides["model"] = {"encoder": {"image_size": int(size), "patch_size": int(patch or 8)}}
+    return from_dict(WMTrainRun, merge(load_yaml(ROOT / "configs" / "wm" / f"{name}.yaml"), overrides))
 
 
 def training_step(model: WorldModel, run: WMTrainRun):
@@ -77,11 +85,11 @@ def main() -> None:
     print(f"planning: 1 observation + 1 goal, 64 candidates x H, encodings included, median of {args.runs}")
     print(f"training: forward/backward/AdamW on random tensors (no loader), median of {args.repeats} x {args.steps} steps")
     print()
-    print("| preset | prompting | image | H | M | params (M) | plan 64 (ms) | plan 64 bf16 (ms) | bf16 ratio | train (samples/s) | plan ratio vs tiny | train ratio vs tiny |")
+    print(f"| preset | prompting | image | H | M | params (M) | plan 64 (ms) | plan 64 bf16 (ms) | bf16 ratio | train (samples/s) | plan ratio vs {args.presets[0]} | train ratio vs {args.presets[0]} |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     base = rows[0]
     for name, run, params, ms, bf16_ms, rate in rows:
-        print(f"| {name} | {run.model.goal_prompting} | {run.model.encoder.image_size} | {run.model.horizon} | "
+        print(f"| {name} | {run.model.goal_prompting} | {run.model.encoder.image_size}/{run.model.encoder.patch_size} | {run.model.horizon} | "
               f"{run.data.counterfactuals + 1} | {params:.2f} | {ms:.1f} | {bf16_ms:.1f} | {bf16_ms / ms:.2f} | {rate:.1f} | "
               f"{ms / base[3]:.2f} | {rate / base[5]:.2f} |")
 

@@ -31,13 +31,9 @@ from lwmnav.models.world_model import WorldModel, WorldModelConfig
 from lwmnav.train.baselines import BCTrainRun, PolicyDataConfig, train_bc
 from lwmnav.runs import RunDir
 from lwmnav.train.trainer import MODEL_FILE, TrainConfig, save_weights
+from tiny import WM_FLAGS
 
-TINY = [
-    "--model.encoder.image-size", "32", "--model.encoder.width", "32", "--model.encoder.depth", "1", "--model.encoder.heads", "2",
-    "--model.width", "32", "--model.heads", "2", "--model.ffn", "64", "--model.horizon", "8",
-    "--model.predictor-layers", "1", "--model.discriminator-layers", "1", "--model.action-hidden", "32",
-    "--data.counterfactuals", "3", "--train.batch-size", "8", "--train.workers", "0",
-]
+TINY = WM_FLAGS
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 

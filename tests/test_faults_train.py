@@ -33,6 +33,7 @@ from lwmnav.train.trainer import (
     lr_factor,
     train,
 )
+from tiny import WM_FLAGS
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -381,12 +382,7 @@ def wm_data(tmp_path_factory):
     return root
 
 
-TINY_WM = [
-    "--model.encoder.image-size", "32", "--model.encoder.width", "32", "--model.encoder.depth", "1", "--model.encoder.heads", "2",
-    "--model.width", "32", "--model.heads", "2", "--model.ffn", "64", "--model.horizon", "8",
-    "--model.predictor-layers", "1", "--model.discriminator-layers", "1", "--model.action-hidden", "32",
-    "--data.counterfactuals", "3", "--train.batch-size", "8", "--train.workers", "0", "--train.max-steps", "3",
-]
+TINY_WM = WM_FLAGS + ["--train.max-steps", "3"]
 
 
 def test_cli_rerun_protection_and_a_corrupt_frame(wm_data, tmp_path, capsys):

@@ -15,13 +15,9 @@ from lwmnav.label import LabelConfig, label_video, read_labels
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.policy_api import PolicyOutput
+from tiny import WM_FLAGS
 
-WM_TINY = [
-    "--model.encoder.image-size", "32", "--model.encoder.width", "32", "--model.encoder.depth", "1", "--model.encoder.heads", "2",
-    "--model.width", "32", "--model.heads", "2", "--model.ffn", "64", "--model.horizon", "8",
-    "--model.predictor-layers", "1", "--model.discriminator-layers", "1", "--model.action-hidden", "32",
-    "--data.counterfactuals", "3", "--train.batch-size", "8", "--train.workers", "0",
-]
+WM_TINY = WM_FLAGS
 POLICY_TINY = [
     "--model.encoder.image-size", "32", "--model.encoder.width", "32", "--model.encoder.depth", "1", "--model.encoder.heads", "2",
     "--model.width", "32", "--model.heads", "2", "--model.ffn", "64", "--model.layers", "1",

@@ -15,14 +15,10 @@ from lwmnav.eval.episode import NavConfig, run_eval_nav
 from lwmnav.eval.navigators import OracleNavigator
 from lwmnav.figures import compatibility_grid, straight_sequences
 from lwmnav.sim import WorldConfig
+from tiny import WM_FLAGS
 
-TINY = [
-    "--model.encoder.image-size", "32", "--model.encoder.width", "32", "--model.encoder.depth", "1", "--model.encoder.heads", "2",
-    "--model.width", "32", "--model.heads", "2", "--model.ffn", "64", "--model.horizon", "8",
-    "--model.predictor-layers", "1", "--model.discriminator-layers", "1", "--model.action-hidden", "32",
-    "--data.counterfactuals", "3", "--train.batch-size", "8", "--train.workers", "0", "--train.max-steps", "12",
-    "--train.log-every", "2",
-]
+TINY = WM_FLAGS + ["--train.max-steps", "12",
+    "--train.log-every", "2"]
 FIGURES = {"candidates_wm.png", "surface_wm.png", "plans_wm.png", "curves_wm.png", "nav_nav_episode_000.png"}
 
 

@@ -375,6 +375,12 @@ def test_eval_nav_topomap_mode_runs_every_kind_of_navigator(wm_run, tmp_path):
     assert (out / result["episode_maps"][0]).read_bytes()[:4] == b"\x89PNG"
     graph = TopoMap.load(next((out / "graphs").glob("wm_world*.npz")))
     assert len(graph) == result["maps"][0]["nodes"] and graph.meta["world_seed"] == result["episodes"][0]["world_seed"]
+    # `report nav` rescores a topomap-mode nav.json as well, to the same numbers and tables
+    table = (out / "nav.md").read_text()
+    assert main(["report", "nav", str(out / "nav.json")]) == 0
+    rescored = json.loads((out / "nav.json").read_text())
+    assert rescored["metrics"] == result["metrics"] and rescored["topomap"] == result["topomap"]
+    assert (out / "nav.md").read_text() == table
 
 
 def test_a_lost_robot_searches_the_whole_map_every_few_steps_only():

@@ -7,13 +7,9 @@ import pytest
 from lwmnav.cli import main
 from lwmnav.data.dataset import read_eval_samples
 from lwmnav.data.synthetic import write_synthetic_dataset
+from tiny import WM_FLAGS
 
-TINY = [
-    "--model.encoder.image-size", "32", "--model.encoder.width", "32", "--model.encoder.depth", "1", "--model.encoder.heads", "2",
-    "--model.width", "32", "--model.heads", "2", "--model.ffn", "64", "--model.horizon", "8",
-    "--model.predictor-layers", "1", "--model.discriminator-layers", "1", "--model.action-hidden", "32",
-    "--data.counterfactuals", "3", "--train.batch-size", "8", "--train.workers", "0",
-]
+TINY = WM_FLAGS
 
 
 @pytest.fixture(scope="module")
@@ -79,3 +75,21 @@ def test_errors_by_goal_bearing_bins_hand_computed():
     table = bearing_table(rows, {"pe": "PE (m)", "acc3": "ACC3 (%)"})
     assert "| 90–180° | 3 | 3.333 | 33.3 |" in table and "| 0–15° | 1 | 0.100 | 100.0 |" in table
     assert "—" in bearing_table(empty, {"pe": "PE (m)"})
+
+
+def test_snapshots_keep_the_weights_every_n_steps(data, tmp_path):
+    from safetensors.torch import load_file
+
+    from lwmnav.runs import RunDir
+
+    run = tmp_path / "run"
+    base = ["train", "wm", "--data.dataset", str(data), "--train.out", str(run), *TINY, "--train.max-steps", "4"]
+    assert main(base + ["--train.snapshot-every", "2"]) == 0
+    snapshots = RunDir(run).snapshots()
+    assert list(snapshots) == [2, 4]
+    final, last, first = (load_file(str(p)) for p in (run / "model.safetensors", snapshots[4], snapshots[2]))
+    assert final.keys() == last.keys() and all((final[k] == last[k]).all() for k in final)
+    assert any((first[k] != last[k]).any() for k in final)  # two optimiser steps apart
+    # a new run in the folder drops the old run's snapshots with the rest of it
+    assert main(base + ["--train.overwrite", "true"]) == 0
+    assert RunDir(run).snapshots() == {}

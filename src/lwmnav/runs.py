@@ -39,6 +39,7 @@ STATE_FILE = "state.json"
 OPTIMIZER_FILE = "optimizer.pt"
 EVAL_HISTORY_FILE = "eval_history.json"
 TENSORBOARD_DIR = "tb"
+SNAPSHOT_DIR = "snapshots"
 CANDIDATES_FILE = "candidates.safetensors"
 TOKENIZER_FILE = "tokenizer.safetensors"
 VOCABULARY_FILE = "vocabulary.json"
@@ -54,7 +55,7 @@ MODEL_CONFIG_FILES: dict[str, tuple[str, str]] = {
 }
 # What makes a folder hold a run, and what `overwrite` removes.
 RUN_FILES = (CHECKPOINT_DIR, PREVIOUS_CHECKPOINT_DIR, SUMMARY_FILE, MODEL_FILE)
-TRAINER_FILES = RUN_FILES + (EVAL_HISTORY_FILE, TENSORBOARD_DIR)
+TRAINER_FILES = RUN_FILES + (EVAL_HISTORY_FILE, TENSORBOARD_DIR, SNAPSHOT_DIR)
 
 
 class NotARunError(LwmnavError, FileNotFoundError):
@@ -100,6 +101,15 @@ class RunDir:
     @property
     def summary_file(self) -> Path:
         return self.path / SUMMARY_FILE
+
+    def snapshot_file(self, step: int) -> Path:
+        """The weights after optimiser step ``step`` (``train.snapshot_every``)."""
+        return self.path / SNAPSHOT_DIR / f"step-{step:06d}.safetensors"
+
+    def snapshots(self) -> dict[int, Path]:
+        """Step → weights file of every snapshot the run kept, in step order."""
+        found = sorted(self.path.glob(f"{SNAPSHOT_DIR}/step-*.safetensors"))
+        return {int(f.stem.removeprefix("step-")): f for f in found if f.stem.removeprefix("step-").isdigit()}
 
     @property
     def checkpoint_dir(self) -> Path:

@@ -594,7 +594,10 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     try:
         result = json.loads(path.read_text())
-        cfg = from_dict(EvalNavConfig, result["config"])
+        topomap_mode = result.get("mode") == "topomap"
+        if topomap_mode:  # `eval nav --mode topomap` writes its own config and tables
+            from lwmnav.topomap.evaluate import EvalNavModesConfig, write_topomap_markdown
+        cfg = from_dict(EvalNavModesConfig if topomap_mode else EvalNavConfig, result["config"])
         fields = {f.name for f in dataclasses.fields(EpisodeRecord)}
         records = {name: [EpisodeRecord(**{k: v for k, v in r.items() if k in fields}) for r in result["records"] if r["navigator"] == name]
                    for name in result["navigators"]}
@@ -608,13 +611,17 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
                 r.goal_in_sight = world.line_of_sight(r.start, r.goal)
     for name, recs in records.items():
         old = result["metrics"].get(name, {})
-        result["metrics"][name] = {**nav_metrics(recs), **{k: old[k] for k in ("step_ms_median", "step_ms_p90") if k in old}}
+        # Step times are not in the records, and a topomap run's geodesic progress needs the
+        # world's geodesics: both are carried over as they were.
+        kept = ("step_ms_median", "step_ms_p90", "geodesic_progress")
+        result["metrics"][name] = {**nav_metrics(recs), **{k: old[k] for k in kept if k in old}}
     result["sr_by_length"] = {name: sr_by_length(recs, length_bins(cfg)) for name, recs in records.items()}
     result["by_sight"] = {name: sight_metrics(recs) for name, recs in records.items()}
     result["failures"] = {name: failure_taxonomy(recs) for name, recs in records.items()}
     result["records"] = [r.to_json() for recs in records.values() for r in recs]
     atomic_write_json(path, result)
-    print(_write_nav_markdown(cfg, result, path.with_name("nav.md")))
+    write = write_topomap_markdown if topomap_mode else _write_nav_markdown
+    print(write(cfg, result, path.with_name("nav.md")))
     return result
 
 

@@ -127,9 +127,10 @@ class OracleNavigator(Navigator):
 
     def bind(self, world: World, episode: Episode, pose: PoseFn) -> None:
         self._grid = world.nav_grid(self.robot_radius_m, self.margin_m)
-        goal_cell = self._grid.cell_of(*episode.goal[:2])
-        if not self._grid.is_free_cell(*goal_cell):
-            goal_cell = self._grid.nearest_free_cell(*episode.goal[:2])
+        goal_cell = self._grid.nearest_free_cell(*episode.goal[:2])  # the goal's own cell when it is free
+        if goal_cell is None:
+            raise ValueError(f"episode goal {tuple(round(float(v), 2) for v in episode.goal[:2])} is more than 1 m from any "
+                             "free cell of the navigation grid: the oracle has no path to it")
         self._tree = self._grid.paths_from(goal_cell, comfort_m=self.comfort_m)
         self._goal = np.asarray(episode.goal[:2], dtype=np.float64)
         self._pose = pose

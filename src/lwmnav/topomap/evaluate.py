@@ -305,15 +305,21 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
     }
     out = Path(cfg.out)
     atomic_write_json(out / "nav.json", result)
+    print(write_topomap_markdown(cfg, result, out / "nav.md"))
+    return result
+
+
+def write_topomap_markdown(cfg: EvalNavModesConfig, result: Mapping[str, Any], path: Path) -> str:
+    """nav.md of a topomap-mode nav.json from what it holds; returns its two main tables."""
+    metrics, topo, drawn = result["metrics"], result["topomap"], result.get("episode_maps", [])
     table = markdown_table(metrics)
     text = ["# Long-range navigation on topological maps", "", table, "",
             "SR (%) by shortest-path length:", "", length_table(result["sr_by_length"]), "",
             "Goal in line of sight at the start, occluded, and all episodes:", "", sight_table(result["by_sight"]), "",
-            topomap_table(metrics, topo), "", *_shortcut_lines(shortcut_effect), "", *_map_lines(maps_info, cfg),
+            topomap_table(metrics, topo), "", *_shortcut_lines(result["shortcut_effect"]), "", *_map_lines(result["maps"], cfg),
             *([""] + [f"![{Path(m).stem}]({m})" for m in drawn] if drawn else [])]
-    atomic_write_text(out / "nav.md", "\n".join(text) + "\n")
-    print(table + "\n\n" + topomap_table(metrics, topo))
-    return result
+    atomic_write_text(path, "\n".join(text) + "\n")
+    return table + "\n\n" + topomap_table(metrics, topo)
 
 
 def _shortcut_effect(specs, records) -> list[dict[str, Any]]:

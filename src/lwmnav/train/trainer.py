@@ -45,7 +45,7 @@ from lwmnav.runs import CHECKPOINT_DIR, MODEL_FILE, OPTIMIZER_FILE, PREVIOUS_CHE
 # data is loaded, never what a step computes. Anything else differs from the run being resumed.
 RESUMABLE_CHANGES = (
     "train.out", "train.max_minutes", "train.workers", "train.log_every", "train.eval_every", "train.checkpoint_every",
-    "train.resume", "train.overwrite", "train.bad_frame_budget",
+    "train.snapshot_every", "train.resume", "train.overwrite", "train.bad_frame_budget",
 )
 # The trainer's clock; tests replace it to reach a wall-time limit without waiting.
 clock = time.perf_counter
@@ -84,8 +84,10 @@ class TrainConfig:
     log_every: int = field(10, help="steps between TensorBoard scalars")
     eval_every: int = field(0, help="steps between evaluations, when the run has one (0: only at the end)")
     checkpoint_every: int = field(500, help="steps between checkpoints (the last two are kept; one is always written at the end)")
+    snapshot_every: int = field(0, help="also keep the weights every this many steps, in snapshots/step-N.safetensors, for "
+                                "choosing among them afterwards (`lwmnav select`; 0: none)")
     resume: bool = field(False, help="continue the run in `out` from its checkpoint; only max_minutes, workers, log_every, "
-                         "eval_every, checkpoint_every and bad_frame_budget may differ from the run's config.yaml")
+                         "eval_every, checkpoint_every, snapshot_every and bad_frame_budget may differ from the run's config.yaml")
     overwrite: bool = field(False, help="replace the run in `out` (its checkpoints, model, summary, logs) with a new one")
     bad_frame_budget: int = field(10, help="unreadable frames to skip (each with a warning) before training stops")
 
@@ -101,7 +103,7 @@ class TrainConfig:
         for name in ("log_every", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"`train.{name}` must be ≥ 1 (steps). Got {getattr(self, name)}")
-        for name in ("eval_every", "workers", "bad_frame_budget", "max_steps", "max_minutes"):
+        for name in ("eval_every", "snapshot_every", "workers", "bad_frame_budget", "max_steps", "max_minutes"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"`train.{name}` must be ≥ 0. Got {getattr(self, name)}")
         if self.resume and self.overwrite:
@@ -155,7 +157,7 @@ def check_run_dir(cfg: TrainConfig, run_config: Any = None) -> None:
         changed = changed_settings(out.config_file, run_config)
         if changed:
             raise RunFolderError(f"{out.path}: --train.resume cannot honour changed settings: {'; '.join(changed)} "
-                                 "(a resumed run may change only max_minutes, workers, log_every, eval_every, checkpoint_every, "
+                                 "(a resumed run may change only max_minutes, workers, log_every, eval_every, checkpoint_every, snapshot_every, "
                                  "bad_frame_budget; pass --train.overwrite to start a new run instead)")
 
 
@@ -638,6 +640,9 @@ def train(
                     run_evaluation()
                 if step % cfg.checkpoint_every == 0:
                     checkpoint()
+                if cfg.snapshot_every and step % cfg.snapshot_every == 0 and ddp.main:
+                    run_dir.snapshot_file(step).parent.mkdir(parents=True, exist_ok=True)
+                    save_weights(model, run_dir.snapshot_file(step))
                 out_of_time = cfg.max_minutes and clock() - start > 60 * cfg.max_minutes
                 if ddp.world > 1 and cfg.max_minutes:
                     flag = torch.tensor(float(bool(out_of_time)), device=ddp.device)

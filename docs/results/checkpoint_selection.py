@@ -8,6 +8,17 @@ from several snapshots on validation worlds that no benchmark uses (held-out wor
 wins on the validation worlds also wins on the benchmark.
 
     .venv/bin/python docs/results/checkpoint_selection.py --demo runs/demo --out docs/results/contacts/checkpoints
+
+The step-1 000 rows on seed 1 and on worlds 10–49 (`contacts/checkpoints/step1000-*/`) came
+before this script, from a copy of the demo's run folder holding `checkpoint.prev/`'s weights
+(the step-1 000 snapshot, bit for bit):
+
+    mkdir runs/scratch/wm-prev && cp runs/demo/wm/{candidates.safetensors,config.yaml,summary.json,tokenizer.safetensors,vocabulary.json,world_model.yaml} runs/scratch/wm-prev/
+    cp runs/demo/wm/checkpoint.prev/model.safetensors runs/scratch/wm-prev/
+    lwmnav eval nav --image-size 64 --max-steps 60 --episodes 100 --worlds 10 --seed 1 --maps 0 \
+        --navigators "LWM planner (step 1000) + reflex=reflex:planner:runs/scratch/wm-prev" --out docs/results/contacts/checkpoints/step1000-seed1
+    lwmnav eval nav --image-size 64 --max-steps 60 --episodes 200 --worlds 40 --first-world 10 --seed 0 --maps 0 \
+        --navigators "LWM planner (step 1000) + reflex=reflex:planner:runs/scratch/wm-prev" --out docs/results/contacts/checkpoints/step1000-worlds10-49
 """
 
 from __future__ import annotations

@@ -69,3 +69,22 @@ def test_bad_values_name_the_field(tmp_path):
 def test_to_dict_round_trips():
     cfg = parse(["--model.width", "7"])
     assert from_dict(Outer, to_dict(cfg)) == cfg
+
+
+def test_a_preset_extends_another_and_overrides_its_fields(tmp_path):
+    from lwmnav.config import load_yaml
+
+    (tmp_path / "base.yaml").write_text("name: base\nmodel: {width: 16, dropout: 0.2}\n")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "wide.yaml").write_text("extends: ../base.yaml\nmodel: {width: 48}\n")
+    assert load_yaml(tmp_path / "sub" / "wide.yaml") == {"name": "base", "model": {"width": 48, "dropout": 0.2}}
+    cfg = parse(["--config", str(tmp_path / "sub" / "wide.yaml"), "--model.dropout", "0.3"])
+    assert (cfg.name, cfg.model.width, cfg.model.dropout) == ("base", 48, 0.3)
+    # the simulator's wide preset is the demo's with another field of view
+    assert load_yaml("configs/sim/wide.yaml") == {**load_yaml("configs/sim/default.yaml"), "fov_deg": 120.0}
+    (tmp_path / "loop.yaml").write_text("extends: loop.yaml\n")
+    with pytest.raises(ConfigError, match="loops back"):
+        load_yaml(tmp_path / "loop.yaml")
+    (tmp_path / "lost.yaml").write_text("extends: nowhere.yaml\n")
+    with pytest.raises(ConfigError, match="does not exist .the `extends` of"):
+        load_yaml(tmp_path / "lost.yaml")

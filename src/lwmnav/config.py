@@ -170,10 +170,16 @@ def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
+#: a preset's key naming the preset it starts from (a path relative to its own folder)
+EXTENDS_KEY = "extends"
+
+
+def load_yaml(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A YAML preset as a mapping. ``extends: OTHER.yaml`` makes it start from another preset
+    (relative to its own folder), whose fields its own override, as ``merge`` does."""
     path = Path(path)
     if not path.is_file():
-        raise ConfigError(f"config preset {path} does not exist")
+        raise ConfigError(f"config preset {path} does not exist" + (f" (the `{EXTENDS_KEY}` of {_seen[-1]})" if _seen else ""))
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
@@ -182,7 +188,15 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         return {}
     if not isinstance(data, dict):
         raise ConfigError(f"config preset {path} must hold a mapping of fields. Got {type(data).__name__}")
-    return data
+    if EXTENDS_KEY not in data:
+        return data
+    base = data.pop(EXTENDS_KEY)
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"config preset {path}: `{EXTENDS_KEY}` must name another preset file. Got {base!r}")
+    base_path = (path.parent / base).resolve()
+    if base_path in _seen or base_path == path.resolve():
+        raise ConfigError(f"config preset {path}: `{EXTENDS_KEY}` chain loops back to {base_path}")
+    return merge(load_yaml(base_path, (*_seen, path.resolve())), data)
 
 
 def _walk_fields(cls: type, prefix: str = ""):

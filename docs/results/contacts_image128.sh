@@ -14,6 +14,8 @@ ARCH="--encoder.image-size 128 --encoder.patch-size 16"
 [ -d $OUT/data/splits ] || { log "split"; $L data split --dataset $OUT/data; }
 [ -f $OUT/encoder/encoder.safetensors ] || { log "encoder"; $L train encoder --config runs/demo/encoder/config.yaml \
   --data.dataset $OUT/data $ARCH --train.out $OUT/encoder; }
+[ -f $OUT/encoder/eval_policy.json ] || { log "encoder PE"; $L eval policy --checkpoint $OUT/encoder --dataset $OUT/data \
+  --out $OUT/encoder/eval_policy.json; }
 [ -f $OUT/wm/model.safetensors ] || { log "world model"; $L train wm --config runs/demo/wm/config.yaml --data.dataset $OUT/data \
   --model.encoder.image-size 128 --model.encoder.patch-size 16 --model.encoder.weights $OUT/encoder/encoder.safetensors --train.out $OUT/wm; }
 [ -f $OUT/wm/eval_wm.json ] || { log "eval wm"; $L eval wm --checkpoint $OUT/wm --dataset $OUT/data; }

@@ -108,8 +108,12 @@ class RunDir:
 
     def snapshots(self) -> dict[int, Path]:
         """Step → weights file of every snapshot the run kept, in step order."""
-        found = sorted(self.path.glob(f"{SNAPSHOT_DIR}/step-*.safetensors"))
-        return {int(f.stem.removeprefix("step-")): f for f in found if f.stem.removeprefix("step-").isdigit()}
+        found = {}
+        for f in self.path.glob(f"{SNAPSHOT_DIR}/step-*.safetensors"):
+            step = f.stem.removeprefix("step-")
+            if step.isdigit():
+                found[int(step)] = f
+        return dict(sorted(found.items()))
 
     @property
     def checkpoint_dir(self) -> Path:

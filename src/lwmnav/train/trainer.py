@@ -641,8 +641,9 @@ def train(
                 if step % cfg.checkpoint_every == 0:
                     checkpoint()
                 if cfg.snapshot_every and step % cfg.snapshot_every == 0 and ddp.main:
-                    run_dir.snapshot_file(step).parent.mkdir(parents=True, exist_ok=True)
-                    save_weights(model, run_dir.snapshot_file(step))
+                    snapshot = run_dir.snapshot_file(step)
+                    snapshot.parent.mkdir(parents=True, exist_ok=True)
+                    save_weights(model, snapshot)
                 out_of_time = cfg.max_minutes and clock() - start > 60 * cfg.max_minutes
                 if ddp.world > 1 and cfg.max_minutes:
                     flag = torch.tensor(float(bool(out_of_time)), device=ddp.device)

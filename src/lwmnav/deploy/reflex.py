@@ -69,8 +69,8 @@ def escape_heading(bumper: float, intended: float, escape_deg: float) -> float:
 class BumperReflex:
     """``navigator`` with a bumper reflex (module docstring). ``escapes`` counts the escape
     answers since the last :meth:`reset`. It is a navigator of the benchmark's protocol
-    (:class:`lwmnav.eval.navigators.Navigator`): it forwards :meth:`bind` and the bumper to the
-    navigator where that has them, and is privileged where the navigator is."""
+    (:class:`lwmnav.eval.navigators.Navigator`): it forwards :meth:`bind`, the bumper and the odometry to
+    the navigator where that has them, and is privileged where the navigator is."""
 
     def __init__(self, navigator: Answers, escape_deg: float = ESCAPE_DEG, escape_m: float = ESCAPE_M):
         if not 90.0 <= escape_deg <= 180.0:
@@ -92,6 +92,10 @@ class BumperReflex:
         self._bumper = bumper
         if hasattr(self.navigator, "sense_contact"):
             self.navigator.sense_contact(bumper)
+
+    def sense_odometry(self, pose: Any) -> None:
+        if hasattr(self.navigator, "sense_odometry"):
+            self.navigator.sense_odometry(pose)
 
     def reset(self, goal_image: np.ndarray) -> None:
         self._bumper = None

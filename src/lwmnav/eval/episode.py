@@ -16,7 +16,10 @@ after ``max_step_time_s``. On contact the robot slides along the obstacle (Habit
 ``slide_on_contact``) and the step goes on; without sliding it stops on contact, as on a
 bumper, and the step ends there. After every control step the navigator hears the robot's
 bumper (:meth:`Navigator.sense_contact`: the touching sector of three over the front half, or
-None); navigators that see only images ignore it. Waypoint yaw is not tracked. The episode ends with
+None); navigators that see only images ignore it. Before every answer it also hears the
+robot's wheel odometry (:meth:`Navigator.sense_odometry`, :class:`WheelOdometry`: the pose
+since the start, with ``odometry_noise``), which a planner with a goal memory reads. Waypoint
+yaw is not tracked. The episode ends with
 success as soon as the robot is within ``success_radius_m`` of the goal position (checked
 every tick), or after ``max_steps`` control steps.
 
@@ -46,7 +49,7 @@ from typing import Any, Literal, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from lwmnav.actions import to_world_frame
+from lwmnav.actions import to_robot_frame, to_world_frame
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.trajectory import DataError
 from lwmnav.eval.nav_metrics import (
@@ -159,6 +162,7 @@ class NavConfig:
     success_radius_m: float = field(0.5, help="success within this distance (m) of the goal position")
     subgoal_spacing_m: float = field(0.0, help="route mode: a subgoal image every this many metres along the shortest path (0: goal image only)")
     subgoal_radius_m: float = field(0.5, help="route mode: the next subgoal is given within this distance (m) of the current one")
+    odometry_noise: float = field(0.05, help="wheel odometry's error, passed to navigators that remember (`memory:`): each control step's translation and rotation get Gaussian noise of this share of the step's translation, the rotation also of its turn (0: exact)")
     slide_on_contact: bool = field(True, help="on contact slide along the obstacle and drive on (Habitat's allow_sliding); false: stop")
     length_edges_m: list[float] = field(default_factory=lambda: [3.0, 4.0, 6.0],
                                         help="inner edges (m) of the shortest-path-length bins SR is broken down by")
@@ -195,6 +199,8 @@ class NavConfig:
                      "subgoal_radius_m"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
+        if not 0 <= self.odometry_noise <= 1:
+            raise ConfigError(f"`odometry_noise` must be in [0, 1] (a share of each step's motion). Got {self.odometry_noise}")
         if not 0 < self.turn_in_place_deg <= 180:
             raise ConfigError(f"`turn_in_place_deg` must be in (0, 180]. Got {self.turn_in_place_deg}")
         if not self.held_out and self.first_world + self.worlds > TRAIN_SEED_COUNT:
@@ -364,8 +370,34 @@ def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarra
 #: iRobot Create or a TurtleBot 2), read by :meth:`Navigator.sense_contact` after every step
 BUMPER_SECTORS = 3
 
+#: the odometry noise's random stream, beside the episode's (seed, world seed, index)
+ODOMETRY_STREAM = 0x0D0
+
 #: how much of each answer :func:`plan_blocked` checks: what the robot drives in a step or two
 PLAN_CHECK_M = 1.0
+
+
+class WheelOdometry:
+    """The robot's pose in its odometry frame (the episode's start at the origin), as wheel
+    odometry reports it: every control step's true motion (x, y, yaw in the frame it started
+    from) with Gaussian noise of std ``noise`` times the step's translation on each axis and
+    ``noise`` times its translation (m, read as rad) plus its turn on the yaw, so the error
+    grows with the distance driven. Sliding along a wall counts as the motion it is."""
+
+    def __init__(self, start_pose: Sequence[float], noise: float, rng: np.random.Generator):
+        self.pose = np.zeros(3)
+        self._last = np.asarray(start_pose, dtype=np.float64)
+        self._noise = noise
+        self._rng = rng
+
+    def update(self, true_pose: Sequence[float]) -> None:
+        now = np.asarray(true_pose, dtype=np.float64)
+        step = to_robot_frame(self._last[:2], float(self._last[2]), now[None, :2], now[None, 2])[0]
+        if self._noise:
+            moved = math.hypot(step[0], step[1])
+            step = step + self._noise * np.array([moved, moved, moved + abs(step[2])]) * self._rng.standard_normal(3)
+        self.pose = to_world_frame(self.pose[:2], float(self.pose[2]), step[None])[0]
+        self._last = now
 
 
 def plan_blocked(world: World, pose: Sequence[float], waypoints: np.ndarray, radius: float,
@@ -414,6 +446,10 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
     current = 0  # index into route_images; route_xy[current] while a subgoal is current
     navigator.bind(world, episode, lambda: robot.pose)
     navigator.reset(route_images[0])
+    # Only navigators that remember the goal read the odometry; its noise has its own stream.
+    sense_odometry = getattr(navigator, "sense_odometry", None)
+    odometry = WheelOdometry(robot.pose, cfg.odometry_noise, np.random.default_rng(
+        np.random.SeedSequence([cfg.seed, int(episode.world_seed), int(episode.index), ODOMETRY_STREAM])))
 
     path = [list(robot.pose)]
     act_ms: list[float] = []
@@ -424,6 +460,8 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
     views = [view] if lpips is not None else None
     steps = 0
     while not success and steps < cfg.max_steps:
+        if sense_odometry is not None:
+            sense_odometry(odometry.pose)
         t0 = time.perf_counter()
         waypoints = navigator.act(view)
         act_ms.append(1000 * (time.perf_counter() - t0))
@@ -450,6 +488,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         if not success:
             navigator.sense_contact(robot.bumper(BUMPER_SECTORS))
         path.append(list(robot.pose))
+        odometry.update(robot.pose)
         view = camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
         if views is not None:
             views.append(view)

@@ -31,6 +31,7 @@ from lwmnav.actions import CandidateSet, to_robot_frame
 from lwmnav.config import ConfigError
 from lwmnav.data.loader import ImageConfig, fit_image, to_tensor
 from lwmnav.images import check_image
+from lwmnav.deploy.goal_memory import GoalMemory
 from lwmnav.deploy.runtime import OnnxNavigator
 from lwmnav.eval.wm_metrics import Precision, load_scorer
 from lwmnav.models.policy_api import WaypointPolicy
@@ -64,6 +65,8 @@ class Navigator:
     * :meth:`sense_contact` (optional) passes on the robot's bumper after every control step:
       the bearing of the bumper sector that touches an obstacle, or None. Navigators that
       see only images ignore it (the default).
+    * :meth:`sense_odometry` (optional) passes on the robot's odometry pose before every
+      :meth:`act`; a planner with a goal memory uses it (the others ignore it).
 
     Subclasses implement :meth:`reset` and :meth:`act`; only privileged ones override
     :meth:`bind`.
@@ -81,6 +84,11 @@ class Navigator:
         """The bumper after a control step: the touching sector's centre bearing (rad, robot
         frame, left positive) or None (:meth:`lwmnav.sim.Robot.bumper` in the simulator, the
         robot's bumper topic on a real one). Called before the next :meth:`act`."""
+
+    def sense_odometry(self, pose: Sequence[float]) -> None:
+        """The robot's pose (x, y, yaw) in its odometry frame (any fixed origin: wheel
+        odometry, ``/odom`` on a ROS robot), before every :meth:`act`. Navigators without a
+        goal memory ignore it (the default)."""
 
     def reset(self, goal_image: np.ndarray) -> None:
         raise NotImplementedError
@@ -181,10 +189,13 @@ class PlannerNavigator(Navigator):
     """
 
     def __init__(self, world_model: torch.nn.Module, candidates: CandidateSet | np.ndarray | torch.Tensor,
-                 device: str = "cpu", crop_aspect: float | None = None, contact_weight: float | None = None):
+                 device: str = "cpu", crop_aspect: float | None = None, contact_weight: float | None = None,
+                 memory: GoalMemory | None = None):
         self.model = world_model.to(device).eval()
         # λ of contact-aware selection (SPEC §9) for an LWM with an event head; None: the model's own
         self.contact_weight = contact_weight
+        # the goal remembered by odometry while it is out of view (lwmnav.deploy.goal_memory)
+        self.memory = memory
         seqs = candidates.sequences if isinstance(candidates, CandidateSet) else candidates
         seqs = torch.as_tensor(np.asarray(seqs) if not isinstance(seqs, torch.Tensor) else seqs).float()
         if seqs.dim() != 3 or seqs.shape[-1] != 3:
@@ -199,8 +210,14 @@ class PlannerNavigator(Navigator):
     def _tensor(self, image: np.ndarray) -> torch.Tensor:
         return prepare_image(image, self.image_size, self.crop_aspect).to(self.device)
 
+    def sense_odometry(self, pose: Sequence[float]) -> None:
+        if self.memory is not None:
+            self.memory.sense_odometry(pose)
+
     def reset(self, goal_image: np.ndarray) -> None:
         self._goal = self._tensor(check_image(goal_image, "goal_image"))
+        if self.memory is not None:
+            self.memory.reset()
 
     def act(self, image: np.ndarray) -> np.ndarray:
         if self._goal is None:
@@ -208,7 +225,22 @@ class PlannerNavigator(Navigator):
         options = {} if self.contact_weight is None else {"contact_weight": self.contact_weight}
         plan = self.model.plan(self._tensor(image), self._goal, self.candidates, **options)
         self.last_plan = plan
-        return plan.waypoints.detach().cpu().double().numpy()
+        remembered = None if self.memory is None else self.memory.recall()
+        if remembered is None:
+            if self.memory is not None:
+                self.memory.observe(plan.goal_pose[:2].detach().cpu().double().numpy())
+            return plan.waypoints.detach().cpu().double().numpy()
+        return self._towards(remembered, plan).detach().cpu().double().numpy()
+
+    def _towards(self, goal_xy: np.ndarray, plan) -> torch.Tensor:
+        """The candidate prefix (i, j) ending nearest ``goal_xy`` (robot frame), less its contact
+        term where the plan has one: the remembered goal in place of the view's."""
+        target = torch.as_tensor(goal_xy, dtype=self.candidates.dtype, device=self.candidates.device)
+        scores = -torch.linalg.vector_norm(self.candidates[..., :2] - target, dim=-1)
+        if plan.risk is not None:
+            scores = scores + plan.risk.to(scores)
+        i, j = divmod(int(torch.argmax(scores)), scores.shape[1])
+        return self.candidates[i, : j + 1]
 
 
 class PolicyNavigator(Navigator):
@@ -257,6 +289,7 @@ NAVIGATOR_SPECS = (
     "nomad:RUN_DIR",
     "onnx:FILE.onnx[:threads=N]",
     "reflex[:escape_deg=D][:escape_m=M]:SPEC",
+    "memory[:gate_deg=D][:steps=N]:SPEC",
 )
 _POLICY_KINDS = ("policy", "bc", "nomad")
 
@@ -291,7 +324,9 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     :func:`lwmnav.train.policy.load_policy_run`), ``onnx:FILE.onnx[:threads=N]`` (a file
     from ``lwmnav export onnx``, run by onnxruntime), ``reflex:SPEC`` (that navigator with a
     bumper reflex, :class:`lwmnav.deploy.reflex.BumperReflex`; ``reflex:escape_deg=90:SPEC`` and
-    ``escape_m=`` set its escape). ``NAME=SPEC`` names it; the default name
+    ``escape_m=`` set its escape), ``memory:SPEC`` (the planner of SPEC with a goal
+    remembered by odometry while out of view, :class:`lwmnav.deploy.goal_memory.GoalMemory`;
+    ``memory:gate_deg=30:steps=20:SPEC`` sets it). ``NAME=SPEC`` names it; the default name
     is ``oracle``, ``still`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
     planner (:func:`lwmnav.eval.wm_metrics.load_scorer`).
     """
@@ -300,6 +335,8 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     kind = kind.strip().lower()
     if kind == "reflex":
         return _reflex_navigator(spec, name, arg, device, robot_radius_m, precision)
+    if kind == "memory":
+        return _memory_navigator(spec, name, arg, device, robot_radius_m, precision)
     if kind in ("oracle", "still"):
         if arg:
             raise _spec_error(spec, f"`{kind}` takes no run folder")
@@ -352,24 +389,48 @@ def _reflex_navigator(spec: str, name: str, arg: str, device: str, robot_radius_
     Its options lead, because SPEC may end in options of its own."""
     from lwmnav.deploy.reflex import BumperReflex
 
-    options = {}
-    while True:
-        option, _, rest = arg.partition(":")
-        key, _, value = option.strip().partition("=")
-        if key not in ("escape_deg", "escape_m"):
-            break
-        try:
-            options[key] = float(value)
-        except ValueError:
-            raise _spec_error(spec, f"{key} must be a number, got {value!r}") from None
-        arg = rest
-    if not arg.strip():
-        raise _spec_error(spec, "`reflex` needs the spec of the navigator it wraps after the colon")
+    options, arg = _leading_options(spec, "reflex", arg, {"escape_deg": float, "escape_m": float})
     inner_name, inner = build_navigator(arg, device, robot_radius_m=robot_radius_m, precision=precision)
     try:
         return name or f"reflex:{inner_name}", BumperReflex(inner, **options)
     except ValueError as exc:
         raise _spec_error(spec, str(exc)) from None
+
+
+def _memory_navigator(spec: str, name: str, arg: str, device: str, robot_radius_m: float,
+                      precision: Precision) -> tuple[str, Navigator]:
+    """``memory[:gate_deg=D][:steps=N]:SPEC``: the planner of SPEC with a goal memory
+    (:class:`lwmnav.deploy.goal_memory.GoalMemory`)."""
+    options, arg = _leading_options(spec, "memory", arg, {"gate_deg": float, "steps": int})
+    inner_name, inner = build_navigator(arg, device, robot_radius_m=robot_radius_m, precision=precision)
+    if not isinstance(inner, PlannerNavigator):
+        raise _spec_error(spec, f"`memory` remembers a world model's goal estimate, so it wraps a planner "
+                                f"(planner:RUN_DIR); {arg.strip()!r} is a {type(inner).__name__}")
+    try:
+        inner.memory = GoalMemory(**options)
+    except ValueError as exc:
+        raise _spec_error(spec, str(exc)) from None
+    return name or f"memory:{inner_name}", inner
+
+
+def _leading_options(spec: str, kind: str, arg: str, types: dict[str, type]) -> tuple[dict, str]:
+    """``key=VALUE:…:SPEC`` → ({key: VALUE}, SPEC) for the keys of ``types``. A wrapper's
+    options lead, because the SPEC it wraps may end in options of its own."""
+    options = {}
+    while True:
+        option, _, rest = arg.partition(":")
+        key, _, value = option.strip().partition("=")
+        if key not in types:
+            break
+        try:
+            options[key] = types[key](value)
+        except ValueError:
+            kind_of = "an integer" if types[key] is int else "a number"
+            raise _spec_error(spec, f"{key} must be {kind_of}, got {value!r}") from None
+        arg = rest
+    if not arg.strip():
+        raise _spec_error(spec, f"`{kind}` needs the spec of the navigator it wraps after the colon")
+    return options, arg
 
 
 def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:

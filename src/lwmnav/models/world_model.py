@@ -335,11 +335,17 @@ class WorldModel(nn.Module):
                          contact_weight: float | None = None) -> torch.Tensor:
         """What a plan maximises: C, or with the event head C + λ·log(1 − p + ε) (SPEC §9),
         λ = ``contact_weight`` (default the config's). [(B,) M, H]."""
+        return self._selection(obs, goal, candidates, contact_weight)[0]
+
+    def _selection(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor,
+                   contact_weight: float | None) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(selection scores, their contact term λ·log(1 − p + ε) or None without one)."""
         weight = self.cfg.contact_weight if contact_weight is None else contact_weight
         if not (self.cfg.event_head and weight):
-            return self.score(obs, goal, candidates)
+            return self.score(obs, goal, candidates), None
         c, p = self.score_events(obs, goal, candidates)
-        return contact_aware(c, p, weight)
+        risk = contact_aware(torch.zeros_like(c), p, weight)
+        return c + risk, risk
 
     def _shared_candidate_tokens(self, candidates: torch.Tensor) -> torch.Tensor:
         """candidates [M, H, 3] → their tokens after the predictor's first self-attention [1, M, H, D].
@@ -366,10 +372,10 @@ class WorldModel(nn.Module):
     def plan(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor, contact_weight: float | None = None) -> "Plan":
         """Best (i*, j*) over candidates [M, H, 3] by :meth:`selection_scores`: the plan is
         sequence i* truncated at j*."""
-        scores = self.selection_scores(obs, goal, candidates, contact_weight)
+        scores, risk = self._selection(obs, goal, candidates, contact_weight)
         flat = int(torch.argmax(scores))
         i, j = divmod(flat, scores.shape[1])
-        return Plan(candidates[i, : j + 1], candidates[i, j], scores, i, j)
+        return Plan(candidates[i, : j + 1], candidates[i, j], scores, i, j, risk)
 
 
 class Plan(NamedTuple):
@@ -378,6 +384,7 @@ class Plan(NamedTuple):
     scores: torch.Tensor  # [M, H]
     index: int
     step: int
+    risk: torch.Tensor | None = None  # [M, H] the contact term inside scores (None: compatibility alone)
 
 
 # ---------------------------------------------------------------------------------------

@@ -54,7 +54,8 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     assert f"| LWM policy + GRPO | {policy_pe:.3f} |" in report
     nav = json.loads((out / "nav" / "nav.json").read_text())
     learned = {"LWM policy + GRPO", "LWM planner", "BC"}
-    assert set(nav["metrics"]) == {"oracle", *learned, *(f"{name} + reflex" for name in learned)}
+    assert set(nav["metrics"]) == {"oracle", *learned, *(f"{name} + reflex" for name in learned), "blind + reflex"}
+    assert "`blind + reflex` sees nothing" in report
     assert all(m["episodes"] == 2 for m in nav["metrics"].values())
     assert "SR (%) by shortest-path length" in report and "| LWM planner | " in report.split("by shortest-path length")[1]
     # the diagnosis: SR / SPL / contact by goal class and the failure taxonomy, for every navigator

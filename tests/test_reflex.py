@@ -118,3 +118,22 @@ def test_reflex_specs_wrap_any_navigator():
         build_navigator("reflex:escape_deg=45:still")
     with pytest.raises(ConfigError, match="number"):
         build_navigator("reflex:escape_m=far:still")
+
+
+def test_the_blind_floor_drives_ahead_and_the_reflex_turns_it_off_walls():
+    name, ahead = build_navigator("ahead")
+    image = np.zeros((8, 8, 3), dtype=np.uint8)
+    ahead.reset(image)
+    answer = ahead.act(image)
+    assert name == "ahead" and answer.shape == (2, 3) and (answer[:, 1:] == 0).all() and answer[-1, 0] == 1.0
+    world = box_room_world()
+    episode = Episode(world_seed=world.seed, index=0, start=np.array([0.0, 0.0, 0.0]), goal=np.array([-4.0, 4.0, 0.0]),
+                      shortest_path_m=5.7, shortest_path=np.array([[0.0, 0.0], [-4.0, 4.0]]), goal_image=np.zeros((16, 16, 3), np.uint8))
+    cfg = NavConfig(max_steps=10, image_size=16, jpeg_quality=0, progress=False)
+    blind = run_episode(ahead, world, episode, cfg)
+    assert blind.ended_in_contact  # straight into the box and pinned there
+    _, bumping = build_navigator("reflex:ahead")
+    freed = run_episode(bumping, world, episode, cfg)
+    assert bumping.escapes >= 1 and freed.collision_steps < blind.collision_steps
+    with pytest.raises(ConfigError, match="takes no run folder"):
+        build_navigator("ahead:runs/x")

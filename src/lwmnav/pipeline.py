@@ -278,10 +278,11 @@ def navigate(demo: Demo) -> None:
     else:
         learned = {"LWM policy + GRPO": f"policy:{demo.grpo_dir}", "LWM planner": f"planner:{demo.wm_dir}", "BC": f"bc:{demo.bc_dir}"}
         # Each learned navigator from images alone (the paper's setting), and with the robot's
-        # bumper reflex (lwmnav.deploy.reflex), as it would run on a robot with a bumper.
+        # bumper reflex (lwmnav.deploy.reflex), as it would run on a robot with a bumper; the
+        # blind robot with the reflex is the floor those rows have to beat (it wanders into goals).
         nav = eval_nav(EvalNavConfig(
             navigators=["oracle", *(f"{name}={spec}" for name, spec in learned.items()),
-                        *(f"{name} + reflex=reflex:{spec}" for name, spec in learned.items())],
+                        *(f"{name} + reflex=reflex:{spec}" for name, spec in learned.items()), "blind + reflex=reflex:ahead"],
             episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(demo.nav_dir),
             image_size=int(gen.image_size[0]), camera_height_m=gen.camera_height_m, fov_deg=gen.fov_deg, robot_radius_m=gen.robot_radius_m))
     demo.results["nav"] = nav
@@ -379,7 +380,9 @@ def write_report(demo: Demo) -> None:
         "",
         "Rows `+ reflex` are the same navigator with the robot's bumper reflex (`lwmnav.deploy.reflex`): after a control "
         f"step that ends with the bumper pressed, one answer turns {ESCAPE_DEG:g}° off the touching side, towards where the "
-        f"navigator wanted to go, and drives {ESCAPE_M:g} m; every other answer is the navigator's own, from images alone.",
+        f"navigator wanted to go, and drives {ESCAPE_M:g} m; every other answer is the navigator's own, from images alone. "
+        "`blind + reflex` sees nothing: it drives straight ahead and only the reflex turns it (`reflex:ahead`), so it "
+        "reaches the goals it wanders into. A learned row with the reflex navigates only by as much as it beats that one.",
         "",
         *r["nav_length_lines"],
         *[f"![episode {k}]({demo.nav_dir.name}/{p})" for k, p in enumerate(r["nav"].get("maps", []))],

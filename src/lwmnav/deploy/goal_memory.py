@@ -1,12 +1,13 @@
 """A goal remembered by odometry: where the planner last saw the goal, carried along by the
 robot's wheel odometry while the goal is outside the camera's view.
 
-From one image the world model places the goal well only while the goal is in the view. In
-closed loop (issue #21, ``docs/results/contacts.md``) its bearing error is 15–19° with the
-goal within ±45° of the heading, and 60–135° once the goal is beside or behind the robot,
-where the plan points ahead whatever the goal's bearing. So the robot drives past goals it
-saw a metre ahead: in the demo most near-goal failures pass the goal at 0.5–0.9 m with it
-50–130° off the heading.
+From one image the world model cannot place a goal that is out of the view. In closed loop
+(issue #21, ``docs/results/contacts.md``) the goal is more than 45° off the heading at 60 % of
+the planner's steps, and there the plan points ahead whatever the goal's bearing (errors of
+60–135°); 88 % of the steps of failed episodes spent within 1 m of the goal have it beside or
+behind the robot. The memory carries the last estimate from the view past that point.
+Measured, it does not pay: the view's own estimates near the goal are poor (its bearing
+correlates with the true one at 0.17–0.24 even inside the view), so what it remembers is too.
 
 :class:`GoalMemory` keeps the planner's last estimate of the goal in the odometry frame. While
 that remembered goal lies within ±``gate_deg`` of the heading the view can confirm it, so the

@@ -108,6 +108,19 @@ class StillNavigator(Navigator):
         return np.zeros((1, 3))
 
 
+class AheadNavigator(Navigator):
+    """Blind: drives straight ahead whatever it sees (two waypoints, 0.5 and 1 m ahead). With
+    the bumper reflex (``reflex:ahead``) it wanders the world as a bump-and-turn robot does:
+    the floor a navigator that looks at the goal has to beat."""
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        check_image(goal_image, "goal_image")
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        check_image(image)
+        return np.array([[0.5, 0.0, 0.0], [1.0, 0.0, 0.0]])
+
+
 class OracleNavigator(Navigator):
     """Follows the navigation grid's shortest path to the goal (privileged: needs :meth:`bind`).
 
@@ -283,6 +296,7 @@ class OnnxRuntimeNavigator(OnnxNavigator, Navigator):
 NAVIGATOR_SPECS = (
     "oracle",
     "still",
+    "ahead",
     "planner:RUN_DIR[:contact_weight=λ]",
     "policy:RUN_DIR",
     "bc:RUN_DIR",
@@ -316,8 +330,9 @@ def split_name(spec: str) -> tuple[str, str]:
 def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0.25, precision: Precision = "float32") -> tuple[str, Navigator]:
     """A navigator from its spec, and its name.
 
-    Specs: ``oracle``, ``still``, ``planner:RUN_DIR`` (a world-model run folder from
-    ``lwmnav train wm``, ``train dino-wm`` or ``train nwm``: its model and candidate set;
+    Specs: ``oracle``, ``still``, ``ahead`` (blind, straight ahead), ``planner:RUN_DIR`` (a
+    world-model run folder from ``lwmnav train wm``, ``train dino-wm`` or ``train nwm``: its
+    model and candidate set;
     ``planner:RUN_DIR:contact_weight=0`` plans an LWM with an event head by another λ, 0 by
     compatibility alone), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
     ``nomad:RUN_DIR`` (a policy run folder, loaded by
@@ -327,7 +342,7 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     ``escape_m=`` set its escape), ``memory:SPEC`` (the planner of SPEC with a goal
     remembered by odometry while out of view, :class:`lwmnav.deploy.goal_memory.GoalMemory`;
     ``memory:gate_deg=30:steps=20:SPEC`` sets it). ``NAME=SPEC`` names it; the default name
-    is ``oracle``, ``still`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
+    is ``oracle``, ``still``, ``ahead`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
     planner (:func:`lwmnav.eval.wm_metrics.load_scorer`).
     """
     name, raw = split_name(spec)
@@ -337,10 +352,11 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
         return _reflex_navigator(spec, name, arg, device, robot_radius_m, precision)
     if kind == "memory":
         return _memory_navigator(spec, name, arg, device, robot_radius_m, precision)
-    if kind in ("oracle", "still"):
+    if kind in ("oracle", "still", "ahead"):
         if arg:
             raise _spec_error(spec, f"`{kind}` takes no run folder")
-        nav: Navigator = OracleNavigator(robot_radius_m=robot_radius_m) if kind == "oracle" else StillNavigator()
+        nav: Navigator = (OracleNavigator(robot_radius_m=robot_radius_m) if kind == "oracle"
+                          else StillNavigator() if kind == "still" else AheadNavigator())
         return name or kind, nav
     if kind == "onnx":
         return _onnx_navigator(spec, name, arg)
@@ -451,6 +467,7 @@ def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:
 
 __all__ = [
     "NAVIGATOR_SPECS",
+    "AheadNavigator",
     "Navigator",
     "OnnxRuntimeNavigator",
     "OracleNavigator",

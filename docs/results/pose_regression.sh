@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# The encoder alone in closed loop (issue #21, docs/results/contacts.md): the demo's
+# pose-pretrained encoder (runs/demo/encoder, 1 100 steps) as a navigator (`policy:ENCODER_RUN`
+# drives the straight line to its goal-pose estimate) with the bumper reflex, on the standard
+# episodes (seeds 0 and 1) and worlds 10-49 (1); the same encoder pretraining run twice as long
+# (2 200 steps, the demo's config otherwise) and scored the same (2). `STEPS=1` runs some.
+set -euo pipefail
+STEPS=${STEPS:-12}
+L=${LWMNAV:-.venv/bin/lwmnav}
+R=${DEMO:-runs/demo}
+OUT=${OUT:-runs/contacts/pose}
+log() { echo "[$(date -u +%H:%M:%S)] $*"; }
+NAV="--image-size 64 --max-steps 60 --maps 0"
+score() {  # score ENCODER_RUN FOLDER NAME
+  local run=$1 out=$2 name=$3
+  for seed in 0 1; do
+    [ -f $out/seed$seed/nav.json ] || { log "$name seed $seed"; $L eval nav $NAV --episodes 100 --worlds 10 --seed $seed \
+      --navigators "$name + reflex=reflex:policy:$run" --out $out/seed$seed; }
+  done
+  [ -f $out/worlds10-49/nav.json ] || { log "$name worlds 10-49"; $L eval nav $NAV --episodes 200 --worlds 40 --first-world 10 \
+    --seed 0 --navigators "$name + reflex=reflex:policy:$run" --out $out/worlds10-49; }
+}
+[[ $STEPS != *1* ]] || score $R/encoder $OUT/demo "pose regression"
+if [[ $STEPS == *2* ]]; then
+  run=$OUT/encoder-2200
+  [ -f $run/summary.json ] || { log "pretrain 2 200 steps"; $L train encoder --config $R/encoder/config.yaml \
+    --train.max-steps 2200 --train.max-minutes 0 --train.out $run; }
+  score $run $OUT/steps2200 "pose regression 2200"
+fi
+log done

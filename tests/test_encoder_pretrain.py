@@ -165,3 +165,41 @@ def test_pose_pretrainer_is_a_policy_on_the_line_to_its_estimate(data, tmp_path,
                  "--train.workers", "0", "--train.max-steps", "2"]) == 0
     with pytest.raises(ValueError, match="no pose head"):
         load_pose_pretrainer(masked)
+
+
+def test_cross_trajectory_pairs_see_a_place_from_another_trajectory_in_the_same_frame(data):
+    import numpy as np
+
+    from lwmnav.actions import to_robot_frame
+    from lwmnav.data.dataset import NavDataset
+    from lwmnav.data.samples import PosePairs
+    from lwmnav.runs import image_preparation
+
+    ds = NavDataset(data)
+    assert ds.shared_frame_groups() is None  # synthetic trajectories each have their own frame
+    half = ds.labeled("train_a")
+    image = image_preparation(32, 0.0)
+    with pytest.raises(ConfigError, match="own odometry"):
+        PosePairs(half, image, 1, 8, 1, 0, cross=0.5)
+    # Read as if they shared one frame: every second frame is another trajectory's keyframe
+    # within the radius, and the pose is that keyframe's in the first frame's robot frame.
+    trajs = half.trajectories
+    pairs = PosePairs(half, image, 1, 8, 1, 0, cross=1.0, groups=["one"] * len(trajs), cross_radius_m=50.0)
+    plain = PosePairs(half, image, 1, 8, 1, 0)
+    crossed = 0
+    for i in range(0, len(pairs), max(1, len(pairs) // 12)):
+        ti, t = pairs.entries[i]
+        pose = pairs[i]["pose"].numpy()
+        others = [(oi, g) for oi, tr in enumerate(trajs) if oi != ti for g in range(len(tr))
+                  if np.linalg.norm(tr.position[g] - trajs[ti].position[t]) <= 50.0]
+        truths = np.array([to_robot_frame(trajs[ti].position[t], float(trajs[ti].yaw[t]), trajs[oi].position[g : g + 1],
+                                          trajs[oi].yaw[g : g + 1])[0] for oi, g in others])
+        truths = np.concatenate([truths[:, :2], np.cos(truths[:, 2:]), np.sin(truths[:, 2:])], axis=1)
+        assert np.abs(truths - pose).max(axis=1).min() < 1e-5
+        crossed += not np.allclose(pose, plain[i]["pose"].numpy())
+        np.testing.assert_array_equal(pose, pairs[i]["pose"].numpy())  # seeded: the same pair again
+    assert crossed > 0
+    tiny = PosePairs(half, image, 1, 8, 1, 0, cross=1.0, groups=["one"] * len(trajs), cross_radius_m=1e-9)
+    np.testing.assert_array_equal(tiny[0]["pose"].numpy(), plain[0]["pose"].numpy())  # none near: the trajectory's own
+    with pytest.raises(ConfigError, match="cross_trajectory"):
+        EncoderDataConfig(dataset=str(data), cross_trajectory=1.5)

@@ -3,9 +3,11 @@
 # pose-pretrained encoder (runs/demo/encoder, 1 100 steps) as a navigator (`policy:ENCODER_RUN`
 # drives the straight line to its goal-pose estimate) with the bumper reflex, on the standard
 # episodes (seeds 0 and 1) and worlds 10-49 (1); the same encoder pretraining run twice as long
-# (2 200 steps, the demo's config otherwise) and scored the same (2). `STEPS=1` runs some.
+# (2 200 steps, the demo's config otherwise) and scored the same (2); the demo's pretraining with
+# half its pairs across trajectories (`data.cross_trajectory 0.5`: the second frame another
+# trajectory's keyframe within 3 m in the same world), scored the same (3). `STEPS=1` runs some.
 set -euo pipefail
-STEPS=${STEPS:-12}
+STEPS=${STEPS:-123}
 L=${LWMNAV:-.venv/bin/lwmnav}
 R=${DEMO:-runs/demo}
 OUT=${OUT:-runs/contacts/pose}
@@ -26,5 +28,11 @@ if [[ $STEPS == *2* ]]; then
   [ -f $run/summary.json ] || { log "pretrain 2 200 steps"; $L train encoder --config $R/encoder/config.yaml \
     --train.max-steps 2200 --train.max-minutes 0 --train.out $run; }
   score $run $OUT/steps2200 "pose regression 2200"
+fi
+if [[ $STEPS == *3* ]]; then
+  run=$OUT/encoder-cross
+  [ -f $run/summary.json ] || { log "pretrain with cross-trajectory pairs"; $L train encoder --config $R/encoder/config.yaml \
+    --data.cross-trajectory 0.5 --train.out $run; }
+  score $run $OUT/cross "pose regression cross"
 fi
 log done

@@ -233,6 +233,17 @@ class NavDataset:
         self.manifest: DatasetManifest = manifest
         self.splits = self._load_splits(split_seed, test_fraction, split_dir)
 
+    def shared_frame_groups(self) -> dict[str, str] | None:
+        """Trajectory name → the name of the frame its poses are in, where several trajectories
+        share one: a simulator dataset's trajectories ``wNNNN_tMMMM`` are all in world NNNN's
+        frame. None for datasets whose trajectories each have their own odometry (GNM, RECON,
+        rosbags), where poses of two trajectories cannot be compared."""
+        worlds = self.manifest.extra.get("world_seeds") if self.manifest.source == "sim" else None
+        if not isinstance(worlds, dict):
+            return None
+        groups = {name: name.split("_", 1)[0] for name in self._trajectories}
+        return groups if all(g in worlds for g in groups.values()) else None
+
     def _infer_manifest(self, spacing: float | None) -> DatasetManifest:
         from PIL import Image
 

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 import torch.utils.data
 
-from lwmnav.actions import ActionTokenizer, increments
+from lwmnav.actions import ActionTokenizer, increments, to_robot_frame
 from lwmnav.config import ConfigError
 from lwmnav.data.dataset import LabeledTrajectories, NavDataset, UnlabeledTrajectories, WaypointIndex, goal_pose_in_robot_frame
 from lwmnav.data.loader import ImageConfig, checked_mirror, draw_mirror, future_contacts, intended_waypoints, load_tensor, mirror_waypoints
@@ -317,10 +317,18 @@ class VideoFrames(SeededDataset):
 
 
 class PosePairs(SeededDataset):
-    """(frame, later frame, relative pose) pairs of half A; the gap is redrawn every epoch."""
+    """(frame, later frame, relative pose) pairs of half A; the gap is redrawn every epoch.
+
+    With ``cross`` > 0 and ``groups`` (each trajectory's frame, :meth:`NavDataset.shared_frame_groups`),
+    that share of the pairs takes its second frame from another trajectory in the same frame,
+    any keyframe within ``cross_radius_m`` of the first: robots that pass the same place from
+    other directions. A trajectory's own later frames are almost always ahead of it; in closed
+    loop the goal is as often beside or behind the robot, seen from another heading.
+    """
 
     def __init__(
-        self, trajectories: LabeledTrajectories, image: ImageConfig, gap_min: int, gap_max: int, stride: int, seed: int, mirror: float = 0.0
+        self, trajectories: LabeledTrajectories, image: ImageConfig, gap_min: int, gap_max: int, stride: int, seed: int, mirror: float = 0.0,
+        cross: float = 0.0, groups: list[str] | None = None, cross_radius_m: float = 3.0,
     ):
         self.trajectories, self.image, self.gap_min, self.gap_max, self.seed = trajectories, image, gap_min, gap_max, seed
         self.mirror = checked_mirror(mirror)
@@ -329,6 +337,32 @@ class PosePairs(SeededDataset):
         ).reshape(-1, 2)
         if not len(self.entries):
             raise DataError(f"split {trajectories.split!r} has no trajectory longer than {gap_min} keyframes")
+        if not 0.0 <= cross <= 1.0:
+            raise ConfigError(f"the share of cross-trajectory pairs must be in [0, 1]. Got {cross}")
+        if cross and (groups is None or len(groups) != len(trajectories.trajectories)):
+            raise ConfigError("cross-trajectory pairs need every trajectory's shared frame (a simulator dataset's world); "
+                              "this dataset's trajectories each have their own odometry")
+        if cross_radius_m <= 0:
+            raise ConfigError(f"cross_radius_m must be > 0. Got {cross_radius_m}")
+        self.cross, self.cross_radius_m = float(cross), float(cross_radius_m)
+        # every keyframe of each frame group: positions [N, 2] and (trajectory, keyframe) [N, 2]
+        self._group_of: list[str] = list(groups) if cross and groups is not None else []
+        self._keyframes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for name in sorted(set(self._group_of)):
+            members = [ti for ti, g in enumerate(self._group_of) if g == name]
+            trajs = [trajectories.trajectories[ti] for ti in members]
+            self._keyframes[name] = (np.concatenate([tr.position for tr in trajs]),
+                                     np.concatenate([np.stack([np.full(len(tr), ti), np.arange(len(tr))], axis=1) for ti, tr in zip(members, trajs)]))
+
+    def _cross_view(self, rng: np.random.Generator, ti: int, t: int):
+        """(trajectory, keyframe) of another trajectory's keyframe near keyframe t, or None."""
+        positions, owners = self._keyframes[self._group_of[ti]]
+        near = np.flatnonzero((np.linalg.norm(positions - self.trajectories[ti].position[t], axis=1) <= self.cross_radius_m)
+                              & (owners[:, 0] != ti))
+        if not len(near):
+            return None
+        oi, g = owners[near[int(rng.integers(len(near)))]]
+        return self.trajectories[int(oi)], int(g)
 
     def __len__(self) -> int:
         return len(self.entries)
@@ -338,9 +372,15 @@ class PosePairs(SeededDataset):
         ti, t = (int(v) for v in self.entries[self.split_key(key)[1]])
         traj = self.trajectories[ti]
         g = t + int(rng.integers(self.gap_min, min(self.gap_max, len(traj) - 1 - t) + 1))
-        pose = goal_pose_in_robot_frame(traj, t, g)
+        other = self._cross_view(rng, ti, t) if self.cross and rng.random() < self.cross else None
+        if other is None:
+            pose, view_path = goal_pose_in_robot_frame(traj, t, g), traj.image_path(g)
+        else:
+            seen, g = other
+            pose = to_robot_frame(traj.position[t], float(traj.yaw[t]), seen.position[g : g + 1], seen.yaw[g : g + 1])[0]
+            view_path = seen.image_path(g)
         image = load_tensor(traj.image_path(t), self.image)
-        view = load_tensor(traj.image_path(g), self.image)
+        view = load_tensor(view_path, self.image)
         if draw_mirror(rng, self.mirror):
             image, view, pose = image.flip(-1), view.flip(-1), mirror_waypoints(pose)
         return {

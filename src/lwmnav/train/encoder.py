@@ -54,6 +54,8 @@ class EncoderDataConfig:
     stride: int = field(1, help="use every `stride`-th frame")
     crop_aspect: float = field(0.0, help="centre-crop to this width/height before resizing (0: none)")
     mirror: float = field(0.0, help="relative_pose: probability of mirroring a pair left-right (both images flipped, y and θ negated)")
+    cross_trajectory: float = field(0.0, help="relative_pose: share of pairs whose second frame is another trajectory's keyframe within cross_radius_m in the same frame (simulator datasets: the same world)")
+    cross_radius_m: float = field(3.0, help="relative_pose: how far (m) a cross-trajectory pair's second frame may be from the first")
 
     def __post_init__(self) -> None:
         checked_mirror(self.mirror, "data.mirror")
@@ -61,6 +63,10 @@ class EncoderDataConfig:
             raise ConfigError(f"`data.gap_min`/`data.gap_max` must satisfy 1 ≤ gap_min ≤ gap_max. Got {self.gap_min}, {self.gap_max}")
         if "test" in self.splits:
             raise ConfigError("`data.splits` must not include 'test': pretraining on test frames leaks them into every model")
+        if not 0.0 <= self.cross_trajectory <= 1.0:
+            raise ConfigError(f"`data.cross_trajectory` must be in [0, 1] (a share of the pairs). Got {self.cross_trajectory}")
+        if self.cross_radius_m <= 0:
+            raise ConfigError(f"`data.cross_radius_m` must be > 0. Got {self.cross_radius_m}")
 
 
 @dataclass
@@ -219,8 +225,15 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
     image = image_preparation(run.encoder.image_size, run.data.crop_aspect)
     torch.manual_seed(run.train.seed)
     if run.pretrain.objective == "relative_pose":
+        half_a = ds.labeled("train_a")
+        groups = ds.shared_frame_groups() if run.data.cross_trajectory else None
+        if run.data.cross_trajectory and groups is None:
+            raise ConfigError(f"data.cross_trajectory: {run.data.dataset}'s trajectories do not share a frame (each has its own "
+                              "odometry); cross-trajectory pairs need a simulator dataset, whose poses are in its world's frame")
         frames: SeededDataset = PosePairs(
-            ds.labeled("train_a"), image, run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed, mirror=run.data.mirror
+            half_a, image, run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed, mirror=run.data.mirror,
+            cross=run.data.cross_trajectory, groups=None if groups is None else [groups[tr.name] for tr in half_a.trajectories],
+            cross_radius_m=run.data.cross_radius_m,
         )
         model: nn.Module = PosePretrainer(run.encoder)
         loss_fn = pose_loss

@@ -1,6 +1,6 @@
 """The LWM policy's run-to-run spread (policy_seeds.sh): one row per (labels, seed), SR with
 the reflex on the standard episodes (seeds 0 + 1) and worlds 10-49, with the goal in sight in
-brackets, and the offline PE. Writes the table's numbers, each run's metrics, by-sight rows,
+brackets, and the offline PE; then what each demo's labels choose. Writes the table's numbers, each run's metrics, by-sight rows,
 failure taxonomy and wall time, to contacts/policy-seeds.json (the records stay in the run
 folders) and prints the Markdown table.
 
@@ -14,6 +14,8 @@ import statistics
 import sys
 from pathlib import Path
 
+import numpy as np
+
 HERE = Path(__file__).parent
 LABELS = {"m16": "M = 16 demo's labels (`runs/demo`)", "m4": "M = 4 demo's labels (`runs/demo-m4`)"}
 
@@ -22,6 +24,31 @@ def pooled(runs: list[dict], cls: str) -> tuple[float, int]:
     """SR over the episodes of several nav.json files pooled, and how many."""
     n = sum(r["by_sight"][cls]["episodes"] for r in runs)
     return sum(r["by_sight"][cls]["sr"] * r["by_sight"][cls]["episodes"] for r in runs) / n, n
+
+
+def label_statistics(demo: str) -> dict:
+    """What a demo's pseudo-labels choose: the mean endpoint distance and |bearing| of the
+    chosen candidate prefixes, the share on the 5 most chosen candidates, and the same
+    distance and bearing of the pairs' true relative poses (read for evaluation only)."""
+    from safetensors.numpy import load_file
+
+    from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame
+    from lwmnav.runs import RunDir
+
+    labels = load_file(f"{demo}/labels/labels_train_b.safetensors")
+    candidates = RunDir(f"{demo}/wm").candidates().sequences
+    i, j = labels["choices"][:, 0], labels["choices"][:, 1]
+    chosen = candidates[i, j, :2]
+    trajs = NavDataset(f"{demo}/data").poses_for_evaluation("train_b")
+    true = np.array([goal_pose_in_robot_frame(trajs[int(ti)], int(t), int(g))[:2] for ti, t, g in labels["pairs"]])
+    counts = np.sort(np.bincount(i, minlength=len(candidates)))[::-1]
+
+    def geometry(xy):
+        return float(np.hypot(*xy.T).mean()), float(np.abs(np.degrees(np.arctan2(xy[:, 1], xy[:, 0]))).mean())
+
+    (dist, bearing), (true_dist, true_bearing) = geometry(chosen), geometry(true)
+    return {"labels": len(i), "mean_endpoint_m": dist, "mean_abs_bearing_deg": bearing, "top5_share": float(counts[:5].sum() / len(i)),
+            "true_mean_endpoint_m": true_dist, "true_mean_abs_bearing_deg": true_bearing}
 
 
 def main(root: Path) -> None:
@@ -46,6 +73,8 @@ def main(root: Path) -> None:
                             "standard_sr": std[0], "standard_in_sight_sr": std_in[0], "worlds10_49_sr": w[0],
                             "worlds10_49_in_sight_sr": w_in[0]}
         rows.append((tag, int(seed), std, std_in, w, w_in, pe, seconds))
+    demos = {"m16": "runs/demo", "m4": "runs/demo-m4"}
+    out["labels"] = {tag: label_statistics(demo) for tag, demo in demos.items() if Path(demo, "labels").is_dir()}
     (HERE / "contacts" / "policy-seeds.json").write_text(json.dumps(out, indent=1) + "\n")
     print("| labels | train.seed | standard 200: SR (in sight) | worlds 10–49: SR (in sight) | PE (m) | training |")
     print("|---|---|---|---|---|---|")
@@ -59,6 +88,16 @@ def main(root: Path) -> None:
             w = [100 * r[4][0] for r in mine]
             print(f"| {LABELS[tag]}: mean (spread) of {len(mine)} | | {statistics.mean(s):.1f} % ({min(s):.1f}–{max(s):.1f}) "
                   f"| {statistics.mean(w):.1f} % ({min(w):.1f}–{max(w):.1f}) | | |")
+
+
+    print()
+    print("| labels | mean endpoint (m) | mean abs. bearing (°) | on the 5 most chosen candidates |")
+    print("|---|---|---|---|")
+    for tag, st in out["labels"].items():
+        print(f"| {LABELS[tag]} | {st['mean_endpoint_m']:.2f} | {st['mean_abs_bearing_deg']:.1f} | {100 * st['top5_share']:.0f} % |")
+    st = next(iter(out["labels"].values()), None)
+    if st:
+        print(f"| the pairs' true relative poses | {st['true_mean_endpoint_m']:.2f} | {st['true_mean_abs_bearing_deg']:.1f} | |")
 
 
 if __name__ == "__main__":

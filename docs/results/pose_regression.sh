@@ -15,6 +15,8 @@ log() { echo "[$(date -u +%H:%M:%S)] $*"; }
 NAV="--image-size 64 --max-steps 60 --maps 0"
 score() {  # score ENCODER_RUN FOLDER NAME
   local run=$1 out=$2 name=$3
+  mkdir -p $out
+  [ -f $out/eval_policy.json ] || $L eval policy --checkpoint $run --dataset $R/data --seed 0 --out $out/eval_policy.json
   for seed in 0 1; do
     [ -f $out/seed$seed/nav.json ] || { log "$name seed $seed"; $L eval nav $NAV --episodes 100 --worlds 10 --seed $seed \
       --navigators "$name + reflex=reflex:policy:$run" --out $out/seed$seed; }

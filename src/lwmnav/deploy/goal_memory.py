@@ -2,10 +2,9 @@
 robot's wheel odometry while the goal is outside the camera's view.
 
 From one image the world model cannot place a goal that is out of the view. In closed loop
-(issue #21, ``docs/results/contacts.md``) the goal is more than 45° off the heading at 60 % of
-the planner's steps, and there the plan points ahead whatever the goal's bearing (errors of
-60–135°); 88 % of the steps of failed episodes spent within 1 m of the goal have it beside or
-behind the robot. The memory carries the last estimate from the view past that point.
+(issue #21, ``docs/results/contacts.md``) the goal is more than 45° off the heading at 65 % of
+the planner's steps, and there the plan's bearing does not follow the goal's (correlation
+−0.15 to 0.10). The memory carries the last estimate from the view past that point.
 Measured, it does not pay: the view's own estimates near the goal are poor (its bearing
 correlates with the true one at 0.17–0.24 even inside the view), so what it remembers is too.
 

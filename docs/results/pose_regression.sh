@@ -12,29 +12,18 @@ L=${LWMNAV:-.venv/bin/lwmnav}
 R=${DEMO:-runs/demo}
 OUT=${OUT:-runs/contacts/pose}
 log() { echo "[$(date -u +%H:%M:%S)] $*"; }
-NAV="--image-size 64 --max-steps 60 --maps 0"
-score() {  # score ENCODER_RUN FOLDER NAME
-  local run=$1 out=$2 name=$3
-  mkdir -p $out
-  [ -f $out/eval_policy.json ] || $L eval policy --checkpoint $run --dataset $R/data --seed 0 --out $out/eval_policy.json
-  for seed in 0 1; do
-    [ -f $out/seed$seed/nav.json ] || { log "$name seed $seed"; $L eval nav $NAV --episodes 100 --worlds 10 --seed $seed \
-      --navigators "$name + reflex=reflex:policy:$run" --out $out/seed$seed; }
-  done
-  [ -f $out/worlds10-49/nav.json ] || { log "$name worlds 10-49"; $L eval nav $NAV --episodes 200 --worlds 40 --first-world 10 \
-    --seed 0 --navigators "$name + reflex=reflex:policy:$run" --out $out/worlds10-49; }
-}
-[[ $STEPS != *1* ]] || score $R/encoder $OUT/demo "pose regression"
+source "$(dirname "$0")/score_policy_reflex.sh"
+[[ $STEPS != *1* ]] || score_policy_reflex $R/encoder "pose regression" $OUT/demo $R/data
 if [[ $STEPS == *2* ]]; then
   run=$OUT/encoder-2200
   [ -f $run/summary.json ] || { log "pretrain 2 200 steps"; $L train encoder --config $R/encoder/config.yaml \
     --train.max-steps 2200 --train.max-minutes 0 --train.out $run; }
-  score $run $OUT/steps2200 "pose regression 2200"
+  score_policy_reflex $run "pose regression 2200" $OUT/steps2200 $R/data
 fi
 if [[ $STEPS == *3* ]]; then
   run=$OUT/encoder-cross
   [ -f $run/summary.json ] || { log "pretrain with cross-trajectory pairs"; $L train encoder --config $R/encoder/config.yaml \
     --data.cross-trajectory 0.5 --train.out $run; }
-  score $run $OUT/cross "pose regression cross"
+  score_policy_reflex $run "pose regression cross" $OUT/cross $R/data
 fi
 log done

@@ -230,7 +230,7 @@ class EvalNavConfig(NavConfig):
     """`lwmnav eval nav`: the navigators (specs, see :func:`build_navigator`) and the benchmark."""
 
     navigators: list[str] = field(default_factory=lambda: ["oracle", "still"],
-                                  help="navigator specs: oracle, still, planner:RUN[:contact_weight=λ], policy:RUN, bc:RUN, nomad:RUN, onnx:FILE.onnx[:threads=N], reflex:SPEC (NAME=SPEC names one)")
+                                  help="navigator specs: oracle, still, ahead, planner:RUN[:contact_weight=λ], policy:RUN, bc:RUN, nomad:RUN, onnx:FILE.onnx[:threads=N], reflex:SPEC, memory:planner:RUN (NAME=SPEC names one)")
     device: str = field("cpu", help="torch device of the learned navigators")
     precision: Precision = field("float32", help="inference precision of LWM planners: float32 or bfloat16 (faster on CPUs with AMX)")
 

@@ -5,9 +5,10 @@
 # episodes (seeds 0 and 1) and worlds 10-49 (1); the same encoder pretraining run twice as long
 # (2 200 steps, the demo's config otherwise) and scored the same (2); the demo's pretraining with
 # half its pairs across trajectories (`data.cross_trajectory 0.5`: the second frame another
-# trajectory's keyframe within 3 m in the same world), scored the same (3). `STEPS=1` runs some.
+# trajectory's keyframe within 3 m in the same world), scored the same (3); the same with a fifth
+# of the pairs across trajectories (4). `STEPS=1` runs some.
 set -euo pipefail
-STEPS=${STEPS:-123}
+STEPS=${STEPS:-1234}
 L=${LWMNAV:-.venv/bin/lwmnav}
 R=${DEMO:-runs/demo}
 OUT=${OUT:-runs/contacts/pose}
@@ -25,5 +26,11 @@ if [[ $STEPS == *3* ]]; then
   [ -f $run/summary.json ] || { log "pretrain with cross-trajectory pairs"; $L train encoder --config $R/encoder/config.yaml \
     --data.cross-trajectory 0.5 --train.out $run; }
   score_policy_reflex $run "pose regression cross" $OUT/cross $R/data
+fi
+if [[ $STEPS == *4* ]]; then
+  run=$OUT/encoder-cross20
+  [ -f $run/summary.json ] || { log "pretrain with a fifth of the pairs across trajectories"; $L train encoder \
+    --config $R/encoder/config.yaml --data.cross-trajectory 0.2 --train.out $run; }
+  score_policy_reflex $run "pose regression cross 0.2" $OUT/cross20 $R/data
 fi
 log done

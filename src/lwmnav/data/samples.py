@@ -340,8 +340,9 @@ class PosePairs(SeededDataset):
         if not 0.0 <= cross <= 1.0:
             raise ConfigError(f"the share of cross-trajectory pairs must be in [0, 1]. Got {cross}")
         if cross and (groups is None or len(groups) != len(trajectories.trajectories)):
-            raise ConfigError("cross-trajectory pairs need every trajectory's shared frame (a simulator dataset's world); "
-                              "this dataset's trajectories each have their own odometry")
+            raise ConfigError(f"split {trajectories.split!r}: cross-trajectory pairs (data.cross_trajectory) need trajectories "
+                              "that share a frame, as a simulator dataset's share their world's; this dataset's trajectories each "
+                              "have their own odometry")
         if cross_radius_m <= 0:
             raise ConfigError(f"cross_radius_m must be > 0. Got {cross_radius_m}")
         self.cross, self.cross_radius_m = float(cross), float(cross_radius_m)

@@ -97,28 +97,31 @@ class Navigator:
         raise NotImplementedError
 
 
-class StillNavigator(Navigator):
+class BlindNavigator(Navigator):
+    """A baseline that checks its images and ignores them: every view gets ``ANSWER``."""
+
+    ANSWER: np.ndarray
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        check_image(goal_image, "goal_image")
+
+    def act(self, image: np.ndarray) -> np.ndarray:
+        check_image(image)
+        return self.ANSWER.copy()
+
+
+class StillNavigator(BlindNavigator):
     """Never moves: answers every view with one zero waypoint (the lower bound)."""
 
-    def reset(self, goal_image: np.ndarray) -> None:
-        check_image(goal_image, "goal_image")
-
-    def act(self, image: np.ndarray) -> np.ndarray:
-        check_image(image)
-        return np.zeros((1, 3))
+    ANSWER = np.zeros((1, 3))
 
 
-class AheadNavigator(Navigator):
-    """Blind: drives straight ahead whatever it sees (two waypoints, 0.5 and 1 m ahead). With
-    the bumper reflex (``reflex:ahead``) it wanders the world as a bump-and-turn robot does:
-    the floor a navigator that looks at the goal has to beat."""
+class AheadNavigator(BlindNavigator):
+    """Drives straight ahead whatever it sees (two waypoints, 0.5 and 1 m ahead). With the
+    bumper reflex (``reflex:ahead``) it wanders the world as a bump-and-turn robot does: the
+    floor a navigator that looks at the goal has to beat."""
 
-    def reset(self, goal_image: np.ndarray) -> None:
-        check_image(goal_image, "goal_image")
-
-    def act(self, image: np.ndarray) -> np.ndarray:
-        check_image(image)
-        return np.array([[0.5, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    ANSWER = np.array([[0.5, 0.0, 0.0], [1.0, 0.0, 0.0]])
 
 
 class OracleNavigator(Navigator):

@@ -344,7 +344,7 @@ class WorldModel(nn.Module):
         if not (self.cfg.event_head and weight):
             return self.score(obs, goal, candidates), None
         c, p = self.score_events(obs, goal, candidates)
-        risk = contact_aware(torch.zeros_like(c), p, weight)
+        risk = contact_term(p, weight)
         return c + risk, risk
 
     def _shared_candidate_tokens(self, candidates: torch.Tensor) -> torch.Tensor:
@@ -398,10 +398,16 @@ def contact_probability(hazard_logits: torch.Tensor) -> torch.Tensor:
     return -torch.expm1(torch.cumsum(F.logsigmoid(-hazard_logits), dim=-1))
 
 
+def contact_term(contact: torch.Tensor, weight: float, eps: float = CONTACT_EPS) -> torch.Tensor:
+    """λ·log(1 − p + ε), the contact part of a selection score: a step the head thinks certain
+    to end in contact loses up to λ·log(1/ε) ≈ 6.9 λ, more than the whole range of a trained C
+    between 0 and 3 m."""
+    return weight * torch.log1p(eps - contact)
+
+
 def contact_aware(scores: torch.Tensor, contact: torch.Tensor, weight: float, eps: float = CONTACT_EPS) -> torch.Tensor:
-    """C + λ·log(1 − p + ε): a step the head thinks certain to end in contact loses up to
-    λ·log(1/ε) ≈ 6.9 λ, more than the whole range of a trained C between 0 and 3 m."""
-    return scores + weight * torch.log1p(eps - contact)
+    """C + λ·log(1 − p + ε) (:func:`contact_term`)."""
+    return scores + contact_term(contact, weight, eps)
 
 
 def event_targets(contact: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -227,9 +227,6 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
     if run.pretrain.objective == "relative_pose":
         half_a = ds.labeled("train_a")
         groups = ds.shared_frame_groups() if run.data.cross_trajectory else None
-        if run.data.cross_trajectory and groups is None:
-            raise ConfigError(f"data.cross_trajectory: {run.data.dataset}'s trajectories do not share a frame (each has its own "
-                              "odometry); cross-trajectory pairs need a simulator dataset, whose poses are in its world's frame")
         frames: SeededDataset = PosePairs(
             half_a, image, run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed, mirror=run.data.mirror,
             cross=run.data.cross_trajectory, groups=None if groups is None else [groups[tr.name] for tr in half_a.trajectories],

@@ -85,7 +85,7 @@ class TrainConfig:
     eval_every: int = field(0, help="steps between evaluations, when the run has one (0: only at the end)")
     checkpoint_every: int = field(500, help="steps between checkpoints (the last two are kept; one is always written at the end)")
     snapshot_every: int = field(0, help="also keep the weights every this many steps, in snapshots/step-N.safetensors, for "
-                                "choosing among them afterwards (`lwmnav select`; 0: none)")
+                                "choosing among them afterwards (docs/results/checkpoint_selection.py does it by closed-loop SR; 0: none)")
     resume: bool = field(False, help="continue the run in `out` from its checkpoint; only max_minutes, workers, log_every, "
                          "eval_every, checkpoint_every, snapshot_every and bad_frame_budget may differ from the run's config.yaml")
     overwrite: bool = field(False, help="replace the run in `out` (its checkpoints, model, summary, logs) with a new one")

@@ -1,11 +1,9 @@
 """Diagnosis of closed-loop runs: goal in line of sight or occluded, and why episodes fail."""
 
-import numpy as np
 import pytest
 
 from lwmnav.eval.episode import EpisodeRecord
 from lwmnav.eval.nav_metrics import failure_kind, failure_table, failure_taxonomy, sight_metrics, sight_table
-from lwmnav.sim.layout import generate_world, train_world_seed
 
 
 def record(success=False, path=((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)), goal=(5.0, 0.0, 0.0), steps=10, collision_steps=0,

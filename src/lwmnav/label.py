@@ -169,7 +169,8 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     gap_max = cfg.gap_max or horizon
     if gap_max > horizon:
         raise ConfigError(f"`gap_max` ({gap_max}) exceeds the candidates' horizon {horizon}")
-    pairs = UnlabeledPairs(video, image, cfg.gap_min, gap_max, stride=cfg.stride, seed=cfg.seed)
+    context = getattr(getattr(model, "cfg", None), "frame_context", None)  # an LWM with past frames sees them here too
+    pairs = UnlabeledPairs(video, image, cfg.gap_min, gap_max, stride=cfg.stride, seed=cfg.seed, context=context)
     selected = _select_pairs(pairs, cfg.max_pairs)
     meta.update(horizon=horizon, gap_min=cfg.gap_min, gap_max=gap_max, tokenizer_id=file_id(cfg.tokenizer_path()))
     length = horizon + 2

@@ -152,6 +152,39 @@ def load_tensor(path: Path, cfg: ImageConfig) -> torch.Tensor:
     return to_tensor(load_image(path, cfg), cfg)
 
 
+@dataclass(frozen=True)
+class FrameContext:
+    """Past frames stacked with an observation (NoMaD's context: ``frames`` 3 gives 4 images).
+
+    The observation tensor of a model with context is [3·(1 + frames), H, W]: the current frame
+    first, then the frames ``stride``, 2·``stride``, … keyframes before it, each clamped to the
+    trajectory's first frame (a robot that has just started has seen nothing older).
+    """
+
+    frames: int = 0
+    stride: int = 1
+
+    def __post_init__(self) -> None:
+        if self.frames < 0 or self.stride < 1:
+            raise ConfigError(f"need `context_frames` ≥ 0 and `context_stride` ≥ 1. Got {self.frames}, {self.stride}")
+
+    @property
+    def channels(self) -> int:
+        return 3 * (1 + self.frames)
+
+    def indices(self, t: int) -> list[int]:
+        """Keyframes of the observation at ``t``, newest first."""
+        return [int(t)] + [max(0, int(t) - k * self.stride) for k in range(1, self.frames + 1)]
+
+
+def load_observation(traj, t: int, cfg: ImageConfig, context: FrameContext | None = None) -> torch.Tensor:
+    """Keyframe ``t`` of ``traj`` as an observation: [3, H, W], or with ``context`` the frames of
+    :meth:`FrameContext.indices` stacked channel-wise, [3·(1 + frames), H, W]."""
+    if context is None or not context.frames:
+        return load_tensor(traj.image_path(t), cfg)
+    return torch.cat([load_tensor(traj.image_path(i), cfg) for i in context.indices(t)])
+
+
 def mirror_waypoints(waypoints: np.ndarray) -> np.ndarray:
     """The same path in the left-right mirrored world: y and yaw change sign (x forward, y left)."""
     out = np.array(waypoints, copy=True)

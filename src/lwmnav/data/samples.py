@@ -23,7 +23,8 @@ import torch.utils.data
 from lwmnav.actions import ActionTokenizer, increments, to_robot_frame
 from lwmnav.config import ConfigError
 from lwmnav.data.dataset import LabeledTrajectories, NavDataset, UnlabeledTrajectories, WaypointIndex, goal_pose_in_robot_frame
-from lwmnav.data.loader import ImageConfig, checked_mirror, draw_mirror, future_contacts, intended_waypoints, load_tensor, mirror_waypoints
+from lwmnav.data.loader import (FrameContext, ImageConfig, checked_mirror, draw_mirror, future_contacts, intended_waypoints, load_observation,
+                                load_tensor, mirror_waypoints)
 from lwmnav.data.trajectory import DataError
 
 if TYPE_CHECKING:
@@ -79,7 +80,9 @@ class WorldModelSamples(SeededDataset):
         mirror: float = 0.0,
         events: bool = False,
         event_sequence: str = "realised",
+        context: FrameContext | None = None,
     ):
+        self.context = context
         if event_sequence not in ("realised", "intended"):
             raise ConfigError(f"`event_sequence` must be 'realised' or 'intended'. Got {event_sequence!r}")
         self.event_sequence = event_sequence
@@ -108,7 +111,7 @@ class WorldModelSamples(SeededDataset):
         valid = int(mask.sum())
         goal_steps = rng.integers(1, valid + 1, size=self.goals_per_obs)  # g in 1..K_gt
         cf_wp, cf_mask = self.index.counterfactuals(rng, ti, self.counterfactuals)
-        obs = load_tensor(traj.image_path(t), self.image)
+        obs = load_observation(traj, t, self.image, self.context)
         goals = torch.stack([load_tensor(traj.image_path(t + int(g)), self.image) for g in goal_steps])
         sequences = np.concatenate([wp[None], cf_wp])
         if self.events:
@@ -139,7 +142,9 @@ class WorldModelSamples(SeededDataset):
 class UnlabeledPairs(SeededDataset):
     """(observation, goal) image pairs from unlabeled video: goal gap in [gap_min, gap_max]."""
 
-    def __init__(self, trajectories: UnlabeledTrajectories, image: ImageConfig, gap_min: int, gap_max: int, stride: int = 1, seed: int = 0):
+    def __init__(self, trajectories: UnlabeledTrajectories, image: ImageConfig, gap_min: int, gap_max: int, stride: int = 1, seed: int = 0,
+                 context: FrameContext | None = None):
+        self.context = context  # past frames stacked with the observation (a world model's FrameContext)
         if not 1 <= gap_min <= gap_max:
             raise ValueError(f"need 1 ≤ gap_min ≤ gap_max; got {gap_min}, {gap_max}")
         self.trajectories = trajectories
@@ -169,7 +174,7 @@ class UnlabeledPairs(SeededDataset):
         ti, t, g = self.pair(i)
         traj = self.trajectories[ti]
         return {
-            "obs": load_tensor(traj.image_path(t), self.image),
+            "obs": load_observation(traj, t, self.image, self.context),
             "goal": load_tensor(traj.image_path(g), self.image),
             "index": torch.tensor(i),
         }

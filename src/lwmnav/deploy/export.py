@@ -212,6 +212,11 @@ def _planner(run: Path, contact_weight: float | None) -> Exported:
     cfg = model.cfg
     if contact_weight is not None and not cfg.event_head:
         raise ConfigError(f"`contact_weight` needs an LWM with an event head; {run} has none (model.event_head: false)")
+    if cfg.context_frames:
+        # The graph's interface is one observation image and one goal image; a model that also
+        # reads past views would need the runtime to keep them (not built yet).
+        raise DeployError(f"{run}: a world model with past frames (model.context_frames {cfg.context_frames}) does not export to ONNX yet; "
+                          "run it with the PyTorch planner (`planner:RUN`)")
     weight = (cfg.contact_weight if contact_weight is None else contact_weight) if cfg.event_head else 0.0
     candidates = torch.as_tensor(RunDir(run).candidates().sequences).float()
     if candidates.shape[1] != cfg.horizon:

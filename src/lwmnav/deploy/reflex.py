@@ -102,6 +102,10 @@ class BumperReflex:
         self.escapes = 0
         self.navigator.reset(goal_image)
 
+    def next_goal(self, goal_image: np.ndarray) -> None:
+        """The next goal of the same run (route mode): a pending escape still happens."""
+        getattr(self.navigator, "next_goal", self.navigator.reset)(goal_image)
+
     def act(self, image: np.ndarray) -> np.ndarray:
         waypoints = self.navigator.act(image)
         if self._bumper is None:

@@ -484,7 +484,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
             in_contact, success = drive.in_contact, drive.reached_goal
             if drive.reached_subgoal and not success:
                 current += 1
-                navigator.reset(route_images[current])
+                getattr(navigator, "next_goal", navigator.reset)(route_images[current])
         if not success:
             navigator.sense_contact(robot.bumper(BUMPER_SECTORS))
         path.append(list(robot.pose))

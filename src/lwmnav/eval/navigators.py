@@ -67,6 +67,9 @@ class Navigator:
       see only images ignore it (the default).
     * :meth:`sense_odometry` (optional) passes on the robot's odometry pose before every
       :meth:`act`; a planner with a goal memory uses it (the others ignore it).
+    * :meth:`next_goal` (optional) hands over the next goal image within the same run (route
+      mode's subgoals); by default it is :meth:`reset`, a navigator that keeps the robot's
+      past views (a world model with ``context_frames``) keeps them.
 
     Subclasses implement :meth:`reset` and :meth:`act`; only privileged ones override
     :meth:`bind`.
@@ -92,6 +95,9 @@ class Navigator:
 
     def reset(self, goal_image: np.ndarray) -> None:
         raise NotImplementedError
+
+    def next_goal(self, goal_image: np.ndarray) -> None:
+        self.reset(goal_image)
 
     def act(self, image: np.ndarray) -> np.ndarray:
         raise NotImplementedError
@@ -222,15 +228,39 @@ class PlannerNavigator(Navigator):
         self.image_size = int(world_model.image_size)
         self._goal: torch.Tensor | None = None
         self.last_plan = None
+        # An LWM with past frames (model.context_frames) sees the views of its last control
+        # steps, newest first, one per step (each step drives ≈ context_stride keyframes).
+        context = getattr(getattr(world_model, "cfg", None), "frame_context", None)
+        self.context_frames = context.frames if context is not None else 0
+        self._history: list[torch.Tensor] = []  # the last context_frames views, oldest first
 
     def _tensor(self, image: np.ndarray) -> torch.Tensor:
         return prepare_image(image, self.image_size, self.crop_aspect).to(self.device)
+
+    def _observation(self, image: np.ndarray) -> torch.Tensor:
+        """The view, with the past ones stacked after it where the model has a context (the
+        oldest one repeated until there are enough, as the training data clamps at a
+        trajectory's first frame); the view joins the history."""
+        view = self._tensor(image)
+        if not self.context_frames:
+            return view
+        past = self._history[::-1] or [view]
+        frames = [view] + [past[min(k, len(past) - 1)] for k in range(self.context_frames)]
+        self._history = (self._history + [view])[-self.context_frames:]
+        return torch.cat(frames)
 
     def sense_odometry(self, pose: Sequence[float]) -> None:
         if self.memory is not None:
             self.memory.sense_odometry(pose)
 
     def reset(self, goal_image: np.ndarray) -> None:
+        """A new run towards ``goal_image``: past views and the goal memory start afresh."""
+        self._history = []
+        self.next_goal(goal_image)
+
+    def next_goal(self, goal_image: np.ndarray) -> None:
+        """The next goal of the same run: the past views stay (the robot has not moved), the
+        goal memory, which held the previous goal, starts afresh."""
         self._goal = self._tensor(check_image(goal_image, "goal_image"))
         if self.memory is not None:
             self.memory.reset()
@@ -239,7 +269,7 @@ class PlannerNavigator(Navigator):
         if self._goal is None:
             raise RuntimeError("call reset(goal_image) before act(image)")
         options = {} if self.contact_weight is None else {"contact_weight": self.contact_weight}
-        plan = self.model.plan(self._tensor(image), self._goal, self.candidates, **options)
+        plan = self.model.plan(self._observation(image), self._goal, self.candidates, **options)
         self.last_plan = plan
         remembered = None if self.memory is None else self.memory.recall()
         if remembered is None:

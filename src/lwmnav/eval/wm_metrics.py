@@ -31,7 +31,7 @@ from lwmnav.data.dataset import (
     read_eval_samples,
     write_eval_samples,
 )
-from lwmnav.data.loader import ImageConfig, future_contacts, intended_waypoints, load_tensor
+from lwmnav.data.loader import FrameContext, ImageConfig, future_contacts, intended_waypoints, load_observation
 from lwmnav.data.trajectory import DataError
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.world_model import LABEL_EPS
@@ -164,8 +164,9 @@ def load_scorer(run_dir: str | Path, precision: Precision = "float32") -> tuple[
     return model, int(model.image_size)
 
 
-def _images(trajs: LabeledTrajectories, refs: list[tuple[str, int]], image: ImageConfig) -> torch.Tensor:
-    return torch.stack([load_tensor(trajs.by_name(n).image_path(i), image) for n, i in refs])
+def _images(trajs: LabeledTrajectories, refs: list[tuple[str, int]], image: ImageConfig, context: FrameContext | None = None) -> torch.Tensor:
+    """Frames (or with ``context`` observations with their past frames) → [B, C, H, W]."""
+    return torch.stack([load_observation(trajs.by_name(n), i, image, context) for n, i in refs])
 
 
 def acc_sequences(trajs: LabeledTrajectories, sample: EvalSample, horizon: int) -> tuple[np.ndarray, np.ndarray]:
@@ -242,6 +243,7 @@ def evaluate_world_model(
         "acc3", "acc5", "spearman")}
     goals: list[np.ndarray] = []
     with_events = bool(getattr(getattr(model, "cfg", None), "event_head", False))
+    context = getattr(getattr(model, "cfg", None), "frame_context", None)
     event_rows: list[tuple[np.ndarray, np.ndarray]] = []  # per sample: contact by step j (known steps), p_j
     intended_rows: list[tuple[np.ndarray, np.ndarray]] = []  # the same, p_j of the own future as meant (intended_waypoints)
     start = time.perf_counter()
@@ -249,7 +251,7 @@ def evaluate_world_model(
     scored = samples if only is None else [samples[i] for i in only]
     for lo in progress_bar(range(0, len(scored), batch_size), desc="eval wm", unit="batch", disable=not progress):
         batch = scored[lo : lo + batch_size]
-        obs = _images(trajs, [(s.traj, s.t) for s in batch], image)
+        obs = _images(trajs, [(s.traj, s.t) for s in batch], image, context)
         goal = _images(trajs, [(s.traj, s.goal) for s in batch], image)
         shuffled = _images(trajs, [(samples[s.shuffled_goal].traj, samples[s.shuffled_goal].goal) for s in batch], image)
         t0 = time.perf_counter()

@@ -217,5 +217,29 @@ def build_encoder(cfg: EncoderConfig) -> nn.Module:
     return enc
 
 
+def widen_input(encoder: nn.Module, extra_channels: int) -> None:
+    """Give a conv or ViT encoder ``extra_channels`` more input channels after its own, in
+    place. Their weights start at zero, so the widened encoder computes what it did before
+    (a pretrained encoder keeps its function) until training finds a use for them, and
+    widening draws no random numbers: the rest of a model seeded alike is initialised alike."""
+    stem = encoder.stem[0] if isinstance(encoder, ConvTransformerEncoder) else getattr(
+        getattr(getattr(encoder, "model", None), "patch_embed", None), "proj", None)
+    if not isinstance(stem, nn.Conv2d):
+        raise ConfigError(f"only conv and vit encoders take extra input channels; got {type(encoder).__name__}")
+    with torch.random.fork_rng(devices=[]):  # its throwaway init draws nothing from the caller's seed
+        wide = nn.Conv2d(stem.in_channels + extra_channels, stem.out_channels, stem.kernel_size, stem.stride, stem.padding,
+                         bias=stem.bias is not None)
+    with torch.no_grad():
+        wide.weight.zero_()
+        wide.weight[:, : stem.in_channels] = stem.weight
+        if stem.bias is not None:
+            wide.bias.copy_(stem.bias)
+    wide.weight.requires_grad_(stem.weight.requires_grad)
+    if isinstance(encoder, ConvTransformerEncoder):
+        encoder.stem[0] = wide
+    else:
+        encoder.model.patch_embed.proj = wide
+
+
 def encoder_width(cfg: EncoderConfig) -> int:
     return {"dinov2_small": 384, "croco_v2_base": 768}.get(cfg.kind, cfg.width)

@@ -20,7 +20,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from lwmnav.config import ConfigError, field
-from lwmnav.models.encoders import EncoderConfig, build_encoder, encoder_width
+from lwmnav.data.loader import FrameContext
+from lwmnav.models.encoders import EncoderConfig, build_encoder, encoder_width, widen_input
 
 
 @dataclass
@@ -42,6 +43,8 @@ class WorldModelConfig:
     pose_head: bool = field(False, help="add a head regressing the goal's relative pose from the goal-prompted tokens (training signal only)")
     event_head: bool = field(False, help="add the contact event head (SPEC §9): P(contact by step j) for every candidate step, from the predicted tokens")
     contact_weight: float = field(1.0, help="λ of contact-aware selection: plans maximise C + λ·log(1 − p + ε) (needs the event head; 0: compatibility alone)")
+    context_frames: int = field(0, help="past frames stacked with the observation (NoMaD's context: 3 gives 4 images; needs early_fusion; 0: the current frame alone)")
+    context_stride: int = field(2, help="keyframes between context frames (2 ≈ the 0.4 m one benchmark control step drives, whose views the planner keeps)")
 
     def __post_init__(self) -> None:
         if self.width % self.heads:
@@ -52,6 +55,16 @@ class WorldModelConfig:
             raise ConfigError(f"need `horizon` ≥ 1 and `action_scale` > 0. Got {self.horizon}, {self.action_scale}")
         if self.contact_weight < 0:
             raise ConfigError(f"`contact_weight` must be ≥ 0. Got {self.contact_weight}")
+        FrameContext(self.context_frames, self.context_stride)  # range checks
+        if self.context_frames and self.goal_prompting != "early_fusion":
+            raise ConfigError(f"`context_frames` needs goal_prompting early_fusion (the frames are stacked into its encoder). Got {self.goal_prompting!r}")
+        if self.context_frames and self.encoder.frozen:
+            raise ConfigError("`context_frames` needs a trainable encoder: the context channels start at zero and must learn")
+
+    @property
+    def frame_context(self) -> FrameContext:
+        """The observation's frames (lwmnav.data.loader.FrameContext)."""
+        return FrameContext(self.context_frames, self.context_stride)
 
 
 def sinusoidal(steps: int, dim: int, device=None) -> torch.Tensor:
@@ -198,6 +211,10 @@ class WorldModel(nn.Module):
             self.project_cross_view = nn.Linear(self.cross_view.width, cfg.width)
         else:
             self.encoder = build_encoder(dataclasses.replace(cfg.encoder, in_chans=in_chans))
+            if cfg.context_frames:
+                # The past frames come after observation and goal, so a pose-pretrained
+                # 6-channel encoder loads as it is and starts out ignoring them.
+                widen_input(self.encoder, 3 * cfg.context_frames)
         self.project = nn.Linear(encoder_width(cfg.encoder), cfg.width)
         if cfg.goal_prompting == "cross_view" and not self.croco_cross_view:
             # CroCo-style cross-view blocks: observation tokens self-attend, then attend to the goal's.
@@ -231,9 +248,18 @@ class WorldModel(nn.Module):
         return self.project(self.encoder(images))
 
     def encode(self, obs: torch.Tensor, goal: torch.Tensor) -> Context:
-        """obs [B, 3, h, w], goal [B, 3, h, w] → Context (one encoder pass per image)."""
+        """obs [B, 3, h, w], goal [B, 3, h, w] → Context (one encoder pass per image).
+
+        With ``context_frames`` K, obs is [B, 3·(1 + K), h, w], the current frame first
+        (:class:`lwmnav.data.loader.FrameContext`).
+        """
+        channels = self.cfg.frame_context.channels
+        if obs.shape[1] != channels:
+            raise ValueError(f"this world model takes observations of {channels} channels (context_frames "
+                             f"{self.cfg.context_frames}: the current frame and {self.cfg.context_frames} past ones); got {obs.shape[1]}")
         if self.cfg.goal_prompting == "early_fusion":
-            fused = self._tokens(torch.cat([obs, goal], dim=1))
+            stacked = [obs, goal] if not self.cfg.context_frames else [obs[:, :3], goal, obs[:, 3:]]
+            fused = self._tokens(torch.cat(stacked, dim=1))
             return Context(fused, fused)
         if self.croco_cross_view:
             obs_feat, goal_feat = self.encoder(obs), self.encoder(goal)

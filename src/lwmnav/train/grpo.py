@@ -130,7 +130,10 @@ class GRPOLoss:
 
     def __call__(self, model: torch.nn.Module, batch: dict[str, torch.Tensor]):
         policy: LWMPolicy = model
-        obs, goal = batch["obs"], batch["goal"]
+        # With a reward model that reads past frames (context_frames), the pairs carry them
+        # after the current frame: the reward model sees them all, the policy the current one.
+        frames, goal = batch["obs"], batch["goal"]
+        obs = frames[:, :3]
         b, g = obs.shape[0], self.cfg.group_size
         self.reward_model.to(obs.device)
         self.reference.to(obs.device)
@@ -142,7 +145,7 @@ class GRPOLoss:
             gen = policy.generate(obs_g, goal_g, temperature=self.cfg.temperature, generator=generator)
             policy.train(was_training)
             decoded = policy.decode(gen.tokens[:, :-1])  # the last position can only be [END]
-            rewards = self.rewards(obs, goal, decoded.waypoints.view(b, g, -1, 3), decoded.lengths.view(b, g))
+            rewards = self.rewards(frames, goal, decoded.waypoints.view(b, g, -1, 3), decoded.lengths.view(b, g))
             advantages = group_advantages(rewards).flatten()
             ref_logits = self.reference(obs_g, goal_g, self.reference.teacher_inputs(gen.tokens))
             ref_lp, _ = self.reference.token_log_probs(ref_logits, gen.tokens, self.cfg.temperature)
@@ -178,7 +181,8 @@ def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, flo
     if reward_model.cfg.encoder.image_size != size:
         raise ConfigError(f"the policy sees {size}-px images but the reward model {reward_model.cfg.encoder.image_size}-px")
     ds = NavDataset(run.data.dataset)
-    pairs = UnlabeledPairs(ds.unlabeled(run.data.split), ImageConfig(size=(size, size)), run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed)
+    pairs = UnlabeledPairs(ds.unlabeled(run.data.split), ImageConfig(size=(size, size)), run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed,
+                           context=reward_model.cfg.frame_context)
     out = Path(run.train.out)
     check_run_dir(run.train, run)  # before the run folder gets the policy config
     out.mkdir(parents=True, exist_ok=True)

@@ -116,6 +116,7 @@ def train_world_model(run: WMTrainRun) -> dict:
         mirror=run.data.mirror,
         events=run.model.event_head,
         event_sequence=run.loss.event_sequence,
+        context=run.model.frame_context,
     )
     torch.manual_seed(run.train.seed)
     model = WorldModel(run.model)

@@ -10,13 +10,15 @@ from safetensors.torch import save_file
 from lwmnav.cli import main
 from lwmnav.config import ConfigError
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import FrameContext, ImageConfig, load_observation, load_tensor
+from lwmnav.data.loader import FrameContext, ImageConfig, context_of, load_observation, load_tensor
 from lwmnav.data.samples import UnlabeledPairs, WorldModelSamples
 from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.deploy.reflex import BumperReflex
 from lwmnav.eval.navigators import PlannerNavigator
 from lwmnav.models.encoders import EncoderConfig, build_encoder
 from lwmnav.models.world_model import WorldModel, WorldModelConfig
+from lwmnav.train.grpo import shared_context
+from test_policy import POLICY_TINY, tiny_policy
 from tiny import WM_FLAGS
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -150,7 +152,24 @@ def test_the_planner_keeps_its_last_views_newest_first_and_forgets_them_in_a_new
     assert plain.seen[-1].shape == (3, 32, 32)
 
 
-def test_context_world_model_trains_evaluates_labels_and_plans(data, tmp_path, capsys):
+def test_a_new_context_policy_acts_as_the_same_policy_without_context():
+    base, wide = tiny_policy(), tiny_policy(context_frames=2)
+    obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
+    inputs = torch.full((2, 1), base.start)
+    torch.testing.assert_close(wide(torch.cat([obs, torch.randn(2, 6, 32, 32)], 1), goal, inputs), base(obs, goal, inputs))
+    with pytest.raises(ValueError, match="9 channels"):
+        wide(obs, goal, inputs)
+    assert context_of(wide) == FrameContext(2, 2) and context_of(torch.nn.Identity()) == FrameContext()
+
+
+def test_grpo_feeds_both_models_from_one_stack_of_frames():
+    assert shared_context(FrameContext(1, 2), FrameContext(3, 2)) == FrameContext(3, 2)
+    assert shared_context(FrameContext(0, 1), FrameContext(2, 3)) == FrameContext(2, 3)
+    with pytest.raises(ConfigError, match="strides must match"):
+        shared_context(FrameContext(1, 1), FrameContext(2, 2))
+
+
+def test_context_models_train_evaluate_label_plan_and_act(data, tmp_path, capsys):
     run = tmp_path / "wm"
     assert main(["train", "wm", "--config", "configs/wm/tiny-p.yaml", "--data.dataset", str(data), "--train.out", str(run),
                  "--train.max-steps", "4", "--model.context-frames", "2", *WM_FLAGS]) == 0
@@ -159,10 +178,19 @@ def test_context_world_model_trains_evaluates_labels_and_plans(data, tmp_path, c
     labels = tmp_path / "labels.safetensors"
     assert main(["label", "--world-model", str(run), "--dataset", str(data), "--gap-min", "2", "--stride", "6",
                  "--max-pairs", "8", "--out", str(labels)]) == 0
-    assert labels.is_file()
+    policy = tmp_path / "policy"
+    assert main(["train", "policy", "--config", "configs/policy/lwm-tiny.yaml", "--data.labels", str(labels), "--data.dataset", str(data),
+                 "--train.out", str(policy), "--train.max-steps", "3", "--model.context-frames", "1", *POLICY_TINY]) == 0
+    assert main(["eval", "policy", "--checkpoint", str(policy), "--dataset", str(data)]) == 0
+    grpo = tmp_path / "grpo"
+    assert main(["train", "grpo", "--policy", str(policy), "--reward-model", str(run), "--data.dataset", str(data), "--data.gap-min", "2",
+                 "--data.gap-max", "8", "--data.stride", "6", "--grpo.group-size", "2", "--train.batch-size", "2", "--train.workers", "0",
+                 "--train.max-steps", "2", "--train.out", str(grpo)]) == 0
     nav = tmp_path / "nav"
-    assert main(["eval", "nav", "--navigators", f"planner=reflex:planner:{run}", "--episodes", "2", "--worlds", "1",
+    assert main(["eval", "nav", "--navigators", f"planner=reflex:planner:{run},policy=policy:{grpo}", "--episodes", "2", "--worlds", "1",
                  "--max-steps", "4", "--image-size", "32", "--maps", "0", "--out", str(nav)]) == 0
     assert (nav / "nav.json").is_file()
-    assert main(["export", "onnx", "--run", str(run), "--out", str(tmp_path / "x.onnx")]) == 2
-    assert "does not export to ONNX yet" in capsys.readouterr().err
+    capsys.readouterr()
+    for model in (run, policy):
+        assert main(["export", "onnx", "--run", str(model), "--out", str(tmp_path / "x.onnx")]) == 2
+        assert "does not export to ONNX yet" in capsys.readouterr().err

@@ -25,10 +25,11 @@ POLICY_TINY = [
 ]
 
 
-def tiny_policy(horizon=6, centres=None, goal_input="early_fusion"):
+def tiny_policy(horizon=6, centres=None, goal_input="early_fusion", context_frames=0):
     torch.manual_seed(0)
     enc = EncoderConfig(kind="conv", image_size=32, patch_size=8, width=32, depth=1, heads=2, in_chans=6 if goal_input == "early_fusion" else 3)
-    cfg = PolicyConfig(encoder=enc, goal_input=goal_input, num_actions=8, horizon=horizon, width=32, layers=2, heads=2, ffn=64)
+    cfg = PolicyConfig(encoder=enc, goal_input=goal_input, num_actions=8, horizon=horizon, width=32, layers=2, heads=2, ffn=64,
+                       context_frames=context_frames)
     if centres is None:
         angles = np.linspace(-0.6, 0.6, 8)
         centres = torch.tensor(np.stack([0.2 * np.cos(angles), 0.2 * np.sin(angles)], axis=1)).float()

@@ -27,6 +27,7 @@ import torch
 from lwmnav.actions import ActionTokenizer, future_waypoints
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import NavDataset
+from lwmnav.data.loader import context_of
 from lwmnav.data.samples import UnlabeledPairs
 from lwmnav.io import load_arrays, save_arrays
 from lwmnav.runs import RunDir, image_preparation
@@ -169,8 +170,8 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     gap_max = cfg.gap_max or horizon
     if gap_max > horizon:
         raise ConfigError(f"`gap_max` ({gap_max}) exceeds the candidates' horizon {horizon}")
-    context = getattr(getattr(model, "cfg", None), "frame_context", None)  # an LWM with past frames sees them here too
-    pairs = UnlabeledPairs(video, image, cfg.gap_min, gap_max, stride=cfg.stride, seed=cfg.seed, context=context)
+    # an LWM with past frames sees them here too
+    pairs = UnlabeledPairs(video, image, cfg.gap_min, gap_max, stride=cfg.stride, seed=cfg.seed, context=context_of(model))
     selected = _select_pairs(pairs, cfg.max_pairs)
     meta.update(horizon=horizon, gap_min=cfg.gap_min, gap_max=gap_max, tokenizer_id=file_id(cfg.tokenizer_path()))
     length = horizon + 2

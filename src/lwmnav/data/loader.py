@@ -177,6 +177,12 @@ class FrameContext:
         return [int(t)] + [max(0, int(t) - k * self.stride) for k in range(1, self.frames + 1)]
 
 
+def context_of(model: object) -> FrameContext:
+    """The past frames a model reads (``model.cfg.frame_context``); none for models without."""
+    context = getattr(getattr(model, "cfg", None), "frame_context", None)
+    return context if isinstance(context, FrameContext) else FrameContext()
+
+
 def load_observation(traj, t: int, cfg: ImageConfig, context: FrameContext | None = None) -> torch.Tensor:
     """Keyframe ``t`` of ``traj`` as an observation: [3, H, W], or with ``context`` the frames of
     :meth:`FrameContext.indices` stacked channel-wise, [3·(1 + frames), H, W]."""

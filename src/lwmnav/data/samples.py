@@ -263,7 +263,9 @@ class LabelSamples(SeededDataset):
     quantisation error, as every label does).
     """
 
-    def __init__(self, labels: LabelSet, dataset: NavDataset, image: ImageConfig, mirror: float = 0.0, seed: int = 0):
+    def __init__(self, labels: LabelSet, dataset: NavDataset, image: ImageConfig, mirror: float = 0.0, seed: int = 0,
+                 context: FrameContext | None = None):
+        self.context = context  # past frames stacked with the observation (the policy's FrameContext)
         split = labels.meta.get("split", "train_b")
         video = dataset.unlabeled(split)
         have = {t.name for t in video.trajectories}
@@ -284,7 +286,7 @@ class LabelSamples(SeededDataset):
         n = self.split_key(key)[1]
         ti, t, g = (int(v) for v in self.labels.pairs[n])
         traj = self.video.by_name(self.labels.names[ti])
-        obs = load_tensor(traj.image_path(t), self.image)
+        obs = load_observation(traj, t, self.image, self.context)
         goal = load_tensor(traj.image_path(g), self.image)
         tokens = self.labels.tokens[n]
         if draw_mirror(self.rng(key), self.mirror):

@@ -264,6 +264,9 @@ def _token_policy(run: Path) -> Exported:
     from lwmnav.train.policy import load_policy
 
     policy = load_policy(run)
+    if policy.cfg.context_frames:
+        raise DeployError(f"{run}: a policy with past frames (model.context_frames {policy.cfg.context_frames}) does not export to ONNX yet; "
+                          "run it with the PyTorch navigator (`policy:RUN`)")
     crop = RunDir(run).crop_aspect
     size = policy.image_size
 

@@ -29,7 +29,7 @@ import torch
 
 from lwmnav.actions import CandidateSet, to_robot_frame
 from lwmnav.config import ConfigError
-from lwmnav.data.loader import ImageConfig, fit_image, to_tensor
+from lwmnav.data.loader import ImageConfig, context_of, fit_image, to_tensor
 from lwmnav.images import check_image
 from lwmnav.deploy.goal_memory import GoalMemory
 from lwmnav.deploy.runtime import OnnxNavigator
@@ -201,6 +201,34 @@ def _resample(points: np.ndarray, spacing: float, count: int) -> np.ndarray:
     return points_along(points, spacing * np.arange(1, count + 1))
 
 
+class ViewHistory:
+    """The views of a navigator's last control steps, for a model with past frames
+    (``cfg.frame_context``, :class:`lwmnav.data.loader.FrameContext`): one view per step, each
+    step driving about ``context_stride`` keyframes."""
+
+    def __init__(self, frames: int):
+        self.frames = int(frames)
+        self._past: list[torch.Tensor] = []  # the last `frames` views, oldest first
+
+    @classmethod
+    def of(cls, model: object) -> "ViewHistory":
+        return cls(context_of(model).frames)
+
+    def clear(self) -> None:
+        self._past = []
+
+    def observation(self, view: torch.Tensor) -> torch.Tensor:
+        """``view`` [3, h, w] with the past ones stacked after it, newest first: [3·(1 + frames), h, w]
+        (the oldest repeated until there are enough, as the training data clamps at a
+        trajectory's first frame). The view then joins the history."""
+        if not self.frames:
+            return view
+        past = self._past[::-1] or [view]
+        stacked = torch.cat([view] + [past[min(k, len(past) - 1)] for k in range(self.frames)])
+        self._past = (self._past + [view])[-self.frames:]
+        return stacked
+
+
 class PlannerNavigator(Navigator):
     """A world model planning every step: the best (i*, j*) of the candidate sequences
     (``plan`` of the LWM, DINO-WM or NWM), i.e. candidate i* up to step j*.
@@ -228,26 +256,13 @@ class PlannerNavigator(Navigator):
         self.image_size = int(world_model.image_size)
         self._goal: torch.Tensor | None = None
         self.last_plan = None
-        # An LWM with past frames (model.context_frames) sees the views of its last control
-        # steps, newest first, one per step (each step drives ≈ context_stride keyframes).
-        context = getattr(getattr(world_model, "cfg", None), "frame_context", None)
-        self.context_frames = context.frames if context is not None else 0
-        self._history: list[torch.Tensor] = []  # the last context_frames views, oldest first
+        self.history = ViewHistory.of(world_model)
 
     def _tensor(self, image: np.ndarray) -> torch.Tensor:
         return prepare_image(image, self.image_size, self.crop_aspect).to(self.device)
 
     def _observation(self, image: np.ndarray) -> torch.Tensor:
-        """The view, with the past ones stacked after it where the model has a context (the
-        oldest one repeated until there are enough, as the training data clamps at a
-        trajectory's first frame); the view joins the history."""
-        view = self._tensor(image)
-        if not self.context_frames:
-            return view
-        past = self._history[::-1] or [view]
-        frames = [view] + [past[min(k, len(past) - 1)] for k in range(self.context_frames)]
-        self._history = (self._history + [view])[-self.context_frames:]
-        return torch.cat(frames)
+        return self.history.observation(self._tensor(image))
 
     def sense_odometry(self, pose: Sequence[float]) -> None:
         if self.memory is not None:
@@ -255,7 +270,7 @@ class PlannerNavigator(Navigator):
 
     def reset(self, goal_image: np.ndarray) -> None:
         """A new run towards ``goal_image``: past views and the goal memory start afresh."""
-        self._history = []
+        self.history.clear()
         self.next_goal(goal_image)
 
     def next_goal(self, goal_image: np.ndarray) -> None:
@@ -302,18 +317,24 @@ class PolicyNavigator(Navigator):
         self.device = device
         self.crop_aspect = crop_aspect
         self._goal: torch.Tensor | None = None
+        self.history = ViewHistory.of(policy)
 
     def _tensor(self, image: np.ndarray) -> torch.Tensor:
         return prepare_image(image, int(self.policy.image_size), self.crop_aspect).to(self.device)
 
     def reset(self, goal_image: np.ndarray) -> None:
+        """A new run towards ``goal_image``: past views start afresh."""
+        self.history.clear()
+        self.next_goal(goal_image)
+
+    def next_goal(self, goal_image: np.ndarray) -> None:
         self._goal = self._tensor(check_image(goal_image, "goal_image"))[None]
 
     def act(self, image: np.ndarray) -> np.ndarray:
         if self._goal is None:
             raise RuntimeError("call reset(goal_image) before act(image)")
         with torch.no_grad():
-            out = self.policy.predict(self._tensor(image)[None], self._goal)
+            out = self.policy.predict(self.history.observation(self._tensor(image))[None], self._goal)
         n = max(1, int(out.lengths[0]))
         return out.waypoints[0, :n].detach().cpu().double().numpy()
 

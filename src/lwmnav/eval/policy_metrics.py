@@ -25,7 +25,7 @@ import torch
 from lwmnav.actions import wrap_angle
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import EvalSample, NavDataset, goal_pose_in_robot_frame
-from lwmnav.data.loader import ImageConfig, load_tensor
+from lwmnav.data.loader import ImageConfig, context_of, load_observation
 from lwmnav.eval.wm_metrics import bearing_table, by_goal_bearing
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.policy_api import WaypointPolicy
@@ -70,8 +70,10 @@ def evaluate_policy(
     trajs = dataset.poses_for_evaluation(split)
     image = ImageConfig(size=(policy.image_size, policy.image_size), crop_aspect=crop_aspect)
 
-    def images(refs):
-        return torch.stack([load_tensor(trajs.by_name(n).image_path(i), image) for n, i in refs])
+    context = context_of(policy)  # an LWM policy with past frames reads them
+
+    def images(refs, context=None):
+        return torch.stack([load_observation(trajs.by_name(n), i, image, context) for n, i in refs])
 
     rows: dict[str, list[float]] = {k: [] for k in ("pe", "oe", "pe_at_goal_step", "oe_at_goal_step", "steps")}
     goals: list[np.ndarray] = []
@@ -79,7 +81,7 @@ def evaluate_policy(
     for lo in progress_bar(range(0, len(samples), batch_size), desc="eval policy", unit="batch", disable=not progress):
         batch = samples[lo : lo + batch_size]
         with torch.no_grad():
-            out = policy.predict(images([(s.traj, s.t) for s in batch]), images([(s.traj, s.goal) for s in batch]))
+            out = policy.predict(images([(s.traj, s.t) for s in batch], context), images([(s.traj, s.goal) for s in batch]))
         final = out.final().float().numpy()
         at_step = out.at_step(torch.tensor([s.gap for s in batch])).float().numpy()
         for k, s in enumerate(batch):

@@ -31,7 +31,7 @@ from lwmnav.data.dataset import (
     read_eval_samples,
     write_eval_samples,
 )
-from lwmnav.data.loader import FrameContext, ImageConfig, future_contacts, intended_waypoints, load_observation
+from lwmnav.data.loader import FrameContext, ImageConfig, context_of, future_contacts, intended_waypoints, load_observation
 from lwmnav.data.trajectory import DataError
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.world_model import LABEL_EPS
@@ -243,7 +243,7 @@ def evaluate_world_model(
         "acc3", "acc5", "spearman")}
     goals: list[np.ndarray] = []
     with_events = bool(getattr(getattr(model, "cfg", None), "event_head", False))
-    context = getattr(getattr(model, "cfg", None), "frame_context", None)
+    context = context_of(model)
     event_rows: list[tuple[np.ndarray, np.ndarray]] = []  # per sample: contact by step j (known steps), p_j
     intended_rows: list[tuple[np.ndarray, np.ndarray]] = []  # the same, p_j of the own future as meant (intended_waypoints)
     start = time.perf_counter()

@@ -19,7 +19,8 @@ import torch
 from torch import nn
 
 from lwmnav.config import ConfigError, field
-from lwmnav.models.encoders import EncoderConfig, build_encoder, encoder_width
+from lwmnav.data.loader import FrameContext
+from lwmnav.models.encoders import EncoderConfig, build_encoder, encoder_width, widen_input
 from lwmnav.models.policy_api import PolicyOutput
 
 
@@ -38,6 +39,8 @@ class PolicyConfig:
     heads: int = field(4, help="decoder attention heads (paper: 6)")
     ffn: int = field(512, help="decoder feed-forward width")
     dropout: float = field(0.0, help="dropout in the decoder")
+    context_frames: int = field(0, help="past frames stacked with the observation (NoMaD's context: 3 gives 4 images; needs early_fusion; 0: the current frame alone)")
+    context_stride: int = field(2, help="keyframes between context frames (2 ≈ the 0.4 m one benchmark control step drives, whose views the navigator keeps)")
 
     def __post_init__(self) -> None:
         if self.goal_input not in ("early_fusion", "separate"):
@@ -49,6 +52,16 @@ class PolicyConfig:
             raise ConfigError(f"`horizon` must be ≥ 1 and `num_actions` ≥ 2. Got {self.horizon}, {self.num_actions}")
         if self.width % self.heads:
             raise ConfigError(f"`width` must be divisible by `heads`. Got {self.width}, {self.heads}")
+        FrameContext(self.context_frames, self.context_stride)  # range checks
+        if self.context_frames and self.goal_input != "early_fusion":
+            raise ConfigError(f"`context_frames` needs goal_input early_fusion (the frames are stacked into its encoder). Got {self.goal_input!r}")
+        if self.context_frames and self.encoder.frozen:
+            raise ConfigError("`context_frames` needs a trainable encoder: the context channels start at zero and must learn")
+
+    @property
+    def frame_context(self) -> FrameContext:
+        """The observation's frames (lwmnav.data.loader.FrameContext)."""
+        return FrameContext(self.context_frames, self.context_stride)
 
 
 class Generation(NamedTuple):
@@ -62,6 +75,9 @@ class LWMPolicy(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.encoder = build_encoder(cfg.encoder)
+        if cfg.context_frames:
+            # After observation and goal, so the world model's 6-channel encoder loads as it is.
+            widen_input(self.encoder, 3 * cfg.context_frames)
         self.memory_proj = nn.Linear(encoder_width(cfg.encoder), cfg.width)
         if cfg.goal_input == "separate":
             self.source_embed = nn.Parameter(torch.zeros(2, cfg.width))  # tells observation from goal tokens
@@ -99,8 +115,14 @@ class LWMPolicy(nn.Module):
         return self.cfg.encoder.image_size
 
     def encode(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """obs [B, 3·(1 + context_frames), h, w] (the current frame first), goal [B, 3, h, w] → memory tokens."""
+        channels = self.cfg.frame_context.channels
+        if obs.shape[1] != channels:
+            raise ValueError(f"this policy takes observations of {channels} channels (context_frames "
+                             f"{self.cfg.context_frames}: the current frame and {self.cfg.context_frames} past ones); got {obs.shape[1]}")
         if self.cfg.goal_input == "early_fusion":
-            return self.memory_proj(self.encoder(torch.cat([obs, goal], dim=1)))
+            stacked = [obs, goal] if not self.cfg.context_frames else [obs[:, :3], goal, obs[:, 3:]]
+            return self.memory_proj(self.encoder(torch.cat(stacked, dim=1)))
         tokens = self.memory_proj(self.encoder(torch.cat([obs, goal], dim=0)))
         o, g = tokens.chunk(2, dim=0)
         return torch.cat([o + self.source_embed[0], g + self.source_embed[1]], dim=1)

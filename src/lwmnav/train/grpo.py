@@ -27,7 +27,7 @@ import torch
 
 from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.loader import ImageConfig
+from lwmnav.data.loader import FrameContext, ImageConfig, context_of
 from lwmnav.data.samples import UnlabeledPairs
 from lwmnav.models.policy import LWMPolicy
 from lwmnav.runs import RunDir
@@ -130,10 +130,11 @@ class GRPOLoss:
 
     def __call__(self, model: torch.nn.Module, batch: dict[str, torch.Tensor]):
         policy: LWMPolicy = model
-        # With a reward model that reads past frames (context_frames), the pairs carry them
-        # after the current frame: the reward model sees them all, the policy the current one.
+        # The pairs carry the past frames the policy or the reward model reads (context_frames,
+        # one stride): each takes its own leading share of the stack.
         frames, goal = batch["obs"], batch["goal"]
-        obs = frames[:, :3]
+        obs = frames[:, : context_of(policy).channels]
+        frames = frames[:, : context_of(self.reward_model).channels]
         b, g = obs.shape[0], self.cfg.group_size
         self.reward_model.to(obs.device)
         self.reference.to(obs.device)
@@ -167,6 +168,15 @@ class GRPOLoss:
         }
 
 
+def shared_context(policy: FrameContext, reward: FrameContext) -> FrameContext:
+    """One stack of past frames that holds both models' (each reads its leading share): they
+    must be as far apart, where both have any."""
+    if policy.frames and reward.frames and policy.stride != reward.stride:
+        raise ConfigError(f"the policy's past frames are {policy.stride} keyframes apart and the reward model's {reward.stride}: "
+                          "GRPO feeds both from one stack, so the strides must match")
+    return FrameContext(max(policy.frames, reward.frames), policy.stride if policy.frames else reward.stride)
+
+
 def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, float]] | None = None) -> dict:
     from lwmnav.train.wm import load_world_model
 
@@ -182,7 +192,7 @@ def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, flo
         raise ConfigError(f"the policy sees {size}-px images but the reward model {reward_model.cfg.encoder.image_size}-px")
     ds = NavDataset(run.data.dataset)
     pairs = UnlabeledPairs(ds.unlabeled(run.data.split), ImageConfig(size=(size, size)), run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed,
-                           context=reward_model.cfg.frame_context)
+                           context=shared_context(context_of(policy), context_of(reward_model)))
     out = Path(run.train.out)
     check_run_dir(run.train, run)  # before the run folder gets the policy config
     out.mkdir(parents=True, exist_ok=True)

@@ -72,7 +72,8 @@ def train_policy(run: PolicyTrainRun) -> dict:
         raise ConfigError(f"`model.num_actions` ({run.model.num_actions}) ≠ the labels' vocabulary ({len(labels.centres)} tokens)")
     size = run.model.encoder.image_size
     samples = LabelSamples(
-        labels, NavDataset(run.data.dataset), ImageConfig(size=(size, size)), mirror=run.data.mirror, seed=run.train.seed
+        labels, NavDataset(run.data.dataset), ImageConfig(size=(size, size)), mirror=run.data.mirror, seed=run.train.seed,
+        context=run.model.frame_context,
     )
     torch.manual_seed(run.train.seed)
     model = LWMPolicy(run.model, torch.from_numpy(labels.centres).float())

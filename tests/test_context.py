@@ -91,6 +91,18 @@ def test_a_new_context_model_scores_as_the_same_model_without_context():
     assert not torch.allclose(wide(torch.cat([obs, past], 1), goal, wp).scores, wide(torch.cat([obs, past * 0], 1), goal, wp).scores)
 
 
+def test_mean_init_sees_the_frames_mean_so_a_still_robot_scores_as_without_context():
+    base, wide = tiny_wm(0), tiny_wm(3, context_init="mean")
+    stem = wide.encoder.stem[0].weight
+    for k in (0, 6, 9, 12):
+        torch.testing.assert_close(stem[:, k : k + 3], base.encoder.stem[0].weight[:, :3] / 4)
+    torch.testing.assert_close(stem[:, 3:6], base.encoder.stem[0].weight[:, 3:6])
+    obs, goal, wp = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32), torch.randn(2, 5, 4, 3)
+    torch.testing.assert_close(wide(obs.repeat(1, 4, 1, 1), goal, wp).scores, base(obs, goal, wp).scores, atol=1e-5, rtol=1e-4)
+    with pytest.raises(ConfigError, match="context_init"):
+        tiny_wm(1, context_init="copy")
+
+
 def test_a_pretrained_six_channel_encoder_loads_into_a_context_model(tmp_path):
     torch.manual_seed(1)
     pretrained = build_encoder(EncoderConfig(**{**ENCODER.__dict__, "in_chans": 6}))

@@ -4,17 +4,21 @@
 # past frames stacked after the observation (`model.context_frames 3`, 2 keyframes apart: NoMaD's
 # 4 images), everything else the same (1); its planner with the bumper reflex on the standard
 # episodes (seeds 0 and 1) and worlds 10-49 (2), and `eval wm` on the test split (3). The same
-# with one past frame (4, 5). `STEPS=12` runs some.
+# with the past frames' encoder weights started from the observation's (`model.context_init
+# mean`) instead of zero (4, 5). The demo's LWM policy (runs/demo/policy: 2 000 steps on
+# runs/demo/labels) trained again with three past frames (6), scored with the reflex (7). The
+# first planner with its past views replaced by the current one, on the standard episodes (8).
+# `STEPS=12` runs some.
 set -euo pipefail
-STEPS=${STEPS:-12345}
+STEPS=${STEPS:-12345678}
 L=${LWMNAV:-.venv/bin/lwmnav}
 R=${DEMO:-runs/demo}
 OUT=${OUT:-runs/context}
 log() { echo "[$(date -u +%H:%M:%S)] $*"; }
 NAV="--image-size 64 --max-steps 60 --maps 0"
-train_context() {  # frames run
-  [ -f $2/summary.json ] || { log "train wm, context $1"; $L train wm --config $R/wm/config.yaml --model.context-frames $1 \
-    --train.out $2; }
+train_context() {  # run flags...
+  local run=$1; shift
+  [ -f $run/summary.json ] || { log "train wm $*"; $L train wm --config $R/wm/config.yaml "$@" --train.out $run; }
 }
 score_planner() {  # run name out
   for seed in 0 1; do
@@ -24,9 +28,20 @@ score_planner() {  # run name out
   [ -f $3/worlds10-49/nav.json ] || { log "$2, worlds 10-49"; $L eval nav $NAV --episodes 200 --worlds 40 --first-world 10 \
     --seed 0 --navigators "$2=reflex:planner:$1" --out $3/worlds10-49; }
 }
-[[ $STEPS != *1* ]] || train_context 3 $OUT/wm-k3
+[[ $STEPS != *1* ]] || train_context $OUT/wm-k3 --model.context-frames 3
 [[ $STEPS != *2* ]] || score_planner $OUT/wm-k3 "LWM planner k3 + reflex" $OUT/k3
 [[ $STEPS != *3* ]] || [ -f $OUT/wm-k3/eval_wm.json ] || $L eval wm --checkpoint $OUT/wm-k3 --dataset $R/data --seed 0
-[[ $STEPS != *4* ]] || train_context 1 $OUT/wm-k1
-[[ $STEPS != *5* ]] || score_planner $OUT/wm-k1 "LWM planner k1 + reflex" $OUT/k1
+[[ $STEPS != *4* ]] || train_context $OUT/wm-k3-mean --model.context-frames 3 --model.context-init mean
+[[ $STEPS != *5* ]] || score_planner $OUT/wm-k3-mean "LWM planner k3 mean + reflex" $OUT/k3-mean
+if [[ $STEPS == *6* ]]; then
+  [ -f $OUT/policy-k3/summary.json ] || { log "train policy, context 3"; $L train policy --config $R/policy/config.yaml \
+    --model.context-frames 3 --train.out $OUT/policy-k3; }
+fi
+source "$(dirname "$0")/score_policy_reflex.sh"
+[[ $STEPS != *7* ]] || score_policy_reflex $OUT/policy-k3 "LWM policy k3" $OUT/policy-k3-nav $R/data
+for seed in 0 1; do
+  [[ $STEPS != *8* ]] || [ -f $OUT/k3-ablation/seed$seed/nav.json ] || { log "ablation, seed $seed"; \
+    ${PYTHON:-.venv/bin/python} "$(dirname "$0")/context_ablation.py" --spec reflex:planner:$OUT/wm-k3 \
+    --name "LWM planner k3 + reflex" --seed $seed --out $OUT/k3-ablation/seed$seed; }
+done
 log done

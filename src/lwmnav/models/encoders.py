@@ -217,21 +217,34 @@ def build_encoder(cfg: EncoderConfig) -> nn.Module:
     return enc
 
 
-def widen_input(encoder: nn.Module, extra_channels: int) -> None:
-    """Give a conv or ViT encoder ``extra_channels`` more input channels after its own, in
-    place. Their weights start at zero, so the widened encoder computes what it did before
-    (a pretrained encoder keeps its function) until training finds a use for them, and
-    widening draws no random numbers: the rest of a model seeded alike is initialised alike."""
+def widen_input(encoder: nn.Module, frames: int, init: str = "zero") -> None:
+    """Give a conv or ViT encoder 3·``frames`` more input channels after its own (past frames
+    of the observation, whose own weights are the first 3 channels), in place.
+
+    ``init`` zero: their weights start at zero, so the widened encoder computes what it did
+    before (a pretrained encoder keeps its function) until training finds a use for them.
+    ``init`` mean: the observation's weights are shared out over it and the past frames (each
+    gets 1/(1 + frames) of them, as timm and I3D inflate a pretrained input layer), so the
+    encoder starts out seeing the frames' mean. Widening draws no random numbers either way:
+    the rest of a model seeded alike is initialised alike.
+    """
+    if init not in ("zero", "mean"):
+        raise ConfigError(f"`context_init` must be zero or mean. Got {init!r}")
     stem = encoder.stem[0] if isinstance(encoder, ConvTransformerEncoder) else getattr(
         getattr(getattr(encoder, "model", None), "patch_embed", None), "proj", None)
     if not isinstance(stem, nn.Conv2d):
         raise ConfigError(f"only conv and vit encoders take extra input channels; got {type(encoder).__name__}")
     with torch.random.fork_rng(devices=[]):  # its throwaway init draws nothing from the caller's seed
-        wide = nn.Conv2d(stem.in_channels + extra_channels, stem.out_channels, stem.kernel_size, stem.stride, stem.padding,
+        wide = nn.Conv2d(stem.in_channels + 3 * frames, stem.out_channels, stem.kernel_size, stem.stride, stem.padding,
                          bias=stem.bias is not None)
     with torch.no_grad():
         wide.weight.zero_()
         wide.weight[:, : stem.in_channels] = stem.weight
+        if init == "mean":
+            share = stem.weight[:, :3] / (1 + frames)
+            wide.weight[:, :3] = share
+            for k in range(frames):
+                wide.weight[:, stem.in_channels + 3 * k : stem.in_channels + 3 * k + 3] = share
         if stem.bias is not None:
             wide.bias.copy_(stem.bias)
     wide.weight.requires_grad_(stem.weight.requires_grad)

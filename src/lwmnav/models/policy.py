@@ -41,6 +41,7 @@ class PolicyConfig:
     dropout: float = field(0.0, help="dropout in the decoder")
     context_frames: int = field(0, help="past frames stacked with the observation (NoMaD's context: 3 gives 4 images; needs early_fusion; 0: the current frame alone)")
     context_stride: int = field(2, help="keyframes between context frames (2 ≈ the 0.4 m one benchmark control step drives, whose views the navigator keeps)")
+    context_init: Literal["zero", "mean"] = field("zero", help="the past frames' encoder weights at the start: zero (the encoder first ignores them) or mean (the observation's weights shared out over all its frames)")
 
     def __post_init__(self) -> None:
         if self.goal_input not in ("early_fusion", "separate"):
@@ -77,7 +78,7 @@ class LWMPolicy(nn.Module):
         self.encoder = build_encoder(cfg.encoder)
         if cfg.context_frames:
             # After observation and goal, so the world model's 6-channel encoder loads as it is.
-            widen_input(self.encoder, 3 * cfg.context_frames)
+            widen_input(self.encoder, cfg.context_frames, cfg.context_init)
         self.memory_proj = nn.Linear(encoder_width(cfg.encoder), cfg.width)
         if cfg.goal_input == "separate":
             self.source_embed = nn.Parameter(torch.zeros(2, cfg.width))  # tells observation from goal tokens

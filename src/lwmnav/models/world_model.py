@@ -45,6 +45,7 @@ class WorldModelConfig:
     contact_weight: float = field(1.0, help="λ of contact-aware selection: plans maximise C + λ·log(1 − p + ε) (needs the event head; 0: compatibility alone)")
     context_frames: int = field(0, help="past frames stacked with the observation (NoMaD's context: 3 gives 4 images; needs early_fusion; 0: the current frame alone)")
     context_stride: int = field(2, help="keyframes between context frames (2 ≈ the 0.4 m one benchmark control step drives, whose views the planner keeps)")
+    context_init: Literal["zero", "mean"] = field("zero", help="the past frames' encoder weights at the start: zero (the encoder first ignores them) or mean (the observation's weights shared out over all its frames)")
 
     def __post_init__(self) -> None:
         if self.width % self.heads:
@@ -214,7 +215,7 @@ class WorldModel(nn.Module):
             if cfg.context_frames:
                 # The past frames come after observation and goal, so a pose-pretrained
                 # 6-channel encoder loads as it is and starts out ignoring them.
-                widen_input(self.encoder, 3 * cfg.context_frames)
+                widen_input(self.encoder, cfg.context_frames, cfg.context_init)
         self.project = nn.Linear(encoder_width(cfg.encoder), cfg.width)
         if cfg.goal_prompting == "cross_view" and not self.croco_cross_view:
             # CroCo-style cross-view blocks: observation tokens self-attend, then attend to the goal's.

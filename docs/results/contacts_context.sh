@@ -3,14 +3,16 @@
 # (runs/demo/wm: tiny-p, 1 300 steps from runs/demo/encoder, seed 0) trained again with three
 # past frames stacked after the observation (`model.context_frames 3`, 2 keyframes apart: NoMaD's
 # 4 images), everything else the same (1); its planner with the bumper reflex on the standard
-# episodes (seeds 0 and 1) and worlds 10-49 (2), and `eval wm` on the test split (3). The same
+# episodes (seeds 0 and 1) and worlds 10-49 (2), and `eval wm` on the test split (3, both models). The same
 # with the past frames' encoder weights started from the observation's (`model.context_init
 # mean`) instead of zero (4, 5). The demo's LWM policy (runs/demo/policy: 2 000 steps on
 # runs/demo/labels) trained again with three past frames (6), scored with the reflex (7). The
-# first planner with its past views replaced by the current one, on the standard episodes (8).
-# `STEPS=12` runs some.
+# two planners and the policy with their past views replaced by the current one, on the standard
+# episodes (8).
+# The demo's world model itself trained again with `train.seed 1`, no context, and its planner
+# scored the same (9): the spread one training run's seed gives. `STEPS=12` runs some.
 set -euo pipefail
-STEPS=${STEPS:-12345678}
+STEPS=${STEPS:-123456789}
 L=${LWMNAV:-.venv/bin/lwmnav}
 R=${DEMO:-runs/demo}
 OUT=${OUT:-runs/context}
@@ -30,7 +32,9 @@ score_planner() {  # run name out
 }
 [[ $STEPS != *1* ]] || train_context $OUT/wm-k3 --model.context-frames 3
 [[ $STEPS != *2* ]] || score_planner $OUT/wm-k3 "LWM planner k3 + reflex" $OUT/k3
-[[ $STEPS != *3* ]] || [ -f $OUT/wm-k3/eval_wm.json ] || $L eval wm --checkpoint $OUT/wm-k3 --dataset $R/data --seed 0
+for run in $OUT/wm-k3 $OUT/wm-k3-mean; do
+  [[ $STEPS != *3* ]] || [ -f $run/eval_wm.json ] || [ ! -f $run/summary.json ] || $L eval wm --checkpoint $run --dataset $R/data --seed 0
+done
 [[ $STEPS != *4* ]] || train_context $OUT/wm-k3-mean --model.context-frames 3 --model.context-init mean
 [[ $STEPS != *5* ]] || score_planner $OUT/wm-k3-mean "LWM planner k3 mean + reflex" $OUT/k3-mean
 if [[ $STEPS == *6* ]]; then
@@ -39,9 +43,19 @@ if [[ $STEPS == *6* ]]; then
 fi
 source "$(dirname "$0")/score_policy_reflex.sh"
 [[ $STEPS != *7* ]] || score_policy_reflex $OUT/policy-k3 "LWM policy k3" $OUT/policy-k3-nav $R/data
-for seed in 0 1; do
-  [[ $STEPS != *8* ]] || [ -f $OUT/k3-ablation/seed$seed/nav.json ] || { log "ablation, seed $seed"; \
-    ${PYTHON:-.venv/bin/python} "$(dirname "$0")/context_ablation.py" --spec reflex:planner:$OUT/wm-k3 \
-    --name "LWM planner k3 + reflex" --seed $seed --out $OUT/k3-ablation/seed$seed; }
-done
+ablate() {  # spec name out
+  for seed in 0 1; do
+    [ -f $3/seed$seed/nav.json ] || { log "$2 ablation, seed $seed"; ${PYTHON:-.venv/bin/python} \
+      "$(dirname "$0")/context_ablation.py" --spec $1 --name "$2" --seed $seed --out $3/seed$seed; }
+  done
+}
+if [[ $STEPS == *8* ]]; then
+  ablate reflex:planner:$OUT/wm-k3 "LWM planner k3 + reflex" $OUT/k3-ablation
+  ablate reflex:planner:$OUT/wm-k3-mean "LWM planner k3 mean + reflex" $OUT/k3-mean-ablation
+  ablate reflex:policy:$OUT/policy-k3 "LWM policy k3 + reflex" $OUT/policy-k3-ablation
+fi
+if [[ $STEPS == *9* ]]; then
+  train_context $OUT/wm-seed1 --train.seed 1
+  score_planner $OUT/wm-seed1 "LWM planner seed 1 + reflex" $OUT/seed1-wm
+fi
 log done

@@ -24,6 +24,7 @@ import torch
 from torch import nn
 
 from lwmnav.config import ConfigError, field
+from lwmnav.data.loader import FrameContext
 from lwmnav.errors import LwmnavError
 
 
@@ -215,6 +216,19 @@ def build_encoder(cfg: EncoderConfig) -> nn.Module:
         for p in enc.parameters():
             p.requires_grad_(False)
     return enc
+
+
+def check_frame_context(frames: int, stride: int, init: str, fusion_field: str, fusion: str, frozen: bool) -> None:
+    """The past-frame fields of a model config (``context_frames``, ``context_stride``,
+    ``context_init``): in range, and only where :func:`widen_input` can serve them, an
+    early-fusion encoder (``fusion_field`` is the config's field naming its fusion) that trains."""
+    FrameContext(frames, stride)
+    if init not in ("zero", "mean"):
+        raise ConfigError(f"`context_init` must be zero or mean. Got {init!r}")
+    if frames and fusion != "early_fusion":
+        raise ConfigError(f"`context_frames` needs {fusion_field} early_fusion (the frames are stacked into its encoder). Got {fusion!r}")
+    if frames and frozen:
+        raise ConfigError("`context_frames` needs a trainable encoder: its weights for the past frames must learn")
 
 
 def widen_input(encoder: nn.Module, frames: int, init: str = "zero") -> None:

@@ -20,7 +20,7 @@ from torch import nn
 
 from lwmnav.config import ConfigError, field
 from lwmnav.data.loader import FrameContext
-from lwmnav.models.encoders import EncoderConfig, build_encoder, encoder_width, widen_input
+from lwmnav.models.encoders import EncoderConfig, build_encoder, check_frame_context, encoder_width, widen_input
 from lwmnav.models.policy_api import PolicyOutput
 
 
@@ -53,11 +53,7 @@ class PolicyConfig:
             raise ConfigError(f"`horizon` must be ≥ 1 and `num_actions` ≥ 2. Got {self.horizon}, {self.num_actions}")
         if self.width % self.heads:
             raise ConfigError(f"`width` must be divisible by `heads`. Got {self.width}, {self.heads}")
-        FrameContext(self.context_frames, self.context_stride)  # range checks
-        if self.context_frames and self.goal_input != "early_fusion":
-            raise ConfigError(f"`context_frames` needs goal_input early_fusion (the frames are stacked into its encoder). Got {self.goal_input!r}")
-        if self.context_frames and self.encoder.frozen:
-            raise ConfigError("`context_frames` needs a trainable encoder: the context channels start at zero and must learn")
+        check_frame_context(self.context_frames, self.context_stride, self.context_init, "goal_input", self.goal_input, self.encoder.frozen)
 
     @property
     def frame_context(self) -> FrameContext:

@@ -21,7 +21,7 @@ from torch import nn
 
 from lwmnav.config import ConfigError, field
 from lwmnav.data.loader import FrameContext
-from lwmnav.models.encoders import EncoderConfig, build_encoder, encoder_width, widen_input
+from lwmnav.models.encoders import EncoderConfig, build_encoder, check_frame_context, encoder_width, widen_input
 
 
 @dataclass
@@ -56,11 +56,7 @@ class WorldModelConfig:
             raise ConfigError(f"need `horizon` ≥ 1 and `action_scale` > 0. Got {self.horizon}, {self.action_scale}")
         if self.contact_weight < 0:
             raise ConfigError(f"`contact_weight` must be ≥ 0. Got {self.contact_weight}")
-        FrameContext(self.context_frames, self.context_stride)  # range checks
-        if self.context_frames and self.goal_prompting != "early_fusion":
-            raise ConfigError(f"`context_frames` needs goal_prompting early_fusion (the frames are stacked into its encoder). Got {self.goal_prompting!r}")
-        if self.context_frames and self.encoder.frozen:
-            raise ConfigError("`context_frames` needs a trainable encoder: the context channels start at zero and must learn")
+        check_frame_context(self.context_frames, self.context_stride, self.context_init, "goal_prompting", self.goal_prompting, self.encoder.frozen)
 
     @property
     def frame_context(self) -> FrameContext:

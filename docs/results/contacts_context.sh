@@ -9,8 +9,10 @@
 # runs/demo/labels) trained again with three past frames (6), scored with the reflex (7). The
 # two planners and the policy with their past views replaced by the current one, on the standard
 # episodes (8).
-# The demo's world model itself trained again with `train.seed 1`, no context, and its planner
-# scored the same (9): the spread one training run's seed gives. `STEPS=12` runs some.
+# The demo's world model itself trained again with `train.seed` 1 and 2, no context, and its
+# planners scored the same (9): the spread one training run's seed gives. The M = 4 world model
+# of `contacts_m4.sh` (3 counterfactuals, 2 900 steps) with `train.seed 1`, scored the same (a):
+# whether its gain over M = 16 outlasts a seed. `STEPS=12` runs some.
 set -euo pipefail
 STEPS=${STEPS:-123456789}
 L=${LWMNAV:-.venv/bin/lwmnav}
@@ -55,7 +57,13 @@ if [[ $STEPS == *8* ]]; then
   ablate reflex:policy:$OUT/policy-k3 "LWM policy k3 + reflex" $OUT/policy-k3-ablation
 fi
 if [[ $STEPS == *9* ]]; then
-  train_context $OUT/wm-seed1 --train.seed 1
-  score_planner $OUT/wm-seed1 "LWM planner seed 1 + reflex" $OUT/seed1-wm
+  for seed in 1 2; do
+    train_context $OUT/wm-seed$seed --train.seed $seed
+    score_planner $OUT/wm-seed$seed "LWM planner seed $seed + reflex" $OUT/seed$seed-wm
+  done
+fi
+if [[ $STEPS == *a* ]]; then
+  train_context $OUT/wm-m4-seed1 --data.counterfactuals 3 --train.max-steps 2900 --train.seed 1
+  score_planner $OUT/wm-m4-seed1 "LWM planner M4 seed 1 + reflex" $OUT/m4-seed1
 fi
 log done

@@ -202,6 +202,14 @@ class Exported:
     reference: object  # (obs uint8 [H, W, 3], goal uint8) → numpy output, the PyTorch navigator's path
 
 
+def _refuse_past_frames(run: Path, cfg, what: str, spec: str) -> None:
+    """The graph's interface is one observation image and one goal image; a model that also
+    reads past views would need the runtime to keep them (not built yet)."""
+    if cfg.context_frames:
+        raise DeployError(f"{run}: {what} with past frames (model.context_frames {cfg.context_frames}) does not export to ONNX yet; "
+                          f"run it with the PyTorch navigator (`{spec}`)")
+
+
 def _planner(run: Path, contact_weight: float | None) -> Exported:
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
     from lwmnav.eval.navigators import prepare_image
@@ -212,11 +220,7 @@ def _planner(run: Path, contact_weight: float | None) -> Exported:
     cfg = model.cfg
     if contact_weight is not None and not cfg.event_head:
         raise ConfigError(f"`contact_weight` needs an LWM with an event head; {run} has none (model.event_head: false)")
-    if cfg.context_frames:
-        # The graph's interface is one observation image and one goal image; a model that also
-        # reads past views would need the runtime to keep them (not built yet).
-        raise DeployError(f"{run}: a world model with past frames (model.context_frames {cfg.context_frames}) does not export to ONNX yet; "
-                          "run it with the PyTorch planner (`planner:RUN`)")
+    _refuse_past_frames(run, cfg, "a world model", "planner:RUN")
     weight = (cfg.contact_weight if contact_weight is None else contact_weight) if cfg.event_head else 0.0
     candidates = torch.as_tensor(RunDir(run).candidates().sequences).float()
     if candidates.shape[1] != cfg.horizon:
@@ -264,9 +268,7 @@ def _token_policy(run: Path) -> Exported:
     from lwmnav.train.policy import load_policy
 
     policy = load_policy(run)
-    if policy.cfg.context_frames:
-        raise DeployError(f"{run}: a policy with past frames (model.context_frames {policy.cfg.context_frames}) does not export to ONNX yet; "
-                          "run it with the PyTorch navigator (`policy:RUN`)")
+    _refuse_past_frames(run, policy.cfg, "a policy", "policy:RUN")
     crop = RunDir(run).crop_aspect
     size = policy.image_size
 

@@ -261,9 +261,6 @@ class PlannerNavigator(Navigator):
     def _tensor(self, image: np.ndarray) -> torch.Tensor:
         return prepare_image(image, self.image_size, self.crop_aspect).to(self.device)
 
-    def _observation(self, image: np.ndarray) -> torch.Tensor:
-        return self.history.observation(self._tensor(image))
-
     def sense_odometry(self, pose: Sequence[float]) -> None:
         if self.memory is not None:
             self.memory.sense_odometry(pose)
@@ -284,7 +281,7 @@ class PlannerNavigator(Navigator):
         if self._goal is None:
             raise RuntimeError("call reset(goal_image) before act(image)")
         options = {} if self.contact_weight is None else {"contact_weight": self.contact_weight}
-        plan = self.model.plan(self._observation(image), self._goal, self.candidates, **options)
+        plan = self.model.plan(self.history.observation(self._tensor(image)), self._goal, self.candidates, **options)
         self.last_plan = plan
         remembered = None if self.memory is None else self.memory.recall()
         if remembered is None:

@@ -70,8 +70,6 @@ def evaluate_policy(
     trajs = dataset.poses_for_evaluation(split)
     image = ImageConfig(size=(policy.image_size, policy.image_size), crop_aspect=crop_aspect)
 
-    context = context_of(policy)  # an LWM policy with past frames reads them
-
     def images(refs, context=None):
         return torch.stack([load_observation(trajs.by_name(n), i, image, context) for n, i in refs])
 
@@ -81,7 +79,8 @@ def evaluate_policy(
     for lo in progress_bar(range(0, len(samples), batch_size), desc="eval policy", unit="batch", disable=not progress):
         batch = samples[lo : lo + batch_size]
         with torch.no_grad():
-            out = policy.predict(images([(s.traj, s.t) for s in batch], context), images([(s.traj, s.goal) for s in batch]))
+            # an LWM policy with past frames reads them with the observation
+            out = policy.predict(images([(s.traj, s.t) for s in batch], context_of(policy)), images([(s.traj, s.goal) for s in batch]))
         final = out.final().float().numpy()
         at_step = out.at_step(torch.tensor([s.gap for s in batch])).float().numpy()
         for k, s in enumerate(batch):

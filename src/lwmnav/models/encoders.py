@@ -231,19 +231,17 @@ def check_frame_context(frames: int, stride: int, init: str, fusion_field: str, 
         raise ConfigError("`context_frames` needs a trainable encoder: its weights for the past frames must learn")
 
 
-def widen_input(encoder: nn.Module, frames: int, init: str = "zero") -> None:
+def widen_input(encoder: nn.Module, frames: int, mean: bool = False) -> None:
     """Give a conv or ViT encoder 3·``frames`` more input channels after its own (past frames
     of the observation, whose own weights are the first 3 channels), in place.
 
-    ``init`` zero: their weights start at zero, so the widened encoder computes what it did
+    By default their weights start at zero, so the widened encoder computes what it did
     before (a pretrained encoder keeps its function) until training finds a use for them.
-    ``init`` mean: the observation's weights are shared out over it and the past frames (each
+    With ``mean`` the observation's weights are shared out over it and the past frames (each
     gets 1/(1 + frames) of them, as timm and I3D inflate a pretrained input layer), so the
-    encoder starts out seeing the frames' mean. Widening draws no random numbers either way:
-    the rest of a model seeded alike is initialised alike.
+    encoder starts out seeing the frames' mean (``context_init: mean``). Widening draws no
+    random numbers either way: the rest of a model seeded alike is initialised alike.
     """
-    if init not in ("zero", "mean"):
-        raise ConfigError(f"`context_init` must be zero or mean. Got {init!r}")
     stem = encoder.stem[0] if isinstance(encoder, ConvTransformerEncoder) else getattr(
         getattr(getattr(encoder, "model", None), "patch_embed", None), "proj", None)
     if not isinstance(stem, nn.Conv2d):
@@ -254,7 +252,7 @@ def widen_input(encoder: nn.Module, frames: int, init: str = "zero") -> None:
     with torch.no_grad():
         wide.weight.zero_()
         wide.weight[:, : stem.in_channels] = stem.weight
-        if init == "mean":
+        if mean:
             share = stem.weight[:, :3] / (1 + frames)
             wide.weight[:, :3] = share
             for k in range(frames):
@@ -266,6 +264,19 @@ def widen_input(encoder: nn.Module, frames: int, init: str = "zero") -> None:
         encoder.stem[0] = wide
     else:
         encoder.model.patch_embed.proj = wide
+
+
+def check_observation(obs: torch.Tensor, context: FrameContext, owner: str) -> None:
+    """That ``obs`` [B, C, h, w] holds the frames a model with ``context`` reads (C = 3·(1 + K))."""
+    if obs.shape[1] != context.channels:
+        raise ValueError(f"this {owner} takes observations of {context.channels} channels (context_frames {context.frames}: "
+                         f"the current frame and {context.frames} past ones); got {obs.shape[1]}")
+
+
+def early_fusion_input(obs: torch.Tensor, goal: torch.Tensor, context: FrameContext) -> torch.Tensor:
+    """One early-fusion encoder input: the current frame, the goal, then the past frames (after
+    both, so a 6-channel encoder widened by :func:`widen_input` reads the first two as before)."""
+    return torch.cat([obs, goal] if not context.frames else [obs[:, :3], goal, obs[:, 3:]], dim=1)
 
 
 def encoder_width(cfg: EncoderConfig) -> int:

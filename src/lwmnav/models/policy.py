@@ -20,7 +20,7 @@ from torch import nn
 
 from lwmnav.config import ConfigError, field
 from lwmnav.data.loader import FrameContext
-from lwmnav.models.encoders import EncoderConfig, build_encoder, check_frame_context, encoder_width, widen_input
+from lwmnav.models.encoders import EncoderConfig, build_encoder, check_frame_context, check_observation, early_fusion_input, encoder_width, widen_input
 from lwmnav.models.policy_api import PolicyOutput
 
 
@@ -74,7 +74,7 @@ class LWMPolicy(nn.Module):
         self.encoder = build_encoder(cfg.encoder)
         if cfg.context_frames:
             # After observation and goal, so the world model's 6-channel encoder loads as it is.
-            widen_input(self.encoder, cfg.context_frames, cfg.context_init)
+            widen_input(self.encoder, cfg.context_frames, mean=cfg.context_init == "mean")
         self.memory_proj = nn.Linear(encoder_width(cfg.encoder), cfg.width)
         if cfg.goal_input == "separate":
             self.source_embed = nn.Parameter(torch.zeros(2, cfg.width))  # tells observation from goal tokens
@@ -113,13 +113,9 @@ class LWMPolicy(nn.Module):
 
     def encode(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         """obs [B, 3·(1 + context_frames), h, w] (the current frame first), goal [B, 3, h, w] → memory tokens."""
-        channels = self.cfg.frame_context.channels
-        if obs.shape[1] != channels:
-            raise ValueError(f"this policy takes observations of {channels} channels (context_frames "
-                             f"{self.cfg.context_frames}: the current frame and {self.cfg.context_frames} past ones); got {obs.shape[1]}")
+        check_observation(obs, self.cfg.frame_context, "policy")
         if self.cfg.goal_input == "early_fusion":
-            stacked = [obs, goal] if not self.cfg.context_frames else [obs[:, :3], goal, obs[:, 3:]]
-            return self.memory_proj(self.encoder(torch.cat(stacked, dim=1)))
+            return self.memory_proj(self.encoder(early_fusion_input(obs, goal, self.cfg.frame_context)))
         tokens = self.memory_proj(self.encoder(torch.cat([obs, goal], dim=0)))
         o, g = tokens.chunk(2, dim=0)
         return torch.cat([o + self.source_embed[0], g + self.source_embed[1]], dim=1)

@@ -21,7 +21,7 @@ from torch import nn
 
 from lwmnav.config import ConfigError, field
 from lwmnav.data.loader import FrameContext
-from lwmnav.models.encoders import EncoderConfig, build_encoder, check_frame_context, encoder_width, widen_input
+from lwmnav.models.encoders import EncoderConfig, build_encoder, check_frame_context, check_observation, early_fusion_input, encoder_width, widen_input
 
 
 @dataclass
@@ -211,7 +211,7 @@ class WorldModel(nn.Module):
             if cfg.context_frames:
                 # The past frames come after observation and goal, so a pose-pretrained
                 # 6-channel encoder loads as it is and starts out ignoring them.
-                widen_input(self.encoder, cfg.context_frames, cfg.context_init)
+                widen_input(self.encoder, cfg.context_frames, mean=cfg.context_init == "mean")
         self.project = nn.Linear(encoder_width(cfg.encoder), cfg.width)
         if cfg.goal_prompting == "cross_view" and not self.croco_cross_view:
             # CroCo-style cross-view blocks: observation tokens self-attend, then attend to the goal's.
@@ -250,13 +250,9 @@ class WorldModel(nn.Module):
         With ``context_frames`` K, obs is [B, 3·(1 + K), h, w], the current frame first
         (:class:`lwmnav.data.loader.FrameContext`).
         """
-        channels = self.cfg.frame_context.channels
-        if obs.shape[1] != channels:
-            raise ValueError(f"this world model takes observations of {channels} channels (context_frames "
-                             f"{self.cfg.context_frames}: the current frame and {self.cfg.context_frames} past ones); got {obs.shape[1]}")
+        check_observation(obs, self.cfg.frame_context, "world model")
         if self.cfg.goal_prompting == "early_fusion":
-            stacked = [obs, goal] if not self.cfg.context_frames else [obs[:, :3], goal, obs[:, 3:]]
-            fused = self._tokens(torch.cat(stacked, dim=1))
+            fused = self._tokens(early_fusion_input(obs, goal, self.cfg.frame_context))
             return Context(fused, fused)
         if self.croco_cross_view:
             obs_feat, goal_feat = self.encoder(obs), self.encoder(goal)

@@ -38,8 +38,9 @@ from common import alternate_ms, machine_line
 from lwmnav.config import from_dict, load_yaml
 from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
 from lwmnav.deploy.export import PlannerGraph, parity_pairs, plan_agreement, quantize_int8, to_onnx, with_metadata
-from lwmnav.deploy.runtime import ExportInfo, OnnxNavigator, fit_image
-from lwmnav.eval.navigators import PlannerNavigator, prepare_image
+from lwmnav.deploy.runtime import ExportInfo, fit_image
+from lwmnav.navigate.onnx import OnnxNavigator
+from lwmnav.navigate.learned import PlannerNavigator, prepare_image
 from lwmnav.models.world_model import WorldModel, WorldModelConfig
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -28,8 +28,8 @@ from common import machine_line
 from PIL import Image
 
 from lwmnav.config import from_dict, load_yaml, merge
-from lwmnav.eval.episode import NavConfig, nav_episodes, run_episode
-from lwmnav.eval.navigators import PlannerNavigator
+from lwmnav.eval.benchmark import NavConfig, nav_episodes, run_episode
+from lwmnav.navigate.learned import PlannerNavigator
 from lwmnav.models.world_model import WorldModel
 from lwmnav.sim import Renderer
 from lwmnav.train.wm import WMTrainRun

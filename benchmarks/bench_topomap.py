@@ -23,8 +23,8 @@ import torch
 from common import machine_line
 
 from lwmnav.actions import CandidateSet
-from lwmnav.eval.episode import camera_image
-from lwmnav.eval.navigators import PlannerNavigator
+from lwmnav.eval.benchmark import camera_image
+from lwmnav.navigate.learned import PlannerNavigator
 from lwmnav.sim import Renderer
 from lwmnav.sim.explore import ExploreConfig, explore
 from lwmnav.sim.layout import generate_world, held_out_world_seed

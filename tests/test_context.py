@@ -13,8 +13,8 @@ from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import FrameContext, ImageConfig, context_of, load_observation, load_tensor
 from lwmnav.data.samples import UnlabeledPairs, WorldModelSamples
 from lwmnav.data.synthetic import write_synthetic_dataset
-from lwmnav.deploy.reflex import BumperReflex
-from lwmnav.eval.navigators import PlannerNavigator
+from lwmnav.navigate.reflex import BumperReflex
+from lwmnav.navigate.learned import PlannerNavigator
 from lwmnav.models.encoders import EncoderConfig, build_encoder
 from lwmnav.models.world_model import WorldModel, WorldModelConfig
 from lwmnav.train.grpo import shared_context
@@ -194,6 +194,8 @@ def test_context_models_train_evaluate_label_plan_and_act(data, tmp_path, capsys
     assert main(["train", "policy", "--config", "configs/policy/lwm-tiny.yaml", "--data.labels", str(labels), "--data.dataset", str(data),
                  "--train.out", str(policy), "--train.max-steps", "3", "--model.context-frames", "1", *POLICY_TINY]) == 0
     assert main(["eval", "policy", "--checkpoint", str(policy), "--dataset", str(data)]) == 0
+    # the preset's policy answers STOP, so GRPO rewards it by the world model's arrival rule
+    assert main(["calibrate", "arrival", "--run", str(run), "--dataset", str(data), "--max-pairs", "64"]) == 0
     grpo = tmp_path / "grpo"
     assert main(["train", "grpo", "--policy", str(policy), "--reward-model", str(run), "--data.dataset", str(data), "--data.gap-min", "2",
                  "--data.gap-max", "8", "--data.stride", "6", "--grpo.group-size", "2", "--train.batch-size", "2", "--train.workers", "0",

@@ -54,14 +54,25 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     assert f"| LWM policy + GRPO | {policy_pe:.3f} |" in report
     nav = json.loads((out / "nav" / "nav.json").read_text())
     learned = {"LWM policy + GRPO", "LWM planner", "BC"}
-    assert set(nav["metrics"]) == {"oracle", *learned, *(f"{name} + reflex" for name in learned), "blind + reflex"}
-    assert "`blind + reflex` sees nothing" in report
+    assert set(nav["metrics"]) == {"oracle", *(f"{name} + reflex" for name in learned), "LWM planner + search + reflex",
+                                   "blind + reflex", *(f"{name}, no vision" for name in learned)}
+    assert nav["config"]["floor"] == "blind + reflex" and nav["config"]["success_rule"] == "stop"
+    assert "`blind + reflex` is the vision-free floor" in report
+    # the benchmark comes first, under its rules, with the floor beside every row
+    assert report.index("## Closed-loop navigation") < report.index("## Dataset")
+    assert "| navigator | SR (%) | SR / floor |" in report and "| blind + reflex |" in report
     assert all(m["episodes"] == 2 for m in nav["metrics"].values())
-    assert "SR (%) by shortest-path length" in report and "| LWM planner | " in report.split("by shortest-path length")[1]
+    assert "SR (%) by shortest-path stratum" in report and "| LWM planner + reflex | " in report.split("by shortest-path stratum")[1]
+    assert "straight episodes" in report and "| LWM planner, no vision |" in report
+    # the arrival decisions were calibrated on the test split's pairs, and the labels hold STOP where the world model said so
+    for run in ("wm", "bc"):
+        rule = json.loads((out / run / "arrival.json").read_text())
+        assert rule["calibration"]["split"] == "test" and rule["calibration"]["pairs"] > 0
+    assert "stop_labels" in json.loads((out / "labels" / "labels_train_b.json").read_text())
     # the diagnosis: SR / SPL / contact by goal class and the failure taxonomy, for every navigator
     diagnosis = report.split("Goal in line of sight at the start")[1]
     for name, failures in nav["failures"].items():
-        assert f"| {name} | {failures['failed']} | {failures['pinned']} |" in diagnosis
+        assert f"| {name} | {failures['failed']} | {failures['early_stop']} | {failures['pinned']} |" in diagnosis
         assert failures["failed"] == sum(not r["success"] for r in nav["records"] if r["navigator"] == name)
     assert nav["by_sight"]["oracle"]["all"]["episodes"] == 2
     assert "](nav/maps/episode_000.png)" in report and (out / "nav" / "maps" / "episode_000.png").is_file()

@@ -20,9 +20,11 @@ from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.deploy.evaluate import evaluate_planner_file
 from lwmnav.deploy.export import (ExportOnnxConfig, PlannerGraph, export_onnx, median_step_m, parity_pairs, plan_agreement, to_onnx,
                                   with_metadata)
-from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, OnnxNavigator, fit_image, open_session
-from lwmnav.eval.episode import EvalNavConfig, eval_nav
-from lwmnav.eval.navigators import OnnxRuntimeNavigator, build_navigator, prepare_image
+from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, fit_image, open_session
+from lwmnav.navigate.onnx import OnnxNavigator
+from lwmnav.eval.benchmark import EvalNavConfig, eval_nav
+from lwmnav.navigate.specs import build_navigator
+from lwmnav.navigate.learned import prepare_image
 from lwmnav.models.baselines.bc import BCConfig, ContextEncoderConfig
 from lwmnav.config import save_config
 from lwmnav.models.encoders import EncoderConfig
@@ -90,7 +92,7 @@ def test_exported_planner_scores_and_plans_as_pytorch(runs, planner_file):
     nav.reset(goal)
     torch_nav.reset(goal)
     for view in views:
-        got, want = nav.act(view), torch_nav.act(view)
+        got, want = nav.act(view).waypoints, torch_nav.act(view).waypoints
         scores = torch_nav.last_plan.scores.numpy()
         assert np.abs(nav.last_scores - scores).max() <= 1e-4
         assert nav.last_choice == (torch_nav.last_plan.index, torch_nav.last_plan.step)
@@ -127,7 +129,7 @@ def test_exported_bc_gives_the_pytorch_waypoints(runs, tmp_path, capsys):
     nav.reset(goal)
     torch_nav.reset(goal)
     for view in views:
-        got, want = nav.act(view), torch_nav.act(view)
+        got, want = nav.act(view).waypoints, torch_nav.act(view).waypoints
         assert got.shape == want.shape == (8, 3)
         assert np.abs(got - want).max() <= 1e-4
 
@@ -156,7 +158,7 @@ def test_exported_token_policy_decodes_as_pytorch(tmp_path):
     for goal, view in zip(camera_images(12, seed=5), camera_images(12, seed=6)):
         nav.reset(goal)
         torch_nav.reset(goal)
-        got, want = nav.act(view), torch_nav.act(view)
+        got, want = nav.act(view).waypoints, torch_nav.act(view).waypoints
         assert got.shape == want.shape
         assert np.abs(got - want).max() <= 1e-4
         lengths.add(len(want))
@@ -200,19 +202,19 @@ class NoTorch(importlib.abc.MetaPathFinder):
             raise ImportError("torch is hidden")
 sys.meta_path.insert(0, NoTorch())
 import numpy as np
-from lwmnav.deploy.reflex import BumperReflex
-from lwmnav.deploy.runtime import OnnxNavigator
+from lwmnav.navigate.reflex import BumperReflex
+from lwmnav.navigate.onnx import OnnxNavigator
 nav = OnnxNavigator({str(planner_file)!r}, intra_op_threads=1)
 rng = np.random.default_rng(0)
 nav.reset(rng.integers(0, 256, (40, 50, 3), dtype=np.uint8))
 view = rng.integers(0, 256, (40, 50, 3), dtype=np.uint8)
-w = nav.act(view)
+w = nav.act(view).waypoints
 # the robot-side reflex around it: one escape after a bumped step, then the planner's own answer
 reflex = BumperReflex(nav)
 reflex.reset(rng.integers(0, 256, (40, 50, 3), dtype=np.uint8))
 reflex.sense_contact(0.0)
-escape = reflex.act(view)
-again = reflex.act(view)
+escape = reflex.act(view).waypoints
+again = reflex.act(view).waypoints
 assert "torch" not in sys.modules
 print(w.shape[1], nav.last_choice[1] + 1 == len(w), len(escape), round(float(np.hypot(*escape[0, :2])), 3),
       round(abs(float(np.degrees(escape[0, 2])))), len(again) == nav.last_choice[1] + 1, reflex.escapes)
@@ -302,7 +304,7 @@ def test_export_refuses_what_it_cannot_export_and_writes_nothing_without_parity(
 def test_eval_nav_runs_onnx_navigators_as_the_pytorch_planner(runs, planner_file, tmp_path):
     _, wm, _ = runs
     name, nav = build_navigator(f"fast=onnx:{planner_file}:threads=1")
-    assert name == "fast" and isinstance(nav, OnnxRuntimeNavigator) and nav.session.get_session_options().intra_op_num_threads == 1
+    assert name == "fast" and isinstance(nav, OnnxNavigator) and nav.session.get_session_options().intra_op_num_threads == 1
     cfg = EvalNavConfig(navigators=[f"planner:{wm}", f"onnx:{planner_file}"], episodes=2, worlds=1, image_size=32, min_m=2.0,
                         max_m=4.0, max_steps=4, maps=0, out=str(tmp_path / "nav"), progress=False)
     result = eval_nav(cfg)
@@ -364,7 +366,7 @@ def test_int8_scores_stay_close_to_float32_but_not_within_its_tolerance(planner_
         # within 1 % of the range the scores span (measured: about 0.3 %)
         assert np.abs(a - b).max() <= 0.01 * (a.max() - a.min())
         worst = max(worst, float(np.abs(a - b).max()))
-        w = int8.act(view)
+        w = int8.act(view).waypoints
         i, j = int8.last_choice
         np.testing.assert_array_equal(w, int8.info.candidates[i, : j + 1])
     assert worst > 1e-4  # what the float32 parity check would have refused

@@ -12,7 +12,7 @@ from lwmnav.config import ConfigError
 from lwmnav.data.dataset import NavDataset, read_eval_samples
 from lwmnav.data.loader import future_contacts
 from lwmnav.data.synthetic import write_synthetic_dataset
-from lwmnav.eval.navigators import build_navigator
+from lwmnav.navigate.specs import build_navigator
 from lwmnav.eval.wm_metrics import event_metrics
 from test_wm_cli import TINY
 

@@ -10,10 +10,12 @@ import pytest
 import torch
 
 from lwmnav.config import ConfigError
-from lwmnav.deploy.goal_memory import GoalMemory
-from lwmnav.deploy.reflex import BumperReflex
-from lwmnav.eval.episode import NavConfig, WheelOdometry, run_episode
-from lwmnav.eval.navigators import Navigator, PlannerNavigator, build_navigator
+from lwmnav.navigate.goal_memory import GoalMemory
+from lwmnav.navigate.reflex import BumperReflex
+from lwmnav.eval.benchmark import NavConfig, WheelOdometry, run_episode
+from lwmnav.navigate.api import Navigator
+from lwmnav.navigate.learned import PlannerNavigator
+from lwmnav.navigate.specs import build_navigator
 from lwmnav.models.world_model import Plan
 from lwmnav.sim.episodes import Episode
 
@@ -84,14 +86,14 @@ def test_the_planner_drives_towards_the_remembered_goal_avoiding_what_the_head_m
     plain = PlannerNavigator(AlwaysAhead(), candidates)
     plain.reset(image)
     plain.sense_odometry([0.0, 0.0, 0.0])  # ignored without a memory
-    np.testing.assert_array_equal(plain.act(image), candidates[0].numpy())
+    np.testing.assert_array_equal(plain.act(image).waypoints, candidates[0].numpy())
 
     nav = PlannerNavigator(AlwaysAhead(), candidates, memory=GoalMemory())
     nav.reset(image)
     nav.sense_odometry([0.0, 0.0, 0.0])
-    np.testing.assert_array_equal(nav.act(image), candidates[0].numpy())  # remembers (1, 0)
+    np.testing.assert_array_equal(nav.act(image).waypoints, candidates[0].numpy())  # remembers (1, 0)
     nav.sense_odometry([1.0, -1.0, 0.0])  # drove right of it: the goal is 1 m to the left
-    np.testing.assert_allclose(nav.act(image), candidates[1].numpy())  # 90° left, both steps
+    np.testing.assert_allclose(nav.act(image).waypoints, candidates[1].numpy())  # 90° left, both steps
     assert nav.memory.recalls == 1
 
     # The same with the left turn marked a certain collision: the nearest clear prefix instead.
@@ -102,10 +104,10 @@ def test_the_planner_drives_towards_the_remembered_goal_avoiding_what_the_head_m
     careful.sense_odometry([0.0, 0.0, 0.0])
     careful.act(image)
     careful.sense_odometry([1.0, -1.0, 0.0])
-    np.testing.assert_allclose(careful.act(image), candidates[3, :1].numpy())  # back-left's first step
+    np.testing.assert_allclose(careful.act(image).waypoints, candidates[3, :1].numpy())  # back-left's first step
     careful.reset(image)
     careful.sense_odometry([1.0, -1.0, 0.0])
-    np.testing.assert_array_equal(careful.act(image), candidates[0].numpy())  # a new goal: nothing remembered
+    np.testing.assert_array_equal(careful.act(image).waypoints, candidates[0].numpy())  # a new goal: nothing remembered
 
 
 def test_wheel_odometry_is_the_pose_since_the_start_and_its_noise_grows_with_the_distance():

@@ -58,7 +58,9 @@ def _run(root: Path, main, write_synthetic_dataset) -> dict:
     nav = root / "nav"
     assert main(["eval", "nav", "--navigators", f"oracle,planner:{run}", "--episodes", "2", "--worlds", "1", "--image-size", "32",
                  "--max-steps", "6", "--maps", "0", "--seed", "5", "--out", str(nav), "--progress", "false",
-                 "--world.min-rooms", "3", "--world.max-rooms", "4"]) == 0
+                 "--world.min-rooms", "3", "--world.max-rooms", "4",
+                 # the numbers were fixed under the paper's rules, before STOP (issue #34)
+                 "--success-rule", "reach", "--slide-on-contact", "true", "--min-m", "2", "--max-m", "8"]) == 0
     records = json.loads((nav / "nav.json").read_text())["records"]
     return {"wm": {k: metrics[k] for k in WM_METRICS},
             "nav": [{k: r[k] for k in RECORD_FIELDS} for r in records]}

@@ -113,7 +113,10 @@ def policy_run(tmp_path_factory):
                  "--train.max-steps", "3", *WM_TINY]) == 0
     labels = root / "labels.safetensors"
     assert main(["label", "--world-model", str(wm), "--dataset", str(data), "--source", "true_poses", "--gap-min", "2", "--stride", "3",
-                 "--out", str(labels)]) == 0
+                 "--stop", "true", "--out", str(labels)]) == 0
+    assert json.loads(labels.with_suffix(".json").read_text())["stop_labels"] > 0  # true goals within 1 m: STOP
+    # the preset's policy answers STOP, so its GRPO reward reads the world model's arrival rule
+    assert main(["calibrate", "arrival", "--run", str(wm), "--dataset", str(data), "--max-pairs", "200"]) == 0
     policy = root / "policy"
     assert main(["train", "policy", "--config", "configs/policy/lwm-tiny.yaml", "--data.labels", str(labels), "--data.dataset", str(data),
                  "--train.out", str(policy), "--train.max-steps", "3", *POLICY_TINY]) == 0

@@ -13,9 +13,9 @@ import torchvision
 
 from lwmnav.config import add_config_arguments, config_from_args
 from lwmnav.errors import LwmnavError
-from lwmnav.eval.episode import EvalNavConfig, eval_nav, rescore_nav, run_eval_nav
+from lwmnav.eval.benchmark import EvalNavConfig, eval_nav, rescore_nav, run_eval_nav
 from lwmnav.eval.lpips_metric import LpipsMetric
-from lwmnav.eval.navigators import StillNavigator
+from lwmnav.navigate.privileged import StillNavigator
 from lwmnav.models.encoders import EncoderWeightsError
 from lwmnav.sim import WorldConfig
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from lwmnav.eval.episode import EpisodeRecord
+from lwmnav.eval.benchmark import EpisodeRecord
 from lwmnav.eval.nav_metrics import failure_kind, failure_table, failure_taxonomy, sight_metrics, sight_table
 
 
@@ -27,9 +27,9 @@ def test_a_hand_made_pinned_episode_counts_as_pinned():
     assert failure_kind(record()) == "wandered"
     assert failure_kind(record(success=True, ended_in_contact=True)) is None
     counts = failure_taxonomy([pinned, record(), record(success=True), record(goal_in_sight=False)])
-    assert counts == {"failed": 3, "pinned": 1, "near_goal": 0, "out_of_view": 1, "wandered": 1}
+    assert counts == {"failed": 3, "early_stop": 0, "pinned": 1, "near_goal": 0, "out_of_view": 1, "wandered": 1}
     table = failure_table({"planner": counts})
-    assert "| planner | 3 | 1 | 0 | 1 | 1 |" in table
+    assert "| planner | 3 | 0 | 1 | 0 | 1 | 1 |" in table
 
 
 def test_sight_metrics_split_the_episodes_by_class():
@@ -67,8 +67,8 @@ def test_line_of_sight_is_blocked_by_walls_and_landmarks():
 
 
 def test_benchmark_records_carry_the_sight_class(tmp_path):
-    from lwmnav.eval.episode import NavConfig, nav_episodes, run_episode
-    from lwmnav.eval.navigators import OracleNavigator
+    from lwmnav.eval.benchmark import NavConfig, nav_episodes, run_episode
+    from lwmnav.navigate.privileged import OracleNavigator
 
     cfg = NavConfig(episodes=4, worlds=2, held_out=True, out=str(tmp_path), max_steps=30)
     kinds = []

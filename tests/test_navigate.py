@@ -16,16 +16,11 @@ from PIL import Image
 from lwmnav.actions import CandidateSet, to_robot_frame
 from lwmnav.config import ConfigError, add_config_arguments, config_from_args, save_config
 from lwmnav.data.trajectory import DataError
-from lwmnav.eval.episode import EvalNavConfig, NavConfig, eval_nav, nav_episodes, run_episode, run_eval_nav
-from lwmnav.eval.navigators import (
-    Navigator,
-    OracleNavigator,
-    PlannerNavigator,
-    PolicyNavigator,
-    StillNavigator,
-    build_navigator,
-    prepare_image,
-)
+from lwmnav.eval.benchmark import EvalNavConfig, NavConfig, eval_nav, nav_episodes, run_episode, run_eval_nav
+from lwmnav.navigate.api import Navigator
+from lwmnav.navigate.privileged import OracleNavigator, StillNavigator
+from lwmnav.navigate.learned import PlannerNavigator, PolicyNavigator, prepare_image
+from lwmnav.navigate.specs import build_navigator
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy_api import PolicyOutput
 from lwmnav.models.world_model import WorldModel, WorldModelConfig
@@ -38,7 +33,7 @@ SMALL_WORLD = WorldConfig(min_rooms=3, max_rooms=4)
 
 
 def small_cfg(tmp_path, **overrides) -> NavConfig:
-    base = dict(episodes=6, worlds=2, world=SMALL_WORLD, image_size=32, min_m=2.0, max_m=6.0,
+    base = dict(episodes=6, worlds=2, world=SMALL_WORLD, image_size=32, min_m=2.0, max_m=6.0, length_edges_m=[3.0, 4.0],
                 max_steps=60, maps=2, out=str(tmp_path / "nav"), progress=False)
     base.update(overrides)
     return NavConfig(**base)
@@ -127,10 +122,16 @@ def test_benchmark_oracle_succeeds_still_fails_and_outputs_are_written(tmp_path)
     m = result["metrics"]
     records = {name: [r for r in result["records"] if r["navigator"] == name] for name in navigators}
 
-    # The benchmark is solvable: the oracle reaches every goal, efficiently and without contact.
+    # The benchmark is solvable: the oracle reaches every goal, efficiently and without contact,
+    # and says STOP there (the default rule: STOP within 1 m).
+    assert cfg.success_rule == "stop" and not cfg.slide_on_contact
     assert m["oracle"]["episodes"] == 6 and m["oracle"]["sr"] == 1.0 and m["oracle"]["spl"] > 0.5
+    assert m["oracle"]["stop_rate"] == 1.0 and m["oracle"]["stop_precision"] == 1.0 and m["oracle"]["reach_rate"] == 1.0
+    assert m["oracle"]["early_stop_rate"] == 0.0 and m["oracle"]["arrived_no_stop_rate"] == 0.0
+    # navigators without an arrival decision never stop: no STOP precision, no success
+    assert all(m[n]["stop_rate"] == 0.0 and m[n]["stop_precision"] is None and m[n]["sr"] == 0.0 for n in ("still", "forward", "policy"))
     for r in records["oracle"]:
-        assert r["success"] and r["final_distance_m"] <= cfg.success_radius_m
+        assert r["success"] and r["stopped"] and r["final_distance_m"] <= cfg.success_radius_m
         assert 0.5 < r["spl"] <= 1.0
         assert r["spl"] == pytest.approx(r["shortest_path_m"] / max(r["shortest_path_m"], r["path_length_m"]))
         assert r["collisions"] == 0 and r["steps"] < cfg.max_steps
@@ -167,7 +168,7 @@ def test_benchmark_oracle_succeeds_still_fails_and_outputs_are_written(tmp_path)
     saved = json.loads((out / "nav.json").read_text())
     assert saved["metrics"] == json.loads(json.dumps(m))
     assert saved["config"]["episodes"] == 6 and len(saved["records"]) == 4 * 6 and len(saved["episodes"]) == 6
-    assert all(len(r["path"]) == r["steps"] + 1 for r in saved["records"])
+    assert all(len(r["path"]) == r["steps"] + 1 - r["stopped"] for r in saved["records"])  # the STOP answer drives nothing
     md = (out / "nav.md").read_text()
     assert "| navigator | SR (%) | SPL |" in md and "| oracle | 100.0 |" in md and "| still | 0.0 | 0.000 |" in md
     assert "| oracle | 100.0 |" in printed.getvalue()
@@ -177,7 +178,7 @@ def test_benchmark_oracle_succeeds_still_fails_and_outputs_are_written(tmp_path)
     assert sum(b["episodes"] for b in bins) == 6
     assert all(b["sr"] == 1.0 for b in bins if b["episodes"])
     assert all(b["sr"] == 0.0 for b in saved["sr_by_length"]["still"] if b["episodes"])
-    assert "SR (%) by shortest-path length" in md and "| 2–3 m (" in md
+    assert "SR (%) by shortest-path stratum" in md and "| easy 2–3 m (" in md
     assert saved["maps"] == ["maps/episode_000.png", "maps/episode_001.png"]
     for rel in saved["maps"]:
         assert f"]({rel})" in md
@@ -285,7 +286,7 @@ def test_route_mode_hands_over_subgoal_images_one_at_a_time(tmp_path):
     assert (tmp_path / "nav" / "nav.md").read_text() == md
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(DataError, match="bad.json: not a readable nav.json"):
-        from lwmnav.eval.episode import rescore_nav
+        from lwmnav.eval.benchmark import rescore_nav
 
         rescore_nav(tmp_path / "bad.json")
     errors = io.StringIO()
@@ -349,7 +350,7 @@ def test_driving_at_a_wall_counts_one_contact_and_stops_at_the_wall(tmp_path):
 
 
 def test_plan_blocked_checks_the_first_metre_against_walls_and_landmarks():
-    from lwmnav.eval.episode import plan_blocked
+    from lwmnav.eval.benchmark import plan_blocked
 
     world = box_room()  # a 0.5 m box at (3, 0), walls at ±5 m
     # from (1.5, 0) facing +x the box's footprint (a 0.354 m circle) starts 1.146 m ahead: a 0.25 m
@@ -391,7 +392,7 @@ def test_planner_navigator_plans_with_the_candidates_every_step(tmp_path):
     nav = PlannerNavigator(model, candidates)
     rng = np.random.default_rng(0)
     nav.reset(rng.integers(0, 256, (48, 48, 3), dtype=np.uint8))  # resized to the model's 32 px
-    waypoints = nav.act(rng.integers(0, 256, (48, 48, 3), dtype=np.uint8))
+    waypoints = nav.act(rng.integers(0, 256, (48, 48, 3), dtype=np.uint8)).waypoints
     plan = nav.last_plan
     assert plan.scores.shape == (8, 6)
     np.testing.assert_allclose(waypoints, candidates.sequences[plan.index, : plan.step + 1], atol=1e-6)
@@ -414,7 +415,7 @@ def test_planner_navigator_plans_with_the_candidates_every_step(tmp_path):
     view = rng.integers(0, 256, (32, 32, 3), dtype=np.uint8)
     nav.reset(goal)
     loaded.reset(goal)
-    np.testing.assert_allclose(loaded.act(view), nav.act(view), atol=1e-6)
+    np.testing.assert_allclose(loaded.act(view).waypoints, nav.act(view).waypoints, atol=1e-6)
     assert build_navigator(f" lwm = planner:{run}")[0] == "lwm"
 
 
@@ -436,7 +437,7 @@ def test_baseline_world_models_plan_as_navigators(tmp_path):
     rng = np.random.default_rng(1)
     nav.reset(rng.integers(0, 256, (48, 48, 3), dtype=np.uint8))
     view = rng.integers(0, 256, (48, 48, 3), dtype=np.uint8)
-    waypoints = nav.act(view)
+    waypoints = nav.act(view).waypoints
     plan = nav.last_plan
     np.testing.assert_allclose(waypoints, candidates.sequences[plan.index, : plan.step + 1], atol=1e-6)
     obs = prepare_image(view, 32, None)
@@ -447,7 +448,7 @@ def test_policy_navigator_uses_only_the_real_waypoints():
     policy = FakePolicy()
     nav = PolicyNavigator(policy)
     nav.reset(np.zeros((32, 32, 3), dtype=np.uint8))
-    waypoints = nav.act(np.full((24, 40, 3), 255, dtype=np.uint8))
+    waypoints = nav.act(np.full((24, 40, 3), 255, dtype=np.uint8)).waypoints
     np.testing.assert_allclose(waypoints, [[0.3, 0.05, 0.1], [0.6, 0.1, 0.2]], atol=1e-6)
     (obs_shape, goal_shape, obs_mean), = policy.shapes
     assert obs_shape == goal_shape == (1, 3, 16, 16)
@@ -459,11 +460,11 @@ def test_policy_navigator_uses_only_the_real_waypoints():
 def test_navigator_contract_errors():
     image = np.zeros((32, 32, 3), dtype=np.uint8)
     with pytest.raises(RuntimeError, match="bind"):
-        OracleNavigator().act(image)
+        OracleNavigator().act(image).waypoints
     with pytest.raises(ValueError, match="uint8"):
-        StillNavigator().act(image.astype(np.float32))
+        StillNavigator().act(image.astype(np.float32)).waypoints
     with pytest.raises(RuntimeError, match="reset"):
-        PolicyNavigator(FakePolicy()).act(image)
+        PolicyNavigator(FakePolicy()).act(image).waypoints
     assert OracleNavigator.privileged and not StillNavigator.privileged and not PlannerNavigator.privileged
     world = box_room()
     cfg = NavConfig(max_steps=2, image_size=32, out="-", progress=False)
@@ -471,7 +472,7 @@ def test_navigator_contract_errors():
         run_episode(ConstantNavigator([[1.0, 0.0]]), world, box_room_episode((0, 0, 0), (-3, -3, 0)), cfg)
     with pytest.raises(ValueError, match="expected finite"):
         run_episode(ConstantNavigator([[np.nan, 0.0, 0.0]]), world, box_room_episode((0, 0, 0), (-3, -3, 0)), cfg)
-    np.testing.assert_array_equal(StillNavigator().act(image), np.zeros((1, 3)))
+    np.testing.assert_array_equal(StillNavigator().act(image).waypoints, np.zeros((1, 3)))
 
 
 # ---------------------------------------------------------------------------------------
@@ -482,7 +483,7 @@ def test_navigator_specs_and_their_errors(tmp_path):
     assert build_navigator("oracle")[0] == "oracle" and isinstance(build_navigator("oracle")[1], OracleNavigator)
     assert build_navigator("STILL")[0] == "still"
     assert build_navigator("baseline=still")[0] == "baseline"
-    with pytest.raises(ConfigError, match=r"unknown navigator kind 'foo'.*Valid forms: oracle, still, ahead, planner:RUN_DIR\[:contact_weight=λ\], policy:RUN_DIR, bc:RUN_DIR, nomad:RUN_DIR"):
+    with pytest.raises(ConfigError, match=r"unknown navigator kind 'foo'.*Valid forms: oracle, still, ahead\[:stop_m=D\], planner:RUN_DIR\[:contact_weight=λ\], policy:RUN_DIR, bc:RUN_DIR, nomad:RUN_DIR"):
         build_navigator("foo")
     with pytest.raises(ConfigError, match="`planner` needs a run folder"):
         build_navigator("planner")

@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from lwmnav.config import ConfigError
-from lwmnav.eval.episode import NavConfig, run_episode
-from lwmnav.eval.navigators import Navigator, StillNavigator, build_navigator
-from lwmnav.deploy.reflex import BumperReflex, escape_heading, intended_heading
+from lwmnav.eval.benchmark import NavConfig, run_episode
+from lwmnav.navigate.api import Navigator
+from lwmnav.navigate.privileged import StillNavigator
+from lwmnav.navigate.specs import build_navigator
+from lwmnav.navigate.reflex import BumperReflex, escape_heading, intended_heading
 from lwmnav.sim.episodes import Episode
 from lwmnav.sim.robot import Robot
 
@@ -76,12 +78,12 @@ def test_the_reflex_answers_one_escape_after_a_contact_then_hands_back():
     nav = BumperReflex(inner, escape_deg=110.0, escape_m=0.4)
     image = np.zeros((8, 8, 3), dtype=np.uint8)
     nav.reset(image)
-    np.testing.assert_array_equal(nav.act(image), inner.answer)
+    np.testing.assert_array_equal(nav.act(image).waypoints, inner.answer)
     nav.sense_contact(FRONT)
-    escape = nav.act(image)
+    escape = nav.act(image).waypoints
     assert escape.shape == (1, 3) and math.hypot(*escape[0, :2]) == pytest.approx(0.4)
     assert math.atan2(escape[0, 1], escape[0, 0]) == pytest.approx(math.radians(110))  # the navigator heads left
-    np.testing.assert_array_equal(nav.act(image), inner.answer)  # the contact is used once
+    np.testing.assert_array_equal(nav.act(image).waypoints, inner.answer)  # the contact is used once
     assert nav.escapes == 1 and inner.acts == 3 and inner.bumpers == [FRONT]  # the navigator saw every view and the bumper
     nav.reset(image)
     assert nav.escapes == 0
@@ -124,7 +126,7 @@ def test_the_blind_floor_drives_ahead_and_the_reflex_turns_it_off_walls():
     name, ahead = build_navigator("ahead")
     image = np.zeros((8, 8, 3), dtype=np.uint8)
     ahead.reset(image)
-    answer = ahead.act(image)
+    answer = ahead.act(image).waypoints
     assert name == "ahead" and answer.shape == (2, 3) and (answer[:, 1:] == 0).all() and answer[-1, 0] == 1.0
     world = box_room_world()
     episode = Episode(world_seed=world.seed, index=0, start=np.array([0.0, 0.0, 0.0]), goal=np.array([-4.0, 4.0, 0.0]),

@@ -11,8 +11,8 @@ import torch
 
 from lwmnav.cli import main
 from lwmnav.data.synthetic import write_synthetic_dataset
-from lwmnav.eval.episode import NavConfig, run_eval_nav
-from lwmnav.eval.navigators import OracleNavigator
+from lwmnav.eval.benchmark import NavConfig, run_eval_nav
+from lwmnav.navigate.privileged import OracleNavigator
 from lwmnav.figures import compatibility_grid, straight_sequences
 from lwmnav.sim import WorldConfig
 from tiny import WM_FLAGS

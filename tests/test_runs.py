@@ -9,7 +9,7 @@ from lwmnav.config import from_dict, save_config
 from lwmnav.data.loader import ImageConfig
 from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.errors import LwmnavError
-from lwmnav.eval.navigators import build_navigator
+from lwmnav.navigate.specs import build_navigator
 from lwmnav.models.baselines.bc import BCConfig, ContextEncoderConfig
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.runs import NotARunError, RunDir, image_preparation

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from lwmnav.cli import main
-from lwmnav.eval.navigators import Navigator
+from lwmnav.navigate.api import Navigator
 from lwmnav.topomap.build import MapConfig, Traversal, build_map, node_indices
 from lwmnav.topomap.graph import SEQUENTIAL, SHORTCUT, MapError, TopoMap
 from lwmnav.topomap.localise import LocaliseConfig, Localiser
@@ -237,17 +237,17 @@ def test_the_navigator_follows_the_route_replans_off_it_and_hands_over_the_goal(
 
 
 def test_the_local_navigator_hears_the_bumper_through_the_map():
-    from lwmnav.deploy.reflex import BumperReflex
+    from lwmnav.navigate.reflex import BumperReflex
 
     topomap = build_map(two_corridors(), TruePoseScorer(), MapConfig(retrieve=40, min_gap_nodes=2))
     nav = TopologicalNavigator(BumperReflex(RecordingNavigator()), TruePoseScorer(), topomap=topomap)
     nav.reset(pose_image((9.4, 0.0, 0.0)))
     view = pose_image((2.0, 0.0, 0.0))
-    np.testing.assert_allclose(nav.act(view), [[0.2, 0.0, 0.0]])
+    np.testing.assert_allclose(nav.act(view).waypoints, [[0.2, 0.0, 0.0]])
     nav.sense_contact(0.0)
-    escape = nav.act(view)  # the reflex's one answer: 0.4 m, 110° off the wall ahead
+    escape = nav.act(view).waypoints  # the reflex's one answer: 0.4 m, 110° off the wall ahead
     assert escape.shape == (1, 3) and abs(escape[0, 2]) == pytest.approx(math.radians(110))
-    np.testing.assert_allclose(nav.act(view), [[0.2, 0.0, 0.0]])
+    np.testing.assert_allclose(nav.act(view).waypoints, [[0.2, 0.0, 0.0]])
 
 
 def test_the_navigator_needs_a_map_and_a_goal():

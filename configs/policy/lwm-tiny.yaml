@@ -7,6 +7,7 @@ model:
   goal_input: early_fusion
   num_actions: 64
   horizon: 16
+  stop_token: true         # the empty sequence is STOP, labelled where the world model places the goal within 1 m
   width: 128
   layers: 3
   heads: 4

@@ -33,9 +33,9 @@ from pathlib import Path
 import torch
 from safetensors.torch import load_file
 
-from lwmnav.deploy.reflex import BumperReflex
-from lwmnav.eval.episode import NavConfig, run_eval_nav
-from lwmnav.eval.navigators import PlannerNavigator
+from lwmnav.navigate.reflex import BumperReflex
+from lwmnav.eval.benchmark import NavConfig, run_eval_nav
+from lwmnav.navigate.learned import PlannerNavigator
 from lwmnav.eval.wm_metrics import load_scorer
 from lwmnav.io import atomic_write_json
 from lwmnav.runs import RunDir

@@ -35,7 +35,7 @@ def rows(path: Path) -> list[str]:
 
 
 def pooled(paths: list[Path]) -> list[str]:
-    from lwmnav.eval.episode import EpisodeRecord
+    from lwmnav.eval.benchmark import EpisodeRecord
     from lwmnav.eval.nav_metrics import failure_taxonomy, sight_metrics
 
     fields = {f.name for f in dataclasses.fields(EpisodeRecord)}

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import argparse
 
-from lwmnav.eval.episode import NavConfig, run_eval_nav
-from lwmnav.eval.navigators import ViewHistory, build_navigator
+from lwmnav.eval.benchmark import NavConfig, run_eval_nav
+from lwmnav.navigate.learned import ViewHistory
+from lwmnav.navigate.specs import build_navigator
 
 
 class PresentOnly(ViewHistory):

@@ -32,7 +32,7 @@ json.dump(rows, open(f"{out}/pe.json", "w"), indent=1)
 PY
 $PY - "$R" "$OUT" <<'PY'
 import json, sys
-from lwmnav.deploy.runtime import OnnxNavigator
+from lwmnav.navigate.onnx import OnnxNavigator
 demo, out = sys.argv[1:3]
 a = OnnxNavigator(f"{out}/wm-int8.onnx").info.quantization["agreement"]
 print(f"export agreement, int8 against PyTorch float32 on {a['inputs']} (measured on {a['measured_on']}): |Δscore| max "

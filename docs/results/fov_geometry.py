@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from lwmnav.eval.episode import NavConfig, nav_episodes
+from lwmnav.eval.benchmark import NavConfig, nav_episodes
 from lwmnav.io import atomic_write_json
 from lwmnav.sim.episodes import arc_length, points_along
 

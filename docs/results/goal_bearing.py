@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lwmnav.eval.episode import EvalNavConfig, nav_episodes, run_episode
-from lwmnav.eval.navigators import build_navigator, prepare_image
+from lwmnav.eval.benchmark import EvalNavConfig, nav_episodes, run_episode
+from lwmnav.navigate.specs import build_navigator
+from lwmnav.navigate.learned import prepare_image
 from lwmnav.io import atomic_write_json
 from lwmnav.sim.render import Renderer
 from lwmnav.train.encoder import load_pose_pretrainer

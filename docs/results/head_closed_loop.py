@@ -23,8 +23,8 @@ from scipy.stats import spearmanr
 from sklearn.metrics import roc_auc_score
 
 from lwmnav.actions import CandidateSet
-from lwmnav.eval.episode import NavConfig, nav_episodes, plan_blocked, run_episode
-from lwmnav.eval.navigators import PlannerNavigator
+from lwmnav.eval.benchmark import NavConfig, nav_episodes, plan_blocked, run_episode
+from lwmnav.navigate.learned import PlannerNavigator
 from lwmnav.eval.wm_metrics import load_scorer
 from lwmnav.io import atomic_write_json
 from lwmnav.runs import RunDir

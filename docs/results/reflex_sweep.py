@@ -10,9 +10,9 @@ import argparse
 import json
 from pathlib import Path
 
-from lwmnav.eval.episode import EvalNavConfig, run_eval_nav
-from lwmnav.eval.navigators import build_navigator
-from lwmnav.deploy.reflex import BumperReflex
+from lwmnav.eval.benchmark import EvalNavConfig, run_eval_nav
+from lwmnav.navigate.specs import build_navigator
+from lwmnav.navigate.reflex import BumperReflex
 
 SETTINGS = [(90.0, 0.4), (135.0, 0.4), (110.0, 0.8), (150.0, 0.6)]  # (escape_deg, escape_m); the default is (110, 0.4)
 

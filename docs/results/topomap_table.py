@@ -51,7 +51,7 @@ def main() -> None:
     standard = json.loads((root / "standard" / "nav.json").read_text())
     demo = json.loads(demo_nav.read_text())
     keep = {(e["world_seed"], e["index"]) for e in standard["episodes"]}
-    from lwmnav.eval.episode import EpisodeRecord
+    from lwmnav.eval.benchmark import EpisodeRecord
     from lwmnav.eval.nav_metrics import sight_metrics
 
     fields = set(EpisodeRecord.__dataclass_fields__)

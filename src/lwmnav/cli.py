@@ -297,6 +297,22 @@ def _cmd_eval_wm(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibrate_commands(sub: argparse._SubParsersAction) -> None:
+    from lwmnav.navigate.calibrate import CalibrateArrivalConfig
+
+    cal = sub.add_parser("calibrate", help="calibrate a navigator's decisions on a dataset's test pairs")
+    csub = cal.add_subparsers(dest="calibrate_command", required=True, metavar="COMMAND")
+    _config_command(csub, "arrival", "the STOP threshold of an LWM world model (standing still's compatibility) or of BC / NoMaD "
+                    "(their distance head) → RUN/arrival.json", CalibrateArrivalConfig, _cmd_calibrate_arrival)
+
+
+def _cmd_calibrate_arrival(args: argparse.Namespace) -> int:
+    from lwmnav.navigate.calibrate import CalibrateArrivalConfig, calibrate_arrival
+
+    calibrate_arrival(config_from_args(CalibrateArrivalConfig, args))
+    return 0
+
+
 def _report_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.report import GRPOReportConfig, RunReportConfig
 
@@ -335,7 +351,7 @@ def _cmd_report_grpo(args: argparse.Namespace) -> int:
 
 
 def _cmd_report_nav(args: argparse.Namespace) -> int:
-    from lwmnav.eval.episode import rescore_nav
+    from lwmnav.eval.benchmark import rescore_nav
 
     rescore_nav(args.nav_json)
     print(f"rewritten: {args.nav_json} and nav.md beside it")
@@ -425,7 +441,7 @@ def _export_commands(sub: argparse._SubParsersAction) -> None:
     export = sub.add_parser("export", help="trained navigators for a robot's computer (ONNX Runtime, no torch)")
     xsub = export.add_subparsers(dest="export_command", required=True, metavar="FORMAT")
     _config_command(xsub, "onnx", "an LWM world-model, LWM policy or BC run as one .onnx file, checked against PyTorch before it is written "
-                    "(run it with `eval nav --navigators onnx:FILE` or lwmnav.deploy.runtime.OnnxNavigator)", ExportOnnxConfig,
+                    "(run it with `eval nav --navigators onnx:FILE` or lwmnav.navigate.onnx.OnnxNavigator)", ExportOnnxConfig,
                     _cmd_export_onnx)
 
 
@@ -479,6 +495,7 @@ COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _train_commands,
     _label_commands,
     _eval_commands,
+    _calibrate_commands,
     _ablate_commands,
     _report_commands,
     _export_commands,

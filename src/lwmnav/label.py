@@ -33,6 +33,8 @@ from lwmnav.io import load_arrays, save_arrays
 from lwmnav.runs import RunDir, image_preparation
 
 LABELS_KIND = "pseudo_labels"
+#: the choice recorded for a STOP label (the empty sequence: [START] [END])
+STOP_CHOICE = -2
 
 
 @dataclass
@@ -53,6 +55,7 @@ class LabelConfig:
     batch_size: int = field(32, help="pairs scored per forward pass")
     chunk: int = field(1024, help="pairs between partial saves (resume granularity)")
     seed: int = field(0, help="seed of the pair draw")
+    stop: bool = field(False, help="label STOP (the empty sequence) where the world model's arrival rule (WORLD_MODEL/arrival.json, `lwmnav calibrate arrival`) places the goal within 1 m; true_poses: where the true goal is within 1 m")
     out: str = field("", help="labels file (default: WORLD_MODEL/labels_SPLIT.safetensors)")
 
     def __post_init__(self) -> None:
@@ -82,7 +85,7 @@ class LabelSet:
 
     tokens: np.ndarray  # [N, H+2] int64
     pairs: np.ndarray  # [N, 3] int64: (trajectory index into names, observation frame, goal frame)
-    choices: np.ndarray  # [N, 2] int64: (i*, j*); (-1, gap-1) for true_poses
+    choices: np.ndarray  # [N, 2] int64: (i*, j*); (-1, gap-1) for true_poses; (STOP_CHOICE, -1) for STOP
     scores: np.ndarray  # [N] float32: the winning compatibility (nan for true_poses)
     names: list[str]
     centres: np.ndarray  # [64, 2] the vocabulary the tokens index
@@ -121,6 +124,15 @@ def file_id(path: Path) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()[:16]
+
+
+def stop_tokens(tokenizer: ActionTokenizer) -> np.ndarray:
+    """The STOP label: [START] [END], no action."""
+    return np.array([tokenizer.start, tokenizer.end], dtype=np.int64)
+
+
+def is_stop(tokens: np.ndarray, tokenizer: ActionTokenizer) -> bool:
+    return len(tokens) > 1 and int(tokens[1]) == tokenizer.end
 
 
 def _pad_tokens(tokens: np.ndarray, length: int, pad: int) -> np.ndarray:
@@ -167,6 +179,18 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     else:
         meta["world_model"] = None
         meta["warning"] = "upper bound: labels from the split's true poses (poses_for_evaluation)"
+    stop_rule = None
+    if cfg.stop:
+        from lwmnav.arrival import STOP_RADIUS_M, ArrivalError, read_rule
+
+        if cfg.source == "world_model":
+            stop_rule = read_rule(cfg.world_model, "still_compatibility") if hasattr(model, "still_distance") else None
+            if stop_rule is None:
+                raise ArrivalError(f"`stop` labels STOP by the world model's arrival rule; {cfg.world_model} has no LWM arrival.json "
+                                   f"(make it with `lwmnav calibrate arrival --run {cfg.world_model} --dataset DATA`)")
+            meta["stop"] = {"signal": stop_rule.signal, "threshold": stop_rule.threshold}
+        else:
+            meta["stop"] = {"true_distance_m": STOP_RADIUS_M}
     gap_max = cfg.gap_max or horizon
     if gap_max > horizon:
         raise ConfigError(f"`gap_max` ({gap_max}) exceeds the candidates' horizon {horizon}")
@@ -207,17 +231,31 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
                     ti, t, g = (int(v) for v in pair_arr[n])
                     traj = truth.by_name(names[ti])
                     wp, _ = future_waypoints(traj.position, traj.yaw, t, g - t)
+                    if cfg.stop and float(np.hypot(*wp[-1, :2])) <= meta["stop"]["true_distance_m"]:
+                        tokens[n] = _pad_tokens(stop_tokens(tokenizer), length, tokenizer.pad)
+                        choices[n] = (STOP_CHOICE, -1)
+                        continue
                     tokens[n] = _pad_tokens(tokenizer.encode(wp), length, tokenizer.pad)
                     choices[n] = (-1, g - t - 1)
             else:
                 batch = [pairs[int(i)] for i in selected[lo:hi]]
                 obs = torch.stack([b["obs"] for b in batch])
                 goal = torch.stack([b["goal"] for b in batch])
-                s = model.score(obs, goal, cand_t).float()
+                if stop_rule is not None:  # standing still scored in the same pass, the last candidate
+                    s = model.score(obs, goal, torch.cat([cand_t, torch.zeros_like(cand_t[:1])])).float()
+                    still = torch.exp(-s[:, -1].mean(dim=-1))
+                    s = s[:, :-1]
+                else:
+                    s = model.score(obs, goal, cand_t).float()
                 flat = s.flatten(1).argmax(dim=1)
                 for k, f in enumerate(flat.tolist()):
                     i, j = divmod(f, s.shape[2])
                     n = lo + k
+                    if stop_rule is not None and float(still[k]) <= stop_rule.threshold:
+                        tokens[n] = _pad_tokens(stop_tokens(tokenizer), length, tokenizer.pad)
+                        choices[n] = (STOP_CHOICE, -1)
+                        scores[n] = float(-torch.log(still[k]))
+                        continue
                     tokens[n] = _pad_tokens(tokenizer.encode(candidates.sequences[i, : j + 1]), length, tokenizer.pad)
                     choices[n] = (i, j)
                     scores[n] = float(s[k, i, j])
@@ -233,6 +271,7 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     summary = {"labels": str(out), "pairs": int(done), "seconds": time.perf_counter() - start_time, **{k: meta[k] for k in ("source", "split", "gap_min", "gap_max")}}
     lengths = (labels.tokens < tokenizer.num_actions).sum(axis=1)
     summary["label_steps"] = {"mean": float(lengths.mean()), "min": int(lengths.min()), "max": int(lengths.max())}
+    summary["stop_labels"] = int((labels.choices[:, 0] == STOP_CHOICE).sum())
     atomic_write_json(out.with_suffix(".json"), summary)
     return summary
 

@@ -50,7 +50,7 @@ class DemoConfig:
     bc_minutes: float = field(5.0, help="wall-time limit of BC training (minutes)")
     nav_episodes: int = field(100, help="closed-loop episodes per navigator in held-out worlds")
     nav_worlds: int = field(10, help="held-out worlds the episodes are spread over")
-    nav_max_steps: int = field(60, help="control steps per episode (each drives ≤ 2 s at ≤ 0.5 m/s)")
+    nav_max_steps: int = field(80, help="control steps per episode (each drives ≤ 2 s at ≤ 0.5 m/s, nominally 0.4 m): 32 m, over 3x the hardest stratum's 10 m")
     seed: int = field(0, help="seed of every stage")
     steps_only: bool = field(False, help="run every training stage to its step count, ignoring the *_minutes caps "
                              "(results comparable across machines; a fresh --out, since capped stages are not continued)")
@@ -195,6 +195,22 @@ def evaluate_world_model(demo: Demo) -> None:
         EvalWMConfig(checkpoint=str(demo.wm_dir), dataset=str(demo.data_dir), seed=demo.cfg.seed))
     demo.results["wm_table"] = markdown_table(wm_eval["metrics"], "LWM " + Path(demo.cfg.wm_preset).stem)
     print(demo.results["wm_table"])
+    demo.results["wm_arrival"] = calibrated_arrival(demo, demo.wm_dir)
+
+
+def calibrated_arrival(demo: Demo, run_dir: Path) -> dict:
+    """The run's arrival rule (``lwmnav calibrate arrival`` on the test split's pairs), made once."""
+    from dataclasses import asdict
+
+    from lwmnav.arrival import rule_path
+    from lwmnav.navigate.calibrate import CalibrateArrivalConfig, calibrate_arrival
+
+    if rule_path(run_dir).is_file():
+        data = json.loads(rule_path(run_dir).read_text())
+        print(f"{rule_path(run_dir)}: calibrated already, skipped")
+        return data
+    rule = calibrate_arrival(CalibrateArrivalConfig(run=str(run_dir), dataset=str(demo.data_dir), seed=demo.cfg.seed))["rule"]
+    return asdict(rule)
 
 
 def pseudo_label(demo: Demo) -> None:
@@ -208,7 +224,8 @@ def pseudo_label(demo: Demo) -> None:
         print(f"{labels_path}: labelled already, skipped")
     else:
         label_summary = pm.label_with_quality(LabelConfig(world_model=str(demo.wm_dir), dataset=str(demo.data_dir),
-                                                          max_pairs=cfg.label_pairs, seed=cfg.seed, out=str(labels_path)))
+                                                          max_pairs=cfg.label_pairs, seed=cfg.seed, out=str(labels_path),
+                                                          stop=True))  # STOP where the world model's arrival rule says so
     q = label_summary["quality"]
     print(f"{label_summary['pairs']} labels, quality against the true poses: PE {q['pe']:.3f} m, OE {q['oe'] * DEG:.1f}°")
     demo.results["label_summary"] = label_summary
@@ -251,6 +268,7 @@ def train_bc_baseline(demo: Demo) -> None:
             "data": {"dataset": str(demo.data_dir)},
             "train": {"out": str(demo.bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed}},
             cfg.bc_steps, pretrained and {"context": {"goal_weights": pretrained}}))))  # BC's (observation, goal) encoder
+    demo.results["bc_arrival"] = calibrated_arrival(demo, demo.bc_dir)
 
 
 def evaluate_policies(demo: Demo) -> None:
@@ -266,34 +284,43 @@ def evaluate_policies(demo: Demo) -> None:
     print(demo.results["policy_table"])
 
 
+#: the vision-free floor's row: the blind robot, its bumper reflex, and a stop rule without vision
+FLOOR = "blind + reflex"
+
+
+def nav_rows(demo: Demo) -> dict[str, str]:
+    """The demo benchmark's rows (name → navigator spec), every learned one with the bumper
+    reflex: oracle; the three learned navigators; the planner with goal search; the
+    vision-free floor (straight ahead, STOP after the median episode's shortest path of
+    odometry); the no-vision ablation of each learned navigator (its camera replaced by a
+    fixed grey image)."""
+    learned = {"LWM policy + GRPO": f"policy:{demo.grpo_dir}", "LWM planner": f"planner:{demo.wm_dir}", "BC": f"bc:{demo.bc_dir}"}
+    return {
+        "oracle": "oracle",
+        **{f"{name} + reflex": f"reflex:{spec}" for name, spec in learned.items()},
+        "LWM planner + search + reflex": f"reflex:search:planner:{demo.wm_dir}",
+        FLOOR: "reflex:ahead:stop_m=median",
+        **{f"{name}, no vision": f"reflex:blindfold:{spec}" for name, spec in learned.items()},
+    }
+
+
 def navigate(demo: Demo) -> None:
-    from lwmnav.eval.episode import EvalNavConfig, eval_nav
-    from lwmnav.eval.nav_metrics import FAILURE_NOTE, failure_table, length_table, sight_table
+    from lwmnav.eval.benchmark import EvalNavConfig, eval_nav, nav_tables
     from lwmnav.eval.nav_metrics import markdown_table as nav_markdown
 
     cfg, gen, nav_json = demo.cfg, demo.results["generator"], demo.nav_dir / "nav.json"
+    nav_cfg = EvalNavConfig(
+        navigators=[f"{name}={spec}" for name, spec in nav_rows(demo).items()], floor=FLOOR,
+        episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(demo.nav_dir),
+        image_size=int(gen.image_size[0]), camera_height_m=gen.camera_height_m, fov_deg=gen.fov_deg, robot_radius_m=gen.robot_radius_m)
     if nav_json.is_file():
         nav = json.loads(nav_json.read_text())
         print(f"{nav_json}: evaluated already, skipped")
     else:
-        learned = {"LWM policy + GRPO": f"policy:{demo.grpo_dir}", "LWM planner": f"planner:{demo.wm_dir}", "BC": f"bc:{demo.bc_dir}"}
-        # Each learned navigator from images alone (the paper's setting), and with the robot's
-        # bumper reflex (lwmnav.deploy.reflex), as it would run on a robot with a bumper; the
-        # blind robot with the reflex is the floor those rows have to beat (it wanders into goals).
-        nav = eval_nav(EvalNavConfig(
-            navigators=["oracle", *(f"{name}={spec}" for name, spec in learned.items()),
-                        *(f"{name} + reflex=reflex:{spec}" for name, spec in learned.items()), "blind + reflex=reflex:ahead"],
-            episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(demo.nav_dir),
-            image_size=int(gen.image_size[0]), camera_height_m=gen.camera_height_m, fov_deg=gen.fov_deg, robot_radius_m=gen.robot_radius_m))
+        nav = eval_nav(nav_cfg)
     demo.results["nav"] = nav
-    demo.results["nav_table"] = nav_markdown(nav["metrics"])
-    # nav.json of runs older than the breakdown has none
-    demo.results["nav_length_lines"] = (
-        ["SR (%) by shortest-path length:", "", length_table(nav["sr_by_length"]), ""] if "sr_by_length" in nav else [])
-    if "by_sight" in nav:  # the contact-aware benchmark's diagnosis (SPEC §9)
-        demo.results["nav_length_lines"] += [
-            "Goal in line of sight at the start, occluded, and all episodes:", "", sight_table(nav["by_sight"]), "",
-            "Failed episodes by class:", "", failure_table(nav["failures"]), "", FAILURE_NOTE, ""]
+    demo.results["nav_table"] = nav_markdown(nav["metrics"], floor=FLOOR if FLOOR in nav["metrics"] else "")
+    demo.results["nav_length_lines"] = nav_tables(nav_cfg, nav, demo.results["nav_table"])[2:]
 
 
 def cap_lines(training: dict[str, tuple[dict, float]], steps_only: bool) -> list[str]:
@@ -311,7 +338,7 @@ def cap_lines(training: dict[str, tuple[dict, float]], steps_only: bool) -> list
 
 
 def write_report(demo: Demo) -> None:
-    from lwmnav.deploy.reflex import ESCAPE_DEG, ESCAPE_M
+    from lwmnav.navigate.reflex import ESCAPE_DEG, ESCAPE_M
     from lwmnav.report import RunReportConfig, build_run_report
 
     cfg, r, out = demo.cfg, demo.results, demo.out
@@ -320,12 +347,40 @@ def write_report(demo: Demo) -> None:
     policy_summary, grpo_summary, bc_summary = r["policy_summary"], r["grpo_summary"], r["bc_summary"]
     q = label_summary["quality"]
     grpo_eval = grpo_summary.get("eval", [])
+    nav_cfg = r["nav"]["config"]
+    nav_lines = [
+        "## Closed-loop navigation in held-out worlds",
+        "",
+        f"The benchmark's rules: an episode ends at the navigator's first STOP and succeeds when the robot then stands within "
+        f"{nav_cfg.get('stop_radius_m', 1.0):g} m of the goal (Habitat's ImageNav), or fails after {nav_cfg['max_steps']} control steps; "
+        + ("no sliding: a motion into an obstacle ends at the contact. " if not nav_cfg.get("slide_on_contact") else "the robot slides along obstacles. ")
+        + f"Reach is the paper's rule (within {nav_cfg['success_radius_m']:g} m at any moment). Episodes' shortest paths span "
+        f"{nav_cfg['min_m']:g}–{nav_cfg['max_m']:g} m.",
+        "",
+        r["nav_table"],
+        "",
+        f"Rows `+ reflex` have the robot's bumper reflex (`lwmnav.navigate.reflex`): after a control step that ends with the "
+        f"bumper pressed, one answer turns {ESCAPE_DEG:g}° off the touching side, towards where the navigator wanted to go, and "
+        f"drives {ESCAPE_M:g} m. `{FLOOR}` is the vision-free floor: it drives straight ahead, only the reflex turns it, and it "
+        "says STOP once its odometry has driven the median episode's shortest path; every learned row is compared against it. "
+        "Rows `no vision` are the same learned navigators with the camera image replaced by a fixed grey image (the goal image "
+        "stays): what a row gets beyond them it gets from what it sees. `+ search` turns in place in steps of the camera's "
+        "field of view at the start (and when its reading stops improving), scores the goal at each heading with the "
+        "planner's own world model and heads for the best one (`lwmnav.navigate.search`). Arrival decisions: the planner "
+        "stops on its world model's compatibility of standing still, BC on its distance head (both thresholds calibrated on "
+        "the test split's pairs, `lwmnav calibrate arrival`), the LWM policy on its STOP token.",
+        "",
+        *r["nav_length_lines"],
+        *[f"![episode {k}]({demo.nav_dir.name}/{p})" for k, p in enumerate(r["nav"].get("maps", []))],
+        "",
+    ]
     lines = [
         "# lwmnav demo report",
         "",
         *cap_lines(demo.training, cfg.steps_only),
         f"Config: `{json.dumps(to_dict(cfg))}`",
         "",
+        *nav_lines,
         "## Dataset",
         "",
         f"`{demo.data_dir}`: {report.trajectories} trajectories, {report.keyframes} keyframes, {report.path_length_m:.0f} m of travel, "
@@ -350,7 +405,9 @@ def write_report(demo: Demo) -> None:
         f"{label_summary['pairs']} (observation, goal) pairs of half B (gap {label_summary['gap_min']}–{label_summary['gap_max']} keyframes) "
         f"labelled by the world model in {label_summary['seconds']:.0f} s, {label_summary['label_steps']['mean']:.1f} steps per label. "
         f"Label quality against half B's true poses (read by the evaluation only): PE {q['pe']:.3f} m (median {q['pe_median']:.3f}), "
-        f"OE {q['oe'] * DEG:.1f}°.",
+        f"OE {q['oe'] * DEG:.1f}°."
+        + (f" {q['stop_labels']} labels are STOP (the world model's arrival rule placed the goal within 1 m); "
+           f"{100 * q['stop_precision']:.0f} % of them are within 1 m of the true goal." if q.get("stop_labels") else ""),
         "",
         "## Policies on the test samples",
         "",
@@ -374,19 +431,6 @@ def write_report(demo: Demo) -> None:
             "",
         ]
     lines += [
-        "## Closed-loop navigation in held-out worlds",
-        "",
-        r["nav_table"],
-        "",
-        "Rows `+ reflex` are the same navigator with the robot's bumper reflex (`lwmnav.deploy.reflex`): after a control "
-        f"step that ends with the bumper pressed, one answer turns {ESCAPE_DEG:g}° off the touching side, towards where the "
-        f"navigator wanted to go, and drives {ESCAPE_M:g} m; every other answer is the navigator's own, from images alone. "
-        "`blind + reflex` sees nothing: it drives straight ahead and only the reflex turns it (`reflex:ahead`), so it "
-        "reaches the goals it wanders into. A learned row with the reflex navigates only by as much as it beats that one.",
-        "",
-        *r["nav_length_lines"],
-        *[f"![episode {k}]({demo.nav_dir.name}/{p})" for k, p in enumerate(r["nav"].get("maps", []))],
-        "",
         "## Wall time per stage",
         "",
         "| stage | seconds |",

@@ -249,6 +249,9 @@ def mirrored_label_tokens(labels: LabelSet) -> np.ndarray:
     tokenizer = ActionTokenizer(labels.centres)
     out = np.full_like(labels.tokens, tokenizer.pad)
     for n, tokens in enumerate(labels.tokens):
+        if int(tokens[1]) == tokenizer.end:  # STOP has no path to mirror
+            out[n] = tokens
+            continue
         encoded = tokenizer.encode(mirror_waypoints(tokenizer.decode(tokens)))
         out[n, : len(encoded)] = encoded
     return out

@@ -13,7 +13,7 @@
 The graph normalises the images itself (ImageNet mean/std), so the runtime only crops and
 resizes. Before writing, the exported graph is run through onnxruntime on a fixed batch of
 images (test frames of the run's dataset, else seeded random images) beside the PyTorch
-navigator's own path (:func:`lwmnav.eval.navigators.prepare_image`, ``selection_scores`` /
+navigator's own path (:func:`lwmnav.navigate.learned.prepare_image`, ``selection_scores`` /
 ``predict``): the largest difference must be within ``tolerance`` and every planner argmax
 the same, else nothing is written and the error gives the numbers.
 
@@ -212,7 +212,7 @@ def _refuse_past_frames(run: Path, cfg, what: str, spec: str) -> None:
 
 def _planner(run: Path, contact_weight: float | None) -> Exported:
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
-    from lwmnav.eval.navigators import prepare_image
+    from lwmnav.navigate.learned import prepare_image
     from lwmnav.runs import RunDir
     from lwmnav.train.wm import load_world_model
 
@@ -240,7 +240,7 @@ def _planner(run: Path, contact_weight: float | None) -> Exported:
 
 def _bc(run: Path) -> Exported:
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
-    from lwmnav.eval.navigators import prepare_image
+    from lwmnav.navigate.learned import prepare_image
     from lwmnav.models.baselines.bc import BCPolicy
     from lwmnav.runs import RunDir
     from lwmnav.train.baselines import load_baseline
@@ -263,7 +263,7 @@ def _bc(run: Path) -> Exported:
 
 def _token_policy(run: Path) -> Exported:
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
-    from lwmnav.eval.navigators import prepare_image
+    from lwmnav.navigate.learned import prepare_image
     from lwmnav.runs import RunDir
     from lwmnav.train.policy import load_policy
 

@@ -1,13 +1,17 @@
-"""Navigation metrics, tables and maps (SPEC §7), computed from episode records.
+"""Navigation metrics, tables and maps (``docs/design.md``, "The benchmark's rules"), computed
+from episode records.
 
-Metrics per navigator: SR; SPL = success · L* / max(L*, path taken), L* the episode's
-shortest-path length on the navigation grid; mean final distance to the goal; collisions per
+Metrics per navigator: SR under the run's success rule (by default a STOP within 1 m of the
+goal); SPL = success · L* / max(L*, path taken) (Habitat's), L* the episode's shortest-path
+length on the navigation grid; the reach rate (within 0.5 m at any moment, the paper's rule);
+the STOPs' precision (the share of STOPs within 1 m), early stops (STOP beyond 1 m) and
+arrivals without a STOP (timed out after being within 1 m); mean final distance to the goal; collisions per
 episode (contacts: ticks that collide after one that did not); SSIM of the last view to the
 goal image; median and p90 time of one ``act`` call; with an LPIPS backbone given
 (:mod:`lwmnav.eval.lpips_metric`), the paper's LPIPS: each successful episode's smallest LPIPS
 of a view to the goal image, averaged (absent from the metrics without a backbone).
 
-The records come from :mod:`lwmnav.eval.episode`, which imports this module; this module
+The records come from :mod:`lwmnav.eval.benchmark`, which imports this module; this module
 names the record and config types in annotations only, so nothing here imports it back.
 """
 
@@ -23,12 +27,41 @@ from lwmnav.sim.episodes import Episode
 from lwmnav.sim.layout import World
 
 if TYPE_CHECKING:
-    from lwmnav.eval.episode import EpisodeRecord, NavConfig
+    from lwmnav.eval.benchmark import EpisodeRecord, NavConfig
 
 
-def nav_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
-    """SR, SPL, final distance, collisions, SSIM and act time of one navigator's episodes, and
-    LPIPS when the records carry it (None when no episode succeeded)."""
+#: the reach rate's radius (the paper's rule) and the STOP radius (Habitat's ImageNav)
+REACH_M = 0.5
+STOP_M = 1.0
+
+
+def closest_m(record: EpisodeRecord) -> float:
+    """Nearest the robot came to the goal: at any controller tick, or for records older than
+    that field at the end of a control step."""
+    if record.closest_m is not None:
+        return float(record.closest_m)
+    return float(np.linalg.norm(np.asarray(record.path)[:, :2] - np.asarray(record.goal[:2]), axis=1).min())
+
+
+def stop_metrics(records: Sequence[EpisodeRecord], reach_m: float = REACH_M, stop_m: float = STOP_M) -> dict[str, float | None]:
+    """The reach rate, the share of episodes ended by STOP, the STOPs' precision (None without
+    a STOP), early stops and arrivals without a STOP, as fractions of the episodes."""
+    stopped = np.array([bool(r.stopped) for r in records])
+    final_near = np.array([r.final_distance_m <= stop_m for r in records])
+    came_near = np.array([closest_m(r) <= stop_m for r in records])
+    return {
+        "reach_rate": float(np.mean([closest_m(r) <= reach_m for r in records])),
+        "stop_rate": float(stopped.mean()),
+        "stop_precision": float(final_near[stopped].mean()) if stopped.any() else None,
+        "early_stop_rate": float((stopped & ~final_near).mean()),
+        "arrived_no_stop_rate": float((~stopped & came_near).mean()),
+    }
+
+
+def nav_metrics(records: Sequence[EpisodeRecord], reach_m: float = REACH_M, stop_m: float = STOP_M) -> dict[str, float]:
+    """SR, SPL, the STOP metrics (:func:`stop_metrics`), final distance, collisions, SSIM and
+    act time of one navigator's episodes, and LPIPS when the records carry it (None when no
+    episode succeeded)."""
     if not records:
         raise ValueError("no episodes to score")
     times = [t for r in records for t in r.act_ms]
@@ -41,6 +74,7 @@ def nav_metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
         "episodes": len(records),
         "sr": float(np.mean([r.success for r in records])),
         "spl": float(np.mean([r.spl for r in records])),
+        **stop_metrics(records, reach_m, stop_m),
         "final_distance_m": float(np.mean([r.final_distance_m for r in records])),
         "start_distance_m": float(np.mean([r.start_distance_m for r in records])),
         "collisions_per_episode": float(np.mean([r.collisions for r in records])),
@@ -67,13 +101,14 @@ NEAR_GOAL_M = 1.0
 #: steps in contact, is "pinned"
 PINNED_STEP_SHARE = 0.5
 #: failure classes in the order they are tested: the first that applies names the failure
-FAILURE_KINDS = ("pinned", "near_goal", "out_of_view", "wandered")
+FAILURE_KINDS = ("early_stop", "pinned", "near_goal", "out_of_view", "wandered")
 SIGHT_CLASSES = ("in_sight", "occluded", "all")
 
 
 def failure_kind(record: EpisodeRecord) -> str | None:
     """Why an episode failed (None for a success), the first that applies of:
 
+    - ``early_stop``: the navigator said STOP away from the goal;
     - ``pinned``: the last control step ended against an obstacle, or ≥ PINNED_STEP_SHARE of
       the steps did;
     - ``near_goal``: timed out after coming within NEAR_GOAL_M of the goal;
@@ -82,10 +117,11 @@ def failure_kind(record: EpisodeRecord) -> str | None:
     """
     if record.success:
         return None
+    if record.stopped:
+        return "early_stop"
     if record.ended_in_contact or record.collision_steps >= PINNED_STEP_SHARE * max(record.steps, 1):
         return "pinned"
-    closest = float(np.linalg.norm(np.asarray(record.path)[:, :2] - np.asarray(record.goal[:2]), axis=1).min())
-    if closest <= NEAR_GOAL_M:
+    if closest_m(record) <= NEAR_GOAL_M:
         return "near_goal"
     if record.goal_in_sight is False:
         return "out_of_view"
@@ -118,6 +154,45 @@ def sight_metrics(records: Sequence[EpisodeRecord]) -> dict[str, dict[str, float
     return out
 
 
+SHAPE_CLASSES = ("straight", "curved")
+
+
+def shape_metrics(records: Sequence[EpisodeRecord]) -> dict[str, dict[str, float | int | None]]:
+    """SR and SPL of NRNS's straight episodes (a blind robot solves them) and of the curved
+    ones (only vision does); records older than the mark are left out."""
+    out = {}
+    for name, want in (("straight", True), ("curved", False)):
+        recs = [r for r in records if r.straight is want]
+        out[name] = {"episodes": len(recs), "sr": float(np.mean([r.success for r in recs])) if recs else None,
+                     "spl": float(np.mean([r.spl for r in recs])) if recs else None}
+    return out
+
+
+def shape_table(by_shape: Mapping[str, Mapping[str, Mapping[str, float | int | None]]], floor: str = "") -> str:
+    """SR / SPL per navigator on straight and curved episodes (with ``floor``, SR against its row)."""
+    first = next(iter(by_shape.values()))
+    heads = [f"{cls} ({first[cls]['episodes']} ep.): SR % / SPL" for cls in SHAPE_CLASSES]
+    lines = ["| navigator | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
+    for name, classes in by_shape.items():
+        cells = []
+        for cls in SHAPE_CLASSES:
+            m = classes[cls]
+            if not m["episodes"]:
+                cells.append("—")
+                continue
+            ratio = _ratio(m["sr"], by_shape.get(floor, {}).get(cls, {}).get("sr")) if floor and name != floor else ""
+            cells.append(f"{100 * m['sr']:.0f} / {m['spl']:.2f}{ratio}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _ratio(sr: float | None, floor_sr: float | None) -> str:
+    """` (N.N× floor)`, or ` (floor 0)` when the floor's SR is 0."""
+    if sr is None or floor_sr is None:
+        return ""
+    return f" ({sr / floor_sr:.1f}× floor)" if floor_sr > 0 else " (floor 0)"
+
+
 def sight_table(by_sight: Mapping[str, Mapping[str, Mapping[str, float | int | None]]]) -> str:
     """SR / SPL / steps in contact per navigator, for goal in sight, occluded and all."""
     first = next(iter(by_sight.values()))
@@ -134,15 +209,15 @@ def sight_table(by_sight: Mapping[str, Mapping[str, Mapping[str, float | int | N
 
 def failure_table(failures: Mapping[str, Mapping[str, int]]) -> str:
     """Failed episodes per navigator by class (:func:`failure_kind`)."""
-    lines = ["| navigator | failed | pinned | near goal | goal out of view | wandered off |", "|---|---|---|---|---|---|"]
+    lines = ["| navigator | failed | early STOP | pinned | near goal, no STOP | goal out of view | wandered off |", "|---|---|---|---|---|---|---|"]
     for name, f in failures.items():
         lines.append(f"| {name} | {f['failed']} | " + " | ".join(str(f[k]) for k in FAILURE_KINDS) + " |")
     return "\n".join(lines)
 
 
 FAILURE_NOTE = (
-    "Failure classes, the first that applies: *pinned* (the last control step ended against an obstacle, or at least "
-    f"{PINNED_STEP_SHARE:.0%} of the steps did); *near goal* (timed out after coming within {NEAR_GOAL_M:g} m); *goal out "
+    "Failure classes, the first that applies: *early STOP* (the navigator said STOP away from the goal); *pinned* (the last control step ended against an obstacle, or at least "
+    f"{PINNED_STEP_SHARE:.0%} of the steps did); *near goal, no STOP* (timed out after coming within {NEAR_GOAL_M:g} m); *goal out "
     "of view* (a wall or landmark stood on the line from start to goal); *wandered off* (timed out away from a goal it "
     "could see). Goal in sight / occluded: the line from start to goal crosses no wall or landmark (simulator geometry, "
     "evaluation only)."
@@ -166,13 +241,27 @@ def sr_by_length(records: Sequence[EpisodeRecord], bins: Sequence[tuple[float, f
     return rows
 
 
-def length_table(by_length: Mapping[str, Sequence[Mapping[str, float]]]) -> str:
-    """SR (%) per navigator and shortest-path-length bin, with the episodes per bin."""
+#: names of the strata when there are three (the Gibson ImageNav test set's bins)
+STRATA = ("easy", "medium", "hard")
+
+
+def length_table(by_length: Mapping[str, Sequence[Mapping[str, float]]], floor: str = "") -> str:
+    """SR (%) per navigator and shortest-path-length bin (easy / medium / hard when there are
+    three), with the episodes per bin; with ``floor``, SR against that row."""
     first = next(iter(by_length.values()))
-    heads = [f"{b['min_m']:g}–{b['max_m']:g} m ({b['episodes']} ep.)" for b in first]
+    names = [f"{n} " for n in STRATA] if len(first) == len(STRATA) else [""] * len(first)
+    heads = [f"{n}{b['min_m']:g}–{b['max_m']:g} m ({b['episodes']} ep.)" for n, b in zip(names, first)]
     lines = ["| navigator | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
+    floor_rows = by_length.get(floor)
     for name, rows in by_length.items():
-        lines.append(f"| {name} | " + " | ".join("—" if not b["episodes"] else f"{100 * b['sr']:.0f}" for b in rows) + " |")
+        cells = []
+        for k, b in enumerate(rows):
+            if not b["episodes"]:
+                cells.append("—")
+                continue
+            ratio = _ratio(b["sr"], floor_rows[k]["sr"]) if floor_rows and name != floor else ""
+            cells.append(f"{100 * b['sr']:.0f}{ratio}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -180,21 +269,30 @@ def _percent(fraction: float | None) -> str:
     return "—" if fraction is None else f"{100 * fraction:.0f}"
 
 
-def markdown_table(metrics: Mapping[str, Mapping[str, float]], route: bool = False) -> str:
-    """One row per navigator: SR, SPL, final and closest distance, collisions, steps spent in
-    contact, SSIM, LPIPS where the metrics have it, time per control step (and with ``route``,
-    the fraction of subgoals and goal reached)."""
+def markdown_table(metrics: Mapping[str, Mapping[str, float]], route: bool = False, floor: str = "") -> str:
+    """One row per navigator: SR (against the ``floor`` row where one is named), SPL, the
+    reach rate, the STOP metrics, final and closest distance, collisions, steps spent in
+    contact, SSIM, LPIPS where the metrics have it, time per control step (and with
+    ``route``, the fraction of subgoals and goal reached)."""
     with_lpips = any("lpips" in m for m in metrics.values())
+    floor_sr = metrics[floor]["sr"] if floor in metrics else None
     lines = [
-        "| navigator | SR (%) | SPL | final dist. (m) | closest dist. (m) | collisions / ep. | steps in contact (%) "
-        "| plans into obstacles (%) | SSIM |" + (" LPIPS (min, successes) |" if with_lpips else "")
+        "| navigator | SR (%) |" + (" SR / floor |" if floor_sr is not None else "") + " SPL | reach (%) | STOPs (%) "
+        "| STOP precision (%) | early STOPs (%) | arrived, no STOP (%) | final dist. (m) | closest dist. (m) | collisions / ep. "
+        "| steps in contact (%) | plans into obstacles (%) | SSIM |" + (" LPIPS (min, successes) |" if with_lpips else "")
         + " step ms (median) | step ms (p90) |" + (" route progress (%) |" if route else ""),
-        "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if with_lpips else "") + ("---|" if route else ""),
+        "|---|---|" + ("---|" if floor_sr is not None else "") + "---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        + ("---|" if with_lpips else "") + ("---|" if route else ""),
     ]
     for name, m in metrics.items():
         lpips = m.get("lpips")
+        versus = ""
+        if floor_sr is not None:
+            versus = "floor | " if name == floor else ("— | " if not floor_sr else f"{m['sr'] / floor_sr:.1f}× | ")
         lines.append(
-            f"| {name} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {m['final_distance_m']:.2f} | {m['closest_distance_m']:.2f} | "
+            f"| {name} | {100 * m['sr']:.1f} | {versus}{m['spl']:.3f} | {_percent(m.get('reach_rate'))} | {_percent(m.get('stop_rate'))} | "
+            f"{_percent(m.get('stop_precision'))} | {_percent(m.get('early_stop_rate'))} | {_percent(m.get('arrived_no_stop_rate'))} | "
+            f"{m['final_distance_m']:.2f} | {m['closest_distance_m']:.2f} | "
             f"{m['collisions_per_episode']:.2f} | {100 * m['contact_step_fraction']:.0f} | "
             f"{_percent(m.get('blocked_plan_fraction'))} | {m['ssim']:.3f} | "
             + (("— | " if lpips is None else f"{lpips:.3f} | ") if with_lpips else "")
@@ -232,5 +330,12 @@ __all__ = [
     "length_table",
     "markdown_table",
     "nav_metrics",
+    "REACH_M",
+    "STOP_M",
+    "STRATA",
+    "closest_m",
+    "shape_metrics",
+    "shape_table",
+    "stop_metrics",
     "sr_by_length",
 ]

@@ -140,16 +140,26 @@ def run_eval_policy(cfg: EvalPolicyConfig) -> dict:
 
 
 def label_quality(labels, dataset: NavDataset) -> dict:
-    """PE/OE of each label's final waypoint against the true goal pose (evaluation only)."""
+    """PE/OE of each label's final waypoint against the true goal pose (evaluation only); a
+    STOP label's final waypoint is where the robot stands. With STOP labels, also their
+    precision: the share whose true goal is within 1 m (the benchmark's STOP radius)."""
+    from lwmnav.arrival import STOP_RADIUS_M
+
     trajs = dataset.poses_for_evaluation(labels.meta.get("split", "train_b"))
-    pe, oe = [], []
+    pe, oe, stop_right = [], [], []
     for n in range(len(labels)):
         ti, t, g = (int(v) for v in labels.pairs[n])
         goal = goal_pose_in_robot_frame(trajs.by_name(labels.names[ti]), t, g)
-        e = _errors(labels.decoded(n)[-1], goal)
+        path = labels.decoded(n)
+        if not len(path):  # STOP
+            stop_right.append(float(np.hypot(goal[0], goal[1])) <= STOP_RADIUS_M)
+        e = _errors(path[-1] if len(path) else np.zeros(3), goal)
         pe.append(e[0])
         oe.append(e[1])
-    return {"pe": float(np.mean(pe)), "pe_median": float(np.median(pe)), "oe": float(np.mean(oe)), "pairs": len(labels)}
+    quality = {"pe": float(np.mean(pe)), "pe_median": float(np.median(pe)), "oe": float(np.mean(oe)), "pairs": len(labels)}
+    if stop_right:
+        quality.update(stop_labels=len(stop_right), stop_precision=float(np.mean(stop_right)))
+    return quality
 
 
 def true_pe_tracker(dataset_dir: str, horizon: int, count: int, split: str = "test"):

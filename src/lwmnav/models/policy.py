@@ -4,7 +4,9 @@ The observation/goal encoder is the world model's (:mod:`lwmnav.models.encoders`
 fusion stacks both images into one encoder, as the ``tiny-p`` world model does). A causal
 Transformer decoder generates increment tokens from ``[START]`` until ``[END]`` (at most H),
 cross-attending to the encoder's tokens. Waypoints decode by cumulative sum of the token
-centres, which the policy holds as a buffer so that a checkpoint is self-contained.
+centres, which the policy holds as a buffer so that a checkpoint is self-contained. With
+``stop_token`` an [END] may come first: the empty sequence is the policy's STOP, its own
+arrival decision, learnt from pseudo-labels where the world model placed the goal within 1 m.
 
 ``generate`` returns per-token log-probabilities under the distribution it sampled from;
 ``sequence_log_probs`` recomputes them by teacher forcing (GRPO's ratio and KL need both).
@@ -39,6 +41,7 @@ class PolicyConfig:
     heads: int = field(4, help="decoder attention heads (paper: 6)")
     ffn: int = field(512, help="decoder feed-forward width")
     dropout: float = field(0.0, help="dropout in the decoder")
+    stop_token: bool = field(False, help="[END] may come first: the empty sequence is STOP, the policy's arrival decision (labelled by the world model where it places the goal within 1 m)")
     context_frames: int = field(0, help="past frames stacked with the observation (NoMaD's context: 3 gives 4 images; needs early_fusion; 0: the current frame alone)")
     context_stride: int = field(2, help="keyframes between context frames (2 ≈ the 0.4 m one benchmark control step drives, whose views the navigator keeps)")
     context_init: Literal["zero", "mean"] = field("zero", help="the past frames' encoder weights at the start: zero (the encoder first ignores them) or mean (the observation's weights shared out over all its frames)")
@@ -64,7 +67,7 @@ class PolicyConfig:
 class Generation(NamedTuple):
     tokens: torch.Tensor  # [B, H+1] action tokens then [END], [PAD] after it (no [START])
     log_probs: torch.Tensor  # [B, H+1] log-probability of each generated token (0 at padding)
-    lengths: torch.Tensor  # [B] action tokens before [END] (≥ 1)
+    lengths: torch.Tensor  # [B] action tokens before [END] (≥ 1; 0 is STOP with ``stop_token``)
 
 
 class LWMPolicy(nn.Module):
@@ -128,11 +131,12 @@ class LWMPolicy(nn.Module):
         return self.head(self.norm(self.decoder(x, memory, tgt_mask=mask)))
 
     def _allowed(self, logits: torch.Tensor, position: int) -> torch.Tensor:
-        """No [START]/[PAD] ever; no [END] before the first action; only [END] after H actions."""
+        """No [START]/[PAD] ever; no [END] before the first action (unless it is the STOP
+        token, ``stop_token``); only [END] after H actions."""
         logits = logits.clone()
         logits[..., self.start] = float("-inf")
         logits[..., self.pad] = float("-inf")
-        if position == 0:
+        if position == 0 and not self.cfg.stop_token:
             logits[..., self.end] = float("-inf")
         if position == self.cfg.horizon:
             logits[..., : self.cfg.num_actions] = float("-inf")

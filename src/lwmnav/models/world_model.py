@@ -388,13 +388,34 @@ class WorldModel(nn.Module):
         return tokens
 
     @torch.no_grad()
-    def plan(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor, contact_weight: float | None = None) -> "Plan":
+    def plan(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor, contact_weight: float | None = None,
+             with_still: bool = False) -> "Plan":
         """Best (i*, j*) over candidates [M, H, 3] by :meth:`selection_scores`: the plan is
-        sequence i* truncated at j*."""
-        scores, risk = self._selection(obs, goal, candidates, contact_weight)
+        sequence i* truncated at j*.
+
+        ``with_still`` also scores standing still (the all-zero sequence, in the same pass)
+        and fills ``Plan.still_distance``: exp(−C̄), C̄ its compatibility averaged over the
+        steps. C is trained to −log(d + ε), so this reads as the distance to the goal from
+        where the robot stands: the signal of the planner's arrival decision.
+        """
+        if with_still:
+            candidates_still = torch.cat([candidates, torch.zeros_like(candidates[:1])])
+            scores, risk = self._selection(obs, goal, candidates_still, contact_weight)
+            compatibility = scores[-1] if risk is None else scores[-1] - risk[-1]
+            still = float(torch.exp(-compatibility.float().mean()))
+            scores, risk = scores[:-1], None if risk is None else risk[:-1]
+        else:
+            scores, risk = self._selection(obs, goal, candidates, contact_weight)
+            still = None
         flat = int(torch.argmax(scores))
         i, j = divmod(flat, scores.shape[1])
-        return Plan(candidates[i, : j + 1], candidates[i, j], scores, i, j, risk)
+        return Plan(candidates[i, : j + 1], candidates[i, j], scores, i, j, risk, still)
+
+    @torch.no_grad()
+    def still_distance(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """exp(−C̄) of standing still for a batch: obs, goal [B, 3, h, w] → [B] (see :meth:`plan`)."""
+        still = torch.zeros(1, self.cfg.horizon, 3, device=obs.device)
+        return torch.exp(-self.score(obs, goal, still)[:, 0].mean(dim=-1))
 
 
 class Plan(NamedTuple):
@@ -404,6 +425,7 @@ class Plan(NamedTuple):
     index: int
     step: int
     risk: torch.Tensor | None = None  # [M, H] the contact term inside scores (None: compatibility alone)
+    still_distance: float | None = None  # exp(−C̄) of standing still (``plan(with_still=True)``), else None
 
 
 # ---------------------------------------------------------------------------------------

@@ -36,7 +36,7 @@ from typing import Any, Literal, Mapping, Sequence
 import numpy as np
 
 from lwmnav.config import ConfigError, field, to_dict
-from lwmnav.eval.episode import EvalNavConfig, camera_image, eval_nav, nav_episodes, run_episode
+from lwmnav.eval.benchmark import EvalNavConfig, camera_image, eval_nav, nav_episodes, run_episode
 from lwmnav.eval.nav_metrics import (
     draw_episode,
     failure_taxonomy,
@@ -48,7 +48,8 @@ from lwmnav.eval.nav_metrics import (
     sight_table,
     sr_by_length,
 )
-from lwmnav.eval.navigators import PlannerNavigator, build_navigator, split_name
+from lwmnav.navigate.learned import PlannerNavigator
+from lwmnav.navigate.specs import build_navigator, split_name
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.runs import RunDir
 from lwmnav.sim.episodes import route_subgoals

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lwmnav.config import ConfigError, field
-from lwmnav.eval.navigators import Navigator
+from lwmnav.navigate.api import Answer, Navigator, as_answer
 from lwmnav.images import check_image
 from lwmnav.topomap.graph import RouteTree, TopoMap
 from lwmnav.topomap.localise import LocaliseConfig, Localiser
@@ -112,7 +112,7 @@ class TopologicalNavigator(Navigator):
             return GOAL, replanned
         return route[self.cfg.lookahead], replanned
 
-    def act(self, image: np.ndarray) -> np.ndarray:
+    def act(self, image: np.ndarray) -> Answer:
         if self.goal_node is None:
             raise RuntimeError("call reset(goal_image) before act(image)")
         estimate = self.localiser.step(check_image(image))
@@ -122,7 +122,12 @@ class TopologicalNavigator(Navigator):
             self._subgoal = subgoal
         self.history.append(TopoStep(estimate.node, estimate.residual_m, estimate.lost, estimate.global_search, estimate.searched,
                                      subgoal, float(self.tree.distance[estimate.node]), replanned))
-        return self.local.act(image)
+        answer = as_answer(self.local.act(image), type(self.local).__name__)
+        if answer.stop and subgoal != GOAL:
+            # the local navigator arrived at a subgoal, not the goal: hold still while the
+            # localiser moves on to the next node
+            return Answer(answer.waypoints, False, answer.goal_distance_m)
+        return answer
 
 
 __all__ = ["GOAL", "TopoNavConfig", "TopoStep", "TopologicalNavigator"]

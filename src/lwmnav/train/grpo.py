@@ -29,6 +29,7 @@ from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import FrameContext, ImageConfig, context_of
 from lwmnav.data.samples import UnlabeledPairs
+from lwmnav.arrival import ArrivalRule
 from lwmnav.models.policy import LWMPolicy
 from lwmnav.runs import RunDir
 from lwmnav.train.policy import load_policy
@@ -41,6 +42,7 @@ class GRPOConfig:
     temperature: float = field(1.0, help="τ: sampling temperature")
     clip_eps: float = field(0.2, help="ε: ratio clip range [1-ε, 1+ε]")
     kl_beta: float = field(0.01, help="β: weight of the KL to the initial policy (k3 estimator)")
+    stop_reward: float = field(1.0, help="a policy with a STOP token: a STOP is rewarded as standing still's compatibility plus this where the reward model's arrival rule places the goal within 1 m, minus it elsewhere")
 
     def __post_init__(self) -> None:
         if self.group_size < 2:
@@ -110,11 +112,23 @@ def _batch_seed(seed: int, index: torch.Tensor) -> int:
 class GRPOLoss:
     """The per-batch GRPO step as a loss function of the shared trainer."""
 
-    def __init__(self, reward_model: torch.nn.Module, reference: LWMPolicy, cfg: GRPOConfig, seed: int):
+    def __init__(self, reward_model: torch.nn.Module, reference: LWMPolicy, cfg: GRPOConfig, seed: int,
+                 stop_rule: ArrivalRule | None = None):
         self.reward_model = reward_model.eval().requires_grad_(False)
         self.reference = reference.eval().requires_grad_(False)
         self.cfg = cfg
         self.seed = seed
+        # the reward model's arrival rule, for a policy that can answer STOP
+        self.stop_rule = stop_rule
+
+    def stop_rewards(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """What a STOP earns for each pair [B]: standing still's compatibility C̄, plus
+        ``stop_reward`` where the reward model's arrival rule says the goal is within reach
+        (exp(−C̄) ≤ its threshold), minus it elsewhere."""
+        horizon = self.reward_model.cfg.horizon
+        still = self.reward_model.score(obs, goal, torch.zeros(1, horizon, 3, device=obs.device))[:, 0].mean(dim=-1)
+        arrived = torch.exp(-still) <= self.stop_rule.threshold
+        return still + torch.where(arrived, self.cfg.stop_reward, -self.cfg.stop_reward)
 
     def rewards(self, obs: torch.Tensor, goal: torch.Tensor, waypoints: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
         """The planner's selection score at each sequence's last step: compatibility, and with
@@ -147,6 +161,9 @@ class GRPOLoss:
             policy.train(was_training)
             decoded = policy.decode(gen.tokens[:, :-1])  # the last position can only be [END]
             rewards = self.rewards(frames, goal, decoded.waypoints.view(b, g, -1, 3), decoded.lengths.view(b, g))
+            if self.stop_rule is not None:
+                stops = decoded.lengths.view(b, g) == 0
+                rewards = torch.where(stops, self.stop_rewards(frames, goal)[:, None].expand(b, g), rewards)
             advantages = group_advantages(rewards).flatten()
             ref_logits = self.reference(obs_g, goal_g, self.reference.teacher_inputs(gen.tokens))
             ref_lp, _ = self.reference.token_log_probs(ref_logits, gen.tokens, self.cfg.temperature)
@@ -165,6 +182,7 @@ class GRPOLoss:
             "clip_fraction": float(clipped),
             "entropy": float((entropy.detach() * mask).sum() / mask.sum()),
             "steps": float(decoded.lengths.float().mean()),
+            "stops": float((decoded.lengths == 0).float().mean()),
         }
 
 
@@ -197,7 +215,15 @@ def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, flo
     check_run_dir(run.train, run)  # before the run folder gets the policy config
     out.mkdir(parents=True, exist_ok=True)
     save_config(policy.cfg, RunDir(out).model_config_file("policy"))
-    loss = GRPOLoss(reward_model, reference, run.grpo, run.train.seed)
+    stop_rule = None
+    if policy.cfg.stop_token:
+        from lwmnav.arrival import ArrivalError, read_rule
+
+        stop_rule = read_rule(run.reward_model, "still_compatibility") if hasattr(reward_model, "still_distance") else None
+        if stop_rule is None:
+            raise ArrivalError(f"the policy answers STOP (model.stop_token), and its reward needs the reward model's arrival rule; "
+                               f"{run.reward_model} has no LWM arrival.json (`lwmnav calibrate arrival --run {run.reward_model} --dataset DATA`)")
+    loss = GRPOLoss(reward_model, reference, run.grpo, run.train.seed, stop_rule)
     summary = train(run.train, policy, pairs, loss, run_config=run, progress_desc="train grpo", evaluate=evaluate)
     summary["train_samples"] = len(pairs)
     return summary

@@ -70,6 +70,10 @@ def train_policy(run: PolicyTrainRun) -> dict:
         run.model.horizon = horizon
     if run.model.num_actions != len(labels.centres):
         raise ConfigError(f"`model.num_actions` ({run.model.num_actions}) ≠ the labels' vocabulary ({len(labels.centres)} tokens)")
+    stops = int((labels.tokens[:, 1] == run.model.num_actions + 1).sum())
+    if stops and not run.model.stop_token:
+        raise ConfigError(f"{run.data.labels}: {stops} STOP labels (made with `label --stop true`), but `model.stop_token` is false: "
+                          "the policy could never answer STOP. Set --model.stop-token true or label without --stop")
     size = run.model.encoder.image_size
     samples = LabelSamples(
         labels, NavDataset(run.data.dataset), ImageConfig(size=(size, size)), mirror=run.data.mirror, seed=run.train.seed,

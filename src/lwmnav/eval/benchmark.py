@@ -1,27 +1,37 @@
-"""The closed-loop navigation benchmark in the embedded simulator (SPEC §7): its config, the
-episodes, the controller that drives the robot towards a navigator's waypoints, the episode
-runner, and ``lwmnav eval nav`` (``nav.json``, ``nav.md``, maps; rescoring a saved run).
+"""The closed-loop navigation benchmark in the embedded simulator (``docs/design.md``, "The
+benchmark's rules"): its config, the episodes, the controller that drives the robot towards a
+navigator's waypoints, the episode runner, and ``lwmnav eval nav`` (``nav.json``, ``nav.md``,
+maps; rescoring a saved run).
 
 The benchmark
 -------------
 Episodes come from :func:`lwmnav.sim.sample_episodes` in held-out worlds (episode ``k`` is
 episode ``k // worlds`` of world ``k % worlds``), so every navigator gets the same episodes
-and the same seed gives the same episodes. At each control step the current view is rendered,
-the navigator answers with waypoints, and the robot drives towards the first
-``execute_waypoints`` of them, one after the other, with a proportional heading controller
-(speed and turn-rate limits, turning in place when the target is far off its heading) in
-ticks of ``dt_s`` through :meth:`lwmnav.sim.Robot.step`, so walls and landmarks stop it and
-every contact is counted. A control step ends when the last executed waypoint is reached or
-after ``max_step_time_s``. On contact the robot slides along the obstacle (Habitat's default,
-``slide_on_contact``) and the step goes on; without sliding it stops on contact, as on a
-bumper, and the step ends there. After every control step the navigator hears the robot's
-bumper (:meth:`Navigator.sense_contact`: the touching sector of three over the front half, or
-None); navigators that see only images ignore it. Before every answer it also hears the
-robot's wheel odometry (:meth:`Navigator.sense_odometry`, :class:`WheelOdometry`: the pose
-since the start, with ``odometry_noise``), which a planner with a goal memory reads. Waypoint
-yaw is not tracked. The episode ends with
-success as soon as the robot is within ``success_radius_m`` of the goal position (checked
-every tick), or after ``max_steps`` control steps.
+and the same seed gives the same episodes. Their shortest paths span the strata easy
+1.5–3 m, medium 3–5 m and hard 5–10 m. At each control step the current view is rendered,
+the navigator answers (:class:`lwmnav.navigate.api.Answer`), and unless it says STOP the
+robot drives towards the first ``execute_waypoints`` of its waypoints, one after the other,
+with a proportional heading controller (speed and turn-rate limits, turning in place when
+the target is far off its heading) in ticks of ``dt_s`` through :meth:`lwmnav.sim.Robot.step`,
+so walls and landmarks stop it and every contact is counted. A control step ends when the
+last executed waypoint is reached or after ``max_step_time_s``. By default a motion into an
+obstacle ends at the contact and the control step ends there, as on a bumper; with
+``slide_on_contact`` the robot slides along it (Habitat's ``allow_sliding``, which lets a
+robot wander along walls into goals) and the step goes on. After every control step the
+navigator hears the robot's bumper (:meth:`Navigator.sense_contact`: the touching sector of
+three over the front half, or None); navigators that see only images ignore it. Before every
+answer it also hears the robot's wheel odometry (:meth:`Navigator.sense_odometry`,
+:class:`WheelOdometry`: the pose since the start, with ``odometry_noise``). Waypoint yaw is
+not tracked.
+
+Success (``success_rule``): by default the episode ends at the navigator's first STOP, and
+succeeds when the robot then stands within ``stop_radius_m`` (1 m) of the goal position, as
+in Habitat's ImageNav; otherwise it ends after ``max_steps`` control steps, a failure. The
+rule ``reach`` is the paper's: success as soon as the robot is within ``success_radius_m``
+(0.5 m) of the goal (checked every tick), so that runs compare with earlier results; a STOP
+then ends the episode as a failure. Under either rule every record keeps whether the robot
+stopped, the nearest it came at any tick (the reach rate), and whether the episode is
+NRNS-straight (:func:`is_straight`).
 
 Route mode (``subgoal_spacing_m`` > 0) gives the navigator the images of subgoals every
 ``subgoal_spacing_m`` along the shortest path, one at a time, as ViNT and NoMaD deploy with a
@@ -31,7 +41,7 @@ once the robot is within ``subgoal_radius_m`` of the current subgoal the control
 pose (known progress along the route, where ViNT localises with its distance head), the
 same for every navigator; success is still judged on the goal alone.
 
-The navigators are in :mod:`lwmnav.eval.navigators`, the metrics, tables and maps in
+The navigators are in :mod:`lwmnav.navigate`, the metrics, tables and maps in
 :mod:`lwmnav.eval.nav_metrics`, LPIPS in :mod:`lwmnav.eval.lpips_metric`.
 
 Over 600 lines because the benchmark's protocol is one piece: its config (some 40 documented
@@ -61,12 +71,15 @@ from lwmnav.eval.nav_metrics import (
     length_table,
     markdown_table,
     nav_metrics,
+    shape_metrics,
+    shape_table,
     sight_metrics,
     sight_table,
     sr_by_length,
 )
 from lwmnav.eval.lpips_metric import LpipsMetric
-from lwmnav.eval.navigators import Navigator, build_navigator
+from lwmnav.navigate.api import Navigator, as_answer
+from lwmnav.navigate.specs import build_navigator
 from lwmnav.eval.wm_metrics import Precision, check_precision
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.sim.episodes import Episode, EpisodeConfig, arc_length, points_along, sample_episodes
@@ -116,15 +129,22 @@ class NavConfig:
         speed_gain: v ≤ gain · distance to the last executed waypoint (slows down onto it).
         turn_in_place_deg: heading error above which the robot stops and turns in place.
         waypoint_tolerance_m: a waypoint counts as reached within this distance.
-        success_radius_m: success within this distance of the goal position.
+        success_rule: "stop" (default): the episode ends at the navigator's first STOP and
+            succeeds when the robot then stands within ``stop_radius_m`` of the goal
+            (Habitat's ImageNav); "reach": it succeeds as soon as the robot is within
+            ``success_radius_m`` (the paper's rule, comparable with earlier results).
+        stop_radius_m: the STOP radius of the stop rule.
+        success_radius_m: the reach rule's radius, and the reach rate's under either rule.
         subgoal_spacing_m: route mode: a subgoal image every this many metres along the
             shortest path, handed over one at a time (0: the goal image only).
         subgoal_radius_m: route mode: the next subgoal's image is given once the robot is
             within this distance of the current subgoal.
         slide_on_contact: on contact, slide along the obstacle and drive on (Habitat's
-            ``allow_sliding``); false: stop on contact and end the control step.
-        length_edges_m: inner edges of the shortest-path-length bins SR is also broken down
-            by (the outer edges are ``min_m`` and ``max_m``).
+            ``allow_sliding``, the old robot); false (default): the motion ends at the
+            contact, the bumper reports it, and the control step ends.
+        length_edges_m: inner edges of the shortest-path strata SR is also broken down by
+            (the outer edges are ``min_m`` and ``max_m``): easy, medium, hard.
+        floor: the row that is the vision-free floor; the tables give SR against it.
         maps: top-down PNGs of the first episodes, every navigator's path drawn.
         lpips_backbone: a torchvision AlexNet state dict (``features.*``); given, every episode
             records the smallest LPIPS of any view to the goal image, and each navigator the mean
@@ -138,8 +158,8 @@ class NavConfig:
     worlds: int = field(10, help="number of worlds the episodes are spread over")
     first_world: int = field(0, help="index of the first world within its seed range")
     held_out: bool = field(True, help="use held-out world seeds (>= 1000000); false: training worlds")
-    min_m: float = field(2.0, help="shortest allowed start-goal shortest-path distance (m)")
-    max_m: float = field(8.0, help="longest allowed start-goal shortest-path distance (m)")
+    min_m: float = field(1.5, help="shortest allowed start-goal shortest-path distance (m)")
+    max_m: float = field(10.0, help="longest allowed start-goal shortest-path distance (m)")
     goal_heading: Literal["arrival", "random"] = field("arrival", help="goal yaw: arrival (along the path's last step) or random")
     start_heading: Literal["departure", "random"] = field("departure", help="start yaw: departure (towards the path 1 m ahead) or random")
     seed: int = field(0, help="seed of the episode draw (same seed, same episodes)")
@@ -149,7 +169,7 @@ class NavConfig:
     camera_height_m: float = field(0.5, help="camera height (m), as in the training dataset")
     fov_deg: float = field(90.0, help="vertical field of view (deg), as in the training dataset")
     jpeg_quality: int = field(95, help="JPEG quality the views go through, as the dataset's keyframes (0: raw)")
-    max_steps: int = field(100, help="control steps (act calls) per episode")
+    max_steps: int = field(80, help="control steps (act calls) per episode: 80 steps of the nominal 0.4 m are 32 m, over 3x the hardest stratum's 10 m")
     execute_waypoints: int = field(2, help="waypoints of each answer the robot drives through")
     dt_s: float = field(0.1, help="controller tick (s)")
     max_step_time_s: float = field(2.0, help="longest (s) a control step drives before the navigator is asked again")
@@ -159,13 +179,16 @@ class NavConfig:
     speed_gain: float = field(1.5, help="speed per metre to the last executed waypoint (1/s)")
     turn_in_place_deg: float = field(60.0, help="heading error (deg) above which the robot turns in place")
     waypoint_tolerance_m: float = field(0.1, help="a waypoint counts as reached within this distance (m)")
-    success_radius_m: float = field(0.5, help="success within this distance (m) of the goal position")
+    success_rule: Literal["stop", "reach"] = field("stop", help="stop: success is STOP within stop_radius_m (Habitat's ImageNav); reach: within success_radius_m at any moment (the paper's rule)")
+    stop_radius_m: float = field(1.0, help="stop rule: a STOP within this distance (m) of the goal succeeds")
+    success_radius_m: float = field(0.5, help="reach rule (and the reach rate): within this distance (m) of the goal at any moment")
     subgoal_spacing_m: float = field(0.0, help="route mode: a subgoal image every this many metres along the shortest path (0: goal image only)")
     subgoal_radius_m: float = field(0.5, help="route mode: the next subgoal is given within this distance (m) of the current one")
     odometry_noise: float = field(0.05, help="wheel odometry's error, passed to navigators that remember (`memory:`): each control step's translation and rotation get Gaussian noise of this share of the step's translation, the rotation also of its turn (0: exact)")
-    slide_on_contact: bool = field(True, help="on contact slide along the obstacle and drive on (Habitat's allow_sliding); false: stop")
-    length_edges_m: list[float] = field(default_factory=lambda: [3.0, 4.0, 6.0],
-                                        help="inner edges (m) of the shortest-path-length bins SR is broken down by")
+    slide_on_contact: bool = field(False, help="on contact slide along the obstacle and drive on (Habitat's allow_sliding, the old robot); false: the motion ends at the contact")
+    length_edges_m: list[float] = field(default_factory=lambda: [3.0, 5.0],
+                                        help="inner edges (m) of the shortest-path strata SR is broken down by (3, 5: easy 1.5-3, medium 3-5, hard 5-10 m)")
+    floor: str = field("", help="the navigator row that is the vision-free floor (e.g. the blind robot); tables give every SR against it")
     maps: int = field(4, help="top-down PNGs of the first episodes with every navigator's path")
     lpips_backbone: str = field("", help="torchvision AlexNet state dict (features.*) for LPIPS to the goal image (empty: no LPIPS)")
     out: str = field("runs/eval-nav", help="output folder (nav.json, nav.md, maps/)")
@@ -195,8 +218,10 @@ class NavConfig:
             raise ConfigError(f"`dt_s` must be in (0, 0.5]. Got {self.dt_s}")
         if self.max_step_time_s < self.dt_s:
             raise ConfigError(f"`max_step_time_s` must be ≥ `dt_s` ({self.dt_s}). Got {self.max_step_time_s}")
+        if self.success_rule not in ("stop", "reach"):
+            raise ConfigError(f"`success_rule` must be stop or reach. Got {self.success_rule!r}")
         for name in ("max_speed_mps", "max_turn_rate", "heading_gain", "speed_gain", "waypoint_tolerance_m", "success_radius_m",
-                     "subgoal_radius_m"):
+                     "stop_radius_m", "subgoal_radius_m"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
         if not 0 <= self.odometry_noise <= 1:
@@ -230,7 +255,7 @@ class EvalNavConfig(NavConfig):
     """`lwmnav eval nav`: the navigators (specs, see :func:`build_navigator`) and the benchmark."""
 
     navigators: list[str] = field(default_factory=lambda: ["oracle", "still"],
-                                  help="navigator specs: oracle, still, ahead, planner:RUN[:contact_weight=λ], policy:RUN, bc:RUN, nomad:RUN, onnx:FILE.onnx[:threads=N], reflex:SPEC, memory:planner:RUN (NAME=SPEC names one)")
+                                  help="navigator specs: oracle, still, ahead[:stop_m=D|median], planner:RUN[:contact_weight=λ], policy:RUN, bc:RUN, nomad:RUN, onnx:FILE.onnx[:threads=N], reflex:SPEC, memory:planner:RUN, search:SPEC, blindfold:SPEC (NAME=SPEC names one)")
     device: str = field("cpu", help="torch device of the learned navigators")
     precision: Precision = field("float32", help="inference precision of LWM planners: float32 or bfloat16 (faster on CPUs with AMX)")
 
@@ -308,6 +333,10 @@ class EpisodeRecord:
     goal_in_sight: bool | None = None  # no wall or landmark on the line from start to goal (None: older records)
     ended_in_contact: bool | None = None  # the last control step ended against an obstacle
     lpips_min: float | None = None  # smallest LPIPS of any view to the goal image (None: no backbone given)
+    stopped: bool | None = None  # the navigator said STOP (None: records older than STOP)
+    closest_m: float | None = None  # nearest the robot came to the goal at any controller tick
+    straight: bool | None = None  # NRNS's straight episode: geodesic/Euclidean < 1.2, goal view within 45° of the start heading
+    success_rule: str = "reach"  # the rule `success` was judged by (records older than the rule: reach)
     act_ms: list[float] = dataclasses.field(default_factory=list, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -320,24 +349,26 @@ class _Drive(NamedTuple):
     travelled_m: float
     contacts: int  # ticks that collided after one that did not
     in_contact: bool  # the last tick collided
-    reached_goal: bool
+    reached_goal: bool  # reach rule: within success_radius_m (the episode ends)
     reached_subgoal: bool = False
+    closest_m: float = math.inf  # nearest the robot came to the goal during the step
 
 
 def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarray, in_contact: bool,
            subgoal_xy: np.ndarray | None = None) -> _Drive:
     """One control step: drive towards ``targets`` [n, 2] (world frame) one after the other.
 
-    It ends when the last target is reached, after ``max_step_time_s``, when the robot is
-    within ``success_radius_m`` of the goal or within ``subgoal_radius_m`` of ``subgoal_xy``
-    (route mode), or on a collision when the robot stops on contact (``slide_on_contact`` false).
-    ``in_contact`` says whether the previous step ended against an obstacle (pushing on
-    against it is not a new contact).
+    It ends when the last target is reached, after ``max_step_time_s``, under the reach rule
+    when the robot is within ``success_radius_m`` of the goal, within ``subgoal_radius_m`` of
+    ``subgoal_xy`` (route mode), or on a collision when the robot stops on contact
+    (``slide_on_contact`` false). ``in_contact`` says whether the previous step ended against
+    an obstacle (pushing on against it is not a new contact).
     """
     ticks = int(math.ceil(cfg.max_step_time_s / cfg.dt_s - 1e-9))
     turn_threshold = math.radians(cfg.turn_in_place_deg)
+    ends_on_reach = cfg.success_rule == "reach"
     k = 0
-    travelled, contacts = 0.0, 0
+    travelled, contacts, closest = 0.0, 0, math.inf
     for _ in range(ticks):
         while k < len(targets) and math.hypot(targets[k, 0] - robot.x, targets[k, 1] - robot.y) < cfg.waypoint_tolerance_m:
             k += 1
@@ -357,13 +388,15 @@ def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarra
         if result.collided and not in_contact:
             contacts += 1
         in_contact = result.collided
-        if math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y) <= cfg.success_radius_m:
-            return _Drive(travelled, contacts, in_contact, True)
+        distance = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y)
+        closest = min(closest, distance)
+        if ends_on_reach and distance <= cfg.success_radius_m:
+            return _Drive(travelled, contacts, in_contact, True, False, closest)
         if subgoal_xy is not None and math.hypot(subgoal_xy[0] - robot.x, subgoal_xy[1] - robot.y) <= cfg.subgoal_radius_m:
-            return _Drive(travelled, contacts, in_contact, False, True)
+            return _Drive(travelled, contacts, in_contact, False, True, closest)
         if in_contact and not cfg.slide_on_contact:
             break
-    return _Drive(travelled, contacts, in_contact, False)
+    return _Drive(travelled, contacts, in_contact, False, False, closest)
 
 
 #: the simulated bumper's sectors over the robot's front half (left, centre, right, as on an
@@ -372,6 +405,10 @@ BUMPER_SECTORS = 3
 
 #: the odometry noise's random stream, beside the episode's (seed, world seed, index)
 ODOMETRY_STREAM = 0x0D0
+
+#: NRNS's straight episodes: shortest/Euclidean below this ratio, goal view within this angle of the start heading
+STRAIGHT_RATIO = 1.2
+STRAIGHT_DEG = 45.0
 
 #: how much of each answer :func:`plan_blocked` checks: what the robot drives in a step or two
 PLAN_CHECK_M = 1.0
@@ -427,6 +464,16 @@ def _ssim(a: np.ndarray, b: np.ndarray) -> float:
     return float(structural_similarity(a, b, channel_axis=2, data_range=255))
 
 
+def is_straight(world: World, episode: Episode) -> bool:
+    """NRNS's straight episode: shortest path / Euclidean distance < ``STRAIGHT_RATIO`` and the
+    goal view's heading within ``STRAIGHT_DEG`` of the start heading (a blind robot solves
+    these; only vision solves the curved ones)."""
+    euclid = float(np.linalg.norm(np.asarray(episode.goal[:2], dtype=np.float64) - np.asarray(episode.start[:2], dtype=np.float64)))
+    ratio = float(episode.shortest_path_m) / euclid if euclid > 0 else math.inf
+    turn = abs(wrap_angle(float(episode.goal[2]) - float(episode.start[2])))
+    return bool(ratio < STRAIGHT_RATIO and math.degrees(turn) <= STRAIGHT_DEG)
+
+
 def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavConfig, renderer: Renderer | None = None,
                 name: str = "", position: int = 0, lpips: LpipsMetric | None = None) -> EpisodeRecord:
     """One closed-loop episode of ``navigator`` (see the module docstring for the rules);
@@ -450,42 +497,45 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
     sense_odometry = getattr(navigator, "sense_odometry", None)
     odometry = WheelOdometry(robot.pose, cfg.odometry_noise, np.random.default_rng(
         np.random.SeedSequence([cfg.seed, int(episode.world_seed), int(episode.index), ODOMETRY_STREAM])))
+    who = name or type(navigator).__name__
 
     path = [list(robot.pose)]
     act_ms: list[float] = []
     travelled, contacts, collision_steps, in_contact = 0.0, 0, 0, False
     plans_checked = plans_blocked = 0
-    success = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y) <= cfg.success_radius_m
+    closest = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y)
+    reached = cfg.success_rule == "reach" and closest <= cfg.success_radius_m  # the reach rule ends the episode at once
+    stopped = False
     view = camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
     views = [view] if lpips is not None else None
     steps = 0
-    while not success and steps < cfg.max_steps:
+    while not reached and steps < cfg.max_steps:
         if sense_odometry is not None:
             sense_odometry(odometry.pose)
         t0 = time.perf_counter()
-        waypoints = navigator.act(view)
+        answer = as_answer(navigator.act(view), f"navigator {who}")
         act_ms.append(1000 * (time.perf_counter() - t0))
-        waypoints = np.asarray(waypoints, dtype=np.float64)
-        if waypoints.ndim != 2 or waypoints.shape[1] != 3 or not np.isfinite(waypoints).all():
-            raise ValueError(f"navigator {name or type(navigator).__name__} returned waypoints of shape "
-                             f"{list(waypoints.shape)}; expected finite [K, 3]")
         steps += 1
+        if answer.stop:
+            stopped = True
+            break
+        waypoints = answer.waypoints
         if not in_contact:  # pinned against a wall, every answer would touch it
             plans_checked += 1
             plans_blocked += plan_blocked(world, robot.pose, waypoints, cfg.robot_radius_m)
         executed = waypoints[: cfg.execute_waypoints]
-        if len(executed):
-            targets = to_world_frame(np.array(robot.pose[:2]), robot.yaw, executed)[:, :2]
-            subgoal_xy = route_xy[current] if current < len(route_xy) else None
-            drive = _drive(robot, targets, cfg, goal_xy, in_contact, subgoal_xy)
-            travelled += drive.travelled_m
-            contacts += drive.contacts
-            collision_steps += int(drive.in_contact)
-            in_contact, success = drive.in_contact, drive.reached_goal
-            if drive.reached_subgoal and not success:
-                current += 1
-                getattr(navigator, "next_goal", navigator.reset)(route_images[current])
-        if not success:
+        targets = to_world_frame(np.array(robot.pose[:2]), robot.yaw, executed)[:, :2]
+        subgoal_xy = route_xy[current] if current < len(route_xy) else None
+        drive = _drive(robot, targets, cfg, goal_xy, in_contact, subgoal_xy)
+        travelled += drive.travelled_m
+        contacts += drive.contacts
+        collision_steps += int(drive.in_contact)
+        closest = min(closest, drive.closest_m)
+        in_contact, reached = drive.in_contact, drive.reached_goal
+        if drive.reached_subgoal and not reached:
+            current += 1
+            getattr(navigator, "next_goal", navigator.reset)(route_images[current])
+        if not reached:
             navigator.sense_contact(robot.bumper(BUMPER_SECTORS))
         path.append(list(robot.pose))
         odometry.update(robot.pose)
@@ -493,10 +543,11 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         if views is not None:
             views.append(view)
     final = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y)
+    success = reached if cfg.success_rule == "reach" else stopped and final <= cfg.stop_radius_m
     shortest = float(episode.shortest_path_m)
     spl = float(success) * shortest / max(shortest, travelled) if shortest > 0 else float(success)
     return EpisodeRecord(
-        navigator=name or type(navigator).__name__,
+        navigator=who,
         episode=position,
         world_seed=int(episode.world_seed),
         index=int(episode.index),
@@ -522,6 +573,10 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         goal_in_sight=world.line_of_sight(episode.start, episode.goal),
         ended_in_contact=bool(in_contact),
         lpips_min=lpips.min_distance(views, goal_image) if lpips is not None else None,
+        stopped=stopped,
+        closest_m=float(closest),
+        straight=is_straight(world, episode),
+        success_rule=cfg.success_rule,
         act_ms=act_ms,
     )
 
@@ -537,9 +592,15 @@ def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) ->
         f"shortest path {cfg.min_m:g}–{cfg.max_m:g} m, start heading {cfg.start_heading}, goal heading {cfg.goal_heading}, seed {cfg.seed}; "
         + (f"route mode: subgoal images every {cfg.subgoal_spacing_m:g} m along the shortest path, the next one given "
            f"within {cfg.subgoal_radius_m:g} m of the current one; " if cfg.subgoal_spacing_m > 0 else "")
-        + f"success within {cfg.success_radius_m:g} m in ≤ {cfg.max_steps} control steps, "
-        f"{cfg.execute_waypoints} waypoint(s) executed per step, views {cfg.image_size}×{cfg.image_size} px.",
-        "SPL = success × shortest / max(shortest, path taken); closest dist. is the nearest the robot came to the goal "
+        + (f"success: STOP within {cfg.stop_radius_m:g} m of the goal in ≤ {cfg.max_steps} control steps (the episode ends at "
+           f"the first STOP); reach: within {cfg.success_radius_m:g} m at any moment; "
+           if cfg.success_rule == "stop" else
+           f"success (reach rule): within {cfg.success_radius_m:g} m of the goal at any moment in ≤ {cfg.max_steps} control steps; ")
+        + ("the robot slides along obstacles; " if cfg.slide_on_contact else "no sliding: a motion into an obstacle ends at the contact; ")
+        + f"{cfg.execute_waypoints} waypoint(s) executed per step, views {cfg.image_size}×{cfg.image_size} px.",
+        "SPL = success × shortest / max(shortest, path taken) (Habitat's); STOP precision is the share of STOPs within "
+        f"{cfg.stop_radius_m:g} m; early STOPs stopped farther; arrived, no STOP timed out after being within {cfg.stop_radius_m:g} m; "
+        "closest dist. is the nearest the robot came to the goal "
         "(at the end of a control step); collisions are contacts with walls or landmarks; steps in contact are the "
         f"control steps that ended against one; plans into obstacles: answers, given clear of obstacles, whose first "
         f"{PLAN_CHECK_M:g} m would touch one; SSIM compares the last view with the goal image; "
@@ -578,7 +639,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
                 bar.update(1)
     bar.close()
     done = {name: [r for r in recs if r is not None] for name, recs in records.items()}
-    metrics = {name: nav_metrics(recs) for name, recs in done.items()}
+    metrics = {name: nav_metrics(recs, cfg.success_radius_m, cfg.stop_radius_m) for name, recs in done.items()}
 
     maps = []
     for k in range(min(cfg.maps, len(episodes))):
@@ -589,6 +650,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
         "metrics": metrics,
         "sr_by_length": {name: sr_by_length(recs, length_bins(cfg)) for name, recs in done.items()},
         "by_sight": {name: sight_metrics(recs) for name, recs in done.items()},
+        "by_shape": {name: shape_metrics(recs) for name, recs in done.items()},
         "failures": {name: failure_taxonomy(recs) for name, recs in done.items()},
         "episodes": [
             {"episode": k, "world_seed": ep.world_seed, "index": ep.index, "start": ep.start.tolist(), "goal": ep.goal.tolist(),
@@ -606,17 +668,28 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
 
 def _write_nav_markdown(cfg: NavConfig, result: Mapping[str, Any], path: Path) -> str:
     """nav.md from what nav.json holds; returns the main table."""
-    table = markdown_table(result["metrics"], route=cfg.subgoal_spacing_m > 0)
+    table = markdown_table(result["metrics"], route=cfg.subgoal_spacing_m > 0, floor=cfg.floor)
     seeds = sorted({e["world_seed"] for e in result["episodes"]})
-    diagnosis = ""
-    if "by_sight" in result:
-        diagnosis = ("Goal in line of sight at the start, occluded, and all episodes:\n\n" + sight_table(result["by_sight"]) + "\n\n"
-                     + "Failed episodes by class:\n\n" + failure_table(result["failures"]) + "\n\n" + FAILURE_NOTE + "\n\n")
-    atomic_write_text(path, "# Closed-loop navigation\n\n" + table + "\n\n"
-                      + "SR (%) by shortest-path length:\n\n" + length_table(result["sr_by_length"]) + "\n\n"
-                      + diagnosis
+    atomic_write_text(path, "# Closed-loop navigation\n\n" + "\n".join(nav_tables(cfg, result, table)) + "\n"
                       + "\n".join(_summary_lines(cfg, seeds, result["maps"])) + "\n")
     return table
+
+
+def nav_tables(cfg: NavConfig, result: Mapping[str, Any], table: str) -> list[str]:
+    """The strata, straight/curved, sight and failure tables of a nav.json (each where the
+    file has it), after the main ``table``: nav.md's body, and the demo report's."""
+    floor = cfg.floor if cfg.floor in result["metrics"] else ""
+    lines = [table, ""]
+    if "sr_by_length" in result:
+        lines += ["SR (%) by shortest-path stratum" + (f" (against the floor, {floor})" if floor else "") + ":", "",
+                  length_table(result["sr_by_length"], floor), ""]
+    if "by_shape" in result:
+        lines += ["SR on NRNS's straight episodes (shortest path / Euclidean < 1.2, goal view within 45° of the start heading: a "
+                  "blind robot solves these) and curved ones (only vision does):", "", shape_table(result["by_shape"], floor), ""]
+    if "by_sight" in result:
+        lines += ["Goal in line of sight at the start, occluded, and all episodes:", "", sight_table(result["by_sight"]), "",
+                  "Failed episodes by class:", "", failure_table(result["failures"]), "", FAILURE_NOTE, ""]
+    return lines
 
 
 def rescore_nav(path: str | Path) -> dict[str, Any]:
@@ -653,9 +726,10 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
         # Step times are not in the records, and a topomap run's geodesic progress needs the
         # world's geodesics: both are carried over as they were.
         kept = ("step_ms_median", "step_ms_p90", "geodesic_progress")
-        result["metrics"][name] = {**nav_metrics(recs), **{k: old[k] for k in kept if k in old}}
+        result["metrics"][name] = {**nav_metrics(recs, cfg.success_radius_m, cfg.stop_radius_m), **{k: old[k] for k in kept if k in old}}
     result["sr_by_length"] = {name: sr_by_length(recs, length_bins(cfg)) for name, recs in records.items()}
     result["by_sight"] = {name: sight_metrics(recs) for name, recs in records.items()}
+    result["by_shape"] = {name: shape_metrics(recs) for name, recs in records.items()}
     result["failures"] = {name: failure_taxonomy(recs) for name, recs in records.items()}
     result["records"] = [r.to_json() for recs in records.values() for r in recs]
     atomic_write_json(path, result)
@@ -668,8 +742,13 @@ def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
     """`lwmnav eval nav`: build the navigators from their specs and run the benchmark (the
     command's topomap mode is :func:`lwmnav.topomap.evaluate.eval_nav_modes`)."""
     navigators: dict[str, Navigator] = {}
+    median_m = None
+    if any("stop_m=median" in spec for spec in cfg.navigators):  # the blind floor's stop rule: the median episode's shortest path
+        median_m = float(np.median([ep.shortest_path_m for _, ep in nav_episodes(cfg, render_goals=False)]))
     for spec in cfg.navigators:
-        name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision)
+        if median_m is not None:
+            spec = spec.replace("stop_m=median", f"stop_m={median_m:.3f}")
+        name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision, fov_deg=cfg.fov_deg)
         if name in navigators:
             raise ConfigError(f"`navigators` must have distinct names; {name!r} appears twice (name one with NAME=SPEC)")
         navigators[name] = nav

@@ -15,24 +15,25 @@ for the same view, which it still computes, so its own state stays current). The
 controller turns in place towards it and drives off along the obstacle. Every other step is
 the navigator's own.
 
-It needs numpy alone, so that a robot runs it around :class:`lwmnav.deploy.runtime.OnnxNavigator`
-as the benchmark runs it around any :class:`lwmnav.eval.navigators.Navigator`::
+A STOP of the navigator is passed on as it is: arrival beats an escape.
+
+It needs numpy alone, so that a robot runs it around :class:`lwmnav.navigate.onnx.OnnxNavigator`
+as the benchmark runs it around any :class:`lwmnav.navigate.api.Navigator`::
 
     nav = BumperReflex(OnnxNavigator("lwm.onnx"))
     nav.reset(goal_image)
-    while not arrived:
-        follow(nav.act(camera())[:2])
+    while not (answer := nav.act(camera())).stop:
+        follow(answer.waypoints[:2])
         nav.sense_contact(bumper())      # the touching sector's bearing (rad, left positive) or None
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Protocol
-
 import numpy as np
 
 from lwmnav.actions import wrap_heading
+from lwmnav.navigate.api import Answer, Navigator, Wrapper
 
 
 #: the default escape: this far off the touching sector's bearing, this far along it
@@ -50,14 +51,6 @@ def intended_heading(waypoints: np.ndarray, reach_m: float = 0.3) -> float:
     return math.atan2(y, x) if (x or y) else 0.0
 
 
-class Answers(Protocol):
-    """What the reflex wraps: anything that takes a goal image and answers views with waypoints."""
-
-    def reset(self, goal_image: np.ndarray) -> None: ...
-
-    def act(self, image: np.ndarray) -> np.ndarray: ...
-
-
 def escape_heading(bumper: float, intended: float, escape_deg: float) -> float:
     """Of the two headings ``escape_deg`` either side of the touching bearing, the one nearer
     the intended heading (rad, robot frame)."""
@@ -66,54 +59,44 @@ def escape_heading(bumper: float, intended: float, escape_deg: float) -> float:
     return min(options, key=lambda a: abs(wrap_heading(a - intended)))
 
 
-class BumperReflex:
+class BumperReflex(Wrapper):
     """``navigator`` with a bumper reflex (module docstring). ``escapes`` counts the escape
-    answers since the last :meth:`reset`. It is a navigator of the benchmark's protocol
-    (:class:`lwmnav.eval.navigators.Navigator`): it forwards :meth:`bind`, the bumper and the odometry to
-    the navigator where that has them, and is privileged where the navigator is."""
+    answers since the last :meth:`reset`. It forwards :meth:`bind`, the bumper and the
+    odometry to the navigator where that has them, and is privileged where the navigator is."""
 
-    def __init__(self, navigator: Answers, escape_deg: float = ESCAPE_DEG, escape_m: float = ESCAPE_M):
+    def __init__(self, navigator: Navigator, escape_deg: float = ESCAPE_DEG, escape_m: float = ESCAPE_M):
         if not 90.0 <= escape_deg <= 180.0:
             raise ValueError(f"escape_deg must be in [90, 180] (away from the obstacle). Got {escape_deg}")
         if escape_m <= 0:
             raise ValueError(f"escape_m must be > 0. Got {escape_m}")
-        self.navigator = navigator
-        self.privileged = bool(getattr(navigator, "privileged", False))
+        super().__init__(navigator)
         self.escape_deg = escape_deg
         self.escape_m = escape_m
         self._bumper: float | None = None
         self.escapes = 0
 
-    def bind(self, world: Any, episode: Any, pose: Any) -> None:
-        if hasattr(self.navigator, "bind"):
-            self.navigator.bind(world, episode, pose)
-
     def sense_contact(self, bumper: float | None) -> None:
         self._bumper = bumper
-        if hasattr(self.navigator, "sense_contact"):
-            self.navigator.sense_contact(bumper)
-
-    def sense_odometry(self, pose: Any) -> None:
-        if hasattr(self.navigator, "sense_odometry"):
-            self.navigator.sense_odometry(pose)
+        super().sense_contact(bumper)
 
     def reset(self, goal_image: np.ndarray) -> None:
         self._bumper = None
         self.escapes = 0
-        self.navigator.reset(goal_image)
+        super().reset(goal_image)
 
     def next_goal(self, goal_image: np.ndarray) -> None:
         """The next goal of the same run (route mode): a pending escape still happens."""
-        getattr(self.navigator, "next_goal", self.navigator.reset)(goal_image)
+        super().next_goal(goal_image)
 
-    def act(self, image: np.ndarray) -> np.ndarray:
-        waypoints = self.navigator.act(image)
-        if self._bumper is None:
-            return waypoints
-        heading = escape_heading(self._bumper, intended_heading(waypoints), self.escape_deg)
+    def act(self, image: np.ndarray) -> Answer:
+        answer = super().act(image)
+        if self._bumper is None or answer.stop:
+            return answer
+        heading = escape_heading(self._bumper, intended_heading(answer.waypoints), self.escape_deg)
         self._bumper = None
         self.escapes += 1
-        return np.array([[self.escape_m * math.cos(heading), self.escape_m * math.sin(heading), heading]])
+        escape = np.array([[self.escape_m * math.cos(heading), self.escape_m * math.sin(heading), heading]])
+        return Answer(escape, False, answer.goal_distance_m)
 
 
-__all__ = ["ESCAPE_DEG", "ESCAPE_M", "Answers", "BumperReflex", "escape_heading", "intended_heading"]
+__all__ = ["ESCAPE_DEG", "ESCAPE_M", "BumperReflex", "escape_heading", "intended_heading"]

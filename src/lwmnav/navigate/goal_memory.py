@@ -12,7 +12,7 @@ correlates with the true one at 0.17–0.24 even inside the view), so what it re
 that remembered goal lies within ±``gate_deg`` of the heading the view can confirm it, so the
 planner's own estimate is used and replaces it. Outside the gate, for at most ``steps`` control
 steps in a row, the memory answers: the planner drives the candidate that comes closest to it
-(:class:`lwmnav.eval.navigators.PlannerNavigator`, contact risk included). The memory is
+(:class:`lwmnav.navigate.api.PlannerNavigator`, contact risk included). The memory is
 dropped when it is reached (within ``arrive_m``) without the task ending, after ``steps``
 answers and on every :meth:`reset` (a new goal image). Without odometry it never answers.
 

@@ -463,3 +463,38 @@ def test_planner_file_pe_is_eval_wm_pe_and_int8_has_its_own(runs, tmp_path, caps
     export_onnx(ExportOnnxConfig(run=str(bc), out=str(bc_file), parity_samples=2))
     with pytest.raises(DeployError, match=r"bc\.onnx: a bc waypoints graph; PE and OE are scored for planner graphs"):
         evaluate_planner_file(bc_file, data)
+
+
+def test_the_arrival_decision_goes_through_the_export_and_the_runtime(runs, tmp_path):
+    """A run with an arrival rule exports it: the planner's graph also returns standing
+    still's exp(−C̄), BC's its distance head, and the runtime stops as PyTorch does."""
+    import shutil
+
+    from lwmnav.arrival import ArrivalRule, write_rule
+
+    data, wm, bc = runs
+    goal, *views = camera_images(4, seed=3)
+    for kind, source, signal in (("planner", wm, "still_compatibility"), ("bc", bc, "distance_head")):
+        run = tmp_path / kind
+        shutil.copytree(source, run)
+        _, torch_nav = build_navigator(f"{kind}:{run}")  # no rule yet: read its signal
+        model = torch_nav.model if kind == "planner" else torch_nav.policy
+        read = model.still_distance if kind == "planner" else model.predict_distance
+        readings = [float(read(prepare_image(v, 32)[None], prepare_image(goal, 32)[None])[0]) for v in views]
+        threshold = min(readings) + 1e-4  # STOP at the view that reads nearest (ONNX reads to ~1e-6 of PyTorch)
+        write_rule(run, ArrivalRule(signal, threshold))
+        out = tmp_path / f"{kind}.onnx"
+        assert main(["export", "onnx", "--run", str(run), "--out", str(out)]) == 0
+        nav = OnnxNavigator(out, intra_op_threads=1)
+        assert nav.info.arrival == {"signal": signal, "threshold": float(threshold), "consecutive": 1}
+        assert nav.output_names[1] == ("still_distance" if kind == "planner" else "distance")
+        _, torch_nav = build_navigator(f"{kind}:{run}")
+        nav.reset(goal)
+        torch_nav.reset(goal)
+        for view in views:
+            got, want = nav.act(view), torch_nav.act(view)
+            assert got.stop == want.stop and got.goal_distance_m == pytest.approx(want.goal_distance_m, abs=1e-4)
+            np.testing.assert_allclose(got.waypoints, want.waypoints, atol=1e-4)
+            if want.stop:
+                break
+        assert want.stop  # the rule fired, in both

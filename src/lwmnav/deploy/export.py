@@ -48,6 +48,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from lwmnav.config import ConfigError, field
+from lwmnav.arrival import read_rule
 from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, fit_image, open_session
 from lwmnav.io import atomic_write_bytes
 from lwmnav.machine import cpu_model
@@ -116,15 +117,19 @@ class Normalise(nn.Module):
 
 
 class PlannerGraph(nn.Module):
-    """An LWM's selection scores [M, H] for one fixed candidate set."""
+    """An LWM's selection scores [M, H] for one fixed candidate set; with ``still`` (a run with
+    an arrival rule) also standing still's exp(−C̄), ``still_distance`` [1], from the same pass
+    (``WorldModel.plan(with_still=True)``)."""
 
-    output_names = ["scores"]
-
-    def __init__(self, model, candidates: torch.Tensor, contact_weight: float, mean, std):
+    def __init__(self, model, candidates: torch.Tensor, contact_weight: float, mean, std, still: bool = False):
         super().__init__()
         self.model = model
         self.normalise = Normalise(mean, std)
         self.contact_weight = float(contact_weight)
+        self.still = still
+        self.output_names = ["scores", "still_distance"] if still else ["scores"]
+        if still:
+            candidates = torch.cat([candidates, torch.zeros_like(candidates[:1])])
         with torch.no_grad():
             # What WorldModel._shared_candidate_tokens remembers between PyTorch calls.
             self.register_buffer("tokens", model.predictor.attend_first(model.actions(candidates[None])).detach().clone())
@@ -136,29 +141,34 @@ class PlannerGraph(nn.Module):
         ctx = m.encode(self.normalise(observation), self.normalise(goal))
         z = m.predictor(self.tokens, ctx.obs, first_attended=True)
         c = m.discriminate(z, ctx.goal)
+        raw = c
         if self.contact_weight:
             # log(1 − p + ε) with 1 − p = Π(1 − σ(l)) = exp(Σ log σ(−l)): the same value as
             # contact_aware(contact_probability(·)) without expm1/log1p, which ONNX lacks.
             survival = torch.cumsum(F.logsigmoid(-m.event_logits(z)), dim=-1)
             c = c + self.contact_weight * torch.log(CONTACT_EPS + torch.exp(survival))
-        return c[0]
+        if not self.still:
+            return c[0]
+        return c[0, :-1], torch.exp(-raw[0, -1].mean())[None]
 
 
 class WaypointGraph(nn.Module):
-    """A BC policy's metric waypoints [H, 3]."""
+    """A BC policy's metric waypoints [H, 3]; with ``distance`` (a run with an arrival rule)
+    also its distance head's reading, ``distance`` [1] (keyframes)."""
 
-    output_names = ["waypoints"]
-
-    def __init__(self, policy, mean, std):
+    def __init__(self, policy, mean, std, distance: bool = False):
         super().__init__()
         self.policy = policy
         self.normalise = Normalise(mean, std)
+        self.distance = distance
+        self.output_names = ["waypoints", "distance"] if distance else ["waypoints"]
 
-    def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    def forward(self, observation: torch.Tensor, goal: torch.Tensor):
         from lwmnav.models.baselines.bc import decode_actions
 
-        actions, _ = self.policy(self.normalise(observation), self.normalise(goal))
-        return decode_actions(actions, self.policy.cfg.action_scale)[0]
+        actions, distance = self.policy(self.normalise(observation), self.normalise(goal))
+        waypoints = decode_actions(actions, self.policy.cfg.action_scale)[0]
+        return (waypoints, distance) if self.distance else waypoints
 
 
 class TokenPolicyGraph(nn.Module):
@@ -232,10 +242,12 @@ def _planner(run: Path, contact_weight: float | None) -> Exported:
         o, g = prepare_image(obs, size, crop), prepare_image(goal, size, crop)
         return model.selection_scores(o, g, candidates, weight).numpy()
 
+    rule = read_rule(run, "still_compatibility")
     info = ExportInfo(kind="planner", model="lwm", image_size=size, crop_aspect=crop, mean=tuple(IMAGENET_MEAN),
                       std=tuple(IMAGENET_STD), action_scale=cfg.action_scale, candidates=candidates.numpy(),
-                      contact_weight=weight if cfg.event_head else None, source=str(run))
-    return Exported(PlannerGraph(model, candidates, weight, IMAGENET_MEAN, IMAGENET_STD).eval(), info, reference)
+                      contact_weight=weight if cfg.event_head else None, source=str(run), arrival=_arrival(rule))
+    graph = PlannerGraph(model, candidates, weight, IMAGENET_MEAN, IMAGENET_STD, still=rule is not None)
+    return Exported(graph.eval(), info, reference)
 
 
 def _bc(run: Path) -> Exported:
@@ -256,9 +268,10 @@ def _bc(run: Path) -> Exported:
         o, g = prepare_image(obs, size, crop)[None], prepare_image(goal, size, crop)[None]
         return policy.predict(o, g).waypoints[0].numpy()
 
+    rule = read_rule(run, "distance_head")
     info = ExportInfo(kind="waypoints", model="bc", image_size=size, crop_aspect=crop, mean=tuple(IMAGENET_MEAN),
-                      std=tuple(IMAGENET_STD), action_scale=policy.cfg.action_scale, source=str(run))
-    return Exported(WaypointGraph(policy, IMAGENET_MEAN, IMAGENET_STD).eval(), info, reference)
+                      std=tuple(IMAGENET_STD), action_scale=policy.cfg.action_scale, source=str(run), arrival=_arrival(rule))
+    return Exported(WaypointGraph(policy, IMAGENET_MEAN, IMAGENET_STD, distance=rule is not None).eval(), info, reference)
 
 
 def _token_policy(run: Path) -> Exported:
@@ -278,8 +291,14 @@ def _token_policy(run: Path) -> Exported:
 
     # action_scale: the token centres are metric already; the policy has no input scale.
     info = ExportInfo(kind="waypoints", model="lwm_policy", image_size=size, crop_aspect=crop, mean=tuple(IMAGENET_MEAN),
-                      std=tuple(IMAGENET_STD), action_scale=1.0, source=str(run))
+                      std=tuple(IMAGENET_STD), action_scale=1.0, source=str(run),
+                      arrival={"signal": "stop_token"} if policy.cfg.stop_token else None)
     return Exported(TokenPolicyGraph(policy, IMAGENET_MEAN, IMAGENET_STD).eval(), info, reference)
+
+
+def _arrival(rule) -> dict | None:
+    """The arrival rule as the runtime reads it (ExportInfo.arrival)."""
+    return None if rule is None else {"signal": rule.signal, "threshold": rule.threshold, "consecutive": rule.consecutive}
 
 
 def exportable(run: str | Path, contact_weight: float | None = None) -> Exported:
@@ -377,8 +396,10 @@ def graph_outputs(model_bytes: bytes, pairs, where: str) -> tuple[list[np.ndarra
     size, crop = info.image_size, info.crop_aspect
     got = []
     for obs, goal in pairs:
-        outputs = session.run(None, {"observation": fit_image(obs, size, crop), "goal": fit_image(goal, size, crop)})
-        got.append(outputs[0] if len(outputs) == 1 else outputs[0][: max(1, int(outputs[1][0]))])
+        outputs = dict(zip([o.name for o in session.get_outputs()],
+                           session.run(None, {"observation": fit_image(obs, size, crop), "goal": fit_image(goal, size, crop)})))
+        first = outputs["scores"] if info.kind == "planner" else outputs["waypoints"]
+        got.append(first[: max(1, int(outputs["length"][0]))] if "length" in outputs else first)
     return got, info
 
 

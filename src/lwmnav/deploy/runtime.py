@@ -47,7 +47,12 @@ PRECISIONS = ("float32", "int8")
 INPUT_NAMES = ("observation", "goal")
 #: What each kind of graph returns; a waypoints graph of the LWM token policy also says how many
 #: of its waypoints are real (``length`` [1]), the rest repeating the last one.
-OUTPUT_NAMES = {"planner": (["scores"],), "waypoints": (["waypoints"], ["waypoints", "length"])}
+#: With an arrival decision (``arrival`` in the metadata) a planner also returns standing still's
+#: exp(−C̄) (``still_distance`` [1]) and BC its distance head (``distance`` [1]); the token
+#: policy's STOP is ``length`` 0.
+OUTPUT_NAMES = {"planner": (["scores"], ["scores", "still_distance"]),
+                "waypoints": (["waypoints"], ["waypoints", "length"], ["waypoints", "distance"])}
+ARRIVAL_SIGNALS = {"still_distance": "still_compatibility", "distance": "distance_head", "length": "stop_token"}
 
 
 class DeployError(LwmnavError, ValueError):
@@ -73,6 +78,7 @@ class ExportInfo:
     precision: str = "float32"  # float32 | int8: the graph's matrix weights
     quantization: dict[str, Any] = field(default_factory=dict)  # int8: how it was quantised and its measured agreement with PyTorch
     format: int = 1  # 2 for quantised graphs (see FORMAT_VERSION)
+    arrival: dict[str, Any] | None = None  # the arrival rule: {signal, threshold, consecutive} or {signal: stop_token}; None: never stops
 
     def to_json(self) -> str:
         data = asdict(self)
@@ -116,12 +122,17 @@ class ExportInfo:
                 raise DeployError(f"{where}: metadata field `candidates` must be a finite [M, H, 3] array. Got shape {list(candidates.shape)}")
         else:
             candidates = None
+        arrival = data.get("arrival")
+        if arrival is not None and not (isinstance(arrival, dict) and arrival.get("signal") in ARRIVAL_SIGNALS.values()
+                                        and (arrival["signal"] == "stop_token" or isinstance(arrival.get("threshold"), (int, float)))):
+            raise DeployError(f"{where}: metadata field `arrival` must be null or {{signal, threshold, consecutive}} with signal one of "
+                              f"{sorted(ARRIVAL_SIGNALS.values())}. Got {arrival!r}")
         return cls(
             kind=data["kind"], model=str(data["model"]), image_size=size, crop_aspect=None if crop is None else float(crop),
             mean=tuple(data["mean"]), std=tuple(data["std"]), action_scale=float(data["action_scale"]),
             candidates=candidates, contact_weight=data.get("contact_weight"), source=str(data.get("source", "")),
             parity=dict(data.get("parity") or {}), precision=precision, quantization=dict(data.get("quantization") or {}),
-            format=version,
+            format=version, arrival=arrival,
         )
 
 
@@ -185,6 +196,9 @@ def _check_signature(session, info: ExportInfo, where: str) -> None:
     if names not in OUTPUT_NAMES[info.kind]:
         wanted = " or ".join(str(n) for n in OUTPUT_NAMES[info.kind])
         raise DeployError(f"{where}: graph outputs {names}; a {info.kind} graph returns {wanted}")
+    signal = next((ARRIVAL_SIGNALS[n] for n in names[1:] if n != "length" or (info.arrival or {}).get("signal") == "stop_token"), None)
+    if signal != (info.arrival or {}).get("signal"):
+        raise DeployError(f"{where}: graph outputs {names} but the metadata's arrival rule reads {(info.arrival or {}).get('signal')!r}")
     shape = list(outputs[0].shape)
     if info.kind == "planner":
         expected = list(info.candidates.shape[:2])

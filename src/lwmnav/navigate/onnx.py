@@ -10,6 +10,9 @@ torch: a test runs this module with torch hidden. The deployment loop::
     while not (answer := nav.act(camera())).stop:
         follow(answer.waypoints[:2])     # float [K, 3] (x, y, yaw), robot frame
 
+A file exported from a run with an arrival rule (``lwmnav calibrate arrival``) carries it: the
+planner's graph also returns standing still's exp(−C̄), BC's its distance head, and the
+navigator says STOP as the PyTorch one does; the token policy's STOP is its empty sequence.
 The file's graph and metadata are described in :mod:`lwmnav.deploy.runtime`.
 """
 
@@ -19,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lwmnav.arrival import ArrivalDecision, ArrivalRule
 from lwmnav.deploy.runtime import fit_image, open_session
 from lwmnav.images import check_image
 from lwmnav.navigate.api import Answer, Navigator
@@ -40,6 +44,12 @@ class OnnxNavigator(Navigator):
     def __init__(self, path: str | Path | bytes, intra_op_threads: int | None = None):
         self.session, self.info = open_session(path, intra_op_threads)
         self.path = None if isinstance(path, bytes) else Path(path)
+        self.output_names = [o.name for o in self.session.get_outputs()]
+        arrival = self.info.arrival or {}
+        # a planner's or BC's threshold rule; the token policy's STOP is its own (length 0)
+        self.arrival = None if arrival.get("signal") in (None, "stop_token") else ArrivalDecision(
+            ArrivalRule(arrival["signal"], float(arrival["threshold"]), int(arrival.get("consecutive", 1))))
+        self.stop_token = arrival.get("signal") == "stop_token"
         self._goal: np.ndarray | None = None
         self.last_scores: np.ndarray | None = None
         self.last_choice: tuple[int, int] | None = None
@@ -63,22 +73,37 @@ class OnnxNavigator(Navigator):
     def reset(self, goal_image: np.ndarray) -> None:
         self._goal = self.prepare(goal_image, "goal_image")
         self.last_scores = self.last_choice = None
+        if self.arrival is not None:
+            self.arrival.reset()
 
-    def run(self, image: np.ndarray) -> np.ndarray:
-        """The graph's output for the current view: scores [M, H] or the real waypoints [K, 3]."""
+    def outputs(self, image: np.ndarray) -> dict[str, np.ndarray]:
+        """The graph's outputs for the current view, by name."""
         if self._goal is None:
             raise RuntimeError("call reset(goal_image) before act(image)")
-        outputs = self.session.run(None, {"observation": self.prepare(image), "goal": self._goal})
-        return outputs[0] if len(outputs) == 1 else outputs[0][: max(1, int(outputs[1][0]))]
+        return dict(zip(self.output_names, self.session.run(None, {"observation": self.prepare(image), "goal": self._goal})))
+
+    def run(self, image: np.ndarray) -> np.ndarray:
+        """The graph's main output for the current view: scores [M, H] or the real waypoints [K, 3]."""
+        out = self.outputs(image)
+        if self.info.kind == "planner":
+            return out["scores"]
+        return out["waypoints"][: max(1, int(out["length"][0]))] if "length" in out else out["waypoints"]
 
     def act(self, image: np.ndarray) -> Answer:
-        out = self.run(image)
+        out = self.outputs(image)
+        signal = out.get("still_distance", out.get("distance"))
+        distance = None if signal is None else float(signal.reshape(-1)[0])
+        if self.arrival is not None and self.arrival.update(distance):
+            return Answer.halt(distance)
         if self.info.kind == "waypoints":
-            return Answer(out.astype(np.float64))
-        self.last_scores = out
-        i, j = divmod(int(np.argmax(out)), out.shape[1])
+            length = int(out["length"][0]) if "length" in out else len(out["waypoints"])
+            if length == 0 and self.stop_token:
+                return Answer.halt()
+            return Answer(out["waypoints"][: max(1, length)].astype(np.float64), False, distance)
+        scores = self.last_scores = out["scores"]
+        i, j = divmod(int(np.argmax(scores)), scores.shape[1])
         self.last_choice = (i, j)
-        return Answer(self.info.candidates[i, : j + 1].astype(np.float64))
+        return Answer(self.info.candidates[i, : j + 1].astype(np.float64), False, distance)
 
 
 __all__ = ["OnnxNavigator"]

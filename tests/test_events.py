@@ -1,4 +1,4 @@
-"""Contact events (SPEC §9): the event head's targets and loss, contact-aware selection."""
+"""Contact events (design.md §9): the event head's targets and loss, contact-aware selection."""
 
 import math
 

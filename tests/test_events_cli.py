@@ -1,5 +1,5 @@
 """The event head end to end: `train wm` with contact flags → `eval wm` event metrics → the
-contact-aware planner of `eval nav` (SPEC §9)."""
+contact-aware planner of `eval nav` (design.md §9)."""
 
 import json
 

@@ -386,7 +386,7 @@ def test_resume_refuses_a_folder_generated_differently(sim_tiny_dataset, tmp_pat
 def test_traj_data_is_plain_gnm(sim_tiny_dataset):
     with (sim_tiny_dataset / "w0000_t0000" / "traj_data.pkl").open("rb") as fh:
         data = pickle.load(fh)
-    # GNM's two keys, plus the optional contact flags of SPEC §9 that GNM readers ignore
+    # GNM's two keys, plus the optional contact flags of design.md §9 that GNM readers ignore
     assert set(data) == {"position", "yaw", "collision"}
     assert data["position"].shape == (16, 2) and data["yaw"].shape == (16,)
     assert data["collision"].shape == (16,) and data["collision"].dtype == bool

@@ -1,4 +1,4 @@
-"""The simulator's contact flags (SPEC §9): exploration with bumps and recoveries records the
+"""The simulator's contact flags (design.md §9): exploration with bumps and recoveries records the
 robot's contacts, per control period and per keyframe."""
 
 import numpy as np

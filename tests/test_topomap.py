@@ -1,4 +1,4 @@
-"""Topological maps (issue #24, SPEC §10): building, routing, localisation, the navigator, the file."""
+"""Topological maps (issue #24, design.md §10): building, routing, localisation, the navigator, the file."""
 
 from __future__ import annotations
 

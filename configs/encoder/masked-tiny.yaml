@@ -1,5 +1,5 @@
 # Masked image modelling of the 3-channel CPU encoder (the `tiny` encoder; DINO-WM's frozen
-# encoder on the simulator, SPEC §4). Frames of both training halves, no poses.
+# encoder on the simulator, design.md §4). Frames of both training halves, no poses.
 encoder: {kind: conv, image_size: 64, patch_size: 8, width: 128, depth: 2, heads: 4, in_chans: 3}
 pretrain: {objective: masked_image, mask_ratio: 0.75, decoder_width: 128, decoder_depth: 1}
 train:

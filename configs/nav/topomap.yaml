@@ -1,4 +1,4 @@
-# Long-range navigation on topological maps (issue #24, SPEC §10):
+# Long-range navigation on topological maps (issue #24, design.md §10):
 #   lwmnav eval nav --config configs/nav/topomap.yaml --navigators topomap:runs/demo/wm,planner:runs/demo/wm
 # In each held-out world three prior traversals of 150 m are recorded and mapped first; episodes
 # of 10-40 m of shortest path then start anywhere, and most cross rooms.

@@ -14,7 +14,7 @@ keyframe_spacing_m: 0.2
 camera_height_m: 0.5
 fov_deg: 90.0
 robot_radius_m: 0.25
-# Contacts and recoveries (SPEC §9), as RECON's robot bumps into things: half the legs drive
+# Contacts and recoveries (design.md §9), as RECON's robot bumps into things: half the legs drive
 # into a wall or landmark ahead, touch it, keep pushing for 0.2-1.2 m, sliding along it as the
 # benchmark's robot does (its failures end in that state), back up 0.4 m and turn away; 30 %
 # are driven with 3x the steering noise while the controller keeps correcting (DART). Every

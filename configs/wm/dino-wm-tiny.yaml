@@ -1,4 +1,4 @@
-# DINO-WM at CPU size (SPEC §4). The encoder is the frozen 3-channel conv encoder that
+# DINO-WM at CPU size (design.md §4). The encoder is the frozen 3-channel conv encoder that
 # `lwmnav train encoder` pretrains (masked image modelling) for configs/wm/tiny.yaml: 64 px,
 # patch 8, so 64 tokens of width 128 per frame. Name its file with
 #   --model.encoder.weights RUN/encoder.safetensors

@@ -1,4 +1,4 @@
-# NWM scaled down to a CPU (SPEC §4): a 4-block CDiT (width 128, ~2 M parameters against NWM's
+# NWM scaled down to a CPU (design.md §4): a 4-block CDiT (width 128, ~2 M parameters against NWM's
 # 1 B) generating 64 px frames as 8×8 patches (64 tokens, the token count of the other 64 px
 # models), one context frame, conditioned on diffusion step, target waypoint and time offset.
 # Frames are generated in pixel space: there is no VAE at this size.

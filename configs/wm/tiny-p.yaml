@@ -17,7 +17,7 @@ model:
   discriminator_layers: 2
   heads: 4
   ffn: 512
-  # The contact event head (SPEC §9), trained on the collision flags of the demo's dataset;
+  # The contact event head (design.md §9), trained on the collision flags of the demo's dataset;
   # plans and the GRPO reward maximise C + 1.0 * log(1 - p + 0.001).
   event_head: true
   contact_weight: 1.0

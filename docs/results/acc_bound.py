@@ -1,6 +1,6 @@
 """How precisely must a model locate the goal to reach a given ACC3/ACC5? (docs/results/world_model.md)
 
-ACC3/ACC5 (SPEC §3) ask whether the ground-truth sequence passes closer to the goal than 2 (4)
+ACC3/ACC5 (design.md §3) ask whether the ground-truth sequence passes closer to the goal than 2 (4)
 sequences from other trajectories. Exploration paths are smooth, so a distractor that drives
 straight on often passes within a few decimetres of a goal 1–3 m ahead. This scores, on the
 standard test samples of a dataset, an idealised model that knows the goal's position up to

@@ -6,7 +6,7 @@ below picks a goal estimate from the demo's world model (and its pose-pretrained
 is scored as PE, the distance from the chosen candidate step (or estimate) to the true goal,
 overall and by the goal's distance from the observation:
 
-- argmax: `plan`, the best (i, j) of C (SPEC §3);
+- argmax: `plan`, the best (i, j) of C (design.md §3);
 - softmax-weighted mean of the candidate steps (temperature 1 and 0.3);
 - multilateration: C estimates −log(d + ε) from every candidate step to the goal, so the goal
   is the point whose distances fit all 64 × 16 estimates best (a 5 cm grid);

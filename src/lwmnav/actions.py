@@ -1,6 +1,6 @@
 """Action geometry: robot frames, waypoints, increments, k-means candidates and action tokens.
 
-Conventions (SPEC §1): world poses are (x, y, yaw) in metres and radians, yaw
+Conventions (design.md §1): world poses are (x, y, yaw) in metres and radians, yaw
 counter-clockwise. A waypoint ``w_j = (x_j, y_j, θ_j)`` is expressed in the robot frame of
 the observation keyframe: x forward, y left, θ the relative yaw wrapped to (-π, π].
 Increments are ``Δw_j = w_j − w_{j−1}`` (xy, frame of the observation), ``w_0 = 0``.
@@ -90,7 +90,7 @@ def increments(waypoints: np.ndarray) -> np.ndarray:
 
 
 def sequence_features(waypoints: np.ndarray) -> np.ndarray:
-    """[N, H, 3] → [N, H*4] with yaw as (cos, sin), the space k-means clusters in (SPEC §3)."""
+    """[N, H, 3] → [N, H*4] with yaw as (cos, sin), the space k-means clusters in (design.md §3)."""
     wp = np.asarray(waypoints, dtype=np.float64)
     return np.concatenate([wp[..., :2], np.cos(wp[..., 2:3]), np.sin(wp[..., 2:3])], axis=-1).reshape(len(wp), -1)
 

@@ -37,7 +37,7 @@ def _data_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.data.dataset import EvalSamplesConfig, SplitConfig
 
     _config_command(dsub, "split", "write the fixed-seed test / half A / half B split lists", SplitConfig, _cmd_data_split)
-    _config_command(dsub, "samples", "write the standard evaluation sample list (SPEC §3)", EvalSamplesConfig, _cmd_data_samples)
+    _config_command(dsub, "samples", "write the standard evaluation sample list (design.md §3)", EvalSamplesConfig, _cmd_data_samples)
 
     resample = dsub.add_parser("resample", help="keep a keyframe after every N metres of travel")
     resample.add_argument("input", help="source dataset folder")
@@ -182,19 +182,19 @@ def _report_grpo(run: Any, summary: dict) -> None:
 TRAIN_COMMANDS = [
     TrainCommand("encoder", "pretrain a from-scratch encoder on unlabeled frames (masked image / cross-view completion)",
                  "lwmnav.train.encoder:EncoderPretrainRun", "lwmnav.train.encoder:pretrain_encoder", _report_encoder),
-    TrainCommand("wm", "train a latent world model with counterfactual sequences (SPEC §2)",
+    TrainCommand("wm", "train a latent world model with counterfactual sequences (design.md §2)",
                  "lwmnav.train.wm:WMTrainRun", "lwmnav.train.wm:train_world_model"),
-    TrainCommand("dino-wm", "train the DINO-WM baseline: frozen pretrained encoder, next-feature predictor (SPEC §4)",
+    TrainCommand("dino-wm", "train the DINO-WM baseline: frozen pretrained encoder, next-feature predictor (design.md §4)",
                  "lwmnav.train.wm_baselines:DinoWMTrainRun", "lwmnav.train.wm_baselines:train_dino_wm"),
-    TrainCommand("nwm", "train the scaled-down NWM baseline: a conditional diffusion transformer of future frames (SPEC §4)",
+    TrainCommand("nwm", "train the scaled-down NWM baseline: a conditional diffusion transformer of future frames (design.md §4)",
                  "lwmnav.train.wm_baselines:NWMTrainRun", "lwmnav.train.wm_baselines:train_nwm"),
-    TrainCommand("policy", "train the LWM token policy on a labels file (SPEC §5)",
+    TrainCommand("policy", "train the LWM token policy on a labels file (design.md §5)",
                  "lwmnav.train.policy:PolicyTrainRun", "lwmnav.train.policy:train_policy"),
-    TrainCommand("grpo", "reinforce a token policy inside a frozen world model (SPEC §6)",
+    TrainCommand("grpo", "reinforce a token policy inside a frozen world model (design.md §6)",
                  "lwmnav.train.grpo:GRPORun", _train_grpo, _report_grpo),
-    TrainCommand("bc", "train the BC (ViNT/GNM-like) baseline on half A's true actions (SPEC §5)",
+    TrainCommand("bc", "train the BC (ViNT/GNM-like) baseline on half A's true actions (design.md §5)",
                  "lwmnav.train.baselines:BCTrainRun", "lwmnav.train.baselines:train_bc"),
-    TrainCommand("nomad", "train the NoMaD baseline (goal-masked diffusion policy) on half A's true actions (SPEC §5)",
+    TrainCommand("nomad", "train the NoMaD baseline (goal-masked diffusion policy) on half A's true actions (design.md §5)",
                  "lwmnav.train.baselines:NoMaDTrainRun", "lwmnav.train.baselines:train_nomad"),
 ]
 
@@ -238,7 +238,7 @@ def _print_train_summary(out: str, s: dict) -> None:
 def _label_commands(sub: argparse._SubParsersAction) -> None:
     from lwmnav.label import LabelConfig
 
-    _config_command(sub, "label", "pseudo-label unlabeled video (half B) with a world model (SPEC §5)", LabelConfig, _cmd_label)
+    _config_command(sub, "label", "pseudo-label unlabeled video (half B) with a world model (design.md §5)", LabelConfig, _cmd_label)
 
 
 def _cmd_label(args: argparse.Namespace) -> int:

@@ -1,4 +1,4 @@
-"""Pseudo-labels from unlabeled video (SPEC §5, paper §3.3): `lwmnav label`.
+"""Pseudo-labels from unlabeled video (design.md §5, paper §3.3): `lwmnav label`.
 
 For (observation, goal) pairs of a video split (half B by default; its poses are never read
 here), a world model scores the 64 candidate sequences; the best ``(i*, j*)`` gives the label:

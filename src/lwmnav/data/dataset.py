@@ -1,6 +1,6 @@
 """Datasets on disk → splits → samples → torch loaders.
 
-Splits (SPEC §1): test 5 %, the rest halved into A (world model / BC training, poses used)
+Splits (design.md §1): test 5 %, the rest halved into A (world model / BC training, poses used)
 and B (treated as unlabeled video). Half B's poses are not reachable through the training
 API: ``NavDataset.labeled("train_b")`` raises, ``NavDataset.unlabeled("train_b")`` gives
 image-only trajectories, and evaluation code asks for poses explicitly with
@@ -413,7 +413,7 @@ class SplitConfig:
 
 @dataclass
 class EvalSamplesConfig:
-    """`lwmnav data samples`: the standard test sample list every model is scored on (SPEC §3)."""
+    """`lwmnav data samples`: the standard test sample list every model is scored on (design.md §3)."""
 
     dataset: str = field("", help="dataset folder")
     out: str = field("", help="output JSON file (default: DATASET/eval_samples_{split}_h{horizon}.json, the list eval reads)")
@@ -463,7 +463,7 @@ def make_eval_samples(
     seed: int,
     num_distractors: int = 4,
 ) -> list[EvalSample]:
-    """SPEC §3 test samples: every trajectory, observations on a fixed stride, one goal each
+    """design.md §3 test samples: every trajectory, observations on a fixed stride, one goal each
     at a fixed-seed gap in [gap_min, gap_max] (≤ horizon), plus fixed distractor sequences
     from other trajectories (ACC3 uses the first 2, ACC5 all 4)."""
     if not 1 <= gap_min <= gap_max <= horizon:

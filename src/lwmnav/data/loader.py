@@ -212,7 +212,7 @@ def draw_mirror(rng: np.random.Generator, probability: float) -> bool:
 
 
 def future_contacts(traj, t: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
-    """Contact flags of keyframes t+1 … t+H (SPEC §9: keyframe k is flagged when the robot
+    """Contact flags of keyframes t+1 … t+H (design.md §9: keyframe k is flagged when the robot
     touched an obstacle between k−1 and k) and where they are known: [H] bool each. A
     trajectory without the field knows none."""
     idx = np.arange(t + 1, t + 1 + horizon)

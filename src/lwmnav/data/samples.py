@@ -1,4 +1,4 @@
-"""The sample datasets: what each training run draws from trajectories (SPEC §2-§5).
+"""The sample datasets: what each training run draws from trajectories (design.md §2-§5).
 
 Every one is a :class:`SeededDataset`: an item's randomness comes from (seed, epoch, index),
 so the same seed gives the same batches whatever the number of loader workers. Frames are
@@ -56,7 +56,7 @@ class SeededDataset(torch.utils.data.Dataset):
 
 
 class WorldModelSamples(SeededDataset):
-    """Training samples for a world model on a labeled split (SPEC §2).
+    """Training samples for a world model on a labeled split (design.md §2).
 
     Each item: the observation image, ``goals_per_obs`` goal images at random steps
     ``g ≤ K_gt`` of the ground truth, the ground-truth waypoints and ``counterfactuals``

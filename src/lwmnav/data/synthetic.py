@@ -58,7 +58,7 @@ def write_synthetic_dataset(
     spacing: float = 0.2,
     collision: bool = True,
 ) -> Path:
-    """``collision``: flag the keyframes outside a 12 m square as contacts (SPEC §9), so the
+    """``collision``: flag the keyframes outside a 12 m square as contacts (design.md §9), so the
     event head has labels to train on; the frames show no wall."""
     root = Path(root)
     rng = np.random.default_rng(seed)

@@ -4,7 +4,7 @@
 A trajectory is a folder with ``0.jpg … T-1.jpg`` and ``traj_data.pkl`` (a pickled dict with
 ``position`` [T, 2] in metres, world frame, and ``yaw`` [T] in radians): the layout of GNM,
 NoMaD and NWM, so their prepared datasets load unchanged. An optional ``collision`` [T] bool
-marks keyframe t when the robot touched an obstacle since keyframe t−1 (SPEC §9); the
+marks keyframe t when the robot touched an obstacle since keyframe t−1 (design.md §9); the
 GNM and NoMaD readers take only the keys they know, so files with it still load there. A
 dataset is a folder of trajectory folders plus ``lwmnav_dataset.yaml`` (optional for GNM
 datasets).

@@ -1,4 +1,4 @@
-"""PE and OE (SPEC §3) of an exported planner file, through ONNX Runtime, on the standard
+"""PE and OE (design.md §3) of an exported planner file, through ONNX Runtime, on the standard
 test sample list that ``lwmnav eval wm`` scores: what the file a robot runs gives up against
 the PyTorch model (an int8 file especially).
 

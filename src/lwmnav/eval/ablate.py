@@ -6,7 +6,7 @@ One YAML names the dataset, the per-cell budget and up to three tables:
   each trained from its own preset and scored on the same test samples and candidate set.
 * **Table 3** (``counterfactuals``): the LWM preset ``base`` (with ``base_overrides``, e.g. a
   pretrained encoder) with M ∈ ``m_values`` sequences per sample (M = 1: the ground truth alone).
-* **Table 4** (``losses``): the same preset with each loss variant of SPEC §2.
+* **Table 4** (``losses``): the same preset with each loss variant of design.md §2.
 
 Every cell is a run folder under ``out/cells/`` with its config, seed, wall times and
 metrics (``cell.json``); cells with identical settings are trained once and shared between

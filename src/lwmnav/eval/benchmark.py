@@ -101,7 +101,7 @@ from lwmnav.sim.robot import Robot, wrap_angle
 
 @dataclass
 class NavConfig:
-    """Closed-loop navigation benchmark in the embedded simulator (SPEC §7).
+    """Closed-loop navigation benchmark in the embedded simulator (design.md §7).
 
     Attributes:
         episodes: episodes per navigator; episode k is episode k // worlds of world k % worlds.

@@ -1,4 +1,4 @@
-"""LPIPS between the robot's views and the goal image (SPEC §7; the paper's real-robot table).
+"""LPIPS between the robot's views and the goal image (design.md §7; the paper's real-robot table).
 
 The ``lpips`` package ships its calibrated linear layers inside its wheel; only the backbone
 (torchvision's ImageNet AlexNet) would be downloaded at run time. Nothing here downloads: the

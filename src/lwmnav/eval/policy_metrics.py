@@ -1,4 +1,4 @@
-"""Policy metrics (SPEC §5): PE/OE of a policy's final waypoint on the standard test samples.
+"""Policy metrics (design.md §5): PE/OE of a policy's final waypoint on the standard test samples.
 
 Every policy answers ``predict(obs, goal)`` (:mod:`lwmnav.models.policy_api`). Two errors:
 

@@ -1,4 +1,4 @@
-"""World-model planning metrics (SPEC §3): PE, OE, ACC3, ACC5 and their controls.
+"""World-model planning metrics (design.md §3): PE, OE, ACC3, ACC5 and their controls.
 
 Every model that has the scoring interface ``score(obs, goal, candidates) → C [B, M, H]`` is
 scored on the same sample list, the same candidate set and the same ACC candidate sets.
@@ -324,7 +324,7 @@ def evaluate_world_model(
 
 
 def event_metrics(rows: Sequence[tuple[np.ndarray, np.ndarray]], threshold: float = 0.5) -> dict:
-    """The event head against the test samples' own futures (SPEC §9): every known (sample,
+    """The event head against the test samples' own futures (design.md §9): every known (sample,
     step j) pair is one case, positive when the robot touched an obstacle by step j. AUROC of
     p over the cases, precision and recall of p ≥ ``threshold``, and the same per sample at its
     last known step (would the sequence as a whole touch?). None where a class is empty."""
@@ -398,7 +398,7 @@ def markdown_table(metrics: dict, name: str) -> str:
 
 
 def standard_samples(cfg, ds: NavDataset, horizon: int) -> tuple[list[EvalSample], Path]:
-    """The fixed test sample list (SPEC §3) that every evaluation of a dataset shares.
+    """The fixed test sample list (design.md §3) that every evaluation of a dataset shares.
 
     ``cfg`` names ``samples``, ``dataset``, ``split``, ``gap_min``, ``gap_max``, ``stride``
     and ``seed``; the list is DATASET/eval_samples_{split}_h{H}.json (for the test split, the

@@ -1,4 +1,4 @@
-"""A CroCo-v2-compatible ViT encoder and cross-view decoder (LWM-B, LWM-B-P; SPEC §2).
+"""A CroCo-v2-compatible ViT encoder and cross-view decoder (LWM-B, LWM-B-P; design.md §2).
 
 Written for lwmnav (the official code is CC BY-NC-SA and is not used), but with the
 parameter names and shapes of the official release, so its checkpoints

@@ -1,4 +1,4 @@
-"""The LWM token policy (SPEC §5, paper §3.3): observation + goal → action tokens.
+"""The LWM token policy (design.md §5, paper §3.3): observation + goal → action tokens.
 
 The observation/goal encoder is the world model's (:mod:`lwmnav.models.encoders`; early
 fusion stacks both images into one encoder, as the ``tiny-p`` world model does). A causal

@@ -1,4 +1,4 @@
-"""The latent world model (LWM, SPEC §2): it predicts how compatible the outcome of an action
+"""The latent world model (LWM, design.md §2): it predicts how compatible the outcome of an action
 sequence is with a goal image, instead of reconstructing future observations.
 
     tokens_o = E_o(o_t)                  (or E_o(o_t, o_g) with goal prompting)
@@ -41,7 +41,7 @@ class WorldModelConfig:
     action_scale: float = field(0.2, help="metres per unit of network input (the dataset's metric waypoint spacing)")
     dropout: float = field(0.0, help="dropout in predictor and discriminator")
     pose_head: bool = field(False, help="add a head regressing the goal's relative pose from the goal-prompted tokens (training signal only)")
-    event_head: bool = field(False, help="add the contact event head (SPEC §9): P(contact by step j) for every candidate step, from the predicted tokens")
+    event_head: bool = field(False, help="add the contact event head (design.md §9): P(contact by step j) for every candidate step, from the predicted tokens")
     contact_weight: float = field(1.0, help="λ of contact-aware selection: plans maximise C + λ·log(1 − p + ε) (needs the event head; 0: compatibility alone)")
     context_frames: int = field(0, help="past frames stacked with the observation (NoMaD's context: 3 gives 4 images; needs early_fusion; 0: the current frame alone)")
     context_stride: int = field(2, help="keyframes between context frames (2 ≈ the 0.4 m one benchmark control step drives, whose views the planner keeps)")
@@ -352,7 +352,7 @@ class WorldModel(nn.Module):
 
     def selection_scores(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor,
                          contact_weight: float | None = None) -> torch.Tensor:
-        """What a plan maximises: C, or with the event head C + λ·log(1 − p + ε) (SPEC §9),
+        """What a plan maximises: C, or with the event head C + λ·log(1 − p + ε) (design.md §9),
         λ = ``contact_weight`` (default the config's). [(B,) M, H]."""
         return self._selection(obs, goal, candidates, contact_weight)[0]
 
@@ -429,7 +429,7 @@ class Plan(NamedTuple):
 
 
 # ---------------------------------------------------------------------------------------
-# Contact events (SPEC §9)
+# Contact events (design.md §9)
 
 CONTACT_EPS = 1e-3
 
@@ -469,7 +469,7 @@ def event_loss(hazard_logits: torch.Tensor, contact: torch.Tensor, mask: torch.T
 
 
 # ---------------------------------------------------------------------------------------
-# Labels and losses (SPEC §2)
+# Labels and losses (design.md §2)
 
 LABEL_EPS = 0.01
 

@@ -1,5 +1,5 @@
 """The embedded simulator: procedural MiniWorld worlds, a unicycle robot, exploration datasets
-and navigation episodes (SPEC §8).
+and navigation episodes (design.md §8).
 
 World frame: x/y in metres, yaw in radians counter-clockwise from +x ("x forward, y left" in
 the robot frame); see :mod:`lwmnav.sim.layout` for the mapping to MiniWorld's X/Z axes.

@@ -1,4 +1,4 @@
-"""Closed-loop navigation episodes (SPEC §7): a start pose, a goal pose and the goal image.
+"""Closed-loop navigation episodes (design.md §7): a start pose, a goal pose and the goal image.
 
 Start and goal lie on free cells of the world's navigation grid (8-connected, obstacles
 inflated by the robot radius plus a margin), in the same connected component, with a

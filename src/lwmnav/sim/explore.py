@@ -1,4 +1,4 @@
-"""The exploring robot of the simulator's datasets (SPEC §1, §8, §9).
+"""The exploring robot of the simulator's datasets (design.md §1, §8, §9).
 
 The robot drives smooth, noisy unicycle paths towards random reachable targets: each leg
 plans a shortest path on the world's navigation grid, shortcuts it, and follows it with a
@@ -136,7 +136,7 @@ class Exploration:
     ``keyframes`` [T, 3] are (x, y, yaw) poses every ``spacing`` of travel; ``path`` [N, 3] is
     every simulated pose (one per control period) and ``keyframe_index`` [T] points into it.
     ``collision`` [T] flags the keyframes whose preceding control periods touched an
-    obstacle (SPEC §9); ``contact`` [N] flags the control periods themselves.
+    obstacle (design.md §9); ``contact`` [N] flags the control periods themselves.
     """
 
     keyframes: np.ndarray

@@ -1,4 +1,4 @@
-"""Exploration datasets like RECON's, in the GNM layout (SPEC §1, §8): the explorer of
+"""Exploration datasets like RECON's, in the GNM layout (design.md §1, §8): the explorer of
 :mod:`lwmnav.sim.explore` in many worlds, an image rendered at every keyframe's pose, written
 by parallel, resumable workers with a manifest.
 

@@ -5,7 +5,7 @@ Frame convention
 ----------------
 World coordinates are ``(x, y)`` in metres on the floor plane, with ``yaw`` in radians
 counter-clockwise from +x, so a robot at yaw θ moving forward by ``d`` changes ``(x, y)`` by
-``d·(cos θ, sin θ)`` and "x forward, y left" holds in its own frame (SPEC §1). MiniWorld is
+``d·(cos θ, sin θ)`` and "x forward, y left" holds in its own frame (design.md §1). MiniWorld is
 y-up with the floor in its X/Z plane and ``dir_vec = (cos dir, 0, -sin dir)``; the mapping is
 
     MiniWorld X = x,   MiniWorld Z = -y,   MiniWorld dir = yaw,

@@ -1,4 +1,4 @@
-"""`lwmnav map build` (SPEC §10): a topological map from recorded traversals and a world model.
+"""`lwmnav map build` (design.md §10): a topological map from recorded traversals and a world model.
 
 1. Nodes: a traversal's keyframes, one every ``node_spacing_m`` of odometry (every
    ``node_every`` keyframes without it).

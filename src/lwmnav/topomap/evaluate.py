@@ -1,4 +1,4 @@
-"""`lwmnav eval nav --mode topomap` (SPEC §10): long-range navigation on maps the world model
+"""`lwmnav eval nav --mode topomap` (design.md §10): long-range navigation on maps the world model
 builds from a prior traversal of each held-out world.
 
 In every world the simulator's own explorer first drives ``traversals`` clean traversals of

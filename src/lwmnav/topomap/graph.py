@@ -1,4 +1,4 @@
-"""The topological map (SPEC §10): keyframe images as nodes, directed edges with lengths, and
+"""The topological map (design.md §10): keyframe images as nodes, directed edges with lengths, and
 the graph file a laptop writes and a robot reads.
 
 Nodes are keyframes of recorded traversals, kept as the world model takes them (centre-cropped

@@ -1,4 +1,4 @@
-"""Localisation on a topological map by place scores (SPEC §10).
+"""Localisation on a topological map by place scores (design.md §10).
 
 Each step the current view is scored against the nodes within ``window_hops`` edges of the
 last estimate (either direction), as ViNT searches a window of its topomap; the best one is

@@ -1,4 +1,4 @@
-"""Long-range navigation on a topological map (SPEC §10), behind the :class:`Navigator` API.
+"""Long-range navigation on a topological map (design.md §10), behind the :class:`Navigator` API.
 
     nav = TopologicalNavigator(local, scorer, topomap=TopoMap.load("map.npz"))
     nav.reset(goal_image)               # localise the goal on the map, routes to it

@@ -1,4 +1,4 @@
-"""How close one view is to another, by the world model (SPEC §10): the place score that map
+"""How close one view is to another, by the world model (design.md §10): the place score that map
 building, localisation and the goal's node all use.
 
 For a pair (observation o, goal g) the LWM rates every candidate step (i, j) with a

@@ -1,4 +1,4 @@
-"""`lwmnav train bc` and `lwmnav train nomad`: the baseline policies on half A's true actions (SPEC §5).
+"""`lwmnav train bc` and `lwmnav train nomad`: the baseline policies on half A's true actions (design.md §5).
 
 Both read (observation, goal, next-H waypoints, gap) samples from half A
 (:class:`lwmnav.data.loader.ActionSamples`) and train through the shared loop

@@ -1,8 +1,8 @@
-"""`lwmnav train grpo`: reinforce a token policy inside a frozen world model (SPEC §6).
+"""`lwmnav train grpo`: reinforce a token policy inside a frozen world model (design.md §6).
 
 For each (observation, goal) pair of half B (frames only, no poses): sample ``group_size``
 sequences from the policy at ``temperature``; the reward of a sequence is the frozen world
-model's selection score at its last step (compatibility, minus the contact risk when it has an event head, SPEC §9); advantages are normalised within the group; the loss
+model's selection score at its last step (compatibility, minus the contact risk when it has an event head, design.md §9); advantages are normalised within the group; the loss
 is the clipped sequence-level ratio objective plus β·KL to the frozen initial policy (k3
 estimator, per token).
 
@@ -132,7 +132,7 @@ class GRPOLoss:
 
     def rewards(self, obs: torch.Tensor, goal: torch.Tensor, waypoints: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
         """The planner's selection score at each sequence's last step: compatibility, and with
-        an event head C + λ·log(1 − p + ε), p = P(contact by that step) (SPEC §9), so the
+        an event head C + λ·log(1 − p + ε), p = P(contact by that step) (design.md §9), so the
         policy is rewarded for what the planner would choose. waypoints [B, G, L, 3],
         lengths [B, G] → [B, G]."""
         horizon = self.reward_model.cfg.horizon

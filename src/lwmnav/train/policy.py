@@ -1,4 +1,4 @@
-"""`lwmnav train policy`: the LWM token policy by cross-entropy on a labels file (SPEC §5).
+"""`lwmnav train policy`: the LWM token policy by cross-entropy on a labels file (design.md §5).
 
 The labels come from `lwmnav label` (a world model's pseudo-labels of half B, or the
 true-pose upper bound). The token vocabulary travels with the labels file, so the policy's

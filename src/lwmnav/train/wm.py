@@ -1,4 +1,4 @@
-"""`lwmnav train wm`: counterfactual training of the latent world model (SPEC §2)."""
+"""`lwmnav train wm`: counterfactual training of the latent world model (design.md §2)."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ class WMDataConfig:
 
 @dataclass
 class WMLossConfig:
-    kind: Literal["mse_log", "mse", "infonce", "contrastive_ranking"] = field("mse_log", help="loss variant (SPEC §2)")
+    kind: Literal["mse_log", "mse", "infonce", "contrastive_ranking"] = field("mse_log", help="loss variant (design.md §2)")
     yaw_weight: float = field(0.0, help="λ: add λ·|Δθ| to the label distance")
     pose_weight: float = field(0.0, help="weight of the auxiliary goal-pose loss (needs model.pose_head; 0: none)")
     event_weight: float = field(0.0, help="weight of the contact event loss, BCE on the observation's own future only (needs model.event_head and a dataset with collision flags; 0: none)")
@@ -88,7 +88,7 @@ def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0, eve
             loss = loss + pose_weight * pose_loss
             logged["pose_loss"] = float(pose_loss.detach())
         if event_weight:
-            # Only candidate 0, the observation's own future, has a known outcome (SPEC §9).
+            # Only candidate 0, the observation's own future, has a known outcome (design.md §9).
             contact, known = batch["contact"], batch["contact_mask"]  # [B, H]
             own = hazards[:, :, 0 if intended is None else -1]  # [B, G, H]
             events = event_loss(own, contact[:, None].expand_as(own), known[:, None].expand_as(own))

@@ -1,4 +1,4 @@
-"""`lwmnav train dino-wm` and `lwmnav train nwm`: the baseline world models (SPEC §4) on half A.
+"""`lwmnav train dino-wm` and `lwmnav train nwm`: the baseline world models (design.md §4) on half A.
 
 Both learn from ground-truth trajectories only (no counterfactual sequences) and train
 through the shared loop (:func:`lwmnav.train.trainer.train`):

@@ -1,4 +1,4 @@
-"""Baseline navigation policies trained on ground-truth actions of half A (SPEC §5).
+"""Baseline navigation policies trained on ground-truth actions of half A (design.md §5).
 
 * :mod:`~lwmnav.models.baselines.bc`: ViNT/GNM-like behaviour cloning (and the context
   encoder both baselines share).
@@ -13,7 +13,7 @@ from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDPolicy
 
 __all__ = ["BCConfig", "BCPolicy", "ContextEncoder", "ContextEncoderConfig", "NoMaDConfig", "NoMaDPolicy"]
 
-# Baseline world models (SPEC §4): both answer the world models' ``score(obs, goal, candidates)``.
+# Baseline world models (design.md §4): both answer the world models' ``score(obs, goal, candidates)``.
 from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig
 from lwmnav.models.baselines.nwm import NWM, NWMConfig
 

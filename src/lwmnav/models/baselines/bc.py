@@ -1,4 +1,4 @@
-"""Behaviour cloning baseline (ViNT/GNM-like, SPEC §5), and the context encoder NoMaD shares.
+"""Behaviour cloning baseline (ViNT/GNM-like, design.md §5), and the context encoder NoMaD shares.
 
     tokens_o = E_obs(o_t)                      observation alone (3 channels)
     tokens_g = E_goal([o_t ; o_g])             observation and goal stacked (6 channels, GNM's early fusion)

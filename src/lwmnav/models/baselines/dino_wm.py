@@ -1,4 +1,4 @@
-"""DINO-WM baseline (SPEC §4): a frozen pretrained encoder and a ViT predictor of its features.
+"""DINO-WM baseline (design.md §4): a frozen pretrained encoder and a ViT predictor of its features.
 
     z_t      = E(o_t)                                   frozen patch tokens [N, De]
     ẑ_{t+1}  = Predictor(z_{t-h+1..t}, a_{t-h+2..t+1})  frame-causal ViT over h frames of tokens

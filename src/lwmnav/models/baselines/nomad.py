@@ -1,4 +1,4 @@
-"""NoMaD baseline (SPEC §5): goal-masked context encoder + 1D conditional U-Net diffusion.
+"""NoMaD baseline (design.md §5): goal-masked context encoder + 1D conditional U-Net diffusion.
 
     c        = ContextEncoder(o_t, o_g, goal_mask)        shared with BC (lwmnav.models.baselines.bc)
     ε̂        = UNet1D(x_k, k | c)                         x: H normalised xy increments, FiLM on (c, k)

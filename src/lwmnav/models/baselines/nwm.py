@@ -1,4 +1,4 @@
-"""NWM baseline, scaled down (SPEC §4): a conditional diffusion transformer (CDiT) over pixels.
+"""NWM baseline, scaled down (design.md §4): a conditional diffusion transformer (CDiT) over pixels.
 
     x_k       : the target frame k keyframes ahead, pixels in [−1, 1], patchified
     ctx       = PatchEmbed(o_t) + pos                    the context frame's tokens

@@ -55,7 +55,7 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     nav = json.loads((out / "nav" / "nav.json").read_text())
     learned = {"LWM policy + GRPO", "LWM planner", "BC"}
     assert set(nav["metrics"]) == {"oracle", *(f"{name} + reflex" for name in learned), "LWM planner + search + reflex",
-                                   "blind + reflex", *(f"{name}, no vision" for name in learned)}
+                                   "blind + reflex", *(f"{name} (no vision)" for name in learned)}
     assert nav["config"]["floor"] == "blind + reflex" and nav["config"]["success_rule"] == "stop"
     assert "`blind + reflex` is the vision-free floor" in report
     # the benchmark comes first, under its rules, with the floor beside every row
@@ -63,12 +63,16 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     assert "| navigator | SR (%) | SR / floor |" in report and "| blind + reflex |" in report
     assert all(m["episodes"] == 2 for m in nav["metrics"].values())
     assert "SR (%) by shortest-path stratum" in report and "| LWM planner + reflex | " in report.split("by shortest-path stratum")[1]
-    assert "straight episodes" in report and "| LWM planner, no vision |" in report
+    assert "straight episodes" in report and "| LWM planner (no vision) |" in report
     # the arrival decisions were calibrated on the test split's pairs, and the labels hold STOP where the world model said so
     for run in ("wm", "bc"):
         rule = json.loads((out / run / "arrival.json").read_text())
         assert rule["calibration"]["split"] == "test" and rule["calibration"]["pairs"] > 0
     assert "stop_labels" in json.loads((out / "labels" / "labels_train_b.json").read_text())
+    # summary.json, which the README's results table is made from
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["nav"]["floor"] == "blind + reflex" and summary["world_model"]["pe"] == metrics["pe"]
+    assert summary["nav"]["metrics"] == nav["metrics"] and summary["command"].startswith("lwmnav demo --out")
     # the diagnosis: SR / SPL / contact by goal class and the failure taxonomy, for every navigator
     diagnosis = report.split("Goal in line of sight at the start")[1]
     for name, failures in nav["failures"].items():

@@ -289,3 +289,22 @@ def test_grpo_rewards_a_stop_where_the_world_model_places_the_goal_within_reach(
     far = GRPOLoss(model, tiny_policy(), GRPOConfig(stop_reward=0.5), 0, ArrivalRule("still_compatibility", 0.0))
     torch.testing.assert_close(near.stop_rewards(obs, goal), still + 0.5)
     torch.testing.assert_close(far.stop_rewards(obs, goal), still - 0.5)
+
+
+def test_eval_nav_workers_share_out_the_worlds_and_give_the_same_records(tmp_path):
+    from lwmnav.eval.benchmark import EvalNavConfig, eval_nav
+    from test_navigate import SMALL_WORLD
+
+    def run(workers):
+        cfg = EvalNavConfig(navigators=["oracle", "floor=reflex:ahead:stop_m=median"], episodes=4, worlds=2, world=SMALL_WORLD,
+                            image_size=16, max_steps=40, maps=0, progress=False, workers=workers, out=str(tmp_path / f"w{workers}"))
+        return eval_nav(cfg)
+
+    def untimed(result):
+        return [{k: v for k, v in r.items() if not k.startswith("act_ms")} for r in result["records"]]
+
+    one, two = run(1), run(2)
+    assert untimed(one) == untimed(two) and one["metrics"]["oracle"]["sr"] == 1.0
+    # the floor stops after the median episode's shortest path of odometry
+    median = float(np.median([e["shortest_path_m"] for e in one["episodes"]]))
+    assert all(r["stopped"] and r["path_length_m"] >= median - 1e-9 or r["steps"] == 40 for r in one["records"] if r["navigator"] == "floor")

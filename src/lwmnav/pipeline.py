@@ -50,6 +50,7 @@ class DemoConfig:
     bc_minutes: float = field(5.0, help="wall-time limit of BC training (minutes)")
     nav_episodes: int = field(100, help="closed-loop episodes per navigator in held-out worlds")
     nav_worlds: int = field(10, help="held-out worlds the episodes are spread over")
+    nav_workers: int = field(2, help="processes running the benchmark's worlds side by side (one torch thread each)")
     nav_max_steps: int = field(80, help="control steps per episode (each drives ≤ 2 s at ≤ 0.5 m/s, nominally 0.4 m): 32 m, over 3x the hardest stratum's 10 m")
     seed: int = field(0, help="seed of every stage")
     steps_only: bool = field(False, help="run every training stage to its step count, ignoring the *_minutes caps "
@@ -194,6 +195,7 @@ def evaluate_world_model(demo: Demo) -> None:
     wm_eval = json.loads(eval_json.read_text()) if eval_json.is_file() else run_eval_wm(
         EvalWMConfig(checkpoint=str(demo.wm_dir), dataset=str(demo.data_dir), seed=demo.cfg.seed))
     demo.results["wm_table"] = markdown_table(wm_eval["metrics"], "LWM " + Path(demo.cfg.wm_preset).stem)
+    demo.results["wm_metrics"] = wm_eval["metrics"]
     print(demo.results["wm_table"])
     demo.results["wm_arrival"] = calibrated_arrival(demo, demo.wm_dir)
 
@@ -300,7 +302,7 @@ def nav_rows(demo: Demo) -> dict[str, str]:
         **{f"{name} + reflex": f"reflex:{spec}" for name, spec in learned.items()},
         "LWM planner + search + reflex": f"reflex:search:planner:{demo.wm_dir}",
         FLOOR: "reflex:ahead:stop_m=median",
-        **{f"{name}, no vision": f"reflex:blindfold:{spec}" for name, spec in learned.items()},
+        **{f"{name} (no vision)": f"reflex:blindfold:{spec}" for name, spec in learned.items()},
     }
 
 
@@ -312,6 +314,7 @@ def navigate(demo: Demo) -> None:
     nav_cfg = EvalNavConfig(
         navigators=[f"{name}={spec}" for name, spec in nav_rows(demo).items()], floor=FLOOR,
         episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(demo.nav_dir),
+        workers=cfg.nav_workers,
         image_size=int(gen.image_size[0]), camera_height_m=gen.camera_height_m, fov_deg=gen.fov_deg, robot_radius_m=gen.robot_radius_m)
     if nav_json.is_file():
         nav = json.loads(nav_json.read_text())
@@ -363,7 +366,7 @@ def write_report(demo: Demo) -> None:
         f"bumper pressed, one answer turns {ESCAPE_DEG:g}° off the touching side, towards where the navigator wanted to go, and "
         f"drives {ESCAPE_M:g} m. `{FLOOR}` is the vision-free floor: it drives straight ahead, only the reflex turns it, and it "
         "says STOP once its odometry has driven the median episode's shortest path; every learned row is compared against it. "
-        "Rows `no vision` are the same learned navigators with the camera image replaced by a fixed grey image (the goal image "
+        "Rows `(no vision)` are the same learned navigators with the camera image replaced by a fixed grey image (the goal image "
         "stays): what a row gets beyond them it gets from what it sees. `+ search` turns in place in steps of the camera's "
         "field of view at the start (and when its reading stops improving), scores the goal at each heading with the "
         "planner's own world model and heads for the best one (`lwmnav.navigate.search`). Arrival decisions: the planner "
@@ -443,9 +446,35 @@ def write_report(demo: Demo) -> None:
               f"`{Path(figures['markdown']).relative_to(out)}` and its self-contained copy `{Path(figures['html']).relative_to(out)}`."]
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
+    write_summary(demo)
     print("\n" + r["wm_table"] + "\n\n" + r["policy_table"] + "\n\n" + r["nav_table"])
     print(f"\nreport: {path} (demo took {(time.perf_counter() - demo.start) / 60:.1f} min)")
     r["report"] = path
+
+
+def write_summary(demo: Demo) -> Path:
+    """summary.json beside report.md: the numbers the README's results table is made from
+    (``docs/make_readme_results.py``), with the commit, command and wall time that gave them."""
+    import subprocess
+
+    from lwmnav.io import atomic_write_json
+
+    r, nav = demo.results, demo.results["nav"]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
+    except OSError:
+        commit = ""
+    flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in to_dict(demo.cfg).items() if v != getattr(DemoConfig(), k))
+    summary = {
+        "commit": commit, "command": f"lwmnav demo {flags}".strip(), "seed": demo.cfg.seed,
+        "wall_time_s": sum(demo.timings.values()),
+        "world_model": {k: r["wm_metrics"].get(k) for k in ("pe", "oe", "acc3", "acc5", "pe_prior", "pe_shuffled")},
+        "nav": {"floor": FLOOR if FLOOR in nav["metrics"] else "", "episodes": len(nav.get("episodes", [])),
+                "metrics": nav["metrics"], "sr_by_length": nav.get("sr_by_length", {}), "by_shape": nav.get("by_shape", {})},
+    }
+    path = demo.out / "summary.json"
+    atomic_write_json(path, summary)
+    return path
 
 
 # (title, key of the wall-time table, stage): the demo, top to bottom.

@@ -193,10 +193,11 @@ class NavConfig:
     lpips_backbone: str = field("", help="torchvision AlexNet state dict (features.*) for LPIPS to the goal image (empty: no LPIPS)")
     out: str = field("runs/eval-nav", help="output folder (nav.json, nav.md, maps/)")
     progress: bool = field(True, help="show a progress bar")
+    workers: int = field(1, help="processes running the worlds side by side (spawn, one torch thread each; eval nav's navigator specs only); the records do not depend on it for deterministic navigators")
     world: WorldConfig = field(default_factory=WorldConfig, help="how worlds are laid out")
 
     def __post_init__(self) -> None:
-        for name in ("episodes", "worlds", "max_steps", "execute_waypoints"):
+        for name in ("episodes", "worlds", "max_steps", "execute_waypoints", "workers"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"`{name}` must be ≥ 1. Got {getattr(self, name)}")
         for name in ("first_world", "seed", "maps", "margin_m"):
@@ -611,9 +612,51 @@ def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) ->
     ]
 
 
-def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[str, Any]:
+def run_world(cfg: NavConfig, navigators: Mapping[str, Navigator], episodes: Sequence[tuple[World, Episode]], w: int,
+              lpips: LpipsMetric | None = None, bar=None) -> dict[str, dict[int, EpisodeRecord]]:
+    """Every navigator on the episodes of world ``w`` (episode k with k % worlds == w):
+    name → {k: record}. The shared MiniWorld scene is built once for the world."""
+    ks = list(range(w, len(episodes), cfg.worlds))
+    world = episodes[ks[0]][0]
+    renderer = Renderer(world, cfg.image_size, cfg.camera)
+    out: dict[str, dict[int, EpisodeRecord]] = {}
+    for name, navigator in navigators.items():
+        if bar is not None:
+            bar.set_postfix_str(f"{name}, world {world.seed}")
+        out[name] = {}
+        for k in ks:
+            out[name][k] = run_episode(navigator, world, episodes[k][1], cfg, renderer, name, k, lpips)
+            if bar is not None:
+                bar.update(1)
+    return out
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _nav_worker_init(cfg: NavConfig, specs: dict[str, str]) -> None:
+    """A worker of ``eval nav --workers N``: its own navigators (built from their specs), episodes and LPIPS."""
+    import torch
+
+    torch.set_num_threads(1)
+    navigators = {}
+    for name, spec in specs.items():
+        _, navigators[name] = build_navigator(spec, getattr(cfg, "device", "cpu"), robot_radius_m=cfg.robot_radius_m,
+                                              precision=getattr(cfg, "precision", "float32"), fov_deg=cfg.fov_deg)
+    _WORKER.update(cfg=cfg, navigators=navigators, episodes=nav_episodes(cfg),
+                   lpips=LpipsMetric(cfg.lpips_backbone) if cfg.lpips_backbone else None)
+
+
+def _nav_worker_world(w: int) -> dict[str, dict[int, EpisodeRecord]]:
+    return run_world(_WORKER["cfg"], _WORKER["navigators"], _WORKER["episodes"], w, _WORKER["lpips"])
+
+
+def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Mapping[str, str] | None = None) -> dict[str, Any]:
     """Run every navigator on the same episodes; write ``nav.json``, ``nav.md`` and maps into
-    ``cfg.out``; print the table. Returns what ``nav.json`` holds."""
+    ``cfg.out``; print the table. Returns what ``nav.json`` holds.
+
+    With ``specs`` (name → navigator spec, as ``eval nav`` has them) and ``cfg.workers`` > 1
+    the worlds are shared out over that many processes, each building its own navigators."""
     from lwmnav.progress import progress_bar
 
     if not navigators:
@@ -624,19 +667,23 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator]) -> dict[st
     episodes = nav_episodes(cfg)
     records: dict[str, list[EpisodeRecord | None]] = {name: [None] * len(episodes) for name in navigators}
     bar = progress_bar(total=len(episodes) * len(navigators), desc="eval nav", unit="episode", disable=not cfg.progress)
-    # World by world: the shared MiniWorld scene is rebuilt only when the world changes.
-    order = sorted(range(len(episodes)), key=lambda k: (k % cfg.worlds, k))
-    for w in range(cfg.worlds):
-        ks = [k for k in order if k % cfg.worlds == w]
-        if not ks:
-            continue
-        world = episodes[ks[0]][0]
-        renderer = Renderer(world, cfg.image_size, cfg.camera)
-        for name, navigator in navigators.items():
-            bar.set_postfix_str(f"{name}, world {world.seed}")
-            for k in ks:
-                records[name][k] = run_episode(navigator, world, episodes[k][1], cfg, renderer, name, k, lpips)
-                bar.update(1)
+    worlds = [w for w in range(cfg.worlds) if w < len(episodes)]
+    if specs is not None and cfg.workers > 1 and len(worlds) > 1:
+        import multiprocessing
+
+        # Forking a process that has loaded MiniWorld's OpenGL context hangs; spawn starts clean.
+        context = multiprocessing.get_context("spawn")
+        with context.Pool(min(cfg.workers, len(worlds)), initializer=_nav_worker_init, initargs=(cfg, dict(specs))) as pool:
+            for world_records in pool.imap_unordered(_nav_worker_world, worlds):
+                for name, by_episode in world_records.items():
+                    for k, record in by_episode.items():
+                        records[name][k] = record
+                bar.update(sum(len(v) for v in world_records.values()))
+    else:
+        for w in worlds:
+            for name, by_episode in run_world(cfg, navigators, episodes, w, lpips, bar).items():
+                for k, record in by_episode.items():
+                    records[name][k] = record
     bar.close()
     done = {name: [r for r in recs if r is not None] for name, recs in records.items()}
     metrics = {name: nav_metrics(recs, cfg.success_radius_m, cfg.stop_radius_m) for name, recs in done.items()}
@@ -742,6 +789,7 @@ def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
     """`lwmnav eval nav`: build the navigators from their specs and run the benchmark (the
     command's topomap mode is :func:`lwmnav.topomap.evaluate.eval_nav_modes`)."""
     navigators: dict[str, Navigator] = {}
+    specs: dict[str, str] = {}
     median_m = None
     if any("stop_m=median" in spec for spec in cfg.navigators):  # the blind floor's stop rule: the median episode's shortest path
         median_m = float(np.median([ep.shortest_path_m for _, ep in nav_episodes(cfg, render_goals=False)]))
@@ -751,8 +799,8 @@ def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
         name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision, fov_deg=cfg.fov_deg)
         if name in navigators:
             raise ConfigError(f"`navigators` must have distinct names; {name!r} appears twice (name one with NAME=SPEC)")
-        navigators[name] = nav
-    return run_eval_nav(cfg, navigators)
+        navigators[name], specs[name] = nav, spec
+    return run_eval_nav(cfg, navigators, specs)
 
 
 __all__ = [

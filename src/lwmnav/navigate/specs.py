@@ -9,12 +9,13 @@ folder with an ``arrival.json`` (``lwmnav calibrate arrival``) gets its arrival 
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from lwmnav.config import ConfigError
 from lwmnav.eval.wm_metrics import Precision, load_scorer
 from lwmnav.navigate.api import Blindfold, Navigator
-from lwmnav.arrival import read_rule
+from lwmnav.arrival import ArrivalRule, read_rule
 from lwmnav.navigate.goal_memory import GoalMemory
 from lwmnav.navigate.learned import PlannerNavigator, PolicyNavigator
 from lwmnav.navigate.onnx import OnnxNavigator
@@ -28,10 +29,10 @@ NAVIGATOR_SPECS = (
     "oracle",
     "still",
     "ahead[:stop_m=D]",
-    "planner:RUN_DIR[:contact_weight=λ]",
+    "planner:RUN_DIR[:contact_weight=λ][:consecutive=N]",
     "policy:RUN_DIR",
-    "bc:RUN_DIR",
-    "nomad:RUN_DIR",
+    "bc:RUN_DIR[:consecutive=N]",
+    "nomad:RUN_DIR[:consecutive=N]",
     "onnx:FILE.onnx[:threads=N]",
     "reflex[:escape_deg=D][:escape_m=M]:SPEC",
     "memory[:gate_deg=D][:steps=N]:SPEC",
@@ -110,6 +111,9 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     if not arg.strip():
         raise _spec_error(spec, f"`{kind}` needs a run folder after the colon")
     contact_weight = None
+    arg, consecutive = _trailing_option(arg, "consecutive")  # the arrival rule's answers in a row, overriding its file's
+    if consecutive is not None and not (consecutive.isdigit() and int(consecutive) >= 1):
+        raise _spec_error(spec, f"consecutive must be an integer ≥ 1, got {consecutive!r}")
     if kind == "planner":
         arg, value = _trailing_option(arg, "contact_weight")
         if value is not None:
@@ -129,13 +133,23 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
         candidates = run.candidates()
         if contact_weight is not None and not getattr(getattr(model, "cfg", None), "event_head", False):
             raise _spec_error(spec, f"contact_weight needs an LWM with an event head; {run_dir} has none")
-        arrival = read_rule(run_dir, "still_compatibility") if hasattr(model, "still_distance") else None
+        arrival = _rule(spec, run_dir, "still_compatibility", consecutive) if hasattr(model, "still_distance") else None
         return name or default_name, PlannerNavigator(model, candidates, device, run.crop_aspect, contact_weight, arrival=arrival)
     from lwmnav.train.policy import load_policy_run
 
     policy = load_policy_run(run_dir)
-    arrival = read_rule(run_dir, "distance_head") if hasattr(policy, "predict_distance") else None
+    arrival = _rule(spec, run_dir, "distance_head", consecutive) if hasattr(policy, "predict_distance") else None
     return name or default_name, PolicyNavigator(policy, device, run.crop_aspect, arrival=arrival)
+
+
+def _rule(spec: str, run_dir: Path, signal: str, consecutive: str | None) -> ArrivalRule | None:
+    """The run folder's arrival rule (``arrival.json``), with ``consecutive`` from the spec where it gives one."""
+    rule = read_rule(run_dir, signal)
+    if consecutive is None:
+        return rule
+    if rule is None:
+        raise _spec_error(spec, f"consecutive sets the arrival rule, and {run_dir} has none (`lwmnav calibrate arrival --run {run_dir}`)")
+    return dataclasses.replace(rule, consecutive=int(consecutive))
 
 
 def _trailing_option(arg: str, key: str) -> tuple[str, str | None]:

@@ -48,6 +48,7 @@ from lwmnav.eval.nav_metrics import (
     sight_table,
     sr_by_length,
 )
+from lwmnav.arrival import read_rule
 from lwmnav.navigate.learned import PlannerNavigator
 from lwmnav.navigate.specs import build_navigator, split_name
 from lwmnav.io import atomic_write_json, atomic_write_text
@@ -217,12 +218,14 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
                 scorers = [WorldModelPlaceScorer(model, candidates.sequences, run.crop_aspect, count, steps, device=cfg.device)
                            for count, steps in ((cfg.topomap.map.loc_candidates, cfg.topomap.map.loc_steps),
                                                 (cfg.topomap.goal_candidates, cfg.topomap.goal_steps))]
-                topo_runs[s.spec] = (*scorers, PlannerNavigator(model, candidates, cfg.device, run.crop_aspect))
+                # the local planner stops on the run's own arrival rule (arrival.json) where it has one
+                arrival = read_rule(s.spec, "still_compatibility")
+                topo_runs[s.spec] = (*scorers, PlannerNavigator(model, candidates, cfg.device, run.crop_aspect, arrival=arrival))
             scorer, goal_scorer, local = topo_runs[s.spec]
             nav_cfg = dataclasses.replace(cfg.topomap.navigation, shortcuts=s.shortcuts)
             navigators[s.name] = TopologicalNavigator(local, scorer, nav_cfg, goal_scorer=goal_scorer)
         else:
-            name, nav = build_navigator(s.spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision)
+            name, nav = build_navigator(s.spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision, fov_deg=cfg.fov_deg)
             s.name = s.name or (f"{name} + route handover (privileged)" if s.kind == "route" else name)
             navigators[s.name] = nav
     if len(navigators) != len(specs):

@@ -17,9 +17,9 @@ Training (``nwm_loss``): DDPM ε-prediction with diffusers' ``DDPMScheduler``; s
 diffusers' ``DDIMScheduler`` (η = 0, ``sampling_steps`` steps, trailing spacing so the first
 step starts from pure noise).
 
-Planning: C_ij = −distance(generated frame at w_ij, goal). The paper ranks by LPIPS; LPIPS is
-not included here (its backbone weights cannot be downloaded in this project), so the
-distance is the MSE between mean-pooled tokens of the project's frozen pretrained encoder
+Planning: C_ij = −distance(generated frame at w_ij, goal). The paper ranks by LPIPS; planning here does
+not (LPIPS needs backbone weights a user supplies; ``eval nav --lpips-backbone`` measures it
+to the goal image), so the distance is the MSE between mean-pooled tokens of the project's frozen pretrained encoder
 (``distance: encoder``) or pixel MSE (``distance: pixel``). Generating a frame costs
 ``sampling_steps`` network passes, so only the steps in ``score_steps`` (default: every
 ``score_every``-th step and the last) are generated; every other step scores −inf, so that

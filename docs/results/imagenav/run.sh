@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# The image-goal benchmark study (issue #34): the demo's models under the benchmark's rules
+# (STOP within 1 m, no sliding, strata 1.5-3 / 3-5 / 5-10 m, 80 steps), on 200 episodes of the
+# standard held-out worlds and 200 of worlds 10-49, every row beside the vision-free floor
+# and the no-vision ablations.
+#
+#   RUN=runs/demo bash docs/results/imagenav/run.sh        # after `lwmnav demo --steps-only`
+#
+# Each set is one `eval nav` over two worker processes (one torch thread each); tables.py
+# puts the sets' tables into benchmark.md.
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+RUN=${RUN:-runs/demo}
+OUT=${OUT:-docs/results/imagenav}
+LWMNAV=${LWMNAV:-.venv/bin/lwmnav}
+export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+WM=$RUN/wm; GRPO=$RUN/policy-grpo; BC=$RUN/bc
+# the demo's camera (configs/sim/default.yaml): 64 px, 0.5 m high, 90°
+COMMON=(--image-size 64 --camera-height-m 0.5 --fov-deg 90 --robot-radius-m 0.25 --episodes 200 --seed 0 --maps 0
+        --progress false --workers 2 --floor "blind + reflex")
+ROWS="oracle,LWM planner + reflex=reflex:planner:$WM,LWM policy + GRPO + reflex=reflex:policy:$GRPO,BC + reflex=reflex:bc:$BC"
+ROWS+=",LWM planner + search + reflex=reflex:search:planner:$WM"
+ROWS+=",LWM planner=planner:$WM,LWM policy + GRPO=policy:$GRPO,BC=bc:$BC"
+ROWS+=",blind + reflex=reflex:ahead:stop_m=median,blind=ahead:stop_m=median"
+ROWS+=",LWM planner (no vision)=reflex:blindfold:planner:$WM,LWM policy + GRPO (no vision)=reflex:blindfold:policy:$GRPO"
+ROWS+=",BC (no vision)=reflex:blindfold:bc:$BC"
+
+run_set() {  # name, extra flags...
+  local name=$1; shift
+  local started=$SECONDS
+  "$LWMNAV" eval nav "${COMMON[@]}" "$@" --navigators "$ROWS" --out "$OUT/$name" > "$OUT/$name.log" 2>&1
+  echo "$name: $((SECONDS - started)) s" | tee -a "$OUT/wall_times.txt"
+}
+
+run_set standard --worlds 10
+run_set worlds10-49 --worlds 40 --first-world 10
+.venv/bin/python docs/results/imagenav/tables.py "$OUT"

@@ -1,0 +1,60 @@
+"""The study's `eval nav` runs (one per episode set) as benchmark.md: per set the main table
+against the vision-free floor, SR per stratum, per NRNS shape, per line of sight, and the
+failure classes (lwmnav.eval.benchmark.nav_tables), rows in a fixed order.
+
+    .venv/bin/python docs/results/imagenav/tables.py docs/results/imagenav
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import sys
+from pathlib import Path
+
+from lwmnav.config import from_dict
+from lwmnav.eval.benchmark import EvalNavConfig, nav_tables
+from lwmnav.eval.nav_metrics import markdown_table
+
+SETS = {"standard": "standard held-out worlds (10 worlds, the demo's)", "worlds10-49": "held-out worlds 10–49 (40 worlds)"}
+KEYS = ("metrics", "sr_by_length", "by_shape", "by_sight", "failures")
+
+
+def read_nav(folder: Path) -> dict:
+    plain, packed = folder / "nav.json", folder / "nav.json.gz"
+    if plain.is_file():
+        return json.loads(plain.read_text())
+    with gzip.open(packed, "rt") as fh:
+        return json.load(fh)
+
+
+def loaded(set_dir: Path) -> tuple[EvalNavConfig, dict]:
+    result = read_nav(set_dir)
+    return from_dict(EvalNavConfig, result["config"]), result
+
+
+def main(out: Path) -> None:
+    lines = ["# Image-goal benchmark: the demo's models under the benchmark's rules", "",
+             "Made by `docs/results/imagenav/run.sh` (see README.md here for the question, commit, command and conclusion).", ""]
+    for name, title in SETS.items():
+        if not (out / name).is_dir():
+            continue
+        cfg, result = loaded(out / name)
+        order = ["oracle", "LWM planner + reflex", "LWM policy + GRPO + reflex", "BC + reflex", "LWM planner + search + reflex",
+                 "LWM planner", "LWM policy + GRPO", "BC", "blind + reflex", "blind",
+                 "LWM planner (no vision)", "LWM policy + GRPO (no vision)", "BC (no vision)"]
+        rank = {n: k for k, n in enumerate(order)}
+        for key in KEYS:
+            result[key] = dict(sorted(result[key].items(), key=lambda kv: rank.get(kv[0], len(order))))
+        table = markdown_table(result["metrics"], floor=cfg.floor)
+        lines += [f"## {title}", "",
+                  f"{len(result['episodes'])} episodes per row, seed {cfg.seed}, worlds {cfg.first_world}–{cfg.first_world + cfg.worlds - 1} "
+                  f"of the held-out range; wall time {result['seconds'] / 60:.1f} min ({cfg.workers} worker processes).", "",
+                  *nav_tables(cfg, result, table)]
+    path = out / "benchmark.md"
+    path.write_text("\n".join(lines) + "\n")
+    print(path.read_text())
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1] if len(sys.argv) > 1 else "docs/results/imagenav"))

@@ -48,7 +48,7 @@ class DemoConfig:
     bc_preset: str = field("configs/policy/bc-tiny.yaml", help="BC baseline preset")
     bc_steps: int = field(0, help="BC training steps (0: the preset's)")
     bc_minutes: float = field(5.0, help="wall-time limit of BC training (minutes)")
-    nav_episodes: int = field(100, help="closed-loop episodes per navigator in held-out worlds")
+    nav_episodes: int = field(200, help="closed-loop episodes per navigator in held-out worlds (200: SR to about ±3.5 points)")
     nav_worlds: int = field(10, help="held-out worlds the episodes are spread over")
     nav_workers: int = field(2, help="processes running the benchmark's worlds side by side (one torch thread each)")
     nav_max_steps: int = field(80, help="control steps per episode (each drives ≤ 2 s at ≤ 0.5 m/s, nominally 0.4 m): 32 m, over 3x the hardest stratum's 10 m")

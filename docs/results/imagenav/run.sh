@@ -6,8 +6,10 @@
 #
 #   RUN=runs/demo bash docs/results/imagenav/run.sh        # after `lwmnav demo --steps-only`
 #
-# Each set is one `eval nav` over two worker processes (one torch thread each); tables.py
-# puts the sets' tables into benchmark.md.
+# The demo's own nav stage is the standard set's main rows (200 episodes, seed 0, the same
+# episodes); this script adds the rows without the reflex there, and runs every row on
+# worlds 10-49. Each `eval nav` runs over two worker processes (one torch thread each);
+# tables.py joins the standard set's two runs and writes benchmark.md.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 RUN=${RUN:-runs/demo}
@@ -18,6 +20,7 @@ WM=$RUN/wm; GRPO=$RUN/policy-grpo; BC=$RUN/bc
 # the demo's camera (configs/sim/default.yaml): 64 px, 0.5 m high, 90°
 COMMON=(--image-size 64 --camera-height-m 0.5 --fov-deg 90 --robot-radius-m 0.25 --episodes 200 --seed 0 --maps 0
         --progress false --workers 2 --floor "blind + reflex")
+EXTRA="LWM planner=planner:$WM,LWM policy + GRPO=policy:$GRPO,BC=bc:$BC,blind=ahead:stop_m=median"
 ROWS="oracle,LWM planner + reflex=reflex:planner:$WM,LWM policy + GRPO + reflex=reflex:policy:$GRPO,BC + reflex=reflex:bc:$BC"
 ROWS+=",LWM planner + search + reflex=reflex:search:planner:$WM"
 ROWS+=",LWM planner=planner:$WM,LWM policy + GRPO=policy:$GRPO,BC=bc:$BC"
@@ -25,13 +28,13 @@ ROWS+=",blind + reflex=reflex:ahead:stop_m=median,blind=ahead:stop_m=median"
 ROWS+=",LWM planner (no vision)=reflex:blindfold:planner:$WM,LWM policy + GRPO (no vision)=reflex:blindfold:policy:$GRPO"
 ROWS+=",BC (no vision)=reflex:blindfold:bc:$BC"
 
-run_set() {  # name, extra flags...
-  local name=$1; shift
+run_set() {  # name, rows, extra flags...
+  local name=$1 rows=$2; shift 2
   local started=$SECONDS
-  "$LWMNAV" eval nav "${COMMON[@]}" "$@" --navigators "$ROWS" --out "$OUT/$name" > "$OUT/$name.log" 2>&1
+  "$LWMNAV" eval nav "${COMMON[@]}" "$@" --navigators "$rows" --out "$OUT/$name" > "$OUT/$name.log" 2>&1
   echo "$name: $((SECONDS - started)) s" | tee -a "$OUT/wall_times.txt"
 }
 
-run_set standard --worlds 10
-run_set worlds10-49 --worlds 40 --first-world 10
-.venv/bin/python docs/results/imagenav/tables.py "$OUT"
+run_set standard-extra "$EXTRA" --worlds 10     # beside $RUN/nav/nav.json, the demo's
+run_set worlds10-49 "$ROWS" --worlds 40 --first-world 10
+.venv/bin/python docs/results/imagenav/tables.py "$OUT" "$RUN/nav"

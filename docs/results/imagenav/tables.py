@@ -2,7 +2,10 @@
 against the vision-free floor, SR per stratum, per NRNS shape, per line of sight, and the
 failure classes (lwmnav.eval.benchmark.nav_tables), rows in a fixed order.
 
-    .venv/bin/python docs/results/imagenav/tables.py docs/results/imagenav
+    .venv/bin/python docs/results/imagenav/tables.py docs/results/imagenav runs/demo/nav
+
+The standard set is the demo's own nav run (DEMO_NAV: its rows, 200 episodes) joined with
+``standard-extra`` (the rows without the reflex, the same episodes).
 """
 
 from __future__ import annotations
@@ -33,13 +36,27 @@ def loaded(set_dir: Path) -> tuple[EvalNavConfig, dict]:
     return from_dict(EvalNavConfig, result["config"]), result
 
 
-def main(out: Path) -> None:
+def joined(first: Path, second: Path) -> tuple[EvalNavConfig, dict]:
+    """Two runs on the same episodes as one (the first's config, both runs' rows)."""
+    (cfg, a), (_, b) = loaded(first), loaded(second)
+    if [e["start"] for e in a["episodes"]] != [e["start"] for e in b["episodes"]]:
+        raise SystemExit(f"{first} and {second} ran different episodes")
+    result = {**a, **{key: {**a[key], **b[key]} for key in KEYS}, "seconds": a["seconds"] + b["seconds"]}
+    return cfg, result
+
+
+def main(out: Path, demo_nav: Path) -> None:
     lines = ["# Image-goal benchmark: the demo's models under the benchmark's rules", "",
              "Made by `docs/results/imagenav/run.sh` (see README.md here for the question, commit, command and conclusion).", ""]
     for name, title in SETS.items():
-        if not (out / name).is_dir():
+        if name == "standard":
+            if not (demo_nav.is_dir() and (out / "standard-extra").is_dir()):
+                continue
+            cfg, result = joined(demo_nav, out / "standard-extra")
+        elif (out / name).is_dir():
+            cfg, result = loaded(out / name)
+        else:
             continue
-        cfg, result = loaded(out / name)
         order = ["oracle", "LWM planner + reflex", "LWM policy + GRPO + reflex", "BC + reflex", "LWM planner + search + reflex",
                  "LWM planner", "LWM policy + GRPO", "BC", "blind + reflex", "blind",
                  "LWM planner (no vision)", "LWM policy + GRPO (no vision)", "BC (no vision)"]
@@ -57,4 +74,4 @@ def main(out: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1] if len(sys.argv) > 1 else "docs/results/imagenav"))
+    main(Path(sys.argv[1] if len(sys.argv) > 1 else "docs/results/imagenav"), Path(sys.argv[2] if len(sys.argv) > 2 else "runs/demo/nav"))

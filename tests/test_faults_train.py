@@ -516,3 +516,66 @@ def test_demo_steps_only_lifts_every_cap_and_refuses_a_capped_stage(tmp_path):
         demo.trained("world model", tmp_path / "wm", 10.5, lambda: {})
     assert capped.trained("world model", tmp_path / "wm", 10.5, lambda: {})["steps"] == 386
     assert capped.training["world model"][1] == 10.5
+
+
+# ---------------------------------------------------------------------------------------
+# Issue #35, item 9: one process per run folder; a full disk ends in one line
+
+
+def test_a_second_process_training_into_the_same_folder_is_refused_and_a_dead_holder_does_not_block(tmp_path):
+    from lwmnav.train.trainer import LOCK_FILE, RunLockedError
+
+    out = tmp_path / "run"
+    out.mkdir()
+    # a live holder: this very process, as another `train` would be
+    (out / LOCK_FILE).write_text(json.dumps({"pid": os.getpid(), "host": os.uname().nodename, "started": "earlier"}))
+    with pytest.raises(RunLockedError, match=rf"another process is training into this folder \(pid {os.getpid()} on "):
+        train(cfg(out), toy_model(), ToyData(), toy_loss)
+    assert not (out / "model.safetensors").exists() and (out / LOCK_FILE).exists()  # nothing written, the lock kept
+    # a holder that died (its pid no longer runs) leaves a lock that is taken over, and released at the end
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True).stdout.strip()
+    (out / LOCK_FILE).write_text(json.dumps({"pid": int(gone), "host": os.uname().nodename, "started": "earlier"}))
+    summary = train(cfg(out), toy_model(), ToyData(), toy_loss)
+    assert summary["steps"] == 24 and not (out / LOCK_FILE).exists()
+
+
+def test_two_trains_started_at_once_into_one_folder_run_one(tmp_path):
+    out = tmp_path / "run"
+    script = textwrap.dedent(f"""
+        import sys, time
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_faults_train import ToyData, cfg, toy_loss, toy_model
+        from lwmnav.train.trainer import train, RunLockedError
+        try:
+            train(cfg({str(out)!r}, epochs=40), toy_model(), ToyData(), toy_loss)
+            print("trained")
+        except RunLockedError as exc:
+            print("refused:", exc)
+    """)
+    procs = [subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    results = sorted(p.communicate(timeout=300)[0].strip() for p in procs)
+    assert results[1] == "trained" and results[0].startswith("refused:") and "another process is training" in results[0]
+
+
+def test_a_full_disk_while_checkpointing_ends_in_one_line_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch, capsys):
+    from lwmnav.train.trainer import CheckpointWriteError, read_checkpoint
+
+    out = tmp_path / "run"
+    real_save, calls = torch.save, []
+
+    def failing_save(obj, path, *a, **kw):  # from the second checkpoint's optimizer file on, the disk is full
+        calls.append(path)
+        if len(calls) >= 2:
+            Path(path).write_bytes(b"PK")  # torch's zip writer opens the file, then the disk fills up
+            raise RuntimeError("[enforce fail at inline_container.cc:603] . PytorchStreamWriter failed writing file data/0: file write failed")
+        return real_save(obj, path, *a, **kw)
+
+    monkeypatch.setattr(trainer.torch, "save", failing_save)
+    with pytest.raises(CheckpointWriteError) as info:
+        train(cfg(out), toy_model(), ToyData(), toy_loss)
+    message = str(info.value)
+    assert "\n" not in message and "optimizer.pt" in message and "MiB free" in message
+    assert f"the last good checkpoint {out / 'checkpoint'} is kept" in message
+    assert read_checkpoint(out / "checkpoint")["step"] == 5  # the first checkpoint, intact
+    assert not list(out.glob(".checkpoint.*"))  # no half-written folder left behind
+    assert not (out / trainer.LOCK_FILE).exists()

@@ -36,12 +36,14 @@ def loaded(set_dir: Path) -> tuple[EvalNavConfig, dict]:
     return from_dict(EvalNavConfig, result["config"]), result
 
 
-def joined(first: Path, second: Path) -> tuple[EvalNavConfig, dict]:
-    """Two runs on the same episodes as one (the first's config, both runs' rows)."""
-    (cfg, a), (_, b) = loaded(first), loaded(second)
-    if [e["start"] for e in a["episodes"]] != [e["start"] for e in b["episodes"]]:
-        raise SystemExit(f"{first} and {second} ran different episodes")
-    result = {**a, **{key: {**a[key], **b[key]} for key in KEYS}, "seconds": a["seconds"] + b["seconds"]}
+def joined(*folders: Path) -> tuple[EvalNavConfig, dict]:
+    """Runs on the same episodes as one (the first's config, every run's rows)."""
+    runs = [loaded(f) for f in folders]
+    cfg, result = runs[0]
+    for folder, (_, other) in zip(folders[1:], runs[1:]):
+        if [e["start"] for e in result["episodes"]] != [e["start"] for e in other["episodes"]]:
+            raise SystemExit(f"{folders[0]} and {folder} ran different episodes")
+        result = {**result, **{key: {**result[key], **other[key]} for key in KEYS}, "seconds": result["seconds"] + other["seconds"]}
     return cfg, result
 
 
@@ -54,10 +56,10 @@ def main(out: Path, demo_nav: Path) -> None:
                 continue
             cfg, result = joined(demo_nav, out / "standard-extra")
         elif (out / name).is_dir():
-            cfg, result = loaded(out / name)
+            cfg, result = joined(*sorted(p for p in out.glob(f"{name}*") if p.is_dir()))
         else:
             continue
-        order = ["oracle", "LWM planner + reflex", "LWM policy + GRPO + reflex", "BC + reflex", "LWM planner + search + reflex",
+        order = ["oracle", "LWM planner + reflex", "LWM policy + GRPO + reflex", "BC + reflex", "LWM planner + search + reflex", "LWM planner + reflex (STOP 2 in a row)",
                  "LWM planner", "LWM policy + GRPO", "BC", "blind + reflex", "blind",
                  "LWM planner (no vision)", "LWM policy + GRPO (no vision)", "BC (no vision)"]
         rank = {n: k for k, n in enumerate(order)}
@@ -66,7 +68,7 @@ def main(out: Path, demo_nav: Path) -> None:
         table = markdown_table(result["metrics"], floor=cfg.floor)
         lines += [f"## {title}", "",
                   f"{len(result['episodes'])} episodes per row, seed {cfg.seed}, worlds {cfg.first_world}–{cfg.first_world + cfg.worlds - 1} "
-                  f"of the held-out range; wall time {result['seconds'] / 60:.1f} min ({cfg.workers} worker processes).", "",
+                  f"of the held-out range; {result['seconds'] / 60:.1f} min of `eval nav` in all.", "",
                   *nav_tables(cfg, result, table)]
     path = out / "benchmark.md"
     path.write_text("\n".join(lines) + "\n")

@@ -19,6 +19,7 @@ read together; ``train`` itself is about 200 lines, setup first and the loop aft
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -57,6 +58,76 @@ class CheckpointError(LwmnavError, ValueError):
 
 class RunFolderError(LwmnavError):
     """A run folder holds a run this command would replace, or one resume cannot continue as asked."""
+
+
+class RunLockedError(RunFolderError):
+    """Another live process is training into the same run folder."""
+
+
+class CheckpointWriteError(LwmnavError):
+    """A checkpoint could not be written (a full disk, most often); the last good one is kept."""
+
+
+LOCK_FILE = ".lock"
+
+
+@contextlib.contextmanager
+def run_lock(out: Path, enabled: bool = True):
+    """Hold ``out/.lock`` while training: a second process training into the same folder is
+    refused at start, naming the holder. The file records the holder's pid and host; a lock
+    whose process is gone (killed, crashed) is taken over, so a dead run never leaves the
+    folder stuck."""
+    if not enabled:
+        yield
+        return
+    import socket
+
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_FILE
+    me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            holder = _lock_holder(path)
+            if holder is not None and _alive(holder):
+                raise RunLockedError(f"{out}: another process is training into this folder (pid {holder.get('pid')} on "
+                                     f"{holder.get('host')}, since {holder.get('started')}; lock file {path}); wait for it "
+                                     "or give this run another --train.out") from None
+            path.unlink(missing_ok=True)  # its holder is gone: take it over
+            continue
+        with os.fdopen(fd, "w") as fh:
+            json.dump(me, fh)
+        break
+    else:
+        raise RunLockedError(f"{out}: could not take the lock file {path}")
+    try:
+        yield
+    finally:
+        if (_lock_holder(path) or {}).get("pid") == me["pid"]:
+            path.unlink(missing_ok=True)
+
+
+def _lock_holder(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _alive(holder: dict) -> bool:
+    """Whether the lock's process still runs (a lock from another host is taken as alive)."""
+    import socket
+
+    if holder.get("host") != socket.gethostname():
+        return True
+    try:
+        os.kill(int(holder["pid"]), 0)
+    except (ProcessLookupError, KeyError, TypeError, ValueError):
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def warn(message: str) -> None:
@@ -186,7 +257,20 @@ def write_checkpoint(out: Path, write: Callable[[Path], None], discard_newest: b
     tmp = Path(tempfile.mkdtemp(prefix=f".{CHECKPOINT_DIR}.", suffix=".tmp", dir=out))
     trash = Path(tempfile.mkdtemp(prefix=f".{CHECKPOINT_DIR}.", suffix=".old", dir=out))
     try:
-        write(tmp)
+        try:
+            write(tmp)
+        except (OSError, RuntimeError) as exc:
+            if isinstance(exc, RuntimeError) and "write" not in str(exc).lower():
+                raise  # not a failed write: a bug, with its traceback
+            free = shutil.disk_usage(out).free
+            last = newest if newest.exists() else None
+            # the file being written when it failed: the newest one there
+            written = sorted(tmp.iterdir(), key=lambda p: p.stat().st_mtime_ns) if tmp.exists() else []
+            raise CheckpointWriteError(
+                f"{written[-1] if written else tmp}: writing the checkpoint failed ({_first_line(exc)}); "
+                f"{free / 2**20:.0f} MiB free on {out}'s disk; "
+                + (f"the last good checkpoint {last} is kept (resume from it with --train.resume)" if last else
+                   "no earlier checkpoint exists")) from None
         apply_umask_mode(tmp, directory=True)  # mkdtemp's 0700 would keep the checkpoint from colleagues
         if newest.exists():
             if discard_newest:
@@ -497,6 +581,12 @@ def train(
     its numbers go to TensorBoard under ``eval/`` and to the summary's ``eval`` history.
     """
     ddp = setup_distributed()
+    with run_lock(Path(cfg.out), enabled=ddp.main):
+        return _train(ddp, cfg, model, dataset, loss_fn, run_config, progress_desc, evaluate)
+
+
+def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Dataset, loss_fn: LossFn, run_config: Any,
+           progress_desc: str, evaluate: Callable[[nn.Module], dict[str, float]] | None) -> dict[str, Any]:
     out = Path(cfg.out)
     run_dir = RunDir(out)
     check_run_dir(cfg, run_config)

@@ -13,7 +13,7 @@ import torchvision
 
 from lwmnav.config import add_config_arguments, config_from_args
 from lwmnav.errors import LwmnavError
-from lwmnav.eval.benchmark import EvalNavConfig, eval_nav, rescore_nav, run_eval_nav
+from lwmnav.eval.benchmark import EvalNavConfig, eval_nav, read_nav_json, rescore_nav, run_eval_nav
 from lwmnav.eval.lpips_metric import LpipsMetric
 from lwmnav.navigate.privileged import StillNavigator
 from lwmnav.models.encoders import EncoderWeightsError
@@ -118,6 +118,14 @@ def test_eval_nav_reports_lpips_only_with_a_backbone(tmp_path, alexnet_file):
     with redirect_stdout(io.StringIO()):
         rescored = rescore_nav(tmp_path / "nav" / "nav.json")
     assert rescored["metrics"]["oracle"]["lpips"] == pytest.approx(result["metrics"]["oracle"]["lpips"])
+    # results folders keep nav.json gzip-compressed: it reads and rescores the same
+    import gzip
+
+    packed = tmp_path / "nav" / "nav.json.gz"
+    packed.write_bytes(gzip.compress((tmp_path / "nav" / "nav.json").read_bytes()))
+    with redirect_stdout(io.StringIO()):
+        again = rescore_nav(packed)
+    assert again["metrics"] == rescored["metrics"] and read_nav_json(packed)["metrics"] == rescored["metrics"]
 
     # the episode's value is the smallest over the views: a robot that stands still sees one view throughout
     cfg = nav_config(tmp_path, episodes=1, max_steps=3, lpips_backbone=str(path), out=str(tmp_path / "still"))

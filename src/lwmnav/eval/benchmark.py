@@ -81,7 +81,7 @@ from lwmnav.eval.lpips_metric import LpipsMetric
 from lwmnav.navigate.api import Navigator, as_answer
 from lwmnav.navigate.specs import build_navigator
 from lwmnav.eval.wm_metrics import Precision, check_precision
-from lwmnav.io import atomic_write_json, atomic_write_text
+from lwmnav.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from lwmnav.sim.episodes import Episode, EpisodeConfig, arc_length, points_along, sample_episodes
 from lwmnav.sim.layout import (
     TRAIN_SEED_COUNT,
@@ -739,6 +739,18 @@ def nav_tables(cfg: NavConfig, result: Mapping[str, Any], table: str) -> list[st
     return lines
 
 
+def read_nav_json(path: str | Path) -> dict[str, Any]:
+    """A saved ``nav.json``, or the gzip-compressed ``nav.json.gz`` that results folders keep."""
+    import gzip
+    import json
+
+    path = Path(path)
+    if path.suffix == ".gz":
+        with gzip.open(path, "rt", encoding="utf-8") as fh:
+            return json.load(fh)
+    return json.loads(path.read_text())
+
+
 def rescore_nav(path: str | Path) -> dict[str, Any]:
     """Recompute the metrics of a saved ``nav.json`` from its episode records and rewrite it
     and ``nav.md`` beside it (for runs older than a metric; no episode is run again).
@@ -752,7 +764,7 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
 
     path = Path(path)
     try:
-        result = json.loads(path.read_text())
+        result = read_nav_json(path)
         topomap_mode = result.get("mode") == "topomap"
         if topomap_mode:  # `eval nav --mode topomap` writes its own config and tables
             from lwmnav.topomap.evaluate import EvalNavModesConfig, write_topomap_markdown
@@ -779,7 +791,13 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
     result["by_shape"] = {name: shape_metrics(recs) for name, recs in records.items()}
     result["failures"] = {name: failure_taxonomy(recs) for name, recs in records.items()}
     result["records"] = [r.to_json() for recs in records.values() for r in recs]
-    atomic_write_json(path, result)
+    if path.suffix == ".gz":
+        import gzip
+        import json
+
+        atomic_write_bytes(path, gzip.compress(json.dumps(result, indent=2).encode("utf-8") + b"\n", mtime=0))
+    else:
+        atomic_write_json(path, result)
     write = write_topomap_markdown if topomap_mode else _write_nav_markdown
     print(write(cfg, result, path.with_name("nav.md")))
     return result
@@ -812,6 +830,7 @@ __all__ = [
     "eval_nav",
     "nav_episodes",
     "plan_blocked",
+    "read_nav_json",
     "rescore_nav",
     "run_episode",
     "run_eval_nav",

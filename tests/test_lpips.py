@@ -13,10 +13,11 @@ import torchvision
 
 from lwmnav.config import add_config_arguments, config_from_args
 from lwmnav.errors import LwmnavError
-from lwmnav.eval.benchmark import EvalNavConfig, eval_nav, read_nav_json, rescore_nav, run_eval_nav
+from lwmnav.eval.benchmark import EvalNavConfig, eval_nav, read_nav_json, run_eval_nav
+from lwmnav.rescore import rescore_nav
 from lwmnav.eval.lpips_metric import LpipsMetric
 from lwmnav.navigate.privileged import StillNavigator
-from lwmnav.models.encoders import EncoderWeightsError
+from lwmnav.errors import EncoderWeightsError
 from lwmnav.sim import WorldConfig
 
 pytestmark = pytest.mark.usefixtures("one_thread")

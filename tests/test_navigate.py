@@ -286,7 +286,7 @@ def test_route_mode_hands_over_subgoal_images_one_at_a_time(tmp_path):
     assert (tmp_path / "nav" / "nav.md").read_text() == md
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(DataError, match="bad.json: not a readable nav.json"):
-        from lwmnav.eval.benchmark import rescore_nav
+        from lwmnav.rescore import rescore_nav
 
         rescore_nav(tmp_path / "bad.json")
     errors = io.StringIO()

@@ -11,7 +11,8 @@ from lwmnav.actions import ActionTokenizer
 from lwmnav.cli import main
 from lwmnav.data.dataset import NavDataset, PoseAccessError
 from lwmnav.data.synthetic import write_synthetic_dataset
-from lwmnav.label import LabelConfig, label_video, read_labels
+from lwmnav.data.labels import read_labels
+from lwmnav.label import LabelConfig, label_video
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.policy_api import PolicyOutput

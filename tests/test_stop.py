@@ -282,13 +282,17 @@ def test_goal_search_looks_all_round_then_heads_for_the_nearest_reading():
 
 
 def test_grpo_rewards_a_stop_where_the_world_model_places_the_goal_within_reach():
-    model = tiny_world_model()
+    model, candidates = tiny_world_model(), torch.as_tensor(arc_candidates().sequences).float()
     obs, goal = torch.rand(2, 3, 32, 32), torch.rand(2, 3, 32, 32)
     still = model.score(obs, goal, torch.zeros(1, model.cfg.horizon, 3))[:, 0].mean(-1)
-    near = GRPOLoss(model, tiny_policy(), GRPOConfig(stop_reward=0.5), 0, ArrivalRule("still_compatibility", 1e9))
-    far = GRPOLoss(model, tiny_policy(), GRPOConfig(stop_reward=0.5), 0, ArrivalRule("still_compatibility", 0.0))
-    torch.testing.assert_close(near.stop_rewards(obs, goal), still + 0.5)
+    best = model.selection_scores(obs, goal, candidates).flatten(1).max(1).values
+    near = GRPOLoss(model, tiny_policy(), GRPOConfig(stop_reward=0.5), 0, ArrivalRule("still_compatibility", 1e9), candidates)
+    far = GRPOLoss(model, tiny_policy(), GRPOConfig(stop_reward=0.5), 0, ArrivalRule("still_compatibility", 0.0), candidates)
+    # arrived: a STOP beats every motion the reward model could score; short of it, it costs
+    torch.testing.assert_close(near.stop_rewards(obs, goal), best + 0.5)
     torch.testing.assert_close(far.stop_rewards(obs, goal), still - 0.5)
+    with pytest.raises(ValueError, match="candidate set"):
+        GRPOLoss(model, tiny_policy(), GRPOConfig(), 0, ArrivalRule("still_compatibility", 1.0))
 
 
 def test_eval_nav_workers_share_out_the_worlds_and_give_the_same_records(tmp_path):

@@ -351,7 +351,7 @@ def _cmd_report_grpo(args: argparse.Namespace) -> int:
 
 
 def _cmd_report_nav(args: argparse.Namespace) -> int:
-    from lwmnav.eval.benchmark import rescore_nav
+    from lwmnav.rescore import rescore_nav
 
     rescore_nav(args.nav_json)
     print(f"rewritten: {args.nav_json} and nav.md beside it")

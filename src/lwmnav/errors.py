@@ -10,3 +10,7 @@ from __future__ import annotations
 
 class LwmnavError(Exception):
     """Bad input the user can fix; the message names the file or field and what was expected."""
+
+
+class EncoderWeightsError(LwmnavError, ValueError):
+    """A weights file does not fit the encoder (or metric backbone) it was given to."""

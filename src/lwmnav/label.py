@@ -4,8 +4,8 @@ For (observation, goal) pairs of a video split (half B by default; its poses are
 here), a world model scores the 64 candidate sequences; the best ``(i*, j*)`` gives the label:
 candidate ``i*`` truncated at step ``j*``, tokenised with the run's 64-token vocabulary.
 
-One labels file per run (safetensors: tokens, pairs, choices, scores; metadata with the
-world model's id and config). Labelling goes chunk by chunk and writes a partial file after
+One labels file per run (:mod:`lwmnav.data.labels`: tokens, pairs, choices, scores; metadata
+with the world model's id and config). Labelling goes chunk by chunk and writes a partial file after
 each, so an interrupted run resumes where it stopped.
 
 ``source: true_poses`` is the upper bound of the paper's Table 2: labels from the split's
@@ -15,7 +15,6 @@ true poses. It reads poses through ``poses_for_evaluation`` and the file says so
 from __future__ import annotations
 
 import hashlib
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,14 +27,9 @@ from lwmnav.actions import ActionTokenizer, future_waypoints
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import context_of
+from lwmnav.data.labels import STOP_CHOICE, LabelSet, read_labels, save_labels, stop_tokens
 from lwmnav.data.samples import UnlabeledPairs
-from lwmnav.io import load_arrays, save_arrays
 from lwmnav.runs import RunDir, image_preparation
-
-LABELS_KIND = "pseudo_labels"
-#: the choice recorded for a STOP label (the empty sequence: [START] [END])
-STOP_CHOICE = -2
-
 
 @dataclass
 class LabelConfig:
@@ -79,44 +73,6 @@ class LabelConfig:
         return Path(self.tokenizer) if self.tokenizer else RunDir(self.world_model).tokenizer_file
 
 
-@dataclass
-class LabelSet:
-    """A labels file in memory: ``tokens[n]`` = [START] actions… [END] [PAD]… for pair ``n``."""
-
-    tokens: np.ndarray  # [N, H+2] int64
-    pairs: np.ndarray  # [N, 3] int64: (trajectory index into names, observation frame, goal frame)
-    choices: np.ndarray  # [N, 2] int64: (i*, j*); (-1, gap-1) for true_poses; (STOP_CHOICE, -1) for STOP
-    scores: np.ndarray  # [N] float32: the winning compatibility (nan for true_poses)
-    names: list[str]
-    centres: np.ndarray  # [64, 2] the vocabulary the tokens index
-    meta: dict
-
-    def __len__(self) -> int:
-        return len(self.tokens)
-
-    def decoded(self, n: int) -> np.ndarray:
-        return ActionTokenizer(self.centres).decode(self.tokens[n])
-
-
-def save_labels(path: Path, labels: LabelSet) -> None:
-    arrays = {
-        "tokens": labels.tokens.astype(np.int64),
-        "pairs": labels.pairs.astype(np.int64),
-        "choices": labels.choices.astype(np.int64),
-        "scores": labels.scores.astype(np.float32),
-        "centres": labels.centres.astype(np.float64),
-    }
-    save_arrays(path, arrays, {"kind": LABELS_KIND, "names": json.dumps(labels.names), "meta": json.dumps(labels.meta)})
-
-
-def read_labels(path: str | Path) -> LabelSet:
-    arrays, meta = load_arrays(Path(path), LABELS_KIND, ["tokens", "pairs", "choices", "scores", "centres"],
-                               what="labels file (make one with `lwmnav label`)")
-    return LabelSet(
-        arrays["tokens"], arrays["pairs"], arrays["choices"], arrays["scores"], json.loads(meta["names"]), arrays["centres"], json.loads(meta["meta"])
-    )
-
-
 def file_id(path: Path) -> str:
     """Content id of a weights file: sha256 of its bytes (first 16 hex digits)."""
     h = hashlib.sha256()
@@ -124,15 +80,6 @@ def file_id(path: Path) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()[:16]
-
-
-def stop_tokens(tokenizer: ActionTokenizer) -> np.ndarray:
-    """The STOP label: [START] [END], no action."""
-    return np.array([tokenizer.start, tokenizer.end], dtype=np.int64)
-
-
-def is_stop(tokens: np.ndarray, tokenizer: ActionTokenizer) -> bool:
-    return len(tokens) > 1 and int(tokens[1]) == tokenizer.end
 
 
 def _pad_tokens(tokens: np.ndarray, length: int, pad: int) -> np.ndarray:

@@ -14,21 +14,18 @@ decoded and prepared by :func:`lwmnav.data.loader.load_tensor`.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 import torch
 import torch.utils.data
 
 from lwmnav.actions import ActionTokenizer, increments, to_robot_frame
 from lwmnav.config import ConfigError
+from lwmnav.data.labels import LabelSet
 from lwmnav.data.dataset import LabeledTrajectories, NavDataset, UnlabeledTrajectories, WaypointIndex, goal_pose_in_robot_frame
 from lwmnav.data.loader import (FrameContext, ImageConfig, checked_mirror, draw_mirror, future_contacts, intended_waypoints, load_observation,
                                 load_tensor, mirror_waypoints)
 from lwmnav.data.trajectory import DataError
 
-if TYPE_CHECKING:
-    from lwmnav.label import LabelSet
 
 
 class SeededDataset(torch.utils.data.Dataset):

@@ -50,7 +50,6 @@ fields and their checks), the controller, the episode runner and the files it wr
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -61,9 +60,9 @@ import numpy as np
 
 from lwmnav.actions import to_robot_frame, to_world_frame
 from lwmnav.config import ConfigError, field, to_dict
-from lwmnav.data.trajectory import DataError
 from lwmnav.eval.nav_metrics import (
     FAILURE_NOTE,
+    EpisodeRecord,
     draw_episode,
     failure_table,
     failure_taxonomy,
@@ -81,7 +80,7 @@ from lwmnav.eval.lpips_metric import LpipsMetric
 from lwmnav.navigate.api import Navigator, as_answer
 from lwmnav.navigate.specs import build_navigator
 from lwmnav.eval.wm_metrics import Precision, check_precision
-from lwmnav.io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.sim.episodes import Episode, EpisodeConfig, arc_length, points_along, sample_episodes
 from lwmnav.sim.layout import (
     TRAIN_SEED_COUNT,
@@ -302,48 +301,6 @@ def camera_image(image: np.ndarray, quality: int) -> np.ndarray:
     buf.seek(0)
     with Image.open(buf) as im:
         return np.array(im.convert("RGB"))
-
-
-@dataclass
-class EpisodeRecord:
-    """What happened in one episode (poses world frame, metres and radians)."""
-
-    navigator: str
-    episode: int  # position in the benchmark's episode list
-    world_seed: int
-    index: int  # episode index within its world
-    start: list[float]
-    goal: list[float]
-    shortest_path_m: float
-    start_distance_m: float
-    success: bool
-    spl: float
-    steps: int
-    path_length_m: float
-    final_distance_m: float
-    collisions: int  # contacts: ticks that collide after one that did not
-    collision_steps: int  # control steps that ended in a collision
-    ssim: float
-    act_ms_median: float
-    act_ms_p90: float
-    path: list[list[float]]  # pose after every control step, the start first
-    subgoals: int = 0  # route mode: subgoals before the goal
-    subgoals_reached: int = 0
-    plans_checked: int = 0  # answers given with the robot clear of obstacles
-    plans_blocked: int = 0  # of those, answers whose first PLAN_CHECK_M pass through an obstacle
-    goal_in_sight: bool | None = None  # no wall or landmark on the line from start to goal (None: older records)
-    ended_in_contact: bool | None = None  # the last control step ended against an obstacle
-    lpips_min: float | None = None  # smallest LPIPS of any view to the goal image (None: no backbone given)
-    stopped: bool | None = None  # the navigator said STOP (None: records older than STOP)
-    closest_m: float | None = None  # nearest the robot came to the goal at any controller tick
-    straight: bool | None = None  # NRNS's straight episode: geodesic/Euclidean < 1.2, goal view within 45° of the start heading
-    success_rule: str = "reach"  # the rule `success` was judged by (records older than the rule: reach)
-    act_ms: list[float] = dataclasses.field(default_factory=list, repr=False)
-
-    def to_json(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d.pop("act_ms")
-        return d
 
 
 class _Drive(NamedTuple):
@@ -709,11 +666,11 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
         "seconds": time.perf_counter() - start_time,
     }
     atomic_write_json(out / "nav.json", result)
-    print(_write_nav_markdown(cfg, result, out / "nav.md"))
+    print(write_nav_markdown(cfg, result, out / "nav.md"))
     return result
 
 
-def _write_nav_markdown(cfg: NavConfig, result: Mapping[str, Any], path: Path) -> str:
+def write_nav_markdown(cfg: NavConfig, result: Mapping[str, Any], path: Path) -> str:
     """nav.md from what nav.json holds; returns the main table."""
     table = markdown_table(result["metrics"], route=cfg.subgoal_spacing_m > 0, floor=cfg.floor)
     seeds = sorted({e["world_seed"] for e in result["episodes"]})
@@ -751,58 +708,6 @@ def read_nav_json(path: str | Path) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
-def rescore_nav(path: str | Path) -> dict[str, Any]:
-    """Recompute the metrics of a saved ``nav.json`` from its episode records and rewrite it
-    and ``nav.md`` beside it (for runs older than a metric; no episode is run again).
-
-    The records keep each episode's median and p90 ``act`` time, not every call, so the
-    step-time columns are carried over from the file as they were.
-    """
-    import json
-
-    from lwmnav.config import from_dict
-
-    path = Path(path)
-    try:
-        result = read_nav_json(path)
-        topomap_mode = result.get("mode") == "topomap"
-        if topomap_mode:  # `eval nav --mode topomap` writes its own config and tables
-            from lwmnav.topomap.evaluate import EvalNavModesConfig, write_topomap_markdown
-        cfg = from_dict(EvalNavModesConfig if topomap_mode else EvalNavConfig, result["config"])
-        fields = {f.name for f in dataclasses.fields(EpisodeRecord)}
-        records = {name: [EpisodeRecord(**{k: v for k, v in r.items() if k in fields}) for r in result["records"] if r["navigator"] == name]
-                   for name in result["navigators"]}
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise DataError(f"{path}: not a readable nav.json of `lwmnav eval nav` ({type(exc).__name__}: {exc})") from None
-    worlds: dict[int, World] = {}
-    for recs in records.values():
-        for r in recs:
-            if r.goal_in_sight is None:  # older than the mark: the world's geometry gives it
-                world = worlds.setdefault(r.world_seed, generate_world(r.world_seed, cfg.world))
-                r.goal_in_sight = world.line_of_sight(r.start, r.goal)
-    for name, recs in records.items():
-        old = result["metrics"].get(name, {})
-        # Step times are not in the records, and a topomap run's geodesic progress needs the
-        # world's geodesics: both are carried over as they were.
-        kept = ("step_ms_median", "step_ms_p90", "geodesic_progress")
-        result["metrics"][name] = {**nav_metrics(recs, cfg.success_radius_m, cfg.stop_radius_m), **{k: old[k] for k in kept if k in old}}
-    result["sr_by_length"] = {name: sr_by_length(recs, length_bins(cfg)) for name, recs in records.items()}
-    result["by_sight"] = {name: sight_metrics(recs) for name, recs in records.items()}
-    result["by_shape"] = {name: shape_metrics(recs) for name, recs in records.items()}
-    result["failures"] = {name: failure_taxonomy(recs) for name, recs in records.items()}
-    result["records"] = [r.to_json() for recs in records.values() for r in recs]
-    if path.suffix == ".gz":
-        import gzip
-        import json
-
-        atomic_write_bytes(path, gzip.compress(json.dumps(result, indent=2).encode("utf-8") + b"\n", mtime=0))
-    else:
-        atomic_write_json(path, result)
-    write = write_topomap_markdown if topomap_mode else _write_nav_markdown
-    print(write(cfg, result, path.with_name("nav.md")))
-    return result
-
-
 def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
     """`lwmnav eval nav`: build the navigators from their specs and run the benchmark (the
     command's topomap mode is :func:`lwmnav.topomap.evaluate.eval_nav_modes`)."""
@@ -831,7 +736,7 @@ __all__ = [
     "nav_episodes",
     "plan_blocked",
     "read_nav_json",
-    "rescore_nav",
     "run_episode",
     "run_eval_nav",
+    "write_nav_markdown",
 ]

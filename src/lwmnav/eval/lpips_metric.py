@@ -19,7 +19,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from lwmnav.models.encoders import EncoderWeightsError
+from lwmnav.errors import EncoderWeightsError
 
 #: AlexNet's two max-pools need at least this many pixels; smaller images are upsampled to it
 MIN_SIDE = 32

@@ -11,14 +11,16 @@ goal image; median and p90 time of one ``act`` call; with an LPIPS backbone give
 (:mod:`lwmnav.eval.lpips_metric`), the paper's LPIPS: each successful episode's smallest LPIPS
 of a view to the goal image, averaged (absent from the metrics without a backbone).
 
-The records come from :mod:`lwmnav.eval.benchmark`, which imports this module; this module
-names the record and config types in annotations only, so nothing here imports it back.
+The records (:class:`EpisodeRecord`, defined here) come from :mod:`lwmnav.eval.benchmark`,
+which imports this module; nothing here imports it back.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -26,8 +28,48 @@ from lwmnav.eval.wm_metrics import bin_members
 from lwmnav.sim.episodes import Episode
 from lwmnav.sim.layout import World
 
-if TYPE_CHECKING:
-    from lwmnav.eval.benchmark import EpisodeRecord, NavConfig
+
+
+@dataclass
+class EpisodeRecord:
+    """What happened in one episode (poses world frame, metres and radians)."""
+
+    navigator: str
+    episode: int  # position in the benchmark's episode list
+    world_seed: int
+    index: int  # episode index within its world
+    start: list[float]
+    goal: list[float]
+    shortest_path_m: float
+    start_distance_m: float
+    success: bool
+    spl: float
+    steps: int
+    path_length_m: float
+    final_distance_m: float
+    collisions: int  # contacts: ticks that collide after one that did not
+    collision_steps: int  # control steps that ended in a collision
+    ssim: float
+    act_ms_median: float
+    act_ms_p90: float
+    path: list[list[float]]  # pose after every control step, the start first
+    subgoals: int = 0  # route mode: subgoals before the goal
+    subgoals_reached: int = 0
+    plans_checked: int = 0  # answers given with the robot clear of obstacles
+    plans_blocked: int = 0  # of those, answers whose first PLAN_CHECK_M pass through an obstacle
+    goal_in_sight: bool | None = None  # no wall or landmark on the line from start to goal (None: older records)
+    ended_in_contact: bool | None = None  # the last control step ended against an obstacle
+    lpips_min: float | None = None  # smallest LPIPS of any view to the goal image (None: no backbone given)
+    stopped: bool | None = None  # the navigator said STOP (None: records older than STOP)
+    closest_m: float | None = None  # nearest the robot came to the goal at any controller tick
+    straight: bool | None = None  # NRNS's straight episode: geodesic/Euclidean < 1.2, goal view within 45° of the start heading
+    success_rule: str = "reach"  # the rule `success` was judged by (records older than the rule: reach)
+    act_ms: list[float] = dataclasses.field(default_factory=list, repr=False)
+
+    def to_json(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d.pop("act_ms")
+        return d
 
 
 #: the reach rate's radius (the paper's rule) and the STOP radius (Habitat's ImageNav)
@@ -224,8 +266,9 @@ FAILURE_NOTE = (
 )
 
 
-def length_bins(cfg: NavConfig) -> list[tuple[float, float]]:
-    """The shortest-path-length bins: ``min_m``, the inner edges inside (min_m, max_m), ``max_m``."""
+def length_bins(cfg: Any) -> list[tuple[float, float]]:
+    """The shortest-path-length bins of a benchmark config (its ``min_m``, ``max_m`` and
+    ``length_edges_m``): ``min_m``, the inner edges inside (min_m, max_m), ``max_m``."""
     edges = [cfg.min_m, *[e for e in cfg.length_edges_m if cfg.min_m < e < cfg.max_m], cfg.max_m]
     return list(zip(edges[:-1], edges[1:]))
 
@@ -318,6 +361,7 @@ def draw_episode(out: Path, k: int, world: World, episode: Episode, recs: Mappin
 
 
 __all__ = [
+    "EpisodeRecord",
     "FAILURE_KINDS",
     "FAILURE_NOTE",
     "draw_episode",

@@ -183,7 +183,8 @@ def label_with_quality(cfg, progress: bool = True) -> dict:
     The quality reads poses, so it is evaluation and stays out of the labelling code; the
     summary JSON beside the labels file gets a ``quality`` entry.
     """
-    from lwmnav.label import label_video, read_labels
+    from lwmnav.data.labels import read_labels
+    from lwmnav.label import label_video
 
     summary = label_video(cfg, progress)
     summary["quality"] = label_quality(read_labels(summary["labels"]), NavDataset(cfg.dataset))

@@ -37,17 +37,14 @@ import pickle
 import re
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from lwmnav.config import ConfigError, field
-from lwmnav.models.encoders import EncoderWeightsError
-
-if TYPE_CHECKING:
-    from lwmnav.models.encoders import EncoderConfig
+from lwmnav.errors import EncoderWeightsError
 
 LN_EPS = 1e-6  # CroCo's LayerNorms; the default 1e-5 would shift every pretrained activation
 
@@ -499,22 +496,22 @@ def check_vit_base(arch: CroCoArchitecture, where: str) -> None:
         )
 
 
-def build_croco(cfg: "EncoderConfig", decoder: bool) -> tuple[CroCoEncoder, CroCoCrossViewDecoder | None]:
+def build_croco(weights: str, in_chans: int, frozen: bool, decoder: bool) -> tuple[CroCoEncoder, CroCoCrossViewDecoder | None]:
     """The encoder (and, for cross-view goal prompting, the decoder) of ``encoder.kind croco_v2_base``.
 
-    Weights from ``cfg.weights`` (an official CroCo v2 ViT-B checkpoint; its ``croco_kwargs``
-    choose the decoder size), else random with the Base decoder. ``cfg.frozen`` fixes the encoder
+    Weights from the file ``weights`` (an official CroCo v2 ViT-B checkpoint; its ``croco_kwargs``
+    choose the decoder size), else ('') random with the Base decoder. ``frozen`` fixes the encoder
     only: the decoder is where goal prompting is learned, so it always trains.
     """
-    if cfg.in_chans != 3:
+    if in_chans != 3:
         raise ConfigError("`encoder.in_chans` must be 3 for croco_v2_base (goal prompting is cross_view, not early_fusion)")
-    if cfg.weights:
-        model = load_croco_weights(cfg.weights)
-        check_vit_base(model.arch, cfg.weights)
+    if weights:
+        model = load_croco_weights(weights)
+        check_vit_base(model.arch, weights)
     else:
         model = CroCoV2(CroCoArchitecture(**VIT_BASE_BASE_DECODER))
     enc = model.encoder()
-    if cfg.frozen:
+    if frozen:
         for p in enc.parameters():
             p.requires_grad_(False)
     return enc, model.cross_view_decoder() if decoder else None

@@ -25,7 +25,8 @@ from torch import nn
 
 from lwmnav.config import ConfigError, field
 from lwmnav.data.loader import FrameContext
-from lwmnav.errors import LwmnavError
+from lwmnav.errors import EncoderWeightsError
+from lwmnav.models.croco import build_croco
 
 
 @dataclass
@@ -145,10 +146,6 @@ def dinov2_small(image_size: int = 224) -> nn.Module:
     return timm.create_model("vit_small_patch14_dinov2", pretrained=False, img_size=image_size, num_classes=0)
 
 
-class EncoderWeightsError(LwmnavError, ValueError):
-    """A weights file does not fit the encoder it was given to."""
-
-
 def load_dinov2_weights(model: nn.Module, path: str | Path) -> None:
     """Load a DINOv2 checkpoint from a local file into timm's ``vit_small_patch14_dinov2``.
 
@@ -197,9 +194,7 @@ def build_encoder(cfg: EncoderConfig) -> nn.Module:
             load_dinov2_weights(model, cfg.weights)
         enc = TimmViTEncoder(model)
     elif cfg.kind == "croco_v2_base":
-        from lwmnav.models.croco import build_croco
-
-        enc, _ = build_croco(cfg, decoder=False)
+        enc, _ = build_croco(cfg.weights, cfg.in_chans, cfg.frozen, decoder=False)
     else:
         raise ConfigError(f"`encoder.kind` must be vit, conv, dinov2_small or croco_v2_base. Got {cfg.kind!r}")
     if cfg.weights and cfg.kind not in ("dinov2_small", "croco_v2_base"):

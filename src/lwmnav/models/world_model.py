@@ -21,6 +21,7 @@ from torch import nn
 
 from lwmnav.config import ConfigError, field
 from lwmnav.data.loader import FrameContext
+from lwmnav.models.croco import build_croco
 from lwmnav.models.encoders import EncoderConfig, build_encoder, check_frame_context, check_observation, early_fusion_input, encoder_width, widen_input
 
 
@@ -199,12 +200,11 @@ class WorldModel(nn.Module):
         # Early fusion stacks observation and goal into one 6-channel image.
         in_chans = 6 if cfg.goal_prompting == "early_fusion" else 3
         if self.croco_cross_view:
-            from lwmnav.models.croco import build_croco
-
             # CroCo's own pretrained decoder is the cross-view module (its size comes from the
             # checkpoint, not `cross_view_layers`); it reads the encoder's 768-wide tokens and
             # gives decoder-wide ones, so the observation needs its own projection.
-            self.encoder, self.cross_view = build_croco(cfg.encoder, decoder=True)
+            e = cfg.encoder
+            self.encoder, self.cross_view = build_croco(e.weights, e.in_chans, e.frozen, decoder=True)
             self.project_cross_view = nn.Linear(self.cross_view.width, cfg.width)
         else:
             self.encoder = build_encoder(dataclasses.replace(cfg.encoder, in_chans=in_chans))

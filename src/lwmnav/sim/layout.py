@@ -454,7 +454,7 @@ class World:
         """The navigation grid for a robot of ``robot_radius`` (cached per radius and margin)."""
         key = (float(robot_radius), float(margin_m))
         if key not in self._nav_grids:
-            self._nav_grids[key] = NavGrid(self, robot_radius, margin_m)
+            self._nav_grids[key] = NavGrid(self.clearance_grid, robot_radius, margin_m)
         return self._nav_grids[key]
 
 

@@ -1,9 +1,8 @@
 """Free space and shortest paths on a world's floor: the clearance grid, the navigation grid
 of one robot size (8-connected, Dijkstra through scipy's ``csgraph``) and its path trees.
 
-The world (:class:`lwmnav.sim.layout.World`) builds and caches these grids; this module only
-reads the world's clearance grid and config, so it imports the world's type for annotations
-alone and the layout module imports this one, never the reverse at run time.
+The world (:class:`lwmnav.sim.layout.World`) builds and caches these grids from its clearance
+grid; this module knows nothing of the world, and the layout module imports it.
 """
 
 from __future__ import annotations
@@ -11,12 +10,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import Any, Sequence
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from lwmnav.sim.layout import World
 
 # Clearances are exact up to this distance (m); beyond it only "far enough" matters.
 CLEARANCE_CAP_M = 1.0
@@ -58,19 +54,18 @@ class NavGrid:
     squeezes between two obstacles touching at a corner.
     """
 
-    def __init__(self, world: World, robot_radius: float, margin_m: float = 0.05):
+    def __init__(self, clearance: ClearanceGrid, robot_radius: float, margin_m: float = 0.05):
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
-        if not 0 < robot_radius + margin_m < CLEARANCE_CAP_M - world.config.grid_cell_m:
+        if not 0 < robot_radius + margin_m < CLEARANCE_CAP_M - clearance.cell:
             raise ValueError(
-                f"robot radius + margin must be in (0, {CLEARANCE_CAP_M - world.config.grid_cell_m:.2f}) m. "
+                f"robot radius + margin must be in (0, {CLEARANCE_CAP_M - clearance.cell:.2f}) m. "
                 f"Got {robot_radius + margin_m}"
             )
-        self.world = world
         self.robot_radius = float(robot_radius)
         self.margin_m = float(margin_m)
-        self.clearance = world.clearance_grid
+        self.clearance = clearance
         self.cell = self.clearance.cell
         self.free = self.clearance.values >= robot_radius + margin_m
         ny, nx = self.free.shape

@@ -42,7 +42,7 @@ class GRPOConfig:
     temperature: float = field(1.0, help="τ: sampling temperature")
     clip_eps: float = field(0.2, help="ε: ratio clip range [1-ε, 1+ε]")
     kl_beta: float = field(0.01, help="β: weight of the KL to the initial policy (k3 estimator)")
-    stop_reward: float = field(1.0, help="a policy with a STOP token: a STOP is rewarded as standing still's compatibility plus this where the reward model's arrival rule places the goal within 1 m, minus it elsewhere")
+    stop_reward: float = field(1.0, help="a policy with a STOP token: where the reward model's arrival rule places the goal within reach a STOP earns the best candidate's score plus this, elsewhere standing still's compatibility minus this")
 
     def __post_init__(self) -> None:
         if self.group_size < 2:
@@ -113,22 +113,27 @@ class GRPOLoss:
     """The per-batch GRPO step as a loss function of the shared trainer."""
 
     def __init__(self, reward_model: torch.nn.Module, reference: LWMPolicy, cfg: GRPOConfig, seed: int,
-                 stop_rule: ArrivalRule | None = None):
+                 stop_rule: ArrivalRule | None = None, candidates: torch.Tensor | None = None):
         self.reward_model = reward_model.eval().requires_grad_(False)
         self.reference = reference.eval().requires_grad_(False)
         self.cfg = cfg
         self.seed = seed
-        # the reward model's arrival rule, for a policy that can answer STOP
+        # the reward model's arrival rule and candidate set, for a policy that can answer STOP
         self.stop_rule = stop_rule
+        if stop_rule is not None and candidates is None:
+            raise ValueError("a STOP reward needs the reward model's candidate set (the best motion it is compared with)")
+        self.candidates = candidates
 
     def stop_rewards(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-        """What a STOP earns for each pair [B]: standing still's compatibility C̄, plus
-        ``stop_reward`` where the reward model's arrival rule says the goal is within reach
-        (exp(−C̄) ≤ its threshold), minus it elsewhere."""
+        """What a STOP earns for each pair [B]. Where the reward model's arrival rule says the
+        goal is within reach (exp(−C̄) ≤ its threshold, C̄ standing still's compatibility), the
+        best selection score of its candidate set plus ``stop_reward``: arriving beats every
+        motion. Elsewhere C̄ minus ``stop_reward``: stopping short costs."""
         horizon = self.reward_model.cfg.horizon
         still = self.reward_model.score(obs, goal, torch.zeros(1, horizon, 3, device=obs.device))[:, 0].mean(dim=-1)
         arrived = torch.exp(-still) <= self.stop_rule.threshold
-        return still + torch.where(arrived, self.cfg.stop_reward, -self.cfg.stop_reward)
+        best = self.reward_model.selection_scores(obs, goal, self.candidates.to(obs.device)).flatten(1).max(dim=1).values
+        return torch.where(arrived, best + self.cfg.stop_reward, still - self.cfg.stop_reward)
 
     def rewards(self, obs: torch.Tensor, goal: torch.Tensor, waypoints: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
         """The planner's selection score at each sequence's last step: compatibility, and with
@@ -223,7 +228,8 @@ def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, flo
         if stop_rule is None:
             raise ArrivalError(f"the policy answers STOP (model.stop_token), and its reward needs the reward model's arrival rule; "
                                f"{run.reward_model} has no LWM arrival.json (`lwmnav calibrate arrival --run {run.reward_model} --dataset DATA`)")
-    loss = GRPOLoss(reward_model, reference, run.grpo, run.train.seed, stop_rule)
+    candidates = torch.as_tensor(RunDir(run.reward_model).candidates().sequences).float() if stop_rule is not None else None
+    loss = GRPOLoss(reward_model, reference, run.grpo, run.train.seed, stop_rule, candidates)
     summary = train(run.train, policy, pairs, loss, run_config=run, progress_desc="train grpo", evaluate=evaluate)
     summary["train_samples"] = len(pairs)
     return summary

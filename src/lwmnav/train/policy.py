@@ -18,7 +18,7 @@ from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, checked_mirror
 from lwmnav.data.samples import LabelSamples
-from lwmnav.label import read_labels
+from lwmnav.data.labels import read_labels
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.policy_api import WaypointPolicy
 from lwmnav.runs import RunDir

@@ -9,7 +9,7 @@ import yaml
 from lwmnav.cli import main
 from lwmnav.config import ConfigError
 from lwmnav.data.synthetic import write_synthetic_dataset
-from lwmnav.eval.ablate import AblateConfig, MethodSpec
+from lwmnav.ablate import AblateConfig, MethodSpec
 
 TINY = {
     "data": {"counterfactuals": 1},

@@ -135,7 +135,8 @@ def test_pretraining_learns_and_loads_into_models(data, tmp_path, objective, cha
 def test_pose_pretrainer_is_a_policy_on_the_line_to_its_estimate(data, tmp_path, capsys):
     import math
 
-    from lwmnav.train.encoder import PosePretrainer, load_pose_pretrainer
+    from lwmnav.models.pose import PosePretrainer
+    from lwmnav.models.registry import load_pose_pretrainer
     from lwmnav.train.policy import load_policy_run
 
     model = PosePretrainer(EncoderConfig(image_size=32, width=32, depth=1, heads=2, in_chans=6))

@@ -32,7 +32,11 @@ def private_imports(path: Path, root: Path = ROOT) -> list[str]:
 
 
 def test_no_module_or_test_imports_a_private_name_of_another_module():
-    found = [hit for path in python_files(SRC, ROOT / "tests", ROOT / "benchmarks") for hit in private_imports(path)]
+    """The package, its tests and benchmarks, and the scripts of the docs (docs/*.py and every
+    results study's under docs/results/) import lwmnav's public names only."""
+    scripts = sorted((ROOT / "docs").glob("*.py")) + python_files(ROOT / "docs" / "results")
+    assert len(scripts) > 2, "the docs' scripts were not found"
+    found = [hit for path in python_files(SRC, ROOT / "tests", ROOT / "benchmarks") + scripts for hit in private_imports(path)]
     assert found == []
 
 

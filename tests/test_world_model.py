@@ -13,7 +13,7 @@ from lwmnav.models.world_model import (
     goal_distances,
     log_distance_label,
 )
-from lwmnav.train.trainer import load_weights, save_weights
+from lwmnav.models.registry import load_weights, save_weights
 
 
 def tiny(goal_prompting="none", kind="conv"):

@@ -21,7 +21,7 @@ robot_radius_m: 0.25
 # keyframe carries the `collision` flag. Measured on world 0 (8 trajectories of 40 m, 1 608
 # keyframes): 70 contact keyframes, 29 without the slide, 0 without bumps. Over the whole
 # dataset: 2 429 of 51 456. The slide lowered the planner's share of steps in contact from
-# 53.5 to 43.5 % over 200 episodes (docs/results/contacts.md).
+# 53.5 to 43.5 % over 200 episodes (docs/results/sliding-contacts/README.md).
 explore:
   bump_share: 0.5
   perturb_share: 0.3

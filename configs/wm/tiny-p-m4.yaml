@@ -5,7 +5,7 @@
 # 0.930 m, event-head AUROC 0.923 against 0.853, and the planner with the reflex 55.5 against
 # 48.5 % over the 200 standard episodes (62 against 60 % on worlds 10-49). The LWM policy
 # trained on its labels and GRPO-tuned in it navigated worse (48.5 against 55.0 %; 48 against
-# 59.5 %), so the demo keeps tiny-p (docs/results/contacts.md). Train it with
+# 59.5 %), so the demo keeps tiny-p (docs/results/m4-world-model/README.md). Train it with
 # `lwmnav train wm --config configs/wm/tiny-p-m4.yaml --train.max-steps 2900 ...`.
 extends: tiny-p.yaml
 data:

@@ -3,7 +3,7 @@
 # Start it from a pose-pretrained encoder (`lwmnav train encoder --config
 # configs/encoder/pose-tiny.yaml`, then `--model.encoder.weights RUN/encoder.safetensors`), as
 # the demo does: 5 + 10 min give PE 0.81 m / ACC3 54 % against 0.91 m / 35 % for 14 min from
-# scratch (docs/results/world_model.md).
+# scratch (docs/results/world-model/README.md).
 data:
   counterfactuals: 15
   goals_per_obs: 1         # the goal is in the encoder: each goal needs its own pass

@@ -415,7 +415,7 @@ def _cmd_sim_map(args: argparse.Namespace) -> int:
 
 
 def _ablate_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.eval.ablate import AblateConfig
+    from lwmnav.ablate import AblateConfig
 
     _config_command(sub, "ablate", "train and evaluate a grid of world models; write the paper's Tables 1, 3 and 4", AblateConfig,
                     _cmd_ablate)
@@ -424,7 +424,7 @@ def _ablate_commands(sub: argparse._SubParsersAction) -> None:
 def _cmd_ablate(args: argparse.Namespace) -> int:
     import shlex
 
-    from lwmnav.eval.ablate import AblateConfig, run_ablation
+    from lwmnav.ablate import AblateConfig, run_ablation
 
     # The command as given, for the tables: the preset and the explicit flags.
     words = ["lwmnav", "ablate"] + (["--config", str(args.config)] if args.config else [])

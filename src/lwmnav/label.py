@@ -116,7 +116,7 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
         candidates = RunDir(cfg.world_model).candidates()
         horizon = candidates.horizon
     if cfg.source == "world_model":
-        from lwmnav.eval.wm_metrics import load_scorer
+        from lwmnav.models.registry import load_scorer
 
         run = RunDir(cfg.world_model)
         model, image_size = load_scorer(run.path)  # any world model with the scoring interface: LWM, DINO-WM, NWM

@@ -195,7 +195,7 @@ def _world_model_section(root: Path, run: Path, out: Path, cfg: RunReportConfig,
     from lwmnav.actions import ActionTokenizer, CandidateSet, future_waypoints
     from lwmnav.data.dataset import NavDataset, eval_samples_path, find_eval_samples, goal_pose_in_robot_frame, read_eval_samples
     from lwmnav.data.loader import load_image, to_tensor
-    from lwmnav.eval.wm_metrics import load_scorer
+    from lwmnav.models.registry import load_scorer
     from lwmnav.figures import PlanPanel, compatibility_grid, plot_candidates, plot_compatibility_surface, plot_plans
 
     name = _label(root, run)

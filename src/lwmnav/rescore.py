@@ -1,4 +1,4 @@
-"""Rescoring a saved ``nav.json`` (``lwmnav eval nav --rescore``): the metrics recomputed from
+"""Rescoring a saved ``nav.json`` (``lwmnav report nav PATH``): the metrics recomputed from
 its episode records, for runs older than a metric, in either of ``eval nav``'s modes. It sits
 above the benchmark (:mod:`lwmnav.eval.benchmark`) and the topomap mode
 (:mod:`lwmnav.topomap.evaluate`), which both write such files.

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The blind floor (issue #21, docs/results/contacts.md): `ahead` drives straight ahead whatever
+# The blind floor (issue #21, docs/results/blind-floor/README.md): `ahead` drives straight ahead whatever
 # it sees; with the bumper reflex (`reflex:ahead`) it wanders the world as a bump-and-turn robot.
 # The standard episodes (seeds 0 and 1), worlds 10-49 and route mode (seed 0), as every
 # learned navigator's rows in contacts_reflex.sh. No model: about a minute per 100 episodes.

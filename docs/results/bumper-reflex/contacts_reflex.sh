@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# The bumper reflex (issue #21, docs/results/contacts.md): the demo's own models (runs/demo,
+# The bumper reflex (issue #21, docs/results/bumper-reflex/README.md): the demo's own models (runs/demo,
 # `lwmnav demo --out runs/demo --steps-only true`) with and without `reflex:` on the standard
 # episodes (seeds 0 and 1) and on 200 episodes in 40 other held-out worlds (10-49). The plain
 # rows of worlds 10-49 are in the same run; seed 0's plain planner checks that the
-# demo's own nav stage (demo-bf3261c/nav) is reproduced; step 4 is seed 1 without it,
+# demo's own nav stage (docs/results/topomap/demo-bf3261c/nav) is reproduced; step 4 is seed 1 without it,
 # step 5 route mode, step 6 the LWM policy before GRPO.
 # `STEPS=12` runs some of the steps.
 set -euo pipefail

@@ -1,7 +1,7 @@
 """The bumper reflex's two settings, swept for the demo's LWM planner on the standard
-episodes (issue #21, docs/results/contacts.md). One `lwmnav eval nav` run per setting:
+episodes (issue #21, docs/results/bumper-reflex/README.md). One `lwmnav eval nav` run per setting:
 
-    .venv/bin/python docs/results/reflex_sweep.py --run runs/demo/wm --seed 0 --out runs/contacts/reflex-sweep
+    .venv/bin/python docs/results/bumper-reflex/reflex_sweep.py --run runs/demo/wm --seed 0 --out runs/contacts/reflex-sweep
 """
 
 from __future__ import annotations

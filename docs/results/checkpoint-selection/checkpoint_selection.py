@@ -1,4 +1,4 @@
-"""Checkpoint selection by closed-loop SR (a lever of issue #21, docs/results/contacts.md).
+"""Checkpoint selection by closed-loop SR (a lever of issue #21, docs/results/checkpoint-selection/README.md).
 
 Retrains the demo's world model from its resolved config with `--train.snapshot-every 100`
 (the same seed and config give the same weights: its step 1 300 equals the demo's model and
@@ -7,18 +7,18 @@ from several snapshots on validation worlds that no benchmark uses (held-out wor
 100 episodes) and on the standard episodes (seed 0). Selection pays only if the snapshot that
 wins on the validation worlds also wins on the benchmark.
 
-    .venv/bin/python docs/results/checkpoint_selection.py --demo runs/demo --out docs/results/contacts/checkpoints
+    .venv/bin/python docs/results/checkpoint-selection/checkpoint_selection.py --demo runs/demo --out docs/results/checkpoint-selection/checkpoints
 
-The step-1 000 rows on seed 1 and on worlds 10–49 (`contacts/checkpoints/step1000-*/`) came
+The step-1 000 rows on seed 1 and on worlds 10–49 (`checkpoints/step1000-*/`) came
 before this script, from a copy of the demo's run folder holding `checkpoint.prev/`'s weights
 (the step-1 000 snapshot, bit for bit):
 
     mkdir runs/scratch/wm-prev && cp runs/demo/wm/{candidates.safetensors,config.yaml,summary.json,tokenizer.safetensors,vocabulary.json,world_model.yaml} runs/scratch/wm-prev/
     cp runs/demo/wm/checkpoint.prev/model.safetensors runs/scratch/wm-prev/
     lwmnav eval nav --image-size 64 --max-steps 60 --episodes 100 --worlds 10 --seed 1 --maps 0 \
-        --navigators "LWM planner (step 1000) + reflex=reflex:planner:runs/scratch/wm-prev" --out docs/results/contacts/checkpoints/step1000-seed1
+        --navigators "LWM planner (step 1000) + reflex=reflex:planner:runs/scratch/wm-prev" --out docs/results/checkpoint-selection/checkpoints/step1000-seed1
     lwmnav eval nav --image-size 64 --max-steps 60 --episodes 200 --worlds 40 --first-world 10 --seed 0 --maps 0 \
-        --navigators "LWM planner (step 1000) + reflex=reflex:planner:runs/scratch/wm-prev" --out docs/results/contacts/checkpoints/step1000-worlds10-49
+        --navigators "LWM planner (step 1000) + reflex=reflex:planner:runs/scratch/wm-prev" --out docs/results/checkpoint-selection/checkpoints/step1000-worlds10-49
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The runs behind docs/results/contacts.md (issue #21), after `make demo` (or `lwmnav demo
+# The runs behind docs/results/contact-events/README.md (issue #21), after `make demo` (or `lwmnav demo
 # --out runs/demo`): the demo's own models, with the navigators the demo does not run, on
 # the same 100 episodes (seed 0), a second draw (seed 1), and 200 episodes in 40 other held-out
 # worlds (worlds 10-49, `--first-world 10`) that no choice was tuned on. One CPU job at a time.

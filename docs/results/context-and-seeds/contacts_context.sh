@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Past-frame context (issue #21, docs/results/contacts.md): the demo's world model
+# Past-frame context (issue #21, docs/results/context-and-seeds/README.md): the demo's world model
 # (runs/demo/wm: tiny-p, 1 300 steps from runs/demo/encoder, seed 0) trained again with three
 # past frames stacked after the observation (`model.context_frames 3`, 2 keyframes apart: NoMaD's
 # 4 images), everything else the same (1); its planner with the bumper reflex on the standard
@@ -43,7 +43,7 @@ if [[ $STEPS == *6* ]]; then
   [ -f $OUT/policy-k3/summary.json ] || { log "train policy, context 3"; $L train policy --config $R/policy/config.yaml \
     --model.context-frames 3 --train.out $OUT/policy-k3; }
 fi
-source "$(dirname "$0")/score_policy_reflex.sh"
+source "$(dirname "$0")/../tools/score_policy_reflex.sh"
 [[ $STEPS != *7* ]] || score_policy_reflex $OUT/policy-k3 "LWM policy k3" $OUT/policy-k3-nav $R/data
 ablate() {  # spec name out
   for seed in 0 1; do

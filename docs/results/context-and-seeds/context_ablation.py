@@ -1,12 +1,12 @@
 """Does a context model's closed loop come from its past frames? (issue #21,
-docs/results/contacts.md)
+docs/results/context-and-seeds/README.md)
 
 Runs a navigator spec whose model reads past frames (`model.context_frames`) twice on the
 same episodes: as it is, and with its past views replaced by the current one at every step
 (what it sees at an episode's first step), so that the two rows differ only by what the past
 frames show. Writes OUT/nav.json like `eval nav` and prints the table.
 
-    python docs/results/context_ablation.py --spec reflex:planner:runs/context/wm-k3 \
+    python docs/results/context-and-seeds/context_ablation.py --spec reflex:planner:runs/context/wm-k3 \
         --name "LWM planner k3 + reflex" --seed 0 --out runs/context/k3-ablation/seed0
 """
 

@@ -15,7 +15,7 @@ R=${DEMO:-runs/demo}
 OUT=${OUT:-runs/lever-intended}
 [ -f $OUT/wm/model.safetensors ] || $L train wm --config $R/wm/config.yaml --train.out $OUT/wm --loss.event-sequence intended
 [ -f $OUT/wm/eval_wm.json ] || $L eval wm --checkpoint $OUT/wm --dataset $R/data
-[ -f $OUT/head_closed_loop.json ] || $P docs/results/head_closed_loop.py --run $OUT/wm --episodes 40 --out $OUT/head_closed_loop.json
+[ -f $OUT/head_closed_loop.json ] || $P "$(dirname "$0")/head_closed_loop.py" --run $OUT/wm --episodes 40 --out $OUT/head_closed_loop.json
 NAV="--episodes 100 --worlds 10 --max-steps 60 --image-size 64 --maps 0"
 for seed in 0 1; do
   [ -f $OUT/seed$seed/nav.json ] || $L eval nav $NAV --seed $seed \

@@ -8,7 +8,8 @@ and robot already touching one; over all candidates of those steps and, median, 
 step's 64), how often the chosen plan is blocked while a clear candidate exists, and whether
 the head's ranking of the candidates changes with the view at all.
 
-    .venv/bin/python docs/results/head_closed_loop.py --run runs/demo/wm --episodes 40 --out docs/results/contacts/head_closed_loop.json
+    .venv/bin/python docs/results/event-head-closed-loop/head_closed_loop.py --run runs/demo/wm --episodes 40 \
+        --out docs/results/event-head-closed-loop/head_closed_loop.json
 """
 
 from __future__ import annotations

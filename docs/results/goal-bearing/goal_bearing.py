@@ -1,5 +1,5 @@
 """Where the goal is when the planner answers, and where the world model and its encoder put it
-(issue #21, docs/results/contacts.md).
+(issue #21, docs/results/goal-bearing/README.md).
 
 The demo's LWM planner with the bumper reflex drives the standard episodes (seed 0); at every
 control step the goal's true position in the robot frame (the simulator's, evaluation only)
@@ -8,9 +8,9 @@ encoder's own estimate for the same two images. Reported per class of true dista
 goal inside the 90° view (within ±45° of the heading) and outside it: how often each class
 occurs, the median position error, the correlation of the estimated bearing with the true
 one, and how often the estimate puts the goal on the right side (goals > 10° off the heading).
-Writes contacts/goal_bearing.json and prints the table.
+Writes goal_bearing.json beside this script and prints the table.
 
-    python docs/results/goal_bearing.py [--demo runs/demo] [--episodes 100]
+    python docs/results/goal-bearing/goal_bearing.py [--demo runs/demo] [--episodes 100]
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from lwmnav.navigate.specs import build_navigator
 from lwmnav.navigate.learned import prepare_image
 from lwmnav.io import atomic_write_json
 from lwmnav.sim.render import Renderer
-from lwmnav.train.encoder import load_pose_pretrainer
+from lwmnav.models.registry import load_pose_pretrainer
 
 HERE = Path(__file__).parent
 DISTANCES = ((0.0, 1.0), (1.0, 2.0), (2.0, 9.0))
@@ -85,7 +85,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--demo", default="runs/demo")
     parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--out", default=str(HERE / "contacts" / "goal_bearing.json"))
+    parser.add_argument("--out", default=str(HERE / "goal_bearing.json"))
     args = parser.parse_args()
     torch.set_num_threads(1)
     start = time.perf_counter()
@@ -107,7 +107,7 @@ def main() -> None:
     true, plan, enc = (np.array([row[i] for row in recorder.rows]) for i in range(3))
     bearing = np.degrees(np.arctan2(true[:, 1], true[:, 0]))
     result = {
-        "command": f"python docs/results/goal_bearing.py --demo {args.demo} --episodes {args.episodes}",
+        "command": f"python docs/results/goal-bearing/goal_bearing.py --demo {args.demo} --episodes {args.episodes}",
         "episodes": args.episodes, "planner_successes": int(successes), "steps": len(true),
         "goal_out_of_view_share": float(np.mean(np.abs(bearing) >= 45)),
         "world_model": summarise(true, plan), "encoder": summarise(true, enc),

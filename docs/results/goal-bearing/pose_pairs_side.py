@@ -1,11 +1,11 @@
-"""The pose-pretrained encoder on its own kind of pairs (issue #21, docs/results/contacts.md):
+"""The pose-pretrained encoder on its own kind of pairs (issue #21, docs/results/goal-bearing/README.md):
 600 pairs of one split, the second frame 1-16 keyframes later on the same trajectory, as the
 pretraining draws them (no mirroring). Per class of true distance with the second frame inside
 the 90° view: the correlation of the estimated bearing with the true one, how often the
 estimate puts it on the right side (> 10° off the heading), and the median position error; to
 set against goal_bearing.py's closed-loop states. Prints the rows.
 
-    python docs/results/pose_pairs_side.py ENCODER_RUN [--split test] [--dataset runs/demo/data]
+    python docs/results/goal-bearing/pose_pairs_side.py ENCODER_RUN [--split test] [--dataset runs/demo/data]
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import torch
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.samples import PosePairs
 from lwmnav.runs import image_preparation
-from lwmnav.train.encoder import load_pose_pretrainer
+from lwmnav.models.registry import load_pose_pretrainer
 
 
 def main() -> None:

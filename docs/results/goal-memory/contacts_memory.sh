@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# The goal memory (issue #21, docs/results/contacts.md): the demo's planner (runs/demo/wm,
+# The goal memory (issue #21, docs/results/goal-memory/README.md): the demo's planner (runs/demo/wm,
 # `lwmnav demo --out runs/demo --steps-only true`) with the reflex and the goal remembered by
 # wheel odometry (`reflex:memory:planner:…`, default odometry noise 0.05), on the standard
 # episodes (seeds 0 and 1) and on worlds 10-49 (1-3); with exact odometry and with 4× the
 # noise, seed 0 (4); route mode, seed 0 (5); the M = 4 world model (contacts_m4.sh's
 # runs/contacts/m4/wm), seeds 0 and 1 and worlds 10-49 (6). Each is against the reflex
-# rows without the memory already in contacts/reflex/ and contacts/m4/. `STEPS=12` runs some.
+# rows without the memory already in docs/results/bumper-reflex/reflex/ and
+# docs/results/m4-world-model/m4/. `STEPS=12` runs some.
 set -euo pipefail
 STEPS=${STEPS:-123456}
 L=${LWMNAV:-.venv/bin/lwmnav}

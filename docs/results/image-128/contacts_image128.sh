@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Lever of issue #21: a larger image (docs/results/contacts.md). The demo's planner pipeline at
+# Lever of issue #21: a larger image (docs/results/image-128/README.md). The demo's planner pipeline at
 # 128x128 instead of 64x64: the demo's simulator preset rendered at 128 px, the demo's encoder
 # pretraining and world model with a 16 px conv stem (4 stride-2 convs, so the Transformer
 # still sees 8x8 tokens), the same step counts (encoder 1 100, world model 1 300), seed 0;

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Lever of issue #21: the compatibility loss. The demo's world model retrained with InfoNCE
-# instead of MSE-log (ablation.md: InfoNCE 67-68 % ACC3 against 57 % at 800 steps), everything
+# instead of MSE-log (docs/results/ablation/README.md: InfoNCE 67-68 % ACC3 against 57 % at 800 steps), everything
 # else as the demo's run (its resolved config: same data, pretrained encoder, event head,
 # 1300 steps, seed 0), then planned on the standard benchmark, seeds 0 and 1, against the
 # demo's MSE-log planner on the same episodes.

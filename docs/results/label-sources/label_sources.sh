@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Closed-loop rows of policies.md's "What limits the LWM policy in closed loop": the demo-m30
-# chain (m30 encoder and world model, the demo's policy presets) with its labels replaced.
+# Closed-loop rows of docs/results/label-sources/README.md ("What limits the LWM policy in
+# closed loop"): the demo-m30 chain (m30 encoder and world model, the demo's policy presets)
+# with its labels replaced.
 #   ub:     6 000 half-B pairs labelled from the TRUE poses: the labels a perfect world model
 #           would give (label PE ~0.02 m against the m30 world model's 0.69 m).
 #   scarce: 18 000 pairs labelled by the m30 world model from 3x the unlabeled video (half B
@@ -8,11 +9,11 @@
 #           data BC and the world model learn from, stays the demo's 122 trajectories).
 # Each: label, LWM policy (2 000 steps, 6-min cap), GRPO in the m30 world model (120 steps),
 # eval policy, then 2 x 100 held-out episodes (seeds 0 and 1, the episodes of
-# demo-m30/nav and nav/m30-seed1). Seed 0. ~50 min on 2 cores.
+# docs/results/policies-closed-loop/demo-m30/nav and .../m30-seed1). Seed 0. ~50 min on 2 cores.
 #
-#     [SEEDS="0 1"] bash docs/results/label_sources.sh [ub] [scarce]      # both chains when none is named
+#     [SEEDS="0 1"] bash docs/results/label-sources/label_sources.sh [ub] [scarce]      # both chains when none is named
 #
-# Needs runs/exp/m30/{enc,wm} (world_model.md, mirroring section) and runs/big/data
+# Needs runs/exp/m30/{enc,wm} (docs/results/world-model/README.md, mirroring section) and runs/big/data
 # (big_splits.py's header).
 set -euo pipefail
 L=${LWMNAV:-.venv/bin/lwmnav}

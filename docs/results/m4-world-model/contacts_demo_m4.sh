@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # The demo with the M = 4 world model, run at commit e76b5de where it was the demo's default
 # (`lwmnav demo --out runs/demo-m4 --steps-only true`; today `--wm-preset
-# configs/wm/tiny-p-m4.yaml --wm-steps 2900`; contacts/demo-m4/demo/), beyond its own nav stage (seed 0):
+# configs/wm/tiny-p-m4.yaml --wm-steps 2900`; docs/results/m4-world-model/demo-m4/demo/), beyond its own nav stage (seed 0):
 # seed 1 with and without the reflex (1), the 200 episodes of worlds 10-49 with it (2), and
 # route mode (subgoals every 2 m) for the planner with it, seed 0 (3), and the LWM policy
 # before GRPO with the reflex on seeds 0 and 1 and worlds 10-49 (4). `STEPS=13` runs some.
-# The demo's world model is contacts/m4/wm bit for bit (same seed and config), so the planner's
+# The demo's world model is contacts_m4.sh's (runs/contacts/m4/wm) bit for bit (same seed and config), so the planner's
 # worlds 10-49 row is contacts_m4.sh's and step 2 runs the two policies only.
 set -euo pipefail
 STEPS=${STEPS:-123}

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Lever of issue #21: fewer counterfactuals, more steps, in the same world-model wall time
-# (docs/results/contacts.md). ablation.md's Table 3 has M = 4 as good as M = 16 at equal steps
+# (docs/results/m4-world-model/README.md). docs/results/ablation/README.md's Table 3 has M = 4 as good as M = 16 at equal steps
 # (PE 0.826 against 0.823 m at 800 steps) for 0.44x the time per step. Here the demo's world
 # model is retrained from its resolved config with M = 4 (`--data.counterfactuals 3`) for
 # 2 900 steps instead of 1 300 (about the same wall time), seed 0; then eval wm and the planner

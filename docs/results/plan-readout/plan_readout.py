@@ -1,5 +1,5 @@
 """Is the planner's read-out of the world model the bottleneck, or the world model's scores
-themselves? (issue #21, docs/results/contacts.md)
+themselves? (issue #21, docs/results/plan-readout/README.md)
 
 On the 520 standard test samples of the demo's dataset (`eval wm`'s list), every variant
 below picks a goal estimate from the demo's world model (and its pose-pretrained encoder) and
@@ -17,7 +17,7 @@ overall and by the goal's distance from the observation:
   current frame by the true odometry and averaged;
 - the encoder's own goal-pose estimate, and its combination with C.
 
-    .venv/bin/python docs/results/plan_readout.py --demo runs/demo --out docs/results/contacts/plan_readout.json   # 6 min
+    .venv/bin/python docs/results/plan-readout/plan_readout.py --demo runs/demo --out docs/results/plan-readout/plan_readout.json   # 6 min
 """
 
 from __future__ import annotations
@@ -31,16 +31,21 @@ import numpy as np
 import torch
 
 from lwmnav.actions import CandidateSet
-from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame
-from lwmnav.data.loader import mirror_waypoints
-from lwmnav.eval.wm_metrics import _images, load_scorer, read_eval_samples
+from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame, read_eval_samples
+from lwmnav.data.loader import load_observation, mirror_waypoints
+from lwmnav.eval.wm_metrics import load_scorer
 from lwmnav.io import atomic_write_json
 from lwmnav.runs import RunDir
-from lwmnav.train.encoder import load_pose_pretrainer
+from lwmnav.models.registry import load_pose_pretrainer
 from lwmnav.train.vocabulary import VocabularyConfig, fit_vocabulary
 
 BINS = {"all": (0.0, 99.0), "goal < 1 m": (0.0, 1.0), "1–2 m": (1.0, 2.0), "≥ 2 m": (2.0, 99.0)}
 PAST = (2, 3, 4, 6)
+
+
+def images(trajs, refs: list[tuple[str, int]], image) -> torch.Tensor:
+    """The frames ``refs`` (trajectory name, keyframe) as a batch [B, 3, H, W], as `eval wm` loads them."""
+    return torch.stack([load_observation(trajs.by_name(name), t, image) for name, t in refs])
 
 
 def world_point(position: np.ndarray, yaw: float, xy: np.ndarray) -> np.ndarray:
@@ -81,8 +86,8 @@ def main() -> None:
     for s in samples:
         tr = trajs.by_name(s.traj)
         past = [t for t in range(s.t - max(PAST) + 1, s.t + 1) if t >= 0]
-        obs = _images(trajs, [(s.traj, t) for t in past], image)
-        goal = _images(trajs, [(s.traj, s.goal)] * len(past), image)
+        obs = images(trajs, [(s.traj, t) for t in past], image)
+        goal = images(trajs, [(s.traj, s.goal)] * len(past), image)
         g = goal_pose_in_robot_frame(tr, s.t, s.goal)[:2]
         add("goal_distance_m", np.linalg.norm(g))
         d = np.linalg.norm(E - g, axis=1)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# NoMaD rows of docs/results/policies.md and demo/report.md's navigation table, after `make demo`:
+# NoMaD rows of docs/results/policies-closed-loop/README.md and the demo report's navigation table, after `make demo`:
 # NoMaD on half A's true actions, its policy metrics, and closed-loop navigation on the demo's
 # 100 held-out episodes (same seed and episode settings as the demo). Seed 0. ~15 min on 2 cores.
 set -euo pipefail

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The runs behind docs/results/policies.md (Table 2 and Fig. 4 analogues), after `make demo`
+# The runs behind docs/results/policies/README.md (Table 2 and Fig. 4 analogues), after `make demo`
 # and `lwmnav ablate --config configs/ablate/sim.yaml` (whose DINO-WM and NWM-small cells are
 # reused here). Every source labels the same PAIRS half-B pairs (evenly spread, seed 0); the
 # same LWM token policy is trained on each label set, then improved by GRPO with the demo's
@@ -60,5 +60,5 @@ for src in tiny-p tiny dino-wm nwm true; do
   G=$R/policy-$src-$PAIRS-grpo-b$BETA
   [ -f $G/eval_policy.json ] && runs+="${runs:+,}$src labels=$R/policy-$src-$PAIRS:$G"
 done
-$L report grpo --out docs/results/grpo --runs "$runs"
+$L report grpo --out "$(dirname "$0")/grpo" --runs "$runs"
 log "done"

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The LWM policy's run-to-run spread (issue #21, docs/results/contacts.md): does the M = 4
+# The LWM policy's run-to-run spread (issue #21, docs/results/policy-seeds/README.md): does the M = 4
 # demo's policy navigate worse than the M = 16 demo's because of its labels, or is it one
 # training run's luck? The demo's own policy stage (config.yaml of RUN/policy) is trained again
 # with train.seed 1 and 2 on each demo's labels (runs/demo: M = 16; runs/demo-m4: M = 4), and
@@ -13,7 +13,7 @@ SEEDS=${SEEDS:-1 2}
 TAGS=${TAGS:-m16 m4}
 declare -A DEMO=([m16]=runs/demo [m4]=runs/demo-m4)
 log() { echo "[$(date -u +%H:%M:%S)] $*"; }
-source "$(dirname "$0")/score_policy_reflex.sh"
+source "$(dirname "$0")/../tools/score_policy_reflex.sh"
 for tag in $TAGS; do
   R=${DEMO[$tag]}
   [ -f $R/policy/summary.json ] || { echo "missing $R/policy: run the demo first" >&2; exit 1; }

@@ -1,10 +1,10 @@
 """The LWM policy's run-to-run spread (policy_seeds.sh): one row per (labels, seed), SR with
 the reflex on the standard episodes (seeds 0 + 1) and worlds 10-49, with the goal in sight in
 brackets, and the offline PE; then what each demo's labels choose. Writes the table's numbers, each run's metrics, by-sight rows,
-failure taxonomy and wall time, to contacts/policy-seeds.json (the records stay in the run
+failure taxonomy and wall time, to policy-seeds.json beside this script (the records stay in the run
 folders) and prints the Markdown table.
 
-    python docs/results/policy_seeds_table.py [runs/policy-seeds]
+    python docs/results/policy-seeds/policy_seeds_table.py [runs/policy-seeds]
 """
 
 from __future__ import annotations
@@ -16,8 +16,16 @@ from pathlib import Path
 
 import numpy as np
 
+from lwmnav.eval.benchmark import read_nav_json
+
 HERE = Path(__file__).parent
 LABELS = {"m16": "M = 16 demo's labels (`runs/demo`)", "m4": "M = 4 demo's labels (`runs/demo-m4`)"}
+
+
+def nav_file(folder: Path) -> Path:
+    """A run folder's nav.json, or the nav.json.gz a results folder keeps."""
+    plain = folder / "nav.json"
+    return plain if plain.is_file() else folder / "nav.json.gz"
 
 
 def pooled(runs: list[dict], cls: str) -> tuple[float, int]:
@@ -55,12 +63,12 @@ def main(root: Path) -> None:
     rows, out = [], {}
     for folder in sorted(root.glob("*-s[0-9]")):
         tag, seed = folder.name.rsplit("-s", 1)
-        if not all((folder / part / "nav.json").is_file() for part in ("seed0", "seed1", "worlds10-49")):
+        if not all(nav_file(folder / part).is_file() for part in ("seed0", "seed1", "worlds10-49")):
             print(f"{folder}: not finished, left out", file=sys.stderr)
             continue
         navs = {}
         for part in ("seed0", "seed1", "worlds10-49"):
-            d = json.loads((folder / part / "nav.json").read_text())
+            d = read_nav_json(nav_file(folder / part))
             name = d["navigators"][0]
             navs[part] = {"by_sight": d["by_sight"][name], "failures": d["failures"][name], "metrics": d["metrics"][name],
                           "seconds": d["seconds"]}
@@ -75,7 +83,7 @@ def main(root: Path) -> None:
         rows.append((tag, int(seed), std, std_in, w, w_in, pe, seconds))
     demos = {"m16": "runs/demo", "m4": "runs/demo-m4"}
     out["labels"] = {tag: label_statistics(demo) for tag, demo in demos.items() if Path(demo, "labels").is_dir()}
-    (HERE / "contacts" / "policy-seeds.json").write_text(json.dumps(out, indent=1) + "\n")
+    (HERE / "policy-seeds.json").write_text(json.dumps(out, indent=1) + "\n")
     print("| labels | train.seed | standard 200: SR (in sight) | worlds 10–49: SR (in sight) | PE (m) | training |")
     print("|---|---|---|---|---|---|")
     for tag, seed, std, std_in, w, w_in, pe, seconds in rows:

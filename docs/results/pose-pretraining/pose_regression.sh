@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The encoder alone in closed loop (issue #21, docs/results/contacts.md): the demo's
+# The encoder alone in closed loop (issue #21, docs/results/pose-pretraining/README.md): the demo's
 # pose-pretrained encoder (runs/demo/encoder, 1 100 steps) as a navigator (`policy:ENCODER_RUN`
 # drives the straight line to its goal-pose estimate) with the bumper reflex, on the standard
 # episodes (seeds 0 and 1) and worlds 10-49 (1); the same encoder pretraining run twice as long
@@ -13,7 +13,7 @@ L=${LWMNAV:-.venv/bin/lwmnav}
 R=${DEMO:-runs/demo}
 OUT=${OUT:-runs/contacts/pose}
 log() { echo "[$(date -u +%H:%M:%S)] $*"; }
-source "$(dirname "$0")/score_policy_reflex.sh"
+source "$(dirname "$0")/../tools/score_policy_reflex.sh"
 [[ $STEPS != *1* ]] || score_policy_reflex $R/encoder "pose regression" $OUT/demo $R/data
 if [[ $STEPS == *2* ]]; then
   run=$OUT/encoder-2200

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The sliding-contact lever of contacts.md: the demo preset with bump legs that slide along the
+# The sliding-contact lever of docs/results/sliding-contacts/README.md: the demo preset with bump legs that slide along the
 # obstacle (explore.bump_slide_m 0.2,1.2) before backing up, the world model retrained on it
 # from the demo's own encoder and with the demo's wm config, then the planner on the standard
 # benchmark (seeds 0 and 1). ~13 min on 2 quiet cores.

@@ -1,18 +1,21 @@
-"""The rows of contacts.md from saved `eval nav` runs: per navigator, SR / SPL / share of steps
-in contact with the goal in sight, occluded and overall, and the failure classes.
+"""The rows of the contact studies' tables (issue #21) from saved `eval nav` runs: per
+navigator, SR / SPL / share of steps in contact with the goal in sight, occluded and overall,
+and the failure classes.
 
-    .venv/bin/python docs/results/contacts_table.py docs/results/demo/nav/nav.json docs/results/contacts/*/nav.json
+    .venv/bin/python docs/results/tools/contacts_table.py docs/results/contact-events/*/nav.json.gz
 
 With ``--pool`` the runs' episodes are pooled per navigator name (e.g. seeds 0 and 1 of the
-standard benchmark: 200 episodes), one row each.
+standard benchmark: 200 episodes), one row each. A run is its ``nav.json`` or the ``nav.json.gz``
+the results folders keep.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 from pathlib import Path
+
+from lwmnav.eval.benchmark import read_nav_json
 
 
 def row(name: str, where: str, s: dict, f: dict, minutes: str, digits: int = 0) -> str:
@@ -28,20 +31,19 @@ def row(name: str, where: str, s: dict, f: dict, minutes: str, digits: int = 0) 
 
 
 def rows(path: Path) -> list[str]:
-    run = json.loads(path.read_text())
+    run = read_nav_json(path)
     cfg = run["config"]
     where = f"seed {cfg['seed']}, worlds {cfg['first_world']}–{cfg['first_world'] + cfg['worlds'] - 1}"
     return [row(name, where, run["by_sight"][name], run["failures"][name], f"{run['seconds'] / 60:.1f}") for name in run["navigators"]]
 
 
 def pooled(paths: list[Path]) -> list[str]:
-    from lwmnav.eval.benchmark import EpisodeRecord
-    from lwmnav.eval.nav_metrics import failure_taxonomy, sight_metrics
+    from lwmnav.eval.nav_metrics import EpisodeRecord, failure_taxonomy, sight_metrics
 
     fields = {f.name for f in dataclasses.fields(EpisodeRecord)}
     by_name: dict[str, list] = {}
     for path in paths:
-        for r in json.loads(path.read_text())["records"]:
+        for r in read_nav_json(path)["records"]:
             by_name.setdefault(r["navigator"], []).append(EpisodeRecord(**{k: v for k, v in r.items() if k in fields}))
     return [row(name, f"{len(paths)} runs pooled", sight_metrics(recs), failure_taxonomy(recs), "—", digits=1)
             for name, recs in by_name.items()]

@@ -1,17 +1,26 @@
-"""Tables of docs/results/topomap.md from the runs of topomap.sh (and the demo's nav.json for the
+"""Tables of docs/results/topomap/README.md from the runs of topomap.sh (and the demo's nav.json for the
 goal-image navigators on the same standard episodes).
 
-    .venv/bin/python docs/results/topomap_table.py runs/topomap runs/demo/nav/nav.json > tables.md
+    .venv/bin/python docs/results/topomap/topomap_table.py runs/topomap runs/demo/nav/nav.json > tables.md
+    .venv/bin/python docs/results/topomap/topomap_table.py docs/results/topomap docs/results/topomap/demo-bf3261c/nav/nav.json.gz
+
+Each run folder's ``nav.json`` is read, or its ``nav.json.gz`` where only that is kept.
 """
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
+from lwmnav.eval.benchmark import read_nav_json
 from lwmnav.eval.nav_metrics import sight_table
 from lwmnav.topomap.evaluate import topomap_table
+
+
+def run_json(folder: Path) -> dict:
+    """A run folder's nav.json, or the nav.json.gz the results folder keeps."""
+    plain = folder / "nav.json"
+    return read_nav_json(plain if plain.is_file() else folder / "nav.json.gz")
 
 
 def pct(v):
@@ -20,7 +29,7 @@ def pct(v):
 
 def main() -> None:
     root, demo_nav = Path(sys.argv[1]), Path(sys.argv[2])
-    long = json.loads((root / "long" / "nav.json").read_text())
+    long = run_json(root / "long")
     print("### 10–40 m episodes\n")
     print("| navigator | episodes | SR (%) | SPL | geodesic progress (%) | final dist. (m) | path (m) | steps in contact (%) | step ms (median) |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -48,11 +57,10 @@ def main() -> None:
           f"{min(m['shortcuts'] for m in maps)}–{max(m['shortcuts'] for m in maps)} shortcut pairs "
           f"(of {min(m['shortcut_proposals'] for m in maps)}–{max(m['shortcut_proposals'] for m in maps)} proposed), "
           f"built in {sorted(m['seconds'] for m in maps)[len(maps) // 2]:.1f} s median. Run: {long['seconds'] / 60:.1f} min.")
-    standard = json.loads((root / "standard" / "nav.json").read_text())
-    demo = json.loads(demo_nav.read_text())
+    standard = run_json(root / "standard")
+    demo = read_nav_json(demo_nav)
     keep = {(e["world_seed"], e["index"]) for e in standard["episodes"]}
-    from lwmnav.eval.benchmark import EpisodeRecord
-    from lwmnav.eval.nav_metrics import sight_metrics
+    from lwmnav.eval.nav_metrics import EpisodeRecord, sight_metrics
 
     fields = set(EpisodeRecord.__dataclass_fields__)
     by_sight = dict(standard["by_sight"])

@@ -5,23 +5,23 @@ The goal is *in view* from a pose when nothing stands on the line to it (walls, 
 footprints) and its bearing lies within half the camera's horizontal field of view. Two
 readings on the standard benchmark's episodes:
 - along each episode's shortest path, facing along it (every 0.2 m, as a path follower);
-- with ``--nav-json``, at every pose a navigator of a saved closed-loop run reached (the
-  pose after each control step): how often a real navigator, once off its line, still has
+- with ``--nav-json`` (a ``nav.json`` or ``nav.json.gz``), at every pose a navigator of a saved
+  closed-loop run reached (the pose after each control step): how often a real navigator, once off its line, still has
   the goal it could see in view.
 
-    .venv/bin/python docs/results/fov_geometry.py --nav-json docs/results/demo-m30/nav/nav.json --out docs/results/fov_geometry.json
+    .venv/bin/python docs/results/wide-camera/fov_geometry.py --nav-json docs/results/policies-closed-loop/demo-m30/nav/nav.json.gz \
+        --out docs/results/wide-camera/fov_geometry.json
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 
 import numpy as np
 
-from lwmnav.eval.benchmark import NavConfig, nav_episodes
+from lwmnav.eval.benchmark import NavConfig, nav_episodes, read_nav_json
 from lwmnav.io import atomic_write_json
 from lwmnav.sim.episodes import arc_length, points_along
 
@@ -84,7 +84,7 @@ def closed_loop_views(nav_json: str, fovs: list[float]) -> dict:
     and of those the share with the goal within each field of view."""
     from lwmnav.sim.layout import generate_world
 
-    run = json.loads(open(nav_json).read())
+    run = read_nav_json(nav_json)
     worlds = {}
     out = {}
     for name in run["navigators"]:

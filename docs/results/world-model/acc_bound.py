@@ -1,4 +1,4 @@
-"""How precisely must a model locate the goal to reach a given ACC3/ACC5? (docs/results/world_model.md)
+"""How precisely must a model locate the goal to reach a given ACC3/ACC5? (docs/results/world-model/README.md)
 
 ACC3/ACC5 (design.md §3) ask whether the ground-truth sequence passes closer to the goal than 2 (4)
 sequences from other trajectories. Exploration paths are smooth, so a distractor that drives
@@ -8,7 +8,7 @@ Gaussian noise of σ metres per axis and ranks each sequence by its closest step
 estimate, the way a compatibility max over steps does. With ``--pose-run`` it also scores a
 relative-pose pretraining run's own goal estimate the same way.
 
-    python docs/results/acc_bound.py --dataset runs/demo/data --pose-run runs/exp/m30/enc
+    python docs/results/world-model/acc_bound.py --dataset runs/demo/data --pose-run runs/exp/m30/enc
 
 Prints a Markdown table; ``--out`` writes it as JSON as well.
 """
@@ -47,7 +47,7 @@ def accuracies(sets, estimates: np.ndarray) -> tuple[float, float]:
 
 
 def pose_run_estimates(run: str, dataset: NavDataset, samples) -> np.ndarray:
-    from lwmnav.train.encoder import load_pose_pretrainer
+    from lwmnav.models.registry import load_pose_pretrainer
 
     model = load_pose_pretrainer(run)
     trajs = dataset.poses_for_evaluation("test")

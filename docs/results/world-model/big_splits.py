@@ -1,4 +1,4 @@
-"""Splits for the 3× dataset of world_model.md (mirroring section): `runs/big/data`, made by
+"""Splits for the 3× dataset of docs/results/world-model/README.md (mirroring section): `runs/big/data`, made by
 
     lwmnav sim generate --config configs/sim/default.yaml --trajectories 24 --out runs/big/data
 
@@ -6,7 +6,7 @@ holds the demo dataset's 256 trajectories unchanged (same seeds) and 16 more per
 keeps the demo's test / half A / half B lists as they are and halves the extra trajectories
 into A and B (seed 0), so both datasets share the same test trajectories and test samples.
 
-    python docs/results/big_splits.py --demo runs/demo/data --big runs/big/data
+    python docs/results/world-model/big_splits.py --demo runs/demo/data --big runs/big/data
 """
 
 import argparse

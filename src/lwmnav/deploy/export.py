@@ -224,9 +224,9 @@ def _planner(run: Path, contact_weight: float | None) -> Exported:
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
     from lwmnav.navigate.learned import prepare_image
     from lwmnav.runs import RunDir
-    from lwmnav.train.wm import load_world_model
+    from lwmnav.models.registry import load_model
 
-    model = load_world_model(run).eval()
+    model = load_model(run, "world_model")
     cfg = model.cfg
     if contact_weight is not None and not cfg.event_head:
         raise ConfigError(f"`contact_weight` needs an LWM with an event head; {run} has none (model.event_head: false)")
@@ -255,9 +255,9 @@ def _bc(run: Path) -> Exported:
     from lwmnav.navigate.learned import prepare_image
     from lwmnav.models.baselines.bc import BCPolicy
     from lwmnav.runs import RunDir
-    from lwmnav.train.baselines import load_baseline
+    from lwmnav.models.registry import load_model
 
-    policy = load_baseline(run)
+    policy = load_model(run, "baseline")
     if not isinstance(policy, BCPolicy):
         raise DeployError(f"{run}: a {type(policy).__name__} run; `export onnx` takes LWM world-model and BC runs "
                           f"(NoMaD's diffusion sampling is not exported)")
@@ -278,9 +278,9 @@ def _token_policy(run: Path) -> Exported:
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
     from lwmnav.navigate.learned import prepare_image
     from lwmnav.runs import RunDir
-    from lwmnav.train.policy import load_policy
+    from lwmnav.models.registry import load_model
 
-    policy = load_policy(run)
+    policy = load_model(run, "policy")
     _refuse_past_frames(run, policy.cfg, "a policy", "policy:RUN")
     crop = RunDir(run).crop_aspect
     size = policy.image_size

@@ -124,10 +124,10 @@ TABLE_HEADER = (
 def run_eval_policy(cfg: EvalPolicyConfig) -> dict:
     from lwmnav.eval.wm_metrics import standard_samples
     from lwmnav.runs import RunDir
-    from lwmnav.train.policy import load_policy_run
+    from lwmnav.models.registry import load_policy_model
 
     run = RunDir(cfg.checkpoint)
-    policy = load_policy_run(run.path)
+    policy = load_policy_model(run.path)
     ds = NavDataset(cfg.dataset)
     samples, samples_path = standard_samples(cfg, ds, cfg.horizon)
     torch.manual_seed(cfg.seed)  # sampling policies (NoMaD) draw from the global generator

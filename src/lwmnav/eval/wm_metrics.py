@@ -12,12 +12,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Protocol, Sequence, get_args
+from typing import Protocol, Sequence
 
 import numpy as np
 import torch
 
 from lwmnav.actions import CandidateSet, future_waypoints, wrap_angle
+from lwmnav.models.registry import Precision, check_precision, load_scorer
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import (
     EvalSample,
@@ -40,15 +41,6 @@ from lwmnav.runs import RunDir
 
 class Scorer(Protocol):
     def score(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor: ...
-
-
-Precision = Literal["float32", "bfloat16"]
-
-
-def check_precision(precision: str) -> None:
-    """The inference precisions an LWM runs in (see :func:`load_scorer`)."""
-    if precision not in get_args(Precision):
-        raise ConfigError(f"`precision` must be one of {', '.join(get_args(Precision))}. Got {precision!r}")
 
 
 @dataclass
@@ -139,29 +131,6 @@ def spaced_subset(count: int, limit: int) -> list[int] | None:
     if not limit or limit >= count:
         return None
     return sorted(set(np.linspace(0, count - 1, limit).round().astype(int).tolist()))
-
-
-def load_scorer(run_dir: str | Path, precision: Precision = "float32") -> tuple[Scorer, int]:
-    """Any trained world model (LWM, DINO-WM, NWM) from its run folder, and its input size.
-
-    ``precision`` bfloat16 casts an LWM's weights for inference (CPUs with AMX or AVX-512
-    BF16 run its matrix products faster; `benchmarks/bench_world_model.py` measures the
-    latency and `eval wm --precision bfloat16` the metrics). It takes float32 images either way.
-    """
-    from lwmnav.train.wm import load_world_model
-    from lwmnav.train.wm_baselines import load_wm_baseline
-
-    check_precision(precision)
-    run = Path(run_dir)
-    if RunDir(run).model_kind("world_model", "wm_baseline", what="a world-model") == "world_model":
-        model = load_world_model(run)
-        if precision == "bfloat16":
-            model = model.to(torch.bfloat16)
-        return model, model.image_size
-    if precision != "float32":
-        raise ConfigError(f"{run}: `precision` {precision} is for LWM world models; DINO-WM and NWM run in float32")
-    model = load_wm_baseline(run)
-    return model, int(model.image_size)
 
 
 def _images(trajs: LabeledTrajectories, refs: list[tuple[str, int]], image: ImageConfig, context: FrameContext | None = None) -> torch.Tensor:

@@ -21,6 +21,7 @@ from lwmnav.config import ConfigError, field
 from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame
 from lwmnav.data.loader import context_of, load_observation
 from lwmnav.arrival import STOP_RADIUS_M, TARGET_PRECISION, ArrivalError, calibrate, write_rule
+from lwmnav.models.registry import load_policy_model, load_scorer
 from lwmnav.runs import RunDir, image_preparation
 
 
@@ -55,15 +56,12 @@ class CalibrateArrivalConfig:
 
 def _signal_model(run_dir: Path) -> tuple[Any, str]:
     """The run's model and the arrival signal its navigator reads."""
-    from lwmnav.eval.wm_metrics import load_scorer
-    from lwmnav.train.policy import load_policy_run
-
     run = RunDir(run_dir)
     if run.holds("world_model"):
         model, _ = load_scorer(run_dir)
         return model, "still_compatibility"
     if run.holds("baseline"):
-        policy = load_policy_run(run_dir)
+        policy = load_policy_model(run_dir)
         if hasattr(policy, "predict_distance"):
             return policy, "distance_head"
     raise ArrivalError(f"{run_dir}: arrival rules are calibrated for LWM world models (standing still's compatibility) and "

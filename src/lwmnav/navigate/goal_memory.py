@@ -2,7 +2,7 @@
 robot's wheel odometry while the goal is outside the camera's view.
 
 From one image the world model cannot place a goal that is out of the view. In closed loop
-(issue #21, ``docs/results/contacts.md``) the goal is more than 45° off the heading at 65 % of
+(issue #21, ``docs/results/goal-memory/README.md``) the goal is more than 45° off the heading at 65 % of
 the planner's steps, and there the plan's bearing does not follow the goal's (correlation
 −0.15 to 0.10). The memory carries the last estimate from the view past that point.
 Measured, it does not pay: the view's own estimates near the goal are poor (its bearing
@@ -33,7 +33,7 @@ import numpy as np
 
 from lwmnav.actions import to_robot_frame, to_world_frame
 
-#: defaults of the memory (docs/results/contacts.md compares others)
+#: defaults of the memory (docs/results/goal-memory/README.md compares others)
 GATE_DEG = 30.0
 MEMORY_STEPS = 20
 ARRIVE_M = 0.3

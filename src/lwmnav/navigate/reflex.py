@@ -3,7 +3,7 @@
 Learned navigators end most failed episodes pinned against a wall (issue #21): once touching
 it, the view is a close-up of the wall, the event head does not tell which candidates leave
 it (in closed loop it ranks a view's candidates almost against the simulator's geometry,
-``docs/results/contacts.md``), and the navigator keeps pushing.
+``docs/results/bumper-reflex/README.md``), and the navigator keeps pushing.
 A robot with a bumper knows when it touches something and on which side, as RECON's and
 BADGR's robots detect their collisions and a Roomba turns away from what it hits.
 
@@ -37,7 +37,7 @@ from lwmnav.navigate.api import Answer, Navigator, Wrapper
 
 
 #: the default escape: this far off the touching sector's bearing, this far along it
-#: (docs/results/contacts.md sweeps both)
+#: (docs/results/bumper-reflex/README.md sweeps both)
 ESCAPE_DEG = 110.0
 ESCAPE_M = 0.4
 

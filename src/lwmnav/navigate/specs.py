@@ -13,7 +13,7 @@ import dataclasses
 from pathlib import Path
 
 from lwmnav.config import ConfigError
-from lwmnav.eval.wm_metrics import Precision, load_scorer
+from lwmnav.models.registry import Precision, load_policy_model, load_scorer
 from lwmnav.navigate.api import Blindfold, Navigator
 from lwmnav.arrival import ArrivalRule, read_rule
 from lwmnav.navigate.goal_memory import GoalMemory
@@ -72,7 +72,7 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     ``planner:RUN_DIR:contact_weight=0`` plans an LWM with an event head by another λ, 0 by
     compatibility alone), ``policy:RUN_DIR`` / ``bc:RUN_DIR`` /
     ``nomad:RUN_DIR`` (a policy run folder, loaded by
-    :func:`lwmnav.train.policy.load_policy_run`), ``onnx:FILE.onnx[:threads=N]`` (a file
+    :func:`lwmnav.models.registry.load_policy_model`), ``onnx:FILE.onnx[:threads=N]`` (a file
     from ``lwmnav export onnx``, run by onnxruntime), ``reflex:SPEC`` (that navigator with a
     bumper reflex, :class:`lwmnav.navigate.reflex.BumperReflex`; ``reflex:escape_deg=90:SPEC`` and
     ``escape_m=`` set its escape), ``memory:SPEC`` (the planner of SPEC with a goal
@@ -82,7 +82,7 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     ``blindfold:SPEC`` (the no-vision ablation: SPEC sees a fixed grey image,
     :class:`lwmnav.navigate.api.Blindfold`). ``NAME=SPEC`` names it; the default name
     is ``oracle``, ``still``, ``ahead`` or ``KIND:<run folder name>``. ``precision`` is that of an LWM
-    planner (:func:`lwmnav.eval.wm_metrics.load_scorer`).
+    planner (:func:`lwmnav.models.registry.load_scorer`).
     """
     name, raw = split_name(spec)
     kind, _, arg = raw.partition(":")
@@ -135,9 +135,7 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
             raise _spec_error(spec, f"contact_weight needs an LWM with an event head; {run_dir} has none")
         arrival = _rule(spec, run_dir, "still_compatibility", consecutive) if hasattr(model, "still_distance") else None
         return name or default_name, PlannerNavigator(model, candidates, device, run.crop_aspect, contact_weight, arrival=arrival)
-    from lwmnav.train.policy import load_policy_run
-
-    policy = load_policy_run(run_dir)
+    policy = load_policy_model(run_dir)
     arrival = _rule(spec, run_dir, "distance_head", consecutive) if hasattr(policy, "predict_distance") else None
     return name or default_name, PolicyNavigator(policy, device, run.crop_aspect, arrival=arrival)
 

@@ -261,12 +261,12 @@ def map_build(cfg: MapBuildConfig) -> TopoMap:
     """`lwmnav map build`: read the traversals, score them with the run's world model, write the graph file."""
     from lwmnav.runs import RunDir
     from lwmnav.topomap.scoring import WorldModelPlaceScorer
-    from lwmnav.train.wm import load_world_model
+    from lwmnav.models.registry import load_model
 
     if not cfg.run or not cfg.data:
         raise ConfigError("map build needs --run (a world-model run folder) and --data (a GNM-layout folder)")
     run = RunDir(cfg.run)
-    model = load_world_model(Path(cfg.run))
+    model = load_model(Path(cfg.run), "world_model")
     scorer = WorldModelPlaceScorer(model, run.candidates().sequences, run.crop_aspect, cfg.loc_candidates, cfg.loc_steps)
     traversals = read_traversals(cfg.data, cfg.trajectories, model.image_size, run.crop_aspect)
     topomap = build_map(traversals, scorer, cfg, meta={"model_run": str(Path(cfg.run).resolve()), "data": str(Path(cfg.data).resolve()),

@@ -200,7 +200,7 @@ def route_progress(record, left) -> float:
 
 def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
     """`lwmnav eval nav --mode topomap`."""
-    from lwmnav.eval.wm_metrics import load_scorer
+    from lwmnav.models.registry import load_scorer
     from lwmnav.progress import progress_bar
 
     start_time = time.perf_counter()

@@ -21,7 +21,8 @@ from lwmnav.data.samples import ActionSamples
 from lwmnav.models.baselines.bc import BCConfig, BCPolicy, bc_loss
 from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDPolicy, nomad_loss
 from lwmnav.runs import RunDir, image_preparation, training_dataset
-from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, load_trained, train
+from lwmnav.models.registry import load_model
+from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, train
 
 KINDS = {"bc": (BCConfig, BCPolicy), "nomad": (NoMaDConfig, NoMaDPolicy)}
 
@@ -161,4 +162,4 @@ def _save_model_config(kind: str, cfg: BCConfig | NoMaDConfig, out: Path) -> Non
 
 def load_baseline(run_dir: str | Path, device: str = "cpu") -> BCPolicy | NoMaDPolicy:
     """A trained BC or NoMaD policy from its run folder (``baseline.yaml`` + safetensors weights)."""
-    return load_trained(run_dir, "baseline", KINDS, device)
+    return load_model(run_dir, "baseline", device=device)

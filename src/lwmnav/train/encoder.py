@@ -40,7 +40,7 @@ from lwmnav.data.loader import checked_mirror
 from lwmnav.data.samples import PosePairs, SeededDataset, VideoFrames
 from lwmnav.io import atomic_path
 from lwmnav.models.encoders import EncoderConfig, build_encoder
-from lwmnav.models.policy_api import PolicyOutput
+from lwmnav.models.pose import PosePretrainer
 from lwmnav.runs import RunDir, image_preparation
 from lwmnav.train.trainer import TrainConfig, check_run_paths, train
 
@@ -168,48 +168,6 @@ def pretrain_loss(model: nn.Module, batch: dict[str, torch.Tensor]):
     return model(batch["image"], mask, batch.get("view")), {}
 
 
-class PosePretrainer(nn.Module):
-    """Early-fusion encoder + MLP on its mean-pooled tokens → (x, y, cos θ, sin θ).
-
-    It is also a :class:`lwmnav.models.policy_api.WaypointPolicy` (:meth:`predict`): the
-    straight line to its goal-pose estimate. ``eval policy`` scores that estimate with the
-    world models' PE/OE on the same samples (how good the encoder a world model starts from
-    is on its own), and ``eval nav --navigators policy:ENCODER_RUN`` drives towards it.
-    """
-
-    #: spacing (m) of the waypoints :meth:`predict` puts on the line to the estimated goal
-    waypoint_spacing_m: float = 0.2
-
-    def __init__(self, encoder: EncoderConfig):
-        super().__init__()
-        self.cfg = encoder
-        self.encoder = build_encoder(encoder)
-        self.head = nn.Sequential(nn.LayerNorm(encoder.width), nn.Linear(encoder.width, 2 * encoder.width), nn.GELU(), nn.Linear(2 * encoder.width, 4))
-
-    @property
-    def image_size(self) -> int:
-        return self.cfg.image_size
-
-    def forward(self, image: torch.Tensor, view: torch.Tensor) -> torch.Tensor:
-        return self.head(self.encoder(torch.cat([image, view], dim=1)).mean(dim=1))
-
-    @torch.no_grad()
-    def predict(self, obs: torch.Tensor, goal: torch.Tensor) -> PolicyOutput:
-        """Waypoints every ``waypoint_spacing_m`` on the straight line to the estimated goal
-        position, facing along it; the last is the estimated goal pose (its yaw included)."""
-        out = self.forward(obs, goal)
-        xy, yaw = out[:, :2], torch.atan2(out[:, 3], out[:, 2])
-        dist = torch.linalg.norm(xy, dim=1)
-        lengths = torch.ceil(dist / self.waypoint_spacing_m).clamp(min=1).long()
-        k = int(lengths.max())
-        frac = (torch.arange(1, k + 1, dtype=out.dtype, device=out.device)[None] / lengths[:, None]).clamp(max=1.0)
-        points = frac[..., None] * xy[:, None]
-        heading = torch.atan2(xy[:, 1], xy[:, 0])[:, None].expand(-1, k).clone()
-        last = (lengths - 1)[:, None]
-        heading.scatter_(1, last, yaw[:, None])
-        return PolicyOutput(torch.cat([points, heading[..., None]], dim=-1), lengths)
-
-
 def pose_loss(model: nn.Module, batch: dict[str, torch.Tensor]):
     pred, target = model(batch["image"], batch["view"]), batch["pose"]
     xy = nn.functional.smooth_l1_loss(pred[:, :2], target[:, :2])
@@ -251,24 +209,6 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
     summary["train_samples"] = len(frames)
     summary["encoder_file"] = str(RunDir(out).encoder_file)
     return summary
-
-
-def load_pose_pretrainer(run_dir: str | Path, device: str = "cpu") -> PosePretrainer:
-    """The encoder and pose head of a relative-pose pretraining run (its ``model.safetensors``)."""
-    from lwmnav.config import from_dict
-    from lwmnav.train.trainer import load_weights
-
-    folder = RunDir(run_dir)
-    run = from_dict(EncoderPretrainRun, folder.config())
-    if run.pretrain.objective != "relative_pose":
-        raise ConfigError(f"{run_dir}: pretrained with {run.pretrain.objective!r}, which has no pose head (relative_pose has)")
-    model = PosePretrainer(run.encoder)
-    load_weights(model, folder.model_file)
-    return model.to(device).eval()
-
-
-def is_pose_pretraining_run(run_dir: str | Path) -> bool:
-    return RunDir(run_dir).holds("encoder") and RunDir(run_dir).config_file.is_file()
 
 
 def save_pretrained_encoder(encoder: nn.Module, cfg: EncoderConfig, out: Path) -> None:

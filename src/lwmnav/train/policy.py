@@ -22,7 +22,8 @@ from lwmnav.data.labels import read_labels
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.policy_api import WaypointPolicy
 from lwmnav.runs import RunDir
-from lwmnav.train.trainer import TrainConfig, check_run_dir, load_trained, train
+from lwmnav.models.registry import load_model, load_policy_model
+from lwmnav.train.trainer import TrainConfig, check_run_dir, train
 
 
 @dataclass
@@ -94,20 +95,10 @@ def train_policy(run: PolicyTrainRun) -> dict:
 
 def load_policy(run_dir: str | Path, device: str = "cpu") -> LWMPolicy:
     """A trained LWM token policy from its run folder (policy.yaml + safetensors weights)."""
-    return load_trained(run_dir, "policy", (PolicyConfig, LWMPolicy), device)
+    return load_model(run_dir, "policy", device=device)
 
 
 def load_policy_run(run_dir: str | Path, device: str = "cpu") -> WaypointPolicy:
-    """Any trained policy (LWM token policy, BC or NoMaD), told apart by its run folder; also
-    a relative-pose encoder pretraining run (the straight line to its goal-pose estimate)."""
-    from lwmnav.train.baselines import load_baseline
-    from lwmnav.train.encoder import is_pose_pretraining_run, load_pose_pretrainer
+    """Any trained policy (:func:`lwmnav.models.registry.load_policy_model`)."""
+    return load_policy_model(run_dir, device)
 
-    run = RunDir(run_dir)
-    if run.holds("policy"):
-        return load_policy(run_dir, device)
-    if run.holds("baseline"):
-        return load_baseline(run_dir, device=device)
-    if is_pose_pretraining_run(run_dir):
-        return load_pose_pretrainer(run_dir, device)
-    raise run.not_a_run("policy", "baseline", what="a policy")

@@ -40,6 +40,7 @@ from lwmnav.config import ConfigError, field, load_yaml, save_config, to_dict
 from lwmnav.data.loader import UnreadableFrameError, loader_start_method
 from lwmnav.errors import LwmnavError
 from lwmnav.io import apply_umask_mode, atomic_path
+from lwmnav.models.registry import CheckpointError, save_weights
 from lwmnav.progress import progress_bar
 from lwmnav.runs import CHECKPOINT_DIR, MODEL_FILE, OPTIMIZER_FILE, PREVIOUS_CHECKPOINT_DIR, STATE_FILE, TRAINER_FILES, RunDir
 # Settings a resumed run may change: they decide when to stop, log, save and evaluate, and how
@@ -50,10 +51,6 @@ RESUMABLE_CHANGES = (
 )
 # The trainer's clock; tests replace it to reach a wall-time limit without waiting.
 clock = time.perf_counter
-
-
-class CheckpointError(LwmnavError, ValueError):
-    """A checkpoint file does not load; the message names the file."""
 
 
 class RunFolderError(LwmnavError):
@@ -156,7 +153,7 @@ class TrainConfig:
     eval_every: int = field(0, help="steps between evaluations, when the run has one (0: only at the end)")
     checkpoint_every: int = field(500, help="steps between checkpoints (the last two are kept; one is always written at the end)")
     snapshot_every: int = field(0, help="also keep the weights every this many steps, in snapshots/step-N.safetensors, for "
-                                "choosing among them afterwards (docs/results/checkpoint_selection.py does it by closed-loop SR; 0: none)")
+                                "choosing among them afterwards (docs/results/checkpoint-selection/checkpoint_selection.py does it by closed-loop SR; 0: none)")
     resume: bool = field(False, help="continue the run in `out` from its checkpoint; only max_minutes, workers, log_every, "
                          "eval_every, checkpoint_every, snapshot_every and bad_frame_budget may differ from the run's config.yaml")
     overwrite: bool = field(False, help="replace the run in `out` (its checkpoints, model, summary, logs) with a new one")
@@ -512,58 +509,6 @@ def _to(batch: Any, device: torch.device) -> Any:
 
 
 #: a model's (config dataclass, nn.Module class)
-ModelClasses = tuple[type, type]
-
-
-def load_trained(run_dir: str | Path, family: str, classes: ModelClasses | dict[str, ModelClasses],
-                 device: str = "cpu") -> nn.Module:
-    """A trained model from its run folder: the model config of ``family`` (see
-    :data:`lwmnav.runs.MODEL_CONFIG_FILES`) + safetensors weights, in eval mode.
-
-    ``classes`` is the model's (config, module) pair; or a mapping kind → pair, for run
-    folders of several model families, whose config holds ``{kind, model}`` (the baselines'
-    ``baseline.yaml`` and ``wm_baseline.yaml``).
-    """
-    from lwmnav.config import from_dict
-
-    run = RunDir(run_dir)
-    saved = run.model_config(family)
-    if isinstance(classes, dict):
-        kind = saved.get("kind")
-        if kind not in classes or not isinstance(saved.get("model"), dict):
-            raise ConfigError(f"{run.model_config_file(family)}: `kind` must be one of {sorted(classes)} with a `model` mapping. "
-                              f"Got kind {kind!r}")
-        config_cls, model_cls = classes[kind]
-        cfg = from_dict(config_cls, saved["model"], prefix="model.")
-    else:
-        config_cls, model_cls = classes
-        cfg = from_dict(config_cls, saved)
-    model = model_cls(cfg)
-    load_weights(model, run.model_file)
-    return model.to(device).eval()
-
-
-def save_weights(model: nn.Module, path: Path) -> None:
-    from safetensors.torch import save_file
-
-    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    with atomic_path(Path(path)) as tmp:
-        save_file(state, str(tmp))
-
-
-def load_weights(model: nn.Module, path: Path) -> None:
-    from safetensors.torch import load_file
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no model weights")
-    try:
-        weights = load_file(str(path))
-    except Exception as exc:  # noqa: BLE001 - whatever safetensors raises, the file is unusable
-        raise CheckpointError(f"{path}: unreadable model weights ({_first_line(exc)})") from None
-    missing, unexpected = model.load_state_dict(weights, strict=False)
-    if missing or unexpected:
-        raise CheckpointError(f"{path}: weights do not match the model: missing {missing[:5]}, unexpected {unexpected[:5]}")
 
 
 def train(

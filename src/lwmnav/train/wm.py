@@ -13,7 +13,8 @@ from lwmnav.data.loader import checked_mirror
 from lwmnav.data.samples import WorldModelSamples
 from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, event_loss, goal_distances
 from lwmnav.runs import RunDir, image_preparation, training_dataset
-from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, load_trained, train
+from lwmnav.models.registry import load_model
+from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, train
 from lwmnav.train.vocabulary import VocabularyConfig, ensure_vocabulary
 
 
@@ -139,4 +140,4 @@ def _save_model_config(run: WMTrainRun, out: Path) -> None:
 
 def load_world_model(run_dir: str | Path, device: str = "cpu") -> WorldModel:
     """A trained world model from its run folder (config + safetensors weights)."""
-    return load_trained(run_dir, "world_model", (WorldModelConfig, WorldModel), device)
+    return load_model(run_dir, "world_model", device=device)

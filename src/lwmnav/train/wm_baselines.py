@@ -30,7 +30,8 @@ from lwmnav.data.samples import FrameWindows, FutureFrames
 from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig, dino_wm_loss
 from lwmnav.models.baselines.nwm import NWM, NWMConfig, nwm_loss
 from lwmnav.runs import RunDir, image_preparation, training_dataset
-from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, load_trained, train
+from lwmnav.models.registry import load_model
+from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, train
 from lwmnav.train.vocabulary import VocabularyConfig, ensure_vocabulary
 
 KINDS: dict[str, tuple[type, type[nn.Module]]] = {"dino_wm": (DinoWMConfig, DinoWM), "nwm": (NWMConfig, NWM)}
@@ -151,4 +152,4 @@ def save_model_config(kind: str, model: nn.Module, out: Path) -> None:
 
 def load_wm_baseline(run_dir: str | Path, device: str = "cpu") -> DinoWM | NWM:
     """A trained DINO-WM or NWM from its run folder (``wm_baseline.yaml`` + safetensors weights)."""
-    return load_trained(run_dir, "wm_baseline", KINDS, device)
+    return load_model(run_dir, "wm_baseline", device=device)

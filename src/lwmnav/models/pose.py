@@ -1,0 +1,57 @@
+"""The relative-pose pretrainer (design.md §2): the world model's early-fusion encoder with a
+head regressing the goal's relative pose, trained by ``lwmnav train encoder`` on half A's
+frame pairs. Its encoder starts the world model, the LWM policy and BC.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from lwmnav.models.encoders import EncoderConfig, build_encoder
+from lwmnav.models.policy_api import PolicyOutput
+
+
+class PosePretrainer(nn.Module):
+    """Early-fusion encoder + MLP on its mean-pooled tokens → (x, y, cos θ, sin θ).
+
+    It is also a :class:`lwmnav.models.policy_api.WaypointPolicy` (:meth:`predict`): the
+    straight line to its goal-pose estimate. ``eval policy`` scores that estimate with the
+    world models' PE/OE on the same samples (how good the encoder a world model starts from
+    is on its own), and ``eval nav --navigators policy:ENCODER_RUN`` drives towards it.
+    """
+
+    #: spacing (m) of the waypoints :meth:`predict` puts on the line to the estimated goal
+    waypoint_spacing_m: float = 0.2
+
+    def __init__(self, encoder: EncoderConfig):
+        super().__init__()
+        self.cfg = encoder
+        self.encoder = build_encoder(encoder)
+        self.head = nn.Sequential(nn.LayerNorm(encoder.width), nn.Linear(encoder.width, 2 * encoder.width), nn.GELU(), nn.Linear(2 * encoder.width, 4))
+
+    @property
+    def image_size(self) -> int:
+        return self.cfg.image_size
+
+    def forward(self, image: torch.Tensor, view: torch.Tensor) -> torch.Tensor:
+        return self.head(self.encoder(torch.cat([image, view], dim=1)).mean(dim=1))
+
+    @torch.no_grad()
+    def predict(self, obs: torch.Tensor, goal: torch.Tensor) -> PolicyOutput:
+        """Waypoints every ``waypoint_spacing_m`` on the straight line to the estimated goal
+        position, facing along it; the last is the estimated goal pose (its yaw included)."""
+        out = self.forward(obs, goal)
+        xy, yaw = out[:, :2], torch.atan2(out[:, 3], out[:, 2])
+        dist = torch.linalg.norm(xy, dim=1)
+        lengths = torch.ceil(dist / self.waypoint_spacing_m).clamp(min=1).long()
+        k = int(lengths.max())
+        frac = (torch.arange(1, k + 1, dtype=out.dtype, device=out.device)[None] / lengths[:, None]).clamp(max=1.0)
+        points = frac[..., None] * xy[:, None]
+        heading = torch.atan2(xy[:, 1], xy[:, 0])[:, None].expand(-1, k).clone()
+        last = (lengths - 1)[:, None]
+        heading.scatter_(1, last, yaw[:, None])
+        return PolicyOutput(torch.cat([points, heading[..., None]], dim=-1), lengths)
+
+
+__all__ = ["PosePretrainer"]

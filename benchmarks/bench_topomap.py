@@ -29,7 +29,7 @@ from lwmnav.sim import Renderer
 from lwmnav.sim.explore import ExploreConfig, explore
 from lwmnav.sim.layout import generate_world, held_out_world_seed
 from lwmnav.sim.render import Camera
-from lwmnav.topomap.build import MapConfig, Traversal, build_map
+from lwmnav.topomap.build import TopoMapConfig, Traversal, build_map
 from lwmnav.topomap.navigator import TopologicalNavigator, TopoNavConfig
 from lwmnav.topomap.scoring import WorldModelPlaceScorer, node_image
 
@@ -71,7 +71,7 @@ def main() -> None:
     scorer = WorldModelPlaceScorer(model, candidates)
     trav = Traversal("bench", np.stack([node_image(v, size, None) for v in views]), np.arange(len(views)), run.keyframes)
     t0 = time.perf_counter()
-    topomap = build_map([trav], scorer, MapConfig())
+    topomap = build_map([trav], scorer, TopoMapConfig())
     build_s = time.perf_counter() - t0
     planner = PlannerNavigator(model, CandidateSet(candidates))
     nav = TopologicalNavigator(planner, scorer, TopoNavConfig(), topomap)

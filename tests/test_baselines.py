@@ -19,7 +19,7 @@ from lwmnav.models.baselines.nomad import nomad_loss
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy_api import WaypointPolicy
 from lwmnav.train import baselines
-from lwmnav.train.baselines import BCTrainRun, NoMaDLossConfig, NoMaDTrainRun, PolicyDataConfig, load_baseline, train_bc, train_nomad
+from lwmnav.train.baselines import BCTrainRun, NoMaDLossConfig, NoMaDTrainRun, ActionDataConfig, load_baseline, train_bc, train_nomad
 from lwmnav.train.trainer import TrainConfig
 
 SIZE = 32
@@ -188,7 +188,7 @@ def _train_cfg(out) -> TrainConfig:
 
 def test_bc_checkpoint_round_trip(data, tmp_path, monkeypatch):
     seen = _capture_model(monkeypatch)
-    data_cfg = PolicyDataConfig(dataset=str(data), gap_min=2, gap_max=10)
+    data_cfg = ActionDataConfig(dataset=str(data), gap_min=2, gap_max=10)
     run = BCTrainRun(data=data_cfg, model=tiny_bc(action_scale=1.0), train=_train_cfg(tmp_path / "bc"))
     summary = train_bc(run)
     assert summary["steps"] == 3 and np.isfinite(summary["final_loss"]) and summary["train_samples"] == len(seen["dataset"])
@@ -207,7 +207,7 @@ def test_bc_checkpoint_round_trip(data, tmp_path, monkeypatch):
 
 def test_nomad_checkpoint_round_trip(data, tmp_path, monkeypatch):
     seen = _capture_model(monkeypatch)
-    run = NoMaDTrainRun(data=PolicyDataConfig(dataset=str(data)), model=tiny_nomad(), train=_train_cfg(tmp_path / "nomad"))
+    run = NoMaDTrainRun(data=ActionDataConfig(dataset=str(data)), model=tiny_nomad(), train=_train_cfg(tmp_path / "nomad"))
     summary = train_nomad(run)
     assert summary["steps"] == 3 and np.isfinite(summary["final_loss"])
     loaded = load_baseline(tmp_path / "nomad")
@@ -298,10 +298,10 @@ def test_config_validation_errors():
         (lambda: NoMaDConfig(horizon=6), "`horizon` must be divisible by 2^(len(unet_dims) - 1) = 4"),
         (lambda: NoMaDConfig(kernel_size=4), "`kernel_size` must be odd"),
         (lambda: NoMaDConfig(delta_min=(1.0, -4.0), delta_max=(0.5, 4.0)), "`delta_min` must be below `delta_max`"),
-        (lambda: PolicyDataConfig(dataset="d", gap_min=5, gap_max=2), "1 ≤ gap_min ≤ gap_max. Got 5, 2"),
+        (lambda: ActionDataConfig(dataset="d", gap_min=5, gap_max=2), "1 ≤ gap_min ≤ gap_max. Got 5, 2"),
         (lambda: NoMaDLossConfig(goal_mask_prob=1.5), "`loss.goal_mask_prob` must be in [0, 1]. Got 1.5"),
         (lambda: BCTrainRun(train=TrainConfig(out="x")), "`data.dataset` must name a dataset folder"),
-        (lambda: NoMaDTrainRun(data=PolicyDataConfig(dataset="d")), "`train.out` must name a run folder"),
+        (lambda: NoMaDTrainRun(data=ActionDataConfig(dataset="d")), "`train.out` must name a run folder"),
         (lambda: from_dict(BCTrainRun, {"model": {"hiden": 3}}), "unknown config field(s) model.hiden"),
         (lambda: from_dict(NoMaDTrainRun, {"model": {"beta_schedule": "cosine"}}), "`model.beta_schedule` must be one of"),
     ]

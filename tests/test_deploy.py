@@ -30,7 +30,7 @@ from lwmnav.config import save_config
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.world_model import WorldModel, WorldModelConfig
-from lwmnav.train.baselines import BCTrainRun, PolicyDataConfig, train_bc
+from lwmnav.train.baselines import BCTrainRun, ActionDataConfig, train_bc
 from lwmnav.runs import RunDir
 from lwmnav.train.trainer import MODEL_FILE, TrainConfig, save_weights
 from tiny import WM_FLAGS
@@ -50,7 +50,7 @@ def runs(tmp_path_factory):
                  "--train.max-steps", "4", *TINY]) == 0
     bc = root / "bc"
     context = ContextEncoderConfig(encoder=EncoderConfig(image_size=32, width=32, depth=1, heads=2), width=32, layers=1, heads=2, ffn=64)
-    train_bc(BCTrainRun(data=PolicyDataConfig(dataset=str(data), gap_min=2, gap_max=10), model=BCConfig(context=context, hidden=64),
+    train_bc(BCTrainRun(data=ActionDataConfig(dataset=str(data), gap_min=2, gap_max=10), model=BCConfig(context=context, hidden=64),
                         train=TrainConfig(out=str(bc), max_steps=2, batch_size=4, workers=0, lr=1e-3, checkpoint_every=100)))
     return data, wm, bc
 

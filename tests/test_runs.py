@@ -14,7 +14,7 @@ from lwmnav.models.baselines.bc import BCConfig, ContextEncoderConfig
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.runs import NotARunError, RunDir, image_preparation
 from lwmnav.train import baselines
-from lwmnav.train.baselines import BCTrainRun, PolicyDataConfig, load_baseline, train_bc
+from lwmnav.train.baselines import BCTrainRun, ActionDataConfig, load_baseline, train_bc
 from lwmnav.train.trainer import TrainConfig
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -71,7 +71,7 @@ def bc_run(tmp_path_factory):
     data = write_synthetic_dataset(tmp_path_factory.mktemp("runs") / "ds", num_trajectories=8, length=30, image_size=(SIZE, SIZE))
     context = ContextEncoderConfig(encoder=EncoderConfig(image_size=SIZE, width=32, depth=1, heads=2), width=32, layers=1, heads=2, ffn=64)
     out = tmp_path_factory.mktemp("runs") / "bc"
-    run = BCTrainRun(data=PolicyDataConfig(dataset=str(data), crop_aspect=CROP), model=BCConfig(context=context, hidden=64),
+    run = BCTrainRun(data=ActionDataConfig(dataset=str(data), crop_aspect=CROP), model=BCConfig(context=context, hidden=64),
                      train=TrainConfig(out=str(out), max_steps=2, batch_size=4, workers=0, checkpoint_every=100))
     seen = {}
     real = baselines.train

@@ -25,7 +25,7 @@ from lwmnav.sim import (
     ExploreConfig,
     GenerateConfig,
     Landmark,
-    MapConfig,
+    TopdownMapConfig,
     Rect,
     Renderer,
     Robot,
@@ -495,10 +495,10 @@ def test_map_of_a_dataset_world_is_written(sim_tiny_dataset, tmp_path):
         assert im.format == "PNG" and im.size[0] > 500
         pixels = np.asarray(im.convert("RGB"))
     assert len(np.unique(pixels.reshape(-1, 3), axis=0)) > 20  # rooms, walls, paths drawn
-    path = draw_map(MapConfig(seed=1_000_003, out=str(tmp_path / "held.png"), show_nav_grid=True))
+    path = draw_map(TopdownMapConfig(seed=1_000_003, out=str(tmp_path / "held.png"), show_nav_grid=True))
     assert path.is_file() and not list(path.parent.glob(".*.tmp"))
     with pytest.raises(ConfigError, match="`world` must be one of"):
-        draw_map(MapConfig(dataset=str(sim_tiny_dataset), world="w0042", out=str(tmp_path / "x.png")))
+        draw_map(TopdownMapConfig(dataset=str(sim_tiny_dataset), world="w0042", out=str(tmp_path / "x.png")))
 
 
 def test_a_process_can_render_then_train(tmp_path):

@@ -10,7 +10,7 @@ import pytest
 
 from lwmnav.cli import main
 from lwmnav.navigate.api import Navigator
-from lwmnav.topomap.build import MapConfig, Traversal, build_map, node_indices
+from lwmnav.topomap.build import TopoMapConfig, Traversal, build_map, node_indices
 from lwmnav.topomap.graph import SEQUENTIAL, SHORTCUT, MapError, TopoMap
 from lwmnav.topomap.localise import LocaliseConfig, Localiser
 from lwmnav.topomap.navigator import GOAL, TopologicalNavigator, TopoNavConfig
@@ -81,7 +81,7 @@ def two_corridors() -> list[Traversal]:
 
 
 def test_a_map_of_two_corridors_has_its_nodes_edges_and_only_the_shortcuts_its_images_allow():
-    cfg = MapConfig(node_spacing_m=1.0, retrieve=40, min_gap_nodes=2)
+    cfg = TopoMapConfig(node_spacing_m=1.0, retrieve=40, min_gap_nodes=2)
     topomap = build_map(two_corridors(), TruePoseScorer(), cfg)
     a, b = topomap.traversal == 0, topomap.traversal == 1
     assert a.sum() == 11 and b.sum() == 12  # a node per metre: 0…10 m of A, 0…11 m of B
@@ -103,7 +103,7 @@ def test_a_map_of_two_corridors_has_its_nodes_edges_and_only_the_shortcuts_its_i
 
 def test_retrieval_bounds_the_pairs_the_world_model_scores():
     scorer = TruePoseScorer()
-    topomap = build_map(two_corridors(), scorer, MapConfig(retrieve=2, min_gap_nodes=2))
+    topomap = build_map(two_corridors(), scorer, TopoMapConfig(retrieve=2, min_gap_nodes=2))
     n = len(topomap)
     proposals = topomap.meta["shortcut_proposals"]
     assert proposals <= 2 * n
@@ -114,16 +114,16 @@ def test_retrieval_bounds_the_pairs_the_world_model_scores():
 def test_a_lone_matching_view_makes_no_shortcut_without_sequence_support():
     """C glances along A's heading at one node only (x = 4.8), then turns north, away from A."""
     trs = [traversal("A", [(0, 0), (10, 0)]), traversal("C", [(4.8, 0.0), (5.0, 0.0), (5.0, 3.0)])]
-    alone = build_map(trs, TruePoseScorer(), MapConfig(retrieve=40, max_residual_m=0.25, support_residual_m=0.0))
+    alone = build_map(trs, TruePoseScorer(), TopoMapConfig(retrieve=40, max_residual_m=0.25, support_residual_m=0.0))
     pairs = {tuple(sorted(p)) for p in alone.edges[alone.kinds == SHORTCUT].tolist()}
     assert len(pairs) == 1 and np.allclose(sorted(alone.poses[list(pairs.pop()), 0]), [4.8, 5.0])
-    supported = build_map(trs, TruePoseScorer(), MapConfig(retrieve=40, max_residual_m=0.25, support_residual_m=0.3))
+    supported = build_map(trs, TruePoseScorer(), TopoMapConfig(retrieve=40, max_residual_m=0.25, support_residual_m=0.3))
     assert supported.shortcut_count == 0
 
 
 def test_without_odometry_nodes_are_every_nth_keyframe_and_lengths_are_estimated():
     trs = [Traversal(t.name, t.images, t.keyframes, None) for t in two_corridors()]
-    topomap = build_map(trs, TruePoseScorer(), MapConfig(node_every=5, retrieve=40))
+    topomap = build_map(trs, TruePoseScorer(), TopoMapConfig(node_every=5, retrieve=40))
     assert (topomap.traversal == 0).sum() == len(node_indices(None, len(trs[0].images), 1.0, 5)) == 11
     assert np.isnan(topomap.poses).all()
     np.testing.assert_allclose(topomap.lengths[topomap.kinds == SEQUENTIAL][:10], 1.0, atol=0.01)
@@ -167,7 +167,7 @@ def test_parallel_edges_keep_the_shortest():
 
 
 def corridor_map() -> TopoMap:
-    return build_map([traversal("A", [(0, 0), (10, 0)])], TruePoseScorer(), MapConfig(retrieve=1))
+    return build_map([traversal("A", [(0, 0), (10, 0)])], TruePoseScorer(), TopoMapConfig(retrieve=1))
 
 
 def test_localisation_with_a_perfect_scorer_returns_the_true_node_and_searches_a_window():
@@ -206,7 +206,7 @@ class RecordingNavigator(Navigator):
 
 
 def test_the_navigator_follows_the_route_replans_off_it_and_hands_over_the_goal():
-    topomap = build_map(two_corridors(), TruePoseScorer(), MapConfig(retrieve=40, min_gap_nodes=2))
+    topomap = build_map(two_corridors(), TruePoseScorer(), TopoMapConfig(retrieve=40, min_gap_nodes=2))
     local = RecordingNavigator()
     nav = TopologicalNavigator(local, TruePoseScorer(), TopoNavConfig(lookahead=2, final_m=1.5, release_m=3.0), topomap)
     nav.reset(pose_image((9.4, 0.0, 0.0)))
@@ -239,7 +239,7 @@ def test_the_navigator_follows_the_route_replans_off_it_and_hands_over_the_goal(
 def test_the_local_navigator_hears_the_bumper_through_the_map():
     from lwmnav.navigate.reflex import BumperReflex
 
-    topomap = build_map(two_corridors(), TruePoseScorer(), MapConfig(retrieve=40, min_gap_nodes=2))
+    topomap = build_map(two_corridors(), TruePoseScorer(), TopoMapConfig(retrieve=40, min_gap_nodes=2))
     nav = TopologicalNavigator(BumperReflex(RecordingNavigator()), TruePoseScorer(), topomap=topomap)
     nav.reset(pose_image((9.4, 0.0, 0.0)))
     view = pose_image((2.0, 0.0, 0.0))
@@ -264,7 +264,7 @@ def test_the_navigator_needs_a_map_and_a_goal():
 
 
 def test_a_graph_file_round_trips(tmp_path):
-    topomap = build_map(two_corridors(), TruePoseScorer(), MapConfig(retrieve=40, min_gap_nodes=2), meta={"model_run": "runs/x"})
+    topomap = build_map(two_corridors(), TruePoseScorer(), TopoMapConfig(retrieve=40, min_gap_nodes=2), meta={"model_run": "runs/x"})
     path = topomap.save(tmp_path / "map.npz")
     back = TopoMap.load(path)
     for name in ("images", "traversal", "keyframe", "edges", "lengths", "kinds"):

@@ -376,7 +376,7 @@ def _sim_commands(sub: argparse._SubParsersAction) -> None:
     # The config classes are imported here only to build the flags; lwmnav.sim loads OpenGL
     # lazily, on the first render.
     from lwmnav.sim.generate import GenerateConfig
-    from lwmnav.sim.topdown import MapConfig
+    from lwmnav.sim.topdown import TopdownMapConfig
 
     sim = sub.add_parser("sim", help="embedded simulator: generate exploration datasets, draw world maps")
     ssub = sim.add_subparsers(dest="sim_command", required=True, metavar="COMMAND")
@@ -395,7 +395,7 @@ def _sim_commands(sub: argparse._SubParsersAction) -> None:
         help="draw a world from above as PNG (with a dataset's trajectories)",
         description="Either --dataset DIR --world w0003 (draws that world's trajectories) or --seed N.",
     )
-    add_config_arguments(draw, MapConfig)
+    add_config_arguments(draw, TopdownMapConfig)
     draw.set_defaults(func=_cmd_sim_map)
 
 
@@ -407,9 +407,9 @@ def _cmd_sim_generate(args: argparse.Namespace) -> int:
 
 
 def _cmd_sim_map(args: argparse.Namespace) -> int:
-    from lwmnav.sim.topdown import MapConfig, draw_map
+    from lwmnav.sim.topdown import TopdownMapConfig, draw_map
 
-    path = draw_map(config_from_args(MapConfig, args))
+    path = draw_map(config_from_args(TopdownMapConfig, args))
     print(f"wrote {path}")
     return 0
 

@@ -27,6 +27,7 @@ from lwmnav.actions import ActionTokenizer, future_waypoints
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import context_of
+from lwmnav.arrival import STOP_RADIUS_M, ArrivalError, ArrivalRule, read_rule
 from lwmnav.data.labels import STOP_CHOICE, LabelSet, read_labels, save_labels, stop_tokens
 from lwmnav.data.samples import UnlabeledPairs
 from lwmnav.runs import RunDir, image_preparation
@@ -82,6 +83,47 @@ def file_id(path: Path) -> str:
     return h.hexdigest()[:16]
 
 
+def _stop_rule(cfg: LabelConfig, model) -> tuple[ArrivalRule | None, dict]:
+    """What ``--stop`` labels STOP by: the world model's arrival rule, or for true poses a true
+    goal within the STOP radius; and its record for the labels' metadata."""
+    if cfg.source != "world_model":
+        return None, {"true_distance_m": STOP_RADIUS_M}
+    rule = read_rule(cfg.world_model, "still_compatibility") if hasattr(model, "still_distance") else None
+    if rule is None:
+        raise ArrivalError(f"`stop` labels STOP by the world model's arrival rule; {cfg.world_model} has no LWM arrival.json "
+                           f"(make it with `lwmnav calibrate arrival --run {cfg.world_model} --dataset DATA`)")
+    return rule, {"signal": rule.signal, "threshold": rule.threshold}
+
+
+def _world_model_labels(model, obs: torch.Tensor, goal: torch.Tensor, cand_t: torch.Tensor, candidates, tokenizer: ActionTokenizer,
+                        stop_rule: ArrivalRule | None) -> list[tuple[np.ndarray, tuple[int, int], float]]:
+    """(tokens, (i*, j*), score) of a batch: the best candidate prefix, or STOP where the
+    arrival rule reads standing still (scored in the same pass, the last candidate) as arrived."""
+    if stop_rule is not None:
+        s = model.score(obs, goal, torch.cat([cand_t, torch.zeros_like(cand_t[:1])])).float()
+        still = torch.exp(-s[:, -1].mean(dim=-1))
+        s = s[:, :-1]
+    else:
+        s = model.score(obs, goal, cand_t).float()
+    out = []
+    for k, f in enumerate(s.flatten(1).argmax(dim=1).tolist()):
+        i, j = divmod(f, s.shape[2])
+        if stop_rule is not None and float(still[k]) <= stop_rule.threshold:
+            out.append((stop_tokens(tokenizer), (STOP_CHOICE, -1), float(-torch.log(still[k]))))
+        else:
+            out.append((tokenizer.encode(candidates.sequences[i, : j + 1]), (i, j), float(s[k, i, j])))
+    return out
+
+
+def _true_pose_label(traj, t: int, g: int, tokenizer: ActionTokenizer, stop: bool) -> tuple[np.ndarray, tuple[int, int]]:
+    """The upper bound's label from the true poses: the path to the goal, or with ``stop`` STOP
+    where the true goal lies within the STOP radius."""
+    wp, _ = future_waypoints(traj.position, traj.yaw, t, g - t)
+    if stop and float(np.hypot(*wp[-1, :2])) <= STOP_RADIUS_M:
+        return stop_tokens(tokenizer), (STOP_CHOICE, -1)
+    return tokenizer.encode(wp), (-1, g - t - 1)
+
+
 def _pad_tokens(tokens: np.ndarray, length: int, pad: int) -> np.ndarray:
     out = np.full(length, pad, dtype=np.int64)
     out[: len(tokens)] = tokens
@@ -126,18 +168,7 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     else:
         meta["world_model"] = None
         meta["warning"] = "upper bound: labels from the split's true poses (poses_for_evaluation)"
-    stop_rule = None
-    if cfg.stop:
-        from lwmnav.arrival import STOP_RADIUS_M, ArrivalError, read_rule
-
-        if cfg.source == "world_model":
-            stop_rule = read_rule(cfg.world_model, "still_compatibility") if hasattr(model, "still_distance") else None
-            if stop_rule is None:
-                raise ArrivalError(f"`stop` labels STOP by the world model's arrival rule; {cfg.world_model} has no LWM arrival.json "
-                                   f"(make it with `lwmnav calibrate arrival --run {cfg.world_model} --dataset DATA`)")
-            meta["stop"] = {"signal": stop_rule.signal, "threshold": stop_rule.threshold}
-        else:
-            meta["stop"] = {"true_distance_m": STOP_RADIUS_M}
+    stop_rule, meta["stop"] = _stop_rule(cfg, model) if cfg.stop else (None, None)
     gap_max = cfg.gap_max or horizon
     if gap_max > horizon:
         raise ConfigError(f"`gap_max` ({gap_max}) exceeds the candidates' horizon {horizon}")
@@ -176,36 +207,14 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
             if truth is not None:
                 for n in range(lo, hi):
                     ti, t, g = (int(v) for v in pair_arr[n])
-                    traj = truth.by_name(names[ti])
-                    wp, _ = future_waypoints(traj.position, traj.yaw, t, g - t)
-                    if cfg.stop and float(np.hypot(*wp[-1, :2])) <= meta["stop"]["true_distance_m"]:
-                        tokens[n] = _pad_tokens(stop_tokens(tokenizer), length, tokenizer.pad)
-                        choices[n] = (STOP_CHOICE, -1)
-                        continue
-                    tokens[n] = _pad_tokens(tokenizer.encode(wp), length, tokenizer.pad)
-                    choices[n] = (-1, g - t - 1)
+                    label, choices[n] = _true_pose_label(truth.by_name(names[ti]), t, g, tokenizer, cfg.stop)
+                    tokens[n] = _pad_tokens(label, length, tokenizer.pad)
             else:
                 batch = [pairs[int(i)] for i in selected[lo:hi]]
                 obs = torch.stack([b["obs"] for b in batch])
                 goal = torch.stack([b["goal"] for b in batch])
-                if stop_rule is not None:  # standing still scored in the same pass, the last candidate
-                    s = model.score(obs, goal, torch.cat([cand_t, torch.zeros_like(cand_t[:1])])).float()
-                    still = torch.exp(-s[:, -1].mean(dim=-1))
-                    s = s[:, :-1]
-                else:
-                    s = model.score(obs, goal, cand_t).float()
-                flat = s.flatten(1).argmax(dim=1)
-                for k, f in enumerate(flat.tolist()):
-                    i, j = divmod(f, s.shape[2])
-                    n = lo + k
-                    if stop_rule is not None and float(still[k]) <= stop_rule.threshold:
-                        tokens[n] = _pad_tokens(stop_tokens(tokenizer), length, tokenizer.pad)
-                        choices[n] = (STOP_CHOICE, -1)
-                        scores[n] = float(-torch.log(still[k]))
-                        continue
-                    tokens[n] = _pad_tokens(tokenizer.encode(candidates.sequences[i, : j + 1]), length, tokenizer.pad)
-                    choices[n] = (i, j)
-                    scores[n] = float(s[k, i, j])
+                for k, (label, choice, score) in enumerate(_world_model_labels(model, obs, goal, cand_t, candidates, tokenizer, stop_rule)):
+                    tokens[lo + k], choices[lo + k], scores[lo + k] = _pad_tokens(label, length, tokenizer.pad), choice, score
             bar.update(hi - lo)
         done = stop
         if done < len(selected):

@@ -23,14 +23,10 @@ COMMON=(--image-size 64 --camera-height-m 0.5 --fov-deg 90 --robot-radius-m 0.25
 EXTRA="LWM planner=planner:$WM,LWM policy + GRPO=policy:$GRPO,BC=bc:$BC,blind=ahead:stop_m=median"
 # a lever on early STOPs: the planner's rule must hold for two answers in a row
 EXTRA+=",LWM planner + reflex (STOP 2 in a row)=reflex:planner:$WM:consecutive=2"
-# worlds 10-49: the rows that need no LWM policy, then the policy's (so the first can run while
-# the policy trains)
-ROWS="oracle,LWM planner + reflex=reflex:planner:$WM,BC + reflex=reflex:bc:$BC"
-ROWS+=",LWM planner + search + reflex=reflex:search:planner:$WM,LWM planner + reflex (STOP 2 in a row)=reflex:planner:$WM:consecutive=2"
-ROWS+=",LWM planner=planner:$WM,BC=bc:$BC,blind + reflex=reflex:ahead:stop_m=median,blind=ahead:stop_m=median"
-ROWS+=",LWM planner (no vision)=reflex:blindfold:planner:$WM,BC (no vision)=reflex:blindfold:bc:$BC"
-POLICY_ROWS="LWM policy + GRPO + reflex=reflex:policy:$GRPO,LWM policy + GRPO=policy:$GRPO"
-POLICY_ROWS+=",LWM policy + GRPO (no vision)=reflex:blindfold:policy:$GRPO"
+# worlds 10-49: the key rows against the floor (the ablations and the rows without the
+# reflex are measured on the standard set only: the session's CPU did not stretch further)
+ROWS="LWM planner + reflex=reflex:planner:$WM,LWM policy + GRPO + reflex=reflex:policy:$GRPO,BC + reflex=reflex:bc:$BC"
+ROWS+=",blind + reflex=reflex:ahead:stop_m=median"
 
 run_set() {  # name, rows, extra flags...
   local name=$1 rows=$2; shift 2
@@ -41,5 +37,4 @@ run_set() {  # name, rows, extra flags...
 
 run_set standard-extra "$EXTRA" --worlds 10     # beside $RUN/nav/nav.json, the demo's
 run_set worlds10-49 "$ROWS" --worlds 40 --first-world 10
-run_set worlds10-49-policy "$POLICY_ROWS" --worlds 40 --first-world 10
 .venv/bin/python docs/results/imagenav/tables.py "$OUT" "$RUN/nav"

@@ -12,7 +12,7 @@ Importing this package does not load OpenGL; the first render does (headless, th
 from lwmnav.sim.episodes import Episode, EpisodeConfig, route_subgoals, sample_episode, sample_episodes
 from lwmnav.sim.explore import Exploration, ExploreConfig, explore
 from lwmnav.sim.generate import GenerateConfig, generate_dataset, generate_trajectory, trajectory_name, world_name
-from lwmnav.sim.topdown import MapConfig, draw_map, render_world_map
+from lwmnav.sim.topdown import TopdownMapConfig, draw_map, render_world_map
 from lwmnav.sim.layout import (
     HELD_OUT_SEED_START,
     TRAIN_SEED_COUNT,
@@ -42,7 +42,7 @@ __all__ = [
     "ExploreConfig",
     "GenerateConfig",
     "Landmark",
-    "MapConfig",
+    "TopdownMapConfig",
     "NavGrid",
     "Portal",
     "Rect",

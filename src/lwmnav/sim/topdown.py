@@ -25,7 +25,7 @@ assert set(_BOX_RGB) == set(BOX_COLORS)
 
 
 @dataclass
-class MapConfig:
+class TopdownMapConfig:
     """A top-down map of one world, optionally with a dataset's trajectories in it.
 
     Attributes:
@@ -154,7 +154,7 @@ def _dataset_world(dataset: Path, world: str) -> tuple[int, WorldConfig, str]:
     return int(seeds[key]), layout, key
 
 
-def draw_map(cfg: MapConfig) -> Path:
+def draw_map(cfg: TopdownMapConfig) -> Path:
     """Write the map ``cfg`` asks for; returns the PNG path."""
     from lwmnav.data.trajectory import list_trajectory_dirs, read_traj_data
 

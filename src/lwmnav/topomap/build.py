@@ -35,7 +35,7 @@ from lwmnav.topomap.scoring import PlaceScorer
 
 
 @dataclass
-class MapConfig:
+class TopoMapConfig:
     """How a graph is built from traversals (the module docstring says what each step does)."""
 
     use_odometry: bool = field(True, help="use the traversals' poses for node spacing, edge lengths and shortcut checks")
@@ -63,7 +63,7 @@ class MapConfig:
 
 
 @dataclass
-class MapBuildConfig(MapConfig):
+class MapBuildConfig(TopoMapConfig):
     """`lwmnav map build`: a graph file from traversals in a GNM-layout folder and a world model."""
 
     run: str = field("", help="world-model run folder (lwmnav train wm) that scores places")
@@ -102,7 +102,7 @@ def image_descriptors(images: np.ndarray, cells: int = 8) -> np.ndarray:
     return blocks / np.maximum(np.linalg.norm(blocks, axis=1, keepdims=True), 1e-6)
 
 
-def build_map(traversals: Sequence[Traversal], scorer: PlaceScorer, cfg: MapConfig, meta: dict[str, Any] | None = None,
+def build_map(traversals: Sequence[Traversal], scorer: PlaceScorer, cfg: TopoMapConfig, meta: dict[str, Any] | None = None,
               progress: bool = False) -> TopoMap:
     """The graph of ``traversals`` (see the module docstring)."""
     if not traversals:
@@ -190,7 +190,7 @@ def build_map(traversals: Sequence[Traversal], scorer: PlaceScorer, cfg: MapConf
         **(meta or {}),
         "traversals": [tr.name for tr in traversals],
         "shared_frame": bool(cfg.shared_frame),
-        "build": to_dict(MapConfig(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(MapConfig)})),
+        "build": to_dict(TopoMapConfig(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(TopoMapConfig)})),
         "nodes": n,
         "sequential_edges": int(sum(kd == SEQUENTIAL for kd in kinds)),
         "shortcuts": kept,
@@ -278,4 +278,4 @@ def map_build(cfg: MapBuildConfig) -> TopoMap:
     return topomap
 
 
-__all__ = ["MapBuildConfig", "MapConfig", "Traversal", "build_map", "image_descriptors", "map_build", "node_indices", "read_traversals"]
+__all__ = ["MapBuildConfig", "TopoMapConfig", "Traversal", "build_map", "image_descriptors", "map_build", "node_indices", "read_traversals"]

@@ -56,7 +56,7 @@ from lwmnav.runs import RunDir
 from lwmnav.sim.episodes import route_subgoals
 from lwmnav.sim.explore import ExploreConfig, explore
 from lwmnav.sim.render import Renderer
-from lwmnav.topomap.build import MapConfig, Traversal, build_map
+from lwmnav.topomap.build import TopoMapConfig, Traversal, build_map
 from lwmnav.topomap.graph import TopoMap
 from lwmnav.topomap.navigator import TopologicalNavigator, TopoNavConfig
 from lwmnav.topomap.scoring import WorldModelPlaceScorer, node_image
@@ -71,7 +71,7 @@ class TopomapEvalConfig:
     goal_candidates: int = field(16, help="candidates of the place scores that locate the goal's node (once per episode)")
     goal_steps: int = field(16, help="steps of those candidates (the whole horizon: the goal may be metres from any node)")
     save_maps: bool = field(True, help="write the first world's maps to OUT/graphs/ (for `lwmnav map show`)")
-    map: MapConfig = field(default_factory=MapConfig, help="how the maps are built")
+    map: TopoMapConfig = field(default_factory=TopoMapConfig, help="how the maps are built")
     navigation: TopoNavConfig = field(default_factory=TopoNavConfig, help="the topological navigator")
 
     def __post_init__(self) -> None:

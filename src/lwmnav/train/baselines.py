@@ -28,7 +28,7 @@ KINDS = {"bc": (BCConfig, BCPolicy), "nomad": (NoMaDConfig, NoMaDPolicy)}
 
 
 @dataclass
-class PolicyDataConfig:
+class ActionDataConfig:
     dataset: str = field("", help="dataset folder (half A's poses are used)")
     gap_min: int = field(1, help="smallest goal gap in keyframes (the temporal-distance label)")
     gap_max: int = field(20, help="largest goal gap in keyframes (GNM/NoMaD: 20)")
@@ -75,7 +75,7 @@ class NoMaDLossConfig:
 class BCTrainRun:
     """Everything `lwmnav train bc` needs; saved as the run's config.yaml."""
 
-    data: PolicyDataConfig = field(default_factory=PolicyDataConfig, help="data")
+    data: ActionDataConfig = field(default_factory=ActionDataConfig, help="data")
     model: BCConfig = field(default_factory=BCConfig, help="model")
     loss: BCLossConfig = field(default_factory=BCLossConfig, help="loss")
     train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
@@ -88,7 +88,7 @@ class BCTrainRun:
 class NoMaDTrainRun:
     """Everything `lwmnav train nomad` needs; saved as the run's config.yaml."""
 
-    data: PolicyDataConfig = field(default_factory=PolicyDataConfig, help="data")
+    data: ActionDataConfig = field(default_factory=ActionDataConfig, help="data")
     model: NoMaDConfig = field(default_factory=NoMaDConfig, help="model")
     loss: NoMaDLossConfig = field(default_factory=NoMaDLossConfig, help="loss")
     train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")

@@ -27,7 +27,7 @@ from lwmnav.train.trainer import TrainConfig, check_run_dir, train
 
 
 @dataclass
-class PolicyDataConfig:
+class LabelDataConfig:
     labels: str = field("", help="labels file from `lwmnav label`")
     dataset: str = field("", help="dataset folder holding the labelled video")
     mirror: float = field(0.0, help="probability of mirroring a pair left-right (images flipped, label path's y negated and tokenised again)")
@@ -40,7 +40,7 @@ class PolicyDataConfig:
 class PolicyTrainRun:
     """Everything `lwmnav train policy` needs; saved as the run's config.yaml."""
 
-    data: PolicyDataConfig = field(default_factory=PolicyDataConfig, help="data")
+    data: LabelDataConfig = field(default_factory=LabelDataConfig, help="data")
     model: PolicyConfig = field(default_factory=PolicyConfig, help="model")
     train: TrainConfig = field(default_factory=TrainConfig, help="optimisation")
 

@@ -534,34 +534,11 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
            progress_desc: str, evaluate: Callable[[nn.Module], dict[str, float]] | None) -> dict[str, Any]:
     out = Path(cfg.out)
     run_dir = RunDir(out)
-    check_run_dir(cfg, run_config)
+    _prepare_run_folder(ddp, cfg, run_config)
     torch.manual_seed(cfg.seed)
     model = model.to(ddp.device)
-    if ddp.main:
-        out.mkdir(parents=True, exist_ok=True)
-        if cfg.overwrite:
-            _clear_run(out)
-        if run_config is not None:
-            save_config(run_config, run_dir.config_file)
-    if ddp.world > 1:
-        dist.barrier()  # no rank looks at the folder before the main one has cleared it
-
-    per_rank_batch = cfg.batch_size // ddp.world
-    if per_rank_batch * ddp.world != cfg.batch_size:
-        raise ConfigError(f"`batch_size` ({cfg.batch_size}) must be divisible by the number of processes ({ddp.world})")
-    sampler = EpochSampler(len(dataset), cfg.seed, ddp.rank, ddp.world)
-    steps_per_epoch = sampler.per_rank // per_rank_batch
-    if steps_per_epoch == 0:
-        raise ConfigError(f"{len(dataset)} samples make no full batch of {cfg.batch_size}")
-    total = cfg.max_steps if cfg.max_steps else cfg.epochs * steps_per_epoch
-    warmup = int(cfg.warmup_fraction * total)
-
-    params = [p for p in model.parameters() if p.requires_grad]
-    if cfg.optimizer == "adamw":
-        opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-    else:
-        opt = torch.optim.Adam(params, lr=cfg.lr)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, total, warmup, cfg.min_lr_ratio))
+    per_rank_batch, sampler, steps_per_epoch, total, warmup = _schedule(ddp, cfg, len(dataset))
+    params, opt, sched = _optimiser(cfg, model, total, warmup)
 
     step, bad_frames = 0, 0
     newest_unloadable = False
@@ -572,45 +549,21 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
     wrapped: nn.Module | SyncedModule = model
     if ddp.world > 1:
         wrapped = SyncedModule(model, nn.parallel.DistributedDataParallel(model, device_ids=[ddp.local_rank] if ddp.device.type == "cuda" else None))
-
-    writer = None
-    if ddp.main:
-        from torch.utils.tensorboard import SummaryWriter
-
-        writer = SummaryWriter(str(run_dir.tensorboard_dir))
-
+    writer = _summary_writer(run_dir) if ddp.main else None
     saved_step = step if cfg.resume else -1
 
     def checkpoint() -> None:
         nonlocal saved_step, newest_unloadable
-        if not ddp.main or saved_step == step:
-            return
-
-        def write(folder: Path) -> None:
-            save_weights(model, folder / MODEL_FILE)
-            torch.save({"optimizer": opt.state_dict(), "scheduler": sched.state_dict()}, folder / OPTIMIZER_FILE)
+        if ddp.main and saved_step != step:
             state = {"step": step, "total_steps": total, "lr": sched.get_last_lr()[0], "bad_frames": bad_frames}
-            (folder / STATE_FILE).write_text(json.dumps(state))
+            write_checkpoint(out, lambda folder: _write_state(folder, model, opt, sched, state), discard_newest=newest_unloadable)
+            saved_step, newest_unloadable = step, False
 
-        write_checkpoint(out, write, discard_newest=newest_unloadable)
-        saved_step, newest_unloadable = step, False
-
-    eval_history: list[dict[str, float]] = []
-    if cfg.resume and run_dir.eval_history_file.is_file():
-        eval_history = [e for e in json.loads(run_dir.eval_history_file.read_text()) if e["step"] <= step]
+    evaluations = _Evaluations(run_dir, evaluate if ddp.main else None, writer, step if cfg.resume else None)
+    eval_history = evaluations.history
 
     def run_evaluation() -> None:
-        if evaluate is None or not ddp.main or (eval_history and eval_history[-1]["step"] == step):
-            return
-        model.eval()
-        result = {"step": step, **evaluate(model)}
-        model.train()
-        eval_history.append(result)
-        for k, v in result.items():
-            if k != "step" and writer is not None:
-                writer.add_scalar(f"eval/{k}", v, step)
-        with atomic_path(run_dir.eval_history_file) as tmp:
-            tmp.write_text(json.dumps(eval_history, indent=2))
+        evaluations.run(model, step)
 
     if cfg.max_minutes and ddp.main:
         warn(f"train.max_minutes {cfg.max_minutes:g} may end this run before its {total}-step schedule does "
@@ -633,22 +586,10 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
             epoch, offset = divmod(step, steps_per_epoch)
             sampler.set_position(epoch, offset * per_rank_batch)
             loader = torch.utils.data.DataLoader(
-                data,
-                batch_size=per_rank_batch,
-                sampler=sampler,
-                num_workers=cfg.workers,
-                drop_last=True,
-                persistent_workers=False,
-                multiprocessing_context=loader_start_method() if cfg.workers else None,
-            )
+                data, batch_size=per_rank_batch, sampler=sampler, num_workers=cfg.workers, drop_last=True, persistent_workers=False,
+                multiprocessing_context=loader_start_method() if cfg.workers else None)
             for batch in loader:
-                if isinstance(batch, dict) and BAD_FRAMES_KEY in batch:
-                    skipped = [p for report in batch.pop(BAD_FRAMES_KEY) for p in report.split("\n") if p]
-                    bad_frames += len(skipped)
-                    if skipped and writer is not None:
-                        writer.add_scalar("train/bad_frames", bad_frames, step)
-                    if bad_frames > cfg.bad_frame_budget:
-                        raise BadFrameBudgetError(bad_frame_budget_message(skipped[-1], cfg.bad_frame_budget))
+                bad_frames = _count_bad_frames(batch, bad_frames, cfg.bad_frame_budget, writer, step)
                 batch = _to(batch, ddp.device)
                 with torch.autocast(ddp.device.type, dtype=torch.bfloat16, enabled=use_amp):
                     loss, metrics = loss_fn(wrapped, batch)
@@ -663,27 +604,18 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
                 losses.append(loss.item())
                 bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{sched.get_last_lr()[0]:.2e}", **{k: f"{v:.3g}" for k, v in metrics.items()})
                 bar.update(1)
-                # TensorBoard gets the mean over the steps since the last log: one batch is noisy.
                 interval.append({"loss": losses[-1], **({"grad_norm": float(grad_norm)} if grad_norm is not None else {}), **metrics})
-                if writer is not None and step % cfg.log_every == 0:
-                    writer.add_scalar("train/lr", sched.get_last_lr()[0], step)
-                    for k in interval[-1]:
-                        writer.add_scalar(f"train/{k}", float(np.mean([m[k] for m in interval if k in m])), step)
                 if step % cfg.log_every == 0:
+                    _log_interval(writer, interval, step, sched.get_last_lr()[0])
                     interval = []
                 if cfg.eval_every and step % cfg.eval_every == 0:
                     run_evaluation()
                 if step % cfg.checkpoint_every == 0:
                     checkpoint()
                 if cfg.snapshot_every and step % cfg.snapshot_every == 0 and ddp.main:
-                    snapshot = run_dir.snapshot_file(step)
-                    snapshot.parent.mkdir(parents=True, exist_ok=True)
-                    save_weights(model, snapshot)
-                out_of_time = cfg.max_minutes and clock() - start > 60 * cfg.max_minutes
-                if ddp.world > 1 and cfg.max_minutes:
-                    flag = torch.tensor(float(bool(out_of_time)), device=ddp.device)
-                    dist.all_reduce(flag, op=dist.ReduceOp.MAX)  # every rank stops at the same step
-                    out_of_time = bool(flag.item())
+                    run_dir.snapshot_file(step).parent.mkdir(parents=True, exist_ok=True)
+                    save_weights(model, run_dir.snapshot_file(step))
+                out_of_time = _out_of_time(ddp, cfg, clock() - start)
                 if step >= total or out_of_time:
                     stopped_early = bool(out_of_time) and step < total
                     break
@@ -708,18 +640,123 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
         warn(f"stopped at the train.max_minutes limit ({cfg.max_minutes:g} min) at step {step} of {total} "
              f"({100 * step / total:.0f} %), learning rate {lr:.3g} ({lr / cfg.lr:.2f}x the peak), {where}")
     summary = {
-        "steps": step,
-        "total_steps": total,
-        "stopped_early": stopped_early,
-        "seconds": seconds,
+        "steps": step, "total_steps": total, "stopped_early": stopped_early, "seconds": seconds,
         "samples_per_second": (len(losses) * cfg.batch_size / seconds) if seconds else 0.0,
-        "final_loss": float(np.mean(losses[-20:])) if losses else None,
-        "final_lr": lr,
-        "processes": ddp.world,
-        "bad_frames": bad_frames,
+        "final_loss": float(np.mean(losses[-20:])) if losses else None, "final_lr": lr, "processes": ddp.world, "bad_frames": bad_frames,
+        **({"eval": eval_history} if eval_history else {}),
     }
-    if eval_history:
-        summary["eval"] = eval_history
+    _finish(ddp, model, run_dir, summary, writer)
+    return summary
+
+
+def _summary_writer(run_dir: RunDir):
+    from torch.utils.tensorboard import SummaryWriter
+
+    return SummaryWriter(str(run_dir.tensorboard_dir))
+
+
+def _write_state(folder: Path, model: nn.Module, opt, sched, state: dict[str, Any]) -> None:
+    """One checkpoint's files: the weights, the optimiser and scheduler, the step's state."""
+    save_weights(model, folder / MODEL_FILE)
+    torch.save({"optimizer": opt.state_dict(), "scheduler": sched.state_dict()}, folder / OPTIMIZER_FILE)
+    (folder / STATE_FILE).write_text(json.dumps(state))
+
+
+class _Evaluations:
+    """The ``evaluate(model)`` history of a run (``eval_history.json``, TensorBoard ``eval/``):
+    once per step at most, on the main rank; a resumed run keeps the entries up to its step."""
+
+    def __init__(self, run_dir: RunDir, evaluate: Callable[[nn.Module], dict[str, float]] | None, writer, resumed_step: int | None):
+        self.run_dir, self.evaluate, self.writer = run_dir, evaluate, writer
+        self.history: list[dict[str, float]] = []
+        if resumed_step is not None and run_dir.eval_history_file.is_file():
+            self.history = [e for e in json.loads(run_dir.eval_history_file.read_text()) if e["step"] <= resumed_step]
+
+    def run(self, model: nn.Module, step: int) -> None:
+        if self.evaluate is None or (self.history and self.history[-1]["step"] == step):
+            return
+        model.eval()
+        result = {"step": step, **self.evaluate(model)}
+        model.train()
+        self.history.append(result)
+        for k, v in result.items():
+            if k != "step" and self.writer is not None:
+                self.writer.add_scalar(f"eval/{k}", v, step)
+        with atomic_path(self.run_dir.eval_history_file) as tmp:
+            tmp.write_text(json.dumps(self.history, indent=2))
+
+
+def _prepare_run_folder(ddp, cfg: TrainConfig, run_config: Any) -> None:
+    """Check the run folder, clear it for an overwrite, write the run's config (main rank)."""
+    out, run_dir = Path(cfg.out), RunDir(cfg.out)
+    check_run_dir(cfg, run_config)
+    if ddp.main:
+        out.mkdir(parents=True, exist_ok=True)
+        if cfg.overwrite:
+            _clear_run(out)
+        if run_config is not None:
+            save_config(run_config, run_dir.config_file)
+    if ddp.world > 1:
+        dist.barrier()  # no rank looks at the folder before the main one has cleared it
+
+
+def _schedule(ddp, cfg: TrainConfig, samples: int) -> tuple[int, "EpochSampler", int, int, int]:
+    """(per-rank batch, sampler, steps per epoch, total steps, warm-up steps)."""
+    per_rank_batch = cfg.batch_size // ddp.world
+    if per_rank_batch * ddp.world != cfg.batch_size:
+        raise ConfigError(f"`batch_size` ({cfg.batch_size}) must be divisible by the number of processes ({ddp.world})")
+    sampler = EpochSampler(samples, cfg.seed, ddp.rank, ddp.world)
+    steps_per_epoch = sampler.per_rank // per_rank_batch
+    if steps_per_epoch == 0:
+        raise ConfigError(f"{samples} samples make no full batch of {cfg.batch_size}")
+    total = cfg.max_steps if cfg.max_steps else cfg.epochs * steps_per_epoch
+    return per_rank_batch, sampler, steps_per_epoch, total, int(cfg.warmup_fraction * total)
+
+
+def _optimiser(cfg: TrainConfig, model: nn.Module, total: int, warmup: int):
+    """(trainable parameters, Adam or AdamW, the warm-up + cosine schedule)."""
+    params = [p for p in model.parameters() if p.requires_grad]
+    if cfg.optimizer == "adamw":
+        opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    else:
+        opt = torch.optim.Adam(params, lr=cfg.lr)
+    return params, opt, torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, total, warmup, cfg.min_lr_ratio))
+
+
+def _count_bad_frames(batch: Any, bad_frames: int, budget: int, writer, step: int) -> int:
+    """The running count of skipped unreadable frames after this batch; past the budget, BadFrameBudgetError."""
+    if not (isinstance(batch, dict) and BAD_FRAMES_KEY in batch):
+        return bad_frames
+    skipped = [p for report in batch.pop(BAD_FRAMES_KEY) for p in report.split("\n") if p]
+    bad_frames += len(skipped)
+    if skipped and writer is not None:
+        writer.add_scalar("train/bad_frames", bad_frames, step)
+    if bad_frames > budget:
+        raise BadFrameBudgetError(bad_frame_budget_message(skipped[-1], budget))
+    return bad_frames
+
+
+def _log_interval(writer, interval: list[dict[str, float]], step: int, lr: float) -> None:
+    """TensorBoard gets the mean over the steps since the last log: one batch is noisy."""
+    if writer is None:
+        return
+    writer.add_scalar("train/lr", lr, step)
+    for k in interval[-1]:
+        writer.add_scalar(f"train/{k}", float(np.mean([m[k] for m in interval if k in m])), step)
+
+
+def _out_of_time(ddp, cfg: TrainConfig, elapsed_s: float) -> bool:
+    """Past ``max_minutes``; with several processes, as soon as any one is (they stop at the same step)."""
+    out_of_time = bool(cfg.max_minutes and elapsed_s > 60 * cfg.max_minutes)
+    if ddp.world > 1 and cfg.max_minutes:
+        flag = torch.tensor(float(out_of_time), device=ddp.device)
+        dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+        out_of_time = bool(flag.item())
+    return out_of_time
+
+
+def _finish(ddp, model: nn.Module, run_dir: RunDir, summary: dict[str, Any], writer) -> None:
+    """The trained weights and summary.json (main rank), then every rank meets."""
     if ddp.main:
         save_weights(model, run_dir.model_file)
         with atomic_path(run_dir.summary_file) as tmp:
@@ -728,4 +765,3 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
         writer.close()
     if ddp.world > 1:
         dist.barrier()
-    return summary

@@ -17,7 +17,7 @@ from lwmnav.cli import main
 from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD, ImageConfig
 from lwmnav.data.loader import fit_image as loader_fit_image
 from lwmnav.data.synthetic import write_synthetic_dataset
-from lwmnav.deploy.evaluate import evaluate_planner_file
+from lwmnav.eval.exported import evaluate_planner_file
 from lwmnav.deploy.export import (ExportOnnxConfig, PlannerGraph, export_onnx, median_step_m, parity_pairs, plan_agreement, to_onnx,
                                   with_metadata)
 from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, fit_image, open_session

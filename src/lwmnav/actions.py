@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lwmnav.errors import DataError
 from lwmnav.io import load_arrays, save_arrays
 
 NUM_CENTRES = 64
@@ -98,8 +99,6 @@ def sequence_features(waypoints: np.ndarray) -> np.ndarray:
 def _kmeans(features: np.ndarray, k: int, seed: int, counted: str = "", fix: str = "") -> np.ndarray:
     """k-means centres; ``counted`` says what a sample is and ``fix`` how to get more, for the error."""
     from sklearn.cluster import KMeans
-
-    from lwmnav.data.trajectory import DataError
 
     if len(features) < k:
         raise DataError(

@@ -14,3 +14,7 @@ class LwmnavError(Exception):
 
 class EncoderWeightsError(LwmnavError, ValueError):
     """A weights file does not fit the encoder (or metric backbone) it was given to."""
+
+
+class DataError(LwmnavError, ValueError):
+    """A dataset file is missing or malformed; the message names the file and the field."""

@@ -25,7 +25,7 @@ mkdir -p $OUT
   --navigators "LWM planner (ONNX int8)=onnx:$OUT/wm-int8.onnx:threads=1" --out $OUT/nav
 [ -f $OUT/pe.json ] || $PY - "$R/data" "$OUT" <<'PY'
 import json, sys
-from lwmnav.deploy.evaluate import evaluate_planner_file
+from lwmnav.eval.exported import evaluate_planner_file
 data, out = sys.argv[1:3]
 rows = {name: evaluate_planner_file(f"{out}/{name}.onnx", data, intra_op_threads=1) for name in ("wm-c", "wm-c-int8", "wm", "wm-int8")}
 json.dump(rows, open(f"{out}/pe.json", "w"), indent=1)

@@ -19,7 +19,7 @@ import torch
 
 from lwmnav.config import ConfigError
 from lwmnav.data.trajectory import DataError
-from lwmnav.images import crop_and_resize
+from lwmnav.images import check_image, crop_and_resize
 
 
 class UnreadableFrameError(DataError):
@@ -260,5 +260,12 @@ def intended_waypoints(waypoints: np.ndarray, contact: np.ndarray, known: np.nda
 def loader_start_method() -> str | None:
     """Worker start method: fork is fastest, but a process that imported MiniWorld hangs on fork."""
     return "spawn" if "miniworld" in sys.modules or "pyglet" in sys.modules else None
+
+
+def prepare_image(image: np.ndarray, size: int, crop_aspect: float | None = None) -> torch.Tensor:
+    """A camera image, uint8 [H, W, 3] → normalised [3, size, size], as :func:`load_image`
+    prepares training frames (centre-crop to ``crop_aspect``, bilinear resize)."""
+    cfg = ImageConfig(size=(size, size), crop_aspect=crop_aspect)
+    return to_tensor(fit_image(check_image(image), cfg), cfg)
 
 

@@ -26,16 +26,12 @@ import numpy as np
 import yaml
 from PIL import Image
 
-from lwmnav.errors import LwmnavError
+from lwmnav.errors import DataError
 from lwmnav.io import atomic_directory, atomic_write_text
 
 MANIFEST_NAME = "lwmnav_dataset.yaml"
 TRAJ_DATA_NAME = "traj_data.pkl"
 COLLISION_KEY = "collision"
-
-
-class DataError(LwmnavError, ValueError):
-    """A dataset file is missing or malformed; the message names the file and the field."""
 
 
 @dataclass

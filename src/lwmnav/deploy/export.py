@@ -222,7 +222,7 @@ def _refuse_past_frames(run: Path, cfg, what: str, spec: str) -> None:
 
 def _planner(run: Path, contact_weight: float | None) -> Exported:
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
-    from lwmnav.navigate.learned import prepare_image
+    from lwmnav.data.loader import prepare_image
     from lwmnav.runs import RunDir
     from lwmnav.models.registry import load_model
 
@@ -252,7 +252,7 @@ def _planner(run: Path, contact_weight: float | None) -> Exported:
 
 def _bc(run: Path) -> Exported:
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
-    from lwmnav.navigate.learned import prepare_image
+    from lwmnav.data.loader import prepare_image
     from lwmnav.models.baselines.bc import BCPolicy
     from lwmnav.runs import RunDir
     from lwmnav.models.registry import load_model
@@ -276,7 +276,7 @@ def _bc(run: Path) -> Exported:
 
 def _token_policy(run: Path) -> Exported:
     from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
-    from lwmnav.navigate.learned import prepare_image
+    from lwmnav.data.loader import prepare_image
     from lwmnav.runs import RunDir
     from lwmnav.models.registry import load_model
 

@@ -20,19 +20,12 @@ import numpy as np
 import torch
 
 from lwmnav.actions import CandidateSet
-from lwmnav.data.loader import ImageConfig, context_of, fit_image, to_tensor
+from lwmnav.data.loader import context_of, prepare_image
 from lwmnav.images import check_image
 from lwmnav.models.policy_api import WaypointPolicy
 from lwmnav.navigate.api import Answer, Navigator
 from lwmnav.arrival import ArrivalDecision, ArrivalRule
 from lwmnav.navigate.goal_memory import GoalMemory
-
-
-def prepare_image(image: np.ndarray, size: int, crop_aspect: float | None = None) -> torch.Tensor:
-    """uint8 [H, W, 3] → normalised [3, size, size], as :func:`lwmnav.data.loader.load_image`
-    prepares training frames (centre-crop to ``crop_aspect``, bilinear resize)."""
-    cfg = ImageConfig(size=(size, size), crop_aspect=crop_aspect)
-    return to_tensor(fit_image(check_image(image), cfg), cfg)
 
 
 class ViewHistory:

@@ -101,7 +101,7 @@ class WorldModelPlaceScorer:
     def prepare(self, images: np.ndarray):
         import torch
 
-        from lwmnav.navigate.learned import prepare_image
+        from lwmnav.data.loader import prepare_image
 
         images = np.asarray(images)
         if images.ndim == 3:

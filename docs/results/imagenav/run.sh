@@ -37,4 +37,11 @@ run_set() {  # name, rows, extra flags...
 
 run_set standard-extra "$EXTRA" --worlds 10     # beside $RUN/nav/nav.json, the demo's
 run_set worlds10-49 "$ROWS" --worlds 40 --first-world 10
+# a lever on early STOPs: the planner's threshold calibrated to 97 % precision on the test
+# pairs instead of 90 % (a copy of the world-model run folder with its own arrival.json)
+STRICT=$RUN/wm-strict
+mkdir -p "$STRICT"
+for f in "$WM"/*; do [ "$(basename "$f")" = arrival.json ] || ln -sfn "$(realpath "$f")" "$STRICT/$(basename "$f")"; done
+"$LWMNAV" calibrate arrival --run "$STRICT" --dataset "$RUN/data" --target-precision 0.97
+run_set standard-strict "LWM planner + reflex (97 % STOP precision on pairs)=reflex:planner:$STRICT" --worlds 10
 .venv/bin/python docs/results/imagenav/tables.py "$OUT" "$RUN/nav"

@@ -16,11 +16,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, Mapping
+
+from lwmnav.io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 SUMMARY = ROOT / "docs" / "results" / "demo" / "summary.json"
@@ -121,17 +121,6 @@ def replace_block(text: str, block: str) -> str:
     return "\n".join(lines[: begins[0] + 1] + block.split("\n") + lines[ends[0]:])
 
 
-def write_atomically(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--summary", type=Path, default=SUMMARY, help="the demo's summary.json (default: docs/results/demo/summary.json)")
@@ -149,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.readme} left untouched: {exc}", file=sys.stderr)
         return 1
     if new != text:
-        write_atomically(args.readme, new)
+        atomic_write_text(args.readme, new)
     print(f"{args.readme}: results table from {args.summary}")
     return 0
 

@@ -24,7 +24,7 @@ from lwmnav.data.loader import UnreadableFrameError
 from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.errors import LwmnavError
 from lwmnav.progress import ProgressLines, progress_bar
-from lwmnav.train import trainer
+from lwmnav.train import run_folder, trainer
 from lwmnav.train.trainer import (
     BadFrameBudgetError,
     CheckpointError,
@@ -523,7 +523,7 @@ def test_demo_steps_only_lifts_every_cap_and_refuses_a_capped_stage(tmp_path):
 
 
 def test_a_second_process_training_into_the_same_folder_is_refused_and_a_dead_holder_does_not_block(tmp_path):
-    from lwmnav.train.trainer import LOCK_FILE, RunLockedError
+    from lwmnav.train.run_folder import LOCK_FILE, RunLockedError
 
     out = tmp_path / "run"
     out.mkdir()
@@ -545,7 +545,8 @@ def test_two_trains_started_at_once_into_one_folder_run_one(tmp_path):
         import sys, time
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from test_faults_train import ToyData, cfg, toy_loss, toy_model
-        from lwmnav.train.trainer import train, RunLockedError
+        from lwmnav.train.run_folder import RunLockedError
+        from lwmnav.train.trainer import train
         try:
             train(cfg({str(out)!r}, epochs=40), toy_model(), ToyData(), toy_loss)
             print("trained")
@@ -578,4 +579,4 @@ def test_a_full_disk_while_checkpointing_ends_in_one_line_and_keeps_the_last_goo
     assert f"the last good checkpoint {out / 'checkpoint'} is kept" in message
     assert read_checkpoint(out / "checkpoint")["step"] == 5  # the first checkpoint, intact
     assert not list(out.glob(".checkpoint.*"))  # no half-written folder left behind
-    assert not (out / trainer.LOCK_FILE).exists()
+    assert not (out / run_folder.LOCK_FILE).exists()

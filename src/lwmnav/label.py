@@ -100,11 +100,10 @@ def _world_model_labels(model, obs: torch.Tensor, goal: torch.Tensor, cand_t: to
     """(tokens, (i*, j*), score) of a batch: the best candidate prefix, or STOP where the
     arrival rule reads standing still (scored in the same pass, the last candidate) as arrived."""
     if stop_rule is not None:
-        s = model.score(obs, goal, torch.cat([cand_t, torch.zeros_like(cand_t[:1])])).float()
-        still = torch.exp(-s[:, -1].mean(dim=-1))
-        s = s[:, :-1]
+        s, still = model.score_with_still(obs, goal, cand_t)
     else:
-        s = model.score(obs, goal, cand_t).float()
+        s = model.score(obs, goal, cand_t)
+    s = s.float()
     out = []
     for k, f in enumerate(s.flatten(1).argmax(dim=1).tolist()):
         i, j = divmod(f, s.shape[2])

@@ -323,7 +323,7 @@ def navigate(demo: Demo) -> None:
         nav = eval_nav(nav_cfg)
     demo.results["nav"] = nav
     demo.results["nav_table"] = nav_markdown(nav["metrics"], floor=FLOOR if FLOOR in nav["metrics"] else "")
-    demo.results["nav_length_lines"] = nav_tables(nav_cfg, nav, demo.results["nav_table"])[2:]
+    demo.results["nav_length_lines"] = nav_tables(nav_cfg, nav)
 
 
 def cap_lines(training: dict[str, tuple[dict, float]], steps_only: bool) -> list[str]:

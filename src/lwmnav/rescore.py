@@ -15,8 +15,7 @@ from typing import Any
 from lwmnav.config import from_dict
 from lwmnav.data.trajectory import DataError
 from lwmnav.eval.benchmark import EvalNavConfig, read_nav_json, write_nav_markdown
-from lwmnav.eval.nav_metrics import (EpisodeRecord, failure_taxonomy, length_bins, nav_metrics, shape_metrics, sight_metrics,
-                                     sr_by_length)
+from lwmnav.eval.nav_metrics import EpisodeRecord, breakdowns, nav_metrics
 from lwmnav.io import atomic_write_bytes, atomic_write_json
 from lwmnav.sim.layout import World, generate_world
 from lwmnav.topomap.evaluate import EvalNavModesConfig, write_topomap_markdown
@@ -51,10 +50,7 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
         # world's geodesics: both are carried over as they were.
         kept = ("step_ms_median", "step_ms_p90", "geodesic_progress")
         result["metrics"][name] = {**nav_metrics(recs, cfg.success_radius_m, cfg.stop_radius_m), **{k: old[k] for k in kept if k in old}}
-    result["sr_by_length"] = {name: sr_by_length(recs, length_bins(cfg)) for name, recs in records.items()}
-    result["by_sight"] = {name: sight_metrics(recs) for name, recs in records.items()}
-    result["by_shape"] = {name: shape_metrics(recs) for name, recs in records.items()}
-    result["failures"] = {name: failure_taxonomy(recs) for name, recs in records.items()}
+    result.update(breakdowns(records, cfg))
     result["records"] = [r.to_json() for recs in records.values() for r in recs]
     if path.suffix == ".gz":
         atomic_write_bytes(path, gzip.compress(json.dumps(result, indent=2).encode("utf-8") + b"\n", mtime=0))

@@ -88,7 +88,7 @@ def main(out: Path, demo_nav: Path) -> None:
         lines += [f"## {title}", "",
                   f"{len(result['episodes'])} episodes per row, seed {cfg.seed}, worlds {cfg.first_world}–{cfg.first_world + cfg.worlds - 1} "
                   f"of the held-out range; {result['seconds'] / 60:.1f} min of `eval nav` in all.", "",
-                  *nav_tables(cfg, result, table),
+                  table, "", *nav_tables(cfg, result),
                   "Where the STOPs left the robot (final distance to the goal), when they came and how many with the bumper pressed:",
                   "", stop_table(result), ""]
     path = out / "benchmark.md"

@@ -196,9 +196,12 @@ def _check_signature(session, info: ExportInfo, where: str) -> None:
     if names not in OUTPUT_NAMES[info.kind]:
         wanted = " or ".join(str(n) for n in OUTPUT_NAMES[info.kind])
         raise DeployError(f"{where}: graph outputs {names}; a {info.kind} graph returns {wanted}")
-    signal = next((ARRIVAL_SIGNALS[n] for n in names[1:] if n != "length" or (info.arrival or {}).get("signal") == "stop_token"), None)
-    if signal != (info.arrival or {}).get("signal"):
-        raise DeployError(f"{where}: graph outputs {names} but the metadata's arrival rule reads {(info.arrival or {}).get('signal')!r}")
+    # the arrival output a graph has beside its main one (a token policy's length is STOP only with a STOP token)
+    stated = (info.arrival or {}).get("signal")
+    extra = names[1] if len(names) > 1 else None
+    signal = None if extra is None or (extra == "length" and stated != "stop_token") else ARRIVAL_SIGNALS[extra]
+    if signal != stated:
+        raise DeployError(f"{where}: graph outputs {names} but the metadata's arrival rule reads {stated!r}")
     shape = list(outputs[0].shape)
     if info.kind == "planner":
         expected = list(info.candidates.shape[:2])

@@ -45,7 +45,8 @@ The navigators are in :mod:`lwmnav.navigate`, the metrics, tables and maps in
 :mod:`lwmnav.eval.nav_metrics`, LPIPS in :mod:`lwmnav.eval.lpips_metric`.
 
 Over 600 lines because the benchmark's protocol is one piece: its config (some 40 documented
-fields and their checks), the controller, the episode runner and the files it writes.
+fields and their checks), the episode runner, its worker processes and the files it writes; the
+controller, odometry and plan check are :mod:`lwmnav.eval.controller`.
 """
 
 from __future__ import annotations
@@ -54,34 +55,31 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, Mapping, NamedTuple, Sequence
+from typing import Any, Literal, Mapping, Sequence
 
 import numpy as np
 
-from lwmnav.actions import to_robot_frame, to_world_frame
+from lwmnav.actions import to_world_frame
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.eval.nav_metrics import (
+    breakdowns,
     FAILURE_NOTE,
     EpisodeRecord,
     draw_episode,
     failure_table,
-    failure_taxonomy,
-    length_bins,
     length_table,
     markdown_table,
     nav_metrics,
-    shape_metrics,
     shape_table,
-    sight_metrics,
     sight_table,
-    sr_by_length,
 )
+from lwmnav.eval.controller import BUMPER_SECTORS, ODOMETRY_STREAM, PLAN_CHECK_M, WheelOdometry, drive, plan_blocked
 from lwmnav.eval.lpips_metric import LpipsMetric
 from lwmnav.navigate.api import Navigator, as_answer
 from lwmnav.navigate.specs import build_navigator
-from lwmnav.eval.wm_metrics import Precision, check_precision
+from lwmnav.models.registry import Precision, check_precision
 from lwmnav.io import atomic_write_json, atomic_write_text
-from lwmnav.sim.episodes import Episode, EpisodeConfig, arc_length, points_along, sample_episodes
+from lwmnav.sim.episodes import Episode, EpisodeConfig, sample_episodes
 from lwmnav.sim.layout import (
     TRAIN_SEED_COUNT,
     World,
@@ -288,6 +286,12 @@ def nav_episodes(cfg: NavConfig, render_goals: bool = True) -> list[tuple[World,
     return [(worlds[k % cfg.worlds], by_world[k % cfg.worlds][k // cfg.worlds]) for k in range(cfg.episodes)]
 
 
+def median_path_m(episodes: Sequence[tuple[World, Episode]]) -> float:
+    """The median shortest path of the episodes (to the mm): the blind floor's stop distance
+    (``ahead:stop_m=median``), a constant of the benchmark, not of an episode."""
+    return round(float(np.median([ep.shortest_path_m for _, ep in episodes])), 3)
+
+
 def camera_image(image: np.ndarray, quality: int) -> np.ndarray:
     """A render as the camera delivers it: through JPEG at ``quality``, as the dataset's keyframes (0: raw)."""
     if not quality:
@@ -303,115 +307,6 @@ def camera_image(image: np.ndarray, quality: int) -> np.ndarray:
         return np.array(im.convert("RGB"))
 
 
-class _Drive(NamedTuple):
-    travelled_m: float
-    contacts: int  # ticks that collided after one that did not
-    in_contact: bool  # the last tick collided
-    reached_goal: bool  # reach rule: within success_radius_m (the episode ends)
-    reached_subgoal: bool = False
-    closest_m: float = math.inf  # nearest the robot came to the goal during the step
-
-
-def _drive(robot: Robot, targets: np.ndarray, cfg: NavConfig, goal_xy: np.ndarray, in_contact: bool,
-           subgoal_xy: np.ndarray | None = None) -> _Drive:
-    """One control step: drive towards ``targets`` [n, 2] (world frame) one after the other.
-
-    It ends when the last target is reached, after ``max_step_time_s``, under the reach rule
-    when the robot is within ``success_radius_m`` of the goal, within ``subgoal_radius_m`` of
-    ``subgoal_xy`` (route mode), or on a collision when the robot stops on contact
-    (``slide_on_contact`` false). ``in_contact`` says whether the previous step ended against
-    an obstacle (pushing on against it is not a new contact).
-    """
-    ticks = int(math.ceil(cfg.max_step_time_s / cfg.dt_s - 1e-9))
-    turn_threshold = math.radians(cfg.turn_in_place_deg)
-    ends_on_reach = cfg.success_rule == "reach"
-    k = 0
-    travelled, contacts, closest = 0.0, 0, math.inf
-    for _ in range(ticks):
-        while k < len(targets) and math.hypot(targets[k, 0] - robot.x, targets[k, 1] - robot.y) < cfg.waypoint_tolerance_m:
-            k += 1
-        if k >= len(targets):
-            break
-        dx, dy = targets[k, 0] - robot.x, targets[k, 1] - robot.y
-        error = wrap_angle(math.atan2(dy, dx) - robot.yaw)
-        omega = max(-cfg.max_turn_rate, min(cfg.max_turn_rate, cfg.heading_gain * error))
-        if abs(error) > turn_threshold:
-            v = 0.0  # turn in place
-        else:
-            v = cfg.max_speed_mps * math.cos(error)
-            if k == len(targets) - 1:
-                v = min(v, cfg.speed_gain * math.hypot(dx, dy))  # slow down onto the last one
-        result = robot.step(v, omega, cfg.dt_s)
-        travelled += result.distance_m
-        if result.collided and not in_contact:
-            contacts += 1
-        in_contact = result.collided
-        distance = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y)
-        closest = min(closest, distance)
-        if ends_on_reach and distance <= cfg.success_radius_m:
-            return _Drive(travelled, contacts, in_contact, True, False, closest)
-        if subgoal_xy is not None and math.hypot(subgoal_xy[0] - robot.x, subgoal_xy[1] - robot.y) <= cfg.subgoal_radius_m:
-            return _Drive(travelled, contacts, in_contact, False, True, closest)
-        if in_contact and not cfg.slide_on_contact:
-            break
-    return _Drive(travelled, contacts, in_contact, False, False, closest)
-
-
-#: the simulated bumper's sectors over the robot's front half (left, centre, right, as on an
-#: iRobot Create or a TurtleBot 2), read by :meth:`Navigator.sense_contact` after every step
-BUMPER_SECTORS = 3
-
-#: the odometry noise's random stream, beside the episode's (seed, world seed, index)
-ODOMETRY_STREAM = 0x0D0
-
-#: NRNS's straight episodes: shortest/Euclidean below this ratio, goal view within this angle of the start heading
-STRAIGHT_RATIO = 1.2
-STRAIGHT_DEG = 45.0
-
-#: how much of each answer :func:`plan_blocked` checks: what the robot drives in a step or two
-PLAN_CHECK_M = 1.0
-
-
-class WheelOdometry:
-    """The robot's pose in its odometry frame (the episode's start at the origin), as wheel
-    odometry reports it: every control step's true motion (x, y, yaw in the frame it started
-    from) with Gaussian noise of std ``noise`` times the step's translation on each axis and
-    ``noise`` times its translation (m, read as rad) plus its turn on the yaw, so the error
-    grows with the distance driven. Sliding along a wall counts as the motion it is."""
-
-    def __init__(self, start_pose: Sequence[float], noise: float, rng: np.random.Generator):
-        self.pose = np.zeros(3)
-        self._last = np.asarray(start_pose, dtype=np.float64)
-        self._noise = noise
-        self._rng = rng
-
-    def update(self, true_pose: Sequence[float]) -> None:
-        now = np.asarray(true_pose, dtype=np.float64)
-        step = to_robot_frame(self._last[:2], float(self._last[2]), now[None, :2], now[None, 2])[0]
-        if self._noise:
-            moved = math.hypot(step[0], step[1])
-            step = step + self._noise * np.array([moved, moved, moved + abs(step[2])]) * self._rng.standard_normal(3)
-        self.pose = to_world_frame(self.pose[:2], float(self.pose[2]), step[None])[0]
-        self._last = now
-
-
-def plan_blocked(world: World, pose: Sequence[float], waypoints: np.ndarray, radius: float,
-                 check_m: float = PLAN_CHECK_M, spacing_m: float = 0.05) -> bool:
-    """Whether the robot, driving the polyline from its position through ``waypoints`` (robot
-    frame), would come within ``radius`` of a wall or landmark in the first ``check_m``.
-
-    The simulator's ground truth, read by the benchmark only: it tells a plan that heads into
-    an obstacle (the goal lies beyond a wall) from one that finds the way round.
-    """
-    xy = to_world_frame(np.asarray(pose[:2], dtype=np.float64), float(pose[2]), np.asarray(waypoints, dtype=np.float64))[:, :2]
-    points = np.vstack([np.asarray(pose[:2], dtype=np.float64)[None], xy])
-    length = min(float(arc_length(points)[-1]), check_m)
-    if length <= 0:
-        return False
-    s = np.linspace(spacing_m, length, max(1, int(math.ceil(length / spacing_m))))
-    return any(world.clearance(float(x), float(y)) < radius for x, y in points_along(points, s))
-
-
 def _ssim(a: np.ndarray, b: np.ndarray) -> float:
     from skimage.metrics import structural_similarity
 
@@ -420,6 +315,11 @@ def _ssim(a: np.ndarray, b: np.ndarray) -> float:
 
         a = np.asarray(Image.fromarray(a).resize((b.shape[1], b.shape[0]), Image.BILINEAR))
     return float(structural_similarity(a, b, channel_axis=2, data_range=255))
+
+
+#: NRNS's straight episodes: shortest/Euclidean below this ratio, goal view within this angle of the start heading
+STRAIGHT_RATIO = 1.2
+STRAIGHT_DEG = 45.0
 
 
 def is_straight(world: World, episode: Episode) -> bool:
@@ -484,13 +384,13 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         executed = waypoints[: cfg.execute_waypoints]
         targets = to_world_frame(np.array(robot.pose[:2]), robot.yaw, executed)[:, :2]
         subgoal_xy = route_xy[current] if current < len(route_xy) else None
-        drive = _drive(robot, targets, cfg, goal_xy, in_contact, subgoal_xy)
-        travelled += drive.travelled_m
-        contacts += drive.contacts
-        collision_steps += int(drive.in_contact)
-        closest = min(closest, drive.closest_m)
-        in_contact, reached = drive.in_contact, drive.reached_goal
-        if drive.reached_subgoal and not reached:
+        moved = drive(robot, targets, cfg, goal_xy, in_contact, subgoal_xy)
+        travelled += moved.travelled_m
+        contacts += moved.contacts
+        collision_steps += int(moved.in_contact)
+        closest = min(closest, moved.closest_m)
+        in_contact, reached = moved.in_contact, moved.reached_goal
+        if moved.reached_subgoal and not reached:
             current += 1
             getattr(navigator, "next_goal", navigator.reset)(route_images[current])
         if not reached:
@@ -596,11 +496,13 @@ def _nav_worker_init(cfg: NavConfig, specs: dict[str, str]) -> None:
     import torch
 
     torch.set_num_threads(1)
+    episodes = nav_episodes(cfg)
     navigators = {}
     for name, spec in specs.items():
         _, navigators[name] = build_navigator(spec, getattr(cfg, "device", "cpu"), robot_radius_m=cfg.robot_radius_m,
-                                              precision=getattr(cfg, "precision", "float32"), fov_deg=cfg.fov_deg)
-    _WORKER.update(cfg=cfg, navigators=navigators, episodes=nav_episodes(cfg),
+                                              precision=getattr(cfg, "precision", "float32"), fov_deg=cfg.fov_deg,
+                                              median_path_m=median_path_m(episodes))
+    _WORKER.update(cfg=cfg, navigators=navigators, episodes=episodes,
                    lpips=LpipsMetric(cfg.lpips_backbone) if cfg.lpips_backbone else None)
 
 
@@ -608,7 +510,8 @@ def _nav_worker_world(w: int) -> dict[str, dict[int, EpisodeRecord]]:
     return run_world(_WORKER["cfg"], _WORKER["navigators"], _WORKER["episodes"], w, _WORKER["lpips"])
 
 
-def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Mapping[str, str] | None = None) -> dict[str, Any]:
+def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Mapping[str, str] | None = None,
+                 episodes: Sequence[tuple[World, Episode]] | None = None) -> dict[str, Any]:
     """Run every navigator on the same episodes; write ``nav.json``, ``nav.md`` and maps into
     ``cfg.out``; print the table. Returns what ``nav.json`` holds.
 
@@ -621,7 +524,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
     start_time = time.perf_counter()
     out = Path(cfg.out)
     lpips = LpipsMetric(cfg.lpips_backbone) if cfg.lpips_backbone else None  # a wrong file fails before any episode
-    episodes = nav_episodes(cfg)
+    episodes = nav_episodes(cfg) if episodes is None else episodes
     records: dict[str, list[EpisodeRecord | None]] = {name: [None] * len(episodes) for name in navigators}
     bar = progress_bar(total=len(episodes) * len(navigators), desc="eval nav", unit="episode", disable=not cfg.progress)
     worlds = [w for w in range(cfg.worlds) if w < len(episodes)]
@@ -652,10 +555,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
         "config": to_dict(cfg),
         "navigators": list(navigators),
         "metrics": metrics,
-        "sr_by_length": {name: sr_by_length(recs, length_bins(cfg)) for name, recs in done.items()},
-        "by_sight": {name: sight_metrics(recs) for name, recs in done.items()},
-        "by_shape": {name: shape_metrics(recs) for name, recs in done.items()},
-        "failures": {name: failure_taxonomy(recs) for name, recs in done.items()},
+        **breakdowns(done, cfg),
         "episodes": [
             {"episode": k, "world_seed": ep.world_seed, "index": ep.index, "start": ep.start.tolist(), "goal": ep.goal.tolist(),
              "shortest_path_m": ep.shortest_path_m, "subgoals": ep.subgoals.tolist()}
@@ -674,16 +574,16 @@ def write_nav_markdown(cfg: NavConfig, result: Mapping[str, Any], path: Path) ->
     """nav.md from what nav.json holds; returns the main table."""
     table = markdown_table(result["metrics"], route=cfg.subgoal_spacing_m > 0, floor=cfg.floor)
     seeds = sorted({e["world_seed"] for e in result["episodes"]})
-    atomic_write_text(path, "# Closed-loop navigation\n\n" + "\n".join(nav_tables(cfg, result, table)) + "\n"
+    atomic_write_text(path, "# Closed-loop navigation\n\n" + "\n".join([table, "", *nav_tables(cfg, result)]) + "\n"
                       + "\n".join(_summary_lines(cfg, seeds, result["maps"])) + "\n")
     return table
 
 
-def nav_tables(cfg: NavConfig, result: Mapping[str, Any], table: str) -> list[str]:
+def nav_tables(cfg: NavConfig, result: Mapping[str, Any]) -> list[str]:
     """The strata, straight/curved, sight and failure tables of a nav.json (each where the
-    file has it), after the main ``table``: nav.md's body, and the demo report's."""
+    file has it), the lines that follow the main table in nav.md and in the demo report."""
     floor = cfg.floor if cfg.floor in result["metrics"] else ""
-    lines = [table, ""]
+    lines: list[str] = []
     if "sr_by_length" in result:
         lines += ["SR (%) by shortest-path stratum" + (f" (against the floor, {floor})" if floor else "") + ":", "",
                   length_table(result["sr_by_length"], floor), ""]
@@ -711,19 +611,17 @@ def read_nav_json(path: str | Path) -> dict[str, Any]:
 def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
     """`lwmnav eval nav`: build the navigators from their specs and run the benchmark (the
     command's topomap mode is :func:`lwmnav.topomap.evaluate.eval_nav_modes`)."""
+    episodes = nav_episodes(cfg)
+    median_m = median_path_m(episodes)
     navigators: dict[str, Navigator] = {}
     specs: dict[str, str] = {}
-    median_m = None
-    if any("stop_m=median" in spec for spec in cfg.navigators):  # the blind floor's stop rule: the median episode's shortest path
-        median_m = float(np.median([ep.shortest_path_m for _, ep in nav_episodes(cfg, render_goals=False)]))
     for spec in cfg.navigators:
-        if median_m is not None:
-            spec = spec.replace("stop_m=median", f"stop_m={median_m:.3f}")
-        name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision, fov_deg=cfg.fov_deg)
+        name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision, fov_deg=cfg.fov_deg,
+                                    median_path_m=median_m)
         if name in navigators:
             raise ConfigError(f"`navigators` must have distinct names; {name!r} appears twice (name one with NAME=SPEC)")
         navigators[name], specs[name] = nav, spec
-    return run_eval_nav(cfg, navigators, specs)
+    return run_eval_nav(cfg, navigators, specs, episodes)
 
 
 __all__ = [

@@ -288,6 +288,18 @@ def sr_by_length(records: Sequence[EpisodeRecord], bins: Sequence[tuple[float, f
 STRATA = ("easy", "medium", "hard")
 
 
+def breakdowns(records: Mapping[str, Sequence[EpisodeRecord]], cfg: Any) -> dict[str, dict[str, Any]]:
+    """nav.json's per-navigator breakdowns of a benchmark config's records: SR per stratum,
+    by line of sight, by NRNS shape, and the failure classes."""
+    bins = length_bins(cfg)
+    return {
+        "sr_by_length": {name: sr_by_length(recs, bins) for name, recs in records.items()},
+        "by_sight": {name: sight_metrics(recs) for name, recs in records.items()},
+        "by_shape": {name: shape_metrics(recs) for name, recs in records.items()},
+        "failures": {name: failure_taxonomy(recs) for name, recs in records.items()},
+    }
+
+
 def length_table(by_length: Mapping[str, Sequence[Mapping[str, float]]], floor: str = "") -> str:
     """SR (%) per navigator and shortest-path-length bin (easy / medium / hard when there are
     three), with the episodes per bin; with ``floor``, SR against that row."""
@@ -362,6 +374,7 @@ def draw_episode(out: Path, k: int, world: World, episode: Episode, recs: Mappin
 
 __all__ = [
     "EpisodeRecord",
+    "breakdowns",
     "FAILURE_KINDS",
     "FAILURE_NOTE",
     "draw_episode",

@@ -412,10 +412,23 @@ class WorldModel(nn.Module):
         return Plan(candidates[i, : j + 1], candidates[i, j], scores, i, j, risk, still)
 
     @torch.no_grad()
+    def still_compatibility(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """C̄ of standing still (the all-zero sequence, its compatibility averaged over the
+        steps) for a batch: obs, goal [B, 3, h, w] → [B]."""
+        still = torch.zeros(1, self.cfg.horizon, 3, device=obs.device)
+        return self.score(obs, goal, still)[:, 0].mean(dim=-1)
+
+    @torch.no_grad()
     def still_distance(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         """exp(−C̄) of standing still for a batch: obs, goal [B, 3, h, w] → [B] (see :meth:`plan`)."""
-        still = torch.zeros(1, self.cfg.horizon, 3, device=obs.device)
-        return torch.exp(-self.score(obs, goal, still)[:, 0].mean(dim=-1))
+        return torch.exp(-self.still_compatibility(obs, goal))
+
+    @torch.no_grad()
+    def score_with_still(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`score` of candidates [M, H, 3] and :meth:`still_distance`, from one pass (the
+        still sequence scored as one more candidate): (C [B, M, H], exp(−C̄) [B])."""
+        c = self.score(obs, goal, torch.cat([candidates, torch.zeros_like(candidates[:1])]))
+        return c[:, :-1], torch.exp(-c[:, -1].mean(dim=-1))
 
 
 class Plan(NamedTuple):

@@ -213,11 +213,18 @@ class PolicyNavigator(Navigator):
         if self._goal is None:
             raise RuntimeError("call reset(goal_image) before act(image)")
         obs = self.history.observation(self._tensor(image))[None]
-        distance = self.last_goal_distance = self._distance(obs)
+        with torch.no_grad():
+            if hasattr(self.policy, "predict_with_distance"):  # BC: waypoints and distance from one pass
+                out, d = self.policy.predict_with_distance(obs, self._goal)
+                distance = float(d[0])
+            else:
+                out, distance = None, self._distance(obs)
+        self.last_goal_distance = distance
         if self.arrival is not None and self.arrival.update(distance):
             return Answer.halt(distance)
-        with torch.no_grad():
-            out = self.policy.predict(obs, self._goal)
+        if out is None:
+            with torch.no_grad():
+                out = self.policy.predict(obs, self._goal)
         n = int(out.lengths[0])
         if n == 0:
             return Answer.halt(distance)

@@ -61,7 +61,7 @@ def escape_heading(bumper: float, intended: float, escape_deg: float) -> float:
 
 class BumperReflex(Wrapper):
     """``navigator`` with a bumper reflex (module docstring). ``escapes`` counts the escape
-    answers since the last :meth:`reset`. It forwards :meth:`bind`, the bumper and the
+    answers since the last :meth:`reset`; a pending escape survives :meth:`next_goal` (route mode). It forwards :meth:`bind`, the bumper and the
     odometry to the navigator where that has them, and is privileged where the navigator is."""
 
     def __init__(self, navigator: Navigator, escape_deg: float = ESCAPE_DEG, escape_m: float = ESCAPE_M):
@@ -83,10 +83,6 @@ class BumperReflex(Wrapper):
         self._bumper = None
         self.escapes = 0
         super().reset(goal_image)
-
-    def next_goal(self, goal_image: np.ndarray) -> None:
-        """The next goal of the same run (route mode): a pending escape still happens."""
-        super().next_goal(goal_image)
 
     def act(self, image: np.ndarray) -> Answer:
         answer = super().act(image)

@@ -62,7 +62,7 @@ def split_name(spec: str) -> tuple[str, str]:
 
 
 def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0.25, precision: Precision = "float32",
-                    fov_deg: float = 90.0) -> tuple[str, Navigator]:
+                    fov_deg: float = 90.0, median_path_m: float | None = None) -> tuple[str, Navigator]:
     """A navigator from its spec, and its name.
 
     Specs: ``oracle``, ``still``, ``ahead[:stop_m=D]`` (blind, straight ahead; STOP after D m of
@@ -87,17 +87,12 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     name, raw = split_name(spec)
     kind, _, arg = raw.partition(":")
     kind = kind.strip().lower()
-    options = {"device": device, "robot_radius_m": robot_radius_m, "precision": precision, "fov_deg": fov_deg}
+    options = {"device": device, "robot_radius_m": robot_radius_m, "precision": precision, "fov_deg": fov_deg,
+               "median_path_m": median_path_m}
     if kind in _WRAPPERS:
         return _WRAPPERS[kind](spec, name, arg, options)
     if kind == "ahead" and arg.strip().startswith("stop_m="):
-        found, rest = _leading_options(spec, "ahead", arg + ":x", {"stop_m": float})
-        if rest != "x":
-            raise _spec_error(spec, "`ahead` takes only stop_m=D")
-        try:
-            return name or "ahead", AheadNavigator(**found)
-        except ValueError as exc:
-            raise _spec_error(spec, str(exc)) from None
+        return name or "ahead", _ahead_navigator(spec, arg.strip().split("=", 1)[1].strip(), median_path_m)
     if kind in ("oracle", "still", "ahead"):
         if arg:
             raise _spec_error(spec, f"`{kind}` takes no run folder")
@@ -148,6 +143,24 @@ def _rule(spec: str, run_dir: Path, signal: str, consecutive: str | None) -> Arr
     if rule is None:
         raise _spec_error(spec, f"consecutive sets the arrival rule, and {run_dir} has none (`lwmnav calibrate arrival --run {run_dir}`)")
     return dataclasses.replace(rule, consecutive=int(consecutive))
+
+
+def _ahead_navigator(spec: str, value: str, median_path_m: float | None) -> AheadNavigator:
+    """``ahead:stop_m=D``, or ``stop_m=median``: the median shortest path of the benchmark's
+    episodes (``median_path_m``, which ``eval nav`` passes)."""
+    if value == "median":
+        if median_path_m is None:
+            raise _spec_error(spec, "stop_m=median needs the benchmark's episodes (eval nav gives it); name a distance instead")
+        stop_m = median_path_m
+    else:
+        try:
+            stop_m = float(value)
+        except ValueError:
+            raise _spec_error(spec, f"stop_m must be a number or median, got {value!r}") from None
+    try:
+        return AheadNavigator(stop_m)
+    except ValueError as exc:
+        raise _spec_error(spec, str(exc)) from None
 
 
 def _trailing_option(arg: str, key: str) -> tuple[str, str | None]:

@@ -38,15 +38,12 @@ import numpy as np
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.eval.benchmark import EvalNavConfig, camera_image, eval_nav, nav_episodes, run_episode
 from lwmnav.eval.nav_metrics import (
+    breakdowns,
     draw_episode,
-    failure_taxonomy,
-    length_bins,
     length_table,
     markdown_table,
     nav_metrics,
-    sight_metrics,
     sight_table,
-    sr_by_length,
 )
 from lwmnav.arrival import read_rule
 from lwmnav.navigate.learned import PlannerNavigator
@@ -298,9 +295,7 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
         "shortcut_effect": shortcut_effect,
         "maps": maps_info,
         "episode_maps": drawn,
-        "sr_by_length": {s.name: sr_by_length(records[s.name], length_bins(cfg)) for s in specs},
-        "by_sight": {s.name: sight_metrics(records[s.name]) for s in specs},
-        "failures": {s.name: failure_taxonomy(records[s.name]) for s in specs},
+        **breakdowns({s.name: records[s.name] for s in specs}, cfg),
         "episodes": [{"episode": k, "world_seed": ep.world_seed, "index": ep.index, "start": ep.start.tolist(), "goal": ep.goal.tolist(),
                       "shortest_path_m": ep.shortest_path_m} for k, (_, ep) in enumerate(episodes)],
         "records": [r.to_json() for s in specs for r in records[s.name]],

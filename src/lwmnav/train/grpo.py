@@ -129,8 +129,7 @@ class GRPOLoss:
         goal is within reach (exp(−C̄) ≤ its threshold, C̄ standing still's compatibility), the
         best selection score of its candidate set plus ``stop_reward``: arriving beats every
         motion. Elsewhere C̄ minus ``stop_reward``: stopping short costs."""
-        horizon = self.reward_model.cfg.horizon
-        still = self.reward_model.score(obs, goal, torch.zeros(1, horizon, 3, device=obs.device))[:, 0].mean(dim=-1)
+        still = self.reward_model.still_compatibility(obs, goal)
         arrived = torch.exp(-still) <= self.stop_rule.threshold
         best = self.reward_model.selection_scores(obs, goal, self.candidates.to(obs.device)).flatten(1).max(dim=1).values
         return torch.where(arrived, best + self.cfg.stop_reward, still - self.cfg.stop_reward)

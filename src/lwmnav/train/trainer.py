@@ -19,7 +19,6 @@ read together; ``train`` itself is about 200 lines, setup first and the loop aft
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
@@ -41,6 +40,7 @@ from lwmnav.data.loader import UnreadableFrameError, loader_start_method
 from lwmnav.errors import LwmnavError
 from lwmnav.io import apply_umask_mode, atomic_path
 from lwmnav.models.registry import CheckpointError, save_weights
+from lwmnav.train.run_folder import RunFolderError, run_lock
 from lwmnav.progress import progress_bar
 from lwmnav.runs import CHECKPOINT_DIR, MODEL_FILE, OPTIMIZER_FILE, PREVIOUS_CHECKPOINT_DIR, STATE_FILE, TRAINER_FILES, RunDir
 # Settings a resumed run may change: they decide when to stop, log, save and evaluate, and how
@@ -51,80 +51,6 @@ RESUMABLE_CHANGES = (
 )
 # The trainer's clock; tests replace it to reach a wall-time limit without waiting.
 clock = time.perf_counter
-
-
-class RunFolderError(LwmnavError):
-    """A run folder holds a run this command would replace, or one resume cannot continue as asked."""
-
-
-class RunLockedError(RunFolderError):
-    """Another live process is training into the same run folder."""
-
-
-class CheckpointWriteError(LwmnavError):
-    """A checkpoint could not be written (a full disk, most often); the last good one is kept."""
-
-
-LOCK_FILE = ".lock"
-
-
-@contextlib.contextmanager
-def run_lock(out: Path, enabled: bool = True):
-    """Hold ``out/.lock`` while training: a second process training into the same folder is
-    refused at start, naming the holder. The file records the holder's pid and host; a lock
-    whose process is gone (killed, crashed) is taken over, so a dead run never leaves the
-    folder stuck."""
-    if not enabled:
-        yield
-        return
-    import socket
-
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / LOCK_FILE
-    me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
-    for _ in range(2):
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            holder = _lock_holder(path)
-            if holder is not None and _alive(holder):
-                raise RunLockedError(f"{out}: another process is training into this folder (pid {holder.get('pid')} on "
-                                     f"{holder.get('host')}, since {holder.get('started')}; lock file {path}); wait for it "
-                                     "or give this run another --train.out") from None
-            path.unlink(missing_ok=True)  # its holder is gone: take it over
-            continue
-        with os.fdopen(fd, "w") as fh:
-            json.dump(me, fh)
-        break
-    else:
-        raise RunLockedError(f"{out}: could not take the lock file {path}")
-    try:
-        yield
-    finally:
-        if (_lock_holder(path) or {}).get("pid") == me["pid"]:
-            path.unlink(missing_ok=True)
-
-
-def _lock_holder(path: Path) -> dict | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def _alive(holder: dict) -> bool:
-    """Whether the lock's process still runs (a lock from another host is taken as alive)."""
-    import socket
-
-    if holder.get("host") != socket.gethostname():
-        return True
-    try:
-        os.kill(int(holder["pid"]), 0)
-    except (ProcessLookupError, KeyError, TypeError, ValueError):
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def warn(message: str) -> None:
@@ -243,6 +169,10 @@ def _clear_run(out: Path) -> None:
 
 # ---------------------------------------------------------------------------------------
 # Checkpoints: the newest in checkpoint/, the one before in checkpoint.prev/
+
+
+class CheckpointWriteError(LwmnavError):
+    """A checkpoint could not be written (a full disk, most often); the last good one is kept."""
 
 
 def write_checkpoint(out: Path, write: Callable[[Path], None], discard_newest: bool = False) -> None:

@@ -159,15 +159,20 @@ class BCPolicy(nn.Module):
     @torch.no_grad()
     def predict(self, obs: torch.Tensor, goal: torch.Tensor) -> PolicyOutput:
         """obs, goal [B, 3, s, s] → waypoints [B, H, 3] (metres, robot frame), lengths [B] = H."""
-        check_images(obs, goal, self.image_size)
-        actions, _ = self.forward(obs, goal)
-        return PolicyOutput(decode_actions(actions, self.cfg.action_scale), full_lengths(obs.shape[0], self.cfg.horizon, obs.device))
+        return self.predict_with_distance(obs, goal)[0]
 
     @torch.no_grad()
     def predict_distance(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         """Predicted temporal distance from obs to goal, in keyframes: [B]."""
+        return self.predict_with_distance(obs, goal)[1]
+
+    @torch.no_grad()
+    def predict_with_distance(self, obs: torch.Tensor, goal: torch.Tensor) -> tuple[PolicyOutput, torch.Tensor]:
+        """:meth:`predict` and :meth:`predict_distance` from one pass (a navigator wants both every step)."""
         check_images(obs, goal, self.image_size)
-        return self.forward(obs, goal)[1]
+        actions, distance = self.forward(obs, goal)
+        out = PolicyOutput(decode_actions(actions, self.cfg.action_scale), full_lengths(obs.shape[0], self.cfg.horizon, obs.device))
+        return out, distance
 
 
 def full_lengths(batch: int, horizon: int, device) -> torch.Tensor:

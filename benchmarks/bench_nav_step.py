@@ -33,6 +33,8 @@ from lwmnav.navigate.learned import PlannerNavigator
 from lwmnav.models.world_model import WorldModel
 from lwmnav.sim import Renderer
 from lwmnav.train.wm import WMTrainRun
+from lwmnav.eval.benchmark import CameraConfig, SuccessConfig
+from lwmnav.sim.episodes import EpisodeConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_MS = 250.0
@@ -83,10 +85,9 @@ def main() -> None:
     torch.manual_seed(0)
     with tempfile.TemporaryDirectory() as scratch:
         # A long episode in a held-out world (no success radius to stop it early).
-        cfg = NavConfig(episodes=1, worlds=1, image_size=64, max_steps=args.steps, min_m=8.0, max_m=15.0,
-                        success_radius_m=1e-3, maps=0, progress=False, out=scratch)
+        cfg = NavConfig(worlds=1, maps=0, progress=False, out=scratch, episodes=EpisodeConfig(count=1, min_m=8.0, max_m=15.0), camera=CameraConfig(image_size=64), success=SuccessConfig(max_steps=args.steps, reach_radius_m=1e-3))
         world, episode = nav_episodes(cfg)[0]
-        renderer = Renderer(world, cfg.image_size, cfg.camera)
+        renderer = Renderer(world, cfg.camera.image_size, cfg.camera.camera)
         rows = []
         for name in args.presets:
             run = preset(name)
@@ -98,7 +99,7 @@ def main() -> None:
             with redirect_stdout(io.StringIO()):
                 record = run_episode(nav, world, episode, cfg, renderer, name)
             act = np.asarray(record.act_ms)
-            render = np.asarray(render_ms(renderer, record.path[:-1], cfg.jpeg_quality))
+            render = np.asarray(render_ms(renderer, record.path[:-1], cfg.camera.jpeg_quality))
             total = act + render
             params = sum(q.numel() for q in model.parameters()) / 1e6
             rows.append((name, run, params, len(act), render, act, total))

@@ -56,7 +56,7 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     learned = {"LWM policy + GRPO", "LWM planner", "BC"}
     assert set(nav["metrics"]) == {"oracle", *(f"{name} + reflex" for name in learned), "LWM planner + search + reflex",
                                    "blind + reflex", *(f"{name} (no vision)" for name in learned)}
-    assert nav["config"]["floor"] == "blind + reflex" and nav["config"]["success_rule"] == "stop"
+    assert nav["config"]["floor"] == "blind + reflex" and nav["config"]["success"]["rule"] == "stop"
     assert "`blind + reflex` is the vision-free floor" in report
     # the benchmark comes first, under its rules, with the floor beside every row
     assert report.index("## Closed-loop navigation") < report.index("## Dataset")

@@ -22,7 +22,8 @@ from lwmnav.deploy.export import (ExportOnnxConfig, PlannerGraph, export_onnx, m
                                   with_metadata)
 from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, fit_image, open_session
 from lwmnav.navigate.onnx import OnnxNavigator
-from lwmnav.eval.benchmark import EvalNavConfig, eval_nav
+from lwmnav.eval.benchmark import CameraConfig, EvalNavConfig, SuccessConfig, eval_nav
+from lwmnav.sim.episodes import EpisodeConfig
 from lwmnav.navigate.specs import build_navigator
 from lwmnav.navigate.learned import prepare_image
 from lwmnav.models.baselines.bc import BCConfig, ContextEncoderConfig
@@ -305,8 +306,7 @@ def test_eval_nav_runs_onnx_navigators_as_the_pytorch_planner(runs, planner_file
     _, wm, _ = runs
     name, nav = build_navigator(f"fast=onnx:{planner_file}:threads=1")
     assert name == "fast" and isinstance(nav, OnnxNavigator) and nav.session.get_session_options().intra_op_num_threads == 1
-    cfg = EvalNavConfig(navigators=[f"planner:{wm}", f"onnx:{planner_file}"], episodes=2, worlds=1, image_size=32, min_m=2.0,
-                        max_m=4.0, max_steps=4, maps=0, out=str(tmp_path / "nav"), progress=False)
+    cfg = EvalNavConfig(navigators=[f"planner:{wm}", f"onnx:{planner_file}"], worlds=1, maps=0, out=str(tmp_path / "nav"), progress=False, episodes=EpisodeConfig(count=2, min_m=2.0, max_m=4.0), camera=CameraConfig(image_size=32), success=SuccessConfig(max_steps=4))
     result = eval_nav(cfg)
     by_name = {}
     for r in result["records"]:

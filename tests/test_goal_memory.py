@@ -18,6 +18,7 @@ from lwmnav.navigate.learned import PlannerNavigator
 from lwmnav.navigate.specs import build_navigator
 from lwmnav.models.world_model import Plan
 from lwmnav.sim.episodes import Episode
+from lwmnav.eval.benchmark import CameraConfig, ControllerConfig, SuccessConfig
 
 from test_sim import box_room_world
 
@@ -155,7 +156,7 @@ def test_the_episode_runner_passes_the_odometry_before_every_answer_through_the_
     world = box_room_world()
     episode = Episode(world_seed=world.seed, index=0, start=np.array([0.0, 0.0, 0.5]), goal=np.array([4.5, 3.0, 0.0]),
                       shortest_path_m=5.0, shortest_path=np.array([[0.0, 0.0], [4.5, 3.0]]), goal_image=np.zeros((16, 16, 3), np.uint8))
-    cfg = NavConfig(max_steps=4, image_size=16, jpeg_quality=0, progress=False, odometry_noise=0.0)
+    cfg = NavConfig(progress=False, success=SuccessConfig(max_steps=4), camera=CameraConfig(image_size=16, jpeg_quality=0), controller=ControllerConfig(odometry_noise=0.0))
     inner = Recorder()
     record = run_episode(BumperReflex(inner), world, episode, cfg)
     assert len(inner.odometry) == record.steps == 4
@@ -166,13 +167,13 @@ def test_the_episode_runner_passes_the_odometry_before_every_answer_through_the_
         d = np.array(pose[:2]) - start[:2]
         np.testing.assert_allclose(odo[:2], [c * d[0] + s * d[1], -s * d[0] + c * d[1]], atol=1e-3)  # the path is rounded
     noisy = Recorder()
-    run_episode(noisy, world, episode, NavConfig(max_steps=4, image_size=16, jpeg_quality=0, progress=False))
+    run_episode(noisy, world, episode, NavConfig(progress=False, success=SuccessConfig(max_steps=4), camera=CameraConfig(image_size=16, jpeg_quality=0)))
     again = Recorder()
-    run_episode(again, world, episode, NavConfig(max_steps=4, image_size=16, jpeg_quality=0, progress=False))
+    run_episode(again, world, episode, NavConfig(progress=False, success=SuccessConfig(max_steps=4), camera=CameraConfig(image_size=16, jpeg_quality=0)))
     assert not np.allclose(noisy.odometry[-1], inner.odometry[-1])  # the default has noise …
     np.testing.assert_array_equal(noisy.odometry[-1], again.odometry[-1])  # … drawn from the episode's seed
     with pytest.raises(ConfigError, match="odometry_noise"):
-        NavConfig(odometry_noise=-0.1)
+        NavConfig(controller=ControllerConfig(odometry_noise=-0.1))
 
 
 def test_memory_specs_wrap_a_planner_only():

@@ -11,7 +11,7 @@ import pytest
 import torch
 import torchvision
 
-from lwmnav.config import add_config_arguments, config_from_args
+from lwmnav.config import add_config_arguments, config_from_args, from_dict
 from lwmnav.errors import LwmnavError
 from lwmnav.eval.benchmark import EvalNavConfig, eval_nav, read_nav_json, run_eval_nav
 from lwmnav.rescore import rescore_nav
@@ -95,7 +95,7 @@ class RecordingStill(StillNavigator):
 def nav_config(tmp_path, **overrides) -> EvalNavConfig:
     base = dict(navigators=["oracle", "still"], episodes=2, worlds=1, world=WorldConfig(min_rooms=3, max_rooms=4), image_size=32,
                 min_m=2.0, max_m=5.0, max_steps=40, maps=0, out=str(tmp_path / "nav"), progress=False)
-    return EvalNavConfig(**{**base, **overrides})
+    return from_dict(EvalNavConfig, {**base, **overrides})  # the flat names of before the sections still load
 
 
 def test_eval_nav_reports_lpips_only_with_a_backbone(tmp_path, alexnet_file):

@@ -4,6 +4,8 @@ import pytest
 
 from lwmnav.eval.benchmark import EpisodeRecord
 from lwmnav.eval.nav_metrics import failure_kind, failure_table, failure_taxonomy, sight_metrics, sight_table
+from lwmnav.sim.episodes import EpisodeConfig
+from lwmnav.eval.benchmark import SuccessConfig
 
 
 def record(success=False, path=((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)), goal=(5.0, 0.0, 0.0), steps=10, collision_steps=0,
@@ -70,7 +72,7 @@ def test_benchmark_records_carry_the_sight_class(tmp_path):
     from lwmnav.eval.benchmark import NavConfig, nav_episodes, run_episode
     from lwmnav.navigate.privileged import OracleNavigator
 
-    cfg = NavConfig(episodes=4, worlds=2, held_out=True, out=str(tmp_path), max_steps=30)
+    cfg = NavConfig(worlds=2, held_out=True, out=str(tmp_path), episodes=EpisodeConfig(count=4), success=SuccessConfig(max_steps=30))
     kinds = []
     for world, episode in nav_episodes(cfg):
         rec = run_episode(OracleNavigator(), world, episode, cfg)

@@ -14,7 +14,7 @@ import torch
 from PIL import Image
 
 from lwmnav.actions import CandidateSet, to_robot_frame
-from lwmnav.config import ConfigError, add_config_arguments, config_from_args, save_config
+from lwmnav.config import ConfigError, add_config_arguments, config_from_args, save_config, from_dict
 from lwmnav.data.trajectory import DataError
 from lwmnav.eval.benchmark import EvalNavConfig, NavConfig, eval_nav, nav_episodes, run_episode, run_eval_nav
 from lwmnav.navigate.api import Navigator
@@ -28,6 +28,8 @@ from lwmnav.runs import RunDir
 from lwmnav.sim import Area, Episode, Landmark, Rect, World, WorldConfig, held_out_world_seed
 from lwmnav.train.trainer import MODEL_FILE, save_weights
 from lwmnav.train.vocabulary import CANDIDATES_FILE
+from lwmnav.eval.benchmark import CameraConfig, ControllerConfig, SuccessConfig
+from lwmnav.sim.episodes import EpisodeConfig
 
 SMALL_WORLD = WorldConfig(min_rooms=3, max_rooms=4)
 
@@ -36,7 +38,7 @@ def small_cfg(tmp_path, **overrides) -> NavConfig:
     base = dict(episodes=6, worlds=2, world=SMALL_WORLD, image_size=32, min_m=2.0, max_m=6.0, length_edges_m=[3.0, 4.0],
                 max_steps=60, maps=2, out=str(tmp_path / "nav"), progress=False)
     base.update(overrides)
-    return NavConfig(**base)
+    return from_dict(NavConfig, base)  # the flat names of before the sections still load
 
 
 class ConstantNavigator(Navigator):
@@ -124,28 +126,28 @@ def test_benchmark_oracle_succeeds_still_fails_and_outputs_are_written(tmp_path)
 
     # The benchmark is solvable: the oracle reaches every goal, efficiently and without contact,
     # and says STOP there (the default rule: STOP within 1 m).
-    assert cfg.success_rule == "stop" and not cfg.slide_on_contact
+    assert cfg.success.rule == "stop" and not cfg.controller.slide_on_contact
     assert m["oracle"]["episodes"] == 6 and m["oracle"]["sr"] == 1.0 and m["oracle"]["spl"] > 0.5
     assert m["oracle"]["stop_rate"] == 1.0 and m["oracle"]["stop_precision"] == 1.0 and m["oracle"]["reach_rate"] == 1.0
     assert m["oracle"]["early_stop_rate"] == 0.0 and m["oracle"]["arrived_no_stop_rate"] == 0.0
     # navigators without an arrival decision never stop: no STOP precision, no success
     assert all(m[n]["stop_rate"] == 0.0 and m[n]["stop_precision"] is None and m[n]["sr"] == 0.0 for n in ("still", "forward", "policy"))
     for r in records["oracle"]:
-        assert r["success"] and r["stopped"] and r["final_distance_m"] <= cfg.success_radius_m
+        assert r["success"] and r["stopped"] and r["final_distance_m"] <= cfg.success.reach_radius_m
         assert 0.5 < r["spl"] <= 1.0
         assert r["spl"] == pytest.approx(r["shortest_path_m"] / max(r["shortest_path_m"], r["path_length_m"]))
-        assert r["collisions"] == 0 and r["steps"] < cfg.max_steps
+        assert r["collisions"] == 0 and r["steps"] < cfg.success.max_steps
     # Standing still never succeeds: SPL 0, and the robot ends where it started.
     assert m["still"]["sr"] == 0.0 and m["still"]["spl"] == 0.0
     for r in records["still"]:
-        assert not r["success"] and r["spl"] == 0.0 and r["steps"] == cfg.max_steps
+        assert not r["success"] and r["spl"] == 0.0 and r["steps"] == cfg.success.max_steps
         assert r["path_length_m"] == 0.0 and r["collisions"] == 0
         assert r["final_distance_m"] == pytest.approx(r["start_distance_m"], abs=1e-9)
-        assert r["start_distance_m"] > cfg.success_radius_m
+        assert r["start_distance_m"] > cfg.success.reach_radius_m
     assert m["still"]["final_distance_m"] == pytest.approx(m["still"]["start_distance_m"])
     assert m["still"]["closest_distance_m"] == pytest.approx(m["still"]["start_distance_m"])
     assert m["still"]["contact_step_fraction"] == 0.0 and m["oracle"]["contact_step_fraction"] == 0.0
-    assert m["oracle"]["closest_distance_m"] <= cfg.success_radius_m
+    assert m["oracle"]["closest_distance_m"] <= cfg.success.reach_radius_m
     # the oracle's answers keep clear of obstacles; driving straight ahead runs into them
     assert m["oracle"]["blocked_plan_fraction"] < 0.05 and m["still"]["blocked_plan_fraction"] == 0.0
     assert all(r["plans_checked"] == r["steps"] for r in records["still"])
@@ -167,7 +169,7 @@ def test_benchmark_oracle_succeeds_still_fails_and_outputs_are_written(tmp_path)
     out = tmp_path / "nav"
     saved = json.loads((out / "nav.json").read_text())
     assert saved["metrics"] == json.loads(json.dumps(m))
-    assert saved["config"]["episodes"] == 6 and len(saved["records"]) == 4 * 6 and len(saved["episodes"]) == 6
+    assert saved["config"]["episodes"]["count"] == 6 and len(saved["records"]) == 4 * 6 and len(saved["episodes"]) == 6
     assert all(len(r["path"]) == r["steps"] + 1 - r["stopped"] for r in saved["records"])  # the STOP answer drives nothing
     md = (out / "nav.md").read_text()
     assert "| navigator | SR (%) | SPL |" in md and "| oracle | 100.0 |" in md and "| still | 0.0 | 0.000 |" in md
@@ -373,13 +375,13 @@ def test_only_the_first_waypoints_are_executed_in_the_robot_frame(tmp_path):
     record = run_episode(nav, world, episode, cfg)
     x, y, yaw = record.path[-1]
     # Facing +y: "forward 0.8 m" is +y in the world; it stops within the tolerance of waypoint 2.
-    assert x == pytest.approx(-2.0, abs=1e-6) and 0.8 - cfg.waypoint_tolerance_m - 0.01 <= y + 2.0 <= 0.8
+    assert x == pytest.approx(-2.0, abs=1e-6) and 0.8 - cfg.controller.waypoint_tolerance_m - 0.01 <= y + 2.0 <= 0.8
     assert record.collisions == 0 and record.steps == 1
     # A waypoint to the left and behind: the robot turns (counter-clockwise) and gets there.
     cfg = small_cfg(tmp_path, max_steps=1, execute_waypoints=1, max_step_time_s=5.0)
     record = run_episode(ConstantNavigator([[-0.5, 1.0, 0.0]]), world, box_room_episode((0.0, -3.0, 0.0), (-4.0, 4.0, 0.0)), cfg)
     x, y, yaw = record.path[1]
-    assert math.hypot(x + 0.5, y + 2.0) <= cfg.waypoint_tolerance_m + 1e-9 and 1.0 < yaw < math.pi
+    assert math.hypot(x + 0.5, y + 2.0) <= cfg.controller.waypoint_tolerance_m + 1e-9 and 1.0 < yaw < math.pi
 
 
 # ---------------------------------------------------------------------------------------
@@ -467,7 +469,7 @@ def test_navigator_contract_errors():
         PolicyNavigator(FakePolicy()).act(image).waypoints
     assert OracleNavigator.privileged and not StillNavigator.privileged and not PlannerNavigator.privileged
     world = box_room()
-    cfg = NavConfig(max_steps=2, image_size=32, out="-", progress=False)
+    cfg = NavConfig(out="-", progress=False, success=SuccessConfig(max_steps=2), camera=CameraConfig(image_size=32))
     with pytest.raises(ValueError, match=r"expected finite \[K, 3\]"):
         run_episode(ConstantNavigator([[1.0, 0.0]]), world, box_room_episode((0, 0, 0), (-3, -3, 0)), cfg)
     with pytest.raises(ValueError, match="expected finite"):
@@ -504,19 +506,47 @@ def test_navigator_specs_and_their_errors(tmp_path):
 
 def test_configs_validate_and_parse_from_flags():
     with pytest.raises(ConfigError, match=r"`max_steps` must be ≥ 1\. Got 0"):
-        NavConfig(max_steps=0)
+        NavConfig(success=SuccessConfig(max_steps=0))
     with pytest.raises(ConfigError, match="`goal_heading` must be one of"):
-        NavConfig(goal_heading="sideways")
+        NavConfig(episodes=EpisodeConfig(goal_heading="sideways"))
     with pytest.raises(ConfigError, match="`jpeg_quality`"):
-        NavConfig(jpeg_quality=101)
+        NavConfig(camera=CameraConfig(jpeg_quality=101))
     with pytest.raises(ConfigError, match="`max_step_time_s` must be ≥ `dt_s`"):
-        NavConfig(dt_s=0.2, max_step_time_s=0.1)
+        NavConfig(controller=ControllerConfig(dt_s=0.2, max_step_time_s=0.1))
     with pytest.raises(ConfigError, match="`navigators` must list"):
         EvalNavConfig(navigators=[])
     parser = argparse.ArgumentParser()
     add_config_arguments(parser, EvalNavConfig)
-    args = parser.parse_args(["--navigators", "oracle,lwm=planner:runs/demo/wm", "--episodes", "3",
-                              "--success-radius-m", "0.4", "--world.min-rooms", "3"])
+    args = parser.parse_args(["--navigators", "oracle,lwm=planner:runs/demo/wm", "--episodes.count", "3",
+                              "--success.reach-radius-m", "0.4", "--world.min-rooms", "3", "--controller.slide-on-contact"])
     cfg = config_from_args(EvalNavConfig, args)
     assert cfg.navigators == ["oracle", "lwm=planner:runs/demo/wm"]
-    assert cfg.episodes == 3 and cfg.success_radius_m == 0.4 and cfg.world.min_rooms == 3 and cfg.held_out
+    assert cfg.episodes.count == 3 and cfg.success.reach_radius_m == 0.4 and cfg.world.min_rooms == 3 and cfg.held_out
+    assert cfg.controller.slide_on_contact
+
+
+def test_flat_nav_flags_and_configs_of_before_the_sections_still_load(tmp_path, capsys):
+    """Each old flat field of `eval nav` lands at its section's field; an explicit new flag wins."""
+    from lwmnav.eval.benchmark import RENAMED_NAV_FIELDS
+
+    parser = argparse.ArgumentParser()
+    add_config_arguments(parser, EvalNavConfig)
+    assert "--max-steps" not in parser.format_help() and "--success.max-steps" in parser.format_help()
+    old = config_from_args(EvalNavConfig, parser.parse_args(
+        ["--episodes", "3", "--max-steps", "7", "--success-radius-m", "0.4", "--camera-height-m", "0.3", "--slide-on-contact",
+         "--subgoal-spacing-m", "2", "--success-rule", "reach", "--seed", "5"]))
+    assert "--max-steps is now --success.max-steps" in capsys.readouterr().err
+    assert (old.episodes.count, old.episodes.seed, old.success.max_steps, old.success.reach_radius_m, old.success.rule) == (3, 5, 7, 0.4, "reach")
+    assert old.camera.height_m == 0.3 and old.controller.slide_on_contact and old.route.subgoal_spacing_m == 2.0
+    both = config_from_args(EvalNavConfig, parser.parse_args(["--max-steps", "7", "--success.max-steps", "9"]))
+    assert both.success.max_steps == 9
+    # a nav.json or preset written before the sections: every old name maps to a field that exists
+    flat = {name: getattr(from_dict(NavConfig, {}), RENAMED_NAV_FIELDS[name].split(".")[0]) for name in RENAMED_NAV_FIELDS}
+    saved = {name: getattr(section, RENAMED_NAV_FIELDS[name].split(".")[1]) for name, section in flat.items()}
+    assert from_dict(NavConfig, saved) == NavConfig()
+    preset = tmp_path / "old.yaml"
+    preset.write_text("episodes: 4\nmax_steps: 11\nmin_m: 2.0\nworlds: 2\n")
+    cfg = config_from_args(EvalNavConfig, parser.parse_args(["--config", str(preset), "--episodes.count", "6"]))
+    assert (cfg.episodes.count, cfg.success.max_steps, cfg.episodes.min_m, cfg.worlds) == (6, 11, 2.0, 2)
+    with pytest.raises(ConfigError, match="unknown config field"):
+        from_dict(NavConfig, {"max_stepz": 3})

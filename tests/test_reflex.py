@@ -15,6 +15,7 @@ from lwmnav.navigate.specs import build_navigator
 from lwmnav.navigate.reflex import BumperReflex, escape_heading, intended_heading
 from lwmnav.sim.episodes import Episode
 from lwmnav.sim.robot import Robot
+from lwmnav.eval.benchmark import CameraConfig, SuccessConfig
 
 from test_sim import box_room_world
 
@@ -96,7 +97,7 @@ def test_the_episode_runner_feeds_the_bumper_and_the_reflex_gets_a_pinned_robot_
     # Goal behind the box at (3, 0): driving straight at it pins the robot against the box.
     episode = Episode(world_seed=world.seed, index=0, start=np.array([0.0, 0.0, 0.0]), goal=np.array([4.5, 0.0, 0.0]),
                       shortest_path_m=5.0, shortest_path=np.array([[0.0, 0.0], [4.5, 0.0]]), goal_image=np.zeros((16, 16, 3), np.uint8))
-    cfg = NavConfig(max_steps=8, image_size=16, jpeg_quality=0, progress=False)
+    cfg = NavConfig(progress=False, success=SuccessConfig(max_steps=8), camera=CameraConfig(image_size=16, jpeg_quality=0))
     straight = Scripted([[0.5, 0.0, 0.0], [1.0, 0.0, 0.0]])
     pinned = run_episode(straight, world, episode, cfg)
     assert pinned.ended_in_contact and pinned.collision_steps >= 6
@@ -131,7 +132,7 @@ def test_the_blind_floor_drives_ahead_and_the_reflex_turns_it_off_walls():
     world = box_room_world()
     episode = Episode(world_seed=world.seed, index=0, start=np.array([0.0, 0.0, 0.0]), goal=np.array([-4.0, 4.0, 0.0]),
                       shortest_path_m=5.7, shortest_path=np.array([[0.0, 0.0], [-4.0, 4.0]]), goal_image=np.zeros((16, 16, 3), np.uint8))
-    cfg = NavConfig(max_steps=10, image_size=16, jpeg_quality=0, progress=False)
+    cfg = NavConfig(progress=False, success=SuccessConfig(max_steps=10), camera=CameraConfig(image_size=16, jpeg_quality=0))
     blind = run_episode(ahead, world, episode, cfg)
     assert blind.ended_in_contact  # straight into the box and pinned there
     _, bumping = build_navigator("reflex:ahead")

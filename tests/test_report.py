@@ -15,6 +15,8 @@ from lwmnav.eval.benchmark import NavConfig, run_eval_nav
 from lwmnav.navigate.privileged import OracleNavigator
 from lwmnav.figures import compatibility_grid, straight_sequences
 from lwmnav.sim import WorldConfig
+from lwmnav.eval.benchmark import CameraConfig, SuccessConfig
+from lwmnav.sim.episodes import EpisodeConfig
 from tiny import WM_FLAGS
 
 TINY = WM_FLAGS + ["--train.max-steps", "12",
@@ -33,8 +35,7 @@ def run_dir(tmp_path_factory):
     run = root / "run"
     assert main(["train", "wm", "--data.dataset", str(data), *TINY, "--train.out", str(run / "wm")]) == 0
     assert main(["eval", "wm", "--checkpoint", str(run / "wm"), "--dataset", str(data)]) == 0
-    nav = NavConfig(episodes=1, worlds=1, world=WorldConfig(min_rooms=3, max_rooms=4), image_size=32, min_m=2.0, max_m=4.0,
-                    max_steps=30, maps=1, out=str(run / "nav"), progress=False)
+    nav = NavConfig(worlds=1, world=WorldConfig(min_rooms=3, max_rooms=4), maps=1, out=str(run / "nav"), progress=False, episodes=EpisodeConfig(count=1, min_m=2.0, max_m=4.0), camera=CameraConfig(image_size=32), success=SuccessConfig(max_steps=30))
     with redirect_stdout(io.StringIO()):
         run_eval_nav(nav, {"oracle": OracleNavigator()})
     return run

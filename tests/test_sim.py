@@ -440,7 +440,7 @@ def test_presets_load():
 
 def test_departure_heading_faces_the_route_and_keeps_the_cells():
     world = generate_world(4, SMALL_WORLD)
-    random_heading = sample_episodes(world, EpisodeConfig(count=8, min_m=2.0, max_m=6.0, seed=1))
+    random_heading = sample_episodes(world, EpisodeConfig(count=8, min_m=2.0, max_m=6.0, seed=1, start_heading="random"))
     departure = sample_episodes(world, EpisodeConfig(count=8, min_m=2.0, max_m=6.0, seed=1, start_heading="departure"))
     for a, b in zip(random_heading, departure):
         np.testing.assert_array_equal(a.start[:2], b.start[:2])

@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from lwmnav.arrival import ArrivalDecision, ArrivalError, ArrivalRule, calibrate, read_rule, write_rule
+from lwmnav.config import from_dict
 from lwmnav.eval.benchmark import NavConfig, is_straight, run_episode
 from lwmnav.eval.nav_metrics import failure_kind, length_bins, length_table, nav_metrics, shape_metrics
 from lwmnav.models.baselines import BCConfig, BCPolicy
@@ -20,6 +21,8 @@ from lwmnav.navigate.privileged import AheadNavigator
 from lwmnav.navigate.search import TURN_REACH_M, GoalSearch
 from lwmnav.sim.episodes import Episode
 from lwmnav.train.grpo import GRPOConfig, GRPOLoss
+from lwmnav.eval.benchmark import CameraConfig, SuccessConfig
+from lwmnav.sim.episodes import EpisodeConfig
 
 from test_baselines import CONTEXT
 from test_navigate import arc_candidates, tiny_world_model
@@ -58,7 +61,7 @@ class StopWithin(Navigator):
 
 
 def cfg(**kw) -> NavConfig:
-    return NavConfig(**{"max_steps": 30, "image_size": 16, "jpeg_quality": 0, "progress": False, **kw})
+    return from_dict(NavConfig, {"max_steps": 30, "image_size": 16, "jpeg_quality": 0, "progress": False, **kw})  # flat names still load
 
 
 def test_stop_within_one_metre_succeeds_an_early_stop_fails_and_driving_through_times_out():
@@ -120,10 +123,10 @@ def test_strata_and_nrns_straight_or_curved_episodes():
     detour.shortest_path_m = 3.0 * 1.3  # the shortest path bends round an obstacle
     assert not is_straight(world, detour)
     default = NavConfig()
-    assert (default.min_m, default.max_m, default.success_rule, default.slide_on_contact) == (1.5, 10.0, "stop", False)
+    assert (default.episodes.min_m, default.episodes.max_m, default.success.rule, default.controller.slide_on_contact) == (1.5, 10.0, "stop", False)
     assert length_bins(default) == [(1.5, 3.0), (3.0, 5.0), (5.0, 10.0)]
     # the default budget lets a robot at the nominal 0.4 m per step drive 3x the hardest stratum
-    assert default.max_steps * 0.4 >= 3 * default.max_m
+    assert default.success.max_steps * 0.4 >= 3 * default.episodes.max_m
     table = length_table({"a": [{"min_m": lo, "max_m": hi, "episodes": 2, "sr": sr} for (lo, hi), sr in
                                 zip(length_bins(default), (1.0, 0.5, 0.0))],
                           "floor": [{"min_m": lo, "max_m": hi, "episodes": 2, "sr": 0.5} for lo, hi in length_bins(default)]}, "floor")
@@ -300,8 +303,7 @@ def test_eval_nav_workers_share_out_the_worlds_and_give_the_same_records(tmp_pat
     from test_navigate import SMALL_WORLD
 
     def run(workers):
-        cfg = EvalNavConfig(navigators=["oracle", "floor=reflex:ahead:stop_m=median"], episodes=4, worlds=2, world=SMALL_WORLD,
-                            image_size=16, max_steps=40, maps=0, progress=False, workers=workers, out=str(tmp_path / f"w{workers}"))
+        cfg = EvalNavConfig(navigators=["oracle", "floor=reflex:ahead:stop_m=median"], worlds=2, world=SMALL_WORLD, maps=0, progress=False, workers=workers, out=str(tmp_path / f"w{workers}"), episodes=EpisodeConfig(count=4), camera=CameraConfig(image_size=16), success=SuccessConfig(max_steps=40))
         return eval_nav(cfg)
 
     def untimed(result):

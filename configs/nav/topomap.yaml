@@ -3,11 +3,9 @@
 # In each held-out world three prior traversals of 150 m are recorded and mapped first; episodes
 # of 10-40 m of shortest path then start anywhere, and most cross rooms.
 mode: topomap
-min_m: 10.0
-max_m: 40.0
+episodes: {count: 20, min_m: 10.0, max_m: 40.0}
+success: {max_steps: 250}
 length_edges_m: [20.0, 30.0]
-max_steps: 250
-episodes: 20
 worlds: 10
 topomap:
   traversals: 3

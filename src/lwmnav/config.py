@@ -8,12 +8,18 @@ fields are ``--section.field value``; underscores may be written as dashes
 or ``--image-size 96,96`` for tuples) and then checked against the field's type.
 
 Precedence: dataclass defaults < ``--config PRESET.yaml`` < explicit flags.
+
+A config whose fields moved into sections names the old ones in a class attribute
+``renamed_fields`` (old top-level name → new dotted path). Presets, saved configs (a run's
+``config.yaml``, ``nav.json``) and flags that use the old names keep working: they are read at
+the new place, and an old flag prints where it went.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import types
 import typing
 from pathlib import Path
@@ -124,10 +130,32 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     return value
 
 
+def renamed_fields(cls: type) -> dict[str, str]:
+    """``cls``'s old top-level field names and where they went (see the module's docstring)."""
+    return dict(getattr(cls, "renamed_fields", {}))
+
+
+def _moved_to_sections(cls: type, data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` with the old flat names of ``cls`` moved to their sections; a name that is now a
+    section (``episodes``) is old only where its value is not a mapping."""
+    renamed = renamed_fields(cls)
+    if not renamed:
+        return data
+    out: dict[str, Any] = {}
+    moved: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in renamed and not isinstance(value, dict):
+            moved[renamed[key]] = value
+        else:
+            out[key] = value
+    return merge(nest_dotted(moved), out) if moved else out
+
+
 def from_dict(cls: type[T], data: dict[str, Any], prefix: str = "") -> T:
     """Build ``cls`` from a (possibly partial) mapping, rejecting unknown keys."""
     if not isinstance(data, dict):
         raise ConfigError(f"config for {cls.__name__} must be a mapping. Got {data!r}")
+    data = _moved_to_sections(cls, data)
     hints = _resolved_types(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
@@ -235,6 +263,13 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
             help=f"{help_text} (default: {_default_repr(f)})",
             **bare,
         )
+    hints = {dotted: tp for dotted, _, tp in _walk_fields(cls)}
+    for old, new in renamed_fields(cls).items():
+        # the old flag still works, hidden from --help; config_from_args says where it went
+        dashed = "--" + old.replace("_", "-")
+        flags = [dashed] if dashed == "--" + old else [dashed, "--" + old]
+        group.add_argument(*flags, dest="old__" + old, default=argparse.SUPPRESS, help=argparse.SUPPRESS,
+                           **({"nargs": "?", "const": "true"} if hints.get(new) is bool else {}))
 
 
 def _metavar(tp: Any) -> str:
@@ -269,8 +304,15 @@ def config_from_args(cls: type[T], args: argparse.Namespace) -> T:
     data: dict[str, Any] = {}
     if getattr(args, "config", None) is not None:
         data = load_yaml(args.config)
-    flags = nest_dotted({key[len("cfg__"):]: _parse_flag_value(raw) for key, raw in vars(args).items() if key.startswith("cfg__")})
-    return from_dict(cls, merge(data, flags))
+    data = _moved_to_sections(cls, data)
+    dotted = {key[len("cfg__"):]: _parse_flag_value(raw) for key, raw in vars(args).items() if key.startswith("cfg__")}
+    renamed = renamed_fields(cls)
+    for key, raw in vars(args).items():
+        if key.startswith("old__"):
+            old = key[len("old__"):]
+            print(f"note: --{old.replace('_', '-')} is now --{renamed[old].replace('_', '-')}", file=sys.stderr)
+            dotted.setdefault(renamed[old], _parse_flag_value(raw))
+    return from_dict(cls, merge(data, nest_dotted(dotted)))
 
 
 def _parse_flag_value(raw: str) -> Any:

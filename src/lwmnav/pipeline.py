@@ -307,15 +307,17 @@ def nav_rows(demo: Demo) -> dict[str, str]:
 
 
 def navigate(demo: Demo) -> None:
-    from lwmnav.eval.benchmark import EvalNavConfig, eval_nav, nav_tables
+    from lwmnav.eval.benchmark import CameraConfig, EvalNavConfig, SuccessConfig, eval_nav, nav_tables
     from lwmnav.eval.nav_metrics import markdown_table as nav_markdown
+    from lwmnav.sim.episodes import EpisodeConfig
 
     cfg, gen, nav_json = demo.cfg, demo.results["generator"], demo.nav_dir / "nav.json"
     nav_cfg = EvalNavConfig(
-        navigators=[f"{name}={spec}" for name, spec in nav_rows(demo).items()], floor=FLOOR,
-        episodes=cfg.nav_episodes, worlds=cfg.nav_worlds, max_steps=cfg.nav_max_steps, seed=cfg.seed, out=str(demo.nav_dir),
-        workers=cfg.nav_workers,
-        image_size=int(gen.image_size[0]), camera_height_m=gen.camera_height_m, fov_deg=gen.fov_deg, robot_radius_m=gen.robot_radius_m)
+        navigators=[f"{name}={spec}" for name, spec in nav_rows(demo).items()], floor=FLOOR, worlds=cfg.nav_worlds,
+        out=str(demo.nav_dir), workers=cfg.nav_workers,
+        episodes=EpisodeConfig(count=cfg.nav_episodes, seed=cfg.seed, robot_radius_m=gen.robot_radius_m),
+        camera=CameraConfig(image_size=int(gen.image_size[0]), height_m=gen.camera_height_m, fov_deg=gen.fov_deg),
+        success=SuccessConfig(max_steps=cfg.nav_max_steps))
     if nav_json.is_file():
         nav = json.loads(nav_json.read_text())
         print(f"{nav_json}: evaluated already, skipped")
@@ -341,6 +343,7 @@ def cap_lines(training: dict[str, tuple[dict, float]], steps_only: bool) -> list
 
 
 def write_report(demo: Demo) -> None:
+    from lwmnav.eval.benchmark import EvalNavConfig
     from lwmnav.navigate.reflex import ESCAPE_DEG, ESCAPE_M
     from lwmnav.report import RunReportConfig, build_run_report
 
@@ -350,15 +353,15 @@ def write_report(demo: Demo) -> None:
     policy_summary, grpo_summary, bc_summary = r["policy_summary"], r["grpo_summary"], r["bc_summary"]
     q = label_summary["quality"]
     grpo_eval = grpo_summary.get("eval", [])
-    nav_cfg = r["nav"]["config"]
+    nav_cfg = from_dict(EvalNavConfig, r["nav"]["config"])  # a nav.json of an older run has the flat fields
     nav_lines = [
         "## Closed-loop navigation in held-out worlds",
         "",
         f"The benchmark's rules: an episode ends at the navigator's first STOP and succeeds when the robot then stands within "
-        f"{nav_cfg.get('stop_radius_m', 1.0):g} m of the goal (Habitat's ImageNav), or fails after {nav_cfg['max_steps']} control steps; "
-        + ("no sliding: a motion into an obstacle ends at the contact. " if not nav_cfg.get("slide_on_contact") else "the robot slides along obstacles. ")
-        + f"Reach is the paper's rule (within {nav_cfg['success_radius_m']:g} m at any moment). Episodes' shortest paths span "
-        f"{nav_cfg['min_m']:g}–{nav_cfg['max_m']:g} m.",
+        f"{nav_cfg.success.stop_radius_m:g} m of the goal (Habitat's ImageNav), or fails after {nav_cfg.success.max_steps} control steps; "
+        + ("no sliding: a motion into an obstacle ends at the contact. " if not nav_cfg.controller.slide_on_contact else "the robot slides along obstacles. ")
+        + f"Reach is the paper's rule (within {nav_cfg.success.reach_radius_m:g} m at any moment). Episodes' shortest paths span "
+        f"{nav_cfg.episodes.min_m:g}–{nav_cfg.episodes.max_m:g} m.",
         "",
         r["nav_table"],
         "",

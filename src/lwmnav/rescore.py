@@ -49,7 +49,7 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
         # Step times are not in the records, and a topomap run's geodesic progress needs the
         # world's geodesics: both are carried over as they were.
         kept = ("step_ms_median", "step_ms_p90", "geodesic_progress")
-        result["metrics"][name] = {**nav_metrics(recs, cfg.success_radius_m, cfg.stop_radius_m), **{k: old[k] for k in kept if k in old}}
+        result["metrics"][name] = {**nav_metrics(recs, cfg.success.reach_radius_m, cfg.success.stop_radius_m), **{k: old[k] for k in kept if k in old}}
     result.update(breakdowns(records, cfg))
     result["records"] = [r.to_json() for recs in records.values() for r in recs]
     if path.suffix == ".gz":

@@ -13,6 +13,8 @@ from pathlib import Path
 from lwmnav.eval.benchmark import EvalNavConfig, run_eval_nav
 from lwmnav.navigate.specs import build_navigator
 from lwmnav.navigate.reflex import BumperReflex
+from lwmnav.eval.benchmark import CameraConfig, SuccessConfig
+from lwmnav.sim.episodes import EpisodeConfig
 
 SETTINGS = [(90.0, 0.4), (135.0, 0.4), (110.0, 0.8), (150.0, 0.6)]  # (escape_deg, escape_m); the default is (110, 0.4)
 
@@ -26,8 +28,7 @@ def main() -> None:
     args = ap.parse_args()
     _, planner = build_navigator(f"planner:{args.run}")
     navigators = {f"reflex {deg:g}° {m:g} m": BumperReflex(planner, escape_deg=deg, escape_m=m) for deg, m in SETTINGS}
-    cfg = EvalNavConfig(navigators=list(navigators), episodes=args.episodes, worlds=10, seed=args.seed, max_steps=60,
-                        image_size=64, maps=0, out=str(Path(args.out) / f"seed{args.seed}"))
+    cfg = EvalNavConfig(navigators=list(navigators), worlds=10, maps=0, out=str(Path(args.out) / f"seed{args.seed}"), episodes=EpisodeConfig(count=args.episodes, seed=args.seed), success=SuccessConfig(max_steps=60), camera=CameraConfig(image_size=64))
     result = run_eval_nav(cfg, navigators)
     print(json.dumps({name: {"sr": m["sr"], "contact": m["contact_step_fraction"]} for name, m in result["metrics"].items()}, indent=1))
 

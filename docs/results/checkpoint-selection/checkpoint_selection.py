@@ -39,6 +39,8 @@ from lwmnav.navigate.learned import PlannerNavigator
 from lwmnav.eval.wm_metrics import load_scorer
 from lwmnav.io import atomic_write_json
 from lwmnav.runs import RunDir
+from lwmnav.eval.benchmark import CameraConfig, SuccessConfig
+from lwmnav.sim.episodes import EpisodeConfig
 
 
 def planners(run: RunDir, steps: list[int]) -> dict[str, BumperReflex]:
@@ -71,7 +73,7 @@ def main() -> None:
     result = {"run": args.run, "steps": steps, "sets": {}}
     for name, where in sets.items():
         folder = Path(args.out) / ("validation" if where["first_world"] else "seed0")
-        cfg = NavConfig(episodes=100, worlds=10, max_steps=60, image_size=64, maps=0, out=str(folder), progress=True, **where)
+        cfg = NavConfig(worlds=10, maps=0, out=str(folder), progress=True, **where, episodes=EpisodeConfig(count=100), success=SuccessConfig(max_steps=60), camera=CameraConfig(image_size=64))
         nav = run_eval_nav(cfg, planners(run, steps))
         result["sets"][name] = {n: nav["metrics"][n]["sr"] for n in nav["navigators"]}
     result["seconds"] = time.time() - t0

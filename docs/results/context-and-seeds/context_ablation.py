@@ -17,6 +17,8 @@ import argparse
 from lwmnav.eval.benchmark import NavConfig, run_eval_nav
 from lwmnav.navigate.learned import ViewHistory
 from lwmnav.navigate.specs import build_navigator
+from lwmnav.eval.benchmark import CameraConfig, SuccessConfig
+from lwmnav.sim.episodes import EpisodeConfig
 
 
 class PresentOnly(ViewHistory):
@@ -50,8 +52,7 @@ def main() -> None:
     _, present = build_navigator(args.spec)
     holder = inner(present)
     holder.history = PresentOnly(holder.history.frames)
-    cfg = NavConfig(episodes=args.episodes, worlds=args.worlds, first_world=args.first_world, seed=args.seed, image_size=64,
-                    max_steps=60, maps=0, out=args.out)
+    cfg = NavConfig(worlds=args.worlds, first_world=args.first_world, maps=0, out=args.out, episodes=EpisodeConfig(count=args.episodes, seed=args.seed), camera=CameraConfig(image_size=64), success=SuccessConfig(max_steps=60))
     run_eval_nav(cfg, {args.name: with_past, f"{args.name}, present view only": present})
 
 

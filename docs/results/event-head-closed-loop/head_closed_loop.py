@@ -30,6 +30,8 @@ from lwmnav.eval.wm_metrics import load_scorer
 from lwmnav.io import atomic_write_json
 from lwmnav.runs import RunDir
 from lwmnav.sim.episodes import arc_length
+from lwmnav.eval.benchmark import CameraConfig, SuccessConfig
+from lwmnav.sim.episodes import EpisodeConfig
 
 
 FIXED_STEPS = 4
@@ -77,9 +79,9 @@ def main() -> None:
     ap.add_argument("--out", default="runs/head_closed_loop.json")
     args = ap.parse_args()
     t0 = time.time()
-    cfg = NavConfig(episodes=args.episodes, worlds=10, seed=args.seed, max_steps=60, image_size=64, progress=False)
+    cfg = NavConfig(worlds=10, progress=False, episodes=EpisodeConfig(count=args.episodes, seed=args.seed), success=SuccessConfig(max_steps=60), camera=CameraConfig(image_size=64))
     model, _ = load_scorer(args.run, "float32")
-    nav = ProbedPlanner(model, RunDir(args.run).candidates(), radius=cfg.robot_radius_m)
+    nav = ProbedPlanner(model, RunDir(args.run).candidates(), radius=cfg.episodes.robot_radius_m)
     success = []
     for k, (world, ep) in enumerate(nav_episodes(cfg)):
         start = len(nav.rows)
@@ -89,7 +91,7 @@ def main() -> None:
             row["episode"] = k
     rows = nav.rows
     # a step is "touching" when the robot's edge is within 2 cm of an obstacle
-    touching = np.array([r["clearance"] < cfg.robot_radius_m + 0.02 for r in rows])
+    touching = np.array([r["clearance"] < cfg.episodes.robot_radius_m + 0.02 for r in rows])
     P = np.array([r["p"] for r in rows])
     B = np.array([r["blocked"] for r in rows])
     Pf = np.array([r["p_fixed"] for r in rows])

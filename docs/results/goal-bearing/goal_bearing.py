@@ -30,6 +30,8 @@ from lwmnav.navigate.learned import prepare_image
 from lwmnav.io import atomic_write_json
 from lwmnav.sim.render import Renderer
 from lwmnav.models.registry import load_pose_pretrainer
+from lwmnav.eval.benchmark import CameraConfig, SuccessConfig
+from lwmnav.sim.episodes import EpisodeConfig
 
 HERE = Path(__file__).parent
 DISTANCES = ((0.0, 1.0), (1.0, 2.0), (2.0, 9.0))
@@ -91,7 +93,7 @@ def main() -> None:
     start = time.perf_counter()
     _, nav = build_navigator(f"reflex:planner:{args.demo}/wm")
     encoder = load_pose_pretrainer(f"{args.demo}/encoder")
-    cfg = EvalNavConfig(episodes=args.episodes, worlds=10, seed=0, image_size=64, max_steps=60, maps=0)
+    cfg = EvalNavConfig(worlds=10, maps=0, episodes=EpisodeConfig(count=args.episodes, seed=0), camera=CameraConfig(image_size=64), success=SuccessConfig(max_steps=60))
     pose = {}
     recorder = Recorder(nav.navigator, encoder, lambda: pose["fn"]())
     bind = nav.bind
@@ -103,7 +105,7 @@ def main() -> None:
     nav.bind = recording_bind
     successes = 0
     for k, (world, episode) in enumerate(nav_episodes(cfg)):
-        successes += run_episode(nav, world, episode, cfg, Renderer(world, cfg.image_size, cfg.camera), "planner", k).success
+        successes += run_episode(nav, world, episode, cfg, Renderer(world, cfg.camera.image_size, cfg.camera.camera), "planner", k).success
     true, plan, enc = (np.array([row[i] for row in recorder.rows]) for i in range(3))
     bearing = np.degrees(np.arctan2(true[:, 1], true[:, 0]))
     result = {

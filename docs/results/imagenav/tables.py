@@ -86,7 +86,7 @@ def main(out: Path, demo_nav: Path) -> None:
             result[key] = dict(sorted(result[key].items(), key=lambda kv: rank.get(kv[0], len(order))))
         table = markdown_table(result["metrics"], floor=cfg.floor)
         lines += [f"## {title}", "",
-                  f"{len(result['episodes'])} episodes per row, seed {cfg.seed}, worlds {cfg.first_world}–{cfg.first_world + cfg.worlds - 1} "
+                  f"{len(result['episodes'])} episodes per row, seed {cfg.episodes.seed}, worlds {cfg.first_world}–{cfg.first_world + cfg.worlds - 1} "
                   f"of the held-out range; {result['seconds'] / 60:.1f} min of `eval nav` in all.", "",
                   table, "", *nav_tables(cfg, result),
                   "Where the STOPs left the robot (final distance to the goal), when they came and how many with the bumper pressed:",

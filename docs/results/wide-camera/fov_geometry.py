@@ -24,6 +24,7 @@ import numpy as np
 from lwmnav.eval.benchmark import NavConfig, nav_episodes, read_nav_json
 from lwmnav.io import atomic_write_json
 from lwmnav.sim.episodes import arc_length, points_along
+from lwmnav.sim.episodes import EpisodeConfig
 
 
 def in_view(world, x: float, y: float, yaw: float, goal: np.ndarray, half_fov: float) -> bool:
@@ -43,7 +44,7 @@ def main() -> None:
     ap.add_argument("--out", default="")
     args = ap.parse_args()
     started = time.perf_counter()
-    cfg = NavConfig(episodes=args.episodes, worlds=args.worlds, first_world=args.first_world, seed=args.seed, out="/tmp/unused")
+    cfg = NavConfig(worlds=args.worlds, first_world=args.first_world, out="/tmp/unused", episodes=EpisodeConfig(count=args.episodes, seed=args.seed))
     episodes = nav_episodes(cfg, render_goals=False)
     fovs = [float(f) for f in args.fovs.split(",")]
     rows = {}

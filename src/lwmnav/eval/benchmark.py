@@ -51,6 +51,7 @@ controller, odometry and plan check are :mod:`lwmnav.eval.controller`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -73,7 +74,7 @@ from lwmnav.eval.nav_metrics import (
     shape_table,
     sight_table,
 )
-from lwmnav.eval.controller import BUMPER_SECTORS, ODOMETRY_STREAM, PLAN_CHECK_M, WheelOdometry, drive, plan_blocked
+from lwmnav.eval.controller import BUMPER_SECTORS, ODOMETRY_STREAM, PLAN_CHECK_M, ControllerConfig, WheelOdometry, drive, plan_blocked
 from lwmnav.eval.lpips_metric import LpipsMetric
 from lwmnav.navigate.api import Navigator, as_answer
 from lwmnav.navigate.specs import build_navigator
@@ -97,50 +98,102 @@ from lwmnav.sim.robot import Robot, wrap_angle
 
 
 @dataclass
+class CameraConfig:
+    """The robot's camera in the benchmark, as in the training dataset (``camera`` section)."""
+
+    image_size: int = field(64, help="rendered view size (px, square); navigators resize to their model's")
+    height_m: float = field(0.5, help="camera height (m), as in the training dataset")
+    fov_deg: float = field(90.0, help="vertical field of view (deg), as in the training dataset")
+    jpeg_quality: int = field(95, help="JPEG quality the views go through, as the dataset's keyframes (0: raw)")
+
+    def __post_init__(self) -> None:
+        if not 16 <= self.image_size <= 1024:
+            raise ConfigError(f"`image_size` must be in [16, 1024] pixels. Got {self.image_size}")
+        if not 0.05 <= self.height_m <= 2.0:
+            raise ConfigError(f"`height_m` must be in [0.05, 2.0]. Got {self.height_m}")
+        if not 10 <= self.fov_deg <= 150:
+            raise ConfigError(f"`fov_deg` must be in [10, 150]. Got {self.fov_deg}")
+        if not 0 <= self.jpeg_quality <= 100:
+            raise ConfigError(f"`jpeg_quality` must be in [0, 100] (0: raw renders). Got {self.jpeg_quality}")
+
+    @property
+    def camera(self) -> Camera:
+        return Camera(height_m=self.height_m, fov_deg=self.fov_deg)
+
+
+@dataclass
+class SuccessConfig:
+    """When an episode ends and whether it succeeded (``success`` section).
+
+    ``rule`` "stop" (default): the episode ends at the navigator's first STOP and succeeds when
+    the robot then stands within ``stop_radius_m`` of the goal (Habitat's ImageNav); "reach":
+    it succeeds as soon as the robot is within ``reach_radius_m`` (the paper's rule,
+    comparable with earlier results). ``reach_radius_m`` also gives the reach rate under either
+    rule. ``max_steps`` control steps (``act`` calls) are the budget.
+    """
+
+    rule: Literal["stop", "reach"] = field("stop", help="stop: success is STOP within stop_radius_m (Habitat's ImageNav); reach: within reach_radius_m at any moment (the paper's rule)")
+    stop_radius_m: float = field(1.0, help="stop rule: a STOP within this distance (m) of the goal succeeds")
+    reach_radius_m: float = field(0.5, help="reach rule (and the reach rate): within this distance (m) of the goal at any moment")
+    max_steps: int = field(80, help="control steps (act calls) per episode: 80 steps of the nominal 0.4 m are 32 m, over 3x the hardest stratum's 10 m")
+
+    def __post_init__(self) -> None:
+        if self.rule not in ("stop", "reach"):
+            raise ConfigError(f"`rule` must be stop or reach. Got {self.rule!r}")
+        for name in ("stop_radius_m", "reach_radius_m"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
+        if self.max_steps < 1:
+            raise ConfigError(f"`max_steps` must be ≥ 1. Got {self.max_steps}")
+
+
+@dataclass
+class RouteConfig:
+    """Route mode (``route`` section): subgoal images along the shortest path, handed over one
+    at a time, as ViNT and NoMaD deploy with a topological route."""
+
+    subgoal_spacing_m: float = field(0.0, help="a subgoal image every this many metres along the shortest path (0: goal image only)")
+    subgoal_radius_m: float = field(0.5, help="the next subgoal is given within this distance (m) of the current one")
+
+    def __post_init__(self) -> None:
+        if self.subgoal_spacing_m < 0:
+            raise ConfigError(f"`subgoal_spacing_m` must be ≥ 0 (0: no subgoals). Got {self.subgoal_spacing_m}")
+        if self.subgoal_radius_m <= 0:
+            raise ConfigError(f"`subgoal_radius_m` must be > 0. Got {self.subgoal_radius_m}")
+
+
+#: ``eval nav``'s flat fields before they moved into sections: old name → new dotted path.
+#: Old flags, presets and saved nav.json configs still load (design.md §7).
+RENAMED_NAV_FIELDS = {
+    "episodes": "episodes.count", "min_m": "episodes.min_m", "max_m": "episodes.max_m", "seed": "episodes.seed",
+    "goal_heading": "episodes.goal_heading", "start_heading": "episodes.start_heading",
+    "robot_radius_m": "episodes.robot_radius_m", "margin_m": "episodes.margin_m",
+    "image_size": "camera.image_size", "camera_height_m": "camera.height_m", "fov_deg": "camera.fov_deg",
+    "jpeg_quality": "camera.jpeg_quality",
+    **{name: f"controller.{name}" for name in ("execute_waypoints", "dt_s", "max_step_time_s", "max_speed_mps", "max_turn_rate",
+                                                "heading_gain", "speed_gain", "turn_in_place_deg", "waypoint_tolerance_m",
+                                                "slide_on_contact", "odometry_noise")},
+    "success_rule": "success.rule", "stop_radius_m": "success.stop_radius_m", "success_radius_m": "success.reach_radius_m",
+    "max_steps": "success.max_steps",
+    "subgoal_spacing_m": "route.subgoal_spacing_m", "subgoal_radius_m": "route.subgoal_radius_m",
+}
+
+
+@dataclass
 class NavConfig:
-    """Closed-loop navigation benchmark in the embedded simulator (design.md §7).
+    """Closed-loop navigation benchmark in the embedded simulator (design.md §7), one section
+    per concern: ``episodes`` (the draw, :class:`lwmnav.sim.EpisodeConfig`), ``camera``,
+    ``controller`` (:class:`lwmnav.eval.controller.ControllerConfig`), ``success`` (the rule and
+    the step budget) and ``route``; the worlds and the outputs are top-level fields.
 
     Attributes:
-        episodes: episodes per navigator; episode k is episode k // worlds of world k % worlds.
-        worlds: number of worlds the episodes are spread over.
+        worlds: number of worlds the episodes are spread over (episode k is episode
+            k // worlds of world k % worlds).
         first_world: index of the first world within its seed range.
         held_out: held-out world seeds (≥ 1 000 000); false uses training worlds (to measure
             the generalisation gap).
-        min_m / max_m: range of the start→goal shortest-path distance.
-        goal_heading: goal yaw: "arrival" faces along the shortest path's last step (the view
-            a robot arriving along the path has), "random" draws it.
-        start_heading: start yaw: "departure" faces the shortest path's point 1 m ahead (a
-            robot setting off along its route: the goal is ahead, as in the training data's
-            (observation, goal) pairs), "random" draws it (the goal is then mostly out of view).
-        seed: seed of the episode draw (same seed → same episodes).
-        robot_radius_m / margin_m: the disc robot, and the clearance start and goal keep.
-        image_size / camera_height_m / fov_deg: the camera, as in the training dataset.
-        jpeg_quality: the views and the goal image go through JPEG at this quality, as the
-            dataset's keyframes did (0: raw renders).
-        max_steps: control steps (``act`` calls) per episode.
-        execute_waypoints: waypoints of each answer the robot drives through.
-        dt_s: controller tick.
-        max_step_time_s: longest a control step drives before the navigator is asked again.
-        max_speed_mps / max_turn_rate: the robot's limits.
-        heading_gain: ω = gain · heading error (rad/s per rad), clipped to the turn rate.
-        speed_gain: v ≤ gain · distance to the last executed waypoint (slows down onto it).
-        turn_in_place_deg: heading error above which the robot stops and turns in place.
-        waypoint_tolerance_m: a waypoint counts as reached within this distance.
-        success_rule: "stop" (default): the episode ends at the navigator's first STOP and
-            succeeds when the robot then stands within ``stop_radius_m`` of the goal
-            (Habitat's ImageNav); "reach": it succeeds as soon as the robot is within
-            ``success_radius_m`` (the paper's rule, comparable with earlier results).
-        stop_radius_m: the STOP radius of the stop rule.
-        success_radius_m: the reach rule's radius, and the reach rate's under either rule.
-        subgoal_spacing_m: route mode: a subgoal image every this many metres along the
-            shortest path, handed over one at a time (0: the goal image only).
-        subgoal_radius_m: route mode: the next subgoal's image is given once the robot is
-            within this distance of the current subgoal.
-        slide_on_contact: on contact, slide along the obstacle and drive on (Habitat's
-            ``allow_sliding``, the old robot); false (default): the motion ends at the
-            contact, the bumper reports it, and the control step ends.
         length_edges_m: inner edges of the shortest-path strata SR is also broken down by
-            (the outer edges are ``min_m`` and ``max_m``): easy, medium, hard.
+            (the outer edges are ``episodes.min_m`` and ``episodes.max_m``): easy, medium, hard.
         floor: the row that is the vision-free floor; the tables give SR against it.
         maps: top-down PNGs of the first episodes, every navigator's path drawn.
         lpips_backbone: a torchvision AlexNet state dict (``features.*``); given, every episode
@@ -148,41 +201,23 @@ class NavConfig:
             of it over its successful episodes (the paper's metric). Empty: no LPIPS.
         out: output folder (nav.json, nav.md, maps/).
         progress: show a progress bar.
+        workers: processes running the worlds side by side.
         world: how worlds are laid out (as in the training dataset).
+
+    The fields were flat before they moved into sections; :data:`RENAMED_NAV_FIELDS` says where
+    each went, and the old names still load.
     """
 
-    episodes: int = field(100, help="episodes per navigator (spread round-robin over the worlds)")
+    renamed_fields = RENAMED_NAV_FIELDS
+
+    episodes: EpisodeConfig = field(default_factory=EpisodeConfig, help="the episode draw")
+    camera: CameraConfig = field(default_factory=CameraConfig, help="the robot's camera")
+    controller: ControllerConfig = field(default_factory=ControllerConfig, help="how the robot drives through the waypoints")
+    success: SuccessConfig = field(default_factory=SuccessConfig, help="when an episode ends and whether it succeeded")
+    route: RouteConfig = field(default_factory=RouteConfig, help="route mode: subgoal images handed over along the shortest path")
     worlds: int = field(10, help="number of worlds the episodes are spread over")
     first_world: int = field(0, help="index of the first world within its seed range")
     held_out: bool = field(True, help="use held-out world seeds (>= 1000000); false: training worlds")
-    min_m: float = field(1.5, help="shortest allowed start-goal shortest-path distance (m)")
-    max_m: float = field(10.0, help="longest allowed start-goal shortest-path distance (m)")
-    goal_heading: Literal["arrival", "random"] = field("arrival", help="goal yaw: arrival (along the path's last step) or random")
-    start_heading: Literal["departure", "random"] = field("departure", help="start yaw: departure (towards the path 1 m ahead) or random")
-    seed: int = field(0, help="seed of the episode draw (same seed, same episodes)")
-    robot_radius_m: float = field(0.25, help="radius (m) of the disc robot")
-    margin_m: float = field(0.05, help="clearance (m) beyond the radius that start and goal keep")
-    image_size: int = field(64, help="rendered view size (px, square); navigators resize to their model's")
-    camera_height_m: float = field(0.5, help="camera height (m), as in the training dataset")
-    fov_deg: float = field(90.0, help="vertical field of view (deg), as in the training dataset")
-    jpeg_quality: int = field(95, help="JPEG quality the views go through, as the dataset's keyframes (0: raw)")
-    max_steps: int = field(80, help="control steps (act calls) per episode: 80 steps of the nominal 0.4 m are 32 m, over 3x the hardest stratum's 10 m")
-    execute_waypoints: int = field(2, help="waypoints of each answer the robot drives through")
-    dt_s: float = field(0.1, help="controller tick (s)")
-    max_step_time_s: float = field(2.0, help="longest (s) a control step drives before the navigator is asked again")
-    max_speed_mps: float = field(0.5, help="top speed (m/s)")
-    max_turn_rate: float = field(1.5, help="top turn rate (rad/s)")
-    heading_gain: float = field(2.0, help="turn rate per radian of heading error (1/s)")
-    speed_gain: float = field(1.5, help="speed per metre to the last executed waypoint (1/s)")
-    turn_in_place_deg: float = field(60.0, help="heading error (deg) above which the robot turns in place")
-    waypoint_tolerance_m: float = field(0.1, help="a waypoint counts as reached within this distance (m)")
-    success_rule: Literal["stop", "reach"] = field("stop", help="stop: success is STOP within stop_radius_m (Habitat's ImageNav); reach: within success_radius_m at any moment (the paper's rule)")
-    stop_radius_m: float = field(1.0, help="stop rule: a STOP within this distance (m) of the goal succeeds")
-    success_radius_m: float = field(0.5, help="reach rule (and the reach rate): within this distance (m) of the goal at any moment")
-    subgoal_spacing_m: float = field(0.0, help="route mode: a subgoal image every this many metres along the shortest path (0: goal image only)")
-    subgoal_radius_m: float = field(0.5, help="route mode: the next subgoal is given within this distance (m) of the current one")
-    odometry_noise: float = field(0.05, help="wheel odometry's error, passed to navigators that remember (`memory:`): each control step's translation and rotation get Gaussian noise of this share of the step's translation, the rotation also of its turn (0: exact)")
-    slide_on_contact: bool = field(False, help="on contact slide along the obstacle and drive on (Habitat's allow_sliding, the old robot); false: the motion ends at the contact")
     length_edges_m: list[float] = field(default_factory=lambda: [3.0, 5.0],
                                         help="inner edges (m) of the shortest-path strata SR is broken down by (3, 5: easy 1.5-3, medium 3-5, hard 5-10 m)")
     floor: str = field("", help="the navigator row that is the vision-free floor (e.g. the blind robot); tables give every SR against it")
@@ -194,54 +229,26 @@ class NavConfig:
     world: WorldConfig = field(default_factory=WorldConfig, help="how worlds are laid out")
 
     def __post_init__(self) -> None:
-        for name in ("episodes", "worlds", "max_steps", "execute_waypoints", "workers"):
+        for name in ("worlds", "workers"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"`{name}` must be ≥ 1. Got {getattr(self, name)}")
-        for name in ("first_world", "seed", "maps", "margin_m"):
+        for name in ("first_world", "maps"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"`{name}` must be ≥ 0. Got {getattr(self, name)}")
-        if not 0 <= self.min_m <= self.max_m or self.max_m <= 0:
-            raise ConfigError(f"`min_m` and `max_m` must satisfy 0 ≤ min_m ≤ max_m, max_m > 0. Got {self.min_m}, {self.max_m}")
-        if not 0.05 <= self.robot_radius_m <= 0.5:
-            raise ConfigError(f"`robot_radius_m` must be in [0.05, 0.5]. Got {self.robot_radius_m}")
-        if not 16 <= self.image_size <= 1024:
-            raise ConfigError(f"`image_size` must be in [16, 1024] pixels. Got {self.image_size}")
-        if not 0.05 <= self.camera_height_m <= 2.0:
-            raise ConfigError(f"`camera_height_m` must be in [0.05, 2.0]. Got {self.camera_height_m}")
-        if not 10 <= self.fov_deg <= 150:
-            raise ConfigError(f"`fov_deg` must be in [10, 150]. Got {self.fov_deg}")
-        if not 0 <= self.jpeg_quality <= 100:
-            raise ConfigError(f"`jpeg_quality` must be in [0, 100] (0: raw renders). Got {self.jpeg_quality}")
-        if not 0 < self.dt_s <= 0.5:
-            raise ConfigError(f"`dt_s` must be in (0, 0.5]. Got {self.dt_s}")
-        if self.max_step_time_s < self.dt_s:
-            raise ConfigError(f"`max_step_time_s` must be ≥ `dt_s` ({self.dt_s}). Got {self.max_step_time_s}")
-        if self.success_rule not in ("stop", "reach"):
-            raise ConfigError(f"`success_rule` must be stop or reach. Got {self.success_rule!r}")
-        for name in ("max_speed_mps", "max_turn_rate", "heading_gain", "speed_gain", "waypoint_tolerance_m", "success_radius_m",
-                     "stop_radius_m", "subgoal_radius_m"):
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
-        if not 0 <= self.odometry_noise <= 1:
-            raise ConfigError(f"`odometry_noise` must be in [0, 1] (a share of each step's motion). Got {self.odometry_noise}")
-        if not 0 < self.turn_in_place_deg <= 180:
-            raise ConfigError(f"`turn_in_place_deg` must be in (0, 180]. Got {self.turn_in_place_deg}")
         if not self.held_out and self.first_world + self.worlds > TRAIN_SEED_COUNT:
             raise ConfigError(f"`first_world` + `worlds` must be ≤ {TRAIN_SEED_COUNT} for training worlds. "
                               f"Got {self.first_world + self.worlds}")
         if list(self.length_edges_m) != sorted(set(self.length_edges_m)):
             raise ConfigError(f"`length_edges_m` must be increasing. Got {self.length_edges_m}")
-        self.episode_config(1)  # the episode sampler's config checks the fields it takes (the headings)
 
     @property
-    def camera(self) -> Camera:
-        return Camera(height_m=self.camera_height_m, fov_deg=self.fov_deg)
+    def reach_radius_m(self) -> float | None:
+        """The radius at which reaching the goal ends the episode (the reach rule), else None."""
+        return self.success.reach_radius_m if self.success.rule == "reach" else None
 
     def episode_config(self, count: int) -> EpisodeConfig:
-        return EpisodeConfig(count=count, min_m=self.min_m, max_m=self.max_m, seed=self.seed,
-                             robot_radius_m=self.robot_radius_m, margin_m=self.margin_m,
-                             goal_heading=self.goal_heading, start_heading=self.start_heading,
-                             subgoal_spacing_m=self.subgoal_spacing_m)
+        """The episode draw for one world of ``count`` episodes."""
+        return dataclasses.replace(self.episodes, count=count)
 
     def world_seeds(self) -> list[int]:
         seed_of = held_out_world_seed if self.held_out else train_world_seed
@@ -270,9 +277,10 @@ class EvalNavConfig(NavConfig):
 
 def nav_episodes(cfg: NavConfig, render_goals: bool = True) -> list[tuple[World, Episode]]:
     """The benchmark's episodes in order: episode k is episode k // worlds of world k % worlds
-    (goal images rendered at ``cfg.image_size`` when ``render_goals``)."""
+    (goal images rendered at ``cfg.camera.image_size`` when ``render_goals``)."""
     seeds = cfg.world_seeds()
-    per_world = [len(range(w, cfg.episodes, cfg.worlds)) for w in range(cfg.worlds)]
+    count = cfg.episodes.count
+    per_world = [len(range(w, count, cfg.worlds)) for w in range(cfg.worlds)]
     by_world: list[list[Episode]] = []
     worlds: list[World] = []
     for w, seed in enumerate(seeds):
@@ -281,9 +289,9 @@ def nav_episodes(cfg: NavConfig, render_goals: bool = True) -> list[tuple[World,
         if per_world[w] == 0:
             by_world.append([])
             continue
-        renderer = Renderer(world, cfg.image_size, cfg.camera) if render_goals else None
-        by_world.append(sample_episodes(world, cfg.episode_config(per_world[w]), renderer))
-    return [(worlds[k % cfg.worlds], by_world[k % cfg.worlds][k // cfg.worlds]) for k in range(cfg.episodes)]
+        renderer = Renderer(world, cfg.camera.image_size, cfg.camera.camera) if render_goals else None
+        by_world.append(sample_episodes(world, cfg.episode_config(per_world[w]), renderer, cfg.route.subgoal_spacing_m))
+    return [(worlds[k % cfg.worlds], by_world[k % cfg.worlds][k // cfg.worlds]) for k in range(count)]
 
 
 def median_path_m(episodes: Sequence[tuple[World, Episode]]) -> float:
@@ -337,24 +345,24 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
     """One closed-loop episode of ``navigator`` (see the module docstring for the rules);
     with ``lpips``, the record holds the smallest LPIPS of any view (the start's included) to
     the goal image."""
-    renderer = renderer or Renderer(world, cfg.image_size, cfg.camera)
-    robot = Robot(world, episode.start, radius=cfg.robot_radius_m, slide=cfg.slide_on_contact)
+    renderer = renderer or Renderer(world, cfg.camera.image_size, cfg.camera.camera)
+    robot = Robot(world, episode.start, radius=cfg.episodes.robot_radius_m, slide=cfg.controller.slide_on_contact)
     goal_xy = np.asarray(episode.goal[:2], dtype=np.float64)
     goal_image = episode.goal_image if episode.goal_image is not None else renderer.render(episode.goal)
-    goal_image = camera_image(goal_image, cfg.jpeg_quality)
+    goal_image = camera_image(goal_image, cfg.camera.jpeg_quality)
     # Route mode: the subgoals' images, then the goal's, handed over one at a time.
     subgoal_images = episode.subgoal_images
     if len(subgoal_images) != len(episode.subgoals):
         subgoal_images = [renderer.render(pose) for pose in episode.subgoals]
     route_xy = [np.asarray(pose[:2], dtype=np.float64) for pose in episode.subgoals]
-    route_images = [camera_image(im, cfg.jpeg_quality) for im in subgoal_images] + [goal_image]
+    route_images = [camera_image(im, cfg.camera.jpeg_quality) for im in subgoal_images] + [goal_image]
     current = 0  # index into route_images; route_xy[current] while a subgoal is current
     navigator.bind(world, episode, lambda: robot.pose)
     navigator.reset(route_images[0])
     # Only navigators that remember the goal read the odometry; its noise has its own stream.
     sense_odometry = getattr(navigator, "sense_odometry", None)
-    odometry = WheelOdometry(robot.pose, cfg.odometry_noise, np.random.default_rng(
-        np.random.SeedSequence([cfg.seed, int(episode.world_seed), int(episode.index), ODOMETRY_STREAM])))
+    odometry = WheelOdometry(robot.pose, cfg.controller.odometry_noise, np.random.default_rng(
+        np.random.SeedSequence([cfg.episodes.seed, int(episode.world_seed), int(episode.index), ODOMETRY_STREAM])))
     who = name or type(navigator).__name__
 
     path = [list(robot.pose)]
@@ -362,12 +370,12 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
     travelled, contacts, collision_steps, in_contact = 0.0, 0, 0, False
     plans_checked = plans_blocked = 0
     closest = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y)
-    reached = cfg.success_rule == "reach" and closest <= cfg.success_radius_m  # the reach rule ends the episode at once
+    reached = cfg.reach_radius_m is not None and closest <= cfg.reach_radius_m  # the reach rule ends the episode at once
     stopped = False
-    view = camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
+    view = camera_image(renderer.render(robot.pose), cfg.camera.jpeg_quality)
     views = [view] if lpips is not None else None
     steps = 0
-    while not reached and steps < cfg.max_steps:
+    while not reached and steps < cfg.success.max_steps:
         if sense_odometry is not None:
             sense_odometry(odometry.pose)
         t0 = time.perf_counter()
@@ -380,11 +388,11 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         waypoints = answer.waypoints
         if not in_contact:  # pinned against a wall, every answer would touch it
             plans_checked += 1
-            plans_blocked += plan_blocked(world, robot.pose, waypoints, cfg.robot_radius_m)
-        executed = waypoints[: cfg.execute_waypoints]
+            plans_blocked += plan_blocked(world, robot.pose, waypoints, cfg.episodes.robot_radius_m)
+        executed = waypoints[: cfg.controller.execute_waypoints]
         targets = to_world_frame(np.array(robot.pose[:2]), robot.yaw, executed)[:, :2]
         subgoal_xy = route_xy[current] if current < len(route_xy) else None
-        moved = drive(robot, targets, cfg, goal_xy, in_contact, subgoal_xy)
+        moved = drive(robot, targets, cfg.controller, goal_xy, in_contact, cfg.reach_radius_m, subgoal_xy, cfg.route.subgoal_radius_m)
         travelled += moved.travelled_m
         contacts += moved.contacts
         collision_steps += int(moved.in_contact)
@@ -397,11 +405,11 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
             navigator.sense_contact(robot.bumper(BUMPER_SECTORS))
         path.append(list(robot.pose))
         odometry.update(robot.pose)
-        view = camera_image(renderer.render(robot.pose), cfg.jpeg_quality)
+        view = camera_image(renderer.render(robot.pose), cfg.camera.jpeg_quality)
         if views is not None:
             views.append(view)
     final = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y)
-    success = reached if cfg.success_rule == "reach" else stopped and final <= cfg.stop_radius_m
+    success = reached if cfg.success.rule == "reach" else stopped and final <= cfg.success.stop_radius_m
     shortest = float(episode.shortest_path_m)
     spl = float(success) * shortest / max(shortest, travelled) if shortest > 0 else float(success)
     return EpisodeRecord(
@@ -434,7 +442,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         stopped=stopped,
         closest_m=float(closest),
         straight=is_straight(world, episode),
-        success_rule=cfg.success_rule,
+        success_rule=cfg.success.rule,
         act_ms=act_ms,
     )
 
@@ -445,19 +453,20 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
 
 def _summary_lines(cfg: NavConfig, seeds: Sequence[int], maps: Sequence[str]) -> list[str]:
     split = "held-out" if cfg.held_out else "training"
+    ep, ok, route, ctl = cfg.episodes, cfg.success, cfg.route, cfg.controller
     return [
-        f"{cfg.episodes} episodes per navigator in {len(seeds)} {split} worlds (seeds {seeds[0]}…{seeds[-1]}), "
-        f"shortest path {cfg.min_m:g}–{cfg.max_m:g} m, start heading {cfg.start_heading}, goal heading {cfg.goal_heading}, seed {cfg.seed}; "
-        + (f"route mode: subgoal images every {cfg.subgoal_spacing_m:g} m along the shortest path, the next one given "
-           f"within {cfg.subgoal_radius_m:g} m of the current one; " if cfg.subgoal_spacing_m > 0 else "")
-        + (f"success: STOP within {cfg.stop_radius_m:g} m of the goal in ≤ {cfg.max_steps} control steps (the episode ends at "
-           f"the first STOP); reach: within {cfg.success_radius_m:g} m at any moment; "
-           if cfg.success_rule == "stop" else
-           f"success (reach rule): within {cfg.success_radius_m:g} m of the goal at any moment in ≤ {cfg.max_steps} control steps; ")
-        + ("the robot slides along obstacles; " if cfg.slide_on_contact else "no sliding: a motion into an obstacle ends at the contact; ")
-        + f"{cfg.execute_waypoints} waypoint(s) executed per step, views {cfg.image_size}×{cfg.image_size} px.",
+        f"{ep.count} episodes per navigator in {len(seeds)} {split} worlds (seeds {seeds[0]}…{seeds[-1]}), "
+        f"shortest path {ep.min_m:g}–{ep.max_m:g} m, start heading {ep.start_heading}, goal heading {ep.goal_heading}, seed {ep.seed}; "
+        + (f"route mode: subgoal images every {route.subgoal_spacing_m:g} m along the shortest path, the next one given "
+           f"within {route.subgoal_radius_m:g} m of the current one; " if route.subgoal_spacing_m > 0 else "")
+        + (f"success: STOP within {ok.stop_radius_m:g} m of the goal in ≤ {ok.max_steps} control steps (the episode ends at "
+           f"the first STOP); reach: within {ok.reach_radius_m:g} m at any moment; "
+           if ok.rule == "stop" else
+           f"success (reach rule): within {ok.reach_radius_m:g} m of the goal at any moment in ≤ {ok.max_steps} control steps; ")
+        + ("the robot slides along obstacles; " if ctl.slide_on_contact else "no sliding: a motion into an obstacle ends at the contact; ")
+        + f"{ctl.execute_waypoints} waypoint(s) executed per step, views {cfg.camera.image_size}×{cfg.camera.image_size} px.",
         "SPL = success × shortest / max(shortest, path taken) (Habitat's); STOP precision is the share of STOPs within "
-        f"{cfg.stop_radius_m:g} m; early STOPs stopped farther; arrived, no STOP timed out after being within {cfg.stop_radius_m:g} m; "
+        f"{ok.stop_radius_m:g} m; early STOPs stopped farther; arrived, no STOP timed out after being within {ok.stop_radius_m:g} m; "
         "closest dist. is the nearest the robot came to the goal "
         "(at the end of a control step); collisions are contacts with walls or landmarks; steps in contact are the "
         f"control steps that ended against one; plans into obstacles: answers, given clear of obstacles, whose first "
@@ -475,7 +484,7 @@ def run_world(cfg: NavConfig, navigators: Mapping[str, Navigator], episodes: Seq
     name → {k: record}. The shared MiniWorld scene is built once for the world."""
     ks = list(range(w, len(episodes), cfg.worlds))
     world = episodes[ks[0]][0]
-    renderer = Renderer(world, cfg.image_size, cfg.camera)
+    renderer = Renderer(world, cfg.camera.image_size, cfg.camera.camera)
     out: dict[str, dict[int, EpisodeRecord]] = {}
     for name, navigator in navigators.items():
         if bar is not None:
@@ -499,8 +508,8 @@ def _nav_worker_init(cfg: NavConfig, specs: dict[str, str]) -> None:
     episodes = nav_episodes(cfg)
     navigators = {}
     for name, spec in specs.items():
-        _, navigators[name] = build_navigator(spec, getattr(cfg, "device", "cpu"), robot_radius_m=cfg.robot_radius_m,
-                                              precision=getattr(cfg, "precision", "float32"), fov_deg=cfg.fov_deg,
+        _, navigators[name] = build_navigator(spec, getattr(cfg, "device", "cpu"), robot_radius_m=cfg.episodes.robot_radius_m,
+                                              precision=getattr(cfg, "precision", "float32"), fov_deg=cfg.camera.fov_deg,
                                               median_path_m=median_path_m(episodes))
     _WORKER.update(cfg=cfg, navigators=navigators, episodes=episodes,
                    lpips=LpipsMetric(cfg.lpips_backbone) if cfg.lpips_backbone else None)
@@ -546,7 +555,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
                     records[name][k] = record
     bar.close()
     done = {name: [r for r in recs if r is not None] for name, recs in records.items()}
-    metrics = {name: nav_metrics(recs, cfg.success_radius_m, cfg.stop_radius_m) for name, recs in done.items()}
+    metrics = {name: nav_metrics(recs, cfg.success.reach_radius_m, cfg.success.stop_radius_m) for name, recs in done.items()}
 
     maps = []
     for k in range(min(cfg.maps, len(episodes))):
@@ -572,7 +581,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
 
 def write_nav_markdown(cfg: NavConfig, result: Mapping[str, Any], path: Path) -> str:
     """nav.md from what nav.json holds; returns the main table."""
-    table = markdown_table(result["metrics"], route=cfg.subgoal_spacing_m > 0, floor=cfg.floor)
+    table = markdown_table(result["metrics"], route=cfg.route.subgoal_spacing_m > 0, floor=cfg.floor)
     seeds = sorted({e["world_seed"] for e in result["episodes"]})
     atomic_write_text(path, "# Closed-loop navigation\n\n" + "\n".join([table, "", *nav_tables(cfg, result)]) + "\n"
                       + "\n".join(_summary_lines(cfg, seeds, result["maps"])) + "\n")
@@ -616,7 +625,7 @@ def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
     navigators: dict[str, Navigator] = {}
     specs: dict[str, str] = {}
     for spec in cfg.navigators:
-        name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision, fov_deg=cfg.fov_deg,
+        name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.episodes.robot_radius_m, precision=cfg.precision, fov_deg=cfg.camera.fov_deg,
                                     median_path_m=median_m)
         if name in navigators:
             raise ConfigError(f"`navigators` must have distinct names; {name!r} appears twice (name one with NAME=SPEC)")
@@ -625,7 +634,12 @@ def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
 
 
 __all__ = [
+    "CameraConfig",
+    "ControllerConfig",
     "EvalNavConfig",
+    "RENAMED_NAV_FIELDS",
+    "RouteConfig",
+    "SuccessConfig",
     "camera_image",
     "EpisodeRecord",
     "NavConfig",

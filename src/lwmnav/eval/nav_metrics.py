@@ -267,9 +267,10 @@ FAILURE_NOTE = (
 
 
 def length_bins(cfg: Any) -> list[tuple[float, float]]:
-    """The shortest-path-length bins of a benchmark config (its ``min_m``, ``max_m`` and
-    ``length_edges_m``): ``min_m``, the inner edges inside (min_m, max_m), ``max_m``."""
-    edges = [cfg.min_m, *[e for e in cfg.length_edges_m if cfg.min_m < e < cfg.max_m], cfg.max_m]
+    """The shortest-path-length bins of a benchmark config (its ``episodes.min_m``,
+    ``episodes.max_m`` and ``length_edges_m``): ``min_m``, the inner edges inside (min_m, max_m), ``max_m``."""
+    lo, hi = cfg.episodes.min_m, cfg.episodes.max_m
+    edges = [lo, *[e for e in cfg.length_edges_m if lo < e < hi], hi]
     return list(zip(edges[:-1], edges[1:]))
 
 

@@ -28,36 +28,37 @@ from lwmnav.sim.render import Renderer
 
 @dataclass
 class EpisodeConfig:
-    """How navigation episodes are drawn.
+    """How navigation episodes are drawn: the simulator's sampler and the benchmark's
+    ``episodes`` section (``lwmnav eval nav --episodes.min-m 3``) are this one class.
 
     Attributes:
-        count: episodes per world.
-        min_m: shortest allowed start→goal shortest-path distance.
-        max_m: longest allowed start→goal shortest-path distance.
+        count: the benchmark: episodes per navigator, spread round-robin over its worlds
+            (episode k is episode k // worlds of world k % worlds); :func:`sample_episodes`:
+            episodes of its one world.
+        min_m / max_m: range of the start→goal shortest-path distance.
         seed: seeds the draw (episode ``i`` depends only on seed, world seed and ``i``).
-        robot_radius_m: robot radius the navigation grid is inflated by.
+        robot_radius_m: robot radius the navigation grid is inflated by (the benchmark's disc
+            robot has it too).
         margin_m: clearance beyond the radius that start and goal cells keep.
-        goal_heading: "random" draws the goal yaw uniformly; "arrival" faces along the last
-            step of the shortest path (the view the robot has when it arrives).
-        start_heading: "random" draws the start yaw uniformly; "departure" faces the point
-            of the shortest path ``departure_m`` ahead (the robot sets off along its route).
-            Both draw the same random numbers, so the start and goal cells do not change.
+        goal_heading: "arrival" faces along the last step of the shortest path (the view the
+            robot has when it arrives); "random" draws the goal yaw uniformly.
+        start_heading: "departure" faces the point of the shortest path ``departure_m`` ahead
+            (the robot sets off along its route: the goal is ahead, as in the training data's
+            (observation, goal) pairs); "random" draws it (the goal is then mostly out of
+            view). Both draw the same random numbers, so the start and goal cells do not change.
         departure_m: how far along the path the "departure" heading looks.
-        subgoal_spacing_m: route episodes: a subgoal every this many metres along the
-            shortest path before the goal (0: none, the goal image only).
         max_tries: start cells tried per episode before giving up.
     """
 
-    count: int = field(20, help="episodes per world")
-    min_m: float = field(3.0, help="shortest allowed start-goal shortest-path distance (m)")
-    max_m: float = field(15.0, help="longest allowed start-goal shortest-path distance (m)")
-    seed: int = field(0, help="seed of the draw")
-    robot_radius_m: float = field(0.25, help="robot radius (m) the grid is inflated by")
+    count: int = field(100, help="episodes: per navigator in the benchmark (spread round-robin over its worlds), per world when one world is sampled")
+    min_m: float = field(1.5, help="shortest allowed start-goal shortest-path distance (m)")
+    max_m: float = field(10.0, help="longest allowed start-goal shortest-path distance (m)")
+    seed: int = field(0, help="seed of the episode draw (same seed, same episodes)")
+    robot_radius_m: float = field(0.25, help="radius (m) of the disc robot, which the grid is inflated by")
     margin_m: float = field(0.05, help="clearance (m) beyond the radius that start and goal keep")
-    goal_heading: Literal["random", "arrival"] = field("random", help="goal yaw: random, or along the path's last step")
-    start_heading: Literal["random", "departure"] = field("random", help="start yaw: random, or towards the path point departure_m ahead")
+    goal_heading: Literal["arrival", "random"] = field("arrival", help="goal yaw: arrival (along the path's last step) or random")
+    start_heading: Literal["departure", "random"] = field("departure", help="start yaw: departure (towards the path point departure_m ahead) or random")
     departure_m: float = field(1.0, help="distance (m) along the path that the departure heading faces")
-    subgoal_spacing_m: float = field(0.0, help="route episodes: a subgoal every this many metres along the shortest path (0: none)")
     max_tries: int = field(50, help="start cells tried per episode before giving up")
 
     def __post_init__(self) -> None:
@@ -69,18 +70,16 @@ class EpisodeConfig:
             raise ConfigError(f"`max_m` must be > 0. Got {self.max_m}")
         if self.seed < 0:
             raise ConfigError(f"`seed` must be ≥ 0. Got {self.seed}")
-        if self.robot_radius_m <= 0:
-            raise ConfigError(f"`robot_radius_m` must be > 0. Got {self.robot_radius_m}")
+        if not 0.05 <= self.robot_radius_m <= 0.5:
+            raise ConfigError(f"`robot_radius_m` must be in [0.05, 0.5]. Got {self.robot_radius_m}")
         if self.margin_m < 0:
             raise ConfigError(f"`margin_m` must be ≥ 0. Got {self.margin_m}")
         if self.goal_heading not in ("random", "arrival"):
-            raise ConfigError(f"`goal_heading` must be one of ['random', 'arrival']. Got {self.goal_heading!r}")
+            raise ConfigError(f"`goal_heading` must be one of ['arrival', 'random']. Got {self.goal_heading!r}")
         if self.start_heading not in ("random", "departure"):
-            raise ConfigError(f"`start_heading` must be one of ['random', 'departure']. Got {self.start_heading!r}")
+            raise ConfigError(f"`start_heading` must be one of ['departure', 'random']. Got {self.start_heading!r}")
         if self.departure_m <= 0:
             raise ConfigError(f"`departure_m` must be > 0. Got {self.departure_m}")
-        if self.subgoal_spacing_m < 0:
-            raise ConfigError(f"`subgoal_spacing_m` must be ≥ 0 (0: no subgoals). Got {self.subgoal_spacing_m}")
         if self.max_tries < 1:
             raise ConfigError(f"`max_tries` must be ≥ 1. Got {self.max_tries}")
 
@@ -100,8 +99,9 @@ class Episode:
     subgoal_images: list[np.ndarray] = dataclasses.field(default_factory=list)  # uint8 [H, W, 3] each
 
 
-def sample_episode(world: World, index: int, cfg: EpisodeConfig) -> Episode:
-    """Episode ``index`` of ``world`` (without its goal image)."""
+def sample_episode(world: World, index: int, cfg: EpisodeConfig, subgoal_spacing_m: float = 0.0) -> Episode:
+    """Episode ``index`` of ``world`` (without its goal image); ``subgoal_spacing_m`` > 0 makes
+    it a route episode."""
     grid = world.nav_grid(cfg.robot_radius_m, cfg.margin_m)
     rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, world.seed, index]))
     for _attempt in range(cfg.max_tries):
@@ -129,7 +129,7 @@ def sample_episode(world: World, index: int, cfg: EpisodeConfig) -> Episode:
             goal=np.array([*grid.center(*goal_cell), goal_yaw]),
             shortest_path_m=length,
             shortest_path=path,
-            subgoals=route_subgoals(path, cfg.subgoal_spacing_m),
+            subgoals=route_subgoals(path, subgoal_spacing_m),
         )
     raise ValueError(
         f"world {world.seed}: no start/goal pair with a shortest path in [{cfg.min_m}, {cfg.max_m}] m "
@@ -165,12 +165,15 @@ def route_subgoals(path: np.ndarray, spacing_m: float, look_back_m: float = 0.2)
     return np.concatenate([xy, yaw[:, None]], axis=1)
 
 
-def sample_episodes(world: World, cfg: EpisodeConfig, renderer: Renderer | None = None) -> list[Episode]:
+def sample_episodes(world: World, cfg: EpisodeConfig, renderer: Renderer | None = None,
+                    subgoal_spacing_m: float = 0.0) -> list[Episode]:
     """``cfg.count`` episodes of ``world``; with a ``renderer``, each carries its goal image
-    (and its subgoals' images)."""
+    (and its subgoals' images). ``subgoal_spacing_m`` > 0: route episodes."""
     if renderer is not None and renderer.world is not world:
         raise ValueError("the renderer must render the episodes' world")
-    episodes = [sample_episode(world, i, cfg) for i in range(cfg.count)]
+    if subgoal_spacing_m < 0:
+        raise ConfigError(f"`subgoal_spacing_m` must be ≥ 0 (0: no subgoals). Got {subgoal_spacing_m}")
+    episodes = [sample_episode(world, i, cfg, subgoal_spacing_m) for i in range(cfg.count)]
     if renderer is not None:
         for episode in episodes:
             episode.goal_image = renderer.render(episode.goal)

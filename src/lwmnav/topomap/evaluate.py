@@ -90,9 +90,9 @@ class EvalNavModesConfig(EvalNavConfig):
         super().__post_init__()
         if self.mode not in ("standard", "topomap"):
             raise ConfigError(f"`mode` must be standard or topomap. Got {self.mode!r}")
-        if self.mode == "topomap" and self.subgoal_spacing_m > 0:
+        if self.mode == "topomap" and self.route.subgoal_spacing_m > 0:
             raise ConfigError("topomap mode gives route handover per navigator (route:SPEC, `topomap.route_spacing_m`); "
-                              "leave `subgoal_spacing_m` at 0")
+                              "leave `route.subgoal_spacing_m` at 0")
 
 
 def eval_nav_modes(cfg: EvalNavModesConfig) -> dict[str, Any]:
@@ -142,8 +142,8 @@ def record_traversals(world, renderer, cfg) -> list[Traversal]:
     out = []
     for t in range(cfg.topomap.traversals):
         rng = np.random.default_rng(np.random.SeedSequence([cfg.topomap.traversal_seed, world.seed, 7919, t]))
-        run = explore(world, rng, cfg.topomap.traversal_m, robot_radius=cfg.robot_radius_m, config=explore_cfg)
-        views = np.stack([camera_image(renderer.render(pose), cfg.jpeg_quality) for pose in run.keyframes])
+        run = explore(world, rng, cfg.topomap.traversal_m, robot_radius=cfg.episodes.robot_radius_m, config=explore_cfg)
+        views = np.stack([camera_image(renderer.render(pose), cfg.camera.jpeg_quality) for pose in run.keyframes])
         out.append(Traversal(f"{world.seed}_prior{t}", views, np.arange(len(run.keyframes)), run.keyframes.copy()))
     return out
 
@@ -178,7 +178,7 @@ def topomap_metrics(history_by_episode: Sequence[tuple[list, list[list[float]]]]
 
 def geodesic_left(world, goal, cfg):
     """Geodesic distance to ``goal`` (x, y) from any point: a function of (x, y), None off the grid."""
-    grid = world.nav_grid(cfg.robot_radius_m, cfg.margin_m)
+    grid = world.nav_grid(cfg.episodes.robot_radius_m, cfg.episodes.margin_m)
     tree = grid.paths_from(grid.nearest_free_cell(*goal[:2]) or grid.cell_of(*goal[:2]))
 
     def left(x: float, y: float) -> float | None:
@@ -222,7 +222,7 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
             nav_cfg = dataclasses.replace(cfg.topomap.navigation, shortcuts=s.shortcuts)
             navigators[s.name] = TopologicalNavigator(local, scorer, nav_cfg, goal_scorer=goal_scorer)
         else:
-            name, nav = build_navigator(s.spec, cfg.device, robot_radius_m=cfg.robot_radius_m, precision=cfg.precision, fov_deg=cfg.fov_deg)
+            name, nav = build_navigator(s.spec, cfg.device, robot_radius_m=cfg.episodes.robot_radius_m, precision=cfg.precision, fov_deg=cfg.camera.fov_deg)
             s.name = s.name or (f"{name} + route handover (privileged)" if s.kind == "route" else name)
             navigators[s.name] = nav
     if len(navigators) != len(specs):
@@ -239,7 +239,7 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
         if not ks:
             continue
         world = episodes[ks[0]][0]
-        renderer = Renderer(world, cfg.image_size, cfg.camera)
+        renderer = Renderer(world, cfg.camera.image_size, cfg.camera.camera)
         bar.set_postfix_str(f"recording and mapping world {world.seed}")
         recorded = record_traversals(world, renderer, cfg)
         built: dict[str, TopoMap] = {}

@@ -21,7 +21,7 @@ from common import machine_line, median_rate
 
 from lwmnav.config import from_dict, load_yaml, merge
 from lwmnav.models.world_model import WorldModel
-from lwmnav.train.wm import WMTrainRun, world_model_loss
+from lwmnav.train.wm import WMTrainRun
 
 ROOT = Path(__file__).resolve().parents[1]
 CPU_IMAGE_SIZE = 32  # 2×2 patches: a ViT-B + decoder step at 224 px takes minutes on a few cores
@@ -68,10 +68,10 @@ def main() -> None:
         "mask": torch.ones(b, m, h, dtype=torch.bool, device=device),
         "goal_step": torch.randint(1, h + 1, (b, 1), device=device),
     }
-    loss_fn = world_model_loss(run.loss.kind, run.loss.yaw_weight)
+    model.loss_cfg = run.loss  # the training loss itself
 
     def step():
-        loss, _ = loss_fn(model, batch)
+        loss, _ = model.loss(batch)
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -24,7 +24,7 @@ from common import machine_line, median_rate, plan_ms
 
 from lwmnav.config import from_dict, load_yaml, merge
 from lwmnav.models.world_model import WorldModel
-from lwmnav.train.wm import WMTrainRun, world_model_loss
+from lwmnav.train.wm import WMTrainRun
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -50,10 +50,10 @@ def training_step(model: WorldModel, run: WMTrainRun):
     steps_g = torch.randint(1, h + 1, (b, g))
 
     batch = {"obs": obs, "goal": goals, "waypoints": wp, "mask": mask, "goal_step": steps_g}
-    loss_fn = world_model_loss(run.loss.kind, run.loss.yaw_weight)  # the training loss itself
+    model.loss_cfg = run.loss  # the training loss itself
 
     def step():
-        loss, _ = loss_fn(model, batch)
+        loss, _ = model.loss(batch)
         opt.zero_grad()
         loss.backward()
         opt.step()

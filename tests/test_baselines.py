@@ -174,9 +174,9 @@ def _capture_model(monkeypatch) -> dict:
     seen = {}
     real = baselines.train
 
-    def spy(cfg, model, dataset, loss_fn, **kw):
+    def spy(cfg, model, dataset, **kw):
         seen["model"], seen["dataset"] = model, dataset
-        return real(cfg, model, dataset, loss_fn, **kw)
+        return real(cfg, model, dataset, **kw)
 
     monkeypatch.setattr(baselines, "train", spy)
     return seen

@@ -25,7 +25,7 @@ from lwmnav.models.croco import (
 )
 from lwmnav.models.encoders import EncoderConfig, EncoderWeightsError, build_encoder, dinov2_small, load_dinov2_weights
 from lwmnav.models.world_model import WorldModel
-from lwmnav.train.wm import WMTrainRun, world_model_loss
+from lwmnav.train.wm import WMTrainRun
 
 ROOT = Path(__file__).resolve().parents[1]
 VIT_B_SMALL_DEC = dict(enc_embed_dim=768, enc_depth=12, enc_num_heads=12, dec_embed_dim=512, dec_depth=8, dec_num_heads=16,
@@ -280,7 +280,7 @@ def test_lwm_b_p_training_step_on_cpu_with_the_pretrained_decoder(vitb):
     path, state = vitb
     run = _preset("lwm-b-p", encoder={"image_size": 48, "weights": str(path)}, horizon=6)
     torch.manual_seed(0)
-    model = WorldModel(run.model).train()
+    model = WorldModel(run.model, loss=run.loss).train()
     assert isinstance(model.encoder, CroCoEncoder) and isinstance(model.cross_view, CroCoCrossViewDecoder)
     assert model.cross_view.width == 512 and model.project_cross_view.in_features == 512
     sd = model.state_dict()
@@ -298,7 +298,7 @@ def test_lwm_b_p_training_step_on_cpu_with_the_pretrained_decoder(vitb):
     watched = {n: p.detach().clone() for n, p in model.named_parameters()
                if n in ("encoder.enc_blocks.11.mlp.fc2.weight", "cross_view.dec_blocks.7.cross_attn.projq.weight", "head.weight")}
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-4)
-    loss, _ = world_model_loss(run.loss.kind, run.loss.yaw_weight)(model, batch)
+    loss, _ = model.loss(batch)
     opt.zero_grad()
     loss.backward()
     opt.step()

@@ -120,13 +120,13 @@ def test_event_head_config_pairs_with_its_loss(tmp_path):
 
 
 def test_grpo_reward_subtracts_the_contact_risk_at_the_last_step():
-    from lwmnav.train.grpo import GRPOLoss
+    from lwmnav.train.grpo import GRPOObjective
 
     model = tiny_events().eval()
     obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
     wp = torch.randn(2, 3, 4, 3)  # 3 sequences of 4 steps each, shorter than the horizon 6
     lengths = torch.tensor([[4, 2, 1], [3, 4, 4]])
-    loss = GRPOLoss(model, reference=torch.nn.Identity(), cfg=None, seed=0)
+    loss = GRPOObjective(torch.nn.Identity(), model, reference=torch.nn.Identity(), cfg=None, seed=0)
     rewards = loss.rewards(obs, goal, wp, lengths)
     padded = torch.cat([wp, wp[:, :, -1:].expand(-1, -1, 2, -1)], dim=2)
     c, p = model.score_events(obs, goal, padded)

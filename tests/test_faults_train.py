@@ -31,9 +31,8 @@ from lwmnav.train.trainer import (
     RunFolderError,
     TrainConfig,
     lr_factor,
-    train,
 )
-from tiny import WM_FLAGS
+from tiny import WM_FLAGS, fit
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -101,15 +100,15 @@ def assert_same_weights(a, b):
 
 def test_a_folder_with_a_run_is_refused_without_resume_or_overwrite(tmp_path):
     out = tmp_path / "run"
-    train(cfg(out, epochs=1), toy_model(), ToyData(), toy_loss)
+    fit(cfg(out, epochs=1), toy_model(), ToyData(), toy_loss)
     with pytest.raises(RunFolderError) as err:
-        train(cfg(out, epochs=1), toy_model(), ToyData(), toy_loss)
+        fit(cfg(out, epochs=1), toy_model(), ToyData(), toy_loss)
     message = str(err.value)
     assert str(out) in message and "--train.resume" in message and "--train.overwrite" in message and "\n" not in message
     assert "checkpoint" in message and "summary.json" in message and "model.safetensors" in message
 
     (out / "eval_wm.json").write_text("{}")
-    summary = train(cfg(out, epochs=2, overwrite=True), toy_model(), ToyData(), toy_loss)
+    summary = fit(cfg(out, epochs=2, overwrite=True), toy_model(), ToyData(), toy_loss)
     assert summary["steps"] == 16
     assert json.loads((out / "checkpoint" / "state.json").read_text())["step"] == 16
     # the replaced run's checkpoints are gone: the older one is this run's step 15
@@ -122,7 +121,7 @@ def test_a_folder_without_a_run_is_used_as_is(tmp_path):
     out = tmp_path / "run"
     out.mkdir()
     (out / "world_model.yaml").write_text("width: 4\n")  # what a command writes before training
-    assert train(cfg(out, epochs=1), toy_model(), ToyData(), toy_loss)["steps"] == 8
+    assert fit(cfg(out, epochs=1), toy_model(), ToyData(), toy_loss)["steps"] == 8
 
 
 @pytest.fixture(scope="module")
@@ -170,7 +169,7 @@ def test_resume_refuses_settings_it_cannot_honour_and_allows_bookkeeping(tmp_pat
     out = tmp_path / "run"
 
     def run(train_cfg, width=4, loss=toy_loss):
-        return train(train_cfg, toy_model(), ToyData(), loss, run_config=ToyRun(ToyModelConfig(width), train_cfg))
+        return fit(train_cfg, toy_model(), ToyData(), loss, run_config=ToyRun(ToyModelConfig(width), train_cfg))
 
     calls = {"n": 0}
 
@@ -189,7 +188,7 @@ def test_resume_refuses_settings_it_cannot_honour_and_allows_bookkeeping(tmp_pat
     assert "train.resume" not in message.split("settings:")[1].split("(")[0]  # resume itself is no change
     # when to stop, log and save may change; the run ends as an uninterrupted one does
     resumed = run(cfg(out, resume=True, max_minutes=30.0, log_every=3, checkpoint_every=7, bad_frame_budget=2))
-    straight = train(cfg(tmp_path / "straight"), toy_model(), ToyData(), toy_loss)
+    straight = fit(cfg(tmp_path / "straight"), toy_model(), ToyData(), toy_loss)
     assert resumed["steps"] == straight["steps"] == 24
     assert_same_weights(out, tmp_path / "straight")
 
@@ -200,7 +199,7 @@ def test_resume_refuses_settings_it_cannot_honour_and_allows_bookkeeping(tmp_pat
 
 def test_unreadable_frames_are_skipped_deterministically_within_the_budget(tmp_path, capsys):
     bad = (3, 17, 40)
-    first = train(cfg(tmp_path / "a", bad_frame_budget=20), toy_model(), ToyData(bad=bad), toy_loss)
+    first = fit(cfg(tmp_path / "a", bad_frame_budget=20), toy_model(), ToyData(bad=bad), toy_loss)
     err = capsys.readouterr().err
     assert "warning: /data/traj3/3.jpg: unreadable frame, skipped" in err
     skips = err.count("unreadable frame, skipped")
@@ -210,7 +209,7 @@ def test_unreadable_frames_are_skipped_deterministically_within_the_budget(tmp_p
     from lwmnav.report import tensorboard_scalars
 
     assert tensorboard_scalars(tmp_path / "a", ["train/bad_frames"])["train/bad_frames"][1][-1] == skips
-    again = train(cfg(tmp_path / "b", bad_frame_budget=20), toy_model(), ToyData(bad=bad), toy_loss)
+    again = fit(cfg(tmp_path / "b", bad_frame_budget=20), toy_model(), ToyData(bad=bad), toy_loss)
     assert again["bad_frames"] == skips
     assert_same_weights(tmp_path / "a", tmp_path / "b")
 
@@ -219,7 +218,7 @@ def test_unreadable_frames_are_skipped_deterministically_within_the_budget(tmp_p
 def test_past_the_budget_training_stops_with_one_line_and_a_checkpoint(tmp_path, workers):
     out = tmp_path / f"w{workers}"
     with pytest.raises(BadFrameBudgetError) as err:
-        train(cfg(out, bad_frame_budget=2, workers=workers), toy_model(), ToyData(bad=(3, 17, 40)), toy_loss)
+        fit(cfg(out, bad_frame_budget=2, workers=workers), toy_model(), ToyData(bad=(3, 17, 40)), toy_loss)
     message = str(err.value)
     assert "\n" not in message and "unreadable frame, past the budget of 2 skipped frames (--train.bad-frame-budget)" in message
     assert message.startswith("/data/traj")
@@ -236,10 +235,10 @@ def test_an_exception_in_the_loop_saves_the_steps_done_and_resume_is_exact(tmp_p
         return toy_loss(model, batch)
 
     with pytest.raises(RuntimeError, match="illegal memory access"):
-        train(cfg(tmp_path / "b"), toy_model(), ToyData(), failing)
+        fit(cfg(tmp_path / "b"), toy_model(), ToyData(), failing)
     assert json.loads((tmp_path / "b" / "checkpoint" / "state.json").read_text())["step"] == 7
-    train(cfg(tmp_path / "b", resume=True), toy_model(), ToyData(), toy_loss)
-    train(cfg(tmp_path / "a"), toy_model(), ToyData(), toy_loss)
+    fit(cfg(tmp_path / "b", resume=True), toy_model(), ToyData(), toy_loss)
+    fit(cfg(tmp_path / "a"), toy_model(), ToyData(), toy_loss)
     assert_same_weights(tmp_path / "a", tmp_path / "b")
 
 
@@ -257,18 +256,18 @@ def interrupted_run(out, at_call=13):
         return toy_loss(model, batch)
 
     with pytest.raises(KeyboardInterrupt):
-        train(cfg(out), toy_model(), ToyData(), loss)
+        fit(cfg(out), toy_model(), ToyData(), loss)
 
 
 def test_a_newest_checkpoint_that_does_not_load_falls_back_to_the_older(tmp_path, capsys):
     out = tmp_path / "run"
     interrupted_run(out)  # checkpoints at step 10 (older) and 12 (newest)
     (out / "checkpoint" / "model.safetensors").write_bytes(b"\x00" * 40)
-    resumed = train(cfg(out, resume=True), toy_model(), ToyData(), toy_loss)
+    resumed = fit(cfg(out, resume=True), toy_model(), ToyData(), toy_loss)
     err = capsys.readouterr().err
     assert f"{out / 'checkpoint' / 'model.safetensors'}: unreadable model weights" in err
     assert f"resuming from the older checkpoint {out / 'checkpoint.prev'}" in err
-    train(cfg(tmp_path / "straight"), toy_model(), ToyData(), toy_loss)
+    fit(cfg(tmp_path / "straight"), toy_model(), ToyData(), toy_loss)
     assert resumed["steps"] == 24
     assert_same_weights(out, tmp_path / "straight")
     # the bad checkpoint was dropped, not kept as the older one
@@ -286,7 +285,7 @@ def test_corrupt_checkpoint_files_are_named_in_one_line(tmp_path, name, damage, 
     for folder in ("checkpoint", "checkpoint.prev"):
         (out / folder / name).write_bytes(damage)
     with pytest.raises(CheckpointError) as err:
-        train(cfg(out, resume=True), toy_model(), ToyData(), toy_loss)
+        fit(cfg(out, resume=True), toy_model(), ToyData(), toy_loss)
     message = str(err.value)
     assert f"{out / 'checkpoint' / name}: {expected}" in message and f"{out / 'checkpoint.prev' / name}: {expected}" in message
     assert "\n" not in message
@@ -296,7 +295,7 @@ def test_a_crash_while_rotating_leaves_a_loadable_checkpoint(tmp_path):
     out = tmp_path / "run"
     interrupted_run(out)
     os.replace(out / "checkpoint", tmp_path / "lost")  # a crash between the two renames of write_checkpoint
-    resumed = train(cfg(out, resume=True), toy_model(), ToyData(), toy_loss)
+    resumed = fit(cfg(out, resume=True), toy_model(), ToyData(), toy_loss)
     assert resumed["steps"] == 24
 
 
@@ -316,7 +315,7 @@ def fake_clock(seconds_per_call):
 
 def test_max_minutes_stops_with_a_checkpoint_and_says_where_the_schedule_was(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(trainer, "clock", fake_clock(60.0))  # one minute per step
-    summary = train(cfg(tmp_path / "run", max_minutes=2.5, warmup_fraction=0.25), toy_model(), ToyData(), toy_loss)
+    summary = fit(cfg(tmp_path / "run", max_minutes=2.5, warmup_fraction=0.25), toy_model(), ToyData(), toy_loss)
     assert summary["stopped_early"] and summary["steps"] == 3 and summary["total_steps"] == 24
     assert json.loads((tmp_path / "run" / "checkpoint" / "state.json").read_text())["step"] == 3
     lr = 0.5 * lr_factor(3, 24, 6, 0.05)
@@ -327,7 +326,7 @@ def test_max_minutes_stops_with_a_checkpoint_and_says_where_the_schedule_was(tmp
            "still inside the warm-up" in err
     # without a limit nothing is said and the run ends on its schedule
     monkeypatch.setattr(trainer, "clock", fake_clock(60.0))
-    full = train(cfg(tmp_path / "full"), toy_model(), ToyData(), toy_loss)
+    full = fit(cfg(tmp_path / "full"), toy_model(), ToyData(), toy_loss)
     assert not full["stopped_early"] and full["steps"] == 24 and "max_minutes" not in capsys.readouterr().err
 
 
@@ -340,7 +339,8 @@ DDP_SCRIPT = textwrap.dedent(
     rank = dist.get_rank() if dist.is_initialized() else int(__import__("os").environ["RANK"])
     # only rank 0 runs out of time (a slower machine); the ranks must still stop together
     trainer.clock = fake_clock(60.0 if rank == 0 else 1e-3)
-    summary = trainer.train(cfg({out!r}, max_minutes=3.5), toy_model(), ToyData(), toy_loss)
+    from tiny import fit
+    summary = fit(cfg({out!r}, max_minutes=3.5), toy_model(), ToyData(), toy_loss)
     print(json.dumps({{"rank": dist.get_rank(), "steps": summary["steps"], "stopped_early": summary["stopped_early"]}}))
     dist.destroy_process_group()
     """
@@ -474,7 +474,7 @@ def test_progress_outside_a_terminal_prints_a_few_plain_lines():
 
 
 def test_training_output_has_no_carriage_returns(tmp_path, capsys):
-    train(cfg(tmp_path / "run"), toy_model(), ToyData(), toy_loss)
+    fit(cfg(tmp_path / "run"), toy_model(), ToyData(), toy_loss)
     err = capsys.readouterr().err
     assert "\r" not in err and "train: 24/24 step (100 %)" in err
 
@@ -530,12 +530,12 @@ def test_a_second_process_training_into_the_same_folder_is_refused_and_a_dead_ho
     # a live holder: this very process, as another `train` would be
     (out / LOCK_FILE).write_text(json.dumps({"pid": os.getpid(), "host": os.uname().nodename, "started": "earlier"}))
     with pytest.raises(RunLockedError, match=rf"another process is training into this folder \(pid {os.getpid()} on "):
-        train(cfg(out), toy_model(), ToyData(), toy_loss)
+        fit(cfg(out), toy_model(), ToyData(), toy_loss)
     assert not (out / "model.safetensors").exists() and (out / LOCK_FILE).exists()  # nothing written, the lock kept
     # a holder that died (its pid no longer runs) leaves a lock that is taken over, and released at the end
     gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True).stdout.strip()
     (out / LOCK_FILE).write_text(json.dumps({"pid": int(gone), "host": os.uname().nodename, "started": "earlier"}))
-    summary = train(cfg(out), toy_model(), ToyData(), toy_loss)
+    summary = fit(cfg(out), toy_model(), ToyData(), toy_loss)
     assert summary["steps"] == 24 and not (out / LOCK_FILE).exists()
 
 
@@ -546,9 +546,9 @@ def test_two_trains_started_at_once_into_one_folder_run_one(tmp_path):
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from test_faults_train import ToyData, cfg, toy_loss, toy_model
         from lwmnav.train.run_folder import RunLockedError
-        from lwmnav.train.trainer import train
+        from tiny import fit
         try:
-            train(cfg({str(out)!r}, epochs=40), toy_model(), ToyData(), toy_loss)
+            fit(cfg({str(out)!r}, epochs=40), toy_model(), ToyData(), toy_loss)
             print("trained")
         except RunLockedError as exc:
             print("refused:", exc)
@@ -573,7 +573,7 @@ def test_a_full_disk_while_checkpointing_ends_in_one_line_and_keeps_the_last_goo
 
     monkeypatch.setattr(trainer.torch, "save", failing_save)
     with pytest.raises(CheckpointWriteError) as info:
-        train(cfg(out), toy_model(), ToyData(), toy_loss)
+        fit(cfg(out), toy_model(), ToyData(), toy_loss)
     message = str(info.value)
     assert "\n" not in message and "optimizer.pt" in message and "MiB free" in message
     assert f"the last good checkpoint {out / 'checkpoint'} is kept" in message

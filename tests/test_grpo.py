@@ -10,7 +10,7 @@ import torch
 from lwmnav.cli import main
 from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.models.world_model import WorldModelOutput
-from lwmnav.train.grpo import GRPOConfig, GRPOLoss, clipped_objective, group_advantages, k3_kl
+from lwmnav.train.grpo import GRPOConfig, GRPOObjective, clipped_objective, group_advantages, k3_kl
 
 from test_policy import POLICY_TINY, WM_TINY, tiny_policy
 
@@ -64,7 +64,7 @@ def test_policy_learns_a_preferred_token_with_beta_zero():
 
     policy = tiny_policy(horizon=6)
     k = 3
-    loss_fn = GRPOLoss(PreferTokenReward(policy.centres[k]), copy.deepcopy(policy), GRPOConfig(group_size=8, kl_beta=0.0), seed=0)
+    objective = GRPOObjective(policy, PreferTokenReward(policy.centres[k]), copy.deepcopy(policy), GRPOConfig(group_size=8, kl_beta=0.0), seed=0)
     obs, goal = torch.randn(4, 3, 32, 32), torch.randn(4, 3, 32, 32)
 
     def p_first_is_k():
@@ -76,7 +76,7 @@ def test_policy_learns_a_preferred_token_with_beta_zero():
     opt = torch.optim.Adam(policy.parameters(), lr=1e-2)
     rewards = []
     for step in range(12):
-        loss, m = loss_fn(policy, {"obs": obs, "goal": goal, "index": torch.arange(4) + 4 * step})
+        loss, m = objective.loss({"obs": obs, "goal": goal, "index": torch.arange(4) + 4 * step})
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -97,8 +97,8 @@ def test_kl_term_pulls_towards_reference():
             p.add_(0.05 * torch.randn_like(p))
     obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
     batch = {"obs": obs, "goal": goal, "index": torch.arange(2)}
-    loss0, m0 = GRPOLoss(PreferTokenReward(policy.centres[0]), reference, GRPOConfig(group_size=4, kl_beta=0.0), 0)(policy, batch)
-    loss1, m1 = GRPOLoss(PreferTokenReward(policy.centres[0]), reference, GRPOConfig(group_size=4, kl_beta=1.0), 0)(policy, batch)
+    loss0, m0 = GRPOObjective(policy, PreferTokenReward(policy.centres[0]), reference, GRPOConfig(group_size=4, kl_beta=0.0), 0).loss(batch)
+    loss1, m1 = GRPOObjective(policy, PreferTokenReward(policy.centres[0]), reference, GRPOConfig(group_size=4, kl_beta=1.0), 0).loss(batch)
     assert m0["kl"] == pytest.approx(m1["kl"]) and m1["kl"] > 0
     torch.testing.assert_close(loss1 - loss0, torch.tensor(m1["kl"]), atol=1e-5, rtol=1e-4)
 
@@ -143,19 +143,19 @@ def test_grpo_cli_runs_logs_and_resumes_identically(policy_run, tmp_path, capsys
     # interrupted after the checkpoint at step 2, then resumed: the same weights as 4 straight
     import lwmnav.train.grpo as grpo_mod
 
-    real_call, calls = grpo_mod.GRPOLoss.__call__, {"n": 0}
+    real_call, calls = grpo_mod.GRPOObjective.loss, {"n": 0}
 
-    def crash_at_step_4(self, model, batch):
+    def crash_at_step_4(self, batch):
         calls["n"] += 1
         if calls["n"] == 4:
             raise KeyboardInterrupt
-        return real_call(self, model, batch)
+        return real_call(self, batch)
 
     split = tmp_path / "split"
-    monkeypatch.setattr(grpo_mod.GRPOLoss, "__call__", crash_at_step_4)
+    monkeypatch.setattr(grpo_mod.GRPOObjective, "loss", crash_at_step_4)
     with pytest.raises(KeyboardInterrupt):
         main(_grpo_args(data, wm, policy, split, 4, "--train.checkpoint-every", "2", "--train.eval-every", "2"))
-    monkeypatch.setattr(grpo_mod.GRPOLoss, "__call__", real_call)
+    monkeypatch.setattr(grpo_mod.GRPOObjective, "loss", real_call)
     # the interruption saved its 3 steps; the checkpoint of step 2 is kept as the older one
     assert json.loads((split / "checkpoint" / "state.json").read_text())["step"] == 3
     assert json.loads((split / "checkpoint.prev" / "state.json").read_text())["step"] == 2

@@ -93,8 +93,6 @@ def test_top_k_restricts_sampling():
 
 def test_policy_overfits_label_sequences():
     """Greedy decoding reproduces a handful of training sequences exactly."""
-    from lwmnav.train.policy import token_cross_entropy
-
     policy = tiny_policy(horizon=6)
     torch.manual_seed(1)
     obs, goal = torch.randn(4, 3, 32, 32), torch.randn(4, 3, 32, 32)
@@ -106,7 +104,7 @@ def test_policy_overfits_label_sequences():
     opt = torch.optim.Adam(policy.parameters(), lr=3e-3)
     batch = {"obs": obs, "goal": goal, "tokens": tokens}
     for _ in range(150):
-        loss, metrics = token_cross_entropy(policy, batch)
+        loss, metrics = policy.loss(batch)
         opt.zero_grad()
         loss.backward()
         opt.step()

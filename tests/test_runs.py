@@ -76,9 +76,9 @@ def bc_run(tmp_path_factory):
     seen = {}
     real = baselines.train
 
-    def spy(cfg, model, dataset, loss_fn, **kw):
+    def spy(cfg, model, dataset, **kw):
         seen["samples"] = dataset
-        return real(cfg, model, dataset, loss_fn, **kw)
+        return real(cfg, model, dataset, **kw)
 
     baselines.train = spy
     try:

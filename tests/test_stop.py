@@ -20,7 +20,7 @@ from lwmnav.navigate.learned import PlannerNavigator, PolicyNavigator, prepare_i
 from lwmnav.navigate.privileged import AheadNavigator
 from lwmnav.navigate.search import TURN_REACH_M, GoalSearch
 from lwmnav.sim.episodes import Episode
-from lwmnav.train.grpo import GRPOConfig, GRPOLoss
+from lwmnav.train.grpo import GRPOConfig, GRPOObjective
 from lwmnav.eval.benchmark import CameraConfig, SuccessConfig
 from lwmnav.sim.episodes import EpisodeConfig
 
@@ -289,13 +289,13 @@ def test_grpo_rewards_a_stop_where_the_world_model_places_the_goal_within_reach(
     obs, goal = torch.rand(2, 3, 32, 32), torch.rand(2, 3, 32, 32)
     still = model.score(obs, goal, torch.zeros(1, model.cfg.horizon, 3))[:, 0].mean(-1)
     best = model.selection_scores(obs, goal, candidates).flatten(1).max(1).values
-    near = GRPOLoss(model, tiny_policy(), GRPOConfig(stop_reward=0.5), 0, ArrivalRule("still_compatibility", 1e9), candidates)
-    far = GRPOLoss(model, tiny_policy(), GRPOConfig(stop_reward=0.5), 0, ArrivalRule("still_compatibility", 0.0), candidates)
+    near = GRPOObjective(tiny_policy(), model, tiny_policy(), GRPOConfig(stop_reward=0.5), 0, ArrivalRule("still_compatibility", 1e9), candidates)
+    far = GRPOObjective(tiny_policy(), model, tiny_policy(), GRPOConfig(stop_reward=0.5), 0, ArrivalRule("still_compatibility", 0.0), candidates)
     # arrived: a STOP beats every motion the reward model could score; short of it, it costs
     torch.testing.assert_close(near.stop_rewards(obs, goal), best + 0.5)
     torch.testing.assert_close(far.stop_rewards(obs, goal), still - 0.5)
     with pytest.raises(ValueError, match="candidate set"):
-        GRPOLoss(model, tiny_policy(), GRPOConfig(), 0, ArrivalRule("still_compatibility", 1.0))
+        GRPOObjective(tiny_policy(), model, tiny_policy(), GRPOConfig(), 0, ArrivalRule("still_compatibility", 1.0))
 
 
 def test_eval_nav_workers_share_out_the_worlds_and_give_the_same_records(tmp_path):

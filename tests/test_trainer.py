@@ -12,6 +12,7 @@ import torch
 from safetensors.torch import load_file
 
 from lwmnav.train.trainer import EpochSampler, TrainConfig, lr_factor, train
+from tiny import fit
 
 
 class ToyData(torch.utils.data.Dataset):
@@ -66,7 +67,7 @@ def test_sampler_shards_and_resumes():
 def test_training_reduces_loss_and_writes_run(tmp_path):
     data = ToyData()
     initial = toy_loss(toy_model(), {"x": data.x, "y": data.x @ data.w})[0].item()
-    summary = train(cfg(tmp_path / "run"), toy_model(), data, toy_loss)
+    summary = fit(cfg(tmp_path / "run"), toy_model(), data, toy_loss)
     assert summary["steps"] == 24 and summary["final_loss"] < 0.1 * initial
     assert (tmp_path / "run" / "model.safetensors").is_file()
     state = json.loads((tmp_path / "run" / "checkpoint" / "state.json").read_text())
@@ -75,7 +76,7 @@ def test_training_reduces_loss_and_writes_run(tmp_path):
 
 
 def test_resume_continues_at_the_same_step_and_learning_rate(tmp_path):
-    straight = train(cfg(tmp_path / "a"), toy_model(), ToyData(), toy_loss)
+    straight = fit(cfg(tmp_path / "a"), toy_model(), ToyData(), toy_loss)
 
     calls = {"n": 0}
 
@@ -86,7 +87,7 @@ def test_resume_continues_at_the_same_step_and_learning_rate(tmp_path):
         return toy_loss(model, batch)
 
     with pytest.raises(KeyboardInterrupt):
-        train(cfg(tmp_path / "b"), toy_model(), ToyData(), crashing_loss)
+        fit(cfg(tmp_path / "b"), toy_model(), ToyData(), crashing_loss)
     # the interruption writes a checkpoint of the 12 steps done; the one of step 10 is kept as the older
     state = json.loads((tmp_path / "b" / "checkpoint" / "state.json").read_text())
     assert state["step"] == 12
@@ -94,7 +95,7 @@ def test_resume_continues_at_the_same_step_and_learning_rate(tmp_path):
     expected_lr = 0.5 * lr_factor(12, 24, 2, 0.05)  # the rate of the next step
     assert state["lr"] == pytest.approx(expected_lr)
     torch.manual_seed(123)  # a different global state must not matter
-    resumed = train(cfg(tmp_path / "b", resume=True), torch.nn.Linear(4, 1), ToyData(), toy_loss)
+    resumed = fit(cfg(tmp_path / "b", resume=True), torch.nn.Linear(4, 1), ToyData(), toy_loss)
     assert resumed["steps"] == straight["steps"] == 24
     a, b = load_file(str(tmp_path / "a" / "model.safetensors")), load_file(str(tmp_path / "b" / "model.safetensors"))
     for k in a:
@@ -103,7 +104,7 @@ def test_resume_continues_at_the_same_step_and_learning_rate(tmp_path):
 
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="no checkpoint to resume from"):
-        train(cfg(tmp_path / "none", resume=True), toy_model(), ToyData(), toy_loss)
+        fit(cfg(tmp_path / "none", resume=True), toy_model(), ToyData(), toy_loss)
 
 
 SCRIPT = textwrap.dedent(
@@ -112,13 +113,13 @@ SCRIPT = textwrap.dedent(
     from safetensors.torch import save_file
     sys.path.insert(0, {tests!r})
     from test_trainer import ToyData, toy_loss, toy_model, cfg
-    from lwmnav.train.trainer import train
+    from tiny import fit
     model = toy_model()
     def loss(m, batch):
-        # under DDP the loss still reads the plain module's attributes (nn.Linear's, not DDP's)
+        # under DDP the objective still calls the plain module (nn.Linear's attributes, not DDP's)
         assert m.in_features == 4 and m.weight is model.weight
         return toy_loss(m, batch)
-    summary = train(cfg({out!r}, epochs=2), model, ToyData(), loss)
+    summary = fit(cfg({out!r}, epochs=2), model, ToyData(), loss)
     rank = dist.get_rank()
     save_file({{k: v.contiguous() for k, v in model.state_dict().items()}}, {out!r} + f"/rank{{rank}}.safetensors")
     print("steps", summary["steps"], "processes", summary["processes"])
@@ -155,10 +156,31 @@ def test_tensorboard_scalars_are_means_over_the_log_interval(tmp_path):
         seen.append(loss.item())
         return loss, {"mse": loss.item(), "step_mark": float(len(seen))}
 
-    train(cfg(tmp_path / "run", log_every=4), toy_model(), ToyData(), recording_loss)
+    fit(cfg(tmp_path / "run", log_every=4), toy_model(), ToyData(), recording_loss)
     scalars = tensorboard_scalars(tmp_path / "run", ["train/loss", "train/step_mark"])
     steps, losses = scalars["train/loss"]
     assert list(steps[:3]) == [4, 8, 12]
     for s, v in zip(steps, losses):
         assert v == pytest.approx(sum(seen[s - 4 : s]) / 4, rel=1e-5)
     assert list(scalars["train/step_mark"][1][:2]) == [2.5, 6.5]  # mean of 1..4, 5..8
+
+
+class ToyRegressor(torch.nn.Linear):
+    """A model family in the trainer's pattern: its own loss(batch)."""
+
+    def __init__(self):
+        super().__init__(4, 1)
+
+    def loss(self, batch):
+        return toy_loss(self, batch)
+
+
+def test_the_trainer_trains_a_models_own_loss_and_refuses_a_model_without_one(tmp_path):
+    torch.manual_seed(0)
+    own = train(cfg(tmp_path / "own"), ToyRegressor(), ToyData())
+    torch.manual_seed(0)
+    plain = torch.nn.Linear(4, 1)
+    through_objective = fit(cfg(tmp_path / "fn"), plain, ToyData(), toy_loss)
+    assert own["steps"] == through_objective["steps"] and own["final_loss"] == pytest.approx(through_objective["final_loss"])
+    with pytest.raises(TypeError, match="no loss\\(batch\\) method"):
+        train(cfg(tmp_path / "none"), torch.nn.Linear(4, 1), ToyData())

@@ -7,6 +7,7 @@ import torch
 
 from lwmnav.models.encoders import EncoderConfig, EncoderWeightsError, build_encoder, dinov2_small, load_dinov2_weights
 from lwmnav.models.world_model import (
+    WMLossConfig,
     WorldModel,
     WorldModelConfig,
     compatibility_loss,
@@ -172,12 +173,11 @@ def test_dinov2_loads_a_meta_format_checkpoint(tmp_path):
 
 
 def test_pose_head_learns_the_goal_pose_beside_the_scores():
-    from lwmnav.train.wm import world_model_loss
-
     torch.manual_seed(0)
     enc = EncoderConfig(kind="conv", image_size=32, patch_size=8, width=32, depth=1, heads=2, stem_blocks=1)
     model = WorldModel(WorldModelConfig(encoder=enc, goal_prompting="early_fusion", width=32, horizon=6, predictor_layers=1,
-                                        discriminator_layers=1, heads=2, ffn=64, action_hidden=32, pose_head=True))
+                                        discriminator_layers=1, heads=2, ffn=64, action_hidden=32, pose_head=True),
+                       loss=WMLossConfig(pose_weight=1.0))
     obs, goal = torch.randn(4, 3, 32, 32), torch.randn(4, 1, 3, 32, 32)
     wp = torch.randn(4, 3, 6, 3) * 0.5
     batch = {"obs": obs, "goal": goal, "waypoints": wp, "mask": torch.ones(4, 3, 6, dtype=torch.bool),
@@ -185,11 +185,10 @@ def test_pose_head_learns_the_goal_pose_beside_the_scores():
     scores, pose, events = model(obs, goal, wp, with_pose=True)
     assert scores.shape == (4, 1, 3, 6) and pose.shape == (4, 1, 4) and events is None
     torch.testing.assert_close(scores, model(obs, goal, wp).scores)  # the head changes no score
-    loss_fn = world_model_loss("mse_log", 0.0, pose_weight=1.0)
     opt = torch.optim.Adam(model.parameters(), lr=2e-3)
     first = None
     for _ in range(40):
-        loss, logs = loss_fn(model, batch)
+        loss, logs = model.loss(batch)
         first = first if first is not None else logs["pose_loss"]
         opt.zero_grad()
         loss.backward()

@@ -146,6 +146,18 @@ class LWMPolicy(nn.Module):
         """Teacher forcing: inputs [B, L] from [START] → logits [B, L, V] (training)."""
         return self.logits(self.encode(obs, goal), inputs)
 
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        """Token cross-entropy on pseudo-labels (:class:`lwmnav.data.samples.LabelSamples`),
+        teacher-forced, padding ignored; logs the token accuracy."""
+        tokens = batch["tokens"]  # [B, H+2]: [START] actions [END] [PAD]…
+        logits = self(batch["obs"], batch["goal"], tokens[:, :-1])
+        targets = tokens[:, 1:]
+        loss = nn.functional.cross_entropy(logits.flatten(0, 1).float(), targets.flatten(), ignore_index=self.pad)
+        with torch.no_grad():
+            keep = targets != self.pad
+            accuracy = ((logits.argmax(-1) == targets) & keep).sum() / keep.sum().clamp(min=1)
+        return loss, {"token_accuracy": float(accuracy)}
+
     @torch.no_grad()
     def generate(
         self,

@@ -37,6 +37,13 @@ class PosePretrainer(nn.Module):
     def forward(self, image: torch.Tensor, view: torch.Tensor) -> torch.Tensor:
         return self.head(self.encoder(torch.cat([image, view], dim=1)).mean(dim=1))
 
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        """Smooth-L1 on the relative position, MSE on (cos θ, sin θ) of :class:`lwmnav.data.samples.PosePairs`."""
+        pred, target = self(batch["image"], batch["view"]), batch["pose"]
+        xy = nn.functional.smooth_l1_loss(pred[:, :2], target[:, :2])
+        yaw = nn.functional.mse_loss(pred[:, 2:], target[:, 2:])
+        return xy + yaw, {"xy_error_m": float(torch.linalg.norm(pred[:, :2] - target[:, :2], dim=1).mean().detach())}
+
     @torch.no_grad()
     def predict(self, obs: torch.Tensor, goal: torch.Tensor) -> PolicyOutput:
         """Waypoints every ``waypoint_spacing_m`` on the straight line to the estimated goal

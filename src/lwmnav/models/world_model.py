@@ -189,10 +189,22 @@ class WorldModelOutput(NamedTuple):
     events: torch.Tensor | None = None  # event-head hazard logits [B, (G,) M, H], with_events only
 
 
+@dataclass
+class WMLossConfig:
+    """The world model's training loss (design.md §2): ``WorldModel.loss`` reads it."""
+
+    kind: Literal["mse_log", "mse", "infonce", "contrastive_ranking"] = field("mse_log", help="loss variant (design.md §2)")
+    yaw_weight: float = field(0.0, help="λ: add λ·|Δθ| to the label distance")
+    pose_weight: float = field(0.0, help="weight of the auxiliary goal-pose loss (needs model.pose_head; 0: none)")
+    event_weight: float = field(0.0, help="weight of the contact event loss, BCE on the observation's own future only (needs model.event_head and a dataset with collision flags; 0: none)")
+    event_sequence: Literal["realised", "intended"] = field("realised", help="the own future the event head learns from: realised (odometry) or intended (the motion before a contact carried on through it, lwmnav.data.loader.intended_waypoints)")
+
+
 class WorldModel(nn.Module):
-    def __init__(self, cfg: WorldModelConfig):
+    def __init__(self, cfg: WorldModelConfig, loss: WMLossConfig | None = None):
         super().__init__()
         self.cfg = cfg
+        self.loss_cfg = loss or WMLossConfig()  # what :meth:`loss` trains with; not saved with the weights
         # Tokens of the last candidate set scored through :meth:`score` (planners score the same
         # one at every control step): (parameter key, candidates, tokens), see
         # :meth:`_shared_candidate_tokens` for when it is dropped. Not a buffer: never saved.
@@ -429,6 +441,42 @@ class WorldModel(nn.Module):
         still sequence scored as one more candidate): (C [B, M, H], exp(−C̄) [B])."""
         c = self.score(obs, goal, torch.cat([candidates, torch.zeros_like(candidates[:1])]))
         return c[:, :-1], torch.exp(-c[:, -1].mean(dim=-1))
+
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        """The training loss on a batch of :class:`lwmnav.data.samples.WorldModelSamples`
+        (design.md §2), weighted by :attr:`loss_cfg`: the compatibility loss of the candidates
+        against their distance to the goal pose, plus the goal-pose and contact-event losses
+        where their weights are set. Candidate 0 is the ground truth."""
+        lc = self.loss_cfg
+        wp, mask, steps = batch["waypoints"], batch["mask"], batch["goal_step"]  # [B,M,H,3] [B,M,H] [B,G]
+        b, g = steps.shape
+        intended = batch.get("event_waypoints")  # [B, H, 3]: the own future as meant, for the event head only
+        with_intended = wp if intended is None else torch.cat([wp, intended[:, None]], dim=1)
+        out = self(batch["obs"], batch["goal"], with_intended, with_pose=bool(lc.pose_weight), with_events=bool(lc.event_weight))
+        scores, pred_pose, hazards = out.scores, out.pose, out.events  # [B, G, M(+1), H], [B, G, 4], [B, G, M(+1), H]
+        if intended is not None:
+            scores = scores[:, :, : wp.shape[1]]
+        goal_pose = wp[:, 0].gather(1, (steps - 1)[..., None].expand(b, g, 3))  # [B, G, 3]
+        wp_g = wp[:, None].expand(b, g, *wp.shape[1:])
+        d = goal_distances(wp_g, goal_pose[..., :2], lc.yaw_weight, goal_pose[..., 2])
+        loss = compatibility_loss(
+            scores.flatten(0, 1), d.flatten(0, 1), mask[:, None].expand(b, g, *mask.shape[1:]).flatten(0, 1), steps.flatten(), lc.kind
+        )
+        logged = {}
+        if lc.pose_weight:
+            pose = goal_pose.flatten(0, 1)
+            target = torch.cat([pose[:, :2] / self.cfg.action_scale, torch.cos(pose[:, 2:]), torch.sin(pose[:, 2:])], dim=1)
+            pose_loss = F.smooth_l1_loss(pred_pose.flatten(0, 1), target)
+            loss = loss + lc.pose_weight * pose_loss
+            logged["pose_loss"] = float(pose_loss.detach())
+        if lc.event_weight:
+            # Only candidate 0, the observation's own future, has a known outcome (design.md §9).
+            contact, known = batch["contact"], batch["contact_mask"]  # [B, H]
+            own = hazards[:, :, 0 if intended is None else -1]  # [B, G, H]
+            events = event_loss(own, contact[:, None].expand_as(own), known[:, None].expand_as(own))
+            loss = loss + lc.event_weight * events
+            logged["event_loss"] = float(events.detach())
+        return loss, logged
 
 
 class Plan(NamedTuple):

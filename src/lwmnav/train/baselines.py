@@ -18,8 +18,8 @@ import torch
 from lwmnav.config import ConfigError, field, save_config, to_dict
 from lwmnav.data.loader import checked_mirror
 from lwmnav.data.samples import ActionSamples
-from lwmnav.models.baselines.bc import BCConfig, BCPolicy, bc_loss
-from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDPolicy, nomad_loss
+from lwmnav.models.baselines.bc import BCConfig, BCLossConfig, BCPolicy
+from lwmnav.models.baselines.nomad import NoMaDConfig, NoMaDLossConfig, NoMaDPolicy
 from lwmnav.runs import RunDir, image_preparation, training_dataset
 from lwmnav.models.registry import load_model
 from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, train
@@ -46,29 +46,6 @@ class ActionDataConfig:
             raise ConfigError(f"`data.stride` must be ≥ 1. Got {self.stride}")
         if self.crop_aspect < 0:
             raise ConfigError(f"`data.crop_aspect` must be ≥ 0. Got {self.crop_aspect}")
-
-
-@dataclass
-class BCLossConfig:
-    distance_weight: float = field(
-        0.01, help="λ: weight of the temporal-distance MSE (keyframes²) beside the waypoint MSE (GNM: 1e-2)"
-    )
-
-    def __post_init__(self) -> None:
-        if self.distance_weight < 0:
-            raise ConfigError(f"`loss.distance_weight` must be ≥ 0. Got {self.distance_weight}")
-
-
-@dataclass
-class NoMaDLossConfig:
-    distance_weight: float = field(0.01, help="λ: weight of the temporal-distance MSE (keyframes²) beside the noise MSE")
-    goal_mask_prob: float = field(0.5, help="probability that a sample's goal is masked during training (NoMaD: 0.5)")
-
-    def __post_init__(self) -> None:
-        if self.distance_weight < 0:
-            raise ConfigError(f"`loss.distance_weight` must be ≥ 0. Got {self.distance_weight}")
-        if not 0.0 <= self.goal_mask_prob <= 1.0:
-            raise ConfigError(f"`loss.goal_mask_prob` must be in [0, 1]. Got {self.goal_mask_prob}")
 
 
 @dataclass
@@ -113,31 +90,15 @@ def action_samples(run: BCTrainRun | NoMaDTrainRun) -> ActionSamples:
     )
 
 
-def bc_loss_fn(distance_weight: float):
-    def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
-        actions, distance = model(batch["obs"], batch["goal"])
-        scale = model.cfg.action_scale
-        return bc_loss(actions, distance, batch["waypoints"], batch["mask"], batch["gap"], scale, distance_weight)
-
-    return loss_fn
-
-
-def nomad_loss_fn(goal_mask_prob: float, distance_weight: float):
-    def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
-        return nomad_loss(model, batch, goal_mask_prob, distance_weight)
-
-    return loss_fn
-
-
-def _train(run, kind: str, loss_fn) -> dict:
+def _train(run, kind: str) -> dict:
     out = Path(run.train.out)
     samples = action_samples(run)
     check_run_dir(run.train, run)  # before the run folder gets the model config
     torch.manual_seed(run.train.seed)
-    model = KINDS[kind][1](run.model)
+    model = KINDS[kind][1](run.model, loss=run.loss)
     out.mkdir(parents=True, exist_ok=True)
     _save_model_config(kind, run.model, out)
-    summary = train(run.train, model, samples, loss_fn, run_config=run, progress_desc=f"train {kind}")
+    summary = train(run.train, model, samples, run_config=run, progress_desc=f"train {kind}")
     summary["train_samples"] = len(samples)
     summary["parameters"] = sum(p.numel() for p in model.parameters())
     return summary
@@ -145,12 +106,12 @@ def _train(run, kind: str, loss_fn) -> dict:
 
 def train_bc(run: BCTrainRun) -> dict:
     """Train the BC baseline; returns the trainer's summary plus ``train_samples`` and ``parameters``."""
-    return _train(run, "bc", bc_loss_fn(run.loss.distance_weight))
+    return _train(run, "bc")
 
 
 def train_nomad(run: NoMaDTrainRun) -> dict:
     """Train the NoMaD baseline; returns the trainer's summary plus ``train_samples`` and ``parameters``."""
-    return _train(run, "nomad", nomad_loss_fn(run.loss.goal_mask_prob, run.loss.distance_weight))
+    return _train(run, "nomad")
 
 
 def _save_model_config(kind: str, cfg: BCConfig | NoMaDConfig, out: Path) -> None:

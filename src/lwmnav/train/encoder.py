@@ -161,18 +161,11 @@ class MaskedPretrainer(nn.Module):
         err = ((pred - target) ** 2).mean(-1)
         return (err * mask).sum() / mask.sum().clamp_min(1)
 
-
-def pretrain_loss(model: nn.Module, batch: dict[str, torch.Tensor]):
-    grid = (model.cfg.image_size // model.patch) ** 2
-    mask = random_patch_masks(batch["mask_seed"], grid, model.pretrain_cfg.mask_ratio).to(batch["image"].device)
-    return model(batch["image"], mask, batch.get("view")), {}
-
-
-def pose_loss(model: nn.Module, batch: dict[str, torch.Tensor]):
-    pred, target = model(batch["image"], batch["view"]), batch["pose"]
-    xy = nn.functional.smooth_l1_loss(pred[:, :2], target[:, :2])
-    yaw = nn.functional.mse_loss(pred[:, 2:], target[:, 2:])
-    return xy + yaw, {"xy_error_m": float(torch.linalg.norm(pred[:, :2] - target[:, :2], dim=1).mean().detach())}
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        """The reconstruction loss with each frame's seeded patch mask (``mask_ratio``)."""
+        grid = (self.cfg.image_size // self.patch) ** 2
+        mask = random_patch_masks(batch["mask_seed"], grid, self.pretrain_cfg.mask_ratio).to(batch["image"].device)
+        return self(batch["image"], mask, batch.get("view")), {}
 
 
 def pretrain_encoder(run: EncoderPretrainRun) -> dict:
@@ -191,7 +184,6 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
             cross_radius_m=run.data.cross_radius_m,
         )
         model: nn.Module = PosePretrainer(run.encoder)
-        loss_fn = pose_loss
     else:
         frames = VideoFrames(
             [ds.unlabeled(s) for s in run.data.splits],
@@ -203,8 +195,7 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
             seed=run.train.seed,
         )
         model = MaskedPretrainer(run.encoder, run.pretrain)
-        loss_fn = pretrain_loss
-    summary = train(run.train, model, frames, loss_fn, run_config=run, progress_desc=f"pretrain {run.pretrain.objective}")
+    summary = train(run.train, model, frames, run_config=run, progress_desc=f"pretrain {run.pretrain.objective}")
     save_pretrained_encoder(model.encoder, dataclasses.replace(run.encoder.without_weights(), frozen=False), out)
     summary["train_samples"] = len(frames)
     summary["encoder_file"] = str(RunDir(out).encoder_file)

@@ -109,11 +109,14 @@ def _batch_seed(seed: int, index: torch.Tensor) -> int:
     return int.from_bytes(digest[:7], "little")
 
 
-class GRPOLoss:
-    """The per-batch GRPO step as a loss function of the shared trainer."""
+class GRPOObjective:
+    """The per-batch GRPO step around ``policy``, an objective of the shared trainer
+    (``loss(batch)``, :class:`lwmnav.train.trainer.Objective`): the reward model and the
+    reference stay frozen, the trainer updates and saves the policy."""
 
-    def __init__(self, reward_model: torch.nn.Module, reference: LWMPolicy, cfg: GRPOConfig, seed: int,
+    def __init__(self, policy: LWMPolicy, reward_model: torch.nn.Module, reference: LWMPolicy, cfg: GRPOConfig, seed: int,
                  stop_rule: ArrivalRule | None = None, candidates: torch.Tensor | None = None):
+        self.policy = policy
         self.reward_model = reward_model.eval().requires_grad_(False)
         self.reference = reference.eval().requires_grad_(False)
         self.cfg = cfg
@@ -146,8 +149,8 @@ class GRPOLoss:
         selection = self.reward_model.selection_scores(obs, goal, torch.cat([waypoints, pad], dim=2))  # [B, G, H]
         return selection.gather(2, (lengths.clamp(min=1) - 1)[..., None])[..., 0]
 
-    def __call__(self, model: torch.nn.Module, batch: dict[str, torch.Tensor]):
-        policy: LWMPolicy = model
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        policy = self.policy
         # The pairs carry the past frames the policy or the reward model reads (context_frames,
         # one stride): each takes its own leading share of the stack.
         frames, goal = batch["obs"], batch["goal"]
@@ -171,7 +174,7 @@ class GRPOLoss:
             advantages = group_advantages(rewards).flatten()
             ref_logits = self.reference(obs_g, goal_g, self.reference.teacher_inputs(gen.tokens))
             ref_lp, _ = self.reference.token_log_probs(ref_logits, gen.tokens, self.cfg.temperature)
-        logits = model(obs_g, goal_g, policy.teacher_inputs(gen.tokens))
+        logits = policy(obs_g, goal_g, policy.teacher_inputs(gen.tokens))
         lp, entropy = policy.token_log_probs(logits, gen.tokens, self.cfg.temperature)
         mask = gen.tokens != policy.pad
         ratio = torch.exp(lp.sum(1) - gen.log_probs.sum(1))
@@ -228,7 +231,7 @@ def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, flo
             raise ArrivalError(f"the policy answers STOP (model.stop_token), and its reward needs the reward model's arrival rule; "
                                f"{run.reward_model} has no LWM arrival.json (`lwmnav calibrate arrival --run {run.reward_model} --dataset DATA`)")
     candidates = torch.as_tensor(RunDir(run.reward_model).candidates().sequences).float() if stop_rule is not None else None
-    loss = GRPOLoss(reward_model, reference, run.grpo, run.train.seed, stop_rule, candidates)
-    summary = train(run.train, policy, pairs, loss, run_config=run, progress_desc="train grpo", evaluate=evaluate)
+    objective = GRPOObjective(policy, reward_model, reference, run.grpo, run.train.seed, stop_rule, candidates)
+    summary = train(run.train, policy, pairs, run_config=run, progress_desc="train grpo", evaluate=evaluate, objective=objective)
     summary["train_samples"] = len(pairs)
     return summary

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-import torch.nn.functional as F
 
 from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import NavDataset
@@ -51,18 +50,6 @@ class PolicyTrainRun:
             raise ConfigError("`train.out` must name a run folder. Got ''")
 
 
-def token_cross_entropy(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
-    tokens = batch["tokens"]  # [B, H+2]: [START] actions [END] [PAD]…
-    logits = model(batch["obs"], batch["goal"], tokens[:, :-1])
-    pad = model.pad
-    targets = tokens[:, 1:]
-    loss = F.cross_entropy(logits.flatten(0, 1).float(), targets.flatten(), ignore_index=pad)
-    with torch.no_grad():
-        keep = targets != pad
-        accuracy = ((logits.argmax(-1) == targets) & keep).sum() / keep.sum().clamp(min=1)
-    return loss, {"token_accuracy": float(accuracy)}
-
-
 def train_policy(run: PolicyTrainRun) -> dict:
     labels = read_labels(run.data.labels)
     horizon = labels.tokens.shape[1] - 2
@@ -86,7 +73,7 @@ def train_policy(run: PolicyTrainRun) -> dict:
     check_run_dir(run.train, run)  # before the run folder gets the model config
     out.mkdir(parents=True, exist_ok=True)
     save_config(dataclasses.replace(run.model, encoder=run.model.encoder.without_weights()), RunDir(out).model_config_file("policy"))
-    summary = train(run.train, model, samples, token_cross_entropy, run_config=run, progress_desc="train policy")
+    summary = train(run.train, model, samples, run_config=run, progress_desc="train policy")
     summary["train_samples"] = len(samples)
     summary["labels"] = str(run.data.labels)
     summary["label_source"] = labels.meta.get("source")

@@ -28,7 +28,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterator, Literal
+from typing import Any, Callable, Iterator, Literal, Protocol
 
 import numpy as np
 import torch
@@ -408,26 +408,27 @@ def lr_factor(step: int, total: int, warmup: int, min_ratio: float) -> float:
     return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
-#: ``loss_fn(model, batch) → (loss, logged numbers)``. ``model`` is the module being trained as
-#: the loss would see it on one process; under DDP it is a :class:`SyncedModule`, so no loss
-#: ever unwraps DDP.
-LossFn = Callable[[nn.Module, dict[str, torch.Tensor]], tuple[torch.Tensor, dict[str, float]]]
+class Objective(Protocol):
+    """What the trainer trains against: ``loss(batch) → (loss, logged numbers)``. Every model
+    family is one (its ``loss`` method, weighted by the loss config it was built with), so the
+    trainer never knows which model it trains; GRPO is an objective of its own around the policy
+    (:class:`lwmnav.train.grpo.GRPOObjective`)."""
+
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]: ...
 
 
-class SyncedModule:
-    """The trained module as a loss sees it under DDP: calling it runs the
-    DistributedDataParallel forward (whose backward all-reduces the gradients); every other
-    attribute (``cfg``, ``generate``, ``pad`` …) is the plain module's, where no gradient
-    sync is needed. A loss uses it exactly as it uses the module on one process."""
+class _LossOf(nn.Module):
+    """The objective's loss as a module's forward, so that under DDP the forward runs through
+    DistributedDataParallel (whose backward all-reduces the gradients) while the objective
+    calls the plain model."""
 
-    def __init__(self, module: nn.Module, ddp: nn.parallel.DistributedDataParallel):
-        self.module_, self.ddp_ = module, ddp
+    def __init__(self, model: nn.Module, objective: Objective):
+        super().__init__()
+        self.model = model  # registered: DDP syncs exactly these parameters
+        self.objective = [objective]  # a list, so a model that is its own objective is not registered twice
 
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        return self.ddp_(*args, **kwargs)
-
-    def __getattr__(self, name: str) -> Any:  # only for names not set in __init__
-        return getattr(self.module_, name)
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        return self.objective[0].loss(batch)
 
 
 def _to(batch: Any, device: torch.device) -> Any:
@@ -445,22 +446,24 @@ def train(
     cfg: TrainConfig,
     model: nn.Module,
     dataset: torch.utils.data.Dataset,
-    loss_fn: LossFn,
     run_config: Any = None,
     progress_desc: str = "train",
     evaluate: Callable[[nn.Module], dict[str, float]] | None = None,
+    objective: Objective | None = None,
 ) -> dict[str, Any]:
-    """Train ``model`` on ``dataset`` with ``loss_fn``; returns a summary (also in ``summary.json``).
+    """Train ``model`` on ``dataset`` against ``objective.loss(batch)`` (the model's own
+    :meth:`loss` when None); returns a summary (also in ``summary.json``). ``model``'s weights
+    are what the run saves.
 
     ``evaluate(model)`` (main process only) runs every ``eval_every`` steps and at the end;
     its numbers go to TensorBoard under ``eval/`` and to the summary's ``eval`` history.
     """
     ddp = setup_distributed()
     with run_lock(Path(cfg.out), enabled=ddp.main):
-        return _train(ddp, cfg, model, dataset, loss_fn, run_config, progress_desc, evaluate)
+        return _train(ddp, cfg, model, dataset, objective or model, run_config, progress_desc, evaluate)
 
 
-def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Dataset, loss_fn: LossFn, run_config: Any,
+def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Dataset, objective: Objective, run_config: Any,
            progress_desc: str, evaluate: Callable[[nn.Module], dict[str, float]] | None) -> dict[str, Any]:
     out = Path(cfg.out)
     run_dir = RunDir(out)
@@ -476,9 +479,12 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
         state, newest_unloadable = restore_checkpoint(out, model, opt, sched, ddp.device)
         step, bad_frames = int(state["step"]), int(state.get("bad_frames", 0))
 
-    wrapped: nn.Module | SyncedModule = model
+    if not callable(getattr(objective, "loss", None)):
+        raise TypeError(f"{type(objective).__name__} has no loss(batch) method: the trainer trains a model family's "
+                        "loss or an objective's (design.md §2)")
+    loss_of: nn.Module = _LossOf(model, objective)
     if ddp.world > 1:
-        wrapped = SyncedModule(model, nn.parallel.DistributedDataParallel(model, device_ids=[ddp.local_rank] if ddp.device.type == "cuda" else None))
+        loss_of = nn.parallel.DistributedDataParallel(loss_of, device_ids=[ddp.local_rank] if ddp.device.type == "cuda" else None)
     writer = _summary_writer(run_dir) if ddp.main else None
     saved_step = step if cfg.resume else -1
 
@@ -522,7 +528,7 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
                 bad_frames = _count_bad_frames(batch, bad_frames, cfg.bad_frame_budget, writer, step)
                 batch = _to(batch, ddp.device)
                 with torch.autocast(ddp.device.type, dtype=torch.bfloat16, enabled=use_amp):
-                    loss, metrics = loss_fn(wrapped, batch)
+                    loss, metrics = loss_of(batch)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 grad_norm = torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip) if cfg.grad_clip else None

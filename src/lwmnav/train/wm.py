@@ -4,14 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import torch
 
 from lwmnav.config import ConfigError, field
 from lwmnav.data.loader import checked_mirror
 from lwmnav.data.samples import WorldModelSamples
-from lwmnav.models.world_model import WorldModel, WorldModelConfig, compatibility_loss, event_loss, goal_distances
+from lwmnav.models.world_model import WMLossConfig, WorldModel, WorldModelConfig
 from lwmnav.runs import RunDir, image_preparation, training_dataset
 from lwmnav.models.registry import load_model
 from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, train
@@ -29,15 +28,6 @@ class WMDataConfig:
 
     def __post_init__(self) -> None:
         checked_mirror(self.mirror, "data.mirror")
-
-
-@dataclass
-class WMLossConfig:
-    kind: Literal["mse_log", "mse", "infonce", "contrastive_ranking"] = field("mse_log", help="loss variant (design.md §2)")
-    yaw_weight: float = field(0.0, help="λ: add λ·|Δθ| to the label distance")
-    pose_weight: float = field(0.0, help="weight of the auxiliary goal-pose loss (needs model.pose_head; 0: none)")
-    event_weight: float = field(0.0, help="weight of the contact event loss, BCE on the observation's own future only (needs model.event_head and a dataset with collision flags; 0: none)")
-    event_sequence: Literal["realised", "intended"] = field("realised", help="the own future the event head learns from: realised (odometry) or intended (the motion before a contact carried on through it, lwmnav.data.loader.intended_waypoints)")
 
 
 @dataclass
@@ -64,42 +54,6 @@ class WMTrainRun:
                               f"got event_weight {self.loss.event_weight}, event_head {self.model.event_head}")
 
 
-def world_model_loss(kind: str, yaw_weight: float, pose_weight: float = 0.0, event_weight: float = 0.0):
-    def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]):
-        wp, mask, steps = batch["waypoints"], batch["mask"], batch["goal_step"]  # [B,M,H,3] [B,M,H] [B,G]
-        b, g = steps.shape
-        intended = batch.get("event_waypoints")  # [B, H, 3]: the own future as meant, for the event head only
-        with_intended = wp if intended is None else torch.cat([wp, intended[:, None]], dim=1)
-        out = model(batch["obs"], batch["goal"], with_intended, with_pose=bool(pose_weight), with_events=bool(event_weight))
-        scores, pred_pose, hazards = out.scores, out.pose, out.events  # [B, G, M(+1), H], [B, G, 4], [B, G, M(+1), H]
-        if intended is not None:
-            scores = scores[:, :, : wp.shape[1]]
-        gt = wp[:, 0]  # ground truth is candidate 0
-        goal_pose = gt.gather(1, (steps - 1)[..., None].expand(b, g, 3))  # [B, G, 3]
-        wp_g = wp[:, None].expand(b, g, *wp.shape[1:])
-        d = goal_distances(wp_g, goal_pose[..., :2], yaw_weight, goal_pose[..., 2])
-        loss = compatibility_loss(
-            scores.flatten(0, 1), d.flatten(0, 1), mask[:, None].expand(b, g, *mask.shape[1:]).flatten(0, 1), steps.flatten(), kind
-        )
-        logged = {}
-        if pose_weight:
-            pose = goal_pose.flatten(0, 1)
-            target = torch.cat([pose[:, :2] / model.cfg.action_scale, torch.cos(pose[:, 2:]), torch.sin(pose[:, 2:])], dim=1)
-            pose_loss = torch.nn.functional.smooth_l1_loss(pred_pose.flatten(0, 1), target)
-            loss = loss + pose_weight * pose_loss
-            logged["pose_loss"] = float(pose_loss.detach())
-        if event_weight:
-            # Only candidate 0, the observation's own future, has a known outcome (design.md §9).
-            contact, known = batch["contact"], batch["contact_mask"]  # [B, H]
-            own = hazards[:, :, 0 if intended is None else -1]  # [B, G, H]
-            events = event_loss(own, contact[:, None].expand_as(own), known[:, None].expand_as(own))
-            loss = loss + event_weight * events
-            logged["event_loss"] = float(events.detach())
-        return loss, logged
-
-    return loss_fn
-
-
 def train_world_model(run: WMTrainRun) -> dict:
     out = Path(run.train.out)
     ds = training_dataset(run)
@@ -120,9 +74,9 @@ def train_world_model(run: WMTrainRun) -> dict:
         context=run.model.frame_context,
     )
     torch.manual_seed(run.train.seed)
-    model = WorldModel(run.model)
+    model = WorldModel(run.model, loss=run.loss)
     _save_model_config(run, out)
-    summary = train(run.train, model, samples, world_model_loss(run.loss.kind, run.loss.yaw_weight, run.loss.pose_weight, run.loss.event_weight), run_config=run, progress_desc="train wm")
+    summary = train(run.train, model, samples, run_config=run, progress_desc="train wm")
     summary["train_samples"] = len(samples)
     summary["parameters"] = sum(p.numel() for p in model.parameters())
     return summary

@@ -27,8 +27,8 @@ from lwmnav.config import ConfigError, field, save_config, to_dict
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig
 from lwmnav.data.samples import FrameWindows, FutureFrames
-from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig, dino_wm_loss
-from lwmnav.models.baselines.nwm import NWM, NWMConfig, nwm_loss
+from lwmnav.models.baselines.dino_wm import DinoWM, DinoWMConfig
+from lwmnav.models.baselines.nwm import NWM, NWMConfig
 from lwmnav.runs import RunDir, image_preparation, training_dataset
 from lwmnav.models.registry import load_model
 from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, train
@@ -106,9 +106,9 @@ def _check_weights_file(path: str, name: str) -> None:
         raise ConfigError(f"`{name}` must name an existing safetensors file. Got {path!r} (not a file)")
 
 
-def _fit(kind: str, run, model: nn.Module, samples: torch.utils.data.Dataset, loss_fn, out: Path) -> dict:
+def _fit(kind: str, run, model: nn.Module, samples: torch.utils.data.Dataset, out: Path) -> dict:
     save_model_config(kind, model, out)
-    summary = train(run.train, model, samples, loss_fn, run_config=run, progress_desc=f"train {kind.replace('_', '-')}")
+    summary = train(run.train, model, samples, run_config=run, progress_desc=f"train {kind.replace('_', '-')}")
     summary["train_samples"] = len(samples)
     summary["parameters"] = sum(p.numel() for p in model.parameters())
     summary["trainable_parameters"] = sum(p.numel() for p in model.parameters() if p.requires_grad)
@@ -122,7 +122,7 @@ def train_dino_wm(run: DinoWMTrainRun) -> dict:
     samples = FrameWindows(ds.labeled("train_a"), image, run.model.history, stride=run.data.stride, seed=run.train.seed)
     torch.manual_seed(run.train.seed)
     model = DinoWM(run.model)
-    return _fit("dino_wm", run, model, samples, dino_wm_loss, out)
+    return _fit("dino_wm", run, model, samples, out)
 
 
 def train_nwm(run: NWMTrainRun) -> dict:
@@ -133,7 +133,7 @@ def train_nwm(run: NWMTrainRun) -> dict:
     samples = FutureFrames(ds.labeled("train_a"), image, run.model.horizon, stride=run.data.stride, seed=run.train.seed)
     torch.manual_seed(run.train.seed)
     model = NWM(run.model)
-    return _fit("nwm", run, model, samples, nwm_loss, out)
+    return _fit("nwm", run, model, samples, out)
 
 
 def save_model_config(kind: str, model: nn.Module, out: Path) -> None:

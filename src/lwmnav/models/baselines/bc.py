@@ -132,12 +132,26 @@ class BCConfig:
             raise ConfigError(f"`action_scale` must be > 0. Got {self.action_scale}")
 
 
+@dataclass
+class BCLossConfig:
+    """BC's training loss (``BCPolicy.loss``)."""
+
+    distance_weight: float = field(
+        0.01, help="λ: weight of the temporal-distance MSE (keyframes²) beside the waypoint MSE (GNM: 1e-2)"
+    )
+
+    def __post_init__(self) -> None:
+        if self.distance_weight < 0:
+            raise ConfigError(f"`loss.distance_weight` must be ≥ 0. Got {self.distance_weight}")
+
+
 class BCPolicy(nn.Module):
     """``forward`` gives the normalised training outputs; ``predict`` the metric waypoints."""
 
-    def __init__(self, cfg: BCConfig):
+    def __init__(self, cfg: BCConfig, loss: BCLossConfig | None = None):
         super().__init__()
         self.cfg = cfg
+        self.loss_cfg = loss or BCLossConfig()  # what :meth:`loss` trains with; not saved with the weights
         self.context = ContextEncoder(cfg.context)
         self.trunk = mlp([cfg.context.width] + [cfg.hidden] * cfg.mlp_layers)
         self.trunk.append(nn.ReLU(inplace=True))
@@ -155,6 +169,12 @@ class BCPolicy(nn.Module):
         xy = torch.cumsum(raw[..., :2], dim=1)  # GNM: the network predicts deltas, positions are their sum
         yaw = F.normalize(raw[..., 2:], dim=-1, eps=1e-6)
         return torch.cat([xy, yaw], dim=-1), self.distance_head(h).squeeze(-1)
+
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        """:func:`bc_loss` on a batch of :class:`lwmnav.data.samples.ActionSamples`."""
+        actions, distance = self(batch["obs"], batch["goal"])
+        return bc_loss(actions, distance, batch["waypoints"], batch["mask"], batch["gap"], self.cfg.action_scale,
+                       self.loss_cfg.distance_weight)
 
     @torch.no_grad()
     def predict(self, obs: torch.Tensor, goal: torch.Tensor) -> PolicyOutput:

@@ -172,6 +172,10 @@ class DinoWM(nn.Module):
         x = self.blocks(x.reshape(s, t * n, -1), mask=self.mask[: t * n, : t * n])
         return self.head(self.norm(x)).reshape(s, t, n, self.feature_dim)
 
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        """The training loss (:func:`dino_wm_loss`)."""
+        return dino_wm_loss(self, batch)
+
     def forward(self, frames: torch.Tensor, waypoints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Teacher-forced pass over a true window.
 

@@ -160,14 +160,29 @@ class ConditionalUNet1D(nn.Module):
 # NoMaD policy
 
 
+@dataclass
+class NoMaDLossConfig:
+    """NoMaD's training loss (``NoMaDPolicy.loss``)."""
+
+    distance_weight: float = field(0.01, help="λ: weight of the temporal-distance MSE (keyframes²) beside the noise MSE")
+    goal_mask_prob: float = field(0.5, help="probability that a sample's goal is masked during training (NoMaD: 0.5)")
+
+    def __post_init__(self) -> None:
+        if self.distance_weight < 0:
+            raise ConfigError(f"`loss.distance_weight` must be ≥ 0. Got {self.distance_weight}")
+        if not 0.0 <= self.goal_mask_prob <= 1.0:
+            raise ConfigError(f"`loss.goal_mask_prob` must be in [0, 1]. Got {self.goal_mask_prob}")
+
+
 class NoMaDPolicy(nn.Module):
     """``forward`` is the training pass (ε̂ and distance); ``sample`` / ``predict`` run the reverse process."""
 
-    def __init__(self, cfg: NoMaDConfig):
+    def __init__(self, cfg: NoMaDConfig, loss: NoMaDLossConfig | None = None):
         super().__init__()
         from diffusers import DDPMScheduler
 
         self.cfg = cfg
+        self.loss_cfg = loss or NoMaDLossConfig()  # what :meth:`loss` trains with; not saved with the weights
         self.context = ContextEncoder(cfg.context)
         self.unet = ConditionalUNet1D(2, cfg.context.width, tuple(cfg.unet_dims), cfg.kernel_size, cfg.groups, cfg.step_embed)
         self.distance_head = mlp([cfg.context.width, cfg.distance_hidden, max(1, cfg.distance_hidden // 4), 1])
@@ -178,6 +193,10 @@ class NoMaDPolicy(nn.Module):
     @property
     def image_size(self) -> int:
         return self.cfg.context.encoder.image_size
+
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        """:func:`nomad_loss` with :attr:`loss_cfg`'s goal masking and distance weight."""
+        return nomad_loss(self, batch, self.loss_cfg.goal_mask_prob, self.loss_cfg.distance_weight)
 
     # -- normalisation --------------------------------------------------------------
     def normalise(self, increments: torch.Tensor) -> torch.Tensor:

@@ -249,6 +249,10 @@ class NWM(nn.Module):
         b, g, p = x.shape[0], self.grid, self.cfg.patch_size
         return x.reshape(b, g, g, p, p, 3).permute(0, 5, 1, 3, 2, 4).reshape(b, 3, g * p, g * p)
 
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        """The training loss (:func:`nwm_loss`)."""
+        return nwm_loss(self, batch)
+
     def forward(
         self, noisy: torch.Tensor, timesteps: torch.Tensor, obs: torch.Tensor, waypoint: torch.Tensor, offset: torch.Tensor
     ) -> torch.Tensor:

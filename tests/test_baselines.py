@@ -91,6 +91,24 @@ def test_nomad_sampler_is_seeded_and_decodes_by_cumsum():
     torch.testing.assert_close(model.denormalise(model.normalise(inc)), inc)
 
 
+def test_nomad_reverse_process_with_its_noise_given_is_diffusers_step():
+    """``sample(noise=…)`` (what the ONNX export unrolls) with the noise diffusers' step would
+    draw from a generator gives diffusers' own samples, to the bit."""
+    torch.manual_seed(0)
+    model = NoMaDPolicy(tiny_nomad())
+    obs, goal = images(3), images(3, 1)
+    want = model.sample(obs, goal, generator=torch.Generator().manual_seed(7))
+    g = torch.Generator().manual_seed(7)
+    k, _, h = model.noise_shape
+    assert (k, h) == (model.cfg.diffusion_steps, model.cfg.horizon)
+    # sample draws x_K, then each step's noise but the last one's (t = 0 adds none)
+    noise = torch.stack([torch.randn((3, 2, h), generator=g) for _ in range(k)], dim=1)
+    torch.testing.assert_close(model.sample(obs, goal, noise=noise), want, rtol=0, atol=0)
+    assert not torch.allclose(model.sample(obs, goal, noise=torch.randn_like(noise)), want)
+    with pytest.raises(ValueError, match=r"noise must be \[B, K, 2, H\] = \[3, 10, 2, 8\]. Got \[3, 9, 2, 8\]"):
+        model.sample(obs, goal, noise=noise[:, 1:])
+
+
 def test_goal_masking_changes_nomad_context():
     torch.manual_seed(0)
     model = NoMaDPolicy(tiny_nomad())

@@ -10,13 +10,18 @@ spacing (``action_scale``) and mapped linearly from ``[delta_min, delta_max]`` t
 NoMaD's normalisation. Decoded waypoints are the cumulative sum of the de-normalised
 increments; a step's yaw is the direction of its increment. With ``goal_mask`` True the goal
 tokens are dropped from the context (exploration: any goal image gives the same actions).
+
+With its noise given (``sample(noise=…)``, [B, K, 2, H]: x_K, then each step's but the last),
+the reverse process runs from :func:`reverse_steps`, the scheduler's step as coefficients, and
+reads no RNG: what the ONNX export unrolls (:class:`lwmnav.deploy.export.NoMaDGraph`), and the
+same samples as diffusers' step drawing that noise from a generator.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import torch
 from torch import nn
@@ -157,6 +162,51 @@ class ConditionalUNet1D(nn.Module):
 
 
 # ---------------------------------------------------------------------------------------
+# The reverse process with its noise given
+
+
+class ReverseStep(NamedTuple):
+    """One step of DDPM's reverse process (diffusers' ``DDPMScheduler.step``, ε-prediction,
+    clipped x̂₀, "fixed_small" variance), its coefficients as 0-d float32 tensors:
+
+        x̂₀      = clip((x_t − sqrt_one_minus_alpha_bar · ε̂) / sqrt_alpha_bar, ±clip)
+        x_{t−1} = x0_coeff · x̂₀ + xt_coeff · x_t + sigma · z        (sigma 0 at t = 0)
+    """
+
+    timestep: int
+    sqrt_alpha_bar: torch.Tensor
+    sqrt_one_minus_alpha_bar: torch.Tensor
+    x0_coeff: torch.Tensor
+    xt_coeff: torch.Tensor
+    sigma: torch.Tensor
+
+
+def reverse_steps(scheduler, steps: int) -> tuple[tuple[ReverseStep, ...], float]:
+    """The ``steps`` reverse steps of a diffusers ``DDPMScheduler`` as coefficients, and its clip
+    range: the same float32 operations in the same order as its ``step``, so that a reverse
+    process fed the noise ``step`` would draw gives its samples (a test checks it against
+    ``step`` itself). The noise can then come from anywhere: an ONNX graph that unrolls these
+    steps takes it as an input (:mod:`lwmnav.deploy.export`)."""
+    c = scheduler.config
+    if c.prediction_type != "epsilon" or c.variance_type != "fixed_small" or c.thresholding:
+        raise ValueError(f"reverse_steps implements ε-prediction with fixed_small variance and no thresholding; the scheduler has "
+                         f"prediction_type {c.prediction_type!r}, variance_type {c.variance_type!r}, thresholding {c.thresholding}")
+    scheduler.set_timesteps(steps)
+    out = []
+    for t in (int(k) for k in scheduler.timesteps):
+        prev = int(scheduler.previous_timestep(t))
+        alpha_bar = scheduler.alphas_cumprod[t]
+        alpha_bar_prev = scheduler.alphas_cumprod[prev] if prev >= 0 else scheduler.one
+        beta_bar, beta_bar_prev = 1 - alpha_bar, 1 - alpha_bar_prev
+        alpha = alpha_bar / alpha_bar_prev
+        beta = 1 - alpha
+        variance = torch.clamp(beta_bar_prev / beta_bar * beta, min=1e-20)
+        out.append(ReverseStep(t, alpha_bar ** 0.5, beta_bar ** 0.5, alpha_bar_prev ** 0.5 * beta / beta_bar,
+                               alpha ** 0.5 * beta_bar_prev / beta_bar, variance ** 0.5 if t > 0 else torch.zeros(())))
+    return tuple(out), float(c.clip_sample_range) if c.clip_sample else math.inf
+
+
+# ---------------------------------------------------------------------------------------
 # NoMaD policy
 
 
@@ -174,10 +224,17 @@ class NoMaDPolicy(nn.Module):
         self.scheduler = DDPMScheduler(num_train_timesteps=cfg.diffusion_steps, beta_schedule=cfg.beta_schedule, clip_sample=True)
         self.register_buffer("delta_low", torch.tensor(cfg.delta_min, dtype=torch.float32), persistent=False)
         self.register_buffer("delta_high", torch.tensor(cfg.delta_max, dtype=torch.float32), persistent=False)
+        self.reverse, self.clip = reverse_steps(self.scheduler, cfg.diffusion_steps)
 
     @property
     def image_size(self) -> int:
         return self.cfg.context.encoder.image_size
+
+    @property
+    def noise_shape(self) -> tuple[int, int, int]:
+        """The noise one sample's reverse process draws, [K, 2, H]: x_K, then the noise each
+        step adds but the last (t = 0), in the order ``sample`` draws them."""
+        return (self.cfg.diffusion_steps, 2, self.cfg.horizon)
 
     # -- normalisation --------------------------------------------------------------
     def normalise(self, increments: torch.Tensor) -> torch.Tensor:
@@ -215,6 +272,22 @@ class NoMaDPolicy(nn.Module):
             goal_mask = torch.full((b,), goal_mask, dtype=torch.bool, device=obs.device)
         return goal, goal_mask.to(obs.device, torch.bool).reshape(b)
 
+    def denoise(self, ctx: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """The reverse process on context ``ctx`` [B, width] with its noise given, ``noise`` [B, K, 2, H]
+        (:attr:`noise_shape`): x_0 [B, 2, H] in the normalised space. No RNG is read, so the
+        same noise gives the same sample here and in an exported graph, which traces this loop."""
+        if noise.dim() != 4 or tuple(noise.shape[1:]) != self.noise_shape or noise.shape[0] != ctx.shape[0]:
+            raise ValueError(f"noise must be [B, K, 2, H] = [{ctx.shape[0]}, {', '.join(map(str, self.noise_shape))}]. Got {list(noise.shape)}")
+        noise = noise.to(ctx)
+        x = noise[:, 0]
+        for k, step in enumerate(self.reverse):
+            eps = self.unet(x, torch.full((ctx.shape[0],), step.timestep, dtype=torch.int64, device=ctx.device), ctx)
+            x0 = ((x - step.sqrt_one_minus_alpha_bar * eps) / step.sqrt_alpha_bar).clamp(-self.clip, self.clip)
+            x = step.x0_coeff * x0 + step.xt_coeff * x
+            if k + 1 < len(self.reverse):
+                x = x + step.sigma * noise[:, k + 1]
+        return x
+
     @torch.no_grad()
     def sample(
         self,
@@ -222,9 +295,14 @@ class NoMaDPolicy(nn.Module):
         goal: torch.Tensor | None,
         goal_mask: torch.Tensor | bool | None = None,
         generator: torch.Generator | None = None,
+        noise: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Metric increments [B, H, 2] from the reverse process (``generator`` makes it reproducible)."""
+        """Metric increments [B, H, 2] from the reverse process: diffusers' ``DDPMScheduler.step``
+        drawing from ``generator`` (or torch's RNG), or, with ``noise`` [B, K, 2, H], :meth:`denoise`
+        on that noise (what an exported graph computes from the same noise)."""
         ctx = self.encode(obs, goal, goal_mask)
+        if noise is not None:
+            return self.denormalise(self.denoise(ctx, noise).transpose(1, 2))
         b, device = obs.shape[0], obs.device
         gen_device = generator.device if generator is not None else device
         x = torch.randn((b, 2, self.cfg.horizon), generator=generator, device=gen_device).to(device)
@@ -242,9 +320,11 @@ class NoMaDPolicy(nn.Module):
         goal: torch.Tensor | None,
         goal_mask: torch.Tensor | bool | None = None,
         generator: torch.Generator | None = None,
+        noise: torch.Tensor | None = None,
     ) -> PolicyOutput:
-        """obs, goal [B, 3, s, s] → waypoints [B, H, 3] (metres, robot frame), lengths [B] = H."""
-        waypoints = decode_increments(self.sample(obs, goal, goal_mask, generator))
+        """obs, goal [B, 3, s, s] → waypoints [B, H, 3] (metres, robot frame), lengths [B] = H
+        (``generator`` or ``noise``: see :meth:`sample`)."""
+        waypoints = decode_increments(self.sample(obs, goal, goal_mask, generator, noise))
         return PolicyOutput(waypoints, full_lengths(obs.shape[0], self.cfg.horizon, obs.device))
 
     @torch.no_grad()

@@ -1,8 +1,10 @@
 """ONNX export and the torch-free ONNX Runtime navigator (issue #25): `lwmnav export onnx` on
-tiny trained runs, the runtime against PyTorch, bad files, `eval nav` with `onnx:` specs, and
-the int8 export (`--quantize int8`) with its measured agreement and PE."""
+tiny trained runs, the runtime against PyTorch, bad files, `eval nav` with `onnx:` specs, the
+int8 export (`--quantize int8`) with its measured agreement and PE, and NoMaD's export with its
+diffusion steps unrolled and the noise as an input (issue #36)."""
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -13,24 +15,28 @@ import onnx
 import pytest
 import torch
 
+from lwmnav.arrival import read_rule
 from lwmnav.cli import main
 from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD, ImageConfig
 from lwmnav.data.loader import fit_image as loader_fit_image
 from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.eval.exported import evaluate_planner_file
-from lwmnav.deploy.export import (ExportOnnxConfig, PlannerGraph, export_onnx, median_step_m, parity_pairs, plan_agreement, to_onnx,
-                                  with_metadata)
+from lwmnav.deploy.export import (ExportOnnxConfig, PlannerGraph, export_onnx, exportable, graph_outputs, median_step_m, parity_noise,
+                                  parity_pairs, plan_agreement, reference_outputs, to_onnx, with_metadata)
 from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, fit_image, open_session
 from lwmnav.navigate.onnx import OnnxNavigator
 from lwmnav.eval.benchmark import EvalNavConfig, eval_nav
 from lwmnav.navigate.specs import build_navigator
 from lwmnav.navigate.learned import prepare_image
+from lwmnav.models.baselines import NoMaDConfig
 from lwmnav.models.baselines.bc import BCConfig, ContextEncoderConfig
 from lwmnav.config import save_config
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.world_model import WorldModel, WorldModelConfig
-from lwmnav.train.baselines import BCTrainRun, ActionDataConfig, train_bc
+from lwmnav.models.registry import load_policy_model
+from lwmnav.navigate.learned import PolicyNavigator
+from lwmnav.train.baselines import BCTrainRun, ActionDataConfig, NoMaDTrainRun, train_bc, train_nomad
 from lwmnav.runs import RunDir
 from lwmnav.train.trainer import MODEL_FILE, TrainConfig, save_weights
 from tiny import WM_FLAGS
@@ -258,7 +264,7 @@ def test_corrupt_and_mismatched_files_are_named_with_the_problem(planner_file, t
     with pytest.raises(DeployError, match=r"graph output 'scores' is \[\d+, 8\]; the metadata's candidate set needs \[M, H\] = \[10, 8\]"):
         OnnxNavigator(fewer)
     newer = _rewrite_metadata(planner_file, tmp_path / "newer.onnx", lambda d: d.update(format=99))
-    with pytest.raises(DeployError, match="metadata format 99; this lwmnav reads format ≤ 2"):
+    with pytest.raises(DeployError, match="metadata format 99; this lwmnav reads format ≤ 3"):
         OnnxNavigator(newer)
     kind = _rewrite_metadata(planner_file, tmp_path / "kind.onnx", lambda d: d.update(kind="waypoints"))
     with pytest.raises(DeployError, match=r"graph outputs \['scores'\]; a waypoints graph returns \['waypoints'\] or \['waypoints', 'length'\]"):
@@ -278,7 +284,7 @@ def shift_reference(monkeypatch, offset: float) -> None:
     def shifted(run, contact_weight=None):
         exp = real(run, contact_weight)
         reference = exp.reference
-        exp.reference = lambda obs, goal: reference(obs, goal) + offset
+        exp.reference = lambda *inputs: reference(*inputs) + offset
         return exp
 
     monkeypatch.setattr(export, "exportable", shifted)
@@ -498,3 +504,143 @@ def test_the_arrival_decision_goes_through_the_export_and_the_runtime(runs, tmp_
             if want.stop:
                 break
         assert want.stop  # the rule fired, in both
+
+
+# ---------------------------------------------------------------------------------------
+# NoMaD: the reverse process unrolled in the graph, the noise an input
+
+
+@pytest.fixture(scope="module")
+def nomad(runs, tmp_path_factory):
+    """A tiny NoMaD trained 2 steps on the runs' data, 5 diffusion steps (the unrolled graph's
+    tracing grows with them), with an arrival rule on its distance head that stops at the last
+    of four views only (the views in order of falling distance, the threshold between the
+    last two readings); exported through the command line."""
+    from lwmnav.arrival import ArrivalRule, write_rule
+
+    data, _, _ = runs
+    root = tmp_path_factory.mktemp("nomad")
+    run = root / "nomad"
+    context = ContextEncoderConfig(encoder=EncoderConfig(image_size=32, width=32, depth=1, heads=2), width=32, layers=1, heads=2, ffn=64)
+    train_nomad(NoMaDTrainRun(data=ActionDataConfig(dataset=str(data), gap_min=2, gap_max=10),
+                              model=NoMaDConfig(context=context, unet_dims=(16, 32), step_embed=16, distance_hidden=32, diffusion_steps=5),
+                              train=TrainConfig(out=str(run), max_steps=2, batch_size=4, workers=0, lr=1e-3, checkpoint_every=100)))
+    policy = load_policy_model(run)
+    goal, *views = camera_images(5, seed=9)
+    reading = {id(v): float(policy.predict_distance(prepare_image(v, 32)[None], prepare_image(goal, 32)[None])[0]) for v in views}
+    views.sort(key=lambda v: -reading[id(v)])
+    last, before = reading[id(views[-1])], reading[id(views[-2])]
+    # distance_hidden 32: with 16 the head's 4-unit layer is dead and every view reads the same
+    assert before - last > 1e-5  # room for ONNX's reading (within 1e-7 of PyTorch's) either side of the threshold
+    write_rule(run, ArrivalRule("distance_head", (last + before) / 2))
+    out = root / "nomad.onnx"
+    assert main(["export", "onnx", "--run", str(run), "--out", str(out), "--parity-samples", "4"]) == 0
+    return run, out, goal, views
+
+
+def test_exported_nomad_samples_as_pytorch_with_the_same_noise_and_stops_on_its_distance_head(nomad):
+    run, out, goal, views = nomad
+    nav = OnnxNavigator(out, intra_op_threads=1, seed=5)
+    info = nav.info
+    assert (info.kind, info.model, info.format) == ("waypoints", "nomad", 3)
+    assert info.noise_shape == (5, 2, 8) and info.noise["distribution"] == "standard normal"
+    assert [i.name for i in nav.session.get_inputs()] == ["observation", "goal", "noise"]
+    assert nav.output_names == ["waypoints", "distance"] and info.arrival["signal"] == "distance_head"
+    # the parity check ran on the run's test frames with the same noise on both sides
+    assert info.parity["inputs"].startswith("4 test-frame pairs of") and "the same noise on both sides" in info.parity["inputs"]
+    assert 0 <= info.parity["max_abs_diff"] <= 1e-4
+    policy = load_policy_model(run)
+    torch_nav = PolicyNavigator(policy, crop_aspect=RunDir(run).crop_aspect, arrival=read_rule(run, "distance_head"), seed=5)
+    nav.reset(goal)
+    torch_nav.reset(goal)
+    answers = [(nav.act(v), torch_nav.act(v)) for v in views]
+    for got, want in answers[:-1]:
+        assert not got.stop and not want.stop
+        assert got.waypoints.shape == want.waypoints.shape == (8, 3)
+        assert np.abs(got.waypoints - want.waypoints).max() <= 1e-4
+        assert got.goal_distance_m == pytest.approx(want.goal_distance_m, abs=1e-4)
+    assert answers[-1][0].stop and answers[-1][1].stop  # both stop at the last view, on the distance head
+    # the noise is what varies: another seed answers the same view far from it
+    other = OnnxNavigator(out, intra_op_threads=1, seed=6)
+    other.reset(goal)
+    assert np.abs(other.act(views[0]).waypoints - answers[0][0].waypoints).max() > 1e-2
+
+
+def test_exported_nomad_runs_without_torch_and_answers_pytorchs_waypoints(nomad):
+    run, out, goal, views = nomad
+    script = f"""
+import sys, importlib.abc, json
+class NoTorch(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name == "torch" or name.startswith("torch.") or name == "diffusers" or name.startswith("diffusers."):
+            raise ImportError("torch and diffusers are hidden")
+sys.meta_path.insert(0, NoTorch())
+import numpy as np
+from lwmnav.navigate.onnx import OnnxNavigator
+views = np.load({str(out.parent / "views.npy")!r})
+nav = OnnxNavigator({str(out)!r}, intra_op_threads=1, seed=11)
+nav.reset(views[0])
+answers = [nav.act(v) for v in views[1:]]
+assert "torch" not in sys.modules and "diffusers" not in sys.modules
+print(json.dumps([[a.stop, a.waypoints.tolist()] for a in answers]))
+"""
+    np.save(out.parent / "views.npy", np.stack([goal, *views]))
+    env = {"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin", "PYTHONPATH": os.environ.get("PYTHONPATH", "")}
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env, check=False)
+    assert done.returncode == 0, done.stderr
+    got = json.loads(done.stdout)
+    torch_nav = PolicyNavigator(load_policy_model(run), crop_aspect=RunDir(run).crop_aspect, arrival=read_rule(run, "distance_head"), seed=11)
+    torch_nav.reset(goal)
+    for (stop, waypoints), view in zip(got, views, strict=True):
+        want = torch_nav.act(view)
+        assert stop == want.stop
+        assert np.abs(np.asarray(waypoints) - want.waypoints).max() <= 1e-4
+    assert [stop for stop, _ in got] == [False, False, False, True]
+
+
+def test_nomad_files_are_refused_by_older_runtimes_and_when_malformed(nomad, tmp_path, monkeypatch):
+    _, out, _, _ = nomad
+    text = next(p.value for p in onnx.load(str(out)).metadata_props if p.key == METADATA_KEY)
+
+    def read(change, where="nomad.onnx"):
+        data = json.loads(text)
+        change(data)
+        return ExportInfo.from_json(json.dumps(data), where)
+
+    # the metadata alone (what open_session reads after loading the graph)
+    assert read(lambda d: None).noise_shape == (5, 2, 8)
+    with monkeypatch.context() as m:  # an lwmnav that reads format ≤ 2 refuses it rather than feed two inputs of three
+        m.setattr("lwmnav.deploy.runtime.FORMAT_VERSION", 2)
+        with pytest.raises(DeployError, match=r"nomad\.onnx: metadata format 3; this lwmnav reads format ≤ 2 \(upgrade lwmnav\)"):
+            read(lambda d: None)
+    with pytest.raises(DeployError, match=r"nomad\.onnx: metadata format 1 with a `noise` input; graphs with a noise input are format 3"):
+        read(lambda d: d.update(format=1))
+    with pytest.raises(DeployError, match=r"nomad\.onnx: metadata field `noise` must be null or \{shape: \[K, 2, H\] of positive integers"):
+        read(lambda d: d.update(noise={"shape": "5x2x8"}))
+    with pytest.raises(DeployError, match=r"nomad\.onnx: metadata field `noise` on a planner graph; only waypoints graphs \(NoMaD\)"):
+        read(lambda d: d.update(kind="planner", candidates=[[[0, 0, 0]]]))
+    # metadata that disagrees with the graph: refused with the file's name once the graph is read
+    silent = _rewrite_metadata(out, tmp_path / "silent.onnx", lambda d: d.update(noise=None))
+    with pytest.raises(DeployError, match=r"silent\.onnx: graph inputs \['goal', 'noise', 'observation'\]; an lwmnav navigator with "
+                                          r"no `noise` in its metadata takes \['observation', 'goal'\]"):
+        OnnxNavigator(silent)
+    steps = _rewrite_metadata(out, tmp_path / "steps.onnx", lambda d: d["noise"].update(shape=[10, 2, 8]))
+    with pytest.raises(DeployError, match=r"steps\.onnx: graph input 'noise' is tensor\(float\) \[5, 2, 8\]; the metadata's `noise` "
+                                          r"needs tensor\(float\) \[10, 2, 8\]"):
+        OnnxNavigator(steps)
+
+
+def test_nomad_parity_needs_the_same_noise_on_both_sides(nomad):
+    """What the export's parity check rests on: the graph and PyTorch agree given one noise,
+    and a noise of its own would move the graph's waypoints far past the tolerance."""
+    run, out, _, _ = nomad
+    exported = exportable(run)
+    pairs, _ = parity_pairs(run, "", 3, 1, 32)
+    noises = parity_noise(exported.info, 3, seed=1)
+    want = reference_outputs(exported, pairs, noises)
+    same, _ = graph_outputs(out.read_bytes(), pairs, "nomad.onnx", noises)
+    other, _ = graph_outputs(out.read_bytes(), pairs, "nomad.onnx", parity_noise(exported.info, 3, seed=2))
+    assert max(np.abs(g - w).max() for g, w in zip(same, want)) <= 1e-4
+    assert min(np.abs(g - w).max() for g, w in zip(other, want)) > 1e-2
+    with pytest.raises(DeployError, match="a graph with a noise input, not given noise for its parity pairs"):
+        graph_outputs(out.read_bytes(), pairs, "nomad.onnx")

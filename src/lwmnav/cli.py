@@ -440,7 +440,7 @@ def _export_commands(sub: argparse._SubParsersAction) -> None:
 
     export = sub.add_parser("export", help="trained navigators for a robot's computer (ONNX Runtime, no torch)")
     xsub = export.add_subparsers(dest="export_command", required=True, metavar="FORMAT")
-    _config_command(xsub, "onnx", "an LWM world-model, LWM policy or BC run as one .onnx file, checked against PyTorch before it is written "
+    _config_command(xsub, "onnx", "an LWM world-model, LWM policy, BC or NoMaD run as one .onnx file, checked against PyTorch before it is written "
                     "(run it with `eval nav --navigators onnx:FILE` or lwmnav.navigate.onnx.OnnxNavigator)", ExportOnnxConfig,
                     _cmd_export_onnx)
 

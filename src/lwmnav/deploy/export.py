@@ -9,13 +9,20 @@
 * A BC run (``train bc``) becomes a ``waypoints`` graph: the images → waypoints [H, 3].
 * An LWM token-policy run (``train policy``) becomes a ``waypoints`` graph too: its greedy
   decoding unrolled over the H + 1 positions, → waypoints [H + 1, 3] and the real count.
+* A NoMaD run (``train nomad``) becomes a ``waypoints`` graph with a third input, the noise
+  [K, 2, H] of its reverse process: the K DDPM steps unrolled in the graph (the U-Net K
+  times, the scheduler's coefficients as constants), the goal unmasked, → waypoints [H, 3]
+  (and its distance head). Given the noise the graph is deterministic; the runtime draws it
+  with numpy (:class:`lwmnav.navigate.onnx.OnnxNavigator`), so neither torch nor diffusers
+  is needed on the robot (:class:`NoMaDGraph` says why this design).
 
 The graph normalises the images itself (ImageNet mean/std), so the runtime only crops and
 resizes. Before writing, the exported graph is run through onnxruntime on a fixed batch of
-images (test frames of the run's dataset, else seeded random images) beside the PyTorch
-navigator's own path (:func:`lwmnav.navigate.learned.prepare_image`, ``selection_scores`` /
-``predict``): the largest difference must be within ``tolerance`` and every planner argmax
-the same, else nothing is written and the error gives the numbers.
+images (test frames of the run's dataset, else seeded random images; for NoMaD, with the same
+seeded noise on both sides) beside the PyTorch navigator's own path
+(:func:`lwmnav.navigate.learned.prepare_image`, ``selection_scores`` / ``predict``): the
+largest difference must be within ``tolerance`` and every planner argmax the same, else
+nothing is written and the error gives the numbers.
 
 ``--quantize int8`` (planner graphs) then quantises the checked graph with onnxruntime's
 dynamic quantisation (:func:`quantize_int8`: int8 weights of the graph's MatMuls, uint8
@@ -44,12 +51,12 @@ from typing import Literal
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
-from lwmnav.config import ConfigError, field
 from lwmnav.arrival import read_rule
-from lwmnav.deploy.runtime import METADATA_KEY, DeployError, ExportInfo, fit_image, open_session
+from lwmnav.config import ConfigError, field
+from lwmnav.deploy.graphs import NoMaDGraph, PlannerGraph, TokenPolicyGraph, WaypointGraph
+from lwmnav.deploy.runtime import METADATA_KEY, NOISE_FORMAT, DeployError, ExportInfo, fit_image, open_session
 from lwmnav.io import atomic_write_bytes
 from lwmnav.machine import cpu_model
 
@@ -67,12 +74,14 @@ DEFAULT_PAIRS = {"none": 8, "int8": 64}
 
 @dataclass
 class ExportOnnxConfig:
-    run: str = field("", help="run folder to export: an LWM world model (`train wm`), an LWM policy (`train policy`) or BC (`train bc`)")
+    run: str = field("", help="run folder to export: an LWM world model (`train wm`), an LWM policy (`train policy`), BC (`train bc`) "
+                              "or NoMaD (`train nomad`)")
     out: str = field("", help="the .onnx file to write (graph, weights and metadata in one file)")
     dataset: str = field("", help="dataset whose test frames check parity (default: the run's own data.dataset when readable, else seeded random images)")
     contact_weight: float | None = field(None, help="λ baked into an event-head planner's scores (default: the model's own contact_weight; 0: compatibility alone)")
     parity_samples: int = field(0, help="observation/goal pairs the parity check runs (0: 8, or 64 with `quantize` int8, whose agreement numbers are shares and means over them)")
-    tolerance: float = field(1e-4, help="largest |ONNX − PyTorch| allowed in any score (planner) or waypoint coordinate (BC, LWM policy); "
+    tolerance: float = field(1e-4, help="largest |ONNX − PyTorch| allowed in any score (planner) or waypoint coordinate (BC, LWM policy, "
+                                        "NoMaD with the same noise); "
                                         "with `quantize` int8, of the float32 graph before it is quantised")
     quantize: Literal["none", "int8"] = field("none", help="int8: write the planner graph with dynamic int8 weights (onnxruntime.quantization; "
                                                            "LWM world-model runs only), its agreement with PyTorch measured and recorded")
@@ -80,7 +89,7 @@ class ExportOnnxConfig:
                                               "PyTorch float32's over the parity pairs; above it nothing is written (0: half the "
                                               "candidates' median waypoint step)")
     opset: int = field(17, help="ONNX opset")
-    seed: int = field(0, help="seed of the parity pairs' choice (and of the random images without a dataset)")
+    seed: int = field(0, help="seed of the parity pairs' choice (and of the random images without a dataset, and of NoMaD's noise)")
 
     def __post_init__(self) -> None:
         if not self.run or not self.out:
@@ -103,113 +112,13 @@ class ExportOnnxConfig:
         return self.parity_samples or DEFAULT_PAIRS[self.quantize]
 
 
-class Normalise(nn.Module):
-    """uint8 [S, S, 3] → float [1, 3, S, S], (x/255 − mean)/std as :func:`lwmnav.data.loader.to_tensor`."""
-
-    def __init__(self, mean, std):
-        super().__init__()
-        std_t = torch.tensor(std, dtype=torch.float32)
-        self.register_buffer("scale", (1.0 / (255.0 * std_t)).view(1, 3, 1, 1))
-        self.register_buffer("offset", (-torch.tensor(mean, dtype=torch.float32) / std_t).view(1, 3, 1, 1))
-
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
-        return image.permute(2, 0, 1)[None].float() * self.scale + self.offset
-
-
-class PlannerGraph(nn.Module):
-    """An LWM's selection scores [M, H] for one fixed candidate set; with ``still`` (a run with
-    an arrival rule) also standing still's exp(−C̄), ``still_distance`` [1], from the same pass
-    (``WorldModel.plan(with_still=True)``)."""
-
-    def __init__(self, model, candidates: torch.Tensor, contact_weight: float, mean, std, still: bool = False):
-        super().__init__()
-        self.model = model
-        self.normalise = Normalise(mean, std)
-        self.contact_weight = float(contact_weight)
-        self.still = still
-        self.output_names = ["scores", "still_distance"] if still else ["scores"]
-        if still:
-            candidates = torch.cat([candidates, torch.zeros_like(candidates[:1])])
-        with torch.no_grad():
-            # What WorldModel._shared_candidate_tokens remembers between PyTorch calls.
-            self.register_buffer("tokens", model.predictor.attend_first(model.actions(candidates[None])).detach().clone())
-
-    def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-        from lwmnav.models.world_model import CONTACT_EPS
-
-        m = self.model
-        ctx = m.encode(self.normalise(observation), self.normalise(goal))
-        z = m.predictor(self.tokens, ctx.obs, first_attended=True)
-        c = m.discriminate(z, ctx.goal)
-        raw = c
-        if self.contact_weight:
-            # log(1 − p + ε) with 1 − p = Π(1 − σ(l)) = exp(Σ log σ(−l)): the same value as
-            # contact_aware(contact_probability(·)) without expm1/log1p, which ONNX lacks.
-            survival = torch.cumsum(F.logsigmoid(-m.event_logits(z)), dim=-1)
-            c = c + self.contact_weight * torch.log(CONTACT_EPS + torch.exp(survival))
-        if not self.still:
-            return c[0]
-        return c[0, :-1], torch.exp(-raw[0, -1].mean())[None]
-
-
-class WaypointGraph(nn.Module):
-    """A BC policy's metric waypoints [H, 3]; with ``distance`` (a run with an arrival rule)
-    also its distance head's reading, ``distance`` [1] (keyframes)."""
-
-    def __init__(self, policy, mean, std, distance: bool = False):
-        super().__init__()
-        self.policy = policy
-        self.normalise = Normalise(mean, std)
-        self.distance = distance
-        self.output_names = ["waypoints", "distance"] if distance else ["waypoints"]
-
-    def forward(self, observation: torch.Tensor, goal: torch.Tensor):
-        from lwmnav.models.baselines.bc import decode_actions
-
-        actions, distance = self.policy(self.normalise(observation), self.normalise(goal))
-        waypoints = decode_actions(actions, self.policy.cfg.action_scale)[0]
-        return (waypoints, distance) if self.distance else waypoints
-
-
-class TokenPolicyGraph(nn.Module):
-    """The LWM token policy's greedy decoding (``LWMPolicy.predict``) unrolled over its H + 1
-    positions: waypoints [H + 1, 3] and how many are real, length [1].
-
-    One graph call instead of H + 1 from Python. Every position is decoded, where ``generate``
-    stops once [END] is out: the positions after it are [PAD] either way.
-    """
-
-    output_names = ["waypoints", "length"]
-
-    def __init__(self, policy, mean, std):
-        super().__init__()
-        self.policy = policy
-        self.normalise = Normalise(mean, std)
-
-    def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        p = self.policy
-        memory = p.encode(self.normalise(observation), self.normalise(goal))
-        inputs = torch.full((1, 1), p.start, dtype=torch.long)
-        done = torch.zeros(1, dtype=torch.bool)
-        tokens = []
-        for pos in range(p.cfg.horizon + 1):
-            # generate's own masking rules, not a copy of them
-            logits = p._allowed(p.logits(memory, inputs)[:, -1].float(), pos)
-            nxt = torch.where(done, torch.full((1,), p.pad, dtype=torch.long), logits.argmax(dim=-1))
-            tokens.append(nxt)
-            done = done | (nxt == p.end)
-            inputs = torch.cat([inputs, nxt[:, None]], dim=1)
-        out = p.decode(torch.stack(tokens, dim=1))
-        return out.waypoints[0], out.lengths
-
-
 @dataclass
 class Exported:
     """A graph to export, its metadata and the PyTorch reference it must match."""
 
     graph: nn.Module
     info: ExportInfo
-    reference: object  # (obs uint8 [H, W, 3], goal uint8) → numpy output, the PyTorch navigator's path
+    reference: object  # (obs uint8 [H, W, 3], goal uint8[, noise]) → numpy output, the PyTorch navigator's path
 
 
 def _refuse_past_frames(run: Path, cfg, what: str, spec: str) -> None:
@@ -250,17 +159,24 @@ def _planner(run: Path, contact_weight: float | None) -> Exported:
     return Exported(graph.eval(), info, reference)
 
 
-def _bc(run: Path) -> Exported:
-    from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
-    from lwmnav.data.loader import prepare_image
-    from lwmnav.models.baselines.bc import BCPolicy
-    from lwmnav.runs import RunDir
+def _baseline(run: Path) -> Exported:
+    """A ``baseline.yaml`` run: BC or NoMaD."""
+    from lwmnav.models.baselines import BCPolicy, NoMaDPolicy
     from lwmnav.models.registry import load_model
 
     policy = load_model(run, "baseline")
-    if not isinstance(policy, BCPolicy):
-        raise DeployError(f"{run}: a {type(policy).__name__} run; `export onnx` takes LWM world-model and BC runs "
-                          f"(NoMaD's diffusion sampling is not exported)")
+    if isinstance(policy, BCPolicy):
+        return _bc(run, policy)
+    if isinstance(policy, NoMaDPolicy):
+        return _nomad(run, policy)
+    raise DeployError(f"{run}: a {type(policy).__name__} run; `export onnx` takes BC and NoMaD baseline runs")
+
+
+def _bc(run: Path, policy) -> Exported:
+    from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
+    from lwmnav.data.loader import prepare_image
+    from lwmnav.runs import RunDir
+
     crop = RunDir(run).crop_aspect
     size = policy.image_size
 
@@ -272,6 +188,28 @@ def _bc(run: Path) -> Exported:
     info = ExportInfo(kind="waypoints", model="bc", image_size=size, crop_aspect=crop, mean=tuple(IMAGENET_MEAN),
                       std=tuple(IMAGENET_STD), action_scale=policy.cfg.action_scale, source=str(run), arrival=_arrival(rule))
     return Exported(WaypointGraph(policy, IMAGENET_MEAN, IMAGENET_STD, distance=rule is not None).eval(), info, reference)
+
+
+def _nomad(run: Path, policy) -> Exported:
+    from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD, prepare_image
+    from lwmnav.runs import RunDir
+
+    crop = RunDir(run).crop_aspect
+    size = policy.image_size
+
+    def reference(obs: np.ndarray, goal: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        # PolicyNavigator's path with its noise given (PolicyNavigator(seed=…) draws it the same way)
+        o, g = prepare_image(obs, size, crop)[None], prepare_image(goal, size, crop)[None]
+        return policy.predict(o, g, noise=torch.from_numpy(noise)[None]).waypoints[0].numpy()
+
+    rule = read_rule(run, "distance_head")
+    noise = {"shape": list(policy.noise_shape), "dtype": "float32", "distribution": "standard normal",
+             "steps": policy.cfg.diffusion_steps, "beta_schedule": policy.cfg.beta_schedule,
+             "order": "x_K, then the noise of each step but the last"}
+    info = ExportInfo(kind="waypoints", model="nomad", image_size=size, crop_aspect=crop, mean=tuple(IMAGENET_MEAN),
+                      std=tuple(IMAGENET_STD), action_scale=policy.cfg.action_scale, source=str(run), arrival=_arrival(rule),
+                      noise=noise, format=NOISE_FORMAT)
+    return Exported(NoMaDGraph(policy, IMAGENET_MEAN, IMAGENET_STD, distance=rule is not None).eval(), info, reference)
 
 
 def _token_policy(run: Path) -> Exported:
@@ -313,17 +251,19 @@ def exportable(run: str | Path, contact_weight: float | None = None) -> Exported
     if contact_weight is not None:
         raise ConfigError(f"`contact_weight` is for LWM world-model runs; {run} is not one")
     if RunDir(run).holds("baseline"):
-        return _bc(run)
+        return _baseline(run)
     if RunDir(run).holds("policy"):
         return _token_policy(run)
     wm_file, policy_file, baseline_file = (MODEL_CONFIG_FILES[k][0] for k in ("world_model", "policy", "baseline"))
     raise DeployError(f"{run}: `export onnx` takes an LWM world-model run (with {wm_file}), an LWM policy run (with "
-                      f"{policy_file}) or a BC run (with {baseline_file}); this folder has none of them")
+                      f"{policy_file}) or a BC or NoMaD run (with {baseline_file}); this folder has none of them")
 
 
 def to_onnx(graph: nn.Module, image_size: int, opset: int) -> bytes:
-    """The graph as ONNX bytes, traced on uint8 [S, S, 3] inputs."""
+    """The graph as ONNX bytes, traced on uint8 [S, S, 3] inputs (and a NoMaD graph's noise,
+    ``graph.extra_inputs``)."""
     example = torch.zeros(image_size, image_size, 3, dtype=torch.uint8)
+    extra = getattr(graph, "extra_inputs", {})
     buffer = io.BytesIO()
     # Traced with gradients on: under no_grad nn.TransformerEncoderLayer (the conv encoder's,
     # BC's context) takes its fused fast path, an operator ONNX has no translation for.
@@ -331,7 +271,7 @@ def to_onnx(graph: nn.Module, image_size: int, opset: int) -> bytes:
         # The TorchScript exporter warns that it is deprecated in favour of dynamo, which needs onnxscript.
         warnings.simplefilter("ignore", category=DeprecationWarning)
         warnings.simplefilter("ignore", category=torch.jit.TracerWarning)
-        torch.onnx.export(graph, (example, example.clone()), buffer, input_names=["observation", "goal"],
+        torch.onnx.export(graph, (example, example.clone(), *extra.values()), buffer, input_names=["observation", "goal", *extra],
                           output_names=graph.output_names,
                           opset_version=opset, dynamo=False, do_constant_folding=True)
     return buffer.getvalue()
@@ -390,26 +330,50 @@ def parity_pairs(run: Path, dataset: str, count: int, seed: int, image_size: int
     return pairs, f"{count} seeded random image pairs (no readable dataset)"
 
 
-def graph_outputs(model_bytes: bytes, pairs, where: str) -> tuple[list[np.ndarray], ExportInfo]:
-    """The exported graph's output on every pair (a token policy's real waypoints only), and its metadata."""
+def parity_noise(info: ExportInfo, count: int, seed: int) -> list[np.ndarray] | None:
+    """A graph with a noise input (NoMaD): ``count`` noise arrays drawn as
+    :class:`lwmnav.navigate.onnx.OnnxNavigator` draws them (standard normal float32 from
+    ``np.random.default_rng(seed)``), one per parity pair; None for the other graphs."""
+    if info.noise is None:
+        return None
+    rng = np.random.default_rng(seed)
+    return [rng.standard_normal(tuple(info.noise["shape"]), dtype=np.float32) for _ in range(count)]
+
+
+def graph_outputs(model_bytes: bytes, pairs, where: str, noises: list[np.ndarray] | None = None) -> tuple[list[np.ndarray], ExportInfo]:
+    """The exported graph's output on every pair (a token policy's real waypoints only; a NoMaD
+    graph fed ``noises``, one per pair), and its metadata."""
     session, info = open_session(model_bytes, where=where)
+    if (info.noise is None) != (noises is None):
+        raise DeployError(f"{where}: a graph {'without' if info.noise is None else 'with'} a noise input, "
+                          f"{'given' if noises is not None else 'not given'} noise for its parity pairs")
     size, crop = info.image_size, info.crop_aspect
     got = []
-    for obs, goal in pairs:
-        outputs = dict(zip([o.name for o in session.get_outputs()],
-                           session.run(None, {"observation": fit_image(obs, size, crop), "goal": fit_image(goal, size, crop)})))
+    for k, (obs, goal) in enumerate(pairs):
+        feed = {"observation": fit_image(obs, size, crop), "goal": fit_image(goal, size, crop)}
+        if noises is not None:
+            feed["noise"] = noises[k]
+        outputs = dict(zip([o.name for o in session.get_outputs()], session.run(None, feed)))
         first = outputs["scores"] if info.kind == "planner" else outputs["waypoints"]
         got.append(first[: max(1, int(outputs["length"][0]))] if "length" in outputs else first)
     return got, info
 
 
+def reference_outputs(exported: Exported, pairs, noises: list[np.ndarray] | None = None) -> list[np.ndarray]:
+    """The PyTorch reference on every pair (with its noise, for NoMaD)."""
+    if noises is None:
+        return [exported.reference(obs, goal) for obs, goal in pairs]
+    return [exported.reference(obs, goal, noise) for (obs, goal), noise in zip(pairs, noises, strict=True)]
+
+
 def check_parity(model_bytes: bytes, exported: Exported, pairs, tolerance: float, where: str,
-                 want: list[np.ndarray] | None = None) -> dict:
+                 want: list[np.ndarray] | None = None, noises: list[np.ndarray] | None = None) -> dict:
     """Run the exported graph and the PyTorch reference on every pair (``want``: the
-    reference's outputs, when already computed); raise DeployError with the numbers unless
-    they agree (|Δ| ≤ tolerance everywhere, the same planner argmax)."""
-    outputs, info = graph_outputs(model_bytes, pairs, where)
-    references = want if want is not None else [exported.reference(obs, goal) for obs, goal in pairs]
+    reference's outputs, when already computed; ``noises``: a NoMaD graph's noise, the same on
+    both sides); raise DeployError with the numbers unless they agree (|Δ| ≤ tolerance
+    everywhere, the same planner argmax)."""
+    outputs, info = graph_outputs(model_bytes, pairs, where, noises)
+    references = want if want is not None else reference_outputs(exported, pairs, noises)
     worst, mismatched = 0.0, []
     for k, (got, want) in enumerate(zip(outputs, references, strict=True)):
         if got.shape != want.shape:
@@ -530,8 +494,11 @@ def export_onnx(cfg: ExportOnnxConfig) -> dict:
                           f"run, whose waypoints have no plan agreement to check the quantised graph by")
     raw = to_onnx(exported.graph, exported.info.image_size, cfg.opset)
     pairs, source = parity_pairs(run, cfg.dataset, cfg.pairs, cfg.seed, exported.info.image_size)
-    want = [exported.reference(obs, goal) for obs, goal in pairs]
-    parity = check_parity(with_metadata(raw, exported.info), exported, pairs, cfg.tolerance, str(out), want=want)
+    noises = parity_noise(exported.info, len(pairs), cfg.seed)
+    want = reference_outputs(exported, pairs, noises)
+    parity = check_parity(with_metadata(raw, exported.info), exported, pairs, cfg.tolerance, str(out), want=want, noises=noises)
+    if noises is not None:
+        source += f", the same noise on both sides (np.random.default_rng({cfg.seed}))"
     info = dataclasses.replace(exported.info, parity={**parity, "inputs": source})
     graph = raw
     if cfg.quantize == "int8":
@@ -550,6 +517,6 @@ def export_onnx(cfg: ExportOnnxConfig) -> dict:
             "precision": info.precision, **({"agreement": info.quantization["agreement"]} if info.quantization else {})}
 
 
-__all__ = ["DEFAULT_PAIRS", "INT8_OP_TYPES", "ExportOnnxConfig", "PlannerGraph", "TokenPolicyGraph", "WaypointGraph", "check_int8",
-           "check_parity", "export_onnx", "exportable", "graph_outputs", "median_step_m", "parity_pairs", "plan_agreement", "quantize_int8",
-           "to_onnx", "with_metadata"]
+__all__ = ["DEFAULT_PAIRS", "INT8_OP_TYPES", "ExportOnnxConfig", "NoMaDGraph", "PlannerGraph", "TokenPolicyGraph", "WaypointGraph",
+           "check_int8", "check_parity", "export_onnx", "exportable", "graph_outputs", "median_step_m", "parity_noise", "parity_pairs",
+           "plan_agreement", "quantize_int8", "reference_outputs", "to_onnx", "with_metadata"]

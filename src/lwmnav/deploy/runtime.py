@@ -21,8 +21,13 @@ Two kinds of graph:
 * ``planner`` (the LWM world model): selection scores [M, H] of the fixed candidate set, the
   compatibility C or, with an event head, C + λ·log(1 − p + ε). :meth:`OnnxNavigator.act`
   returns candidate i* up to step j*, the argmax, as ``WorldModel.plan`` does.
-* ``waypoints`` (BC, the LWM token policy): the waypoints [K, 3] themselves (the token
+* ``waypoints`` (BC, the LWM token policy, NoMaD): the waypoints [K, 3] themselves (the token
   policy's greedy decoding unrolled in the graph, with the count of real ones).
+
+A NoMaD graph has a third input, ``noise`` (float32, the shape its metadata's ``noise`` states:
+[K, 2, H], standard normal): its K diffusion steps are unrolled in the graph, and the noise
+is the only randomness, which the runtime draws with numpy. Such files are metadata format 3:
+an lwmnav that reads ≤ 2 refuses them instead of feeding a graph two inputs of three.
 """
 
 from __future__ import annotations
@@ -40,11 +45,15 @@ from lwmnav.images import check_image, crop_and_resize
 METADATA_KEY = "lwmnav"
 #: Newest metadata layout this lwmnav reads; a file of a newer one is refused, not misread.
 #: 1: float32 graphs. 2: quantised graphs (``precision``, ``quantization``); float32 files are
-#: still written as 1, so that older runtimes keep reading them.
-FORMAT_VERSION = 2
+#: still written as 1, so that older runtimes keep reading them. 3: graphs with a ``noise``
+#: input (NoMaD; its metadata's ``noise``), which a runtime of format ≤ 2 could not feed.
+FORMAT_VERSION = 3
+#: The first format each feature needs: a file of an older format that has it is malformed.
+NOISE_FORMAT = 3
 KINDS = ("planner", "waypoints")
 PRECISIONS = ("float32", "int8")
 INPUT_NAMES = ("observation", "goal")
+NOISE_INPUT = "noise"  # a NoMaD graph's third input
 #: What each kind of graph returns; a waypoints graph of the LWM token policy also says how many
 #: of its waypoints are real (``length`` [1]), the rest repeating the last one.
 #: With an arrival decision (``arrival`` in the metadata) a planner also returns standing still's
@@ -77,8 +86,9 @@ class ExportInfo:
     parity: dict[str, Any] = field(default_factory=dict)  # what the export's parity check of the float32 graph measured
     precision: str = "float32"  # float32 | int8: the graph's matrix weights
     quantization: dict[str, Any] = field(default_factory=dict)  # int8: how it was quantised and its measured agreement with PyTorch
-    format: int = 1  # 2 for quantised graphs (see FORMAT_VERSION)
+    format: int = 1  # 2 for quantised graphs, 3 for graphs with a noise input (see FORMAT_VERSION)
     arrival: dict[str, Any] | None = None  # the arrival rule: {signal, threshold, consecutive} or {signal: stop_token}; None: never stops
+    noise: dict[str, Any] | None = None  # NoMaD: its noise input, {shape: [K, 2, H], dtype, distribution, …}; None: no noise input
 
     def to_json(self) -> str:
         data = asdict(self)
@@ -127,13 +137,27 @@ class ExportInfo:
                                         and (arrival["signal"] == "stop_token" or isinstance(arrival.get("threshold"), (int, float)))):
             raise DeployError(f"{where}: metadata field `arrival` must be null or {{signal, threshold, consecutive}} with signal one of "
                               f"{sorted(ARRIVAL_SIGNALS.values())}. Got {arrival!r}")
+        noise = data.get("noise")
+        if noise is not None:
+            shape = noise.get("shape") if isinstance(noise, dict) else None
+            if not (isinstance(shape, list) and shape and all(isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in shape)):
+                raise DeployError(f"{where}: metadata field `noise` must be null or {{shape: [K, 2, H] of positive integers, …}}. Got {noise!r}")
+            if version < NOISE_FORMAT:
+                raise DeployError(f"{where}: metadata format {version} with a `noise` input; graphs with a noise input are format {NOISE_FORMAT}")
+            if data["kind"] != "waypoints":
+                raise DeployError(f"{where}: metadata field `noise` on a {data['kind']} graph; only waypoints graphs (NoMaD) take noise")
         return cls(
             kind=data["kind"], model=str(data["model"]), image_size=size, crop_aspect=None if crop is None else float(crop),
             mean=tuple(data["mean"]), std=tuple(data["std"]), action_scale=float(data["action_scale"]),
             candidates=candidates, contact_weight=data.get("contact_weight"), source=str(data.get("source", "")),
             parity=dict(data.get("parity") or {}), precision=precision, quantization=dict(data.get("quantization") or {}),
-            format=version, arrival=arrival,
+            format=version, arrival=arrival, noise=None if noise is None else dict(noise),
         )
+
+    @property
+    def noise_shape(self) -> tuple[int, ...] | None:
+        """The shape of the graph's noise input (NoMaD), None without one."""
+        return None if self.noise is None else tuple(self.noise["shape"])
 
 
 def session_options(intra_op_threads: int | None = None):
@@ -184,8 +208,15 @@ def open_session(model: str | Path | bytes, intra_op_threads: int | None = None,
 def _check_signature(session, info: ExportInfo, where: str) -> None:
     s = info.image_size
     inputs = {i.name: i for i in session.get_inputs()}
-    if sorted(inputs) != sorted(INPUT_NAMES):
-        raise DeployError(f"{where}: graph inputs {sorted(inputs)}; an lwmnav navigator takes {list(INPUT_NAMES)}")
+    expected = [*INPUT_NAMES, NOISE_INPUT] if info.noise is not None else list(INPUT_NAMES)
+    if sorted(inputs) != sorted(expected):
+        why = f"its metadata's `noise` {info.noise_shape}" if info.noise is not None else "no `noise` in its metadata"
+        raise DeployError(f"{where}: graph inputs {sorted(inputs)}; an lwmnav navigator with {why} takes {expected}")
+    if info.noise is not None:
+        spec = inputs[NOISE_INPUT]
+        if spec.type != "tensor(float)" or list(spec.shape) != list(info.noise_shape):
+            raise DeployError(f"{where}: graph input '{NOISE_INPUT}' is {spec.type} {list(spec.shape)}; the metadata's `noise` "
+                              f"needs tensor(float) {list(info.noise_shape)}")
     for name in INPUT_NAMES:
         spec = inputs[name]
         if spec.type != "tensor(uint8)" or list(spec.shape) != [s, s, 3]:
@@ -219,4 +250,4 @@ def fit_image(image: np.ndarray, size: int, crop_aspect: float | None = None) ->
     return np.array(crop_and_resize(Image.fromarray(np.ascontiguousarray(image)), (size, size), crop_aspect), dtype=np.uint8)
 
 
-__all__ = ["DeployError", "ExportInfo", "FORMAT_VERSION", "PRECISIONS", "check_image", "fit_image", "open_session", "session_options"]
+__all__ = ["DeployError", "ExportInfo", "FORMAT_VERSION", "NOISE_FORMAT", "NOISE_INPUT", "PRECISIONS", "check_image", "fit_image", "open_session", "session_options"]

@@ -164,14 +164,23 @@ class PolicyNavigator(Navigator):
     A policy that answers no waypoint at all (``lengths[0] == 0``: the LWM token policy's
     STOP token) stops. A policy with a distance head (``predict_distance``: BC, NoMaD) and an
     ``arrival`` rule (signal ``distance_head``) stops when its predicted distance is near enough.
+
+    ``seed`` (a diffusion policy, NoMaD: ``noise_shape``): every :meth:`act` draws its reverse
+    process's noise from ``np.random.default_rng(seed)`` (standard normal float32 [K, 2, H]),
+    before the arrival check, exactly as :class:`lwmnav.navigate.onnx.OnnxNavigator` draws it
+    for an exported NoMaD, so the same seed gives both the same noise, view by view. None: the
+    policy samples from torch's RNG.
     """
 
     def __init__(self, policy: WaypointPolicy, device: str = "cpu", crop_aspect: float | None = None,
-                 arrival: ArrivalRule | None = None):
+                 arrival: ArrivalRule | None = None, seed: int | None = None):
         if not isinstance(policy, WaypointPolicy):
             raise TypeError(f"policy must have `image_size` and `predict(obs, goal)`; got {type(policy).__name__}")
         if arrival is not None and not hasattr(policy, "predict_distance"):
             raise ValueError(f"an arrival rule reads a policy's distance head; a {type(policy).__name__} has none")
+        if seed is not None and not hasattr(policy, "noise_shape"):
+            raise ValueError(f"seed draws a diffusion policy's noise; a {type(policy).__name__} samples none")
+        self.noise_rng = None if seed is None else np.random.default_rng(seed)
         if isinstance(policy, torch.nn.Module):
             policy = policy.to(device).eval()
         self.policy = policy
@@ -213,6 +222,9 @@ class PolicyNavigator(Navigator):
         if self._goal is None:
             raise RuntimeError("call reset(goal_image) before act(image)")
         obs = self.history.observation(self._tensor(image))[None]
+        # drawn on every act, STOP or not, as the ONNX navigator feeds its graph every act
+        noise = None if self.noise_rng is None else torch.from_numpy(
+            self.noise_rng.standard_normal(tuple(self.policy.noise_shape), dtype=np.float32))[None].to(self.device)
         with torch.no_grad():
             if hasattr(self.policy, "predict_with_distance"):  # BC: waypoints and distance from one pass
                 out, d = self.policy.predict_with_distance(obs, self._goal)
@@ -224,7 +236,7 @@ class PolicyNavigator(Navigator):
             return Answer.halt(distance)
         if out is None:
             with torch.no_grad():
-                out = self.policy.predict(obs, self._goal)
+                out = self.policy.predict(obs, self._goal) if noise is None else self.policy.predict(obs, self._goal, noise=noise)
         n = int(out.lengths[0])
         if n == 0:
             return Answer.halt(distance)

@@ -13,7 +13,8 @@ torch: a test runs this module with torch hidden. The deployment loop::
 A file exported from a run with an arrival rule (``lwmnav calibrate arrival``) carries it: the
 planner's graph also returns standing still's exp(−C̄), BC's its distance head, and the
 navigator says STOP as the PyTorch one does; the token policy's STOP is its empty sequence.
-The file's graph and metadata are described in :mod:`lwmnav.deploy.runtime`.
+A NoMaD file's graph also takes the noise of its diffusion steps, which the navigator draws
+with numpy (``seed``). The file's graph and metadata are described in :mod:`lwmnav.deploy.runtime`.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from lwmnav.arrival import ArrivalDecision, ArrivalRule
-from lwmnav.deploy.runtime import fit_image, open_session
+from lwmnav.deploy.runtime import NOISE_INPUT, fit_image, open_session
 from lwmnav.images import check_image
 from lwmnav.navigate.api import Answer, Navigator
 
@@ -37,12 +38,19 @@ class OnnxNavigator(Navigator):
     :attr:`last_choice` its (i*, j*). :attr:`precision` is "int8" for a file from
     ``export onnx --quantize int8`` (its measured agreement with float32 in
     ``info.quantization["agreement"]``), else "float32".
+
+    ``seed``: a NoMaD file's noise generator, ``np.random.default_rng(seed)``, from which every
+    graph call draws its noise [K, 2, H] (standard normal, float32); it is not reseeded by
+    :meth:`reset`. ``PolicyNavigator(nomad, seed=seed)`` draws the same noise in the same order,
+    so for the same seed the two navigators answer the same waypoints (to the export's parity).
+    None: fresh entropy. Files without a noise input ignore it.
     """
 
     privileged = False
 
-    def __init__(self, path: str | Path | bytes, intra_op_threads: int | None = None):
+    def __init__(self, path: str | Path | bytes, intra_op_threads: int | None = None, seed: int | None = 0):
         self.session, self.info = open_session(path, intra_op_threads)
+        self.noise_rng = None if self.info.noise is None else np.random.default_rng(seed)
         self.path = None if isinstance(path, bytes) else Path(path)
         self.output_names = [o.name for o in self.session.get_outputs()]
         arrival = self.info.arrival or {}
@@ -80,7 +88,10 @@ class OnnxNavigator(Navigator):
         """The graph's outputs for the current view, by name."""
         if self._goal is None:
             raise RuntimeError("call reset(goal_image) before act(image)")
-        return dict(zip(self.output_names, self.session.run(None, {"observation": self.prepare(image), "goal": self._goal})))
+        feed = {"observation": self.prepare(image), "goal": self._goal}
+        if self.noise_rng is not None:
+            feed[NOISE_INPUT] = self.noise_rng.standard_normal(self.info.noise_shape, dtype=np.float32)
+        return dict(zip(self.output_names, self.session.run(None, feed)))
 
     def run(self, image: np.ndarray) -> np.ndarray:
         """The graph's main output for the current view: scores [M, H] or the real waypoints [K, 3]."""

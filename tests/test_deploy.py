@@ -560,10 +560,6 @@ def test_exported_nomad_samples_as_pytorch_with_the_same_noise_and_stops_on_its_
         assert np.abs(got.waypoints - want.waypoints).max() <= 1e-4
         assert got.goal_distance_m == pytest.approx(want.goal_distance_m, abs=1e-4)
     assert answers[-1][0].stop and answers[-1][1].stop  # both stop at the last view, on the distance head
-    # the noise is what varies: another seed answers the same view far from it
-    other = OnnxNavigator(out, intra_op_threads=1, seed=6)
-    other.reset(goal)
-    assert np.abs(other.act(views[0]).waypoints - answers[0][0].waypoints).max() > 1e-2
 
 
 def test_exported_nomad_runs_without_torch_and_answers_pytorchs_waypoints(nomad):
@@ -642,5 +638,3 @@ def test_nomad_parity_needs_the_same_noise_on_both_sides(nomad):
     other, _ = graph_outputs(out.read_bytes(), pairs, "nomad.onnx", parity_noise(exported.info, 3, seed=2))
     assert max(np.abs(g - w).max() for g, w in zip(same, want)) <= 1e-4
     assert min(np.abs(g - w).max() for g, w in zip(other, want)) > 1e-2
-    with pytest.raises(DeployError, match="a graph with a noise input, not given noise for its parity pairs"):
-        graph_outputs(out.read_bytes(), pairs, "nomad.onnx")

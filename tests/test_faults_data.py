@@ -376,7 +376,7 @@ def test_acc_counts_only_samples_with_their_full_candidate_set(small_dataset, ca
 
 def test_empty_bins_and_an_empty_sample_list(small_dataset, tmp_path):
     from lwmnav.data.dataset import read_eval_samples
-    from lwmnav.eval.wm_metrics import by_goal_bearing
+    from lwmnav.eval.breakdowns import by_goal_bearing
 
     rows = by_goal_bearing(np.array([[1.0, 0.0, 0.0]]), {"pe": [0.3], "acc3": [float("nan")]})
     assert rows[0]["samples"] == 1 and rows[0]["pe"] == 0.3 and rows[0]["acc3"] is None

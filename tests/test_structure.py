@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "lwmnav"
@@ -55,3 +59,19 @@ def test_long_files_say_why():
         if lines > MAX_LINES and LENGTH_REASON not in " ".join(doc.split()):
             unexplained.append(f"{path.relative_to(ROOT)}: {lines} lines")
     assert unexplained == []
+
+
+def test_the_command_line_builds_only_the_command_it_runs():
+    """`lwmnav --help` imports no torch (it took seconds when every command's config was
+    imported to build its flags); a command's own flags are there when it runs."""
+    script = ("import sys\nfrom lwmnav.cli import main\n"
+              "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+              "print('torch' in sys.modules, 'lwmnav.eval.benchmark' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout.split()
+    assert out[-2:] == ["False", "False"]
+    from lwmnav.cli import build_parser
+
+    nav = build_parser(["eval", "nav", "--success.max-steps", "3"]).parse_args(["eval", "nav", "--success.max-steps", "3"])
+    assert vars(nav)["cfg__success.max_steps"] == "3"
+    with pytest.raises(SystemExit):  # another command's flags are not built for this command line
+        build_parser(["eval", "wm"]).parse_args(["eval", "nav", "--success.max-steps", "3"])

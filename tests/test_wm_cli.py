@@ -62,7 +62,7 @@ def test_resume_and_bad_config(data, tmp_path, capsys):
 def test_errors_by_goal_bearing_bins_hand_computed():
     import numpy as np
 
-    from lwmnav.eval.wm_metrics import bearing_table, by_goal_bearing
+    from lwmnav.eval.breakdowns import bearing_table, by_goal_bearing
 
     goals = np.array([[2.0, 0.1, 0.0], [1.0, -0.5, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0], [-1.0, -0.1, 0.0], [-1.0, 0.0, 0.0]])
     # bearings: 2.9°, 26.6°, 45° (the 45–90 bin), 90° (the 90–180 bin), 174.3°, 180° (the last bin keeps its top edge)

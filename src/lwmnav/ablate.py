@@ -32,6 +32,10 @@ from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.runs import RunDir
 
 import re
+from lwmnav.eval.wm_metrics import EvalWMConfig, run_eval_wm
+from lwmnav.train import wm_baselines
+from lwmnav.train.encoder import EncoderPretrainRun, pretrain_encoder
+from lwmnav.train.wm import WMTrainRun, train_world_model
 
 ENCODER_PLACEHOLDER = re.compile(r"\$\{encoder\.([A-Za-z0-9_-]+)\}")
 LOSS_NAMES = {"infonce": "InfoNCE", "contrastive_ranking": "Contrastive ranking", "mse": "MSE", "mse_log": "MSE with log (ours)"}
@@ -126,10 +130,7 @@ def _substitute(value: Any, encoders: dict[str, str]) -> Any:
 
 def _run_class(kind: str):
     if kind == "lwm":
-        from lwmnav.train.wm import WMTrainRun, train_world_model
-
         return WMTrainRun, train_world_model
-    from lwmnav.train import wm_baselines
 
     if kind == "dino_wm":
         return wm_baselines.DinoWMTrainRun, wm_baselines.train_dino_wm
@@ -153,8 +154,6 @@ def _build_run(cfg: AblateConfig, cell: Cell, out: str, encoders: dict[str, str]
 
 
 def _pretrain_encoder(cfg: AblateConfig, root: Path, name: str, preset: str) -> str:
-    from lwmnav.train.encoder import EncoderPretrainRun, pretrain_encoder
-
     out = root / "encoders" / name
     done = out / "cell.json"
     if not done.is_file():
@@ -169,8 +168,6 @@ def _pretrain_encoder(cfg: AblateConfig, root: Path, name: str, preset: str) -> 
 
 
 def run_cell(cfg: AblateConfig, cell: Cell, root: Path, encoders: dict[str, str]) -> dict:
-    from lwmnav.eval.wm_metrics import EvalWMConfig, run_eval_wm
-
     run, train_fn = _build_run(cfg, cell, "cell", encoders)  # the folder follows from the resolved config
     out = root / "cells" / f"{cell.kind}-{cell_key(cell.kind, run)}"
     run.train.out = str(out)

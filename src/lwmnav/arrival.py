@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from lwmnav.errors import LwmnavError
+from lwmnav.io import atomic_write_json
 
 ARRIVAL_FILE = "arrival.json"
 #: the benchmark's STOP radius and the precision an arrival decision is calibrated to
@@ -125,8 +126,6 @@ def rule_path(run_dir: str | Path) -> Path:
 
 
 def write_rule(run_dir: str | Path, rule: ArrivalRule) -> Path:
-    from lwmnav.io import atomic_write_json
-
     path = rule_path(run_dir)
     atomic_write_json(path, asdict(rule))
     return path

@@ -16,10 +16,31 @@ from lwmnav.config import add_config_arguments, config_from_args
 from lwmnav.errors import LwmnavError
 
 
-def _config_command(group: argparse._SubParsersAction, name: str, help: str, config: type, func) -> argparse.ArgumentParser:
-    """A subcommand whose flags are the fields of ``config`` (see lwmnav.config)."""
-    parser = group.add_parser(name, help=help)
-    add_config_arguments(parser, config)
+def _resolve(target: str) -> Any:
+    module, name = target.split(":")
+    return getattr(importlib.import_module(module), name)
+
+
+#: the command words of the command line being parsed (``("eval", "nav")``); None: all
+#: commands get their flags (``build_parser()`` without a command line, as the docs test uses it)
+_SELECTED: tuple[str, ...] | None = None
+
+
+def _selected(parser: argparse.ArgumentParser) -> bool:
+    """Whether ``parser``'s command is the one on the command line. Only that one gets its
+    flags, so ``lwmnav --help`` and every command import only the config classes they use
+    (building them all imported torch and took seconds)."""
+    path = tuple(parser.prog.split()[1:])
+    return _SELECTED is None or _SELECTED[: len(path)] == path
+
+
+def _config_command(group: argparse._SubParsersAction, name: str, help: str, config: type | str, func,
+                    **parser_kwargs: Any) -> argparse.ArgumentParser:
+    """A subcommand whose flags are the fields of ``config`` (a class, or ``module:Class``
+    imported only when the command is the one being run; see lwmnav.config)."""
+    parser = group.add_parser(name, help=help, **parser_kwargs)
+    if _selected(parser):
+        add_config_arguments(parser, _resolve(config) if isinstance(config, str) else config)
     parser.set_defaults(func=func)
     return parser
 
@@ -34,10 +55,9 @@ def _data_commands(sub: argparse._SubParsersAction) -> None:
     check.add_argument("--no-verify-images", action="store_true", help="only check that images exist, do not decode them")
     check.set_defaults(func=_cmd_data_check)
 
-    from lwmnav.data.dataset import EvalSamplesConfig, SplitConfig
-
-    _config_command(dsub, "split", "write the fixed-seed test / half A / half B split lists", SplitConfig, _cmd_data_split)
-    _config_command(dsub, "samples", "write the standard evaluation sample list (design.md §3)", EvalSamplesConfig, _cmd_data_samples)
+    _config_command(dsub, "split", "write the fixed-seed test / half A / half B split lists", "lwmnav.data.dataset:SplitConfig", _cmd_data_split)
+    _config_command(dsub, "samples", "write the standard evaluation sample list (design.md §3)", "lwmnav.data.dataset:EvalSamplesConfig",
+                    _cmd_data_samples)
 
     resample = dsub.add_parser("resample", help="keep a keyframe after every N metres of travel")
     resample.add_argument("input", help="source dataset folder")
@@ -45,15 +65,12 @@ def _data_commands(sub: argparse._SubParsersAction) -> None:
     resample.add_argument("--keyframe-spacing", type=float, default=0.2, help="metres of travel between keyframes (default 0.2)")
     resample.set_defaults(func=_cmd_data_resample)
 
-    from lwmnav.data.convert.recon import ReconConvertConfig
-    from lwmnav.data.convert.rosbag import RosbagConvertConfig
-
     convert = dsub.add_parser("convert", help="convert raw robot recordings (RECON hdf5, ROS 1/2 bags) to the GNM layout")
     csub = convert.add_subparsers(dest="convert_command", required=True, metavar="FORMAT")
-    _config_command(csub, "recon", "RECON hdf5 files → GNM layout + manifest (resumable, --workers N)", ReconConvertConfig,
+    _config_command(csub, "recon", "RECON hdf5 files → GNM layout + manifest (resumable, --workers N)", "lwmnav.data.convert.recon:ReconConvertConfig",
                     _cmd_data_convert_recon)
     _config_command(csub, "rosbag", "ROS 1 .bag / ROS 2 bags → GNM layout + manifest (presets: configs/rosbag/*.yaml)",
-                    RosbagConvertConfig, _cmd_data_convert_rosbag)
+                    "lwmnav.data.convert.rosbag:RosbagConvertConfig", _cmd_data_convert_rosbag)
 
 
 def _cmd_data_check(args: argparse.Namespace) -> int:
@@ -125,11 +142,10 @@ def _cmd_data_convert_rosbag(args: argparse.Namespace) -> int:
 
 
 def _actions_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.train.vocabulary import VocabularyConfig
-
     actions = sub.add_parser("actions", help="candidate action sequences and the action-token vocabulary")
     asub = actions.add_subparsers(dest="actions_command", required=True, metavar="COMMAND")
-    _config_command(asub, "fit", "k-means 64 candidate sequences and 64 increment tokens on half A", VocabularyConfig, _cmd_actions_fit)
+    _config_command(asub, "fit", "k-means 64 candidate sequences and 64 increment tokens on half A",
+                    "lwmnav.train.vocabulary:VocabularyConfig", _cmd_actions_fit)
 
 
 def _cmd_actions_fit(args: argparse.Namespace) -> int:
@@ -199,16 +215,11 @@ TRAIN_COMMANDS = [
 ]
 
 
-def _resolve(target: str) -> Any:
-    module, name = target.split(":")
-    return getattr(importlib.import_module(module), name)
-
-
 def _train_commands(sub: argparse._SubParsersAction) -> None:
     train = sub.add_parser("train", help="train world models and policies (torchrun-ready)")
     tsub = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
     for command in TRAIN_COMMANDS:
-        parser = _config_command(tsub, command.name, command.help, _resolve(command.run), _cmd_train)
+        parser = _config_command(tsub, command.name, command.help, command.run, _cmd_train)
         parser.set_defaults(train_command_spec=command)
 
 
@@ -236,9 +247,7 @@ def _print_train_summary(out: str, s: dict) -> None:
 
 
 def _label_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.label import LabelConfig
-
-    _config_command(sub, "label", "pseudo-label unlabeled video (half B) with a world model (design.md §5)", LabelConfig, _cmd_label)
+    _config_command(sub, "label", "pseudo-label unlabeled video (half B) with a world model (design.md §5)", "lwmnav.label:LabelConfig", _cmd_label)
 
 
 def _cmd_label(args: argparse.Namespace) -> int:
@@ -257,16 +266,13 @@ def _cmd_label(args: argparse.Namespace) -> int:
 
 
 def _eval_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.eval.policy_metrics import EvalPolicyConfig
-    from lwmnav.eval.wm_metrics import EvalWMConfig
-    from lwmnav.topomap.evaluate import EvalNavModesConfig
-
     ev = sub.add_parser("eval", help="evaluate world models, policies and navigators")
     esub = ev.add_subparsers(dest="eval_command", required=True, metavar="COMMAND")
-    _config_command(esub, "wm", "PE, OE, ACC3, ACC5 and controls of a world model on the fixed test samples", EvalWMConfig, _cmd_eval_wm)
-    _config_command(esub, "policy", "PE/OE of a policy's final waypoint on the fixed test samples", EvalPolicyConfig, _cmd_eval_policy)
+    _config_command(esub, "wm", "PE, OE, ACC3, ACC5 and controls of a world model on the fixed test samples", "lwmnav.eval.wm_metrics:EvalWMConfig", _cmd_eval_wm)
+    _config_command(esub, "policy", "PE/OE of a policy's final waypoint on the fixed test samples", "lwmnav.eval.policy_metrics:EvalPolicyConfig",
+                    _cmd_eval_policy)
     _config_command(esub, "nav", "closed-loop navigation in held-out simulator worlds (SR, SPL, collisions, SSIM; --mode topomap: "
-                    "long-range on maps built from prior traversals)", EvalNavModesConfig, _cmd_eval_nav)
+                    "long-range on maps built from prior traversals)", "lwmnav.topomap.evaluate:EvalNavModesConfig", _cmd_eval_nav)
 
 
 def _cmd_eval_nav(args: argparse.Namespace) -> int:
@@ -298,12 +304,11 @@ def _cmd_eval_wm(args: argparse.Namespace) -> int:
 
 
 def _calibrate_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.navigate.calibrate import CalibrateArrivalConfig
-
     cal = sub.add_parser("calibrate", help="calibrate a navigator's decisions on a dataset's test pairs")
     csub = cal.add_subparsers(dest="calibrate_command", required=True, metavar="COMMAND")
     _config_command(csub, "arrival", "the STOP threshold of an LWM world model (standing still's compatibility) or of BC / NoMaD "
-                    "(their distance head) → RUN/arrival.json", CalibrateArrivalConfig, _cmd_calibrate_arrival)
+                    "(their distance head) → RUN/arrival.json", "lwmnav.navigate.calibrate:CalibrateArrivalConfig",
+                    _cmd_calibrate_arrival)
 
 
 def _cmd_calibrate_arrival(args: argparse.Namespace) -> int:
@@ -314,14 +319,12 @@ def _cmd_calibrate_arrival(args: argparse.Namespace) -> int:
 
 
 def _report_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.report import GRPOReportConfig, RunReportConfig
-
     report = sub.add_parser("report", help="figures and tables from saved results: `lwmnav report RUN_DIR`, or `report grpo`")
     rsub = report.add_subparsers(dest="report_command", required=True, metavar="COMMAND")
     run = _config_command(rsub, "run", "one report (Markdown + self-contained HTML) of a run folder: tables, figures, maps",
-                          RunReportConfig, _cmd_report_run)
+                          "lwmnav.report:RunReportConfig", _cmd_report_run)
     run.add_argument("run_dir", nargs="?", default=None, help="the run folder (same as --run)")
-    _config_command(rsub, "grpo", "PE before/after GRPO per initial policy, reward/KL/true-PE curves (paper Fig. 4)", GRPOReportConfig,
+    _config_command(rsub, "grpo", "PE before/after GRPO per initial policy, reward/KL/true-PE curves (paper Fig. 4)", "lwmnav.report:GRPOReportConfig",
                     _cmd_report_grpo)
     nav = rsub.add_parser("nav", help="recompute a saved nav.json's metrics and nav.md from its episode records (no episode rerun)")
     nav.add_argument("nav_json", help="nav.json written by `lwmnav eval nav`")
@@ -359,9 +362,7 @@ def _cmd_report_nav(args: argparse.Namespace) -> int:
 
 
 def _demo_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.pipeline import DemoConfig
-
-    _config_command(sub, "demo", "the whole pipeline on the embedded simulator, with a report (make demo)", DemoConfig, _cmd_demo)
+    _config_command(sub, "demo", "the whole pipeline on the embedded simulator, with a report (make demo)", "lwmnav.pipeline:DemoConfig", _cmd_demo)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -373,30 +374,16 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _sim_commands(sub: argparse._SubParsersAction) -> None:
     """`lwmnav sim …` — the embedded simulator (owned by lwmnav.sim)."""
-    # The config classes are imported here only to build the flags; lwmnav.sim loads OpenGL
-    # lazily, on the first render.
-    from lwmnav.sim.generate import GenerateConfig
-    from lwmnav.sim.topdown import TopdownMapConfig
-
     sim = sub.add_parser("sim", help="embedded simulator: generate exploration datasets, draw world maps")
     ssub = sim.add_subparsers(dest="sim_command", required=True, metavar="COMMAND")
 
-    generate = ssub.add_parser(
-        "generate",
-        help="write an exploration dataset (GNM layout + manifest); resumes an interrupted run",
-        description="Explore procedural worlds with a noisy unicycle robot and write keyframes every "
-        "`keyframe_spacing_m` of travel. Existing trajectory folders are kept (resume).",
-    )
-    add_config_arguments(generate, GenerateConfig)
-    generate.set_defaults(func=_cmd_sim_generate)
+    _config_command(ssub, "generate", "write an exploration dataset (GNM layout + manifest); resumes an interrupted run",
+                    "lwmnav.sim.generate:GenerateConfig", _cmd_sim_generate,
+                    description="Explore procedural worlds with a noisy unicycle robot and write keyframes every "
+                    "`keyframe_spacing_m` of travel. Existing trajectory folders are kept (resume).")
 
-    draw = ssub.add_parser(
-        "map",
-        help="draw a world from above as PNG (with a dataset's trajectories)",
-        description="Either --dataset DIR --world w0003 (draws that world's trajectories) or --seed N.",
-    )
-    add_config_arguments(draw, TopdownMapConfig)
-    draw.set_defaults(func=_cmd_sim_map)
+    _config_command(ssub, "map", "draw a world from above as PNG (with a dataset's trajectories)", "lwmnav.sim.topdown:TopdownMapConfig",
+                    _cmd_sim_map, description="Either --dataset DIR --world w0003 (draws that world's trajectories) or --seed N.")
 
 
 def _cmd_sim_generate(args: argparse.Namespace) -> int:
@@ -415,9 +402,7 @@ def _cmd_sim_map(args: argparse.Namespace) -> int:
 
 
 def _ablate_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.ablate import AblateConfig
-
-    _config_command(sub, "ablate", "train and evaluate a grid of world models; write the paper's Tables 1, 3 and 4", AblateConfig,
+    _config_command(sub, "ablate", "train and evaluate a grid of world models; write the paper's Tables 1, 3 and 4", "lwmnav.ablate:AblateConfig",
                     _cmd_ablate)
 
 
@@ -436,12 +421,11 @@ def _cmd_ablate(args: argparse.Namespace) -> int:
 
 
 def _export_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.deploy.export import ExportOnnxConfig
-
     export = sub.add_parser("export", help="trained navigators for a robot's computer (ONNX Runtime, no torch)")
     xsub = export.add_subparsers(dest="export_command", required=True, metavar="FORMAT")
     _config_command(xsub, "onnx", "an LWM world-model, LWM policy, BC or NoMaD run as one .onnx file, checked against PyTorch before it is written "
-                    "(run it with `eval nav --navigators onnx:FILE` or lwmnav.navigate.onnx.OnnxNavigator)", ExportOnnxConfig,
+                    "(run it with `eval nav --navigators onnx:FILE` or lwmnav.navigate.onnx.OnnxNavigator)",
+                    "lwmnav.deploy.export:ExportOnnxConfig",
                     _cmd_export_onnx)
 
 
@@ -464,14 +448,11 @@ def _cmd_export_onnx(args: argparse.Namespace) -> int:
 
 
 def _map_commands(sub: argparse._SubParsersAction) -> None:
-    from lwmnav.topomap.build import MapBuildConfig
-    from lwmnav.topomap.show import MapShowConfig
-
     maps = sub.add_parser("map", help="topological maps for long-range navigation: build from recorded traversals, draw")
     msub = maps.add_subparsers(dest="map_command", required=True, metavar="COMMAND")
     _config_command(msub, "build", "a graph file from traversals (GNM layout) and a world-model run: keyframe nodes, sequential edges, "
-                    "world-model shortcuts", MapBuildConfig, _cmd_map_build)
-    _config_command(msub, "show", "draw a graph file as a PNG (over recorded poses, or as a graph layout)", MapShowConfig, _cmd_map_show)
+                    "world-model shortcuts", "lwmnav.topomap.build:MapBuildConfig", _cmd_map_build)
+    _config_command(msub, "show", "draw a graph file as a PNG (over recorded poses, or as a graph layout)", "lwmnav.topomap.show:MapShowConfig", _cmd_map_show)
 
 
 def _cmd_map_build(args: argparse.Namespace) -> int:
@@ -504,7 +485,10 @@ COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The whole command line; given ``argv``, only its command gets its flags (see :func:`_selected`)."""
+    global _SELECTED
+    _SELECTED = None if argv is None else tuple(a for a in _leading_words(argv))
     parser = argparse.ArgumentParser(
         prog="lwmnav",
         description="Visual robot navigation with latent world models.",
@@ -520,14 +504,21 @@ def build_parser() -> argparse.ArgumentParser:
 REPORT_COMMANDS = ("run", "grpo", "nav", "-h", "--help")
 
 
+def _leading_words(argv: list[str]):
+    """The command words at the start of a command line (up to its first flag)."""
+    for a in argv:
+        if a.startswith("-"):
+            return
+        yield a
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]
     if len(argv) > 1 and argv[0] == "report" and argv[1] not in REPORT_COMMANDS:
         argv.insert(1, "run")  # `lwmnav report RUN_DIR` is `lwmnav report run RUN_DIR`
-    args = parser.parse_args(argv)
+    args = build_parser(argv).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except (LwmnavError, FileNotFoundError, PermissionError) as exc:

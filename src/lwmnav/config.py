@@ -28,6 +28,7 @@ from typing import Any, TypeVar
 import yaml
 
 from lwmnav.errors import LwmnavError
+from lwmnav.io import atomic_write_text
 
 T = TypeVar("T")
 
@@ -323,6 +324,4 @@ def _parse_flag_value(raw: str) -> Any:
 
 
 def save_config(cfg: Any, path: str | Path) -> None:
-    from lwmnav.io import atomic_write_text
-
     atomic_write_text(Path(path), yaml.safe_dump(to_dict(cfg), sort_keys=False))

@@ -31,6 +31,9 @@ from lwmnav.arrival import STOP_RADIUS_M, ArrivalError, ArrivalRule, read_rule
 from lwmnav.data.labels import STOP_CHOICE, LabelSet, read_labels, save_labels, stop_tokens
 from lwmnav.data.samples import UnlabeledPairs
 from lwmnav.runs import RunDir, image_preparation
+from lwmnav.io import atomic_write_json
+from lwmnav.models.registry import load_scorer
+from lwmnav.progress import progress_bar
 
 @dataclass
 class LabelConfig:
@@ -138,9 +141,6 @@ def _select_pairs(pairs: UnlabeledPairs, max_pairs: int) -> np.ndarray:
 
 def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     """Write the labels file; returns a summary (also written as a JSON beside it)."""
-    from lwmnav.progress import progress_bar
-
-    from lwmnav.io import atomic_write_json
 
     start_time = time.perf_counter()
     out = cfg.out_path()
@@ -157,8 +157,6 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
         candidates = RunDir(cfg.world_model).candidates()
         horizon = candidates.horizon
     if cfg.source == "world_model":
-        from lwmnav.models.registry import load_scorer
-
         run = RunDir(cfg.world_model)
         model, image_size = load_scorer(run.path)  # any world model with the scoring interface: LWM, DINO-WM, NWM
         image = run.image(image_size)  # the frames as the world model saw them in training

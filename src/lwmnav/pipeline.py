@@ -23,6 +23,26 @@ from typing import Any, Callable
 from lwmnav.config import ConfigError, field, from_dict, load_yaml, merge, to_dict
 from lwmnav.io import atomic_write_text
 from lwmnav.runs import RunDir
+from lwmnav.arrival import rule_path
+from lwmnav.data.check import check_dataset
+from lwmnav.data.dataset import NavDataset
+from lwmnav.data.trajectory import read_manifest
+from lwmnav.eval import policy_metrics as pm
+from lwmnav.eval.benchmark import CameraConfig, EvalNavConfig, SuccessConfig, eval_nav, nav_tables
+from lwmnav.eval.nav_metrics import markdown_table as nav_markdown
+from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
+from lwmnav.io import atomic_write_json
+from lwmnav.label import LabelConfig
+from lwmnav.navigate.calibrate import CalibrateArrivalConfig, calibrate_arrival
+from lwmnav.navigate.reflex import ESCAPE_DEG, ESCAPE_M
+from lwmnav.report import RunReportConfig, build_run_report
+from lwmnav.sim.episodes import EpisodeConfig
+from lwmnav.sim.generate import GenerateConfig, generate_dataset
+from lwmnav.train.baselines import BCTrainRun, train_bc
+from lwmnav.train.encoder import EncoderPretrainRun, pretrain_encoder
+from lwmnav.train.grpo import GRPORun, train_grpo
+from lwmnav.train.policy import PolicyTrainRun, train_policy
+from lwmnav.train.wm import WMTrainRun, train_world_model
 
 ROOT = Path(__file__).resolve().parents[2]
 DEG = 57.29577951308232
@@ -126,19 +146,13 @@ class Demo:
 # The stages, in order
 
 
-def generate_data(demo: Demo) -> None:
-    from lwmnav.sim.generate import GenerateConfig, generate_dataset
-
+def dataset_stage(demo: Demo) -> None:
     gen = from_dict(GenerateConfig, merge(_preset(demo.cfg.sim_preset), {"out": str(demo.data_dir), "seed": demo.cfg.seed}))
     demo.results["generator"] = gen
     demo.results["generation"] = generate_dataset(gen)
 
 
-def check_and_split(demo: Demo) -> None:
-    from lwmnav.data.dataset import NavDataset
-    from lwmnav.data.check import check_dataset
-    from lwmnav.data.trajectory import read_manifest
-
+def check_stage(demo: Demo) -> None:
     report = check_dataset(demo.data_dir)
     print(report.summary())
     if report.errors:
@@ -150,10 +164,7 @@ def check_and_split(demo: Demo) -> None:
     demo.results.update(check=report, splits=splits)
 
 
-def pretrain_encoder(demo: Demo) -> None:
-    from lwmnav.train.encoder import EncoderPretrainRun
-    from lwmnav.train.encoder import pretrain_encoder as pretrain
-
+def encoder_stage(demo: Demo) -> None:
     cfg = demo.cfg
     demo.results["wm_preset"] = wm_preset = _preset(cfg.wm_preset)
     demo.results["encoder_summary"] = None
@@ -168,19 +179,16 @@ def pretrain_encoder(demo: Demo) -> None:
         # The pretrained encoder is the world model's own: its architecture comes from the
         # world-model preset, so the two cannot disagree.
         encoder = {**wm_preset.get("model", {}).get("encoder", {}), "in_chans": 6}
-        return pretrain(from_dict(EncoderPretrainRun, demo.run_config(cfg.encoder_preset, {
+        return pretrain_encoder(from_dict(EncoderPretrainRun, demo.run_config(cfg.encoder_preset, {
             "data": {"dataset": str(demo.data_dir)}, "encoder": encoder,
             "train": {"out": str(demo.encoder_dir), "max_minutes": cfg.encoder_minutes, "seed": cfg.seed}})))
 
     demo.results["encoder_summary"] = demo.trained("encoder pretraining", demo.encoder_dir, cfg.encoder_minutes, train)
 
 
-def train_world_model(demo: Demo) -> None:
-    from lwmnav.train.wm import WMTrainRun
-    from lwmnav.train.wm import train_world_model as train_wm
-
+def world_model_stage(demo: Demo) -> None:
     cfg, pretrained = demo.cfg, demo.results["pretrained"]
-    demo.results["wm_summary"] = demo.trained("world model", demo.wm_dir, cfg.wm_minutes, lambda: train_wm(from_dict(
+    demo.results["wm_summary"] = demo.trained("world model", demo.wm_dir, cfg.wm_minutes, lambda: train_world_model(from_dict(
         WMTrainRun, demo.run_config(demo.results["wm_preset"], {
             "data": {"dataset": str(demo.data_dir)},
             "train": {"out": str(demo.wm_dir), "max_minutes": cfg.wm_minutes, "seed": cfg.seed}},
@@ -188,9 +196,7 @@ def train_world_model(demo: Demo) -> None:
     demo.results["horizon"] = RunDir(demo.wm_dir).model_config("world_model")["horizon"]
 
 
-def evaluate_world_model(demo: Demo) -> None:
-    from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
-
+def planning_metrics_stage(demo: Demo) -> None:
     eval_json = RunDir(demo.wm_dir).eval_file("wm")
     wm_eval = json.loads(eval_json.read_text()) if eval_json.is_file() else run_eval_wm(
         EvalWMConfig(checkpoint=str(demo.wm_dir), dataset=str(demo.data_dir), seed=demo.cfg.seed))
@@ -204,8 +210,6 @@ def calibrated_arrival(demo: Demo, run_dir: Path) -> dict:
     """The run's arrival rule (``lwmnav calibrate arrival`` on the test split's pairs), made once."""
     from dataclasses import asdict
 
-    from lwmnav.arrival import rule_path
-    from lwmnav.navigate.calibrate import CalibrateArrivalConfig, calibrate_arrival
 
     if rule_path(run_dir).is_file():
         data = json.loads(rule_path(run_dir).read_text())
@@ -215,10 +219,7 @@ def calibrated_arrival(demo: Demo, run_dir: Path) -> dict:
     return asdict(rule)
 
 
-def pseudo_label(demo: Demo) -> None:
-    from lwmnav.eval import policy_metrics as pm
-    from lwmnav.label import LabelConfig
-
+def label_stage(demo: Demo) -> None:
     cfg, labels_path = demo.cfg, demo.labels_path
     quality_json = labels_path.with_suffix(".json")
     if quality_json.is_file() and "quality" in json.loads(quality_json.read_text()):
@@ -233,9 +234,7 @@ def pseudo_label(demo: Demo) -> None:
     demo.results["label_summary"] = label_summary
 
 
-def train_lwm_policy(demo: Demo) -> None:
-    from lwmnav.train.policy import PolicyTrainRun, train_policy
-
+def policy_stage(demo: Demo) -> None:
     cfg, pretrained = demo.cfg, demo.results["pretrained"]
     demo.results["policy_summary"] = demo.trained("LWM policy", demo.policy_dir, cfg.policy_minutes, lambda: train_policy(from_dict(
         PolicyTrainRun, demo.run_config(cfg.policy_preset, {
@@ -244,10 +243,7 @@ def train_lwm_policy(demo: Demo) -> None:
             cfg.policy_steps, pretrained and {"encoder": {"weights": pretrained}}))))
 
 
-def train_grpo_policy(demo: Demo) -> None:
-    from lwmnav.eval import policy_metrics as pm
-    from lwmnav.train.grpo import GRPORun, train_grpo
-
+def grpo_stage(demo: Demo) -> None:
     cfg, horizon = demo.cfg, demo.results["horizon"]
 
     def train() -> dict:
@@ -261,9 +257,7 @@ def train_grpo_policy(demo: Demo) -> None:
     demo.results["grpo_summary"] = demo.trained("GRPO", demo.grpo_dir, cfg.grpo_minutes, train)
 
 
-def train_bc_baseline(demo: Demo) -> None:
-    from lwmnav.train.baselines import BCTrainRun, train_bc
-
+def bc_stage(demo: Demo) -> None:
     cfg, pretrained = demo.cfg, demo.results["pretrained"]
     demo.results["bc_summary"] = demo.trained("BC", demo.bc_dir, cfg.bc_minutes, lambda: train_bc(from_dict(
         BCTrainRun, demo.run_config(cfg.bc_preset, {
@@ -273,9 +267,7 @@ def train_bc_baseline(demo: Demo) -> None:
     demo.results["bc_arrival"] = calibrated_arrival(demo, demo.bc_dir)
 
 
-def evaluate_policies(demo: Demo) -> None:
-    from lwmnav.eval import policy_metrics as pm
-
+def policy_metrics_stage(demo: Demo) -> None:
     rows = {}
     for name, run_dir in (("LWM policy", demo.policy_dir), ("LWM policy + GRPO", demo.grpo_dir), ("BC", demo.bc_dir)):
         path = RunDir(run_dir).eval_file("policy")
@@ -306,11 +298,7 @@ def nav_rows(demo: Demo) -> dict[str, str]:
     }
 
 
-def navigate(demo: Demo) -> None:
-    from lwmnav.eval.benchmark import CameraConfig, EvalNavConfig, SuccessConfig, eval_nav, nav_tables
-    from lwmnav.eval.nav_metrics import markdown_table as nav_markdown
-    from lwmnav.sim.episodes import EpisodeConfig
-
+def navigation_stage(demo: Demo) -> None:
     cfg, gen, nav_json = demo.cfg, demo.results["generator"], demo.nav_dir / "nav.json"
     nav_cfg = EvalNavConfig(
         navigators=[f"{name}={spec}" for name, spec in nav_rows(demo).items()], floor=FLOOR, worlds=cfg.nav_worlds,
@@ -342,11 +330,7 @@ def cap_lines(training: dict[str, tuple[dict, float]], steps_only: bool) -> list
     return ["No training stage reached its wall-time cap: every one ran to its step count.", ""]
 
 
-def write_report(demo: Demo) -> None:
-    from lwmnav.eval.benchmark import EvalNavConfig
-    from lwmnav.navigate.reflex import ESCAPE_DEG, ESCAPE_M
-    from lwmnav.report import RunReportConfig, build_run_report
-
+def report_stage(demo: Demo) -> None:
     cfg, r, out = demo.cfg, demo.results, demo.out
     report, splits, generation, gen = r["check"], r["splits"], r["generation"], r["generator"]
     encoder_summary, wm_summary, label_summary = r["encoder_summary"], r["wm_summary"], r["label_summary"]
@@ -460,7 +444,6 @@ def write_summary(demo: Demo) -> Path:
     (``docs/make_readme_results.py``), with the commit, command and wall time that gave them."""
     import subprocess
 
-    from lwmnav.io import atomic_write_json
 
     r, nav = demo.results, demo.results["nav"]
     try:
@@ -482,18 +465,18 @@ def write_summary(demo: Demo) -> Path:
 
 # (title, key of the wall-time table, stage): the demo, top to bottom.
 STAGES: list[tuple[str, str, Callable[[Demo], None]]] = [
-    ("simulator dataset", "dataset", generate_data),
-    ("data check and split", "check", check_and_split),
-    ("encoder pretraining (train encoder)", "encoder", pretrain_encoder),
-    ("world model (train wm)", "world_model", train_world_model),
-    ("planning metrics (eval wm)", "eval_wm", evaluate_world_model),
-    ("pseudo-labels of half B (label)", "label", pseudo_label),
-    ("LWM policy (train policy)", "policy", train_lwm_policy),
-    ("GRPO in the world model (train grpo)", "grpo", train_grpo_policy),
-    ("BC baseline (train bc)", "bc", train_bc_baseline),
-    ("policy metrics (eval policy)", "eval_policy", evaluate_policies),
-    ("closed-loop navigation (eval nav)", "eval_nav", navigate),
-    ("report", "report", write_report),
+    ("simulator dataset", "dataset", dataset_stage),
+    ("data check and split", "check", check_stage),
+    ("encoder pretraining (train encoder)", "encoder", encoder_stage),
+    ("world model (train wm)", "world_model", world_model_stage),
+    ("planning metrics (eval wm)", "eval_wm", planning_metrics_stage),
+    ("pseudo-labels of half B (label)", "label", label_stage),
+    ("LWM policy (train policy)", "policy", policy_stage),
+    ("GRPO in the world model (train grpo)", "grpo", grpo_stage),
+    ("BC baseline (train bc)", "bc", bc_stage),
+    ("policy metrics (eval policy)", "eval_policy", policy_metrics_stage),
+    ("closed-loop navigation (eval nav)", "eval_nav", navigation_stage),
+    ("report", "report", report_stage),
 ]
 
 

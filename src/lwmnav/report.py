@@ -19,6 +19,11 @@ from lwmnav.config import ConfigError, field
 from lwmnav.figures import smooth
 from lwmnav.io import atomic_path, atomic_write_json, atomic_write_text
 from lwmnav.runs import MODEL_CONFIG_FILES, TENSORBOARD_DIR, RunDir
+from lwmnav.actions import ActionTokenizer, CandidateSet, future_waypoints
+from lwmnav.data.dataset import NavDataset, eval_samples_path, find_eval_samples, goal_pose_in_robot_frame, read_eval_samples
+from lwmnav.data.loader import load_image, to_tensor
+from lwmnav.figures import PlanPanel, compatibility_grid, plot_candidates, plot_compatibility_surface, plot_curves, plot_plans
+from lwmnav.models.registry import load_scorer
 
 DEG = 180 / np.pi
 
@@ -192,12 +197,6 @@ def _label(root: Path, path: Path) -> str:
 
 
 def _world_model_section(root: Path, run: Path, out: Path, cfg: RunReportConfig, problems: list[str]) -> list[str]:
-    from lwmnav.actions import ActionTokenizer, CandidateSet, future_waypoints
-    from lwmnav.data.dataset import NavDataset, eval_samples_path, find_eval_samples, goal_pose_in_robot_frame, read_eval_samples
-    from lwmnav.data.loader import load_image, to_tensor
-    from lwmnav.models.registry import load_scorer
-    from lwmnav.figures import PlanPanel, compatibility_grid, plot_candidates, plot_compatibility_surface, plot_plans
-
     name = _label(root, run)
     stem = name.replace("/", "_")
     lines = [f"## World model `{name}`", ""]
@@ -294,7 +293,6 @@ def build_run_report(cfg: RunReportConfig) -> dict:
     """Write ``report.md``, ``report.html`` and the figures; a missing input skips its part, named in ``problems``."""
     import shutil
 
-    from lwmnav.figures import plot_curves
 
     root = Path(cfg.run)
     if not root.is_dir():

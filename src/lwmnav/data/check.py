@@ -22,6 +22,7 @@ from lwmnav.data.trajectory import (
     read_name_list,
     read_trajectory,
 )
+from lwmnav.data.dataset import NavDataset
 
 
 @dataclass
@@ -286,8 +287,6 @@ def check_dataset(dataset_dir: Path, max_jump_m: float | None = None, verify_ima
 
 def _training_sizes(dataset_dir: Path) -> tuple[dict[str, Any], list[Problem]]:
     """The split training would use (the same NavDataset rules) and whether it is large enough."""
-    from lwmnav.data.dataset import NavDataset
-
     try:
         ds = NavDataset(dataset_dir)
     except DataError as exc:

@@ -32,6 +32,7 @@ from lwmnav.data.trajectory import (
 from lwmnav.config import ConfigError, field
 from lwmnav.errors import LwmnavError
 from lwmnav.io import atomic_write_json
+from lwmnav.actions import NUM_CENTRES
 
 SPLITS = ("train_a", "train_b", "test")
 SPLIT_FILES = {"train_a": "splits/train_a.txt", "train_b": "splits/train_b.txt", "test": "splits/test.txt"}
@@ -104,8 +105,6 @@ def full_horizon_keyframes(lengths: Sequence[int], horizon: int) -> int:
 
 def split_sizes(splits: Splits, lengths: dict[str, int]) -> dict:
     """Trajectories per split and half A's full-horizon keyframes at the preset horizons."""
-    from lwmnav.actions import NUM_CENTRES
-
     a = [lengths[n] for n in splits.train_a]
     return {
         "test": len(splits.test), "train_a": len(splits.train_a), "train_b": len(splits.train_b),

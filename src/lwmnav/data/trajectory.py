@@ -28,6 +28,8 @@ from PIL import Image
 
 from lwmnav.errors import DataError
 from lwmnav.io import atomic_directory, atomic_write_text
+from lwmnav.config import ConfigError
+from lwmnav.progress import progress_bar
 
 MANIFEST_NAME = "lwmnav_dataset.yaml"
 TRAJ_DATA_NAME = "traj_data.pkl"
@@ -398,12 +400,8 @@ def resample_trajectory(traj: Trajectory, out_dir: Path, spacing_m: float) -> Tr
 
 def resample_dataset(src: Path, dst: Path, spacing_m: float, progress: bool = True) -> dict[str, int]:
     """Keyframe-resample every trajectory of ``src`` into ``dst`` (resumable: done ones are skipped)."""
-    from lwmnav.progress import progress_bar
-
     src, dst = Path(src), Path(dst)
     if not spacing_m > 0:
-        from lwmnav.config import ConfigError
-
         raise ConfigError(f"`--keyframe-spacing` must be > 0 metres of travel between keyframes. Got {spacing_m}")
     if src.resolve() == dst.resolve():
         raise DataError(f"{dst}: resampling in place would overwrite the source; choose another output folder")

@@ -59,6 +59,12 @@ from lwmnav.deploy.graphs import NoMaDGraph, PlannerGraph, TokenPolicyGraph, Way
 from lwmnav.deploy.runtime import METADATA_KEY, NOISE_FORMAT, DeployError, ExportInfo, fit_image, open_session
 from lwmnav.io import atomic_write_bytes
 from lwmnav.machine import cpu_model
+from lwmnav.data.dataset import NavDataset
+from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD, prepare_image
+from lwmnav.errors import LwmnavError
+from lwmnav.models.baselines import BCPolicy, NoMaDPolicy
+from lwmnav.models.registry import load_model
+from lwmnav.runs import MODEL_CONFIG_FILES, RunDir
 
 #: The operators ``--quantize int8`` quantises. Every linear layer of the exported graphs is a
 #: MatMul (torch exports 3-D nn.Linear as MatMul + Add; there is no Gemm, which onnxruntime's
@@ -130,11 +136,6 @@ def _refuse_past_frames(run: Path, cfg, what: str, spec: str) -> None:
 
 
 def _planner(run: Path, contact_weight: float | None) -> Exported:
-    from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
-    from lwmnav.data.loader import prepare_image
-    from lwmnav.runs import RunDir
-    from lwmnav.models.registry import load_model
-
     model = load_model(run, "world_model")
     cfg = model.cfg
     if contact_weight is not None and not cfg.event_head:
@@ -161,9 +162,6 @@ def _planner(run: Path, contact_weight: float | None) -> Exported:
 
 def _baseline(run: Path) -> Exported:
     """A ``baseline.yaml`` run: BC or NoMaD."""
-    from lwmnav.models.baselines import BCPolicy, NoMaDPolicy
-    from lwmnav.models.registry import load_model
-
     policy = load_model(run, "baseline")
     if isinstance(policy, BCPolicy):
         return _bc(run, policy)
@@ -173,10 +171,6 @@ def _baseline(run: Path) -> Exported:
 
 
 def _bc(run: Path, policy) -> Exported:
-    from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
-    from lwmnav.data.loader import prepare_image
-    from lwmnav.runs import RunDir
-
     crop = RunDir(run).crop_aspect
     size = policy.image_size
 
@@ -191,9 +185,6 @@ def _bc(run: Path, policy) -> Exported:
 
 
 def _nomad(run: Path, policy) -> Exported:
-    from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD, prepare_image
-    from lwmnav.runs import RunDir
-
     crop = RunDir(run).crop_aspect
     size = policy.image_size
 
@@ -213,11 +204,6 @@ def _nomad(run: Path, policy) -> Exported:
 
 
 def _token_policy(run: Path) -> Exported:
-    from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD
-    from lwmnav.data.loader import prepare_image
-    from lwmnav.runs import RunDir
-    from lwmnav.models.registry import load_model
-
     policy = load_model(run, "policy")
     _refuse_past_frames(run, policy.cfg, "a policy", "policy:RUN")
     crop = RunDir(run).crop_aspect
@@ -241,8 +227,6 @@ def _arrival(rule) -> dict | None:
 
 def exportable(run: str | Path, contact_weight: float | None = None) -> Exported:
     """The graph, metadata and PyTorch reference of a run folder."""
-    from lwmnav.runs import MODEL_CONFIG_FILES, RunDir
-
     run = Path(run)
     if not run.is_dir():
         raise FileNotFoundError(f"{run}: run folder does not exist")
@@ -300,10 +284,6 @@ def parity_pairs(run: Path, dataset: str, count: int, seed: int, image_size: int
     """``count`` (observation, goal) image pairs, full size as the camera gives them, and where
     they came from: a test frame and a later frame of the same trajectory of ``dataset`` (or
     of the run's own dataset when it is readable), else seeded random images."""
-    from lwmnav.data.dataset import NavDataset
-    from lwmnav.errors import LwmnavError
-    from lwmnav.runs import RunDir
-
     rng = np.random.default_rng(seed)
     source, explicit = dataset, bool(dataset)
     if not source:

@@ -8,6 +8,9 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 from torch import nn
+from lwmnav.models.baselines.bc import decode_actions
+from lwmnav.models.baselines.nomad import decode_increments
+from lwmnav.models.world_model import CONTACT_EPS
 
 
 class Normalise(nn.Module):
@@ -42,8 +45,6 @@ class PlannerGraph(nn.Module):
             self.register_buffer("tokens", model.predictor.attend_first(model.actions(candidates[None])).detach().clone())
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-        from lwmnav.models.world_model import CONTACT_EPS
-
         m = self.model
         ctx = m.encode(self.normalise(observation), self.normalise(goal))
         z = m.predictor(self.tokens, ctx.obs, first_attended=True)
@@ -71,8 +72,6 @@ class WaypointGraph(nn.Module):
         self.output_names = ["waypoints", "distance"] if distance else ["waypoints"]
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor):
-        from lwmnav.models.baselines.bc import decode_actions
-
         actions, distance = self.policy(self.normalise(observation), self.normalise(goal))
         waypoints = decode_actions(actions, self.policy.cfg.action_scale)[0]
         return (waypoints, distance) if self.distance else waypoints
@@ -136,8 +135,6 @@ class NoMaDGraph(nn.Module):
         self.extra_inputs = {"noise": torch.zeros(policy.noise_shape)}
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor, noise: torch.Tensor):
-        from lwmnav.models.baselines.nomad import decode_increments
-
         p = self.policy
         ctx = p.context(self.normalise(observation), self.normalise(goal))  # no goal mask: goal-conditioned
         waypoints = decode_increments(p.denormalise(p.denoise(ctx, noise[None]).transpose(1, 2)))[0]

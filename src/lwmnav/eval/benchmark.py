@@ -91,6 +91,7 @@ from lwmnav.sim.layout import (
 )
 from lwmnav.sim.render import Camera, Renderer
 from lwmnav.sim.robot import Robot, wrap_angle
+from lwmnav.progress import progress_bar
 
 
 # ---------------------------------------------------------------------------------------
@@ -526,8 +527,6 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
 
     With ``specs`` (name → navigator spec, as ``eval nav`` has them) and ``cfg.workers`` > 1
     the worlds are shared out over that many processes, each building its own navigators."""
-    from lwmnav.progress import progress_bar
-
     if not navigators:
         raise ConfigError("`navigators` must hold at least one navigator to evaluate. Got none")
     start_time = time.perf_counter()

@@ -20,6 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from lwmnav.deploy.runtime import DeployError, open_session
+from lwmnav.actions import wrap_angle
+from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame
+from lwmnav.data.loader import load_image
+from lwmnav.eval.wm_metrics import EvalWMConfig, standard_samples
+from lwmnav.runs import image_preparation
 
 
 def evaluate_planner_file(path: str | Path, dataset: str | Path, samples: str | Path = "", split: str = "test",
@@ -27,12 +32,6 @@ def evaluate_planner_file(path: str | Path, dataset: str | Path, samples: str | 
     """PE (mean and median, m) and OE (rad) of the planner file ``path`` on ``dataset``'s
     standard sample list of ``split`` for the file's horizon (``samples``: another list),
     the one ``eval wm`` reads, made with ``eval wm``'s defaults when missing."""
-    from lwmnav.actions import wrap_angle
-    from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame
-    from lwmnav.data.loader import load_image
-    from lwmnav.runs import image_preparation
-    from lwmnav.eval.wm_metrics import EvalWMConfig, standard_samples
-
     session, info = open_session(path, intra_op_threads)
     if info.kind != "planner":
         raise DeployError(f"{path}: a {info.model} {info.kind} graph; PE and OE are scored for planner graphs (LWM world-model exports)")

@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from lwmnav.eval.wm_metrics import bin_members
+from lwmnav.eval.breakdowns import bin_members
 from lwmnav.sim.episodes import Episode
 from lwmnav.sim.layout import World
 

@@ -26,9 +26,16 @@ from lwmnav.actions import wrap_angle
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import EvalSample, NavDataset, goal_pose_in_robot_frame
 from lwmnav.data.loader import ImageConfig, context_of, load_observation
-from lwmnav.eval.wm_metrics import bearing_table, by_goal_bearing
+from lwmnav.eval.breakdowns import bearing_table, by_goal_bearing
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.models.policy_api import WaypointPolicy
+from lwmnav.arrival import STOP_RADIUS_M
+from lwmnav.data.labels import read_labels
+from lwmnav.eval.wm_metrics import standard_samples
+from lwmnav.label import label_video
+from lwmnav.models.registry import load_policy_model
+from lwmnav.progress import progress_bar
+from lwmnav.runs import RunDir
 
 
 @dataclass
@@ -65,8 +72,6 @@ def evaluate_policy(
     progress: bool = True,
     crop_aspect: float | None = None,
 ) -> dict:
-    from lwmnav.progress import progress_bar
-
     trajs = dataset.poses_for_evaluation(split)
     image = ImageConfig(size=(policy.image_size, policy.image_size), crop_aspect=crop_aspect)
 
@@ -122,10 +127,6 @@ TABLE_HEADER = (
 
 
 def run_eval_policy(cfg: EvalPolicyConfig) -> dict:
-    from lwmnav.eval.wm_metrics import standard_samples
-    from lwmnav.runs import RunDir
-    from lwmnav.models.registry import load_policy_model
-
     run = RunDir(cfg.checkpoint)
     policy = load_policy_model(run.path)
     ds = NavDataset(cfg.dataset)
@@ -143,8 +144,6 @@ def label_quality(labels, dataset: NavDataset) -> dict:
     """PE/OE of each label's final waypoint against the true goal pose (evaluation only); a
     STOP label's final waypoint is where the robot stands. With STOP labels, also their
     precision: the share whose true goal is within 1 m (the benchmark's STOP radius)."""
-    from lwmnav.arrival import STOP_RADIUS_M
-
     trajs = dataset.poses_for_evaluation(labels.meta.get("split", "train_b"))
     pe, oe, stop_right = [], [], []
     for n in range(len(labels)):
@@ -164,8 +163,6 @@ def label_quality(labels, dataset: NavDataset) -> dict:
 
 def true_pe_tracker(dataset_dir: str, horizon: int, count: int, split: str = "test"):
     """``evaluate(policy) → {true_pe, true_oe}`` on ``count`` standard test samples, for training curves."""
-    from lwmnav.eval.wm_metrics import standard_samples
-
     ds = NavDataset(dataset_dir)
     samples, _ = standard_samples(EvalPolicyConfig(checkpoint="(training)", dataset=dataset_dir, horizon=horizon, split=split), ds, horizon)
     subset = [samples[i] for i in np.unique(np.linspace(0, len(samples) - 1, min(count, len(samples))).round().astype(int))]
@@ -183,9 +180,6 @@ def label_with_quality(cfg, progress: bool = True) -> dict:
     The quality reads poses, so it is evaluation and stays out of the labelling code; the
     summary JSON beside the labels file gets a ``quality`` entry.
     """
-    from lwmnav.data.labels import read_labels
-    from lwmnav.label import label_video
-
     summary = label_video(cfg, progress)
     summary["quality"] = label_quality(read_labels(summary["labels"]), NavDataset(cfg.dataset))
     atomic_write_json(cfg.out_path().with_suffix(".json"), summary)

@@ -23,6 +23,7 @@ from lwmnav.data.loader import context_of, load_observation
 from lwmnav.arrival import STOP_RADIUS_M, TARGET_PRECISION, ArrivalError, calibrate, write_rule
 from lwmnav.models.registry import load_policy_model, load_scorer
 from lwmnav.runs import RunDir, image_preparation
+from lwmnav.progress import progress_bar
 
 
 @dataclass
@@ -85,8 +86,6 @@ def calibration_pairs(trajs, cfg: CalibrateArrivalConfig) -> list[tuple[str, int
 @torch.no_grad()
 def calibrate_arrival(cfg: CalibrateArrivalConfig) -> dict[str, Any]:
     """Read the run's signal on the split's pairs, choose the threshold, write ``arrival.json``."""
-    from lwmnav.progress import progress_bar
-
     started = time.perf_counter()
     run_dir = Path(cfg.run)
     model, signal_name = _signal_model(run_dir)

@@ -30,6 +30,7 @@ from lwmnav.sim.layout import (
     train_world_seed,
 )
 from lwmnav.sim.render import Camera, Renderer
+from lwmnav.progress import progress_bar
 
 SIM_DATASET_VERSION = 1
 
@@ -264,8 +265,6 @@ def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
     Trajectory folders appear atomically, so an existing one is complete and is skipped.
     Returns a summary: trajectories written and skipped, keyframes, seconds, keyframes/s.
     """
-    from lwmnav.progress import progress_bar
-
     if not cfg.out:
         raise ConfigError("`out` must be a dataset folder path. Got ''")
     out = Path(cfg.out)

@@ -12,6 +12,7 @@ import numpy as np
 from lwmnav.config import ConfigError, field, from_dict
 from lwmnav.io import atomic_path
 from lwmnav.sim.layout import BOX_COLORS, World, WorldConfig, generate_world, is_held_out_seed
+from lwmnav.data.trajectory import list_trajectory_dirs, read_manifest, read_traj_data
 
 _BOX_RGB = {
     "blue": (0.0, 0.0, 1.0),
@@ -141,8 +142,6 @@ def render_world_map(
 
 
 def _dataset_world(dataset: Path, world: str) -> tuple[int, WorldConfig, str]:
-    from lwmnav.data.trajectory import read_manifest
-
     manifest = read_manifest(dataset)
     if manifest is None or manifest.source != "sim" or "world_seeds" not in manifest.extra:
         raise ConfigError(f"`dataset` ({dataset}) has no simulator manifest (made by `lwmnav sim generate`)")
@@ -156,8 +155,6 @@ def _dataset_world(dataset: Path, world: str) -> tuple[int, WorldConfig, str]:
 
 def draw_map(cfg: TopdownMapConfig) -> Path:
     """Write the map ``cfg`` asks for; returns the PNG path."""
-    from lwmnav.data.trajectory import list_trajectory_dirs, read_traj_data
-
     if not cfg.out:
         raise ConfigError("`out` must be a PNG file path. Got ''")
     if bool(cfg.dataset) == (cfg.seed >= 0):

@@ -32,6 +32,11 @@ import numpy as np
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.topomap.graph import SEQUENTIAL, SHORTCUT, TopoMap
 from lwmnav.topomap.scoring import PlaceScorer
+from lwmnav.data.loader import decode_frame
+from lwmnav.data.trajectory import DataError, keyframe_indices, list_trajectory_dirs, read_trajectory
+from lwmnav.models.registry import load_model
+from lwmnav.runs import RunDir
+from lwmnav.topomap.scoring import WorldModelPlaceScorer, node_image_config
 
 
 @dataclass
@@ -87,7 +92,6 @@ def node_indices(poses: np.ndarray | None, count: int, spacing_m: float, every: 
     """Which keyframes of a traversal become nodes."""
     if poses is None:
         return np.arange(0, count, every, dtype=np.int64)
-    from lwmnav.data.trajectory import keyframe_indices
 
     return keyframe_indices(np.asarray(poses)[:, :2], spacing_m)
 
@@ -231,10 +235,6 @@ def _sequence_support(us: np.ndarray, vs: np.ndarray, traversal: np.ndarray, pre
 def read_traversals(data: str | Path, names: Sequence[str], size: int, crop_aspect: float | None) -> list[Traversal]:
     """Traversals from a GNM-layout folder (all its trajectory folders, or ``names``), their
     frames decoded as a map stores them."""
-    from lwmnav.data.loader import decode_frame
-    from lwmnav.data.trajectory import DataError, list_trajectory_dirs, read_trajectory
-    from lwmnav.topomap.scoring import node_image_config
-
     root = Path(data)
     if not root.is_dir():
         raise DataError(f"{root}: no such dataset folder")
@@ -259,10 +259,6 @@ def read_traversals(data: str | Path, names: Sequence[str], size: int, crop_aspe
 
 def map_build(cfg: MapBuildConfig) -> TopoMap:
     """`lwmnav map build`: read the traversals, score them with the run's world model, write the graph file."""
-    from lwmnav.runs import RunDir
-    from lwmnav.topomap.scoring import WorldModelPlaceScorer
-    from lwmnav.models.registry import load_model
-
     if not cfg.run or not cfg.data:
         raise ConfigError("map build needs --run (a world-model run folder) and --data (a GNM-layout folder)")
     run = RunDir(cfg.run)

@@ -57,6 +57,8 @@ from lwmnav.topomap.build import TopoMapConfig, Traversal, build_map
 from lwmnav.topomap.graph import TopoMap
 from lwmnav.topomap.navigator import TopologicalNavigator, TopoNavConfig
 from lwmnav.topomap.scoring import WorldModelPlaceScorer, node_image
+from lwmnav.models.registry import load_scorer
+from lwmnav.progress import progress_bar
 
 
 @dataclass
@@ -197,9 +199,6 @@ def route_progress(record, left) -> float:
 
 def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
     """`lwmnav eval nav --mode topomap`."""
-    from lwmnav.models.registry import load_scorer
-    from lwmnav.progress import progress_bar
-
     start_time = time.perf_counter()
     specs = parse_specs(cfg.navigators)
     navigators: dict[str, Any] = {}

@@ -26,6 +26,7 @@ import numpy as np
 
 from lwmnav.images import check_image
 from lwmnav.models.world_model import LABEL_EPS
+from lwmnav.data.loader import ImageConfig, fit_image, prepare_image
 
 
 class PairScores(NamedTuple):
@@ -50,15 +51,11 @@ def node_image_config(size: int, crop_aspect: float | None):
     """How a map stores a view: centre-cropped to the model's aspect (width / height) and
     resized to ``size`` pixels high at that aspect, so that handing it to a navigator, which
     crops and resizes again, changes nothing."""
-    from lwmnav.data.loader import ImageConfig
-
     return ImageConfig(size=(max(1, round(size * (crop_aspect or 1.0))), size), crop_aspect=crop_aspect)
 
 
 def node_image(image: np.ndarray, size: int, crop_aspect: float | None) -> np.ndarray:
     """A camera view (uint8 [H, W, 3]) as a map stores it (:func:`node_image_config`)."""
-    from lwmnav.data.loader import fit_image
-
     return fit_image(check_image(image), node_image_config(size, crop_aspect))
 
 
@@ -101,7 +98,6 @@ class WorldModelPlaceScorer:
     def prepare(self, images: np.ndarray):
         import torch
 
-        from lwmnav.data.loader import prepare_image
 
         images = np.asarray(images)
         if images.ndim == 3:

@@ -17,6 +17,7 @@ import numpy as np
 from lwmnav.config import field
 from lwmnav.io import atomic_path
 from lwmnav.topomap.graph import SHORTCUT, TopoMap
+from lwmnav.sim.layout import generate_world
 
 
 @dataclass
@@ -61,8 +62,6 @@ def show_map(cfg: MapShowConfig) -> Path:
     ax = fig.add_subplot(1, 1, 1)
     seed = topomap.meta.get("world_seed")
     if use_poses and seed is not None:
-        from lwmnav.sim.layout import generate_world
-
         for seg in generate_world(int(seed)).walls:
             ax.plot(seg[:, 0], seg[:, 1], color="0.25", linewidth=1.2, zorder=1)
     for (u, v), kind in zip(topomap.edges.tolist(), topomap.kinds.tolist()):

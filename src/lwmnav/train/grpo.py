@@ -34,6 +34,8 @@ from lwmnav.models.policy import LWMPolicy
 from lwmnav.runs import RunDir
 from lwmnav.train.policy import load_policy
 from lwmnav.train.trainer import TrainConfig, check_run_dir, train
+from lwmnav.arrival import ArrivalError, read_rule
+from lwmnav.train.wm import load_world_model
 
 
 @dataclass
@@ -203,8 +205,6 @@ def shared_context(policy: FrameContext, reward: FrameContext) -> FrameContext:
 
 
 def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, float]] | None = None) -> dict:
-    from lwmnav.train.wm import load_world_model
-
     policy = load_policy(run.policy)
     reference = copy.deepcopy(policy)
     reward_model = load_world_model(run.reward_model)
@@ -224,8 +224,6 @@ def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, flo
     save_config(policy.cfg, RunDir(out).model_config_file("policy"))
     stop_rule = None
     if policy.cfg.stop_token:
-        from lwmnav.arrival import ArrivalError, read_rule
-
         stop_rule = read_rule(run.reward_model, "still_compatibility") if hasattr(reward_model, "still_distance") else None
         if stop_rule is None:
             raise ArrivalError(f"the policy answers STOP (model.stop_token), and its reward needs the reward model's arrival rule; "

@@ -15,6 +15,7 @@ from lwmnav.runs import RunDir, image_preparation, training_dataset
 from lwmnav.models.registry import load_model
 from lwmnav.train.trainer import TrainConfig, check_run_dir, check_run_paths, train
 from lwmnav.train.vocabulary import VocabularyConfig, ensure_vocabulary
+from lwmnav.config import save_config
 
 
 @dataclass
@@ -85,7 +86,6 @@ def train_world_model(run: WMTrainRun) -> dict:
 def _save_model_config(run: WMTrainRun, out: Path) -> None:
     import dataclasses
 
-    from lwmnav.config import save_config
 
     # The trained weights hold the encoder too: loading the run needs no pretrained file.
     encoder = run.model.encoder.without_weights()

@@ -40,6 +40,8 @@ from lwmnav.data.trajectory import (
     write_trajectory,
 )
 from lwmnav.io import atomic_write_json
+from lwmnav.config import to_dict
+from lwmnav.progress import progress_bar
 
 MARKER_DIR = ".lwmnav_convert"
 CONVERSION_FILE = ".lwmnav_conversion.json"
@@ -352,8 +354,6 @@ def run_conversion(
     A file that fails is reported in ``summary.failed`` and the others go on; when every
     file fails the first error is raised, so a wrong topic or key stops the run plainly.
     """
-    from lwmnav.progress import progress_bar
-
     t0 = time.perf_counter()
     out = Path(out)
     summary = ConvertSummary(out=str(out), files=len(jobs))
@@ -482,8 +482,6 @@ def resolve_workers(workers: int) -> int:
 
 def settings_of(cfg: Any, exclude: Sequence[str] = ("input", "out", "workers", "progress")) -> dict[str, Any]:
     """The config fields that decide the output (JSON-plain), compared on resume."""
-    from lwmnav.config import to_dict
-
     return {k: v for k, v in to_dict(cfg).items() if k not in exclude}
 
 

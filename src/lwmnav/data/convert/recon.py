@@ -36,6 +36,7 @@ from lwmnav.data.convert.common import (
 )
 from lwmnav.images import crop_and_resize
 from lwmnav.data.trajectory import DataError, DatasetManifest, fold_contact
+from lwmnav.data.trajectory import checked_collision
 
 POSITION_KEY = "jackal/position"
 YAW_KEY = "jackal/yaw"
@@ -96,8 +97,6 @@ def _frame_bytes(value) -> bytes:
 
 def _read_collision(fh, path: Path, length: int) -> np.ndarray | None:
     """RECON's contact flags per step: ``collision/any``, else the OR of the parts present; None without any."""
-    from lwmnav.data.trajectory import checked_collision
-
     keys = [COLLISION_ANY_KEY] if COLLISION_ANY_KEY in fh else [k for k in COLLISION_PART_KEYS if k in fh]
     if not keys:
         return None

@@ -119,6 +119,8 @@ def test_reason_log_reports_a_reason_once_then_every_repeat():
     assert said == [0.0, 5.1]
     assert log.should_log("camera image rejected: bad", 5.2) and not log.should_log(None, 5.3)
     assert log.should_log("camera image rejected: bad", 5.4)  # it came back after a clear step
+    each = ReasonLog(by_kind=False)
+    assert [each.should_log(r, 0.0) for r in ("rejected: a", "rejected: a", "rejected: b")] == [True, False, True]
 
 
 # --- the navigator node's step ------------------------------------------------------------
@@ -178,17 +180,22 @@ def test_step_answers_each_camera_image_once_then_holds_when_stale():
 
 
 def test_a_rejected_image_or_a_failing_navigator_holds_and_the_next_image_drives():
-    nav = Scripted(["fail", "go"])
+    nav = Scripted(["fail", "go", "go"])
     loop = NavigatorLoop(nav)
     loop.on_goal(RGB)
-    loop.on_camera(lambda: image_from_fields("16UC1", 5, 7, 14, bytes(70)), 0.0)
+    reason = loop.on_camera(lambda: image_from_fields("16UC1", 5, 7, 14, bytes(70)), 0.0)
+    assert reason.startswith("camera image rejected: encoding '16UC1' is not supported")  # said at once, for the log
     out = loop.step(0.1)
-    assert out.reason.startswith("camera image rejected: encoding '16UC1' is not supported") and nav.seen == []
-    assert loop.step(0.2).reason == out.reason  # held until the next image
-    loop.on_camera(frame(), 0.3)
+    assert out.reason == reason and out.waypoint == [0.0, 0.0, 1.0, 0.0] and nav.seen == []
+    assert loop.step(0.2).reason == "no camera image yet"  # still holding: no good image has come
+    assert loop.on_camera(frame(), 0.3) is None
     assert loop.step(0.35).reason == "navigator failed on this image: ValueError: an image the model cannot take"
     loop.on_camera(frame(), 0.5)
     assert loop.step(0.6).reason is None
+    # a rejected message followed by a good one before the step: the step answers the good one
+    loop.on_camera(lambda: image_from_fields("rgb8", 5, 7, 21, b"short"), 0.7)
+    loop.on_camera(frame(), 0.75)
+    assert loop.step(0.8).acted
 
 
 def test_stop_latches_reached_goal_until_a_new_goal_hands_over():

@@ -14,6 +14,8 @@ when the robot has a bumper). The adapter hands it messages as they come and cal
   decisions"): ``reached_goal`` from then on, holding, until a new goal image comes.
 * a new goal image while running (route mode's handover): the navigator's
   :meth:`~lwmnav.navigate.api.Navigator.next_goal`, which keeps what it remembers of the way.
+* each camera message is decoded as it arrives (as NoMaD's node converts each one), and a
+  rejected one is reported at once; the next step holds unless a good image came after it.
 * no new camera image since the last step (the camera is slower than the node): the last
   answer again, without asking the navigator twice about one view (its arrival decision
   counts answers).
@@ -77,16 +79,25 @@ class NavigatorLoop:
         self.has_goal = False
         self.reached_goal = False
         self.answers = 0
-        self._frame: Decode | None = None  # the newest camera image, decoded when a step takes it
+        self._frame: np.ndarray | None = None  # the newest camera image no step has answered yet
+        self._rejected: str | None = None  # why the newest camera message was rejected
         self._bumper: tuple[float | None, float] = (None, -math.inf)
         self._last = self._hold(None)
 
-    def on_camera(self, decode: Decode, now: float) -> None:
+    def on_camera(self, decode: Decode, now: float) -> str | None:
         """A camera message arrived: ``decode()`` gives its uint8 RGB array or raises
-        :class:`ImageRejected`. Decoding waits for the step, so that a camera faster than the
-        node costs nothing for the frames no step takes."""
-        self._frame = decode
+        :class:`ImageRejected`. It is decoded at once (a rejected message must be reported
+        even when a good one follows before the next step), and None or the rejection's
+        reason is returned for the adapter to log. A rejected message does not count as a
+        camera image for the watchdog, and the step after it holds unless a good one came."""
+        try:
+            image = decode()
+        except ImageRejected as exc:
+            self._frame, self._rejected = None, f"camera image rejected: {exc}"
+            return self._rejected
+        self._frame, self._rejected = image, None
         self.camera.mark(now)
+        return None
 
     def on_goal(self, image: np.ndarray | Decode) -> str | None:
         """A goal image (an array, or a camera-style ``decode``): the first one starts the task,
@@ -116,18 +127,17 @@ class NavigatorLoop:
             return self._hold("no goal image yet")
         if self.reached_goal:
             return self._hold(None)
+        # the newest message's own fault first: it says more than the watchdog
+        if self._rejected is not None:
+            self._last, self._rejected = self._hold(self._rejected), None
+            return self._last
         stale = self.camera.stale(now)
         if stale is not None:
             self._frame = None
             return self._hold(stale)
         if self._frame is None:
             return self._last._replace(acted=False)
-        decode, self._frame = self._frame, None
-        try:
-            image = decode()
-        except ImageRejected as exc:
-            self._last = self._hold(f"camera image rejected: {exc}")
-            return self._last
+        image, self._frame = self._frame, None
         bearing, seen = self._bumper
         self.navigator.sense_contact(bearing if now - seen <= self.params.bumper_timeout_s else None)
         try:

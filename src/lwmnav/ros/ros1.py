@@ -80,7 +80,7 @@ def camera_message_type(name: str) -> type:
 
 
 def decoder(msg: Any):
-    """The deferred conversion of an image message to uint8 RGB (see :meth:`NavigatorLoop.on_camera`)."""
+    """The conversion of an image message to uint8 RGB, for :meth:`NavigatorLoop.on_camera`."""
     if isinstance(msg, CompressedImage):
         return lambda: image_from_compressed(msg.format, msg.data)
     return lambda: image_from_fields(msg.encoding, msg.height, msg.width, msg.step, msg.data, msg.is_bigendian)
@@ -108,6 +108,7 @@ class NavigateNode:
         self.frame_id = frame_id
         self.lock = threading.Lock()  # rospy calls back from its own threads
         self.log = ReasonLog()
+        self.rejections = ReasonLog(by_kind=False)
         self.waypoint_pub = rospy.Publisher(topic("waypoint_topic"), Float32MultiArray, queue_size=1)
         self.path_pub = rospy.Publisher(topic("path_topic"), Path, queue_size=1)
         self.reached_pub = rospy.Publisher(topic("reached_goal_topic"), Bool, queue_size=1, latch=True)
@@ -120,8 +121,12 @@ class NavigateNode:
         self.reached = None
 
     def on_camera(self, msg: Any) -> None:
+        now = time.monotonic()
         with self.lock:
-            self.loop.on_camera(decoder(msg), time.monotonic())
+            rejected = self.loop.on_camera(decoder(msg), now)
+            report = rejected is not None and self.rejections.should_log(rejected, now)
+        if report:
+            rospy.logwarn(f"navigate: {rejected} (topic {topic('camera_topic')})")
 
     def on_goal(self, msg: Any) -> None:
         with self.lock:

@@ -60,10 +60,15 @@ class Pacer:
 class ReasonLog:
     """Which hold reasons to log: a reason when it first appears (or differs from the last
     one), and the same reason again every ``repeat_s`` while it lasts, so a stale camera is
-    reported at 1/``repeat_s`` Hz instead of at the control rate."""
+    reported at 1/``repeat_s`` Hz instead of at the control rate.
 
-    def __init__(self, repeat_s: float = 5.0):
+    ``by_kind``: reasons with the same text before their first colon are one reason (a stale
+    camera's age changes every step); False: every distinct text is its own (each way an
+    image message can be wrong is worth a line)."""
+
+    def __init__(self, repeat_s: float = 5.0, by_kind: bool = True):
         self.repeat_s = float(repeat_s)
+        self.by_kind = by_kind
         self.reason: str | None = None
         self.logged_at = -math.inf
 
@@ -71,9 +76,10 @@ class ReasonLog:
         if reason is None:
             self.reason = None
             return False
-        # a reason's numbers change every step (an age); its kind is the text before the colon
-        kind = reason.split(":")[0]
-        if self.reason is None or kind != self.reason.split(":")[0] or now - self.logged_at >= self.repeat_s:
+        def key(text: str) -> str:
+            return text.split(":")[0] if self.by_kind else text
+
+        if self.reason is None or key(reason) != key(self.reason) or now - self.logged_at >= self.repeat_s:
             self.reason, self.logged_at = reason, float(now)
             return True
         return False

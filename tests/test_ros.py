@@ -124,11 +124,9 @@ def wait_for_master(uri: str, proc: subprocess.Popen, timeout_s: float = 20.0) -
     raise RuntimeError(f"rosmaster at {uri} did not answer in {timeout_s} s")
 
 
-@pytest.fixture(scope="module")
-def tiny_navigator(tmp_path_factory):
+def train_tiny_navigator(root: Path) -> Path:
     """A tiny world model trained for a few steps on a synthetic dataset, exported with an
     arrival rule whose threshold every answer is under: STOP after STOP_AFTER answers."""
-    root = tmp_path_factory.mktemp("ros-model")
     data = write_synthetic_dataset(root / "ds", num_trajectories=8, length=30, image_size=(32, 32))
     assert main(["data", "split", "--dataset", str(data)]) == 0
     wm = root / "wm"
@@ -141,8 +139,10 @@ def tiny_navigator(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def closed_loop(tiny_navigator, tmp_path_factory):
-    """Both runs at once on one master: the learned navigator's (topics under /sim) and the oracle's (under /oracle)."""
+def closed_loop(one_thread, tmp_path_factory):
+    """Both runs at once on one master: the learned navigator's (topics under /sim) and the
+    oracle's (under /oracle). The model is trained while the master, the bridges and the
+    oracle's run start (training takes one core, the ROS processes the other)."""
     home = tmp_path_factory.mktemp("ros-home")
     port = free_port()
     procs = Processes(ros_env(port, home), home)
@@ -154,10 +154,10 @@ def closed_loop(tiny_navigator, tmp_path_factory):
                                                         "goal_topic")}
     script = {"name": "sim_bridge", "mode": "script", "world_seed": 1_000_000, "min_m": 1.5, "max_m": 3.0,
               "cmd_vel_topic": params["controller"]["cmd_vel_topic"], **topics, "goal_file": str(home / "goal.png"),
-              "stale_s": STALE_S, "hold_s": HOLD_S, "timeout_s": 40.0, "out": str(home / "script.json")}
+              "stale_s": STALE_S, "hold_s": HOLD_S, "timeout_s": 60.0, "out": str(home / "script.json")}
     oracle = {"name": "oracle_bridge", "mode": "oracle", "world_seed": 1_000_001, "min_m": 1.5, "max_m": 3.0,
               "cmd_vel_topic": "/oracle/cmd_vel", "waypoint_topic": "/oracle/waypoint", "reached_goal_topic": "/oracle/reached_goal",
-              "camera_topic": "/oracle/camera/image_raw", "hold_s": HOLD_S, "timeout_s": 40.0, "out": str(home / "oracle.json")}
+              "camera_topic": "/oracle/camera/image_raw", "hold_s": HOLD_S, "timeout_s": 60.0, "out": str(home / "oracle.json")}
     for cfg in (script, oracle):
         (home / f"{cfg['mode']}.config.json").write_text(json.dumps(cfg))
     t0 = time.monotonic()
@@ -169,6 +169,7 @@ def closed_loop(tiny_navigator, tmp_path_factory):
         oracle_bridge = procs.start("oracle_bridge", ROS_PYTHON, ROOT / "tests" / "ros_bridge.py", home / "oracle.config.json")
         procs.start("oracle_controller", ROS_PYTHON.parent / "lwmnav-ros-controller", "__name:=oracle_controller",
                     "_waypoint_topic:=/oracle/waypoint", "_reached_goal_topic:=/oracle/reached_goal", "_cmd_vel_topic:=/oracle/cmd_vel")
+        tiny_navigator = train_tiny_navigator(tmp_path_factory.mktemp("ros-model"))
         deadline = time.monotonic() + 20
         while not (home / "goal.png").is_file() and time.monotonic() < deadline and bridge.poll() is None:
             time.sleep(0.05)
@@ -181,7 +182,7 @@ def closed_loop(tiny_navigator, tmp_path_factory):
         corrupt = procs.start("corrupt_model", ROS_PYTHON.parent / "lwmnav-ros-navigate", "__name:=corrupt_model",
                               f"_model:={home / 'corrupt.onnx'}")
         for proc in (bridge, oracle_bridge, missing, corrupt):
-            proc.wait(60)
+            proc.wait(90)
         launch_alive = launch.poll() is None
         wall = time.monotonic() - t0
         runs = {name: json.loads((home / f"{name}.json").read_text()) for name in ("script", "oracle")}
@@ -212,13 +213,14 @@ def test_topics_carry_the_message_types(closed_loop):
     # the learned navigator drove the robot before the test's phases began
     assert any(abs(v) + abs(w) > 1e-6 for v, w in commands_between(run, 0, event_time(run, "corrupt")))
     assert closed_loop["launch_alive"], closed_loop["procs"].log("roslaunch")
-    assert closed_loop["wall_s"] < 45, closed_loop["wall_s"]  # both runs at once, start-ups included (the budget is a minute)
+    assert closed_loop["wall_s"] < 45, closed_loop["wall_s"]  # training, both runs at once and the start-ups (the budget is a minute)
 
 
 def test_a_corrupt_image_is_logged_and_not_fatal(closed_loop):
     run, log = closed_loop["runs"]["script"], closed_loop["procs"].log("roslaunch")
-    assert "holding still: camera image rejected: encoding '16UC1' is not supported" in log
-    assert "camera image rejected: rgb8 image 64x64, step 192: data holds 6144 bytes, step x height = 12288" in log
+    # each is logged as it arrives (the step after it holds only when no good image came in between)
+    assert "navigate: camera image rejected: encoding '16UC1' is not supported" in log
+    assert "navigate: camera image rejected: rgb8 image 64x64, step 192: data holds 6144 bytes, step x height = 12288" in log
     # the node went on: it answered the camera after the corrupt images and reached its STOP
     assert event_time(run, "arrived") > event_time(run, "stale")
 

@@ -9,8 +9,10 @@ does not navigate, this run checks the plumbing. An oracle run beside it (the br
 its camera with the simulator's oracle, the controller node drives) shows that controller and
 bridge bring the robot to the goal.
 
-It needs the ROS environment of ``make ros-deps`` (Debian bookworm's ROS 1 and ``.venv-ros``)
-and is skipped, saying so, without it; CI (``.ci/run``) installs it.
+It needs the ROS environment of ``make ros-deps`` (Debian bookworm's ROS 1 and ``.venv-ros``;
+``LWMNAV_ROS_PYTHON`` names another python that sees rospy and lwmnav) and is skipped, saying
+so, without it. CI (``.ci/run``) installs it and sets ``LWMNAV_REQUIRE_ROS=1``, which turns the
+skip into a failure.
 """
 
 from __future__ import annotations
@@ -71,7 +73,13 @@ def ros_env(port: int, home: Path) -> dict[str, str]:
 
 
 PROBLEM = ros_problem()
-pytestmark = [pytest.mark.skipif(PROBLEM is not None, reason=PROBLEM or ""), pytest.mark.usefixtures("one_thread")]
+#: CI sets it (.ci/run): there a missing ROS environment is a failure, not a skip
+REQUIRED = os.environ.get("LWMNAV_REQUIRE_ROS") == "1"
+pytestmark = [pytest.mark.skipif(PROBLEM is not None and not REQUIRED, reason=PROBLEM or ""), pytest.mark.usefixtures("one_thread")]
+
+
+def test_the_ros_environment_imports():
+    assert PROBLEM is None, PROBLEM
 
 
 def free_port() -> int:

@@ -173,6 +173,7 @@ def test_step_answers_each_camera_image_once_then_holds_when_stale():
     first = loop.step(0.1)
     again = loop.step(0.35)  # no new image: the same answer, the navigator not asked twice
     assert first.acted and not again.acted and again.waypoint == first.waypoint and len(nav.seen) == 1
+    assert again.repeat and not first.repeat  # the node does not send a repeat again
     stale = loop.step(1.2)
     assert stale.reason.startswith("camera image stale: the last one is 1.20 s old") and stale.waypoint == [0.0, 0.0, 1.0, 0.0]
     loop.on_camera(frame(), 1.3)

@@ -57,13 +57,15 @@ class NavigateParams:
 class StepOutput(NamedTuple):
     """What one control step publishes. ``waypoints`` [K, 3] for the Path, ``waypoint`` the
     ``/waypoint`` data (NoMaD's [x, y, cos yaw, sin yaw]); ``reason`` says why the robot holds
-    (None when it follows the navigator); ``acted`` whether the navigator answered a new image."""
+    (None when it follows the navigator); ``acted`` whether the navigator answered a new image;
+    ``repeat`` whether this is the previous step's output again (no new image came)."""
 
     waypoints: np.ndarray
     waypoint: list[float]
     reached_goal: bool
     reason: str | None
     acted: bool
+    repeat: bool = False
 
 
 Decode = Callable[[], np.ndarray]
@@ -136,7 +138,7 @@ class NavigatorLoop:
             self._frame = None
             return self._hold(stale)
         if self._frame is None:
-            return self._last._replace(acted=False)
+            return self._last._replace(acted=False, repeat=True)
         image, self._frame = self._frame, None
         bearing, seen = self._bumper
         self.navigator.sense_contact(bearing if now - seen <= self.params.bumper_timeout_s else None)

@@ -141,6 +141,19 @@ class NavigateNode:
             self.loop.on_bumper(float(msg.data), time.monotonic())
 
     def publish(self, out: StepOutput) -> None:
+        # A repeated output (no new camera image since the last step) is not sent again: the
+        # controller keeps moving its target by its own motion, which a resent waypoint, in the
+        # frame of the old image, would undo.
+        if not out.repeat:
+            self.publish_answer(out)
+        if out.reached_goal != self.reached:  # latched: a late subscriber still hears the last state
+            self.reached_pub.publish(Bool(data=out.reached_goal))
+            self.reached = out.reached_goal
+            if out.reached_goal:
+                rospy.loginfo(f"navigate: reached the goal (the navigator's STOP after {self.loop.answers} answers); "
+                              "holding until a new goal image")
+
+    def publish_answer(self, out: StepOutput) -> None:
         self.waypoint_pub.publish(Float32MultiArray(data=out.waypoint))
         path = Path()
         path.header.stamp = rospy.Time.now()
@@ -152,12 +165,6 @@ class NavigateNode:
             pose.pose.orientation.z, pose.pose.orientation.w = qz, qw
             path.poses.append(pose)
         self.path_pub.publish(path)
-        if out.reached_goal != self.reached:  # latched: a late subscriber still hears the last state
-            self.reached_pub.publish(Bool(data=out.reached_goal))
-            self.reached = out.reached_goal
-            if out.reached_goal:
-                rospy.loginfo(f"navigate: reached the goal (the navigator's STOP after {self.loop.answers} answers); "
-                              "holding until a new goal image")
 
     def spin(self) -> None:
         pacer = Pacer(self.loop.params.rate_hz)
@@ -258,6 +265,3 @@ def run_navigate() -> None:
 def run_controller() -> None:
     sys.exit(controller_main())
 
-
-if __name__ == "__main__":
-    sys.exit({"navigate": navigate_main, "controller": controller_main}[sys.argv.pop(1)]())

@@ -24,9 +24,8 @@ when the robot has a bumper). The adapter hands it messages as they come and cal
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple  # noqa: UP035 -- typing's Callable subscripts at run time on Python 3.8 (docs/guides/ros.md)
 
 import numpy as np
 

@@ -119,6 +119,7 @@ def test_reason_log_reports_a_reason_once_then_every_repeat():
     assert said == [0.0, 5.1]
     assert log.should_log("camera image rejected: bad", 5.2) and not log.should_log(None, 5.3)
     assert log.should_log("camera image rejected: bad", 5.4)  # it came back after a clear step
+    assert log.should_log("reached goal", 6.0, repeat=False) and not log.should_log("reached goal", 20.0, repeat=False)
     each = ReasonLog(by_kind=False)
     assert [each.should_log(r, 0.0) for r in ("rejected: a", "rejected: a", "rejected: b")] == [True, False, True]
 

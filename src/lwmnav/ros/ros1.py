@@ -252,7 +252,7 @@ def controller_main(argv: list[str] | None = None) -> int:
             twist = Twist()
             twist.linear.x, twist.angular.z = command.linear, command.angular
             cmd_pub.publish(twist)
-            if log.should_log(command.reason, now):
+            if log.should_log(command.reason, now, repeat=command.fault):
                 (rospy.logwarn if command.fault else rospy.loginfo)(f"controller: zero velocity: {command.reason}")
         time.sleep(min(pacer.wait_s(time.monotonic()), MAX_SLEEP_S))
     return 0

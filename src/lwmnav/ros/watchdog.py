@@ -72,14 +72,16 @@ class ReasonLog:
         self.reason: str | None = None
         self.logged_at = -math.inf
 
-    def should_log(self, reason: str | None, now: float) -> bool:
+    def should_log(self, reason: str | None, now: float, repeat: bool = True) -> bool:
+        """Whether to log ``reason`` now (None: all clear). ``repeat`` False: only when it
+        starts, for a state that is no fault (the robot stands at its goal)."""
         if reason is None:
             self.reason = None
             return False
         def key(text: str) -> str:
             return text.split(":")[0] if self.by_kind else text
 
-        if self.reason is None or key(reason) != key(self.reason) or now - self.logged_at >= self.repeat_s:
+        if self.reason is None or key(reason) != key(self.reason) or (repeat and now - self.logged_at >= self.repeat_s):
             self.reason, self.logged_at = reason, float(now)
             return True
         return False

@@ -32,7 +32,7 @@ import numpy as np
 import rospy
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Path as PathMsg
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Bool, Float32MultiArray
 
 from lwmnav.navigate.privileged import OracleNavigator
@@ -48,6 +48,18 @@ CMD_TIMEOUT_S = 0.5  # the robot's own safety: an older /cmd_vel is zero
 def image_message(image: np.ndarray) -> Image:
     f = fields_from_image(image)
     msg = Image(encoding=f.encoding, height=f.height, width=f.width, step=f.step, data=f.data)
+    msg.header.stamp = rospy.Time.now()
+    return msg
+
+
+def compressed_message(image: np.ndarray) -> CompressedImage:
+    import io
+
+    from PIL import Image as PILImage
+
+    buffer = io.BytesIO()
+    PILImage.fromarray(image).save(buffer, format="JPEG", quality=90)
+    msg = CompressedImage(format="jpeg", data=buffer.getvalue())
     msg.header.stamp = rospy.Time.now()
     return msg
 
@@ -84,6 +96,13 @@ def main(config_path: str) -> None:
     if cfg.get("path_topic"):
         rospy.Subscriber(cfg["path_topic"], PathMsg, lambda m: record.__setitem__("paths", record["paths"] + 1), queue_size=10)
     camera = rospy.Publisher(cfg["camera_topic"], Image, queue_size=1)
+    # the same view as a JPEG on image_transport's compressed topic, for a second navigator node
+    compressed = rospy.Publisher(cfg["compressed_topic"], CompressedImage, queue_size=1) if cfg.get("compressed_topic") else None
+    record["extra_waypoints"] = {}
+    for name in cfg.get("record_waypoints", []):
+        record["extra_waypoints"][name] = []
+        rospy.Subscriber(name, Float32MultiArray, lambda m, name=name: record["extra_waypoints"][name].append(list(m.data)),
+                         queue_size=10)
     goal_pub = rospy.Publisher(cfg["goal_topic"], Image, queue_size=1, latch=True) if cfg.get("goal_topic") else None
 
     oracle = None
@@ -128,6 +147,8 @@ def main(config_path: str) -> None:
                 event(f"corrupt image {corrupt_sent} sent ({'encoding 16UC1' if corrupt_sent == 1 else 'half its data'})")
             else:
                 camera.publish(image_message(view))
+            if compressed is not None and phase != "stale":
+                compressed.publish(compressed_message(view))
         if oracle is not None and tick % oracle_every == 0:
             oracle.on_camera(lambda view=view: view, time.monotonic())
             out = oracle.step(time.monotonic())

@@ -43,6 +43,8 @@ STOP_AFTER = 14
 CAMERA_TIMEOUT_S = 1.0
 STALE_S = 2.5
 HOLD_S = 1.0
+#: a second navigator node reads the same camera as JPEG (sensor_msgs/CompressedImage)
+COMPRESSED_CAMERA = "/sim/camera/image_raw/compressed"
 
 
 #: what the ROS environment must import: rospy and roslaunch for the nodes, the simulator's
@@ -162,7 +164,8 @@ def closed_loop(one_thread, tmp_path_factory):
                                                         "goal_topic")}
     script = {"name": "sim_bridge", "mode": "script", "world_seed": 1_000_000, "min_m": 1.5, "max_m": 3.0,
               "cmd_vel_topic": params["controller"]["cmd_vel_topic"], **topics, "goal_file": str(home / "goal.png"),
-              "stale_s": STALE_S, "hold_s": HOLD_S, "timeout_s": 60.0, "out": str(home / "script.json")}
+              "stale_s": STALE_S, "hold_s": HOLD_S, "timeout_s": 60.0, "out": str(home / "script.json"),
+              "compressed_topic": COMPRESSED_CAMERA, "record_waypoints": ["/compressed/waypoint"]}
     oracle = {"name": "oracle_bridge", "mode": "oracle", "world_seed": 1_000_001, "min_m": 1.5, "max_m": 3.0,
               "cmd_vel_topic": "/oracle/cmd_vel", "waypoint_topic": "/oracle/waypoint", "reached_goal_topic": "/oracle/reached_goal",
               "camera_topic": "/oracle/camera/image_raw", "hold_s": HOLD_S, "timeout_s": 60.0, "out": str(home / "oracle.json")}
@@ -183,6 +186,10 @@ def closed_loop(one_thread, tmp_path_factory):
             time.sleep(0.05)
         launch = procs.start("roslaunch", "roslaunch", LAUNCH, f"model:={tiny_navigator}", f"goal_image:={home / 'goal.png'}",
                              f"params:={home / 'params.yaml'}")
+        procs.start("compressed_navigate", ROS_PYTHON.parent / "lwmnav-ros-navigate", "__name:=compressed_navigate",
+                    f"_model:={tiny_navigator}", f"_goal_image:={home / 'goal.png'}", f"_camera_topic:={COMPRESSED_CAMERA}",
+                    "_waypoint_topic:=/compressed/waypoint", "_path_topic:=/compressed/path",
+                    "_reached_goal_topic:=/compressed/reached_goal")
         # nodes that fail at start-up: no model file, and a file that is not ONNX
         (home / "corrupt.onnx").write_bytes(b"\x08\x01garbage" * 100)
         missing = procs.start("missing_model", ROS_PYTHON.parent / "lwmnav-ros-navigate", "__name:=missing_model",
@@ -222,6 +229,14 @@ def test_topics_carry_the_message_types(closed_loop):
     assert any(abs(v) + abs(w) > 1e-6 for v, w in commands_between(run, 0, event_time(run, "corrupt")))
     assert closed_loop["launch_alive"], closed_loop["procs"].log("roslaunch")
     assert closed_loop["wall_s"] < 45, closed_loop["wall_s"]  # training, both runs at once and the start-ups (the budget is a minute)
+
+
+def test_a_compressed_camera_topic_is_read_as_jpeg(closed_loop):
+    run = closed_loop["runs"]["script"]
+    assert run["topics"][COMPRESSED_CAMERA] == "sensor_msgs/CompressedImage"
+    answers = [data for data in run["extra_waypoints"]["/compressed/waypoint"] if data != [0.0, 0.0, 1.0, 0.0]]
+    assert len(answers) >= 3, closed_loop["procs"].log("compressed_navigate")  # the navigator's own waypoints, not holds
+    assert "(planner graph) at 4 Hz on /sim/camera/image_raw/compressed" in closed_loop["procs"].log("compressed_navigate")
 
 
 def test_a_corrupt_image_is_logged_and_not_fatal(closed_loop):

@@ -32,6 +32,7 @@ from lwmnav.data.labels import STOP_CHOICE, LabelSet, read_labels, save_labels, 
 from lwmnav.data.samples import UnlabeledPairs
 from lwmnav.runs import RunDir, image_preparation
 from lwmnav.io import atomic_write_json
+from lwmnav.models.device import DEVICE_HELP, check_device_name, on_device
 from lwmnav.models.registry import load_scorer
 from lwmnav.progress import progress_bar
 
@@ -55,6 +56,7 @@ class LabelConfig:
     seed: int = field(0, help="seed of the pair draw")
     stop: bool = field(False, help="label STOP (the empty sequence) where the world model's arrival rule (WORLD_MODEL/arrival.json, `lwmnav calibrate arrival`) places the goal within 1 m; true_poses: where the true goal is within 1 m")
     out: str = field("", help="labels file (default: WORLD_MODEL/labels_SPLIT.safetensors)")
+    device: str = field("auto", help=DEVICE_HELP)
 
     def __post_init__(self) -> None:
         if not self.dataset:
@@ -69,6 +71,7 @@ class LabelConfig:
             raise ConfigError(f"need 1 ≤ `gap_min` ≤ `gap_max`. Got {self.gap_min}, {self.gap_max}")
         if self.batch_size < 1 or self.chunk < 1 or self.stride < 1 or self.max_pairs < 0:
             raise ConfigError("`batch_size`, `chunk` and `stride` must be ≥ 1 and `max_pairs` ≥ 0")
+        check_device_name(self.device)
 
     def out_path(self) -> Path:
         return Path(self.out) if self.out else RunDir(self.world_model).labels_file(self.split)
@@ -159,6 +162,7 @@ def label_video(cfg: LabelConfig, progress: bool = True) -> dict:
     if cfg.source == "world_model":
         run = RunDir(cfg.world_model)
         model, image_size = load_scorer(run.path)  # any world model with the scoring interface: LWM, DINO-WM, NWM
+        model = on_device(model, cfg.device)
         image = run.image(image_size)  # the frames as the world model saw them in training
         config_file = run.model_config_file(run.model_kind("world_model", "wm_baseline"))
         meta["world_model"] = {"run": str(run.path), "id": file_id(run.model_file), "config": config_file.read_text()}

@@ -78,6 +78,7 @@ from lwmnav.eval.controller import BUMPER_SECTORS, ODOMETRY_STREAM, PLAN_CHECK_M
 from lwmnav.eval.lpips_metric import LpipsMetric
 from lwmnav.navigate.api import Navigator, as_answer
 from lwmnav.navigate.specs import build_navigator
+from lwmnav.models.device import DEVICE_HELP, check_device_name, resolve_device
 from lwmnav.models.registry import Precision, check_precision
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.sim.episodes import Episode, EpisodeConfig, sample_episodes
@@ -262,7 +263,7 @@ class EvalNavConfig(NavConfig):
 
     navigators: list[str] = field(default_factory=lambda: ["oracle", "still"],
                                   help="navigator specs: oracle, still, ahead[:stop_m=D|median], planner:RUN[:contact_weight=λ], policy:RUN, bc:RUN, nomad:RUN, onnx:FILE.onnx[:threads=N], reflex:SPEC, memory:planner:RUN, search:SPEC, blindfold:SPEC (NAME=SPEC names one)")
-    device: str = field("cpu", help="torch device of the learned navigators")
+    device: str = field("auto", help="the learned navigators' " + DEVICE_HELP)
     precision: Precision = field("float32", help="inference precision of LWM planners: float32 or bfloat16 (faster on CPUs with AMX)")
 
     def __post_init__(self) -> None:
@@ -270,6 +271,12 @@ class EvalNavConfig(NavConfig):
         if not self.navigators:
             raise ConfigError("`navigators` must list at least one navigator spec. Got []")
         check_precision(self.precision)
+        check_device_name(self.device)
+
+    @property
+    def torch_device(self) -> str:
+        """:attr:`device` as torch names it on this machine ("auto" resolved)."""
+        return str(resolve_device(self.device))
 
 
 # ---------------------------------------------------------------------------------------
@@ -509,7 +516,7 @@ def _nav_worker_init(cfg: NavConfig, specs: dict[str, str]) -> None:
     episodes = nav_episodes(cfg)
     navigators = {}
     for name, spec in specs.items():
-        _, navigators[name] = build_navigator(spec, getattr(cfg, "device", "cpu"), robot_radius_m=cfg.episodes.robot_radius_m,
+        _, navigators[name] = build_navigator(spec, str(resolve_device(getattr(cfg, "device", "cpu"))), robot_radius_m=cfg.episodes.robot_radius_m,
                                               precision=getattr(cfg, "precision", "float32"), fov_deg=cfg.camera.fov_deg,
                                               median_path_m=median_path_m(episodes))
     _WORKER.update(cfg=cfg, navigators=navigators, episodes=episodes,
@@ -624,7 +631,7 @@ def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
     navigators: dict[str, Navigator] = {}
     specs: dict[str, str] = {}
     for spec in cfg.navigators:
-        name, nav = build_navigator(spec, cfg.device, robot_radius_m=cfg.episodes.robot_radius_m, precision=cfg.precision, fov_deg=cfg.camera.fov_deg,
+        name, nav = build_navigator(spec, cfg.torch_device, robot_radius_m=cfg.episodes.robot_radius_m, precision=cfg.precision, fov_deg=cfg.camera.fov_deg,
                                     median_path_m=median_m)
         if name in navigators:
             raise ConfigError(f"`navigators` must have distinct names; {name!r} appears twice (name one with NAME=SPEC)")

@@ -33,6 +33,7 @@ from lwmnav.arrival import STOP_RADIUS_M
 from lwmnav.data.labels import read_labels
 from lwmnav.eval.wm_metrics import standard_samples
 from lwmnav.label import label_video
+from lwmnav.models.device import DEVICE_HELP, check_device_name, on_device
 from lwmnav.models.registry import load_policy_model
 from lwmnav.progress import progress_bar
 from lwmnav.runs import RunDir
@@ -52,11 +53,13 @@ class EvalPolicyConfig:
     stride: int = field(5, help="observation stride, when the sample list is made here")
     batch_size: int = field(32, help="samples per forward pass")
     seed: int = field(0, help="seed of the sample list")
+    device: str = field("auto", help=DEVICE_HELP)
     out: str = field("", help="output JSON (default: CHECKPOINT/eval_policy.json); a Markdown table is written beside it")
 
     def __post_init__(self) -> None:
         if not self.checkpoint or not self.dataset:
             raise ConfigError("`checkpoint` and `dataset` must both be given")
+        check_device_name(self.device)
 
 
 def _errors(pred: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
@@ -128,7 +131,7 @@ TABLE_HEADER = (
 
 def run_eval_policy(cfg: EvalPolicyConfig) -> dict:
     run = RunDir(cfg.checkpoint)
-    policy = load_policy_model(run.path)
+    policy = on_device(load_policy_model(run.path), cfg.device)
     ds = NavDataset(cfg.dataset)
     samples, samples_path = standard_samples(cfg, ds, cfg.horizon)
     torch.manual_seed(cfg.seed)  # sampling policies (NoMaD) draw from the global generator

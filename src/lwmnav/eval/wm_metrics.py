@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from lwmnav.actions import CandidateSet, future_waypoints, wrap_angle
+from lwmnav.models.device import DEVICE_HELP, check_device_name, on_device
 from lwmnav.models.registry import Precision, check_precision, load_scorer
 from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import (
@@ -60,6 +61,7 @@ class EvalWMConfig:
     seed: int = field(0, help="seed of the sample list and of the random control")
     limit: int = field(0, help="score only this many samples, evenly spaced over the list (0: all; for slow planners such as NWM)")
     precision: Precision = field("float32", help="inference precision of an LWM: float32 or bfloat16 (faster on CPUs with AMX)")
+    device: str = field("auto", help=DEVICE_HELP)
     out: str = field("", help="output JSON (default: CHECKPOINT/eval_wm.json); a Markdown table is written beside it")
 
     def __post_init__(self) -> None:
@@ -68,6 +70,7 @@ class EvalWMConfig:
         if self.limit < 0:
             raise ConfigError(f"`limit` must be ≥ 0. Got {self.limit}")
         check_precision(self.precision)
+        check_device_name(self.device)
 
 
 def spaced_subset(count: int, limit: int) -> list[int] | None:
@@ -332,6 +335,7 @@ def standard_samples(cfg, ds: NavDataset, horizon: int) -> tuple[list[EvalSample
 def run_eval_wm(cfg: EvalWMConfig) -> dict:
     run = RunDir(cfg.checkpoint)
     model, size = load_scorer(run.path, cfg.precision)
+    model = on_device(model, cfg.device)
     candidates = run.candidates()
     horizon = candidates.horizon
     ds = NavDataset(cfg.dataset)

@@ -106,11 +106,11 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     if not arg.strip():
         raise _spec_error(spec, f"`{kind}` needs a run folder after the colon")
     contact_weight = None
-    arg, consecutive = _trailing_option(arg, "consecutive")  # the arrival rule's answers in a row, overriding its file's
+    arg, consecutive = trailing_option(arg, "consecutive")  # the arrival rule's answers in a row, overriding its file's
     if consecutive is not None and not (consecutive.isdigit() and int(consecutive) >= 1):
         raise _spec_error(spec, f"consecutive must be an integer ≥ 1, got {consecutive!r}")
     if kind == "planner":
-        arg, value = _trailing_option(arg, "contact_weight")
+        arg, value = trailing_option(arg, "contact_weight")
         if value is not None:
             try:
                 contact_weight = float(value)
@@ -163,8 +163,9 @@ def _ahead_navigator(spec: str, value: str, median_path_m: float | None) -> Ahea
         raise _spec_error(spec, str(exc)) from None
 
 
-def _trailing_option(arg: str, key: str) -> tuple[str, str | None]:
-    """``REST:key=VALUE`` → (REST, VALUE); anything else → (arg, None)."""
+def trailing_option(arg: str, key: str) -> tuple[str, str | None]:
+    """``REST:key=VALUE`` → (REST, VALUE); anything else → (arg, None). The one reader of a
+    spec's trailing options, here and in topomap mode's specs (lwmnav.topomap.evaluate)."""
     rest, _, option = arg.rpartition(":")
     if rest and option.strip().startswith(f"{key}="):
         return rest, option.split("=", 1)[1].strip()
@@ -242,7 +243,7 @@ def _leading_options(spec: str, kind: str, arg: str, types: dict[str, type]) -> 
 def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:
     """``onnx:FILE[:threads=N]``: N onnxruntime intra-op threads (default: one per physical core)."""
     threads = None
-    arg, value = _trailing_option(arg, "threads")
+    arg, value = trailing_option(arg, "threads")
     if value is not None:
         if not value.isdigit() or int(value) < 1:
             raise _spec_error(spec, f"threads must be an integer ≥ 1, got {value!r}")
@@ -255,4 +256,4 @@ def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:
     return name or f"onnx:{file.stem}", OnnxNavigator(file, intra_op_threads=threads)
 
 
-__all__ = ["NAVIGATOR_SPECS", "build_navigator", "split_name"]
+__all__ = ["NAVIGATOR_SPECS", "build_navigator", "split_name", "trailing_option"]

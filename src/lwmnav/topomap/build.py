@@ -37,6 +37,7 @@ from lwmnav.data.trajectory import DataError, keyframe_indices, list_trajectory_
 from lwmnav.models.registry import load_model
 from lwmnav.runs import RunDir
 from lwmnav.topomap.scoring import WorldModelPlaceScorer, node_image_config
+from lwmnav.models.device import DEVICE_HELP, check_device_name, resolve_device
 
 
 @dataclass
@@ -75,6 +76,11 @@ class MapBuildConfig(TopoMapConfig):
     data: str = field("", help="GNM-layout folder with the traversals (trajectory folders of N.jpg + traj_data.pkl)")
     trajectories: list[str] = field(default_factory=list, help="trajectory folder names to use (empty: all)")
     out: str = field("map.npz", help="graph file to write")
+    device: str = field("auto", help=DEVICE_HELP)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_device_name(self.device)
 
 
 @dataclass
@@ -92,7 +98,6 @@ def node_indices(poses: np.ndarray | None, count: int, spacing_m: float, every: 
     """Which keyframes of a traversal become nodes."""
     if poses is None:
         return np.arange(0, count, every, dtype=np.int64)
-
     return keyframe_indices(np.asarray(poses)[:, :2], spacing_m)
 
 
@@ -263,7 +268,8 @@ def map_build(cfg: MapBuildConfig) -> TopoMap:
         raise ConfigError("map build needs --run (a world-model run folder) and --data (a GNM-layout folder)")
     run = RunDir(cfg.run)
     model = load_model(Path(cfg.run), "world_model")
-    scorer = WorldModelPlaceScorer(model, run.candidates().sequences, run.crop_aspect, cfg.loc_candidates, cfg.loc_steps)
+    scorer = WorldModelPlaceScorer(model, run.candidates().sequences, run.crop_aspect, cfg.loc_candidates, cfg.loc_steps,
+                                   device=str(resolve_device(cfg.device)))
     traversals = read_traversals(cfg.data, cfg.trajectories, model.image_size, run.crop_aspect)
     topomap = build_map(traversals, scorer, cfg, meta={"model_run": str(Path(cfg.run).resolve()), "data": str(Path(cfg.data).resolve()),
                                                        "image_size": model.image_size, "crop_aspect": run.crop_aspect})

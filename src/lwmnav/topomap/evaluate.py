@@ -47,7 +47,7 @@ from lwmnav.eval.nav_metrics import (
 )
 from lwmnav.arrival import read_rule
 from lwmnav.navigate.learned import PlannerNavigator
-from lwmnav.navigate.specs import build_navigator, split_name
+from lwmnav.navigate.specs import build_navigator, split_name, trailing_option
 from lwmnav.io import atomic_write_json, atomic_write_text
 from lwmnav.runs import RunDir
 from lwmnav.sim.episodes import route_subgoals
@@ -118,13 +118,12 @@ def parse_specs(specs: Sequence[str]) -> list[_Spec]:
         name, body = split_name(raw)
         kind, _, arg = body.partition(":")
         if kind == "topomap":
-            folder, _, option = arg.rpartition(":")
+            arg, value = trailing_option(arg, "shortcuts")
             shortcuts = True
-            if folder and option.startswith("shortcuts="):
-                value = option.split("=", 1)[1].strip().lower()
-                if value not in ("true", "false"):
+            if value is not None:
+                if value.lower() not in ("true", "false"):
                     raise ConfigError(f"navigator spec {raw!r}: shortcuts must be true or false, got {value!r}")
-                shortcuts, arg = value == "true", folder
+                shortcuts = value.lower() == "true"
             if not arg:
                 raise ConfigError(f"navigator spec {raw!r}: `topomap` needs a world-model run folder (topomap:RUN[:shortcuts=false])")
             out.append(_Spec(name or f"topomap:{Path(arg).name}" + ("" if shortcuts else " (no shortcuts)"), "topomap", arg, shortcuts))
@@ -211,17 +210,17 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
                 if not hasattr(model, "cfg"):
                     raise ConfigError(f"navigator {s.name!r}: topomap needs an LWM run (its place scores); {s.spec} is a baseline")
                 candidates = run.candidates()
-                scorers = [WorldModelPlaceScorer(model, candidates.sequences, run.crop_aspect, count, steps, device=cfg.device)
+                scorers = [WorldModelPlaceScorer(model, candidates.sequences, run.crop_aspect, count, steps, device=cfg.torch_device)
                            for count, steps in ((cfg.topomap.map.loc_candidates, cfg.topomap.map.loc_steps),
                                                 (cfg.topomap.goal_candidates, cfg.topomap.goal_steps))]
                 # the local planner stops on the run's own arrival rule (arrival.json) where it has one
                 arrival = read_rule(s.spec, "still_compatibility")
-                topo_runs[s.spec] = (*scorers, PlannerNavigator(model, candidates, cfg.device, run.crop_aspect, arrival=arrival))
+                topo_runs[s.spec] = (*scorers, PlannerNavigator(model, candidates, cfg.torch_device, run.crop_aspect, arrival=arrival))
             scorer, goal_scorer, local = topo_runs[s.spec]
             nav_cfg = dataclasses.replace(cfg.topomap.navigation, shortcuts=s.shortcuts)
             navigators[s.name] = TopologicalNavigator(local, scorer, nav_cfg, goal_scorer=goal_scorer)
         else:
-            name, nav = build_navigator(s.spec, cfg.device, robot_radius_m=cfg.episodes.robot_radius_m, precision=cfg.precision, fov_deg=cfg.camera.fov_deg)
+            name, nav = build_navigator(s.spec, cfg.torch_device, robot_radius_m=cfg.episodes.robot_radius_m, precision=cfg.precision, fov_deg=cfg.camera.fov_deg)
             s.name = s.name or (f"{name} + route handover (privileged)" if s.kind == "route" else name)
             navigators[s.name] = nav
     if len(navigators) != len(specs):

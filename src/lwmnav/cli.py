@@ -272,11 +272,11 @@ def _eval_commands(sub: argparse._SubParsersAction) -> None:
     _config_command(esub, "policy", "PE/OE of a policy's final waypoint on the fixed test samples", "lwmnav.eval.policy_metrics:EvalPolicyConfig",
                     _cmd_eval_policy)
     _config_command(esub, "nav", "closed-loop navigation in held-out simulator worlds (SR, SPL, collisions, SSIM; --mode topomap: "
-                    "long-range on maps built from prior traversals)", "lwmnav.topomap.evaluate:EvalNavModesConfig", _cmd_eval_nav)
+                    "long-range on maps built from prior traversals)", "lwmnav.eval_nav:EvalNavModesConfig", _cmd_eval_nav)
 
 
 def _cmd_eval_nav(args: argparse.Namespace) -> int:
-    from lwmnav.topomap.evaluate import EvalNavModesConfig, eval_nav_modes
+    from lwmnav.eval_nav import EvalNavModesConfig, eval_nav_modes
 
     eval_nav_modes(config_from_args(EvalNavModesConfig, args))
     return 0

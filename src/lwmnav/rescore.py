@@ -1,7 +1,7 @@
 """Rescoring a saved ``nav.json`` (``lwmnav report nav PATH``): the metrics recomputed from
 its episode records, for runs older than a metric, in either of ``eval nav``'s modes. It sits
 above the benchmark (:mod:`lwmnav.eval.benchmark`) and the topomap mode
-(:mod:`lwmnav.topomap.evaluate`), which both write such files.
+(:mod:`lwmnav.topomap.benchmark`), which both write such files.
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ from lwmnav.eval.benchmark import EvalNavConfig, read_nav_json, write_nav_markdo
 from lwmnav.eval.nav_metrics import EpisodeRecord, breakdowns, nav_metrics
 from lwmnav.io import atomic_write_bytes, atomic_write_json
 from lwmnav.sim.layout import World, generate_world
-from lwmnav.topomap.evaluate import EvalNavModesConfig, write_topomap_markdown
+from lwmnav.eval_nav import EvalNavModesConfig
+from lwmnav.topomap.benchmark import write_topomap_markdown
 
 
 def rescore_nav(path: str | Path) -> dict[str, Any]:

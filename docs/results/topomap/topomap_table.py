@@ -14,7 +14,7 @@ from pathlib import Path
 
 from lwmnav.eval.benchmark import read_nav_json
 from lwmnav.eval.nav_metrics import sight_table
-from lwmnav.topomap.evaluate import topomap_table
+from lwmnav.topomap.benchmark import topomap_table
 
 
 def run_json(folder: Path) -> dict:

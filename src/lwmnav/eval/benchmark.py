@@ -625,7 +625,7 @@ def read_nav_json(path: str | Path) -> dict[str, Any]:
 
 def eval_nav(cfg: EvalNavConfig) -> dict[str, Any]:
     """`lwmnav eval nav`: build the navigators from their specs and run the benchmark (the
-    command's topomap mode is :func:`lwmnav.topomap.evaluate.eval_nav_modes`)."""
+    command's topomap mode is :func:`lwmnav.eval_nav.eval_nav_modes`)."""
     episodes = nav_episodes(cfg)
     median_m = median_path_m(episodes)
     navigators: dict[str, Navigator] = {}

@@ -165,7 +165,7 @@ def _ahead_navigator(spec: str, value: str, median_path_m: float | None) -> Ahea
 
 def trailing_option(arg: str, key: str) -> tuple[str, str | None]:
     """``REST:key=VALUE`` → (REST, VALUE); anything else → (arg, None). The one reader of a
-    spec's trailing options, here and in topomap mode's specs (lwmnav.topomap.evaluate)."""
+    spec's trailing options, here and in topomap mode's specs (lwmnav.topomap.benchmark)."""
     rest, _, option = arg.rpartition(":")
     if rest and option.strip().startswith(f"{key}="):
         return rest, option.split("=", 1)[1].strip()

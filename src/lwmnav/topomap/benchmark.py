@@ -1,4 +1,4 @@
-"""`lwmnav eval nav --mode topomap` (design.md §10): long-range navigation on maps the world model
+"""Topomap mode of the benchmark, `lwmnav eval nav --mode topomap` (design.md §10): long-range navigation on maps the world model
 builds from a prior traversal of each held-out world.
 
 In every world the simulator's own explorer first drives ``traversals`` clean traversals of
@@ -31,12 +31,12 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from lwmnav.config import ConfigError, field, to_dict
-from lwmnav.eval.benchmark import EvalNavConfig, camera_image, eval_nav, nav_episodes, run_episode
+from lwmnav.eval.benchmark import EvalNavConfig, camera_image, nav_episodes, run_episode
 from lwmnav.eval.nav_metrics import (
     breakdowns,
     draw_episode,
@@ -81,27 +81,11 @@ class TopomapEvalConfig:
 
 
 @dataclass
-class EvalNavModesConfig(EvalNavConfig):
-    """`lwmnav eval nav`: the standard benchmark, or long-range navigation on topological maps."""
+class TopomapNavConfig(EvalNavConfig):
+    """The benchmark's config with topomap mode's section: what :func:`run_topomap_eval` reads
+    (``lwmnav eval nav --mode topomap``, dispatched by :mod:`lwmnav.eval_nav`)."""
 
-    mode: Literal["standard", "topomap"] = field("standard", help="standard: the benchmark; topomap: maps from prior traversals of "
-                                                 "each world, topomap:RUN and route:SPEC navigators (preset configs/nav/topomap.yaml)")
     topomap: TopomapEvalConfig = field(default_factory=TopomapEvalConfig, help="topomap mode: prior traversals, maps, navigator")
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.mode not in ("standard", "topomap"):
-            raise ConfigError(f"`mode` must be standard or topomap. Got {self.mode!r}")
-        if self.mode == "topomap" and self.route.subgoal_spacing_m > 0:
-            raise ConfigError("topomap mode gives route handover per navigator (route:SPEC, `topomap.route_spacing_m`); "
-                              "leave `route.subgoal_spacing_m` at 0")
-
-
-def eval_nav_modes(cfg: EvalNavModesConfig) -> dict[str, Any]:
-    """`lwmnav eval nav` in either mode."""
-    if cfg.mode == "topomap":
-        return run_topomap_eval(cfg)
-    return eval_nav(EvalNavConfig(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(EvalNavConfig)}))
 
 
 @dataclass
@@ -196,7 +180,7 @@ def route_progress(record, left) -> float:
     return float(np.clip(1.0 - remaining / max(record.shortest_path_m, 1e-6), 0.0, 1.0))
 
 
-def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
+def run_topomap_eval(cfg: TopomapNavConfig) -> dict[str, Any]:
     """`lwmnav eval nav --mode topomap`."""
     start_time = time.perf_counter()
     specs = parse_specs(cfg.navigators)
@@ -306,7 +290,7 @@ def run_topomap_eval(cfg: EvalNavModesConfig) -> dict[str, Any]:
     return result
 
 
-def write_topomap_markdown(cfg: EvalNavModesConfig, result: Mapping[str, Any], path: Path) -> str:
+def write_topomap_markdown(cfg: TopomapNavConfig, result: Mapping[str, Any], path: Path) -> str:
     """nav.md of a topomap-mode nav.json from what it holds; returns its two main tables."""
     metrics, topo, drawn = result["metrics"], result["topomap"], result.get("episode_maps", [])
     table = markdown_table(metrics)
@@ -383,5 +367,5 @@ def _map_lines(maps_info: Sequence[Mapping[str, Any]], cfg) -> list[str]:
             f"will search the whole map next. Geodesic progress: the share of the shortest path's length the robot closed."]
 
 
-__all__ = ["EvalNavModesConfig", "TopomapEvalConfig", "eval_nav_modes", "geodesic_left", "parse_specs", "record_traversals",
+__all__ = ["TopomapEvalConfig", "TopomapNavConfig", "geodesic_left", "parse_specs", "record_traversals",
            "route_progress", "run_topomap_eval", "topomap_metrics", "topomap_table"]

@@ -109,7 +109,7 @@ class TokenPolicyGraph(nn.Module):
         return out.waypoints[0], out.lengths
 
 
-class NoMaDGraph(nn.Module):
+class NoMaDGraph(WaypointGraph):
     """NoMaD's goal-conditioned sampling (``NoMaDPolicy.predict`` with its noise given) as one
     graph: the images and the reverse process's noise [K, 2, H] (``noise_shape``: x_K, then
     what each step adds) → waypoints [H, 3]; with ``distance`` (a run with an arrival rule)
@@ -127,11 +127,7 @@ class NoMaDGraph(nn.Module):
     """
 
     def __init__(self, policy, mean, std, distance: bool = False):
-        super().__init__()
-        self.policy = policy
-        self.normalise = Normalise(mean, std)
-        self.distance = distance
-        self.output_names = ["waypoints", "distance"] if distance else ["waypoints"]
+        super().__init__(policy, mean, std, distance)
         self.extra_inputs = {"noise": torch.zeros(policy.noise_shape)}
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor, noise: torch.Tensor):

@@ -21,6 +21,7 @@ import typing
 from pathlib import Path
 from typing import Any, Iterator
 
+from lwmnav.config import effective_default
 from lwmnav.io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -125,30 +126,6 @@ def type_name(tp: Any) -> str:
         inner = ", ".join("..." if a is Ellipsis else type_name(a) for a in args)
         return f"{origin.__name__}[{inner}]" if inner else origin.__name__
     return getattr(tp, "__name__", str(tp))
-
-
-def field_default(f: dataclasses.Field) -> Any:
-    if f.default is not dataclasses.MISSING:
-        return f.default
-    if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
-        return f.default_factory()  # type: ignore[misc]
-    return dataclasses.MISSING
-
-
-def effective_default(cls: type, dotted: str) -> Any:
-    """The default of a (nested) field as a run gets it: a nested section's own default
-    instance wins over the nested class's field defaults."""
-    *sections, leaf = dotted.split(".")
-    owner: Any = cls
-    instance: Any = None
-    for section in sections:
-        f = {x.name: x for x in dataclasses.fields(owner)}[section]
-        value = getattr(instance, section) if instance is not None else field_default(f)
-        instance = None if value is dataclasses.MISSING else value
-        owner = typing.get_type_hints(owner)[section]
-    if instance is not None:
-        return getattr(instance, leaf)
-    return field_default({x.name: x for x in dataclasses.fields(owner)}[leaf])
 
 
 def cell(text: str) -> str:

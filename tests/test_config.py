@@ -88,3 +88,18 @@ def test_a_preset_extends_another_and_overrides_its_fields(tmp_path):
     (tmp_path / "lost.yaml").write_text("extends: nowhere.yaml\n")
     with pytest.raises(ConfigError, match="does not exist .the `extends` of"):
         load_yaml(tmp_path / "lost.yaml")
+
+
+def test_help_gives_the_default_a_run_gets_where_a_section_sets_its_own():
+    """`train grpo`'s train section is TrainConfig(lr=1e-5, ...): --help says 1e-05, not TrainConfig's own default."""
+    import argparse
+
+    from lwmnav.config import add_config_arguments, effective_default
+    from lwmnav.train.grpo import GRPORun
+    from lwmnav.train.trainer import TrainConfig
+
+    assert effective_default(GRPORun, "train.lr") == 1e-5 != TrainConfig().lr
+    parser = argparse.ArgumentParser()
+    add_config_arguments(parser, GRPORun)
+    lr = next(a for a in parser._actions if "--train.lr" in a.option_strings)
+    assert lr.help.endswith("(default: 1e-05)")

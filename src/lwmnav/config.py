@@ -238,12 +238,35 @@ def _walk_fields(cls: type, prefix: str = ""):
             yield prefix + f.name, f, tp
 
 
-def _default_repr(f: dataclasses.Field) -> str:
+def field_default(f: dataclasses.Field) -> Any:
+    """A field's own default (``dataclasses.MISSING`` for a required one)."""
     if f.default is not dataclasses.MISSING:
-        return repr(f.default)
+        return f.default
     if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
-        return repr(f.default_factory())  # type: ignore[misc]
-    return "required"
+        return f.default_factory()  # type: ignore[misc]
+    return dataclasses.MISSING
+
+
+def effective_default(cls: type, dotted: str) -> Any:
+    """The default of a (nested) field as a run gets it: a section's own default instance wins
+    over the nested class's field defaults (``train grpo``'s ``train`` section sets lr 1e-5,
+    not TrainConfig's)."""
+    *sections, leaf = dotted.split(".")
+    owner: Any = cls
+    instance: Any = None
+    for section in sections:
+        f = {x.name: x for x in dataclasses.fields(owner)}[section]
+        value = getattr(instance, section) if instance is not None else field_default(f)
+        instance = None if value is dataclasses.MISSING else value
+        owner = _resolved_types(owner)[section]
+    if instance is not None:
+        return getattr(instance, leaf)
+    return field_default({x.name: x for x in dataclasses.fields(owner)}[leaf])
+
+
+def _default_repr(cls: type, dotted: str) -> str:
+    value = effective_default(cls, dotted)
+    return "required" if value is dataclasses.MISSING else repr(value)
 
 
 def add_config_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
@@ -261,7 +284,7 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
             dest="cfg__" + dotted,
             default=argparse.SUPPRESS,
             metavar=_metavar(tp),
-            help=f"{help_text} (default: {_default_repr(f)})",
+            help=f"{help_text} (default: {_default_repr(cls, dotted)})",
             **bare,
         )
     hints = {dotted: tp for dotted, _, tp in _walk_fields(cls)}

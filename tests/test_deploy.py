@@ -31,7 +31,7 @@ from lwmnav.navigate.specs import build_navigator
 from lwmnav.navigate.learned import prepare_image
 from lwmnav.models.baselines import NoMaDConfig
 from lwmnav.models.baselines.bc import BCConfig, ContextEncoderConfig
-from lwmnav.config import save_config
+from lwmnav.config import ConfigError, save_config
 from lwmnav.models.encoders import EncoderConfig
 from lwmnav.models.policy import LWMPolicy, PolicyConfig
 from lwmnav.models.world_model import WorldModel, WorldModelConfig
@@ -560,6 +560,14 @@ def test_exported_nomad_samples_as_pytorch_with_the_same_noise_and_stops_on_its_
         assert np.abs(got.waypoints - want.waypoints).max() <= 1e-4
         assert got.goal_distance_m == pytest.approx(want.goal_distance_m, abs=1e-4)
     assert answers[-1][0].stop and answers[-1][1].stop  # both stop at the last view, on the distance head
+    # the same pair from navigator specs: nomad:RUN:seed=5 and onnx:FILE:seed=5 answer alike
+    _, from_spec = build_navigator(f"nomad:{run}:seed=5")
+    _, onnx_spec = build_navigator(f"onnx:{out}:threads=1:seed=5")
+    from_spec.reset(goal)
+    onnx_spec.reset(goal)
+    assert np.abs(from_spec.act(views[0]).waypoints - onnx_spec.act(views[0]).waypoints).max() <= 1e-4
+    with pytest.raises(ConfigError, match="seed must be an integer"):
+        build_navigator(f"nomad:{run}:seed=x")
 
 
 def test_exported_nomad_runs_without_torch_and_answers_pytorchs_waypoints(nomad):

@@ -262,7 +262,7 @@ class EvalNavConfig(NavConfig):
     """`lwmnav eval nav`: the navigators (specs, see :func:`build_navigator`) and the benchmark."""
 
     navigators: list[str] = field(default_factory=lambda: ["oracle", "still"],
-                                  help="navigator specs: oracle, still, ahead[:stop_m=D|median], planner:RUN[:contact_weight=λ], policy:RUN, bc:RUN, nomad:RUN, onnx:FILE.onnx[:threads=N], reflex:SPEC, memory:planner:RUN, search:SPEC, blindfold:SPEC (NAME=SPEC names one)")
+                                  help="navigator specs: oracle, still, ahead[:stop_m=D|median], planner:RUN[:contact_weight=λ], policy:RUN, bc:RUN, nomad:RUN[:seed=N], onnx:FILE.onnx[:threads=N][:seed=N], reflex:SPEC, memory:planner:RUN, search:SPEC, blindfold:SPEC (NAME=SPEC names one)")
     device: str = field("auto", help="the learned navigators' " + DEVICE_HELP)
     precision: Precision = field("float32", help="inference precision of LWM planners: float32 or bfloat16 (faster on CPUs with AMX)")
 

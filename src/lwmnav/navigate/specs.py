@@ -32,8 +32,8 @@ NAVIGATOR_SPECS = (
     "planner:RUN_DIR[:contact_weight=λ][:consecutive=N]",
     "policy:RUN_DIR",
     "bc:RUN_DIR[:consecutive=N]",
-    "nomad:RUN_DIR[:consecutive=N]",
-    "onnx:FILE.onnx[:threads=N]",
+    "nomad:RUN_DIR[:consecutive=N][:seed=N]",
+    "onnx:FILE.onnx[:threads=N][:seed=N]",
     "reflex[:escape_deg=D][:escape_m=M]:SPEC",
     "memory[:gate_deg=D][:steps=N]:SPEC",
     "search[:patience=N][:searches=N]:SPEC",
@@ -106,6 +106,11 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     if not arg.strip():
         raise _spec_error(spec, f"`{kind}` needs a run folder after the colon")
     contact_weight = None
+    seed = None
+    if kind == "nomad":
+        # the reverse process's noise from np.random.default_rng(seed), as an exported NoMaD draws it
+        # (onnx:FILE:seed=N): the same seed, the same waypoints in both (None: torch's generator)
+        arg, seed = _seed_option(spec, arg)
     arg, consecutive = trailing_option(arg, "consecutive")  # the arrival rule's answers in a row, overriding its file's
     if consecutive is not None and not (consecutive.isdigit() and int(consecutive) >= 1):
         raise _spec_error(spec, f"consecutive must be an integer ≥ 1, got {consecutive!r}")
@@ -132,7 +137,7 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
         return name or default_name, PlannerNavigator(model, candidates, device, run.crop_aspect, contact_weight, arrival=arrival)
     policy = load_policy_model(run_dir)
     arrival = _rule(spec, run_dir, "distance_head", consecutive) if hasattr(policy, "predict_distance") else None
-    return name or default_name, PolicyNavigator(policy, device, run.crop_aspect, arrival=arrival)
+    return name or default_name, PolicyNavigator(policy, device, run.crop_aspect, arrival=arrival, seed=seed)
 
 
 def _rule(spec: str, run_dir: Path, signal: str, consecutive: str | None) -> ArrivalRule | None:
@@ -240,9 +245,20 @@ def _leading_options(spec: str, kind: str, arg: str, types: dict[str, type]) -> 
     return options, arg
 
 
+def _seed_option(spec: str, arg: str) -> tuple[str, int | None]:
+    arg, value = trailing_option(arg, "seed")
+    if value is None:
+        return arg, None
+    if not value.isdigit():
+        raise _spec_error(spec, f"seed must be an integer ≥ 0, got {value!r}")
+    return arg, int(value)
+
+
 def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:
-    """``onnx:FILE[:threads=N]``: N onnxruntime intra-op threads (default: one per physical core)."""
+    """``onnx:FILE[:threads=N][:seed=N]``: N onnxruntime intra-op threads (default: one per
+    physical core); an exported NoMaD's noise seed (default 0)."""
     threads = None
+    arg, seed = _seed_option(spec, arg)
     arg, value = trailing_option(arg, "threads")
     if value is not None:
         if not value.isdigit() or int(value) < 1:
@@ -253,7 +269,7 @@ def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:
         raise _spec_error(spec, "`onnx` needs a .onnx file after the colon")
     if not file.is_file():
         raise FileNotFoundError(f"navigator spec {spec!r}: ONNX file {file} does not exist")
-    return name or f"onnx:{file.stem}", OnnxNavigator(file, intra_op_threads=threads)
+    return name or f"onnx:{file.stem}", OnnxNavigator(file, intra_op_threads=threads, seed=0 if seed is None else seed)
 
 
 __all__ = ["NAVIGATOR_SPECS", "build_navigator", "split_name", "trailing_option"]

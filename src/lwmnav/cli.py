@@ -367,8 +367,10 @@ def _demo_commands(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from lwmnav.pipeline import DemoConfig, run_demo
+    from lwmnav.pretrained.demo import run_pretrained_demo
 
-    run_demo(config_from_args(DemoConfig, args))
+    cfg = config_from_args(DemoConfig, args)
+    (run_pretrained_demo if cfg.pretrained else run_demo)(cfg)
     return 0
 
 
@@ -469,6 +471,34 @@ def _cmd_map_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pretrained_commands(sub: argparse._SubParsersAction) -> None:
+    pre = sub.add_parser("pretrained", help="the shipped simulator models (name them pretrained/NAME): kind, size, recipe, measured metrics")
+    pre.add_argument("names", nargs="*", metavar="NAME", help="only these models (default: all)")
+    pre.add_argument("--verify", action="store_true", help="check every file of each against its manifest (sha256, size, format)")
+    pre.add_argument("--json", action="store_true", help="print the catalogue (recipes and metrics) as JSON")
+    pre.set_defaults(func=_cmd_pretrained)
+
+
+def _cmd_pretrained(args: argparse.Namespace) -> int:
+    import json
+
+    from lwmnav.pretrained import SHIPPED_DIR, PretrainedError, listing, names, read_entry, verify
+
+    shipped = names()
+    unknown = [n for n in args.names if n not in shipped]
+    if unknown:
+        raise PretrainedError(f"no shipped model {', '.join(unknown)}; shipped: {', '.join(shipped) or 'none'}")
+    chosen = args.names or shipped
+    if args.verify:
+        for name in chosen:
+            manifest = verify(SHIPPED_DIR / name, force=True)
+            print(f"{name}: {len(manifest['files'])} files match {SHIPPED_DIR / name / 'manifest.json'}")
+        return 0
+    entries = [read_entry(name) for name in chosen]
+    print(json.dumps(entries, indent=2) if args.json else listing(entries), end="" if not args.json else "\n")
+    return 0
+
+
 COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _data_commands,
     _sim_commands,
@@ -482,6 +512,7 @@ COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _export_commands,
     _map_commands,
     _demo_commands,
+    _pretrained_commands,
 ]
 
 

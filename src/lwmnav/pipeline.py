@@ -50,7 +50,7 @@ DEG = 57.29577951308232
 
 @dataclass
 class DemoConfig:
-    out: str = field("runs/demo", help="run folder of the demo")
+    out: str = field("", help="run folder of the demo ('': runs/demo, or runs/demo-pretrained with --pretrained)")
     sim_preset: str = field("configs/sim/default.yaml", help="simulator dataset preset")
     encoder_preset: str = field("configs/encoder/pose-tiny.yaml",
                                 help="encoder pretraining preset run before the world model ('': train the world model from scratch)")
@@ -75,8 +75,17 @@ class DemoConfig:
     seed: int = field(0, help="seed of every stage")
     steps_only: bool = field(False, help="run every training stage to its step count, ignoring the *_minutes caps "
                              "(results comparable across machines; a fresh --out, since capped stages are not continued)")
+    pretrained: bool = field(False, help="no training: evaluate the shipped models (`lwmnav pretrained`) on a regenerated copy of "
+                             "the demo's test split, run a reduced benchmark and the report (lwmnav.pretrained.demo)")
+    pretrained_nav_episodes: int = field(20, help="closed-loop episodes per navigator with --pretrained (sized to the 10-minute "
+                                         "budget on 2 cores; the report states the SR's resolution at that count)")
 
     def __post_init__(self) -> None:
+        if not self.out:
+            # the shipped models' results go beside, never over, a trained demo's
+            self.out = "runs/demo-pretrained" if self.pretrained else "runs/demo"
+        if self.pretrained_nav_episodes < 1:
+            raise ConfigError(f"`pretrained_nav_episodes` must be ≥ 1. Got {self.pretrained_nav_episodes}")
         for name in ("encoder_minutes", "wm_minutes", "policy_minutes", "grpo_minutes", "bc_minutes"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
@@ -86,7 +95,7 @@ class DemoConfig:
             raise ConfigError("`wm_steps`, `policy_steps` and `bc_steps` must be ≥ 0 and `grpo_lr` > 0")
 
 
-def _preset(path: str) -> dict:
+def load_preset(path: str) -> dict:
     p = Path(path)
     return load_yaml(p if p.is_absolute() or p.exists() else ROOT / p)
 
@@ -131,7 +140,7 @@ class Demo:
             overrides["model"] = model
         if not preset:
             return overrides
-        return merge(preset if isinstance(preset, dict) else _preset(preset), overrides)
+        return merge(preset if isinstance(preset, dict) else load_preset(preset), overrides)
 
     def trained(self, name: str, run_dir: Path, minutes: float, train: Callable[[], dict]) -> dict:
         """The summary of the stage's training run: read when finished, else from ``train()``."""
@@ -147,7 +156,7 @@ class Demo:
 
 
 def dataset_stage(demo: Demo) -> None:
-    gen = from_dict(GenerateConfig, merge(_preset(demo.cfg.sim_preset), {"out": str(demo.data_dir), "seed": demo.cfg.seed}))
+    gen = from_dict(GenerateConfig, merge(load_preset(demo.cfg.sim_preset), {"out": str(demo.data_dir), "seed": demo.cfg.seed}))
     demo.results["generator"] = gen
     demo.results["generation"] = generate_dataset(gen)
 
@@ -166,7 +175,7 @@ def check_stage(demo: Demo) -> None:
 
 def encoder_stage(demo: Demo) -> None:
     cfg = demo.cfg
-    demo.results["wm_preset"] = wm_preset = _preset(cfg.wm_preset)
+    demo.results["wm_preset"] = wm_preset = load_preset(cfg.wm_preset)
     demo.results["encoder_summary"] = None
     # The world model, the LWM policy and BC all start from this encoder: the same half-A poses
     # supervised it, and every one of them may use those.
@@ -463,8 +472,11 @@ def write_summary(demo: Demo) -> Path:
     return path
 
 
-# (title, key of the wall-time table, stage): the demo, top to bottom.
-STAGES: list[tuple[str, str, Callable[[Demo], None]]] = [
+#: (title, key of the wall-time table, stage)
+Stage = tuple[str, str, Callable[[Demo], None]]
+
+# The demo, top to bottom (``--pretrained`` runs lwmnav.pretrained.demo.PRETRAINED_STAGES).
+STAGES: list[Stage] = [
     ("simulator dataset", "dataset", dataset_stage),
     ("data check and split", "check", check_stage),
     ("encoder pretraining (train encoder)", "encoder", encoder_stage),
@@ -480,10 +492,14 @@ STAGES: list[tuple[str, str, Callable[[Demo], None]]] = [
 ]
 
 
-def run_demo(cfg: DemoConfig) -> Path:
+def run_demo(cfg: DemoConfig, stages: list[Stage] = STAGES) -> Path:
+    """Run ``stages`` (default: the demo's) on one :class:`Demo`; → its report."""
+    if cfg.pretrained and stages is STAGES:
+        raise ConfigError("`pretrained` runs the shipped models' stages: lwmnav.pretrained.demo.run_pretrained_demo "
+                          "(what `lwmnav demo --pretrained` runs)")
     demo = Demo(cfg)
-    for k, (title, key, stage) in enumerate(STAGES, 1):
-        print(f"\n[{k}/{len(STAGES)}] {title}  (demo at {(time.perf_counter() - demo.start) / 60:.1f} min)", flush=True)
+    for k, (title, key, stage) in enumerate(stages, 1):
+        print(f"\n[{k}/{len(stages)}] {title}  (demo at {(time.perf_counter() - demo.start) / 60:.1f} min)", flush=True)
         started = time.perf_counter()
         stage(demo)
         demo.timings[key] = time.perf_counter() - started

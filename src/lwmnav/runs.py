@@ -29,6 +29,7 @@ from lwmnav.config import load_yaml
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig
 from lwmnav.errors import LwmnavError
+from lwmnav.pretrained import is_shipped, resolve_run, results_dir
 
 CONFIG_FILE = "config.yaml"
 MODEL_FILE = "model.safetensors"
@@ -83,7 +84,11 @@ class RunDir:
     fit and the evaluators write to the paths it names."""
 
     def __init__(self, path: str | Path):
-        self.path = Path(path)
+        # `pretrained/NAME` and `pretrained:NAME` mean a shipped model's folder, its files
+        # checked against its manifest (lwmnav.pretrained): every reader of a run folder gets
+        # that here.
+        self.path = resolve_run(path)
+        self.shipped = is_shipped(self.path)
 
     def __repr__(self) -> str:
         return f"RunDir({str(self.path)!r})"
@@ -156,16 +161,22 @@ class RunDir:
             raise ValueError(f"unknown model family {kind!r}; known: {sorted(MODEL_CONFIG_FILES)}")
         return self.path / MODEL_CONFIG_FILES[kind][0]
 
+    @property
+    def results_dir(self) -> Path:
+        """Where commands write their results about this run: the run folder, or for a shipped
+        model (read-only) ``runs/pretrained/NAME`` under the working directory."""
+        return results_dir(self.path) if self.shipped else self.path
+
     def eval_file(self, name: str) -> Path:
         """``eval_NAME.json``, the result of ``lwmnav eval NAME`` on this run."""
-        return self.path / f"eval_{name}.json"
+        return self.results_dir / f"eval_{name}.json"
 
     def eval_files(self) -> list[Path]:
-        return sorted(self.path.glob("eval_*.json"))
+        return sorted(self.results_dir.glob("eval_*.json"))
 
     def labels_file(self, split: str) -> Path:
         """Where ``lwmnav label`` writes a world-model run's labels of ``split`` by default."""
-        return self.path / f"labels_{split}.safetensors"
+        return self.results_dir / f"labels_{split}.safetensors"
 
     # -- what the folder holds -----------------------------------------------------------
 

@@ -64,6 +64,7 @@ from lwmnav.data.loader import IMAGENET_MEAN, IMAGENET_STD, prepare_image
 from lwmnav.errors import LwmnavError
 from lwmnav.models.baselines import BCPolicy, NoMaDPolicy
 from lwmnav.models.registry import load_model
+from lwmnav.pretrained import resolve_run
 from lwmnav.runs import MODEL_CONFIG_FILES, RunDir
 
 #: The operators ``--quantize int8`` quantises. Every linear layer of the exported graphs is a
@@ -226,8 +227,8 @@ def _arrival(rule) -> dict | None:
 
 
 def exportable(run: str | Path, contact_weight: float | None = None) -> Exported:
-    """The graph, metadata and PyTorch reference of a run folder."""
-    run = Path(run)
+    """The graph, metadata and PyTorch reference of a run folder (or shipped model, pretrained/NAME)."""
+    run = resolve_run(run)
     if not run.is_dir():
         raise FileNotFoundError(f"{run}: run folder does not exist")
     if RunDir(run).holds("world_model"):

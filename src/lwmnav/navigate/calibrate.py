@@ -24,6 +24,7 @@ from lwmnav.arrival import STOP_RADIUS_M, TARGET_PRECISION, ArrivalError, calibr
 from lwmnav.models.registry import load_policy_model, load_scorer
 from lwmnav.runs import RunDir, image_preparation
 from lwmnav.progress import progress_bar
+from lwmnav.pretrained import PretrainedError, is_shipped, resolve_run
 
 
 @dataclass
@@ -88,6 +89,11 @@ def calibrate_arrival(cfg: CalibrateArrivalConfig) -> dict[str, Any]:
     """Read the run's signal on the split's pairs, choose the threshold, write ``arrival.json``."""
     started = time.perf_counter()
     run_dir = Path(cfg.run)
+    if is_shipped(run_dir):
+        # A shipped model carries the arrival rule its metrics were measured with, and its
+        # files are checked against its manifest (lwmnav.pretrained): a copy is recalibrated.
+        raise PretrainedError(f"{cfg.run}: a shipped model, read-only, with its arrival rule (arrival.json); to recalibrate, "
+                              f"copy its folder (cp -r {resolve_run(run_dir)} runs/my-copy) and calibrate the copy")
     model, signal_name = _signal_model(run_dir)
     model.eval()
     ds = NavDataset(cfg.dataset)

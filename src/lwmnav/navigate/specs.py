@@ -22,6 +22,7 @@ from lwmnav.navigate.onnx import OnnxNavigator
 from lwmnav.navigate.privileged import AheadNavigator, OracleNavigator, StillNavigator
 from lwmnav.navigate.reflex import BumperReflex
 from lwmnav.navigate.search import GoalSearch
+from lwmnav.pretrained import resolve_run
 from lwmnav.runs import RunDir
 
 
@@ -118,7 +119,7 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
                 raise _spec_error(spec, f"contact_weight must be a number ≥ 0, got {value!r}") from None
             if contact_weight < 0:
                 raise _spec_error(spec, f"contact_weight must be ≥ 0, got {contact_weight}")
-    run_dir = Path(arg.strip())
+    run_dir = resolve_run(arg.strip())  # pretrained/NAME: a shipped model's folder, checked (lwmnav.pretrained)
     if not run_dir.is_dir():
         raise FileNotFoundError(f"navigator spec {spec!r}: run folder {run_dir} does not exist")
     default_name = f"{kind}:{run_dir.name}"

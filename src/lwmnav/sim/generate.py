@@ -52,6 +52,9 @@ class GenerateConfig:
             training range (0 … 999 999).
         first_world: index of the first world within its seed range; datasets with
             disjoint [first_world, first_world + worlds) ranges share no world.
+        only: write only these trajectory names; each trajectory is seeded by (seed, world
+            seed, index) alone, so it is the one the full dataset holds (``lwmnav demo
+            --pretrained`` regenerates the demo's test split this way).
         workers: worker processes (started with ``spawn``); results do not depend on it.
         keyframe_spacing_m: travel between keyframes, also the metric waypoint spacing.
         camera_height_m: camera height above the floor.
@@ -72,6 +75,8 @@ class GenerateConfig:
     seed: int = field(0, help="seed of the exploration (starts, targets, noise); world layouts depend only on their world seed")
     held_out: bool = field(False, help="use held-out world seeds (>= 1000000) instead of training seeds")
     first_world: int = field(0, help="index of the first world within its seed range")
+    only: list[str] = field(default_factory=list, help="write only these trajectories (names wWWWW_tTTTT among the worlds and "
+                            "trajectories above; empty: all); each is the same as in the full dataset")
     workers: int = field(1, help="worker processes (spawn); the output does not depend on it")
     keyframe_spacing_m: float = field(0.2, help="travel (m) between keyframes; also the metric waypoint spacing")
     camera_height_m: float = field(0.5, help="camera height (m) above the floor")
@@ -181,8 +186,9 @@ def _generator_record(cfg: GenerateConfig) -> dict[str, Any]:
     return record
 
 
-# Fields that may change between runs on one folder: they add worlds or trajectories.
-_EXTENDABLE = ("worlds", "trajectories", "first_world")
+# Fields that may change between runs on one folder: they add worlds or trajectories (`only`
+# too: its trajectories are the full dataset's, and datasets written before it lack the key).
+_EXTENDABLE = ("worlds", "trajectories", "first_world", "only")
 
 
 def _check_resumable(out: Path, record: dict[str, Any]) -> dict[str, int]:
@@ -273,12 +279,17 @@ def generate_dataset(cfg: GenerateConfig) -> dict[str, Any]:
     record = _generator_record(cfg)
     world_seeds = _check_resumable(out, record)
     world_seeds.update({world_name(seed): seed for seed in cfg.world_seeds()})
+    all_tasks = [(seed, t) for seed in cfg.world_seeds() for t in range(cfg.trajectories)]
+    if cfg.only:
+        unknown = sorted(set(cfg.only) - {trajectory_name(*task) for task in all_tasks})
+        if unknown:
+            raise ConfigError(f"`only` names trajectories outside the {cfg.worlds} worlds x {cfg.trajectories} trajectories given: {unknown[:5]}")
+        all_tasks = [task for task in all_tasks if trajectory_name(*task) in set(cfg.only)]
     name = cfg.name or out.resolve().name
     out.mkdir(parents=True, exist_ok=True)
     # Written first so that a partial dataset already says what it is.
     write_manifest(out, build_manifest(cfg, world_seeds, name))
 
-    all_tasks = [(seed, t) for seed in cfg.world_seeds() for t in range(cfg.trajectories)]
     tasks = [task for task in all_tasks if not (out / trajectory_name(*task)).exists()]
     skipped = len(all_tasks) - len(tasks)
     started = time.perf_counter()

@@ -1,0 +1,335 @@
+"""Build the shipped models (:mod:`lwmnav.pretrained`) from the demo's run folders.
+
+``python -m lwmnav.pretrained.build --demo runs/demo --nomad runs/nomad`` writes one folder
+per model beside this file: the files its readers need copied from the run (checkpoints,
+TensorBoard logs and eval outputs left behind), run-folder paths of this machine written
+relative (``runs/demo/…``), the weights stored as float16, then ``recipe.yaml``,
+``metrics.json`` and ``manifest.json``. It measures what it records:
+
+* float16 against float32 on the same test-frame pairs: the planner's selection scores (max
+  and median |Δ|, the same plan (i*, j*), the plan's goal-pose shift), each policy's
+  waypoints and goal estimate, the arrival signals (still compatibility, distance head);
+* ``eval wm`` / ``eval policy`` of the shipped (float16) weights on the demo dataset's test
+  samples, beside the float32 run's own eval files.
+
+Why float16: the five models are 52 MB in float32 (NoMaD's U-Net alone 27 MB), over the
+30 MB budget of issue #37; readers load the float16 tensors into the float32 model
+(``load_state_dict`` casts), so nothing downstream changes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+from safetensors.torch import load_file, save_file
+
+from lwmnav.arrival import read_rule
+from lwmnav.data.loader import prepare_image
+from lwmnav.deploy.export import exportable, parity_pairs, plan_agreement
+from lwmnav.eval.policy_metrics import EvalPolicyConfig, run_eval_policy
+from lwmnav.eval.wm_metrics import EvalWMConfig, run_eval_wm
+from lwmnav.io import atomic_path, atomic_write_json, atomic_write_text
+from lwmnav.models.registry import load_model, load_policy_model
+from lwmnav.pretrained import METRICS_FILE, RECIPE_FILE, SHIPPED_DIR, forget_verified, verify, write_manifest
+from lwmnav.runs import RunDir
+
+ROOT = Path(__file__).resolve().parents[3]
+FLOAT16_MAX = float(np.finfo(np.float16).max)
+
+#: name → (run folder under --demo or --nomad, what it is, the files its readers need, the weights among them)
+MODELS: dict[str, dict[str, Any]] = {
+    "sim-encoder": {"source": ("demo", "encoder"), "model": "pose-pretrained encoder (conv, 64 px, early-fused observation + goal) with its relative-pose head",
+                    "files": ["config.yaml", "encoder.yaml", "encoder.safetensors", "model.safetensors", "summary.json"],
+                    "weights": ["encoder.safetensors", "model.safetensors"]},
+    "sim-lwm": {"source": ("demo", "wm"), "model": "LWM world model (tiny-p: conv encoder, 16-step horizon) with its event head and arrival rule",
+                "files": ["config.yaml", "world_model.yaml", "model.safetensors", "candidates.safetensors", "tokenizer.safetensors",
+                          "vocabulary.json", "arrival.json", "summary.json"],
+                "weights": ["model.safetensors"]},
+    "sim-lwm-policy": {"source": ("demo", "policy-grpo"), "model": "LWM token policy after GRPO in the world model (STOP token)",
+                       "files": ["config.yaml", "policy.yaml", "model.safetensors", "summary.json", "eval_history.json"],
+                       "weights": ["model.safetensors"]},
+    "sim-bc": {"source": ("demo", "bc"), "model": "BC baseline (GNM-like, 8 waypoints) with its distance head's arrival rule",
+               "files": ["config.yaml", "baseline.yaml", "model.safetensors", "arrival.json", "summary.json"], "weights": ["model.safetensors"]},
+    "sim-nomad": {"source": ("nomad", ""), "model": "NoMaD baseline (goal-masked diffusion policy, 8 waypoints) with its distance head's arrival rule",
+                  "files": ["config.yaml", "baseline.yaml", "model.safetensors", "arrival.json", "summary.json"], "weights": ["model.safetensors"]},
+}
+
+#: the demo's benchmark rows of each model (docs/results/demo: 200 episodes, held-out worlds 0–9)
+NAV_ROWS = {
+    "sim-lwm": ["LWM planner + reflex", "LWM planner + search + reflex", "LWM planner (no vision)"],
+    "sim-lwm-policy": ["LWM policy + GRPO + reflex", "LWM policy + GRPO (no vision)"],
+    "sim-bc": ["BC + reflex", "BC (no vision)"],
+}
+
+#: how each was trained: the recipe's fixed part (the rest is read from the run folder)
+DEMO_COMMAND = "lwmnav demo --steps-only true"
+TRAINING = {
+    "sim-encoder": {"command": DEMO_COMMAND, "stage": "encoder pretraining (train encoder, configs/encoder/pose-tiny.yaml with the world "
+                    "model's encoder architecture, in_chans 6)", "commit": "80a169a"},
+    "sim-lwm": {"command": DEMO_COMMAND, "stage": "world model (train wm, configs/wm/tiny-p.yaml, --wm-steps 1300, encoder from "
+                "sim-encoder), then planning metrics (eval wm) and lwmnav calibrate arrival on the test split", "commit": "80a169a "
+                "(training); 30514a4 (arrival calibration)"},
+    "sim-lwm-policy": {"command": DEMO_COMMAND, "stage": "STOP pseudo-labels of 6000 half-B pairs by sim-lwm (label), LWM policy "
+                       "(train policy, configs/policy/lwm-tiny.yaml, 2000 steps, encoder from sim-encoder), then GRPO in sim-lwm "
+                       "(train grpo: 120 steps of 8 pairs x 8 sequences, lr 5e-5); this folder is the policy after GRPO",
+                       "commit": "30514a4 (labels, policy, GRPO)"},
+    "sim-bc": {"command": DEMO_COMMAND, "stage": "BC baseline (train bc, configs/policy/bc-tiny.yaml, 600 steps, its goal encoder "
+               "from sim-encoder), then lwmnav calibrate arrival on the test split", "commit": "80a169a (training); 30514a4 (arrival calibration)"},
+    "sim-nomad": {"command": "lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset runs/demo/data --data.mirror 0.5 "
+                  "--model.context.goal-weights runs/demo/encoder/encoder.safetensors --train.out runs/nomad --train.max-steps 1000 "
+                  "--train.max-minutes 0 --train.seed 0 --train.checkpoint-every 200; then lwmnav calibrate arrival --run runs/nomad "
+                  "--dataset runs/demo/data",
+                  "stage": "NoMaD on the demo's dataset (half A's true actions), its goal encoder from sim-encoder as BC's; "
+                  "mirror 0.5 as BC and the LWM models", "commit": "feafb73"},
+}
+DEMO_DATA = ("runs/demo/data: `lwmnav sim generate` as the demo runs it (configs/sim/default.yaml, seed 0): 32 training worlds x 8 "
+             "trajectories x 40 m, 64 px, keyframes every 0.2 m; split by trajectory (seed 0): test 13, half A and half B the rest")
+RESUME = {
+    "demo": "Every stage checkpoints and resumes (the demo continues an interrupted run stage by stage, a training stage from its "
+            "checkpoint); the demo ran in four sittings that resumed one another (docs/results/imagenav/README.md), each stage to "
+            "its step count. The wall time is the stage's own, as its summary.json measured it.",
+    "nomad": "One sitting, to its step count; it checkpoints every 200 steps and `--train.resume` continues an interrupted run "
+             "from there. The wall time is the trainer's own (summary.json); the arrival calibration took about 1 min more.",
+}
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
+    except OSError:
+        return ""
+
+
+def _relative_paths(text: str, sources: dict[str, Path]) -> str:
+    """Run-folder paths of the machine that trained, written as the demo names them (runs/demo/…)."""
+    for name, folder in sources.items():
+        text = text.replace(str(folder.resolve()), f"runs/{name}")
+    return text
+
+
+def store_float16(src: Path, dst: Path) -> dict[str, int]:
+    """The float32 tensors of ``src`` as float16 in ``dst`` (others as they are); refuses a
+    tensor beyond float16's range, which would become infinite."""
+    tensors = load_file(str(src))
+    out, counts = {}, {"float16": 0, "kept": 0}
+    for key, t in tensors.items():
+        if t.dtype == torch.float32:
+            if t.numel() and float(t.abs().max()) > FLOAT16_MAX:
+                raise ValueError(f"{src}: tensor {key} exceeds float16's range ({float(t.abs().max()):.3g})")
+            out[key], counts["float16"] = t.half().contiguous(), counts["float16"] + 1
+        else:
+            out[key], counts["kept"] = t.contiguous(), counts["kept"] + 1
+    with atomic_path(dst) as tmp:
+        save_file(out, str(tmp), metadata={"lwmnav_storage": "float16 of the float32 weights; loaded back into float32"})
+    return counts
+
+
+# ---------------------------------------------------------------------------------------
+# Parity: float16 storage against the float32 run
+
+
+def _prepared(pairs, size: int, crop):
+    return [(prepare_image(o, size, crop)[None], prepare_image(g, size, crop)[None]) for o, g in pairs]
+
+
+@torch.no_grad()
+def planner_parity(src: Path, dst: Path, pairs) -> dict[str, Any]:
+    want_exp, got_exp = exportable(src), exportable(dst)
+    want = [want_exp.reference(o, g) for o, g in pairs]
+    got = [got_exp.reference(o, g) for o, g in pairs]
+    agreement = plan_agreement(got, want, want_exp.info.candidates)
+    a_model, b_model = load_model(src, "world_model"), load_model(dst, "world_model")
+    prep = _prepared(pairs, a_model.image_size, RunDir(src).crop_aspect)
+    still = max(float((a_model.still_distance(o, g) - b_model.still_distance(o, g)).abs().max()) for o, g in prep)
+    a = agreement
+    return {**agreement, "still_compatibility_max_abs_diff": still,
+            "summary": f"selection scores |Δ| max {a['max_abs_diff']:.2g}, median {a['median_abs_diff']:.2g}; the same plan (i*, j*) on "
+                       f"{a['argmax_agree']} of {a['pairs']} pairs, goal pose moved {a['goal_shift_m_mean']:.3f} m on average "
+                       f"({a['goal_shift_m_max']:.3f} m at most); still compatibility |Δ| max {still:.2g}"}
+
+
+@torch.no_grad()
+def policy_parity(src: Path, dst: Path, pairs, seed: int) -> dict[str, Any]:
+    a_model, b_model = load_policy_model(src), load_policy_model(dst)
+    prep = _prepared(pairs, int(a_model.image_size), RunDir(src).crop_aspect)
+    rng = np.random.default_rng(seed)
+    shape = getattr(a_model, "noise_shape", None)
+    final, waypoints, same_length, distance = [], [], 0, []
+    for o, g in prep:
+        kwargs = {"noise": torch.from_numpy(rng.standard_normal(tuple(shape), dtype=np.float32))[None]} if shape is not None else {}
+        a, b = a_model.predict(o, g, **kwargs), b_model.predict(o, g, **kwargs)
+        final.append(float(torch.linalg.norm(a.final()[0, :2] - b.final()[0, :2])))
+        if int(a.lengths[0]) == int(b.lengths[0]):
+            same_length += 1
+            n = max(1, int(a.lengths[0]))
+            waypoints.append(float(torch.linalg.norm(a.waypoints[0, :n, :2] - b.waypoints[0, :n, :2], dim=-1).max()))
+        if hasattr(a_model, "predict_distance"):
+            distance.append(float((a_model.predict_distance(o, g) - b_model.predict_distance(o, g)).abs().max()))
+    out = {"pairs": len(prep), "final_xy_shift_m_max": max(final), "final_xy_shift_m_mean": float(np.mean(final)),
+           "same_length": same_length, "waypoint_xy_shift_m_max": max(waypoints, default=float("nan"))}
+    text = (f"goal estimate (final waypoint) moved {out['final_xy_shift_m_mean']:.2g} m on average, {out['final_xy_shift_m_max']:.2g} m "
+            f"at most; waypoints moved ≤ {out['waypoint_xy_shift_m_max']:.2g} m on the {same_length} of {len(prep)} pairs with "
+            "as many waypoints")
+    if shape is not None:
+        out["noise"] = f"the same standard-normal noise on both sides (np.random.default_rng({seed}))"
+        text += " (the same diffusion noise on both sides)"
+    if distance:
+        out["distance_head_max_abs_diff"] = max(distance)
+        text += f"; distance head |Δ| max {max(distance):.2g} keyframes"
+    out["summary"] = text
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Metrics
+
+
+def _eval_wm(run: Path, dataset: str, out: Path, use_saved: bool) -> dict:
+    """``eval wm`` of ``run`` (into ``out``, not the run folder), or the run's own eval_wm.json with ``use_saved``."""
+    saved = run / "eval_wm.json"
+    if use_saved and saved.is_file():
+        return json.loads(saved.read_text())
+    return run_eval_wm(EvalWMConfig(checkpoint=str(run), dataset=dataset, seed=0, out=str(out)))
+
+
+def _eval_policy(run: Path, dataset: str, out: Path, use_saved: bool) -> dict:
+    """``eval policy`` of ``run`` (into ``out``), or the run's own eval_policy.json with ``use_saved``."""
+    saved = run / "eval_policy.json"
+    if use_saved and saved.is_file():
+        return json.loads(saved.read_text())
+    return run_eval_policy(EvalPolicyConfig(checkpoint=str(run), dataset=dataset, horizon=16, seed=0, out=str(out)))
+
+
+WM_KEYS = ("pe", "pe_median", "oe", "acc3", "acc5", "pe_prior", "pe_shuffled", "samples")
+POLICY_KEYS = ("pe", "pe_median", "oe", "samples")
+
+
+def _pick(metrics: dict, keys) -> dict:
+    return {k: metrics[k] for k in keys if k in metrics}
+
+
+def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, demo_summary: dict, parity: dict) -> dict[str, Any]:
+    on = "the demo dataset's test samples (13 trajectories of the 32 training worlds, not trained on)"
+    metrics: dict[str, Any] = {}
+    if name == "sim-lwm":
+        shipped = _eval_wm(dst, dataset, scratch / name / "eval_wm.json", use_saved=False)
+        source = _eval_wm(src, dataset, scratch / f"{name}-float32" / "eval_wm.json", use_saved=True)
+        metrics["eval_wm"] = {"on": on, "weights": "these float16-stored weights", "metrics": _pick(shipped["metrics"], WM_KEYS),
+                              "float32": _pick(source["metrics"], WM_KEYS)}
+    else:
+        shipped = _eval_policy(dst, dataset, scratch / name / "eval_policy.json", use_saved=False)
+        source = _eval_policy(src, dataset, scratch / f"{name}-float32" / "eval_policy.json", use_saved=True)
+        block = {"on": on, "weights": "these float16-stored weights", "metrics": _pick(shipped["metrics"], POLICY_KEYS),
+                 "float32": _pick(source["metrics"], POLICY_KEYS)}
+        if name == "sim-encoder":
+            m = shipped["metrics"]
+            metrics["pose"] = {"on": on, "summary": f"the relative-pose head's goal estimate (`policy:pretrained/sim-encoder`): PE "
+                               f"{m['pe']:.3f} m, OE {m['oe'] * 57.29578:.1f}° (float32: PE {source['metrics']['pe']:.3f} m)",
+                               "metrics": block["metrics"], "float32": block["float32"]}
+        else:
+            metrics["eval_policy"] = block
+    rule = read_rule(dst, "still_compatibility" if name == "sim-lwm" else "distance_head") if name in ("sim-lwm", "sim-bc", "sim-nomad") else None
+    if rule is not None:
+        c = rule.calibration
+        metrics["arrival"] = {"signal": rule.signal, "threshold": rule.threshold, "on": f"{c['pairs']} pairs of the demo dataset's test "
+                              "split, float32 weights (lwmnav calibrate arrival)", "precision": c["precision"], "recall": c["recall"],
+                              "auroc": c["auroc"], "radius_m": c["radius_m"]}
+    if name in NAV_ROWS:
+        rows = demo_summary["nav"]["metrics"]
+        metrics["nav"] = {"on": f"the demo's benchmark (docs/results/demo: {demo_summary['nav']['episodes']} episodes in held-out worlds "
+                          f"0-9, commit {demo_summary['commit']})", "weights": "the float32 run these were stored from",
+                          "rows": {row: _pick(rows[row], ("sr", "spl", "episodes", "stop_precision", "early_stop_rate"))
+                                   for row in NAV_ROWS[name] if row in rows},
+                          "floor": {demo_summary["nav"]["floor"]: _pick(rows[demo_summary["nav"]["floor"]], ("sr", "spl", "episodes"))}}
+    metrics["float16_parity"] = parity
+    return metrics
+
+
+def recipe_of(name: str, src: Path, counts: dict, commit: str) -> dict[str, Any]:
+    summary = RunDir(src).summary() or {}
+    return {
+        "name": name, "model": MODELS[name]["model"],
+        "storage": "float16 (trained in float32; loaded back into float32, parity in metrics.json)",
+        "training": {**TRAINING[name], "seed": 0, "steps": summary.get("steps"), "total_steps": summary.get("total_steps"),
+                     "stopped_early": summary.get("stopped_early"), "wall_minutes": round((summary.get("seconds") or 0) / 60, 1),
+                     "samples_per_second": summary.get("samples_per_second"),
+                     "machine": "2-core CPU, one torch thread, beside other jobs"},
+        "data": DEMO_DATA, "config": "config.yaml beside this file: the whole run's settings as training saved them",
+        "resume": RESUME[MODELS[name]["source"][0]],
+        "packaged": {"command": "python -m lwmnav.pretrained.build --demo runs/demo --nomad runs/nomad", "commit": commit,
+                     "tensors": counts},
+        "honesty": "The demo's own models: one training seed on a CPU budget, trained on the embedded simulator only; not tuned "
+                   "models, and none of issue #37's quality targets is claimed.",
+    }
+
+
+def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[str]) -> list[str]:
+    sources = {"demo": demo, "nomad": nomad}
+    dataset = str(demo / "data")
+    demo_summary = json.loads((demo / "summary.json").read_text())
+    scratch = Path("runs") / "pretrained-build"
+    commit = _commit()
+    written = []
+    for name, spec in MODELS.items():
+        if only and name not in only:
+            continue
+        started = time.perf_counter()
+        base, sub = spec["source"]
+        src = sources[base] / sub if sub else sources[base]
+        dst = out / name
+        if dst.exists():
+            shutil.rmtree(dst)
+        dst.mkdir(parents=True)
+        counts: dict[str, int] = {}
+        for file in spec["files"]:
+            if not (src / file).is_file():
+                raise FileNotFoundError(f"{src / file}: missing; {name} needs it")
+            if file in spec["weights"]:
+                for k, v in store_float16(src / file, dst / file).items():
+                    counts[k] = counts.get(k, 0) + v
+            elif file.endswith((".yaml", ".json")):
+                atomic_write_text(dst / file, _relative_paths((src / file).read_text(encoding="utf-8"), sources))
+            else:
+                shutil.copyfile(src / file, dst / file)
+        test_pairs, inputs = parity_pairs(src, dataset, pairs, seed, 64)
+        parity = planner_parity(src, dst, test_pairs) if name == "sim-lwm" else policy_parity(src, dst, test_pairs, seed)
+        parity["inputs"] = inputs.replace(dataset, "runs/demo/data")
+        metrics = metrics_of(name, src, dst, dataset, scratch, demo_summary, parity)
+        atomic_write_json(dst / METRICS_FILE, json.loads(_relative_paths(json.dumps(metrics), sources)))
+        atomic_write_text(dst / RECIPE_FILE, yaml.safe_dump(recipe_of(name, src, counts, commit), sort_keys=False, allow_unicode=True, width=120))
+        write_manifest(dst)
+        forget_verified()
+        verify(dst)
+        size = sum(p.stat().st_size for p in dst.iterdir())
+        print(f"{dst}: {size / 1e6:.2f} MB in {time.perf_counter() - started:.0f} s; float16 parity: {parity['summary']}", flush=True)
+        written.append(name)
+    total = sum(p.stat().st_size for name in MODELS for p in (out / name).glob("*") if (out / name).is_dir())
+    print(f"shipped models: {total / 1e6:.2f} MB in {out}")
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m lwmnav.pretrained.build", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--demo", default="runs/demo", help="the demo's run folder (lwmnav demo --steps-only true)")
+    parser.add_argument("--nomad", default="runs/nomad", help="the NoMaD run folder (trained and calibrated on the demo's data)")
+    parser.add_argument("--out", default=str(SHIPPED_DIR), help="where the model folders are written")
+    parser.add_argument("--pairs", type=int, default=64, help="test-frame pairs of the float16 parity check")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the parity pairs and NoMaD's noise")
+    parser.add_argument("--only", nargs="*", default=[], help="build only these models")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    build(Path(args.demo), Path(args.nomad), Path(args.out), args.pairs, args.seed, args.only)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

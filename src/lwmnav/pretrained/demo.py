@@ -3,7 +3,7 @@
 No training stage runs. The stages: the demo dataset's test split, regenerated alone (``sim
 generate --only``: each trajectory is seeded by (seed, world, index) alone, so these are the
 13 trajectories the demo tested on, and ``eval wm`` / ``eval policy`` score the same samples
-as in the shipped models' ``metrics.json``) → data check → the shipped models, checked
+as in the shipped models' ``metrics.json``), with half A, whose poses fit eval wm's prior control → data check → the shipped models, checked
 against their manifests → planning metrics → policy metrics → a reduced closed-loop
 benchmark (``pretrained_nav_episodes`` episodes per row, fewer rows than the full demo: its
 size is said in the report) → report. Every result goes under ``--out`` (default
@@ -38,23 +38,24 @@ POLICIES = {"LWM policy + GRPO": "sim-lwm-policy", "BC": "sim-bc", "NoMaD": "sim
             "pose encoder (its relative-pose estimate)": "sim-encoder"}
 
 
-def demo_test_split(gen: GenerateConfig, seed: int) -> list[str]:
-    """The demo dataset's test trajectories: the split ``lwmnav demo`` draws over every
-    trajectory name of the preset (``make_splits`` with the demo's seed and test fraction)."""
+def demo_split(gen: GenerateConfig, seed: int) -> Splits:
+    """The demo dataset's split: the one ``lwmnav demo`` draws over every trajectory name of
+    the preset (``make_splits`` with the demo's seed and test fraction)."""
     every = [trajectory_name(s, t) for s in gen.world_seeds() for t in range(gen.trajectories)]
-    return make_splits(every, seed).test
+    return make_splits(every, seed)
 
 
 def test_split_stage(demo: Demo) -> None:
     base = merge(load_preset(demo.cfg.sim_preset), {"out": str(demo.data_dir), "seed": demo.cfg.seed})
-    test = demo_test_split(from_dict(GenerateConfig, base), demo.cfg.seed)
-    gen = from_dict(GenerateConfig, {**base, "only": test})
+    split = demo_split(from_dict(GenerateConfig, base), demo.cfg.seed)
+    # The test split is what is scored; eval wm's prior control (one (i, j) for every sample)
+    # is fitted on half A's poses, so half A comes too, and the prior is the demo's own.
+    gen = from_dict(GenerateConfig, {**base, "only": split.test + split.train_a})
     demo.results["generator"] = gen
     demo.results["generation"] = generate_dataset(gen)
     ds = NavDataset(demo.data_dir)
-    if ds.splits.test != test:
-        # every trajectory here is the demo's test split; no training half is needed
-        ds.splits = Splits(train_a=[], train_b=[], test=sorted(test))
+    if (ds.splits.test, ds.splits.train_a) != (split.test, split.train_a):
+        ds.splits = Splits(train_a=split.train_a, train_b=[], test=split.test)
         ds.write_splits(seed=demo.cfg.seed)
 
 
@@ -124,7 +125,7 @@ def navigation_stage(demo: Demo) -> None:
 
 def _recorded_lines(entries: dict) -> list[str]:
     """The shipped models' recorded numbers (metrics.json) beside this run's, for the same samples."""
-    lines = ["| model | recorded in metrics.json (float16 weights) | float32 run (the demo) |", "|---|---|---|"]
+    lines = ["| model | PE recorded in its metrics.json (these float16 weights) | PE of the float32 run it was stored from |", "|---|---|---|"]
     for name, e in entries.items():
         m = e["metrics"]
         block = m.get("eval_wm") or m.get("eval_policy") or m.get("pose")
@@ -165,9 +166,10 @@ def report_stage(demo: Demo) -> None:
         "",
         "## Test data",
         "",
-        f"`{demo.data_dir}`: the demo dataset's test split regenerated alone ({len(splits.test)} trajectories, "
-        f"`lwmnav sim generate --only …`, {gen.worlds} worlds x {gen.trajectories} trajectories of {cfg.sim_preset}, seed "
-        f"{gen.seed}); trajectories are seeded one by one, so these are the ones the shipped models were evaluated on.",
+        f"`{demo.data_dir}`: the demo dataset's test split ({len(splits.test)} trajectories) and half A ({len(splits.train_a)}, "
+        f"whose poses fit eval wm's prior control) regenerated alone (`lwmnav sim generate --only …` of {cfg.sim_preset}'s "
+        f"{gen.worlds} worlds x {gen.trajectories} trajectories, seed {gen.seed}); trajectories are seeded one by one, so "
+        "these are the ones the shipped models were evaluated on. No frame of them is trained on here.",
         "",
         "## World model: planning metrics on the test samples",
         "",
@@ -214,4 +216,4 @@ def run_pretrained_demo(cfg: DemoConfig) -> Path:
     return run_demo(cfg, PRETRAINED_STAGES)
 
 
-__all__ = ["LEARNED", "POLICIES", "PRETRAINED_STAGES", "demo_test_split", "nav_rows", "run_pretrained_demo"]
+__all__ = ["LEARNED", "POLICIES", "PRETRAINED_STAGES", "demo_split", "nav_rows", "run_pretrained_demo"]

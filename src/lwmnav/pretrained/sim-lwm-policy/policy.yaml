@@ -1,0 +1,23 @@
+encoder:
+  kind: conv
+  image_size: 64
+  patch_size: 8
+  width: 128
+  depth: 2
+  stem_blocks: 0
+  heads: 4
+  in_chans: 6
+  weights: ''
+  frozen: false
+goal_input: early_fusion
+num_actions: 64
+horizon: 16
+width: 128
+layers: 3
+heads: 4
+ffn: 512
+dropout: 0.0
+stop_token: true
+context_frames: 0
+context_stride: 2
+context_init: zero

@@ -1,0 +1,153 @@
+"""The shipped models (issue #37 item 1, lwmnav.pretrained): found by name, checked on load,
+listed by `lwmnav pretrained`, stored as float16 and loaded back into float32."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+
+import lwmnav.pretrained as pretrained
+from lwmnav.cli import main
+from lwmnav.config import ConfigError, from_dict
+from lwmnav.models.registry import load_model, load_policy_model
+from lwmnav.navigate.calibrate import CalibrateArrivalConfig, calibrate_arrival
+from lwmnav.navigate.specs import build_navigator
+from lwmnav.pretrained import MANIFEST_FILE, SHIPPED_DIR, PretrainedError, resolve_run, verify
+from lwmnav.pipeline import DemoConfig, load_preset
+from lwmnav.pretrained.demo import demo_split
+from lwmnav.runs import RunDir
+from lwmnav.sim.generate import GenerateConfig, generate_dataset
+
+NAMES = ["sim-bc", "sim-encoder", "sim-lwm", "sim-lwm-policy", "sim-nomad"]
+BUDGET_BYTES = 30_000_000  # issue #37: all of them within 30 MB
+
+
+@pytest.fixture
+def shipped_copy(tmp_path, monkeypatch):
+    """A copy of the shipped folders that a test may alter, found as pretrained/NAME."""
+    root = tmp_path / "shipped"
+    for name in ("sim-encoder", "sim-bc"):
+        shutil.copytree(SHIPPED_DIR / name, root / name)
+    monkeypatch.setattr(pretrained, "SHIPPED_DIR", root)
+    pretrained.forget_verified()
+    yield root
+    pretrained.forget_verified()
+
+
+def test_the_five_models_are_shipped_within_the_budget():
+    assert pretrained.names() == NAMES
+    total = 0
+    for name in NAMES:
+        manifest = verify(SHIPPED_DIR / name, force=True)
+        files = manifest["files"]
+        assert {"recipe.yaml", "metrics.json", "model.safetensors", "config.yaml"} <= set(files)
+        total += sum(f["bytes"] for f in files.values())
+        # every file of the folder is in its manifest (nothing unchecked is read)
+        assert sorted(p.name for p in (SHIPPED_DIR / name).iterdir() if p.name != MANIFEST_FILE) == sorted(files)
+    assert total <= BUDGET_BYTES
+    assert {"arrival.json", "candidates.safetensors", "world_model.yaml"} <= set(pretrained.read_manifest(SHIPPED_DIR / "sim-lwm")["files"])
+
+
+def test_names_resolve_to_the_shipped_folders(tmp_path, monkeypatch):
+    assert resolve_run("pretrained/sim-lwm") == SHIPPED_DIR / "sim-lwm"
+    assert resolve_run("pretrained:sim-bc") == SHIPPED_DIR / "sim-bc"
+    assert RunDir("pretrained/sim-nomad").path == SHIPPED_DIR / "sim-nomad" and RunDir("pretrained/sim-nomad").shipped
+    assert resolve_run("runs/demo/wm") == Path("runs/demo/wm")  # a plain path stays as given
+    assert not RunDir("runs/demo/wm").shipped
+    with pytest.raises(PretrainedError, match=r"no shipped model 'sim-lvm'; shipped: sim-bc, sim-encoder"):
+        resolve_run("pretrained/sim-lvm")
+    # a folder of that relative path in the working directory is what a path means
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "pretrained" / "sim-lwm").mkdir(parents=True)
+    assert resolve_run("pretrained/sim-lwm") == Path("pretrained/sim-lwm")
+    assert resolve_run("pretrained:sim-lwm") == SHIPPED_DIR / "sim-lwm"
+
+
+def test_results_about_a_shipped_model_go_to_the_working_directory():
+    run = RunDir("pretrained/sim-lwm")
+    assert run.eval_file("wm") == Path("runs/pretrained/sim-lwm/eval_wm.json")
+    assert run.labels_file("train_b") == Path("runs/pretrained/sim-lwm/labels_train_b.safetensors")
+    with pytest.raises(PretrainedError, match="read-only.*copy its folder"):
+        calibrate_arrival(CalibrateArrivalConfig(run="pretrained/sim-bc", dataset="runs/demo/data"))
+
+
+def test_an_altered_byte_or_a_missing_file_is_a_clear_error(shipped_copy):
+    assert RunDir("pretrained/sim-bc").path == shipped_copy / "sim-bc"  # the intact copy loads
+    weights = shipped_copy / "sim-encoder" / "encoder.safetensors"
+    data = bytearray(weights.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    weights.write_bytes(bytes(data))
+    want = json.loads((shipped_copy / "sim-encoder" / MANIFEST_FILE).read_text())["files"]["encoder.safetensors"]
+    with pytest.raises(PretrainedError, match=rf"encoder.safetensors: altered: .* expects {want['bytes']} bytes, sha256 {want['sha256']}"):
+        RunDir("pretrained/sim-encoder")
+    (shipped_copy / "sim-bc" / "arrival.json").unlink()
+    pretrained.forget_verified()
+    with pytest.raises(PretrainedError, match=r"sim-bc/arrival.json: missing; .*manifest.json lists it \(json"):
+        build_navigator("reflex:bc:pretrained/sim-bc")
+    with pytest.raises(PretrainedError, match="not a valid safetensors file"):
+        bad = shipped_copy / "bad.safetensors"
+        bad.write_bytes(b"\x10\x00\x00\x00\x00\x00\x00\x00{not json}      ")
+        pretrained.check_format(bad, "safetensors")
+
+
+def test_lwmnav_pretrained_lists_and_verifies(capsys):
+    assert main(["pretrained"]) == 0
+    out = capsys.readouterr().out
+    for name in NAMES:
+        assert f"\n{name}: " in out
+    assert "eval wm (" in out and "ACC3" in out and "float16 storage vs float32" in out and "trained: `lwmnav demo --steps-only true`" in out
+    assert main(["pretrained", "--verify", "sim-lwm"]) == 0
+    assert "sim-lwm: 10 files match" in capsys.readouterr().out
+    assert main(["pretrained", "sim-lvm"]) == 2
+    entries = json.loads((main(["pretrained", "--json", "sim-bc"]), capsys.readouterr().out)[1])
+    assert entries[0]["recipe"]["training"]["steps"] == 600 and entries[0]["metrics"]["nav"]["rows"]["BC + reflex"]["episodes"] == 200
+
+
+def test_a_planner_from_the_shipped_world_model_acts_on_an_image():
+    torch.set_num_threads(1)
+    name, nav = build_navigator("planner:pretrained/sim-lwm")
+    assert name == "planner:sim-lwm" and nav.arrival is not None  # with its arrival rule
+    rng = np.random.default_rng(0)
+    goal, view = (rng.integers(0, 256, (64, 64, 3), dtype=np.uint8) for _ in range(2))
+    nav.reset(goal)
+    answer = nav.act(view)
+    assert answer.waypoints.shape[1] == 3 and np.isfinite(answer.waypoints).all()
+    _, nomad = build_navigator("nomad:pretrained:sim-nomad")
+    nomad.reset(goal)
+    assert np.isfinite(nomad.act(view).waypoints).all()
+
+
+def test_float16_storage_loads_into_float32_models_with_its_parity_recorded():
+    stored = load_file(str(SHIPPED_DIR / "sim-bc" / "model.safetensors"))
+    assert {t.dtype for t in stored.values()} <= {torch.float16, torch.int64}
+    model = load_policy_model("pretrained/sim-bc")
+    assert {p.dtype for p in model.parameters()} == {torch.float32}
+    state = model.state_dict()
+    key = next(k for k, t in stored.items() if t.dtype == torch.float16)
+    assert torch.equal(state[key], stored[key].float())
+    assert next(load_model("pretrained/sim-lwm").parameters()).dtype == torch.float32
+    for name in NAMES:
+        parity = json.loads((SHIPPED_DIR / name / "metrics.json").read_text())["float16_parity"]
+        assert parity["pairs"] == 64 and parity["inputs"].startswith("64 test-frame pairs of runs/demo/data")
+    lwm = json.loads((SHIPPED_DIR / "sim-lwm" / "metrics.json").read_text())
+    # float16 storage moves the planner's goal by well under a candidate step (0.2 m) on average
+    assert lwm["float16_parity"]["goal_shift_m_mean"] < 0.1
+    assert abs(lwm["eval_wm"]["metrics"]["pe"] - lwm["eval_wm"]["float32"]["pe"]) < 0.02
+
+
+def test_the_pretrained_demo_regenerates_the_demo_test_split(tmp_path):
+    gen = from_dict(GenerateConfig, {**load_preset("configs/sim/default.yaml"), "out": str(tmp_path / "data")})
+    split = demo_split(gen, 0)
+    # runs/demo/data/splits/ of the demo the models were trained in
+    assert len(split.test) == 13 and split.test[:4] == ["w0000_t0000", "w0004_t0004", "w0006_t0006", "w0008_t0004"]
+    assert (len(split.train_a), len(split.train_b)) == (122, 121)
+    assert DemoConfig(pretrained=True).out == "runs/demo-pretrained" and DemoConfig().out == "runs/demo"
+    with pytest.raises(ConfigError, match=r"`only` names trajectories outside the 1 worlds x 1 trajectories given: \['w0003_t0000'\]"):
+        generate_dataset(GenerateConfig(out=str(tmp_path / "x"), worlds=1, trajectories=1, only=["w0003_t0000"]))
+    assert not (tmp_path / "x").exists()

@@ -376,6 +376,15 @@ def test_resume_regenerates_only_missing_trajectories(sim_tiny_dataset, tmp_path
     assert not check_dataset(copy).errors
 
 
+def test_only_writes_the_full_datasets_own_trajectories(sim_tiny_dataset, tmp_path):
+    """`only` (lwmnav demo --pretrained regenerates the demo's test split so): the trajectories
+    named, byte for byte those of the full dataset, and no other."""
+    summary = generate_dataset(tiny_config(tmp_path / "only", only=["w0001_t0000"]))
+    assert summary["trajectories"] == 1
+    full = dataset_bytes(sim_tiny_dataset)
+    assert dataset_bytes(tmp_path / "only") == {k: v for k, v in full.items() if k.startswith("w0001_t0000/")}
+
+
 def test_resume_refuses_a_folder_generated_differently(sim_tiny_dataset, tmp_path):
     copy = tmp_path / "other"
     shutil.copytree(sim_tiny_dataset, copy)

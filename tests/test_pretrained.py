@@ -13,6 +13,7 @@ import torch
 from safetensors.torch import load_file
 
 import lwmnav.pretrained as pretrained
+from lwmnav.arrival import read_rule
 from lwmnav.cli import main
 from lwmnav.config import ConfigError, from_dict
 from lwmnav.models.registry import load_model, load_policy_model
@@ -58,6 +59,7 @@ def test_names_resolve_to_the_shipped_folders(tmp_path, monkeypatch):
     assert resolve_run("pretrained/sim-lwm") == SHIPPED_DIR / "sim-lwm"
     assert resolve_run("pretrained:sim-bc") == SHIPPED_DIR / "sim-bc"
     assert RunDir("pretrained/sim-nomad").path == SHIPPED_DIR / "sim-nomad" and RunDir("pretrained/sim-nomad").shipped
+    assert read_rule("pretrained/sim-lwm", "still_compatibility").threshold > 0  # readers of a path as given (label --stop)
     assert resolve_run("runs/demo/wm") == Path("runs/demo/wm")  # a plain path stays as given
     assert not RunDir("runs/demo/wm").shipped
     with pytest.raises(PretrainedError, match=r"no shipped model 'sim-lvm'; shipped: sim-bc, sim-encoder"):

@@ -27,6 +27,7 @@ import numpy as np
 
 from lwmnav.errors import LwmnavError
 from lwmnav.io import atomic_write_json
+from lwmnav.pretrained import resolve_run
 
 ARRIVAL_FILE = "arrival.json"
 #: the benchmark's STOP radius and the precision an arrival decision is calibrated to
@@ -122,7 +123,9 @@ def calibrate(signal: np.ndarray, distance_m: np.ndarray, signal_name: str, radi
 
 
 def rule_path(run_dir: str | Path) -> Path:
-    return Path(run_dir) / ARRIVAL_FILE
+    # pretrained/NAME: the shipped model's own rule (its folder checked, lwmnav.pretrained), for
+    # the readers that name the run folder as given (label --stop, the navigator specs)
+    return resolve_run(run_dir) / ARRIVAL_FILE
 
 
 def write_rule(run_dir: str | Path, rule: ArrivalRule) -> Path:

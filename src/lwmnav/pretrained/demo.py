@@ -101,7 +101,9 @@ def nav_rows() -> dict[str, str]:
     """The reduced benchmark's rows: oracle, each shipped navigator with the bumper reflex, the
     vision-free floor (the full demo adds goal search and the no-vision ablations)."""
     return {"oracle": "oracle",
-            **{f"{row} + reflex": f"reflex:{kind}:pretrained/{name}" for row, (name, kind) in LEARNED.items()},
+            # NoMaD's noise from seed 0 (as an exported NoMaD's), so its row is the same run after run
+            **{f"{row} + reflex": f"reflex:{kind}:pretrained/{name}" + (":seed=0" if kind == "nomad" else "")
+               for row, (name, kind) in LEARNED.items()},
             FLOOR: "reflex:ahead:stop_m=median"}
 
 

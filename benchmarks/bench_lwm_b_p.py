@@ -56,7 +56,7 @@ def main() -> None:
     run = lwm_b_p(size, args.batch, args.m, args.weights, args.frozen)
 
     torch.manual_seed(0)
-    model = WorldModel(run.model).to(device).train()
+    model = WorldModel(run.model, loss=run.loss).to(device).train()  # the training loss itself
     params = sum(q.numel() for q in model.parameters()) / 1e6
     trainable = sum(q.numel() for q in model.parameters() if q.requires_grad) / 1e6
     opt = torch.optim.Adam([q for q in model.parameters() if q.requires_grad], lr=run.train.lr)
@@ -68,7 +68,6 @@ def main() -> None:
         "mask": torch.ones(b, m, h, dtype=torch.bool, device=device),
         "goal_step": torch.randint(1, h + 1, (b, 1), device=device),
     }
-    model.loss_cfg = run.loss  # the training loss itself
 
     def step():
         loss, _ = model.loss(batch)

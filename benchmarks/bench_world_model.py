@@ -50,7 +50,6 @@ def training_step(model: WorldModel, run: WMTrainRun):
     steps_g = torch.randint(1, h + 1, (b, g))
 
     batch = {"obs": obs, "goal": goals, "waypoints": wp, "mask": mask, "goal_step": steps_g}
-    model.loss_cfg = run.loss  # the training loss itself
 
     def step():
         loss, _ = model.loss(batch)
@@ -62,7 +61,7 @@ def training_step(model: WorldModel, run: WMTrainRun):
 
 
 def training_rate(run: WMTrainRun, steps: int, repeats: int) -> float:
-    return median_rate(training_step(WorldModel(run.model).train(), run), steps, repeats, run.train.batch_size)
+    return median_rate(training_step(WorldModel(run.model, loss=run.loss).train(), run), steps, repeats, run.train.batch_size)
 
 
 def main() -> None:

@@ -269,31 +269,35 @@ def _default_repr(cls: type, dotted: str) -> str:
     return "required" if value is dataclasses.MISSING else repr(value)
 
 
+def _flag_names(dotted: str) -> list[str]:
+    dashed = "--" + dotted.replace("_", "-")
+    return [dashed] if dashed == "--" + dotted else [dashed, "--" + dotted]
+
+
+def _bare_bool(tp: Any) -> dict[str, Any]:
+    # A bare boolean flag (`--train.resume`) means true; `--train.resume false` still works.
+    return {"nargs": "?", "const": "true"} if tp is bool else {}
+
+
 def add_config_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
     """Add ``--config`` and one ``--field`` flag per (nested) dataclass field."""
     parser.add_argument("--config", type=Path, default=None, help="YAML preset (e.g. configs/...); flags override it")
     group = parser.add_argument_group(f"{cls.__name__} fields")
+    hints = {}
     for dotted, f, tp in _walk_fields(cls):
-        dashed = "--" + dotted.replace("_", "-")
-        flags = [dashed] if dashed == "--" + dotted else [dashed, "--" + dotted]
-        help_text = f.metadata.get("help", "")
-        # A bare boolean flag (`--train.resume`) means true; `--train.resume false` still works.
-        bare = {"nargs": "?", "const": "true"} if tp is bool else {}
+        hints[dotted] = tp
         group.add_argument(
-            *flags,
+            *_flag_names(dotted),
             dest="cfg__" + dotted,
             default=argparse.SUPPRESS,
             metavar=_metavar(tp),
-            help=f"{help_text} (default: {_default_repr(cls, dotted)})",
-            **bare,
+            help=f"{f.metadata.get('help', '')} (default: {_default_repr(cls, dotted)})",
+            **_bare_bool(tp),
         )
-    hints = {dotted: tp for dotted, _, tp in _walk_fields(cls)}
     for old, new in renamed_fields(cls).items():
         # the old flag still works, hidden from --help; config_from_args says where it went
-        dashed = "--" + old.replace("_", "-")
-        flags = [dashed] if dashed == "--" + old else [dashed, "--" + old]
-        group.add_argument(*flags, dest="old__" + old, default=argparse.SUPPRESS, help=argparse.SUPPRESS,
-                           **({"nargs": "?", "const": "true"} if hints.get(new) is bool else {}))
+        group.add_argument(*_flag_names(old), dest="old__" + old, default=argparse.SUPPRESS, help=argparse.SUPPRESS,
+                           **_bare_bool(hints.get(new)))
 
 
 def _metavar(tp: Any) -> str:

@@ -340,7 +340,7 @@ def cap_lines(training: dict[str, tuple[dict, float]], steps_only: bool) -> list
 
 
 def report_stage(demo: Demo) -> None:
-    cfg, r, out = demo.cfg, demo.results, demo.out
+    cfg, r = demo.cfg, demo.results
     report, splits, generation, gen = r["check"], r["splits"], r["generation"], r["generator"]
     encoder_summary, wm_summary, label_summary = r["encoder_summary"], r["wm_summary"], r["label_summary"]
     policy_summary, grpo_summary, bc_summary = r["policy_summary"], r["grpo_summary"], r["bc_summary"]
@@ -429,23 +429,31 @@ def report_stage(demo: Demo) -> None:
             "| true PE (m) | " + " | ".join(f"{e['true_pe']:.3f}" for e in grpo_eval) + " |",
             "",
         ]
-    lines += [
-        "## Wall time per stage",
-        "",
-        "| stage | seconds |",
-        "|---|---|",
-        *[f"| {k} | {v:.0f} |" for k, v in demo.timings.items()],
-        f"| total | {sum(demo.timings.values()):.0f} |",
-    ]
+    finish_report(demo, lines, "compatibility surface, candidates, plans, training curves, episode maps", "demo")
+
+
+def finish_report(demo: Demo, lines: list[str], figures_hold: str, label: str) -> Path:
+    """The end of a demo's report, for ``lwmnav demo`` and ``demo --pretrained`` alike: the wall
+    time per stage, the figures' report, ``report.md`` and ``summary.json``, and the tables on
+    stdout. ``figures_hold`` says what the figures show."""
+    out, r = demo.out, demo.results
+    lines = [*lines,
+             "## Wall time per stage",
+             "",
+             "| stage | seconds |",
+             "|---|---|",
+             *[f"| {k} | {v:.0f} |" for k, v in demo.timings.items()],
+             f"| total | {sum(demo.timings.values()):.0f} |"]
     figures = build_run_report(RunReportConfig(run=str(out)))
-    lines += ["", f"Figures (compatibility surface, candidates, plans, training curves, episode maps): "
+    lines += ["", f"Figures ({figures_hold}): "
               f"`{Path(figures['markdown']).relative_to(out)}` and its self-contained copy `{Path(figures['html']).relative_to(out)}`."]
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
     write_summary(demo)
     print("\n" + r["wm_table"] + "\n\n" + r["policy_table"] + "\n\n" + r["nav_table"])
-    print(f"\nreport: {path} (demo took {(time.perf_counter() - demo.start) / 60:.1f} min)")
+    print(f"\nreport: {path} ({label} took {(time.perf_counter() - demo.start) / 60:.1f} min)")
     r["report"] = path
+    return path
 
 
 def write_summary(demo: Demo) -> Path:

@@ -516,7 +516,7 @@ def _nav_worker_init(cfg: NavConfig, specs: dict[str, str]) -> None:
     episodes = nav_episodes(cfg)
     navigators = {}
     for name, spec in specs.items():
-        _, navigators[name] = build_navigator(spec, str(resolve_device(getattr(cfg, "device", "cpu"))), robot_radius_m=cfg.episodes.robot_radius_m,
+        _, navigators[name] = build_navigator(spec, getattr(cfg, "torch_device", "cpu"), robot_radius_m=cfg.episodes.robot_radius_m,
                                               precision=getattr(cfg, "precision", "float32"), fov_deg=cfg.camera.fov_deg,
                                               median_path_m=median_path_m(episodes))
     _WORKER.update(cfg=cfg, navigators=navigators, episodes=episodes,

@@ -68,14 +68,13 @@ class OnDevice:
         attr = getattr(self.module_, name)
         if not callable(attr) or isinstance(attr, nn.Module):
             return attr
-
-        def on_device(*args: Any, **kwargs: Any) -> Any:
-            return _moved(attr(*_moved(args, self.device_), **_moved(kwargs, self.device_)), torch.device("cpu"))
-
-        return on_device
+        return lambda *args, **kwargs: self._run(attr, args, kwargs)
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        return _moved(self.module_(*_moved(args, self.device_), **_moved(kwargs, self.device_)), torch.device("cpu"))
+        return self._run(self.module_, args, kwargs)
+
+    def _run(self, fn: Any, args: tuple, kwargs: dict) -> Any:
+        return _moved(fn(*_moved(args, self.device_), **_moved(kwargs, self.device_)), torch.device("cpu"))
 
 
 def on_device(model: nn.Module, name: str) -> Any:

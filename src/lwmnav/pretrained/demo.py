@@ -13,7 +13,6 @@ size is said in the report) → report. Every result goes under ``--out`` (defau
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 from lwmnav.config import from_dict, merge, to_dict
@@ -22,10 +21,8 @@ from lwmnav.eval import policy_metrics as pm
 from lwmnav.eval.benchmark import CameraConfig, EvalNavConfig, SuccessConfig, eval_nav, nav_tables
 from lwmnav.eval.nav_metrics import markdown_table as nav_markdown
 from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
-from lwmnav.io import atomic_write_text
-from lwmnav.pipeline import FLOOR, Demo, DemoConfig, Stage, check_stage, load_preset, run_demo, write_summary
+from lwmnav.pipeline import FLOOR, Demo, DemoConfig, Stage, check_stage, finish_report, load_preset, run_demo
 from lwmnav.pretrained import SHIPPED_DIR, names, read_entry, verify
-from lwmnav.report import RunReportConfig, build_run_report
 from lwmnav.runs import RunDir
 from lwmnav.sim.episodes import EpisodeConfig
 from lwmnav.sim.generate import GenerateConfig, generate_dataset, trajectory_name
@@ -137,7 +134,7 @@ def _recorded_lines(entries: dict) -> list[str]:
 
 
 def report_stage(demo: Demo) -> None:
-    cfg, r, out = demo.cfg, demo.results, demo.out
+    cfg, r = demo.cfg, demo.results
     splits, gen = r["splits"], r["generator"]
     nav_cfg = from_dict(EvalNavConfig, r["nav"]["config"])
     episodes = len(r["nav"].get("episodes", [])) or cfg.pretrained_nav_episodes
@@ -185,22 +182,8 @@ def report_stage(demo: Demo) -> None:
         "",
         *_recorded_lines(shipped),
         "",
-        "## Wall time per stage",
-        "",
-        "| stage | seconds |",
-        "|---|---|",
-        *[f"| {k} | {v:.0f} |" for k, v in demo.timings.items()],
-        f"| total | {sum(demo.timings.values()):.0f} |",
     ]
-    figures = build_run_report(RunReportConfig(run=str(out)))
-    lines += ["", f"Figures (episode maps): `{Path(figures['markdown']).relative_to(out)}` and its self-contained copy "
-              f"`{Path(figures['html']).relative_to(out)}`."]
-    path = out / "report.md"
-    atomic_write_text(path, "\n".join(lines) + "\n")
-    write_summary(demo)
-    print("\n" + r["wm_table"] + "\n\n" + r["policy_table"] + "\n\n" + r["nav_table"])
-    print(f"\nreport: {path} (demo --pretrained took {(time.perf_counter() - demo.start) / 60:.1f} min)")
-    r["report"] = path
+    finish_report(demo, lines, "episode maps", "demo --pretrained")
 
 
 PRETRAINED_STAGES: list[Stage] = [

@@ -173,7 +173,7 @@ def test_exported_token_policy_decodes_as_pytorch(tmp_path):
 
 
 @pytest.mark.parametrize("prompting,encoder,event_head", [("none", "conv", False), ("cross_view", "conv", True),
-                                                          ("early_fusion", "vit", True)])
+                                                          ("early_fusion", "vit", True), ("early_fusion", "correlation", True)])
 def test_planner_graph_matches_selection_scores_for_every_goal_prompting(prompting, encoder, event_head):
     torch.manual_seed(0)
     cfg = WorldModelConfig(encoder=EncoderConfig(kind=encoder, image_size=32, patch_size=8, width=32, depth=1, heads=2),

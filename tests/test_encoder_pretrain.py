@@ -92,14 +92,15 @@ def test_config_errors():
         EncoderDataConfig(dataset="x", mirror=1.2)
 
 
-@pytest.mark.parametrize("objective,chans", [("masked_image", 3), ("cross_view", 6), ("relative_pose", 6)])
-def test_pretraining_learns_and_loads_into_models(data, tmp_path, objective, chans, capsys):
+@pytest.mark.parametrize("objective,chans,kind", [("masked_image", 3, "conv"), ("cross_view", 6, "conv"), ("relative_pose", 6, "conv"),
+                                                  ("relative_pose", 6, "correlation")])
+def test_pretraining_learns_and_loads_into_models(data, tmp_path, objective, chans, kind, capsys):
     out = tmp_path / objective
     splits = ["--data.splits", "train_a"] if objective == "relative_pose" else []
     args = ["train", "encoder", "--data.dataset", str(data), *ENC, "--encoder.in-chans", str(chans), *splits,
             "--pretrain.objective", objective, "--pretrain.decoder-width", "32", "--data.gap-max", "4",
             "--train.out", str(out), "--train.batch-size", "8", "--train.workers", "0", "--train.max-steps", "60",
-            "--train.lr", "2e-3", "--train.log-every", "5"]
+            "--train.lr", "2e-3", "--train.log-every", "5", "--encoder.kind", kind]
     assert main(args) == 0
     assert "encoder weights" in capsys.readouterr().out
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -111,12 +112,12 @@ def test_pretraining_learns_and_loads_into_models(data, tmp_path, objective, cha
 
     encoder_file = RunDir(out).encoder_file
     state = load_file(str(encoder_file))
-    enc_cfg = EncoderConfig(image_size=32, width=32, depth=1, heads=2, in_chans=chans, weights=str(encoder_file))
+    enc_cfg = EncoderConfig(kind=kind, image_size=32, width=32, depth=1, heads=2, in_chans=chans, weights=str(encoder_file))
     enc = build_encoder(enc_cfg)
     assert all(torch.equal(enc.state_dict()[k], v) for k, v in state.items())
     if chans == 6:
         # the early-fusion world model starts from the cross-view encoder
-        wm = WorldModel(WorldModelConfig(encoder=EncoderConfig(image_size=32, width=32, depth=1, heads=2, weights=str(encoder_file)),
+        wm = WorldModel(WorldModelConfig(encoder=EncoderConfig(kind=kind, image_size=32, width=32, depth=1, heads=2, weights=str(encoder_file)),
                                          goal_prompting="early_fusion", width=32, heads=2, ffn=64, horizon=4,
                                          predictor_layers=1, discriminator_layers=1, action_hidden=32))
         assert torch.equal(wm.encoder.stem[0].weight, state["stem.0.weight"])

@@ -5,6 +5,7 @@ import math
 import pytest
 import torch
 
+from lwmnav.config import ConfigError
 from lwmnav.models.encoders import EncoderConfig, EncoderWeightsError, build_encoder, dinov2_small, load_dinov2_weights
 from lwmnav.models.world_model import (
     WMLossConfig,
@@ -220,6 +221,50 @@ def test_stem_blocks_add_residual_depth_and_keep_old_checkpoints_loadable():
     assert sum(p.numel() for p in deep.parameters()) > sum(p.numel() for p in plain.parameters())
     # stem_blocks 0 is the original layout: its state dict keys are unchanged
     assert {k for k in plain.state_dict() if k.startswith("stem.")} == {f"stem.{i}.{p}" for i in (0, 1, 3, 4, 6, 7) for p in ("weight", "bias")}
+
+
+def test_correlation_encoder_finds_where_each_observation_patch_is_in_the_goal():
+    torch.manual_seed(0)
+    cfg = dict(image_size=64, patch_size=8, width=32, depth=1, heads=2, in_chans=6)
+    corr = build_encoder(EncoderConfig(kind="correlation", **cfg)).eval()
+    fused = []
+    corr.fuse.register_forward_hook(lambda module, args, out: fused.append(args[0]))
+    obs = torch.randn(2, 3, 64, 64)
+    goal = torch.roll(obs, shifts=8, dims=3)  # the same view one patch to the right
+    with torch.no_grad():
+        assert corr(torch.cat([obs, goal], dim=1)).shape == (2, 64, 32)
+    grid, width = 8, 32
+    volume = fused[0][..., 2 * width: 2 * width + grid * grid]  # each observation patch against every goal patch
+    best = volume.argmax(dim=-1).view(2, grid, grid)
+    rows, cols = torch.meshgrid(torch.arange(grid), torch.arange(grid), indexing="ij")
+    inner = (cols >= 1) & (cols <= grid - 3) & (rows >= 1) & (rows <= grid - 2)  # away from the borders and the roll's seam
+    expected = rows * grid + cols + 1
+    assert (best[:, inner] == expected[inner]).float().mean() >= 0.9
+    with pytest.raises(ConfigError, match="in_chans 6"):
+        build_encoder(EncoderConfig(kind="correlation", **{**cfg, "in_chans": 3}))
+    with pytest.raises(ConfigError, match="even"):
+        EncoderConfig(kind="correlation", image_size=24, patch_size=8, width=32, heads=2, in_chans=6)
+    with pytest.raises(ConfigError, match="early_fusion"):
+        WorldModelConfig(encoder=EncoderConfig(kind="correlation"), goal_prompting="cross_view")
+    # the early-fusion world model builds it with its 6 channels, and its goal reaches the observation's tokens
+    wm = tiny("early_fusion", "correlation")
+    obs, goal_a, goal_b = torch.randn(1, 3, 32, 32), torch.randn(1, 3, 32, 32), torch.randn(1, 3, 32, 32)
+    with torch.no_grad():
+        assert wm(obs, goal_a, torch.randn(1, 4, 6, 3)).scores.shape == (1, 4, 6)
+        assert not torch.allclose(wm.encode(obs, goal_a).obs, wm.encode(obs, goal_b).obs)
+
+
+def test_conv_encoder_keeps_its_parameter_names_and_seeded_initialisation():
+    # the correlation encoder shares the conv encoder's layers: the conv encoder's checkpoints and
+    # seeded runs must not notice (state-dict keys in order, and the first draws go to the stem)
+    torch.manual_seed(0)
+    enc = build_encoder(EncoderConfig(kind="conv", image_size=32, patch_size=8, width=32, depth=1, heads=2, in_chans=6))
+    keys = list(enc.state_dict())
+    assert keys[:7] == ["pos", "stem.0.weight", "stem.0.bias", "stem.1.weight", "stem.1.bias", "stem.3.weight", "stem.3.bias"]
+    assert keys[-2:] == ["norm.weight", "norm.bias"] and "blocks.layers.0.self_attn.in_proj_weight" in keys
+    torch.manual_seed(0)
+    first = torch.nn.Conv2d(6, 32, 3, stride=2, padding=1)
+    torch.testing.assert_close(enc.stem[0].weight, first.weight, rtol=0, atol=0)
 
 
 def test_attention_matches_torch_multihead_attention_and_loads_its_weights():

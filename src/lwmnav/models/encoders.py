@@ -3,6 +3,11 @@
 * ``vit``: a small ViT trained from scratch (timm's VisionTransformer).
 * ``conv``: a convolutional stem (stride-2 3×3 convs, GroupNorm, ReLU) then Transformer
   layers; learns faster than a pure ViT at CPU sizes.
+* ``correlation``: early fusion through a correlation volume (FlowNetC, RAFT): one conv stem
+  encodes the observation and the goal apart, every observation patch is compared with every
+  goal patch (at the stem's scale and at half of it, for goals nearer or farther than the
+  view's content), and each token carries its two patches and their rows of comparisons into
+  the Transformer layers. Takes the stacked 6-channel input of early fusion.
 * ``dinov2_small``: timm's ``vit_small_patch14_dinov2`` with weights from a local file in
   Meta's (or timm's) format; nothing is downloaded.
 * ``croco_v2_base``: a CroCo-v2-compatible ViT-B/16 with 2D RoPE (:mod:`lwmnav.models.croco`),
@@ -31,7 +36,7 @@ from lwmnav.models.croco import build_croco
 
 @dataclass
 class EncoderConfig:
-    kind: Literal["vit", "conv", "dinov2_small", "croco_v2_base"] = field("conv", help="encoder family")
+    kind: Literal["vit", "conv", "correlation", "dinov2_small", "croco_v2_base"] = field("conv", help="encoder family")
     image_size: int = field(64, help="square input size in pixels")
     patch_size: int = field(8, help="ViT patch size (vit); the conv stem downsamples to image_size/patch_size")
     width: int = field(128, help="token width of the encoder")
@@ -54,7 +59,10 @@ class EncoderConfig:
             raise ConfigError(
                 f"`encoder.image_size` must be a multiple of `encoder.patch_size` ({self.patch_size}). Got {self.image_size}"
             )
-        if self.kind == "conv" and self.patch_size & (self.patch_size - 1):
+        if self.kind == "correlation" and (self.image_size // self.patch_size) % 2:
+            raise ConfigError(f"the correlation encoder pools its {self.image_size // self.patch_size}-patch grid by 2: "
+                              "`encoder.image_size / encoder.patch_size` must be even")
+        if self.kind in ("conv", "correlation") and self.patch_size & (self.patch_size - 1):
             raise ConfigError(f"`encoder.patch_size` must be a power of two for the conv stem. Got {self.patch_size}")
         if self.width % self.heads:
             raise ConfigError(f"`encoder.width` must be divisible by `encoder.heads`. Got {self.width}, {self.heads}")
@@ -88,18 +96,27 @@ class ResidualConvBlock(nn.Module):
         return torch.relu(x + self.body(x))
 
 
-class ConvTransformerEncoder(nn.Module):
-    def __init__(self, cfg: EncoderConfig):
+def _conv_stem(cfg: EncoderConfig, in_chans: int) -> nn.Sequential:
+    """Stride-2 3×3 convs from ``in_chans`` to ``cfg.width`` channels at 1/``patch_size`` scale."""
+    stages = int(math.log2(cfg.patch_size))
+    layers: list[nn.Module] = []
+    ch = in_chans
+    for k in range(stages):
+        out = cfg.width if k == stages - 1 else max(32, cfg.width // 2 ** (stages - 1 - k))
+        layers += [nn.Conv2d(ch, out, 3, stride=2, padding=1), _group_norm(out), nn.ReLU(inplace=True)]
+        layers += [ResidualConvBlock(out) for _ in range(cfg.stem_blocks)]
+        ch = out
+    return nn.Sequential(*layers)
+
+
+class _StemAndLayers(nn.Module):
+    """A stem, then learnt positions, ``cfg.depth`` pre-norm Transformer layers and a final
+    LayerNorm over the grid's tokens. The names and the order of initialisation are the conv
+    encoder's, which saved checkpoints and seeded runs rely on."""
+
+    def __init__(self, cfg: EncoderConfig, stem: nn.Module):
         super().__init__()
-        stages = int(math.log2(cfg.patch_size))
-        layers: list[nn.Module] = []
-        ch = cfg.in_chans
-        for k in range(stages):
-            out = cfg.width if k == stages - 1 else max(32, cfg.width // 2 ** (stages - 1 - k))
-            layers += [nn.Conv2d(ch, out, 3, stride=2, padding=1), _group_norm(out), nn.ReLU(inplace=True)]
-            layers += [ResidualConvBlock(out) for _ in range(cfg.stem_blocks)]
-            ch = out
-        self.stem = nn.Sequential(*layers)
+        self.stem = stem
         grid = cfg.image_size // cfg.patch_size
         self.pos = nn.Parameter(torch.zeros(1, grid * grid, cfg.width))
         nn.init.trunc_normal_(self.pos, std=0.02)
@@ -107,9 +124,54 @@ class ConvTransformerEncoder(nn.Module):
         self.blocks = nn.TransformerEncoder(layer, cfg.depth, enable_nested_tensor=False) if cfg.depth else nn.Identity()
         self.norm = nn.LayerNorm(cfg.width)
 
+    def transform(self, tokens: torch.Tensor) -> torch.Tensor:
+        return self.norm(self.blocks(tokens + self.pos))
+
+
+class ConvTransformerEncoder(_StemAndLayers):
+    def __init__(self, cfg: EncoderConfig):
+        super().__init__(cfg, _conv_stem(cfg, cfg.in_chans))
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        tokens = self.stem(x).flatten(2).transpose(1, 2) + self.pos
-        return self.norm(self.blocks(tokens))
+        return self.transform(self.stem(x).flatten(2).transpose(1, 2))
+
+
+class CorrelationEncoder(_StemAndLayers):
+    """Early fusion through a correlation volume (``kind: correlation``).
+
+    The stacked input [B, 6, h, w] is split into observation and goal, which one stem encodes
+    apart into grids of N patches. The volume holds every observation patch's scaled dot
+    product with every goal patch, at the grid's scale and against the other image pooled
+    2×2: a goal ahead of the robot shows the observation's centre magnified, a goal behind it
+    shows the observation's content from farther away. Token i joins observation patch i,
+    goal patch i, the observation patch's rows of the volume and the goal patch's columns, so
+    the tokens are as many as the conv encoder's and the layers above cost the same.
+    """
+
+    def __init__(self, cfg: EncoderConfig):
+        super().__init__(cfg, _conv_stem(cfg, 3))
+        grid = cfg.image_size // cfg.patch_size
+        patches, pooled = grid * grid, (grid // 2) ** 2
+        self.feature_norm = nn.LayerNorm(cfg.width)
+        self.fuse = nn.Linear(2 * cfg.width + 2 * (patches + pooled), cfg.width)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b = x.shape[0]
+        features = self.stem(torch.cat([x[:, :3], x[:, 3:6]], dim=0))
+        pooled = nn.functional.avg_pool2d(features, 2)
+        features = self.feature_norm(features.flatten(2).transpose(1, 2))
+        pooled = self.feature_norm(pooled.flatten(2).transpose(1, 2))
+        obs, goal = features[:b], features[b:]
+        scale = obs.shape[-1] ** -0.5
+        volume = torch.cat([
+            obs @ goal.transpose(1, 2),  # [B, N(obs), N(goal)]
+            obs @ pooled[b:].transpose(1, 2),  # obs patches against the goal pooled
+        ], dim=2) * scale
+        reverse = torch.cat([
+            goal @ obs.transpose(1, 2),
+            goal @ pooled[:b].transpose(1, 2),  # goal patches against the observation pooled
+        ], dim=2) * scale
+        return self.transform(self.fuse(torch.cat([obs, goal, volume, reverse], dim=2)))
 
 
 class TimmViTEncoder(nn.Module):
@@ -184,6 +246,11 @@ def load_dinov2_weights(model: nn.Module, path: str | Path) -> None:
 def build_encoder(cfg: EncoderConfig) -> nn.Module:
     if cfg.kind == "conv":
         enc: nn.Module = ConvTransformerEncoder(cfg)
+    elif cfg.kind == "correlation":
+        if cfg.in_chans != 6:
+            raise ConfigError("the correlation encoder compares an observation with its goal: it takes both stacked "
+                              f"(in_chans 6, early fusion), not {cfg.in_chans} channels")
+        enc = CorrelationEncoder(cfg)
     elif cfg.kind == "vit":
         enc = TimmViTEncoder(_vit(cfg))
     elif cfg.kind == "dinov2_small":
@@ -196,7 +263,7 @@ def build_encoder(cfg: EncoderConfig) -> nn.Module:
     elif cfg.kind == "croco_v2_base":
         enc, _ = build_croco(cfg.weights, cfg.in_chans, cfg.frozen, decoder=False)
     else:
-        raise ConfigError(f"`encoder.kind` must be vit, conv, dinov2_small or croco_v2_base. Got {cfg.kind!r}")
+        raise ConfigError(f"`encoder.kind` must be vit, conv, correlation, dinov2_small or croco_v2_base. Got {cfg.kind!r}")
     if cfg.weights and cfg.kind not in ("dinov2_small", "croco_v2_base"):
         from safetensors.torch import load_file
 
@@ -237,7 +304,7 @@ def widen_input(encoder: nn.Module, frames: int, mean: bool = False) -> None:
     encoder starts out seeing the frames' mean (``context_init: mean``). Widening draws no
     random numbers either way: the rest of a model seeded alike is initialised alike.
     """
-    stem = encoder.stem[0] if isinstance(encoder, ConvTransformerEncoder) else getattr(
+    stem = encoder.stem[0] if type(encoder) is ConvTransformerEncoder else getattr(
         getattr(getattr(encoder, "model", None), "patch_embed", None), "proj", None)
     if not isinstance(stem, nn.Conv2d):
         raise ConfigError(f"only conv and vit encoders take extra input channels; got {type(encoder).__name__}")
@@ -255,7 +322,7 @@ def widen_input(encoder: nn.Module, frames: int, mean: bool = False) -> None:
         if stem.bias is not None:
             wide.bias.copy_(stem.bias)
     wide.weight.requires_grad_(stem.weight.requires_grad)
-    if isinstance(encoder, ConvTransformerEncoder):
+    if type(encoder) is ConvTransformerEncoder:
         encoder.stem[0] = wide
     else:
         encoder.model.patch_embed.proj = wide

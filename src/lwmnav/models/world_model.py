@@ -53,6 +53,8 @@ class WorldModelConfig:
             raise ConfigError(f"`width` must be divisible by `heads`. Got {self.width}, {self.heads}")
         if self.pose_head and self.goal_prompting == "none":
             raise ConfigError("`pose_head` needs goal prompting: without it no token sees both images")
+        if self.encoder.kind == "correlation" and self.goal_prompting != "early_fusion":
+            raise ConfigError(f"the correlation encoder needs goal_prompting early_fusion (it compares both images). Got {self.goal_prompting!r}")
         if self.horizon < 1 or self.action_scale <= 0:
             raise ConfigError(f"need `horizon` ≥ 1 and `action_scale` > 0. Got {self.horizon}, {self.action_scale}")
         if self.contact_weight < 0:

@@ -103,7 +103,7 @@ class EncoderPretrainRun:
             raise ConfigError(f"`data.mirror` applies to the relative_pose objective only. Got {self.pretrain.objective} with mirror {self.data.mirror}")
         if self.pretrain.objective == "relative_pose" and set(self.data.splits) != {"train_a"}:
             raise ConfigError(f"`data.splits` must be [train_a] for relative_pose: only half A's poses may be read. Got {list(self.data.splits)}")
-        if self.encoder.kind not in ("conv", "vit"):
+        if self.encoder.kind not in ("conv", "correlation", "vit"):
             raise ConfigError(f"`encoder.kind` {self.encoder.kind} is pretrained already: load its weights with `encoder.weights`")
 
 

@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Issue #37 item 2: early fusion through a correlation volume (`encoder.kind correlation`)
+# against the demo's early fusion (`conv`), each arm over training seeds 0-2, scored on the demo's
+# 520 test samples and on held-out worlds.
+#   stage encoder: the demo's pose pretraining (configs/encoder/pose-tiny.yaml, 1 100 steps),
+#                  then `eval policy` (the encoder's own goal-pose estimate as a plan);
+#   stage wm:      the demo's world model (configs/wm/tiny-p.yaml, 1 300 steps) on that encoder,
+#                  then `eval wm`.
+# One process at a time; a finished step (its JSON present) is skipped, so the script resumes.
+set -euo pipefail
+DATA=${DATA:-runs/demo/data}
+HELDOUT=${HELDOUT:-runs/loc/heldout}
+OUT=${OUT:-runs/loc}
+STAGES=${STAGES:-encoder wm}
+SEEDS=${SEEDS:-0 1 2}
+ARMS=${ARMS:-conv correlation}
+ENCODER_STEPS=${ENCODER_STEPS:-1100}
+WM_STEPS=${WM_STEPS:-1300}
+
+if [ ! -f "$HELDOUT/splits/test.txt" ]; then
+  lwmnav sim generate --config configs/sim/default.yaml --worlds 20 --trajectories 2 --held-out true --out "$HELDOUT"
+  lwmnav data split --dataset "$HELDOUT" --test-fraction 0.5
+fi
+
+timed() {  # timed LABEL COMMAND...: run it, append its wall time to $OUT/wall.txt
+  local label=$1 start; shift; start=$(date +%s)
+  "$@"
+  echo "$label: $(( $(date +%s) - start )) s" | tee -a "$OUT/wall.txt"
+}
+
+for stage in $STAGES; do
+  for seed in $SEEDS; do
+    for arm in $ARMS; do
+      enc="$OUT/enc-$arm-s$seed"
+      if [ "$stage" = encoder ]; then
+        [ -f "$enc/encoder.safetensors" ] || timed "encoder $arm seed $seed ($ENCODER_STEPS steps)" \
+          lwmnav train encoder --config configs/encoder/pose-tiny.yaml --data.dataset "$DATA" --encoder.kind "$arm" \
+            --train.out "$enc" --train.seed "$seed" --train.max-steps "$ENCODER_STEPS" --train.max-minutes 0
+        [ -f "$enc/eval_policy.json" ] || lwmnav eval policy --checkpoint "$enc" --dataset "$DATA"
+        [ -f "$enc/eval_policy_heldout.json" ] || lwmnav eval policy --checkpoint "$enc" --dataset "$HELDOUT" --out "$enc/eval_policy_heldout.json"
+      else
+        wm="$OUT/wm-$arm-s$seed"
+        [ -f "$wm/model.safetensors" ] || timed "wm $arm seed $seed ($WM_STEPS steps)" \
+          lwmnav train wm --config configs/wm/tiny-p.yaml --data.dataset "$DATA" --model.encoder.kind "$arm" \
+            --model.encoder.weights "$enc/encoder.safetensors" \
+            --train.out "$wm" --train.seed "$seed" --train.max-steps "$WM_STEPS" --train.max-minutes 0
+        [ -f "$wm/eval_wm.json" ] || lwmnav eval wm --checkpoint "$wm" --dataset "$DATA"
+        [ -f "$wm/eval_wm_heldout.json" ] || lwmnav eval wm --checkpoint "$wm" --dataset "$HELDOUT" --out "$wm/eval_wm_heldout.json"
+      fi
+    done
+  done
+done

@@ -223,6 +223,32 @@ def test_bc_checkpoint_round_trip(data, tmp_path, monkeypatch):
     assert not torch.allclose(BCPolicy(loaded.cfg).predict(obs, goal).waypoints, model.predict(obs, goal).waypoints)
 
 
+def test_bc_goal_encoder_may_be_the_correlation_family_and_loads_its_pretrained_weights(tmp_path):
+    from safetensors.torch import save_file
+
+    from lwmnav.models.encoders import CorrelationEncoder, ConvTransformerEncoder, build_encoder
+    from lwmnav.pipeline import pretrained_family
+
+    enc = EncoderConfig(image_size=SIZE, width=32, depth=1, heads=2)
+    torch.manual_seed(3)
+    pretrained = build_encoder(dataclasses.replace(enc, kind="correlation", in_chans=6, soft_matches=True))
+    save_file(pretrained.state_dict(), str(tmp_path / "encoder.safetensors"))
+    context = dataclasses.replace(CONTEXT, goal_kind="correlation", goal_soft_matches=True, goal_weights=str(tmp_path / "encoder.safetensors"))
+    policy = BCPolicy(BCConfig(context=context, hidden=64))
+    assert isinstance(policy.context.goal_encoder, CorrelationEncoder) and isinstance(policy.context.obs_encoder, ConvTransformerEncoder)
+    assert all(torch.equal(policy.context.goal_encoder.state_dict()[k], v) for k, v in pretrained.state_dict().items())
+    assert policy.predict(images(2), images(2, 1)).waypoints.shape[0] == 2
+    with pytest.raises(ConfigError, match="goal_kind"):
+        dataclasses.replace(CONTEXT, goal_kind="dinov2")
+    with pytest.raises(ConfigError, match="goal_soft_matches"):
+        dataclasses.replace(CONTEXT, goal_soft_matches=True)
+    # the demo hands the world-model preset's encoder family to the LWM policy and BC, and nothing for conv
+    demo = type("Demo", (), {"results": {"wm_preset": {"model": {"encoder": {"kind": "correlation", "soft_matches": True}}}}})()
+    assert pretrained_family(demo) == {"kind": "correlation", "soft_matches": True}
+    demo.results["wm_preset"] = {"model": {"encoder": {"kind": "conv"}}}
+    assert pretrained_family(demo) == {}
+
+
 def test_nomad_checkpoint_round_trip(data, tmp_path, monkeypatch):
     seen = _capture_model(monkeypatch)
     run = NoMaDTrainRun(data=ActionDataConfig(dataset=str(data)), model=tiny_nomad(), train=_train_cfg(tmp_path / "nomad"))

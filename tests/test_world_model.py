@@ -240,6 +240,23 @@ def test_correlation_encoder_finds_where_each_observation_patch_is_in_the_goal()
     inner = (cols >= 1) & (cols <= grid - 3) & (rows >= 1) & (rows <= grid - 2)  # away from the borders and the roll's seam
     expected = rows * grid + cols + 1
     assert (best[:, inner] == expected[inner]).float().mean() >= 0.9
+    # soft matches: the same views give each inner patch a displacement of one patch to the right
+    matched = build_encoder(EncoderConfig(kind="correlation", soft_matches=True, **cfg)).eval()
+    with torch.no_grad():
+        matched.match_log_temperature.fill_(math.log(20.0))  # a sharp soft-argmax, as training can learn it
+    fused.clear()
+    matched.fuse.register_forward_hook(lambda module, args, out: fused.append(args[0]))
+    with torch.no_grad():
+        matched(torch.cat([obs, goal], dim=1))
+    start = 2 * width + 2 * (grid * grid + (grid // 2) ** 2)
+    shift, weight = fused[0][..., start: start + 2].view(2, grid, grid, 2), fused[0][..., start + 2].view(2, grid, grid)
+    torch.testing.assert_close(shift[:, inner].median(dim=1).values, torch.tensor([[1.0, 0.0]] * 2), atol=0.05, rtol=0)
+    assert weight[:, inner].median() > 0.9
+    # the same views, unshifted: no displacement
+    fused.clear()
+    with torch.no_grad():
+        matched(torch.cat([obs, obs], dim=1))
+    assert fused[0][..., start: start + 2].abs().median() < 0.05
     with pytest.raises(ConfigError, match="in_chans 6"):
         build_encoder(EncoderConfig(kind="correlation", **{**cfg, "in_chans": 3}))
     with pytest.raises(ConfigError, match="even"):

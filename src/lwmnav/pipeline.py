@@ -243,13 +243,22 @@ def label_stage(demo: Demo) -> None:
     demo.results["label_summary"] = label_summary
 
 
+def pretrained_family(demo: Demo) -> dict:
+    """Where the pretrained encoder is not the presets' conv family: its ``kind`` and
+    ``soft_matches``, the world-model preset's as the encoder stage trains it, so that the LWM
+    policy and BC load its weights into an encoder of the same family ({} for conv)."""
+    encoder = demo.results["wm_preset"].get("model", {}).get("encoder", {})
+    family = {"kind": encoder.get("kind", "conv"), "soft_matches": bool(encoder.get("soft_matches", False))}
+    return {} if family == {"kind": "conv", "soft_matches": False} else family
+
+
 def policy_stage(demo: Demo) -> None:
     cfg, pretrained = demo.cfg, demo.results["pretrained"]
     demo.results["policy_summary"] = demo.trained("LWM policy", demo.policy_dir, cfg.policy_minutes, lambda: train_policy(from_dict(
         PolicyTrainRun, demo.run_config(cfg.policy_preset, {
             "data": {"labels": str(demo.labels_path), "dataset": str(demo.data_dir)},
             "train": {"out": str(demo.policy_dir), "max_minutes": cfg.policy_minutes, "seed": cfg.seed}},
-            cfg.policy_steps, pretrained and {"encoder": {"weights": pretrained}}))))
+            cfg.policy_steps, pretrained and {"encoder": {**pretrained_family(demo), "weights": pretrained}}))))
 
 
 def grpo_stage(demo: Demo) -> None:
@@ -272,7 +281,8 @@ def bc_stage(demo: Demo) -> None:
         BCTrainRun, demo.run_config(cfg.bc_preset, {
             "data": {"dataset": str(demo.data_dir)},
             "train": {"out": str(demo.bc_dir), "max_minutes": cfg.bc_minutes, "seed": cfg.seed}},
-            cfg.bc_steps, pretrained and {"context": {"goal_weights": pretrained}}))))  # BC's (observation, goal) encoder
+            cfg.bc_steps, pretrained and {"context": {  # BC's (observation, goal) encoder
+                "goal_weights": pretrained, **{f"goal_{k}": v for k, v in pretrained_family(demo).items()}}}))))
     demo.results["bc_arrival"] = calibrated_arrival(demo, demo.bc_dir)
 
 

@@ -6,6 +6,7 @@
 #                  then `eval policy` (the encoder's own goal-pose estimate as a plan);
 #   stage wm:      the demo's world model (configs/wm/tiny-p.yaml, 1 300 steps) on that encoder,
 #                  then `eval wm`.
+# Arms: conv (the demo's), correlation, correlation-soft (correlation with soft matches).
 # One process at a time; a finished step (its JSON present) is skipped, so the script resumes.
 set -euo pipefail
 DATA=${DATA:-runs/demo/data}
@@ -22,6 +23,14 @@ if [ ! -f "$HELDOUT/splits/test.txt" ]; then
   lwmnav data split --dataset "$HELDOUT" --test-fraction 0.5
 fi
 
+encoder_flags() {  # encoder_flags ARM PREFIX: the arm's encoder as flags of the section PREFIX
+  case $1 in
+    conv|correlation) echo "--$2.kind $1" ;;
+    correlation-soft) echo "--$2.kind correlation --$2.soft-matches true" ;;
+    *) echo "unknown arm $1" >&2; exit 2 ;;
+  esac
+}
+
 timed() {  # timed LABEL COMMAND...: run it, append its wall time to $OUT/wall.txt
   local label=$1 start; shift; start=$(date +%s)
   "$@"
@@ -34,14 +43,14 @@ for stage in $STAGES; do
       enc="$OUT/enc-$arm-s$seed"
       if [ "$stage" = encoder ]; then
         [ -f "$enc/encoder.safetensors" ] || timed "encoder $arm seed $seed ($ENCODER_STEPS steps)" \
-          lwmnav train encoder --config configs/encoder/pose-tiny.yaml --data.dataset "$DATA" --encoder.kind "$arm" \
+          lwmnav train encoder --config configs/encoder/pose-tiny.yaml --data.dataset "$DATA" $(encoder_flags "$arm" encoder) \
             --train.out "$enc" --train.seed "$seed" --train.max-steps "$ENCODER_STEPS" --train.max-minutes 0
         [ -f "$enc/eval_policy.json" ] || lwmnav eval policy --checkpoint "$enc" --dataset "$DATA"
         [ -f "$enc/eval_policy_heldout.json" ] || lwmnav eval policy --checkpoint "$enc" --dataset "$HELDOUT" --out "$enc/eval_policy_heldout.json"
       else
         wm="$OUT/wm-$arm-s$seed"
         [ -f "$wm/model.safetensors" ] || timed "wm $arm seed $seed ($WM_STEPS steps)" \
-          lwmnav train wm --config configs/wm/tiny-p.yaml --data.dataset "$DATA" --model.encoder.kind "$arm" \
+          lwmnav train wm --config configs/wm/tiny-p.yaml --data.dataset "$DATA" $(encoder_flags "$arm" model.encoder) \
             --model.encoder.weights "$enc/encoder.safetensors" \
             --train.out "$wm" --train.seed "$seed" --train.max-steps "$WM_STEPS" --train.max-minutes 0
         [ -f "$wm/eval_wm.json" ] || lwmnav eval wm --checkpoint "$wm" --dataset "$DATA"

@@ -5,13 +5,16 @@ held-out worlds. Usage: python docs/results/correlation/table.py [runs/loc]"""
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
 import numpy as np
 
-ARMS = ("conv", "correlation")
+ARMS = ("conv", "correlation", "correlation-soft")
 SETS = (("demo test samples (training worlds)", ""), ("held-out worlds", "_heldout"))
+#: acc_bound.py's output per sample set (the encoders' own ACC3: each sequence ranked by its closest step to the estimate)
+ACC_FILES = {"": "acc_bound_data.json", "_heldout": "acc_bound_heldout.json"}
 
 
 def _row(metrics: dict, prior: float | None) -> list[float]:
@@ -19,16 +22,29 @@ def _row(metrics: dict, prior: float | None) -> list[float]:
     return [metrics["pe"], metrics["pe"] / prior if prior else float("nan"), 100 * metrics.get("acc3", float("nan")), *bins]
 
 
+def _encoder_acc3(root: Path, suffix: str) -> dict[str, float]:
+    file = root / ACC_FILES[suffix]
+    if not file.is_file():
+        return {}
+    rows = json.loads(file.read_text())["rows"]
+    return {Path(r["localiser"].rsplit(" ", 1)[1]).name: r["acc3"] for r in rows if r["localiser"].startswith("pose estimate of ")}
+
+
 def _table(root: Path, prefix: str, kind: str, suffix: str, priors: dict[str, float]) -> list[str]:
+    acc3 = _encoder_acc3(root, suffix) if kind == "policy" else {}
     head = "| arm | seed | PE (m) | PE / prior | ACC3 (%) | 0–15° | 15–45° | 45–90° | 90–180° | steps | train s |"
     lines = [head, "|---" * (head.count("|") - 1) + "|"]
     for arm in ARMS:
         got = []
         for run in sorted(root.glob(f"{prefix}-{arm}-s*")):
+            if not re.fullmatch(rf"{prefix}-{re.escape(arm)}-s\d+", run.name):
+                continue
             file = run / f"eval_{kind}{suffix}.json"
             if not file.is_file():
                 continue
             metrics = json.loads(file.read_text())["metrics"]
+            if run.name in acc3:
+                metrics = {**metrics, "acc3": acc3[run.name]}
             prior = metrics.get("pe_prior") or priors.get(suffix)
             summary = json.loads((run / "summary.json").read_text())
             values = _row(metrics, prior)

@@ -42,6 +42,7 @@ class EncoderConfig:
     width: int = field(128, help="token width of the encoder")
     depth: int = field(2, help="Transformer layers of the encoder")
     stem_blocks: int = field(0, help="conv: residual 3×3 conv blocks after each stride-2 conv of the stem (0: one conv per stage)")
+    soft_matches: bool = field(False, help="correlation: add each patch's soft-argmax match in the other image (its displacement, in grid units) and the match's weight to its token")
     heads: int = field(4, help="attention heads of the encoder")
     in_chans: int = field(3, help="input channels (6 = observation and goal stacked: early fusion)")
     weights: str = field(
@@ -146,6 +147,11 @@ class CorrelationEncoder(_StemAndLayers):
     shows the observation's content from farther away. Token i joins observation patch i,
     goal patch i, the observation patch's rows of the volume and the goal patch's columns, so
     the tokens are as many as the conv encoder's and the layers above cost the same.
+
+    With ``soft_matches`` each token also gets, per direction and scale, where its patch's
+    match lies in the other image (the soft-argmax of its row, as a displacement in patches)
+    and the match's weight: the geometry a pose estimate needs (a goal ahead spreads the
+    observation's central matches outwards), which a linear layer on the rows cannot compute.
     """
 
     def __init__(self, cfg: EncoderConfig):
@@ -153,7 +159,14 @@ class CorrelationEncoder(_StemAndLayers):
         grid = cfg.image_size // cfg.patch_size
         patches, pooled = grid * grid, (grid // 2) ** 2
         self.feature_norm = nn.LayerNorm(cfg.width)
-        self.fuse = nn.Linear(2 * cfg.width + 2 * (patches + pooled), cfg.width)
+        self.soft_matches = cfg.soft_matches
+        matches = 2 * 2 * 3 if cfg.soft_matches else 0  # two directions × two scales × (dx, dy, weight)
+        self.fuse = nn.Linear(2 * cfg.width + 2 * (patches + pooled) + matches, cfg.width)
+        if cfg.soft_matches:
+            # sharpness of the soft-argmax, learnt: at 1 its softmax is attention's over the scaled products
+            self.match_log_temperature = nn.Parameter(torch.zeros(()))
+            self.register_buffer("grid_xy", _grid_coordinates(grid), persistent=False)
+            self.register_buffer("pooled_xy", _grid_coordinates(grid // 2, 2), persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b = x.shape[0]
@@ -171,7 +184,21 @@ class CorrelationEncoder(_StemAndLayers):
             goal @ obs.transpose(1, 2),
             goal @ pooled[:b].transpose(1, 2),  # goal patches against the observation pooled
         ], dim=2) * scale
-        return self.transform(self.fuse(torch.cat([obs, goal, volume, reverse], dim=2)))
+        parts = [obs, goal, volume, reverse]
+        if self.soft_matches:
+            n = obs.shape[1]
+            for rows in (volume, reverse):
+                for scores, where in ((rows[..., :n], self.grid_xy), (rows[..., n:], self.pooled_xy)):
+                    weights = (scores * self.match_log_temperature.exp()).softmax(dim=-1)
+                    parts += [weights @ where - self.grid_xy, weights.amax(dim=-1, keepdim=True)]
+        return self.transform(self.fuse(torch.cat(parts, dim=2)))
+
+
+def _grid_coordinates(grid: int, cell: int = 1) -> torch.Tensor:
+    """[grid², 2]: (x, y) of each patch's centre, row-major as the tokens, in units of the full
+    grid's patches (a grid pooled 2×2 has ``cell`` 2: its centres lie between full-grid patches)."""
+    ys, xs = torch.meshgrid(torch.arange(grid, dtype=torch.float32), torch.arange(grid, dtype=torch.float32), indexing="ij")
+    return torch.stack([xs.flatten(), ys.flatten()], dim=1) * cell + (cell - 1) / 2
 
 
 class TimmViTEncoder(nn.Module):

@@ -40,6 +40,8 @@ class ContextEncoderConfig:
         "its weights file loads into the observation encoder",
     )
     goal_weights: str = field("", help="weights of the 6-channel (observation, goal) encoder, e.g. from `lwmnav train encoder` (relative_pose)")
+    goal_kind: str = field("", help="family of the (observation, goal) encoder when it differs from `encoder.kind` (correlation: it fuses the pair through a correlation volume); empty: encoder.kind")
+    goal_soft_matches: bool = field(False, help="the (observation, goal) encoder's `soft_matches` (goal_kind correlation)")
     width: int = field(128, help="width of the context Transformer and of the context vector")
     layers: int = field(4, help="Transformer encoder layers over observation and goal tokens (paper: 8)")
     heads: int = field(4, help="attention heads of the context Transformer (paper: 6)")
@@ -51,8 +53,19 @@ class ContextEncoderConfig:
             raise ConfigError(f"`context.width` must be ≥ 1 and `context.layers` ≥ 0. Got {self.width}, {self.layers}")
         if self.width % self.heads:
             raise ConfigError(f"`context.width` must be divisible by `context.heads`. Got {self.width}, {self.heads}")
+        if self.goal_kind not in ("", "conv", "correlation", "vit"):
+            raise ConfigError(f"`context.goal_kind` must be empty (encoder.kind), conv, correlation or vit. Got {self.goal_kind!r}")
+        if self.goal_soft_matches and (self.goal_kind or self.encoder.kind) != "correlation":
+            raise ConfigError("`context.goal_soft_matches` needs the correlation family for the (observation, goal) encoder (`context.goal_kind correlation`)")
         if not 0.0 <= self.dropout < 1.0:
             raise ConfigError(f"`context.dropout` must be in [0, 1). Got {self.dropout}")
+
+
+    @property
+    def goal_encoder(self) -> EncoderConfig:
+        """The 6-channel (observation, goal) encoder's config."""
+        return dataclasses.replace(self.encoder, kind=self.goal_kind or self.encoder.kind, in_chans=6, weights=self.goal_weights,
+                                   soft_matches=self.goal_soft_matches)
 
 
 class ContextEncoder(nn.Module):
@@ -66,7 +79,7 @@ class ContextEncoder(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.obs_encoder = build_encoder(dataclasses.replace(cfg.encoder, in_chans=3))
-        self.goal_encoder = build_encoder(dataclasses.replace(cfg.encoder, in_chans=6, weights=cfg.goal_weights))
+        self.goal_encoder = build_encoder(cfg.goal_encoder)
         self.obs_project = nn.Linear(encoder_width(cfg.encoder), cfg.width)
         self.goal_project = nn.Linear(encoder_width(cfg.encoder), cfg.width)
         self.type_embed = nn.Parameter(torch.zeros(2, cfg.width))  # 0: observation token, 1: goal token

@@ -1,5 +1,6 @@
 """The latent world model: shapes, causality, labels, losses, persistence, encoders."""
 
+import dataclasses
 import math
 
 import pytest
@@ -327,3 +328,22 @@ def test_scoring_shared_candidates_reuses_their_tokens_until_the_weights_change(
     fresh = WorldModel(model.cfg).eval()
     model.load_state_dict(fresh.state_dict())
     torch.testing.assert_close(model.score(obs, goal, cand), fresh.score(obs, goal, cand))
+
+
+@pytest.mark.parametrize("preset", ["tiny.yaml", "tiny-p.yaml", "tiny-p-m4.yaml", "tiny-p-correlation.yaml"])
+def test_world_model_presets_load_and_build(preset):
+    # the CPU presets of the LWM (lwm-*.yaml need DINOv2/CroCo files; dino-wm and nwm are baselines)
+    from lwmnav.config import from_dict, load_yaml, merge
+    from lwmnav.train.wm import WMTrainRun
+
+    run = from_dict(WMTrainRun, merge(load_yaml(f"configs/wm/{preset}"), {"data": {"dataset": "d"}, "train": {"out": "o"}}))
+    model = WorldModel(run.model).eval()
+    size = run.model.encoder.image_size
+    with torch.no_grad():
+        scores = model(torch.zeros(1, 3 * (1 + run.model.context_frames), size, size), torch.zeros(1, 3, size, size),
+                       torch.zeros(1, 2, run.model.horizon, 3)).scores
+    assert scores.shape == (1, 2, run.model.horizon)
+    if preset == "tiny-p-correlation.yaml":
+        assert run.model.encoder.kind == "correlation" and run.model == dataclasses.replace(
+            from_dict(WMTrainRun, merge(load_yaml("configs/wm/tiny-p.yaml"), {"data": {"dataset": "d"}, "train": {"out": "o"}})).model,
+            encoder=run.model.encoder)

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame, read_eval_samples
+from lwmnav.data.dataset import NavDataset, eval_samples_path, goal_pose_in_robot_frame, read_eval_samples
 from lwmnav.data.loader import ImageConfig, load_image, to_tensor
 from lwmnav.eval.wm_metrics import acc_sequences
 from lwmnav.io import atomic_write_json
@@ -65,7 +65,7 @@ def pose_run_estimates(run: str, dataset: NavDataset, samples) -> np.ndarray:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--dataset", required=True)
-    parser.add_argument("--samples", default="", help="sample list (default: DATASET/eval_samples_h16.json)")
+    parser.add_argument("--samples", default="", help="sample list (default: DATASET/eval_samples_test_h16.json, the one eval wm writes)")
     parser.add_argument("--sigmas", default="0,0.05,0.1,0.2,0.3,0.45,0.6")
     parser.add_argument("--draws", type=int, default=5, help="noise draws averaged per σ")
     parser.add_argument("--pose-run", action="append", default=[], help="relative-pose pretraining run(s) to score as well")
@@ -74,7 +74,7 @@ def main() -> None:
     args = parser.parse_args()
 
     dataset = NavDataset(args.dataset)
-    samples_path = Path(args.samples or Path(args.dataset) / "eval_samples_h16.json")
+    samples_path = Path(args.samples) if args.samples else eval_samples_path(Path(args.dataset), "test", 16)
     samples, meta = read_eval_samples(samples_path)
     sets, goals = sequence_sets(dataset, samples, int(meta.get("horizon", 16)))
     rng = np.random.default_rng(args.seed)

@@ -1,16 +1,16 @@
 #!/usr/bin/env bash
 # Copy what the tables are made from out of the run folders (OUT, default runs/loc) into this
-# folder's runs/: each run's eval JSON/MD files, summary.json and config.yaml (no weights),
+# folder's records/: each run's eval JSON/MD files, summary.json and config.yaml (no weights),
 # acc_bound.py's tables and wall.txt; then write tables.md with table.py.
 set -euo pipefail
 OUT=${OUT:-runs/loc}
 HERE=docs/results/correlation
 for run in "$OUT"/enc-* "$OUT"/wm-*; do
   [ -f "$run/summary.json" ] || continue  # a run still training
-  dest="$HERE/runs/$(basename "$run")"
+  dest="$HERE/records/$(basename "$run")"
   mkdir -p "$dest"
   cp "$run"/summary.json "$run"/config.yaml "$dest"/
   cp "$run"/eval_*.json "$run"/eval_*.md "$dest"/ 2>/dev/null || true
 done
-cp "$OUT"/acc_bound_*.json "$OUT"/acc_bound_*.md "$OUT"/wall.txt "$HERE/runs/"
-python "$HERE/table.py" "$HERE/runs" > "$HERE/tables.md"
+cp "$OUT"/acc_bound_*.json "$OUT"/acc_bound_*.md "$OUT"/wall.txt "$HERE/records/"
+python "$HERE/table.py" "$HERE/records" > "$HERE/tables.md"

@@ -5,7 +5,6 @@ held-out worlds. Usage: python docs/results/correlation/table.py [runs/loc]"""
 from __future__ import annotations
 
 import json
-import re
 import sys
 from pathlib import Path
 
@@ -22,6 +21,16 @@ def _row(metrics: dict, prior: float | None) -> list[float]:
     return [metrics["pe"], metrics["pe"] / prior if prior else float("nan"), 100 * metrics.get("acc3", float("nan")), *bins]
 
 
+#: the format of each column of _row: PE, PE / prior, ACC3, then PE by bearing
+FORMATS = ("{:.3f}", "{:.2f}", "{:.1f}")
+
+
+def _cells(values, first: int = 0) -> str:
+    """``values`` as table cells, the first of them being _row's column ``first``."""
+    return " | ".join("—" if np.isnan(v) else FORMATS[i].format(v) if i < len(FORMATS) else f"{v:.3f}"
+                      for i, v in enumerate(values, start=first))
+
+
 def _encoder_acc3(root: Path, suffix: str) -> dict[str, float]:
     file = root / ACC_FILES[suffix]
     if not file.is_file():
@@ -36,9 +45,7 @@ def _table(root: Path, prefix: str, kind: str, suffix: str, priors: dict[str, fl
     lines = [head, "|---" * (head.count("|") - 1) + "|"]
     for arm in ARMS:
         got = []
-        for run in sorted(root.glob(f"{prefix}-{arm}-s*")):
-            if not re.fullmatch(rf"{prefix}-{re.escape(arm)}-s\d+", run.name):
-                continue
+        for run in sorted(root.glob(f"{prefix}-{arm}-s[0-9]*")):  # not correlation-soft for correlation
             file = run / f"eval_{kind}{suffix}.json"
             if not file.is_file():
                 continue
@@ -49,15 +56,11 @@ def _table(root: Path, prefix: str, kind: str, suffix: str, priors: dict[str, fl
             summary = json.loads((run / "summary.json").read_text())
             values = _row(metrics, prior)
             got.append(values)
-            cells = " | ".join("—" if np.isnan(v) else f"{v:.1f}" if i == 2 else f"{v:.2f}" if i == 1 else f"{v:.3f}"
-                               for i, v in enumerate(values))
-            lines.append(f"| {arm} | {run.name.rsplit('-s', 1)[1]} | {cells} | {summary['steps']} | {summary['seconds']:.0f} |")
+            lines.append(f"| {arm} | {run.name.rsplit('-s', 1)[1]} | {_cells(values)} | {summary['steps']} | {summary['seconds']:.0f} |")
         if got:
             a = np.array(got)
             sd = a[:, 0].std(ddof=1) if len(got) > 1 else 0.0
-            rest = " | ".join("—" if np.isnan(v) else f"{v:.1f}" if i == 1 else f"{v:.2f}" if i == 0 else f"{v:.3f}"
-                              for i, v in enumerate(a[:, 1:].mean(axis=0)))
-            lines.append(f"| **{arm}, mean of {len(got)}** | | **{a[:, 0].mean():.3f}** ± {sd:.3f} | {rest} | | |")
+            lines.append(f"| **{arm}, mean of {len(got)}** | | **{a[:, 0].mean():.3f}** ± {sd:.3f} | {_cells(a[:, 1:].mean(axis=0), 1)} | | |")
     return lines
 
 

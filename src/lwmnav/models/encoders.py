@@ -63,6 +63,8 @@ class EncoderConfig:
         if self.kind == "correlation" and (self.image_size // self.patch_size) % 2:
             raise ConfigError(f"the correlation encoder pools its {self.image_size // self.patch_size}-patch grid by 2: "
                               "`encoder.image_size / encoder.patch_size` must be even")
+        if self.soft_matches and self.kind != "correlation":
+            raise ConfigError(f"`encoder.soft_matches` needs `encoder.kind` correlation (it reads the correlation volume). Got {self.kind}")
         if self.kind in ("conv", "correlation") and self.patch_size & (self.patch_size - 1):
             raise ConfigError(f"`encoder.patch_size` must be a power of two for the conv stem. Got {self.patch_size}")
         if self.width % self.heads:
@@ -176,14 +178,9 @@ class CorrelationEncoder(_StemAndLayers):
         pooled = self.feature_norm(pooled.flatten(2).transpose(1, 2))
         obs, goal = features[:b], features[b:]
         scale = obs.shape[-1] ** -0.5
-        volume = torch.cat([
-            obs @ goal.transpose(1, 2),  # [B, N(obs), N(goal)]
-            obs @ pooled[b:].transpose(1, 2),  # obs patches against the goal pooled
-        ], dim=2) * scale
-        reverse = torch.cat([
-            goal @ obs.transpose(1, 2),
-            goal @ pooled[:b].transpose(1, 2),  # goal patches against the observation pooled
-        ], dim=2) * scale
+        direct = obs @ goal.transpose(1, 2) * scale  # [B, N(obs), N(goal)]; its transpose is the goal's side
+        volume = torch.cat([direct, obs @ pooled[b:].transpose(1, 2) * scale], dim=2)  # + obs patches against the goal pooled
+        reverse = torch.cat([direct.transpose(1, 2), goal @ pooled[:b].transpose(1, 2) * scale], dim=2)
         parts = [obs, goal, volume, reverse]
         if self.soft_matches:
             n = obs.shape[1]
@@ -331,7 +328,7 @@ def widen_input(encoder: nn.Module, frames: int, mean: bool = False) -> None:
     encoder starts out seeing the frames' mean (``context_init: mean``). Widening draws no
     random numbers either way: the rest of a model seeded alike is initialised alike.
     """
-    stem = encoder.stem[0] if type(encoder) is ConvTransformerEncoder else getattr(
+    stem = encoder.stem[0] if isinstance(encoder, ConvTransformerEncoder) else getattr(
         getattr(getattr(encoder, "model", None), "patch_embed", None), "proj", None)
     if not isinstance(stem, nn.Conv2d):
         raise ConfigError(f"only conv and vit encoders take extra input channels; got {type(encoder).__name__}")
@@ -349,7 +346,7 @@ def widen_input(encoder: nn.Module, frames: int, mean: bool = False) -> None:
         if stem.bias is not None:
             wide.bias.copy_(stem.bias)
     wide.weight.requires_grad_(stem.weight.requires_grad)
-    if type(encoder) is ConvTransformerEncoder:
+    if isinstance(encoder, ConvTransformerEncoder):
         encoder.stem[0] = wide
     else:
         encoder.model.patch_embed.proj = wide

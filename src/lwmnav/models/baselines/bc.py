@@ -55,11 +55,12 @@ class ContextEncoderConfig:
             raise ConfigError(f"`context.width` must be divisible by `context.heads`. Got {self.width}, {self.heads}")
         if self.goal_kind not in ("", "conv", "correlation", "vit"):
             raise ConfigError(f"`context.goal_kind` must be empty (encoder.kind), conv, correlation or vit. Got {self.goal_kind!r}")
-        if self.goal_soft_matches and (self.goal_kind or self.encoder.kind) != "correlation":
-            raise ConfigError("`context.goal_soft_matches` needs the correlation family for the (observation, goal) encoder (`context.goal_kind correlation`)")
+        try:
+            self.goal_encoder  # the (observation, goal) encoder's config checks itself
+        except ConfigError as exc:
+            raise ConfigError(f"`context.goal_kind` / `context.goal_soft_matches`: {exc}") from None
         if not 0.0 <= self.dropout < 1.0:
             raise ConfigError(f"`context.dropout` must be in [0, 1). Got {self.dropout}")
-
 
     @property
     def goal_encoder(self) -> EncoderConfig:

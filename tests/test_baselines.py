@@ -238,8 +238,9 @@ def test_bc_goal_encoder_may_be_the_correlation_family_and_loads_its_pretrained_
     assert isinstance(policy.context.goal_encoder, CorrelationEncoder) and isinstance(policy.context.obs_encoder, ConvTransformerEncoder)
     assert all(torch.equal(policy.context.goal_encoder.state_dict()[k], v) for k, v in pretrained.state_dict().items())
     assert policy.predict(images(2), images(2, 1)).waypoints.shape[0] == 2
-    with pytest.raises(ConfigError, match="goal_kind"):
-        dataclasses.replace(CONTEXT, goal_kind="dinov2")
+    for published_or_unknown in ("dinov2", "dinov2_small", "croco_v2_base"):  # no published checkpoint takes the stacked pair
+        with pytest.raises(ConfigError, match="goal_kind"):
+            dataclasses.replace(CONTEXT, goal_kind=published_or_unknown)
     with pytest.raises(ConfigError, match="goal_soft_matches"):
         dataclasses.replace(CONTEXT, goal_soft_matches=True)
     # the demo hands the world-model preset's encoder family to the LWM policy and BC, and nothing for conv

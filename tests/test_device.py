@@ -15,6 +15,7 @@ from lwmnav.eval.benchmark import EvalNavConfig
 from lwmnav.eval.policy_metrics import EvalPolicyConfig
 from lwmnav.eval.wm_metrics import EvalWMConfig
 from lwmnav.label import LabelConfig
+from lwmnav.navigate.calibrate import CalibrateArrivalConfig
 from lwmnav.models.device import OnDevice, check_device_name, on_device, resolve_device
 from lwmnav.models.world_model import WorldModel
 from lwmnav.topomap.build import MapBuildConfig
@@ -36,7 +37,8 @@ def test_device_names_resolve_or_say_what_torch_sees():
         with pytest.raises(ConfigError, match=r"`device` cuda:0: torch sees 0 CUDA device\(s\) here"):
             resolve_device("cuda:0")
     for cls, kwargs in ((EvalWMConfig, {"checkpoint": "r", "dataset": "d"}), (EvalPolicyConfig, {"checkpoint": "r", "dataset": "d"}),
-                        (LabelConfig, {"world_model": "r", "dataset": "d"}), (EvalNavConfig, {}), (MapBuildConfig, {})):
+                        (LabelConfig, {"world_model": "r", "dataset": "d"}), (EvalNavConfig, {}), (MapBuildConfig, {}),
+                        (CalibrateArrivalConfig, {"run": "r", "dataset": "d"})):
         assert cls(**kwargs).device == "auto"
         with pytest.raises(ConfigError, match="`device` must be auto"):
             cls(**kwargs, device="gpu0")
@@ -75,5 +77,10 @@ def test_commands_take_the_device_flag(data, tmp_path, capsys):  # noqa: F811 - 
         assert "`device` cuda: torch sees 0 CUDA device(s) here" in capsys.readouterr().err
         assert main(["label", "--world-model", str(run), "--dataset", str(data), "--device", "cuda:0", "--max-pairs", "4"]) == 2
         assert "torch sees 0 CUDA device(s)" in capsys.readouterr().err
+        assert main(["calibrate", "arrival", "--run", str(run), "--dataset", str(data), "--device", "cuda", "--max-pairs", "4"]) == 2
+        assert "torch sees 0 CUDA device(s)" in capsys.readouterr().err
+    rule_file = run / "arrival.json"
+    assert main(["calibrate", "arrival", "--run", str(run), "--dataset", str(data), "--device", "cpu", "--max-pairs", "40"]) == 0
+    assert json.loads(rule_file.read_text())["calibration"]["pairs"] == 40
     assert main(["eval", "wm", *flags, "--device", "tpu"]) == 2
     assert "`device` must be auto, cpu, cuda or cuda:N. Got 'tpu'" in capsys.readouterr().err

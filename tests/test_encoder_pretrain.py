@@ -90,6 +90,11 @@ def test_config_errors():
         )
     with pytest.raises(ConfigError, match="probability"):
         EncoderDataConfig(dataset="x", mirror=1.2)
+    with pytest.raises(ConfigError, match="pretrained already"):  # a published checkpoint's family
+        EncoderPretrainRun(
+            data=EncoderDataConfig(dataset="x"), encoder=EncoderConfig(kind="dinov2_small", image_size=56, patch_size=14),
+            pretrain=MaskedPretrainConfig(), train=TrainConfig(out="y"),
+        )
 
 
 @pytest.mark.parametrize("objective,chans,kind", [("masked_image", 3, "conv"), ("cross_view", 6, "conv"), ("relative_pose", 6, "conv"),

@@ -69,6 +69,13 @@ def test_names_resolve_to_the_shipped_folders(tmp_path, monkeypatch):
     (tmp_path / "pretrained" / "sim-lwm").mkdir(parents=True)
     assert resolve_run("pretrained/sim-lwm") == Path("pretrained/sim-lwm")
     assert resolve_run("pretrained:sim-lwm") == SHIPPED_DIR / "sim-lwm"
+    # what a map or record written from a run says it was made with: the shipped model by its
+    # name (its folder moves with the installation), any other folder by its absolute path
+    assert pretrained.run_reference("pretrained:sim-lwm") == "pretrained:sim-lwm"
+    assert pretrained.run_reference(SHIPPED_DIR / "sim-lwm") == "pretrained:sim-lwm"
+    assert pretrained.run_reference("pretrained/sim-lwm") == str((tmp_path / "pretrained" / "sim-lwm").resolve())
+    monkeypatch.chdir(tmp_path.parent)
+    assert pretrained.run_reference("pretrained/sim-lwm") == "pretrained:sim-lwm"
 
 
 def test_results_about_a_shipped_model_go_to_the_working_directory():

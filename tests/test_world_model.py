@@ -330,7 +330,7 @@ def test_scoring_shared_candidates_reuses_their_tokens_until_the_weights_change(
     torch.testing.assert_close(model.score(obs, goal, cand), fresh.score(obs, goal, cand))
 
 
-@pytest.mark.parametrize("preset", ["tiny.yaml", "tiny-p.yaml", "tiny-p-m4.yaml", "tiny-p-correlation.yaml"])
+@pytest.mark.parametrize("preset", ["tiny.yaml", "tiny-p.yaml", "tiny-p-m4.yaml", "tiny-p-correlation.yaml", "tiny-p-correlation-soft.yaml"])
 def test_world_model_presets_load_and_build(preset):
     # the CPU presets of the LWM (lwm-*.yaml need DINOv2/CroCo files; dino-wm and nwm are baselines)
     from lwmnav.config import from_dict, load_yaml, merge
@@ -343,7 +343,8 @@ def test_world_model_presets_load_and_build(preset):
         scores = model(torch.zeros(1, 3 * (1 + run.model.context_frames), size, size), torch.zeros(1, 3, size, size),
                        torch.zeros(1, 2, run.model.horizon, 3)).scores
     assert scores.shape == (1, 2, run.model.horizon)
-    if preset == "tiny-p-correlation.yaml":
-        assert run.model.encoder.kind == "correlation" and run.model == dataclasses.replace(
+    if preset.startswith("tiny-p-correlation"):  # tiny-p but for its encoder's family
+        assert run.model.encoder.kind == "correlation" and run.model.encoder.soft_matches == preset.endswith("-soft.yaml")
+        assert run.model == dataclasses.replace(
             from_dict(WMTrainRun, merge(load_yaml("configs/wm/tiny-p.yaml"), {"data": {"dataset": "d"}, "train": {"out": "o"}})).model,
             encoder=run.model.encoder)

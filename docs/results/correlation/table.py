@@ -64,6 +64,53 @@ def _table(root: Path, prefix: str, kind: str, suffix: str, priors: dict[str, fl
     return lines
 
 
+#: the closed-loop table's columns: (nav metric, header, scale, format)
+NAV_COLUMNS = (("sr", "SR (%)", 100, "{:.1f}"), ("spl", "SPL", 1, "{:.3f}"), ("stop_precision", "STOP precision (%)", 100, "{:.0f}"),
+               ("early_stop_rate", "early STOPs (%)", 100, "{:.0f}"), ("arrived_no_stop_rate", "arrived, no STOP (%)", 100, "{:.0f}"),
+               ("contact_step_fraction", "steps in contact (%)", 100, "{:.0f}"), ("final_distance_m", "final dist. (m)", 1, "{:.2f}"))
+
+
+def _nav_table(root: Path) -> list[str]:
+    """closed_loop.sh's rows (``nav-ARM-sSEED``, nav.json or the records' nav.json.gz): per run, then each arm's mean."""
+    from lwmnav.eval.benchmark import read_nav_json
+
+    head = "| arm | seed | episodes | " + " | ".join(h for _, h, _, _ in NAV_COLUMNS) + " |"
+    lines = [head, "|---" * (head.count("|") - 1) + "|"]
+    successes = {}  # arm -> [seeds, episodes] 0/1, for the paired comparison below the table
+    for arm in ARMS:
+        got, per_seed = [], []
+        for run in sorted(root.glob(f"nav-{arm}-s[0-9]*")):
+            file = next((f for f in (run / "nav.json", run / "nav.json.gz") if f.is_file()), None)
+            if file is None:
+                continue
+            nav = read_nav_json(file)
+            (metrics,) = nav["metrics"].values()  # one row per run
+            per_seed.append([float(r["success"]) for r in sorted(nav["records"], key=lambda r: r["episode"])])
+            values = [scale * metrics[key] if metrics[key] is not None else float("nan") for key, _, scale, _ in NAV_COLUMNS]
+            got.append(values)
+            cells = " | ".join("—" if np.isnan(v) else fmt.format(v) for v, (_, _, _, fmt) in zip(values, NAV_COLUMNS))
+            lines.append(f"| {arm} | {run.name.rsplit('-s', 1)[1]} | {metrics['episodes']} | {cells} |")
+        if got:
+            a = np.array(got)
+            sd = a[:, 0].std(ddof=1) if len(got) > 1 else 0.0
+            rest = " | ".join(fmt.format(v) for v, (_, _, _, fmt) in zip(np.nanmean(a[:, 1:], axis=0), NAV_COLUMNS[1:]))
+            lines.append(f"| **{arm}, mean of {len(got)}** | | | **{a[:, 0].mean():.1f}** ± {sd:.1f} | {rest} |")
+            successes[arm] = np.array(per_seed)
+    base = successes.get(ARMS[0])
+    for arm, got in successes.items():
+        if arm == ARMS[0] or base is None or got.shape[1] != base.shape[1]:
+            continue
+        # every run drove the same episodes: the gain per episode (mean over seeds), resampled
+        # over episodes, says how far the episode set alone could move it
+        gain = got.mean(axis=0) - base.mean(axis=0)
+        boot = np.random.default_rng(0).choice(gain, (10000, len(gain))).mean(axis=1)
+        lo, hi = np.percentile(100 * boot, [2.5, 97.5])
+        lines.append(f"\n{arm} against {ARMS[0]}, the same {len(gain)} episodes, {len(got)} and {len(base)} seeds: "
+                     f"SR {100 * gain.mean():+.1f} points (95 % bootstrap interval over the episodes {lo:+.1f} to {hi:+.1f}); "
+                     f"episodes it solves more often {int((gain > 0).sum())}, less often {int((gain < 0).sum())}.")
+    return lines
+
+
 def main(root: Path) -> None:
     priors = {}  # eval policy has no prior: take the world models' on the same sample lists
     for _, suffix in SETS:
@@ -77,6 +124,11 @@ def main(root: Path) -> None:
         for name, suffix in SETS:
             print(f"\n**{title}, {name}**" + (f" (prior PE {priors[suffix]:.3f} m)" if suffix in priors else "") + ":\n")
             print("\n".join(_table(root, prefix, kind, suffix, priors)))
+    nav = _nav_table(root)
+    if len(nav) > 2:
+        print("\n**Closed loop (`closed_loop.sh`): each world model as the demo's `LWM planner + reflex`, "
+              "200 episodes of held-out worlds 0-9, the benchmark's rules**:\n")
+        print("\n".join(nav))
 
 
 if __name__ == "__main__":

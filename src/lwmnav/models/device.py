@@ -2,8 +2,9 @@
 the adapter that runs a model there behind its CPU interface.
 
 Training picks its device from torchrun's environment (lwmnav.train.trainer); the readers of a
-trained model (``eval wm``, ``label``, ``eval policy``, ``eval nav``, ``map build``) take it from
-their ``device`` field, "auto" by default: the first GPU torch sees, else the CPU.
+trained model (``eval wm``, ``label``, ``eval policy``, ``eval nav``, ``map build``, ``calibrate
+arrival``) take it from their ``device`` field, "auto" by default: the first GPU torch sees, else
+the CPU.
 """
 
 from __future__ import annotations

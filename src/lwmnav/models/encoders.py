@@ -34,6 +34,11 @@ from lwmnav.errors import EncoderWeightsError
 from lwmnav.models.croco import build_croco
 
 
+#: the families this package builds and trains from scratch, whose weights files are its own
+#: state dicts (the others load published checkpoints: DINOv2, CroCo v2)
+SCRATCH_KINDS = ("conv", "correlation", "vit")
+
+
 @dataclass
 class EncoderConfig:
     kind: Literal["vit", "conv", "correlation", "dinov2_small", "croco_v2_base"] = field("conv", help="encoder family")
@@ -288,7 +293,7 @@ def build_encoder(cfg: EncoderConfig) -> nn.Module:
         enc, _ = build_croco(cfg.weights, cfg.in_chans, cfg.frozen, decoder=False)
     else:
         raise ConfigError(f"`encoder.kind` must be vit, conv, correlation, dinov2_small or croco_v2_base. Got {cfg.kind!r}")
-    if cfg.weights and cfg.kind not in ("dinov2_small", "croco_v2_base"):
+    if cfg.weights and cfg.kind in SCRATCH_KINDS:
         from safetensors.torch import load_file
 
         try:

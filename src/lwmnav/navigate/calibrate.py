@@ -21,6 +21,7 @@ from lwmnav.config import ConfigError, field
 from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame
 from lwmnav.data.loader import context_of, load_observation
 from lwmnav.arrival import STOP_RADIUS_M, TARGET_PRECISION, ArrivalError, calibrate, write_rule
+from lwmnav.models.device import DEVICE_HELP, check_device_name, on_device
 from lwmnav.models.registry import load_policy_model, load_scorer
 from lwmnav.runs import RunDir, image_preparation
 from lwmnav.progress import progress_bar
@@ -41,8 +42,10 @@ class CalibrateArrivalConfig:
     consecutive: int = field(1, help="answers in a row the signal must be below the threshold before STOP")
     batch_size: int = field(64, help="pairs per forward pass")
     seed: int = field(0, help="seed of the pair draw")
+    device: str = field("auto", help=DEVICE_HELP)
 
     def __post_init__(self) -> None:
+        check_device_name(self.device)
         if not self.run:
             raise ConfigError("`run` must name a run folder (--run RUN_DIR)")
         if not self.dataset:
@@ -95,7 +98,7 @@ def calibrate_arrival(cfg: CalibrateArrivalConfig) -> dict[str, Any]:
         raise PretrainedError(f"{cfg.run}: a shipped model, read-only, with its arrival rule (arrival.json); to recalibrate, "
                               f"copy its folder (cp -r {resolve_run(run_dir)} runs/my-copy) and calibrate the copy")
     model, signal_name = _signal_model(run_dir)
-    model.eval()
+    model = on_device(model.eval(), cfg.device)
     ds = NavDataset(cfg.dataset)
     trajs = ds.poses_for_evaluation(cfg.split)
     pairs = calibration_pairs(trajs, cfg)

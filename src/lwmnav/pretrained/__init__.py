@@ -101,6 +101,15 @@ def is_shipped(path: str | Path) -> bool:
     return shipped_name(path) is not None
 
 
+def run_reference(path: str | Path) -> str:
+    """How a file written from a run records that run: ``pretrained:NAME`` for a shipped model
+    (its folder lies inside the installed package, which a recorded absolute path would not
+    find after a reinstall; the colon form names it from any working directory), else the run
+    folder's absolute path."""
+    name = shipped_name(path)
+    return f"{PREFIX_COLON}{name}" if name is not None else str(Path(path).resolve())
+
+
 def results_dir(folder: Path) -> Path:
     """Where commands write their results about the shipped model in ``folder``."""
     return RESULTS_ROOT / folder.name
@@ -257,6 +266,6 @@ def listing(entries: list[dict[str, Any]]) -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
-__all__ = ["MANIFEST_FILE", "METRICS_FILE", "PretrainedError", "RECIPE_FILE", "SHIPPED_DIR", "check_format", "forget_verified",
+__all__ = ["run_reference", "MANIFEST_FILE", "METRICS_FILE", "PretrainedError", "RECIPE_FILE", "SHIPPED_DIR", "check_format", "forget_verified",
            "is_shipped", "listing", "metric_lines", "names", "read_entry", "read_manifest", "resolve_run", "results_dir",
            "sha256", "shipped_name", "verify", "write_manifest"]

@@ -49,6 +49,7 @@ from lwmnav.arrival import read_rule
 from lwmnav.navigate.learned import PlannerNavigator
 from lwmnav.navigate.specs import build_navigator, split_name, trailing_option
 from lwmnav.io import atomic_write_json, atomic_write_text
+from lwmnav.pretrained import run_reference
 from lwmnav.runs import RunDir
 from lwmnav.sim.episodes import route_subgoals
 from lwmnav.sim.explore import ExploreConfig, explore
@@ -228,7 +229,7 @@ def run_topomap_eval(cfg: TopomapNavConfig) -> dict[str, Any]:
         for run_dir, (scorer, _, _) in topo_runs.items():
             travs = [dataclasses.replace(tr, images=np.stack([node_image(im, scorer.image_size, scorer.crop_aspect) for im in tr.images]))
                      for tr in recorded]
-            built[run_dir] = build_map(travs, scorer, cfg.topomap.map, meta={"model_run": str(Path(run_dir).resolve()), "world_seed": world.seed})
+            built[run_dir] = build_map(travs, scorer, cfg.topomap.map, meta={"model_run": run_reference(run_dir), "world_seed": world.seed})
             maps_info.append({"world_seed": world.seed, "run": run_dir, **{k: built[run_dir].meta[k] for k in (
                 "nodes", "sequential_edges", "shortcuts", "shortcut_proposals", "seconds")},
                 "traversal_m": [float(np.linalg.norm(np.diff(tr.poses[:, :2], axis=0), axis=1).sum()) for tr in recorded]})

@@ -35,6 +35,7 @@ from lwmnav.topomap.scoring import PlaceScorer
 from lwmnav.data.loader import decode_frame
 from lwmnav.data.trajectory import DataError, keyframe_indices, list_trajectory_dirs, read_trajectory
 from lwmnav.models.registry import load_model
+from lwmnav.pretrained import run_reference
 from lwmnav.runs import RunDir
 from lwmnav.topomap.scoring import WorldModelPlaceScorer, node_image_config
 from lwmnav.models.device import DEVICE_HELP, check_device_name, resolve_device
@@ -271,7 +272,7 @@ def map_build(cfg: MapBuildConfig) -> TopoMap:
     scorer = WorldModelPlaceScorer(model, run.candidates().sequences, run.crop_aspect, cfg.loc_candidates, cfg.loc_steps,
                                    device=str(resolve_device(cfg.device)))
     traversals = read_traversals(cfg.data, cfg.trajectories, model.image_size, run.crop_aspect)
-    topomap = build_map(traversals, scorer, cfg, meta={"model_run": str(Path(cfg.run).resolve()), "data": str(Path(cfg.data).resolve()),
+    topomap = build_map(traversals, scorer, cfg, meta={"model_run": run_reference(cfg.run), "data": str(Path(cfg.data).resolve()),
                                                        "image_size": model.image_size, "crop_aspect": run.crop_aspect})
     topomap.save(cfg.out)
     m = topomap.meta

@@ -39,7 +39,7 @@ from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import checked_mirror
 from lwmnav.data.samples import PosePairs, SeededDataset, VideoFrames
 from lwmnav.io import atomic_path
-from lwmnav.models.encoders import EncoderConfig, build_encoder
+from lwmnav.models.encoders import SCRATCH_KINDS, EncoderConfig, build_encoder
 from lwmnav.models.pose import PosePretrainer
 from lwmnav.runs import RunDir, image_preparation
 from lwmnav.train.trainer import TrainConfig, check_run_paths, train
@@ -103,7 +103,7 @@ class EncoderPretrainRun:
             raise ConfigError(f"`data.mirror` applies to the relative_pose objective only. Got {self.pretrain.objective} with mirror {self.data.mirror}")
         if self.pretrain.objective == "relative_pose" and set(self.data.splits) != {"train_a"}:
             raise ConfigError(f"`data.splits` must be [train_a] for relative_pose: only half A's poses may be read. Got {list(self.data.splits)}")
-        if self.encoder.kind not in ("conv", "correlation", "vit"):
+        if self.encoder.kind not in SCRATCH_KINDS:
             raise ConfigError(f"`encoder.kind` {self.encoder.kind} is pretrained already: load its weights with `encoder.weights`")
 
 

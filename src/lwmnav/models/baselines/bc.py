@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from lwmnav.config import ConfigError, field
-from lwmnav.models.encoders import EncoderConfig, build_encoder, encoder_width
+from lwmnav.models.encoders import SCRATCH_KINDS, EncoderConfig, build_encoder, encoder_width
 from lwmnav.models.policy_api import PolicyOutput
 
 
@@ -53,8 +53,8 @@ class ContextEncoderConfig:
             raise ConfigError(f"`context.width` must be ≥ 1 and `context.layers` ≥ 0. Got {self.width}, {self.layers}")
         if self.width % self.heads:
             raise ConfigError(f"`context.width` must be divisible by `context.heads`. Got {self.width}, {self.heads}")
-        if self.goal_kind not in ("", "conv", "correlation", "vit"):
-            raise ConfigError(f"`context.goal_kind` must be empty (encoder.kind), conv, correlation or vit. Got {self.goal_kind!r}")
+        if self.goal_kind and self.goal_kind not in SCRATCH_KINDS:  # the pair is stacked: no published checkpoint takes it
+            raise ConfigError(f"`context.goal_kind` must be empty (encoder.kind) or one of {', '.join(SCRATCH_KINDS)}. Got {self.goal_kind!r}")
         try:
             self.goal_encoder  # the (observation, goal) encoder's config checks itself
         except ConfigError as exc:

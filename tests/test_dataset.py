@@ -271,3 +271,34 @@ def test_mirrored_action_samples(dataset_dir):
         torch.testing.assert_close(b["obs"], a["obs"].flip(-1))
         torch.testing.assert_close(b["waypoints"], a["waypoints"] * torch.tensor([1.0, -1.0, -1.0]))
         torch.testing.assert_close(b["increments"], a["increments"] * torch.tensor([1.0, -1.0]))
+
+
+def test_reversed_pose_pairs_swap_the_frames_and_invert_the_pose(dataset_dir):
+    """data.reverse: the pair read backwards, the goal's pose the inverse of the forward pair's
+    (composing the two gives the identity); reverse 0 leaves the pairs as they were."""
+    from lwmnav.data.samples import PosePairs
+
+    half_a = NavDataset(dataset_dir).labeled("train_a")
+    image = ImageConfig(size=(32, 32))
+    plain = PosePairs(half_a, image, 1, 6, 1, seed=0)
+    again = PosePairs(half_a, image, 1, 6, 1, seed=0, reverse=0.0)
+    backwards = PosePairs(half_a, image, 1, 6, 1, seed=0, reverse=1.0)
+    half = PosePairs(half_a, image, 1, 6, 1, seed=0, reverse=0.5)
+    flipped = 0
+    for k in range(0, len(plain), 5):
+        a, b = plain[k], backwards[k]
+        assert all(torch.equal(a[key], again[k][key]) for key in a)
+        torch.testing.assert_close(b["image"], a["view"])
+        torch.testing.assert_close(b["view"], a["image"])
+        # forward (x, y, θ) then backward: back where it started
+        x, y, c, s = (float(v) for v in a["pose"])
+        bx, by, bc, bs = (float(v) for v in b["pose"])
+        theta = np.arctan2(s, c)
+        assert abs(np.arctan2(bs, bc) + theta) < 1e-4 or abs(abs(np.arctan2(bs, bc) + theta) - 2 * np.pi) < 1e-4
+        assert abs(x + bx * np.cos(theta) - by * np.sin(theta)) < 1e-4 and abs(y + bx * np.sin(theta) + by * np.cos(theta)) < 1e-4
+        if x > 0.3:  # a forward pair's goal ahead is behind the later frame
+            assert bx < 0
+        flipped += torch.equal(half[k]["image"], a["view"]) and not torch.equal(a["view"], a["image"])
+    assert 0 < flipped < len(range(0, len(plain), 5))
+    with pytest.raises(ConfigError, match="reversed pairs"):
+        PosePairs(half_a, image, 1, 6, 1, seed=0, reverse=1.5)

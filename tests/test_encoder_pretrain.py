@@ -90,6 +90,11 @@ def test_config_errors():
         )
     with pytest.raises(ConfigError, match="probability"):
         EncoderDataConfig(dataset="x", mirror=1.2)
+    with pytest.raises(ConfigError, match="data.reverse"):
+        EncoderDataConfig(dataset="x", reverse=2.0)
+    with pytest.raises(ConfigError, match="`data.reverse` applies to the relative_pose objective only"):
+        EncoderPretrainRun(data=EncoderDataConfig(dataset="x", reverse=0.5), encoder=EncoderConfig(),
+                           pretrain=MaskedPretrainConfig(objective="masked_image"), train=TrainConfig(out="y"))
     with pytest.raises(ConfigError, match="pretrained already"):  # a published checkpoint's family
         EncoderPretrainRun(
             data=EncoderDataConfig(dataset="x"), encoder=EncoderConfig(kind="dinov2_small", image_size=56, patch_size=14),

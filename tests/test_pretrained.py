@@ -160,3 +160,27 @@ def test_the_pretrained_demo_regenerates_the_demo_test_split(tmp_path):
     with pytest.raises(ConfigError, match=r"`only` names trajectories outside the 1 worlds x 1 trajectories given: \['w0003_t0000'\]"):
         generate_dataset(GenerateConfig(out=str(tmp_path / "x"), worlds=1, trajectories=1, only=["w0003_t0000"]))
     assert not (tmp_path / "x").exists()
+
+
+def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
+    """The shipped models' recipe names the demo's own world-model preset, encoder family,
+    command and commit (a demo run with another preset must not be described as tiny-p)."""
+    import yaml
+
+    from lwmnav.pretrained.build import model_description, training_of
+
+    demo = tmp_path / "demo"
+    (demo / "encoder").mkdir(parents=True)
+    cfg = {**DemoConfig(wm_preset="configs/wm/tiny-p-correlation-soft.yaml").__dict__}
+    (demo / "report.md").write_text(f"# lwmnav demo report\n\nConfig: `{json.dumps(cfg)}`\n")
+    (demo / "encoder" / "encoder.yaml").write_text(yaml.safe_dump({"kind": "correlation", "soft_matches": True, "in_chans": 6}))
+    summary = {"command": "lwmnav demo --steps-only True --wm-preset configs/wm/tiny-p-correlation-soft.yaml", "commit": "abc1234"}
+    lwm = training_of("sim-lwm", demo, summary)
+    assert lwm["command"] == summary["command"] and lwm["commit"] == "abc1234"
+    assert "train wm, configs/wm/tiny-p-correlation-soft.yaml, --wm-steps 1300" in lwm["stage"]
+    assert "correlation with soft matches, in_chans 6" in training_of("sim-encoder", demo, summary)["stage"]
+    assert model_description("sim-lwm", demo).startswith("LWM world model (tiny-p-correlation-soft: correlation with soft matches encoder")
+    assert training_of("sim-nomad", demo, summary)["commit"] == "feafb73"  # NoMaD's own run, not the demo's
+    (demo / "report.md").write_text("# an unfinished demo\n")
+    with pytest.raises(FileNotFoundError, match="no `Config:` line"):
+        training_of("sim-lwm", demo, summary)

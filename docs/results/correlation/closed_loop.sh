@@ -14,11 +14,7 @@ ARMS=${ARMS:-conv correlation}
 EPISODES=${EPISODES:-200}
 WORKERS=${WORKERS:-2}
 
-timed() {  # timed LABEL COMMAND...: run it, append its wall time to $OUT/wall.txt
-  local label=$1 start; shift; start=$(date +%s)
-  "$@"
-  echo "$label: $(( $(date +%s) - start )) s" | tee -a "$OUT/wall.txt"
-}
+source "$(dirname "$0")/timed.sh"
 
 for seed in $SEEDS; do
   for arm in $ARMS; do

@@ -6,7 +6,8 @@
 #                  then `eval policy` (the encoder's own goal-pose estimate as a plan);
 #   stage wm:      the demo's world model (configs/wm/tiny-p.yaml, 1 300 steps) on that encoder,
 #                  then `eval wm`.
-# Arms: conv (the demo's), correlation, correlation-soft (correlation with soft matches).
+# Arms: conv (the demo's), correlation, correlation-soft (correlation with soft matches),
+# correlation-soft-reverse (the same, half its pose pairs read backwards: --data.reverse 0.5).
 # One process at a time; a finished step (its JSON present) is skipped, so the script resumes.
 set -euo pipefail
 DATA=${DATA:-runs/demo/data}
@@ -23,19 +24,21 @@ if [ ! -f "$HELDOUT/splits/test.txt" ]; then
   lwmnav data split --dataset "$HELDOUT" --test-fraction 0.5
 fi
 
+pose_data_flags() {  # pose_data_flags ARM: the arm's pose pairs, as flags of train encoder
+  case $1 in
+    *-reverse) echo "--data.reverse 0.5" ;;
+  esac
+}
+
 encoder_flags() {  # encoder_flags ARM PREFIX: the arm's encoder as flags of the section PREFIX
   case $1 in
     conv|correlation) echo "--$2.kind $1" ;;
-    correlation-soft) echo "--$2.kind correlation --$2.soft-matches true" ;;
+    correlation-soft|correlation-soft-reverse) echo "--$2.kind correlation --$2.soft-matches true" ;;
     *) echo "unknown arm $1" >&2; exit 2 ;;
   esac
 }
 
-timed() {  # timed LABEL COMMAND...: run it, append its wall time to $OUT/wall.txt
-  local label=$1 start; shift; start=$(date +%s)
-  "$@"
-  echo "$label: $(( $(date +%s) - start )) s" | tee -a "$OUT/wall.txt"
-}
+source "$(dirname "$0")/timed.sh"
 
 for stage in $STAGES; do
   for seed in $SEEDS; do
@@ -43,7 +46,7 @@ for stage in $STAGES; do
       enc="$OUT/enc-$arm-s$seed"
       if [ "$stage" = encoder ]; then
         [ -f "$enc/encoder.safetensors" ] || timed "encoder $arm seed $seed ($ENCODER_STEPS steps)" \
-          lwmnav train encoder --config configs/encoder/pose-tiny.yaml --data.dataset "$DATA" $(encoder_flags "$arm" encoder) \
+          lwmnav train encoder --config configs/encoder/pose-tiny.yaml --data.dataset "$DATA" $(encoder_flags "$arm" encoder) $(pose_data_flags "$arm") \
             --train.out "$enc" --train.seed "$seed" --train.max-steps "$ENCODER_STEPS" --train.max-minutes 0
         [ -f "$enc/eval_policy.json" ] || lwmnav eval policy --checkpoint "$enc" --dataset "$DATA"
         [ -f "$enc/eval_policy_heldout.json" ] || lwmnav eval policy --checkpoint "$enc" --dataset "$HELDOUT" --out "$enc/eval_policy_heldout.json"

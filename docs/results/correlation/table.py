@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-ARMS = ("conv", "correlation", "correlation-soft")
+ARMS = ("conv", "correlation", "correlation-soft", "correlation-soft-reverse")
 SETS = (("demo test samples (training worlds)", ""), ("held-out worlds", "_heldout"))
 #: acc_bound.py's output per sample set (the encoders' own ACC3: each sequence ranked by its closest step to the estimate)
 ACC_FILES = {"": "acc_bound_data.json", "_heldout": "acc_bound_heldout.json"}

@@ -21,7 +21,7 @@ import torch.utils.data
 from lwmnav.actions import ActionTokenizer, increments, to_robot_frame
 from lwmnav.config import ConfigError
 from lwmnav.data.labels import LabelSet
-from lwmnav.data.dataset import LabeledTrajectories, NavDataset, UnlabeledTrajectories, WaypointIndex, goal_pose_in_robot_frame
+from lwmnav.data.dataset import LabeledTrajectories, NavDataset, UnlabeledTrajectories, WaypointIndex
 from lwmnav.data.loader import (FrameContext, ImageConfig, checked_mirror, draw_mirror, future_contacts, intended_waypoints, load_observation,
                                 load_tensor, mirror_waypoints)
 from lwmnav.data.trajectory import DataError
@@ -331,11 +331,15 @@ class PosePairs(SeededDataset):
     any keyframe within ``cross_radius_m`` of the first: robots that pass the same place from
     other directions. A trajectory's own later frames are almost always ahead of it; in closed
     loop the goal is as often beside or behind the robot, seen from another heading.
+
+    With ``reverse`` > 0, that share of the pairs is read backwards: the later frame is the
+    observation and the earlier one the goal, whose pose is then the first frame's in the later
+    frame's robot frame (behind it, for a robot that drove forwards): both directions of a pair.
     """
 
     def __init__(
         self, trajectories: LabeledTrajectories, image: ImageConfig, gap_min: int, gap_max: int, stride: int, seed: int, mirror: float = 0.0,
-        cross: float = 0.0, groups: list[str] | None = None, cross_radius_m: float = 3.0,
+        cross: float = 0.0, groups: list[str] | None = None, cross_radius_m: float = 3.0, reverse: float = 0.0,
     ):
         self.trajectories, self.image, self.gap_min, self.gap_max, self.seed = trajectories, image, gap_min, gap_max, seed
         self.mirror = checked_mirror(mirror)
@@ -352,7 +356,9 @@ class PosePairs(SeededDataset):
                               "have their own odometry")
         if cross_radius_m <= 0:
             raise ConfigError(f"cross_radius_m must be > 0. Got {cross_radius_m}")
-        self.cross, self.cross_radius_m = float(cross), float(cross_radius_m)
+        if not 0.0 <= reverse <= 1.0:
+            raise ConfigError(f"the share of reversed pairs must be in [0, 1]. Got {reverse}")
+        self.cross, self.cross_radius_m, self.reverse = float(cross), float(cross_radius_m), float(reverse)
         # every keyframe of each frame group: positions [N, 2] and (trajectory, keyframe) [N, 2]
         self._group_of: list[str] = list(groups) if cross and groups is not None else []
         self._keyframes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -381,14 +387,14 @@ class PosePairs(SeededDataset):
         traj = self.trajectories[ti]
         g = t + int(rng.integers(self.gap_min, min(self.gap_max, len(traj) - 1 - t) + 1))
         other = self._cross_view(rng, ti, t) if self.cross and rng.random() < self.cross else None
-        if other is None:
-            pose, view_path = goal_pose_in_robot_frame(traj, t, g), traj.image_path(g)
-        else:
-            seen, g = other
-            pose = to_robot_frame(traj.position[t], float(traj.yaw[t]), seen.position[g : g + 1], seen.yaw[g : g + 1])[0]
-            view_path = seen.image_path(g)
-        image = load_tensor(traj.image_path(t), self.image)
-        view = load_tensor(view_path, self.image)
+        seen, g = (traj, g) if other is None else other
+        first, second = (traj, t), (seen, g)
+        if self.reverse and rng.random() < self.reverse:  # drawn only when asked: other runs keep their pairs
+            first, second = second, first
+        (a, i), (b, j) = first, second
+        pose = to_robot_frame(a.position[i], float(a.yaw[i]), b.position[j : j + 1], b.yaw[j : j + 1])[0]
+        image = load_tensor(a.image_path(i), self.image)
+        view = load_tensor(b.image_path(j), self.image)
         if draw_mirror(rng, self.mirror):
             image, view, pose = image.flip(-1), view.flip(-1), mirror_waypoints(pose)
         return {

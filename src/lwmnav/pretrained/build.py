@@ -47,10 +47,12 @@ FLOAT16_MAX = float(np.finfo(np.float16).max)
 
 #: name → (run folder under --demo or --nomad, what it is, the files its readers need, the weights among them)
 MODELS: dict[str, dict[str, Any]] = {
-    "sim-encoder": {"source": ("demo", "encoder"), "model": "pose-pretrained encoder (conv, 64 px, early-fused observation + goal) with its relative-pose head",
+    "sim-encoder": {"source": ("demo", "encoder"), "model": "pose-pretrained encoder ({family}, 64 px, early-fused observation + goal) "
+                    "with its relative-pose head",
                     "files": ["config.yaml", "encoder.yaml", "encoder.safetensors", "model.safetensors", "summary.json"],
                     "weights": ["encoder.safetensors", "model.safetensors"]},
-    "sim-lwm": {"source": ("demo", "wm"), "model": "LWM world model (tiny-p: conv encoder, 16-step horizon) with its event head and arrival rule",
+    "sim-lwm": {"source": ("demo", "wm"), "model": "LWM world model ({preset}: {family} encoder, 16-step horizon) with its event head and "
+                "arrival rule",
                 "files": ["config.yaml", "world_model.yaml", "model.safetensors", "candidates.safetensors", "tokenizer.safetensors",
                           "vocabulary.json", "arrival.json", "summary.json"],
                 "weights": ["model.safetensors"]},
@@ -70,36 +72,63 @@ NAV_ROWS = {
     "sim-bc": ["BC + reflex", "BC (no vision)"],
 }
 
-#: how each was trained: the recipe's fixed part (the rest is read from the run folder)
-DEMO_COMMAND = "lwmnav demo --steps-only true"
-TRAINING = {
-    "sim-encoder": {"command": DEMO_COMMAND, "stage": "encoder pretraining (train encoder, configs/encoder/pose-tiny.yaml with the world "
-                    "model's encoder architecture, in_chans 6)", "commit": "80a169a"},
-    "sim-lwm": {"command": DEMO_COMMAND, "stage": "world model (train wm, configs/wm/tiny-p.yaml, --wm-steps 1300, encoder from "
-                "sim-encoder), then planning metrics (eval wm) and lwmnav calibrate arrival on the test split", "commit": "80a169a "
-                "(training); 30514a4 (arrival calibration)"},
-    "sim-lwm-policy": {"command": DEMO_COMMAND, "stage": "STOP pseudo-labels of 6000 half-B pairs by sim-lwm (label), LWM policy "
-                       "(train policy, configs/policy/lwm-tiny.yaml, 2000 steps, encoder from sim-encoder), then GRPO in sim-lwm "
-                       "(train grpo: 120 steps of 8 pairs x 8 sequences, lr 5e-5); this folder is the policy after GRPO",
-                       "commit": "30514a4 (labels, policy, GRPO)"},
-    "sim-bc": {"command": DEMO_COMMAND, "stage": "BC baseline (train bc, configs/policy/bc-tiny.yaml, 600 steps, its goal encoder "
-               "from sim-encoder), then lwmnav calibrate arrival on the test split", "commit": "80a169a (training); 30514a4 (arrival calibration)"},
-    "sim-nomad": {"command": "lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset runs/demo/data --data.mirror 0.5 "
-                  "--model.context.goal-weights runs/demo/encoder/encoder.safetensors --train.out runs/nomad --train.max-steps 1000 "
-                  "--train.max-minutes 0 --train.seed 0 --train.checkpoint-every 200; then lwmnav calibrate arrival --run runs/nomad "
-                  "--dataset runs/demo/data",
-                  "stage": "NoMaD on the demo's dataset (half A's true actions), its goal encoder from sim-encoder as BC's; "
-                  "mirror 0.5 as BC and the LWM models", "commit": "feafb73"},
+#: how each demo model was trained: the stage, filled in from the demo's own config (demo_config)
+DEMO_STAGES = {
+    "sim-encoder": "encoder pretraining (train encoder, {encoder_preset} with the world model's encoder architecture, {family}, in_chans 6)",
+    "sim-lwm": "world model (train wm, {wm_preset}, --wm-steps {wm_steps}, encoder from sim-encoder), then planning metrics (eval wm) "
+               "and lwmnav calibrate arrival on the test split",
+    "sim-lwm-policy": "STOP pseudo-labels of {label_pairs} half-B pairs by sim-lwm (label), LWM policy (train policy, {policy_preset}, "
+                      "{policy_steps} steps, encoder from sim-encoder), then GRPO in sim-lwm (train grpo: {grpo_steps} steps of 8 pairs x 8 "
+                      "sequences, lr {grpo_lr}); this folder is the policy after GRPO",
+    "sim-bc": "BC baseline (train bc, {bc_preset}, its goal encoder from sim-encoder), then lwmnav calibrate arrival on the test split",
 }
+NOMAD_TRAINING = {
+    "command": "lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset runs/demo/data --data.mirror 0.5 "
+               "--model.context.goal-weights runs/demo/encoder/encoder.safetensors --train.out runs/nomad --train.max-steps 1000 "
+               "--train.max-minutes 0 --train.seed 0 --train.checkpoint-every 200; then lwmnav calibrate arrival --run runs/nomad "
+               "--dataset runs/demo/data",
+    "stage": "NoMaD on the demo's dataset (half A's true actions), its goal encoder from sim-encoder as BC's; mirror 0.5 as BC and the "
+             "LWM models", "commit": "feafb73"}
 DEMO_DATA = ("runs/demo/data: `lwmnav sim generate` as the demo runs it (configs/sim/default.yaml, seed 0): 32 training worlds x 8 "
              "trajectories x 40 m, 64 px, keyframes every 0.2 m; split by trajectory (seed 0): test 13, half A and half B the rest")
 RESUME = {
     "demo": "Every stage checkpoints and resumes (the demo continues an interrupted run stage by stage, a training stage from its "
-            "checkpoint); the demo ran in four sittings that resumed one another (docs/results/imagenav/README.md), each stage to "
-            "its step count. The wall time is the stage's own, as its summary.json measured it.",
+            "checkpoint), each stage to its step count (--steps-only). The wall time is the stage's own, as its summary.json "
+            "measured it; the commit is the one the demo's summary.json records (its last sitting: the report says which stages "
+            "an earlier sitting had trained).",
     "nomad": "One sitting, to its step count; it checkpoints every 200 steps and `--train.resume` continues an interrupted run "
              "from there. The wall time is the trainer's own (summary.json); the arrival calibration took about 1 min more.",
 }
+
+
+def demo_config(demo: Path) -> dict[str, Any]:
+    """The demo's whole config, as its report.md opens with it (``Config: `{...}` ``)."""
+    report = demo / "report.md"
+    for line in report.read_text(encoding="utf-8").splitlines() if report.is_file() else []:
+        if line.startswith("Config: `") and line.endswith("`"):
+            return json.loads(line[len("Config: `"):-1])
+    raise FileNotFoundError(f"{report}: no `Config:` line; the build packages a finished demo (its report names its config)")
+
+
+def encoder_family(encoder: dict[str, Any]) -> str:
+    """An encoder config's family in words: conv, correlation, correlation with soft matches."""
+    return encoder.get("kind", "conv") + (" with soft matches" if encoder.get("soft_matches") else "")
+
+
+def training_of(name: str, demo: Path, demo_summary: dict) -> dict[str, Any]:
+    """The recipe's training block: the demo's command, stage and commit, or NoMaD's own."""
+    if name == "sim-nomad":
+        return dict(NOMAD_TRAINING)
+    cfg = demo_config(demo)
+    family = encoder_family(yaml.safe_load((demo / "encoder" / "encoder.yaml").read_text()))
+    return {"command": demo_summary["command"], "stage": DEMO_STAGES[name].format(family=family, **cfg), "commit": demo_summary["commit"]}
+
+
+def model_description(name: str, demo: Path) -> str:
+    if name not in ("sim-encoder", "sim-lwm"):
+        return MODELS[name]["model"]
+    family = encoder_family(yaml.safe_load((demo / "encoder" / "encoder.yaml").read_text()))
+    return MODELS[name]["model"].format(family=family, preset=Path(demo_config(demo)["wm_preset"]).stem)
 
 
 def _commit() -> str:
@@ -254,12 +283,12 @@ def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, dem
     return metrics
 
 
-def recipe_of(name: str, src: Path, counts: dict, commit: str) -> dict[str, Any]:
+def recipe_of(name: str, src: Path, counts: dict, commit: str, demo: Path, demo_summary: dict) -> dict[str, Any]:
     summary = RunDir(src).summary() or {}
     return {
-        "name": name, "model": MODELS[name]["model"],
+        "name": name, "model": model_description(name, demo),
         "storage": "float16 (trained in float32; loaded back into float32, parity in metrics.json)",
-        "training": {**TRAINING[name], "seed": 0, "steps": summary.get("steps"), "total_steps": summary.get("total_steps"),
+        "training": {**training_of(name, demo, demo_summary), "seed": 0, "steps": summary.get("steps"), "total_steps": summary.get("total_steps"),
                      "stopped_early": summary.get("stopped_early"), "wall_minutes": round((summary.get("seconds") or 0) / 60, 1),
                      "samples_per_second": summary.get("samples_per_second"),
                      "machine": "2-core CPU, one torch thread, beside other jobs"},
@@ -305,7 +334,7 @@ def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[
         parity["inputs"] = inputs.replace(dataset, "runs/demo/data")
         metrics = metrics_of(name, src, dst, dataset, scratch, demo_summary, parity)
         atomic_write_json(dst / METRICS_FILE, json.loads(_relative_paths(json.dumps(metrics), sources)))
-        atomic_write_text(dst / RECIPE_FILE, yaml.safe_dump(recipe_of(name, src, counts, commit), sort_keys=False, allow_unicode=True, width=120))
+        atomic_write_text(dst / RECIPE_FILE, yaml.safe_dump(recipe_of(name, src, counts, commit, demo, demo_summary), sort_keys=False, allow_unicode=True, width=120))
         write_manifest(dst)
         forget_verified()
         verify(dst)

@@ -56,6 +56,7 @@ class EncoderDataConfig:
     mirror: float = field(0.0, help="relative_pose: probability of mirroring a pair left-right (both images flipped, y and θ negated)")
     cross_trajectory: float = field(0.0, help="relative_pose: share of pairs whose second frame is another trajectory's keyframe within cross_radius_m in the same frame (simulator datasets: the same world)")
     cross_radius_m: float = field(3.0, help="relative_pose: how far (m) a cross-trajectory pair's second frame may be from the first")
+    reverse: float = field(0.0, help="relative_pose: share of pairs read backwards (the later frame observes, the earlier one is the goal, behind it)")
 
     def __post_init__(self) -> None:
         checked_mirror(self.mirror, "data.mirror")
@@ -67,6 +68,8 @@ class EncoderDataConfig:
             raise ConfigError(f"`data.cross_trajectory` must be in [0, 1] (a share of the pairs). Got {self.cross_trajectory}")
         if self.cross_radius_m <= 0:
             raise ConfigError(f"`data.cross_radius_m` must be > 0. Got {self.cross_radius_m}")
+        if not 0.0 <= self.reverse <= 1.0:
+            raise ConfigError(f"`data.reverse` must be in [0, 1] (a share of the pairs). Got {self.reverse}")
 
 
 @dataclass
@@ -99,8 +102,10 @@ class EncoderPretrainRun:
             raise ConfigError(
                 f"`encoder.in_chans` must be {want} for the {self.pretrain.objective} objective. Got {self.encoder.in_chans}"
             )
-        if self.data.mirror and self.pretrain.objective != "relative_pose":
-            raise ConfigError(f"`data.mirror` applies to the relative_pose objective only. Got {self.pretrain.objective} with mirror {self.data.mirror}")
+        for name in ("mirror", "cross_trajectory", "reverse"):
+            if getattr(self.data, name) and self.pretrain.objective != "relative_pose":
+                raise ConfigError(f"`data.{name}` applies to the relative_pose objective only. Got {self.pretrain.objective} with "
+                                  f"{name} {getattr(self.data, name)}")
         if self.pretrain.objective == "relative_pose" and set(self.data.splits) != {"train_a"}:
             raise ConfigError(f"`data.splits` must be [train_a] for relative_pose: only half A's poses may be read. Got {list(self.data.splits)}")
         if self.encoder.kind not in SCRATCH_KINDS:
@@ -181,7 +186,7 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
         frames: SeededDataset = PosePairs(
             half_a, image, run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed, mirror=run.data.mirror,
             cross=run.data.cross_trajectory, groups=None if groups is None else [groups[tr.name] for tr in half_a.trajectories],
-            cross_radius_m=run.data.cross_radius_m,
+            cross_radius_m=run.data.cross_radius_m, reverse=run.data.reverse,
         )
         model: nn.Module = PosePretrainer(run.encoder)
     else:

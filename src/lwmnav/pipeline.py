@@ -55,7 +55,7 @@ class DemoConfig:
     encoder_preset: str = field("configs/encoder/pose-tiny.yaml",
                                 help="encoder pretraining preset run before the world model ('': train the world model from scratch)")
     encoder_minutes: float = field(6.0, help="wall-time limit of encoder pretraining (minutes)")
-    wm_preset: str = field("configs/wm/tiny-p.yaml", help="world-model preset")
+    wm_preset: str = field("configs/wm/tiny-p-correlation-soft.yaml", help="world-model preset")
     wm_steps: int = field(1300, help="world-model training steps (0: the preset's); the cosine schedule spans them")
     wm_minutes: float = field(10.5, help="wall-time limit of world-model training (minutes)")
     label_pairs: int = field(6000, help="half-B (observation, goal) pairs to pseudo-label (0: all)")

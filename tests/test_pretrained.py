@@ -110,7 +110,7 @@ def test_lwmnav_pretrained_lists_and_verifies(capsys):
     out = capsys.readouterr().out
     for name in NAMES:
         assert f"\n{name}: " in out
-    assert "eval wm (" in out and "ACC3" in out and "float16 storage vs float32" in out and "trained: `lwmnav demo --steps-only true`" in out
+    assert "eval wm (" in out and "ACC3" in out and "float16 storage vs float32" in out and "trained: `lwmnav demo --out runs/demo-soft --wm-preset configs/wm/tiny-p-correlation-soft.yaml --steps-only True`" in out
     assert main(["pretrained", "--verify", "sim-lwm"]) == 0
     assert "sim-lwm: 10 files match" in capsys.readouterr().out
     assert main(["pretrained", "sim-lvm"]) == 2
@@ -180,7 +180,7 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     assert "train wm, configs/wm/tiny-p-correlation-soft.yaml, --wm-steps 1300" in lwm["stage"]
     assert "correlation with soft matches, in_chans 6" in training_of("sim-encoder", demo, summary)["stage"]
     assert model_description("sim-lwm", demo).startswith("LWM world model (tiny-p-correlation-soft: correlation with soft matches encoder")
-    assert training_of("sim-nomad", demo, summary)["commit"] == "feafb73"  # NoMaD's own run, not the demo's
+    assert training_of("sim-nomad", demo, summary)["commit"] == "59e84d6"  # NoMaD's own run, not the demo's
     (demo / "report.md").write_text("# an unfinished demo\n")
     with pytest.raises(FileNotFoundError, match="no `Config:` line"):
         training_of("sim-lwm", demo, summary)

@@ -83,12 +83,13 @@ DEMO_STAGES = {
     "sim-bc": "BC baseline (train bc, {bc_preset}, its goal encoder from sim-encoder), then lwmnav calibrate arrival on the test split",
 }
 NOMAD_TRAINING = {
-    "command": "lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset runs/demo/data --data.mirror 0.5 "
-               "--model.context.goal-weights runs/demo/encoder/encoder.safetensors --train.out runs/nomad --train.max-steps 1000 "
-               "--train.max-minutes 0 --train.seed 0 --train.checkpoint-every 200; then lwmnav calibrate arrival --run runs/nomad "
-               "--dataset runs/demo/data",
-    "stage": "NoMaD on the demo's dataset (half A's true actions), its goal encoder from sim-encoder as BC's; mirror 0.5 as BC and the "
-             "LWM models", "commit": "feafb73"}
+    "command": "lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset runs/demo-soft/data --data.mirror 0.5 "
+               "--model.context.goal-weights runs/demo-soft/encoder/encoder.safetensors --model.context.goal-kind correlation "
+               "--model.context.goal-soft-matches true --train.out runs/nomad-soft --train.max-steps 1000 --train.max-minutes 0 "
+               "--train.seed 0 --train.checkpoint-every 200; then lwmnav calibrate arrival --run runs/nomad-soft --dataset "
+               "runs/demo-soft/data",
+    "stage": "NoMaD on the demo's dataset (half A's true actions), its goal encoder from sim-encoder as BC's (the correlation "
+             "family with soft matches); mirror 0.5 as BC and the LWM models", "commit": "59e84d6"}
 DEMO_DATA = ("runs/demo/data: `lwmnav sim generate` as the demo runs it (configs/sim/default.yaml, seed 0): 32 training worlds x 8 "
              "trajectories x 40 m, 64 px, keyframes every 0.2 m; split by trajectory (seed 0): test 13, half A and half B the rest")
 RESUME = {
@@ -291,7 +292,7 @@ def recipe_of(name: str, src: Path, counts: dict, commit: str, demo: Path, demo_
         "training": {**training_of(name, demo, demo_summary), "seed": 0, "steps": summary.get("steps"), "total_steps": summary.get("total_steps"),
                      "stopped_early": summary.get("stopped_early"), "wall_minutes": round((summary.get("seconds") or 0) / 60, 1),
                      "samples_per_second": summary.get("samples_per_second"),
-                     "machine": "2-core CPU, one torch thread, beside other jobs"},
+                     "machine": "2-core CPU, one torch thread (its speed varies about 2x with the load and the day: wall times are indicative)"},
         "data": DEMO_DATA, "config": "config.yaml beside this file: the whole run's settings as training saved them",
         "resume": RESUME[MODELS[name]["source"][0]],
         "packaged": {"command": "python -m lwmnav.pretrained.build --demo runs/demo --nomad runs/nomad", "commit": commit,

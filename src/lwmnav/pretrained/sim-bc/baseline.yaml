@@ -8,11 +8,14 @@ model:
       width: 128
       depth: 2
       stem_blocks: 0
+      soft_matches: false
       heads: 4
       in_chans: 3
       weights: ''
       frozen: false
     goal_weights: ''
+    goal_kind: correlation
+    goal_soft_matches: true
     width: 128
     layers: 4
     heads: 4

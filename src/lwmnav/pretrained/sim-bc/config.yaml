@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo/data
+  dataset: runs/demo-soft/data
   gap_min: 1
   gap_max: 20
   stride: 1
@@ -14,11 +14,14 @@ model:
       width: 128
       depth: 2
       stem_blocks: 0
+      soft_matches: false
       heads: 4
       in_chans: 3
       weights: ''
       frozen: false
-    goal_weights: runs/demo/encoder/encoder.safetensors
+    goal_weights: runs/demo-soft/encoder/encoder.safetensors
+    goal_kind: correlation
+    goal_soft_matches: true
     width: 128
     layers: 4
     heads: 4
@@ -31,7 +34,7 @@ model:
 loss:
   distance_weight: 0.01
 train:
-  out: runs/demo/bc
+  out: runs/demo-soft/bc
   epochs: 20
   max_steps: 600
   max_minutes: 0.0

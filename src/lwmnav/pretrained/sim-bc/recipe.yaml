@@ -2,28 +2,29 @@ name: sim-bc
 model: BC baseline (GNM-like, 8 waypoints) with its distance head's arrival rule
 storage: float16 (trained in float32; loaded back into float32, parity in metrics.json)
 training:
-  command: lwmnav demo --steps-only true
-  stage: BC baseline (train bc, configs/policy/bc-tiny.yaml, 600 steps, its goal encoder from sim-encoder), then lwmnav calibrate
-    arrival on the test split
-  commit: 80a169a (training); 30514a4 (arrival calibration)
+  command: lwmnav demo --out runs/demo-soft --wm-preset configs/wm/tiny-p-correlation-soft.yaml --steps-only True
+  stage: BC baseline (train bc, configs/policy/bc-tiny.yaml, its goal encoder from sim-encoder), then lwmnav calibrate arrival
+    on the test split
+  commit: 59e84d6
   seed: 0
   steps: 600
   total_steps: 600
   stopped_early: false
-  wall_minutes: 11.7
-  samples_per_second: 27.384032518191795
-  machine: 2-core CPU, one torch thread, beside other jobs
+  wall_minutes: 4.0
+  samples_per_second: 79.23205948978982
+  machine: '2-core CPU, one torch thread (its speed varies about 2x with the load and the day: wall times are indicative)'
 data: 'runs/demo/data: `lwmnav sim generate` as the demo runs it (configs/sim/default.yaml, seed 0): 32 training worlds x
   8 trajectories x 40 m, 64 px, keyframes every 0.2 m; split by trajectory (seed 0): test 13, half A and half B the rest'
 config: 'config.yaml beside this file: the whole run''s settings as training saved them'
-resume: Every stage checkpoints and resumes (the demo continues an interrupted run stage by stage, a training stage from its
-  checkpoint); the demo ran in four sittings that resumed one another (docs/results/imagenav/README.md), each stage to its
-  step count. The wall time is the stage's own, as its summary.json measured it.
+resume: 'Every stage checkpoints and resumes (the demo continues an interrupted run stage by stage, a training stage from
+  its checkpoint), each stage to its step count (--steps-only). The wall time is the stage''s own, as its summary.json measured
+  it; the commit is the one the demo''s summary.json records (its last sitting: the report says which stages an earlier sitting
+  had trained).'
 packaged:
   command: python -m lwmnav.pretrained.build --demo runs/demo --nomad runs/nomad
-  commit: 7b64364
+  commit: 4181e9f
   tensors:
-    float16: 141
+    float16: 146
     kept: 0
 honesty: 'The demo''s own models: one training seed on a CPU budget, trained on the embedded simulator only; not tuned models,
   and none of issue #37''s quality targets is claimed.'

@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo/data
+  dataset: runs/demo-soft/data
   splits:
   - train_a
   gap_min: 1
@@ -10,12 +10,13 @@ data:
   cross_trajectory: 0.0
   cross_radius_m: 3.0
 encoder:
-  kind: conv
+  kind: correlation
   image_size: 64
   patch_size: 8
   width: 128
   depth: 2
   stem_blocks: 0
+  soft_matches: true
   heads: 4
   in_chans: 6
   weights: ''
@@ -26,7 +27,7 @@ pretrain:
   decoder_width: 128
   decoder_depth: 1
 train:
-  out: runs/demo/encoder
+  out: runs/demo-soft/encoder
   epochs: 10
   max_steps: 1100
   max_minutes: 0.0

@@ -1,7 +1,7 @@
-policy: runs/demo/policy
-reward_model: runs/demo/wm
+policy: runs/demo-soft/policy
+reward_model: runs/demo-soft/wm
 data:
-  dataset: runs/demo/data
+  dataset: runs/demo-soft/data
   split: train_b
   gap_min: 1
   gap_max: 16
@@ -15,7 +15,7 @@ grpo:
 eval:
   samples: 128
 train:
-  out: runs/demo/policy-grpo
+  out: runs/demo-soft/policy-grpo
   epochs: 10
   max_steps: 120
   max_minutes: 0.0

@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo/data
+  dataset: runs/demo-soft/data
   counterfactuals: 15
   goals_per_obs: 1
   stride: 1
@@ -7,15 +7,16 @@ data:
   mirror: 0.5
 model:
   encoder:
-    kind: conv
+    kind: correlation
     image_size: 64
     patch_size: 8
     width: 128
     depth: 2
     stem_blocks: 0
+    soft_matches: true
     heads: 4
     in_chans: 3
-    weights: runs/demo/encoder/encoder.safetensors
+    weights: runs/demo-soft/encoder/encoder.safetensors
     frozen: false
   goal_prompting: early_fusion
   cross_view_layers: 2
@@ -41,7 +42,7 @@ loss:
   event_weight: 1.0
   event_sequence: realised
 train:
-  out: runs/demo/wm
+  out: runs/demo-soft/wm
   epochs: 8
   max_steps: 1300
   max_minutes: 0.0

@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo/data
+  dataset: runs/demo-soft/data
   gap_min: 1
   gap_max: 20
   stride: 1
@@ -14,11 +14,14 @@ model:
       width: 128
       depth: 2
       stem_blocks: 0
+      soft_matches: false
       heads: 4
       in_chans: 3
       weights: ''
       frozen: false
-    goal_weights: runs/demo/encoder/encoder.safetensors
+    goal_weights: runs/demo-soft/encoder/encoder.safetensors
+    goal_kind: correlation
+    goal_soft_matches: true
     width: 128
     layers: 4
     heads: 4
@@ -46,7 +49,7 @@ loss:
   distance_weight: 0.01
   goal_mask_prob: 0.5
 train:
-  out: runs/nomad
+  out: runs/nomad-soft
   epochs: 20
   max_steps: 1000
   max_minutes: 0.0

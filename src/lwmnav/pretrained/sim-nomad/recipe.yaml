@@ -2,19 +2,20 @@ name: sim-nomad
 model: NoMaD baseline (goal-masked diffusion policy, 8 waypoints) with its distance head's arrival rule
 storage: float16 (trained in float32; loaded back into float32, parity in metrics.json)
 training:
-  command: lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset runs/demo/data --data.mirror 0.5 --model.context.goal-weights
-    runs/demo/encoder/encoder.safetensors --train.out runs/nomad --train.max-steps 1000 --train.max-minutes 0 --train.seed
-    0 --train.checkpoint-every 200; then lwmnav calibrate arrival --run runs/nomad --dataset runs/demo/data
-  stage: NoMaD on the demo's dataset (half A's true actions), its goal encoder from sim-encoder as BC's; mirror 0.5 as BC
-    and the LWM models
-  commit: feafb73
+  command: lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset runs/demo-soft/data --data.mirror 0.5
+    --model.context.goal-weights runs/demo-soft/encoder/encoder.safetensors --model.context.goal-kind correlation --model.context.goal-soft-matches
+    true --train.out runs/nomad-soft --train.max-steps 1000 --train.max-minutes 0 --train.seed 0 --train.checkpoint-every
+    200; then lwmnav calibrate arrival --run runs/nomad-soft --dataset runs/demo-soft/data
+  stage: NoMaD on the demo's dataset (half A's true actions), its goal encoder from sim-encoder as BC's (the correlation family
+    with soft matches); mirror 0.5 as BC and the LWM models
+  commit: 59e84d6
   seed: 0
   steps: 1000
   total_steps: 1000
   stopped_early: false
-  wall_minutes: 16.3
-  samples_per_second: 32.668079431067476
-  machine: 2-core CPU, one torch thread, beside other jobs
+  wall_minutes: 16.7
+  samples_per_second: 32.02554099802356
+  machine: '2-core CPU, one torch thread (its speed varies about 2x with the load and the day: wall times are indicative)'
 data: 'runs/demo/data: `lwmnav sim generate` as the demo runs it (configs/sim/default.yaml, seed 0): 32 training worlds x
   8 trajectories x 40 m, 64 px, keyframes every 0.2 m; split by trajectory (seed 0): test 13, half A and half B the rest'
 config: 'config.yaml beside this file: the whole run''s settings as training saved them'
@@ -22,9 +23,9 @@ resume: One sitting, to its step count; it checkpoints every 200 steps and `--tr
   there. The wall time is the trainer's own (summary.json); the arrival calibration took about 1 min more.
 packaged:
   command: python -m lwmnav.pretrained.build --demo runs/demo --nomad runs/nomad
-  commit: 7b64364
+  commit: 4181e9f
   tensors:
-    float16: 287
+    float16: 292
     kept: 0
 honesty: 'The demo''s own models: one training seed on a CPU budget, trained on the embedded simulator only; not tuned models,
   and none of issue #37''s quality targets is claimed.'

@@ -167,7 +167,7 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     command and commit (a demo run with another preset must not be described as tiny-p)."""
     import yaml
 
-    from lwmnav.pretrained.build import model_description, training_of
+    from lwmnav.pretrained.build import demo_facts, model_description, training_of
 
     demo = tmp_path / "demo"
     (demo / "encoder").mkdir(parents=True)
@@ -175,12 +175,13 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     (demo / "report.md").write_text(f"# lwmnav demo report\n\nConfig: `{json.dumps(cfg)}`\n")
     (demo / "encoder" / "encoder.yaml").write_text(yaml.safe_dump({"kind": "correlation", "soft_matches": True, "in_chans": 6}))
     summary = {"command": "lwmnav demo --steps-only True --wm-preset configs/wm/tiny-p-correlation-soft.yaml", "commit": "abc1234"}
-    lwm = training_of("sim-lwm", demo, summary)
+    facts = demo_facts(demo, summary)
+    lwm = training_of("sim-lwm", facts)
     assert lwm["command"] == summary["command"] and lwm["commit"] == "abc1234"
     assert "train wm, configs/wm/tiny-p-correlation-soft.yaml, --wm-steps 1300" in lwm["stage"]
-    assert "correlation with soft matches, in_chans 6" in training_of("sim-encoder", demo, summary)["stage"]
-    assert model_description("sim-lwm", demo).startswith("LWM world model (tiny-p-correlation-soft: correlation with soft matches encoder")
-    assert training_of("sim-nomad", demo, summary)["commit"] == "59e84d6"  # NoMaD's own run, not the demo's
+    assert "correlation with soft matches, in_chans 6" in training_of("sim-encoder", facts)["stage"]
+    assert model_description("sim-lwm", facts).startswith("LWM world model (tiny-p-correlation-soft: correlation with soft matches encoder")
+    assert training_of("sim-nomad", facts)["commit"] == "59e84d6"  # NoMaD's own run, not the demo's
     (demo / "report.md").write_text("# an unfinished demo\n")
     with pytest.raises(FileNotFoundError, match="no `Config:` line"):
-        training_of("sim-lwm", demo, summary)
+        demo_facts(demo, summary)

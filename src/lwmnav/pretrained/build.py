@@ -116,20 +116,23 @@ def encoder_family(encoder: dict[str, Any]) -> str:
     return encoder.get("kind", "conv") + (" with soft matches" if encoder.get("soft_matches") else "")
 
 
-def training_of(name: str, demo: Path, demo_summary: dict) -> dict[str, Any]:
+def demo_facts(demo: Path, demo_summary: dict) -> dict[str, Any]:
+    """What every recipe says about the demo, read once: its config, its encoder's family, and
+    the command and commit its summary.json records."""
+    return {"config": demo_config(demo), "family": encoder_family(yaml.safe_load((demo / "encoder" / "encoder.yaml").read_text())),
+            "command": demo_summary["command"], "commit": demo_summary["commit"]}
+
+
+def training_of(name: str, facts: dict[str, Any]) -> dict[str, Any]:
     """The recipe's training block: the demo's command, stage and commit, or NoMaD's own."""
     if name == "sim-nomad":
         return dict(NOMAD_TRAINING)
-    cfg = demo_config(demo)
-    family = encoder_family(yaml.safe_load((demo / "encoder" / "encoder.yaml").read_text()))
-    return {"command": demo_summary["command"], "stage": DEMO_STAGES[name].format(family=family, **cfg), "commit": demo_summary["commit"]}
+    return {"command": facts["command"], "stage": DEMO_STAGES[name].format(family=facts["family"], **facts["config"]),
+            "commit": facts["commit"]}
 
 
-def model_description(name: str, demo: Path) -> str:
-    if name not in ("sim-encoder", "sim-lwm"):
-        return MODELS[name]["model"]
-    family = encoder_family(yaml.safe_load((demo / "encoder" / "encoder.yaml").read_text()))
-    return MODELS[name]["model"].format(family=family, preset=Path(demo_config(demo)["wm_preset"]).stem)
+def model_description(name: str, facts: dict[str, Any]) -> str:
+    return MODELS[name]["model"].format(family=facts["family"], preset=Path(facts["config"]["wm_preset"]).stem)
 
 
 def _commit() -> str:
@@ -284,12 +287,12 @@ def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, dem
     return metrics
 
 
-def recipe_of(name: str, src: Path, counts: dict, commit: str, demo: Path, demo_summary: dict) -> dict[str, Any]:
+def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, Any]) -> dict[str, Any]:
     summary = RunDir(src).summary() or {}
     return {
-        "name": name, "model": model_description(name, demo),
+        "name": name, "model": model_description(name, facts),
         "storage": "float16 (trained in float32; loaded back into float32, parity in metrics.json)",
-        "training": {**training_of(name, demo, demo_summary), "seed": 0, "steps": summary.get("steps"), "total_steps": summary.get("total_steps"),
+        "training": {**training_of(name, facts), "seed": 0, "steps": summary.get("steps"), "total_steps": summary.get("total_steps"),
                      "stopped_early": summary.get("stopped_early"), "wall_minutes": round((summary.get("seconds") or 0) / 60, 1),
                      "samples_per_second": summary.get("samples_per_second"),
                      "machine": "2-core CPU, one torch thread (its speed varies about 2x with the load and the day: wall times are indicative)"},
@@ -308,6 +311,7 @@ def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[
     demo_summary = json.loads((demo / "summary.json").read_text())
     scratch = Path("runs") / "pretrained-build"
     commit = _commit()
+    facts = demo_facts(demo, demo_summary)
     written = []
     for name, spec in MODELS.items():
         if only and name not in only:
@@ -335,7 +339,7 @@ def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[
         parity["inputs"] = inputs.replace(dataset, "runs/demo/data")
         metrics = metrics_of(name, src, dst, dataset, scratch, demo_summary, parity)
         atomic_write_json(dst / METRICS_FILE, json.loads(_relative_paths(json.dumps(metrics), sources)))
-        atomic_write_text(dst / RECIPE_FILE, yaml.safe_dump(recipe_of(name, src, counts, commit, demo, demo_summary), sort_keys=False, allow_unicode=True, width=120))
+        atomic_write_text(dst / RECIPE_FILE, yaml.safe_dump(recipe_of(name, src, counts, commit, facts), sort_keys=False, allow_unicode=True, width=120))
         write_manifest(dst)
         forget_verified()
         verify(dst)

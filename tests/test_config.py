@@ -103,3 +103,16 @@ def test_help_gives_the_default_a_run_gets_where_a_section_sets_its_own():
     add_config_arguments(parser, GRPORun)
     lr = next(a for a in parser._actions if "--train.lr" in a.option_strings)
     assert lr.help.endswith("(default: 1e-05)")
+
+
+def test_a_section_given_in_part_keeps_the_defaults_its_own_section_sets():
+    """`train grpo --train.out X` trains at the lr its help gives (1e-5), not TrainConfig's: a
+    partial section is read over the section's default instance, not the class's field defaults."""
+    from lwmnav.train.grpo import GRPORun
+    from lwmnav.train.trainer import TrainConfig
+
+    run = from_dict(GRPORun, {"policy": "p", "reward_model": "w", "data": {"dataset": "d"}, "train": {"out": "o", "seed": 3}})
+    assert (run.train.lr, run.train.epochs, run.train.batch_size, run.train.seed) == (1e-5, 1, 8, 3) != (TrainConfig().lr,)
+    assert from_dict(GRPORun, {"policy": "p", "reward_model": "w", "data": {"dataset": "d"}, "train": {"out": "o", "lr": 2e-4}}).train.lr == 2e-4
+    # a section whose default is the class's own gets the same either way
+    assert parse(["--model.width", "8"]).model == Inner(width=8)

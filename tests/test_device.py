@@ -15,7 +15,7 @@ from lwmnav.eval.benchmark import EvalNavConfig
 from lwmnav.eval.policy_metrics import EvalPolicyConfig
 from lwmnav.eval.wm_metrics import EvalWMConfig
 from lwmnav.label import LabelConfig
-from lwmnav.navigate.calibrate import CalibrateArrivalConfig
+from lwmnav.eval.calibrate import CalibrateArrivalConfig
 from lwmnav.models.device import OnDevice, check_device_name, on_device, resolve_device
 from lwmnav.models.world_model import WorldModel
 from lwmnav.topomap.build import MapBuildConfig

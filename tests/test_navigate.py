@@ -485,7 +485,7 @@ def test_navigator_specs_and_their_errors(tmp_path):
     assert build_navigator("oracle")[0] == "oracle" and isinstance(build_navigator("oracle")[1], OracleNavigator)
     assert build_navigator("STILL")[0] == "still"
     assert build_navigator("baseline=still")[0] == "baseline"
-    with pytest.raises(ConfigError, match=r"unknown navigator kind 'foo'.*Valid forms: oracle, still, ahead\[:stop_m=D\], planner:RUN_DIR\[:contact_weight=λ\]\[:consecutive=N\], policy:RUN_DIR, bc:RUN_DIR\[:consecutive=N\], nomad:RUN_DIR"):
+    with pytest.raises(ConfigError, match=r"unknown navigator kind 'foo'.*Valid forms: oracle, still, ahead\[:stop_m=D\], planner:RUN_DIR\[:contact_weight=λ\]\[:consecutive=N\]\[:arrival=watch\], policy:RUN_DIR, bc:RUN_DIR\[:consecutive=N\]\[:arrival=watch\], nomad:RUN_DIR"):
         build_navigator("foo")
     with pytest.raises(ConfigError, match="`planner` needs a run folder"):
         build_navigator("planner")

@@ -17,7 +17,7 @@ from lwmnav.arrival import read_rule
 from lwmnav.cli import main
 from lwmnav.config import ConfigError, from_dict
 from lwmnav.models.registry import load_model, load_policy_model
-from lwmnav.navigate.calibrate import CalibrateArrivalConfig, calibrate_arrival
+from lwmnav.eval.calibrate import CalibrateArrivalConfig, calibrate_arrival
 from lwmnav.navigate.specs import build_navigator
 from lwmnav.pretrained import MANIFEST_FILE, SHIPPED_DIR, PretrainedError, resolve_run, verify
 from lwmnav.pipeline import DemoConfig, load_preset

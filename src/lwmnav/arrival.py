@@ -78,6 +78,21 @@ class ArrivalDecision:
         return self._run >= self.rule.consecutive
 
 
+class WatchOnly(ArrivalDecision):
+    """Reads the signal with every answer and never says STOP (a navigator spec's
+    ``arrival=watch``): the closed-loop rollouts whose traces :func:`choose_rule` replays."""
+
+    def __init__(self, signal: str):
+        if signal not in SIGNALS:
+            raise ArrivalError(f"arrival watch: `signal` must be one of {list(SIGNALS)}. Got {signal!r}")
+        self.rule = None
+        self.signal = signal
+        self._run = 0
+
+    def update(self, signal: float) -> bool:
+        return False
+
+
 def auroc(scores: np.ndarray, positive: np.ndarray) -> float | None:
     """Area under the ROC curve of ``scores`` (higher: more likely positive); None with one class."""
     positive = np.asarray(positive, dtype=bool)
@@ -122,6 +137,87 @@ def calibrate(signal: np.ndarray, distance_m: np.ndarray, signal_name: str, radi
     return ArrivalRule(signal_name, float(sorted_signal[k]), int(consecutive), calibration)
 
 
+def stop_steps(signals: np.ndarray, thresholds: np.ndarray, consecutive: int) -> np.ndarray:
+    """Where each rule would have stopped each watched rollout: the first answer at which the
+    signal has been ≤ the threshold ``consecutive`` answers in a row, as
+    :class:`ArrivalDecision` decides it. ``signals`` float [N, T] (NaN: no reading, past the
+    rollout's end or an answer without one), ``thresholds`` [K] → int [N, K], −1 where it never stops."""
+    signals = np.asarray(signals, dtype=np.float64)
+    thresholds = np.asarray(thresholds, dtype=np.float64)
+    if signals.ndim != 2 or thresholds.ndim != 1 or consecutive < 1:
+        raise ArrivalError(f"stop_steps needs signals [N, T], thresholds [K] and consecutive ≥ 1; got {list(signals.shape)}, "
+                           f"{list(thresholds.shape)}, {consecutive}")
+    n, t = signals.shape
+    read = np.where(np.isnan(signals), np.inf, signals)
+    # the rule fires at answer k when the largest of the last `consecutive` readings is at or below it
+    window = np.full((n, t), np.inf)
+    for k in range(consecutive - 1, t):
+        window[:, k] = read[:, k - consecutive + 1 : k + 1].max(axis=1)
+    fires = window[:, :, None] <= thresholds[None, None, :]  # [N, T, K]
+    first = fires.argmax(axis=1)
+    return np.where(fires.any(axis=1), first, -1)
+
+
+def choose_rule(signals: np.ndarray, distances_m: np.ndarray, signal_name: str, radius_m: float = STOP_RADIUS_M,
+                consecutive: tuple[int, ...] = (1, 2, 3), quantiles: int = 400, **record: Any) -> ArrivalRule:
+    """The rule of most successes on watched closed-loop rollouts (``arrival=watch``).
+
+    ``signals`` [N, T]: the arrival signal of each rollout's answers (NaN where none);
+    ``distances_m`` [N, T]: the robot's true distance to the goal where it read each. A
+    navigator's motion does not depend on its arrival decision, so each rollout replays exactly
+    under every rule: a rule stops rollout n at :func:`stop_steps` and succeeds when the robot
+    stood within ``radius_m`` there. The threshold is searched over ``quantiles`` quantiles of
+    the readings, for each of ``consecutive``; ties go to the higher STOP precision, then to
+    fewer answers in a row, and the threshold is the middle of the best plateau. The calibration record holds the chosen rule's SR, STOP precision
+    and early-STOP rate, the ceiling (the share of rollouts that were ever within ``radius_m``
+    at an answer) and the SR curve over the threshold for every ``consecutive``.
+    """
+    signals = np.asarray(signals, dtype=np.float64)
+    distances_m = np.asarray(distances_m, dtype=np.float64)
+    if signals.shape != distances_m.shape or signals.ndim != 2 or signals.shape[0] == 0:
+        raise ArrivalError(f"rule choice needs signals and distances of one shape [rollouts, answers]; got "
+                           f"{list(signals.shape)}, {list(distances_m.shape)}")
+    finite = signals[np.isfinite(signals)]
+    if finite.size == 0:
+        raise ArrivalError(f"rule choice: none of the {len(signals)} rollouts has an arrival reading ({signal_name!r})")
+    thresholds = np.unique(np.quantile(finite, np.linspace(0.0, 1.0, quantiles + 1)))
+    near = np.nan_to_num(distances_m, nan=np.inf) <= radius_m  # [N, T]
+    rows = np.arange(len(signals))[:, None]
+    best: tuple | None = None
+    curves = {}
+    for c in consecutive:
+        steps = stop_steps(signals, thresholds, c)  # [N, K]
+        stopped = steps >= 0
+        success = stopped & near[rows, np.maximum(steps, 0)]
+        sr = success.mean(axis=0)
+        stops = stopped.sum(axis=0)
+        precision = np.where(stops > 0, success.sum(axis=0) / np.maximum(stops, 1), 0.0)
+        curves[str(c)] = [{"threshold": float(thresholds[k]), "sr": float(sr[k]), "stop_precision": float(precision[k])}
+                          for k in range(0, len(thresholds), max(1, len(thresholds) // 40))]
+        top = np.flatnonzero((sr == sr.max()) & (precision == precision[sr == sr.max()].max()))
+        k = int(top[len(top) // 2])  # the middle of the best plateau: a rule not on the edge of a worse one
+        key = (float(sr[k]), float(precision[k]), -c)
+        if best is None or key > best[0]:
+            best = (key, c, k, float(stopped[:, k].mean()), float((stopped[:, k] & ~success[:, k]).mean()))
+    (sr_k, precision_k, _), c, k, stop_rate, early = best
+    calibration = {
+        "source": "episodes", "rollouts": int(len(signals)), "radius_m": radius_m, "sr": sr_k, "stop_precision": precision_k,
+        "stop_rate": stop_rate, "early_stop_rate": early, "ceiling_sr": float(near.any(axis=1).mean()),
+        "thresholds_searched": int(len(thresholds)), "sr_by_threshold": curves, **record,
+    }
+    return ArrivalRule(signal_name, float(thresholds[k]), int(c), calibration)
+
+
+def replay_rule(rule: ArrivalRule, signals: np.ndarray, distances_m: np.ndarray, radius_m: float = STOP_RADIUS_M) -> dict[str, float]:
+    """SR, STOP precision and early-STOP rate that ``rule`` would have had on watched rollouts."""
+    steps = stop_steps(signals, np.array([rule.threshold]), rule.consecutive)[:, 0]
+    stopped = steps >= 0
+    near = np.nan_to_num(np.asarray(distances_m, dtype=np.float64), nan=np.inf) <= radius_m
+    success = stopped & near[np.arange(len(steps)), np.maximum(steps, 0)]
+    return {"sr": float(success.mean()), "stop_precision": float(success.sum() / stopped.sum()) if stopped.any() else 0.0,
+            "stop_rate": float(stopped.mean()), "early_stop_rate": float((stopped & ~success).mean())}
+
+
 def rule_path(run_dir: str | Path) -> Path:
     # pretrained/NAME: the shipped model's own rule (its folder checked, lwmnav.pretrained), for
     # the readers that name the run folder as given (label --stop, the navigator specs)
@@ -152,5 +248,6 @@ def read_rule(run_dir: str | Path, signal: str) -> ArrivalRule | None:
     return rule
 
 
-__all__ = ["ARRIVAL_FILE", "ArrivalDecision", "ArrivalError", "ArrivalRule", "STOP_RADIUS_M", "TARGET_PRECISION",
+__all__ = ["ARRIVAL_FILE", "ArrivalDecision", "ArrivalError", "ArrivalRule", "STOP_RADIUS_M", "TARGET_PRECISION", "WatchOnly",
+           "choose_rule", "replay_rule", "stop_steps",
            "auroc", "calibrate", "read_rule", "rule_path", "write_rule"]

@@ -307,12 +307,12 @@ def _calibrate_commands(sub: argparse._SubParsersAction) -> None:
     cal = sub.add_parser("calibrate", help="calibrate a navigator's decisions on a dataset's test pairs")
     csub = cal.add_subparsers(dest="calibrate_command", required=True, metavar="COMMAND")
     _config_command(csub, "arrival", "the STOP threshold of an LWM world model (standing still's compatibility) or of BC / NoMaD "
-                    "(their distance head) → RUN/arrival.json", "lwmnav.navigate.calibrate:CalibrateArrivalConfig",
+                    "(their distance head) → RUN/arrival.json", "lwmnav.eval.calibrate:CalibrateArrivalConfig",
                     _cmd_calibrate_arrival)
 
 
 def _cmd_calibrate_arrival(args: argparse.Namespace) -> int:
-    from lwmnav.navigate.calibrate import CalibrateArrivalConfig, calibrate_arrival
+    from lwmnav.eval.calibrate import CalibrateArrivalConfig, calibrate_arrival
 
     calibrate_arrival(config_from_args(CalibrateArrivalConfig, args))
     return 0

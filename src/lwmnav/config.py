@@ -165,11 +165,24 @@ def from_dict(cls: type[T], data: dict[str, Any], prefix: str = "") -> T:
             f"unknown config field(s) {', '.join(prefix + u for u in unknown)} for {cls.__name__}; "
             f"known: {', '.join(sorted(names))}"
         )
-    kwargs = {k: _coerce(v, hints[k], prefix + k) for k, v in data.items()}
+    defaults = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {k: _coerce(_over_section_default(defaults[k], hints[k], v), hints[k], prefix + k) for k, v in data.items()}
     try:
         return cls(**kwargs)
     except TypeError as exc:
         raise ConfigError(f"{cls.__name__}: {exc}") from None
+
+
+def _over_section_default(f: dataclasses.Field, tp: Any, value: Any) -> Any:
+    """A section's partial mapping over the section's own default instance, so that
+    ``--train.out X`` of ``train grpo`` keeps the lr its ``train`` section sets (1e-5), not
+    TrainConfig's field default (:func:`effective_default` documents what a run gets)."""
+    if not (_is_dataclass_type(tp) and isinstance(value, dict)):
+        return value
+    default = field_default(f)
+    if default is dataclasses.MISSING or not dataclasses.is_dataclass(default):
+        return value
+    return merge(to_dict(default), _moved_to_sections(tp, value))
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:

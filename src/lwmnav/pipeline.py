@@ -33,7 +33,7 @@ from lwmnav.eval.nav_metrics import markdown_table as nav_markdown
 from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
 from lwmnav.io import atomic_write_json
 from lwmnav.label import LabelConfig
-from lwmnav.navigate.calibrate import CalibrateArrivalConfig, calibrate_arrival
+from lwmnav.eval.calibrate import CalibrateArrivalConfig, calibrate_arrival
 from lwmnav.navigate.reflex import ESCAPE_DEG, ESCAPE_M
 from lwmnav.report import RunReportConfig, build_run_report
 from lwmnav.sim.episodes import EpisodeConfig

@@ -375,6 +375,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
 
     path = [list(robot.pose)]
     act_ms: list[float] = []
+    goal_distances: list[float | None] = []
     travelled, contacts, collision_steps, in_contact = 0.0, 0, 0, False
     plans_checked = plans_blocked = 0
     closest = math.hypot(goal_xy[0] - robot.x, goal_xy[1] - robot.y)
@@ -389,6 +390,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         t0 = time.perf_counter()
         answer = as_answer(navigator.act(view), f"navigator {who}")
         act_ms.append(1000 * (time.perf_counter() - t0))
+        goal_distances.append(None if answer.goal_distance_m is None else float(f"{answer.goal_distance_m:.5g}"))
         steps += 1
         if answer.stop:
             stopped = True
@@ -451,6 +453,7 @@ def run_episode(navigator: Navigator, world: World, episode: Episode, cfg: NavCo
         closest_m=float(closest),
         straight=is_straight(world, episode),
         success_rule=cfg.success.rule,
+        goal_distances=goal_distances,
         act_ms=act_ms,
     )
 

@@ -64,6 +64,9 @@ class EpisodeRecord:
     closest_m: float | None = None  # nearest the robot came to the goal at any controller tick
     straight: bool | None = None  # NRNS's straight episode: geodesic/Euclidean < 1.2, goal view within 45° of the start heading
     success_rule: str = "reach"  # the rule `success` was judged by (records older than the rule: reach)
+    # the navigator's own reading of the goal's distance with every answer (Answer.goal_distance_m: the
+    # signal its arrival decision thresholds), None where it has none; empty: records older than it
+    goal_distances: list[float | None] = dataclasses.field(default_factory=list)
     act_ms: list[float] = dataclasses.field(default_factory=list, repr=False)
 
     def to_json(self) -> dict[str, Any]:

@@ -57,8 +57,12 @@ class ViewHistory:
         return stacked
 
 
-def _decision(rule: ArrivalRule | None) -> ArrivalDecision | None:
-    return None if rule is None else ArrivalDecision(rule)
+def _decision(arrival: ArrivalRule | ArrivalDecision | None) -> ArrivalDecision | None:
+    """The running decision of a rule; a decision (:class:`lwmnav.arrival.WatchOnly`) as it is."""
+    if arrival is None or isinstance(arrival, ArrivalDecision):
+        return arrival
+    return ArrivalDecision(arrival)
+
 
 
 class PlannerNavigator(Navigator):
@@ -69,12 +73,13 @@ class PlannerNavigator(Navigator):
     ``crop_aspect`` when the model was trained so). The goal image is prepared once per
     :meth:`reset`; :attr:`last_plan` keeps the latest plan (scores included). With an
     ``arrival`` rule (an LWM's ``arrival.json``, signal ``still_compatibility``) every plan
-    also scores standing still, and the navigator says STOP when that reads near enough.
+    also scores standing still, and the navigator says STOP when that reads near enough
+    (:class:`lwmnav.arrival.WatchOnly` in its place: it scores it and never stops).
     """
 
     def __init__(self, world_model: torch.nn.Module, candidates: CandidateSet | np.ndarray | torch.Tensor,
                  device: str = "cpu", crop_aspect: float | None = None, contact_weight: float | None = None,
-                 memory: GoalMemory | None = None, arrival: ArrivalRule | None = None):
+                 memory: GoalMemory | None = None, arrival: ArrivalRule | ArrivalDecision | None = None):
         self.model = world_model.to(device).eval()
         # λ of contact-aware selection (design.md, "Contact events") for an LWM with an event head; None: the model's own
         self.contact_weight = contact_weight
@@ -173,7 +178,7 @@ class PolicyNavigator(Navigator):
     """
 
     def __init__(self, policy: WaypointPolicy, device: str = "cpu", crop_aspect: float | None = None,
-                 arrival: ArrivalRule | None = None, seed: int | None = None):
+                 arrival: ArrivalRule | ArrivalDecision | None = None, seed: int | None = None):
         if not isinstance(policy, WaypointPolicy):
             raise TypeError(f"policy must have `image_size` and `predict(obs, goal)`; got {type(policy).__name__}")
         if arrival is not None and not hasattr(policy, "predict_distance"):

@@ -4,7 +4,8 @@
 ``policy:RUN_DIR``, ``bc:RUN_DIR``, ``nomad:RUN_DIR``, ``onnx:FILE.onnx[:threads=N]``, and the
 wrappers ``reflex:SPEC``, ``memory:SPEC``, ``search:SPEC`` and ``blindfold:SPEC`` (the
 no-vision ablation), each optionally prefixed with ``NAME=``. A planner, BC or NoMaD run
-folder with an ``arrival.json`` (``lwmnav calibrate arrival``) gets its arrival decision.
+folder with an ``arrival.json`` (``lwmnav calibrate arrival``) gets its arrival decision;
+``:arrival=watch`` after one reads its arrival signal with every answer and never stops.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 from lwmnav.config import ConfigError
 from lwmnav.models.registry import Precision, load_policy_model, load_scorer
 from lwmnav.navigate.api import Blindfold, Navigator
-from lwmnav.arrival import ArrivalRule, read_rule
+from lwmnav.arrival import ArrivalRule, WatchOnly, read_rule
 from lwmnav.navigate.goal_memory import GoalMemory
 from lwmnav.navigate.learned import PlannerNavigator, PolicyNavigator
 from lwmnav.navigate.onnx import OnnxNavigator
@@ -30,10 +31,10 @@ NAVIGATOR_SPECS = (
     "oracle",
     "still",
     "ahead[:stop_m=D]",
-    "planner:RUN_DIR[:contact_weight=λ][:consecutive=N]",
+    "planner:RUN_DIR[:contact_weight=λ][:consecutive=N][:arrival=watch]",
     "policy:RUN_DIR",
-    "bc:RUN_DIR[:consecutive=N]",
-    "nomad:RUN_DIR[:consecutive=N][:seed=N]",
+    "bc:RUN_DIR[:consecutive=N][:arrival=watch]",
+    "nomad:RUN_DIR[:consecutive=N][:seed=N][:arrival=watch]",
     "onnx:FILE.onnx[:threads=N][:seed=N]",
     "reflex[:escape_deg=D][:escape_m=M]:SPEC",
     "memory[:gate_deg=D][:steps=N]:SPEC",
@@ -108,6 +109,10 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
         raise _spec_error(spec, f"`{kind}` needs a run folder after the colon")
     contact_weight = None
     seed = None
+    # arrival=watch: the arrival signal is read with every answer and never obeyed (closed-loop calibration's rollouts)
+    arg, arrival_mode = trailing_option(arg, "arrival")
+    if arrival_mode not in (None, "watch") or (arrival_mode and kind == "policy"):
+        raise _spec_error(spec, f"arrival=watch is the one arrival option, for planner, bc and nomad; got {arrival_mode!r} for {kind}")
     if kind == "nomad":
         # the reverse process's noise from np.random.default_rng(seed), as an exported NoMaD draws it
         # (onnx:FILE:seed=N): the same seed, the same waypoints in both (None: torch's generator)
@@ -134,11 +139,26 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
         candidates = run.candidates()
         if contact_weight is not None and not getattr(getattr(model, "cfg", None), "event_head", False):
             raise _spec_error(spec, f"contact_weight needs an LWM with an event head; {run_dir} has none")
-        arrival = _rule(spec, run_dir, "still_compatibility", consecutive) if hasattr(model, "still_distance") else None
+        arrival = _arrival(spec, run_dir, model, "still_distance", "still_compatibility", consecutive, arrival_mode)
         return name or default_name, PlannerNavigator(model, candidates, device, run.crop_aspect, contact_weight, arrival=arrival)
     policy = load_policy_model(run_dir)
-    arrival = _rule(spec, run_dir, "distance_head", consecutive) if hasattr(policy, "predict_distance") else None
+    arrival = _arrival(spec, run_dir, policy, "predict_distance", "distance_head", consecutive, arrival_mode)
     return name or default_name, PolicyNavigator(policy, device, run.crop_aspect, arrival=arrival, seed=seed)
+
+
+def _arrival(spec: str, run_dir: Path, model: object, reader: str, signal: str, consecutive: str | None,
+             mode: str | None) -> ArrivalRule | WatchOnly | None:
+    """The navigator's arrival decision: the run folder's rule, or with ``arrival=watch`` one that
+    reads ``signal`` and never stops; None for a model without the signal."""
+    if not hasattr(model, reader):
+        if mode == "watch":
+            raise _spec_error(spec, f"arrival=watch reads {signal!r}, and the model of {run_dir} has none")
+        return None
+    if mode == "watch":
+        if consecutive is not None:
+            raise _spec_error(spec, "arrival=watch never stops, so consecutive has nothing to set")
+        return WatchOnly(signal)
+    return _rule(spec, run_dir, signal, consecutive)
 
 
 def _rule(spec: str, run_dir: Path, signal: str, consecutive: str | None) -> ArrivalRule | None:

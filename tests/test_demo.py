@@ -32,7 +32,7 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     argv = ["demo", "--out", str(out), "--sim-preset", str(tmp_path / "sim.yaml"), "--wm-preset", str(tmp_path / "wm.yaml"),
             "--encoder-preset", str(tmp_path / "encoder.yaml"),
             "--policy-preset", str(tmp_path / "policy.yaml"), "--bc-preset", str(tmp_path / "bc.yaml"), "--label-pairs", "40",
-            "--grpo-steps", "2", "--wm-steps", "0", "--policy-steps", "0", "--nav-episodes", "2", "--nav-worlds", "1", "--nav-max-steps", "3"]
+            "--grpo-steps", "2", "--encoder-steps", "0", "--wm-steps", "0", "--policy-steps", "0", "--nav-episodes", "2", "--nav-worlds", "1", "--nav-max-steps", "3"]
     assert main(argv) == 0
     text = capsys.readouterr().out
     for stage in ("[1/12] simulator dataset", "[3/12] encoder pretraining", "[4/12] world model", "[6/12] pseudo-labels",
@@ -87,3 +87,14 @@ def test_demo_runs_every_stage_and_resumes(tmp_path, capsys):
     assert main(argv) == 0
     assert "trained already, skipped" in capsys.readouterr().out
     assert f"{metrics['pe']:.3f}" in (out / "report.md").read_text()
+
+
+def test_the_demo_records_the_commit_it_started_from(tmp_path):
+    """A long demo's summary names the code that ran: the commit checked out at its start, not at its end."""
+    import subprocess
+
+    from lwmnav.pipeline import Demo, DemoConfig
+
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    demo = Demo(DemoConfig(out=str(tmp_path / "demo")))
+    assert demo.commit == head and len(head) >= 7

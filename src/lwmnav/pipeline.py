@@ -54,7 +54,8 @@ class DemoConfig:
     sim_preset: str = field("configs/sim/default.yaml", help="simulator dataset preset")
     encoder_preset: str = field("configs/encoder/pose-tiny.yaml",
                                 help="encoder pretraining preset run before the world model ('': train the world model from scratch)")
-    encoder_minutes: float = field(6.0, help="wall-time limit of encoder pretraining (minutes)")
+    encoder_steps: int = field(3000, help="encoder pretraining steps (0: the preset's): 3 000 steps put the world model 0.06 m closer than 1 100 (docs/results/long-recipe)")
+    encoder_minutes: float = field(14.0, help="wall-time limit of encoder pretraining (minutes)")
     wm_preset: str = field("configs/wm/tiny-p-correlation-soft.yaml", help="world-model preset")
     wm_steps: int = field(1300, help="world-model training steps (0: the preset's); the cosine schedule spans them")
     wm_minutes: float = field(10.5, help="wall-time limit of world-model training (minutes)")
@@ -91,13 +92,23 @@ class DemoConfig:
                 raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
         if min(self.nav_episodes, self.nav_worlds, self.nav_max_steps, self.grpo_steps) < 1 or self.label_pairs < 0:
             raise ConfigError("`nav_episodes`, `nav_worlds`, `nav_max_steps` and `grpo_steps` must be ≥ 1 and `label_pairs` ≥ 0")
-        if min(self.wm_steps, self.policy_steps, self.bc_steps) < 0 or self.grpo_lr <= 0:
-            raise ConfigError("`wm_steps`, `policy_steps` and `bc_steps` must be ≥ 0 and `grpo_lr` > 0")
+        if min(self.encoder_steps, self.wm_steps, self.policy_steps, self.bc_steps) < 0 or self.grpo_lr <= 0:
+            raise ConfigError("`encoder_steps`, `wm_steps`, `policy_steps` and `bc_steps` must be ≥ 0 and `grpo_lr` > 0")
 
 
 def load_preset(path: str) -> dict:
     p = Path(path)
     return load_yaml(p if p.is_absolute() or p.exists() else ROOT / p)
+
+
+def head_commit() -> str:
+    """The checked-out commit (short hash), "" outside a git checkout."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
 
 
 class Demo:
@@ -111,6 +122,8 @@ class Demo:
         self.policy_dir, self.grpo_dir, self.bc_dir = self.out / "policy", self.out / "policy-grpo", self.out / "bc"
         self.nav_dir = self.out / "nav"
         self.start = time.perf_counter()
+        # the code that runs is the commit checked out now, not the one checked out when it ends
+        self.commit = head_commit()
         self.timings: dict[str, float] = {}
         # name → (training summary, its wall-time cap in minutes), for the report's cap lines
         self.training: dict[str, tuple[dict, float]] = {}
@@ -190,7 +203,7 @@ def encoder_stage(demo: Demo) -> None:
         encoder = {**wm_preset.get("model", {}).get("encoder", {}), "in_chans": 6}
         return pretrain_encoder(from_dict(EncoderPretrainRun, demo.run_config(cfg.encoder_preset, {
             "data": {"dataset": str(demo.data_dir)}, "encoder": encoder,
-            "train": {"out": str(demo.encoder_dir), "max_minutes": cfg.encoder_minutes, "seed": cfg.seed}})))
+            "train": {"out": str(demo.encoder_dir), "max_minutes": cfg.encoder_minutes, "seed": cfg.seed}}, cfg.encoder_steps)))
 
     demo.results["encoder_summary"] = demo.trained("encoder pretraining", demo.encoder_dir, cfg.encoder_minutes, train)
 
@@ -469,17 +482,10 @@ def finish_report(demo: Demo, lines: list[str], figures_hold: str, label: str) -
 def write_summary(demo: Demo) -> Path:
     """summary.json beside report.md: the numbers the README's results table is made from
     (``docs/make_readme_results.py``), with the commit, command and wall time that gave them."""
-    import subprocess
-
-
     r, nav = demo.results, demo.results["nav"]
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
-    except OSError:
-        commit = ""
     flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in to_dict(demo.cfg).items() if v != getattr(DemoConfig(), k))
     summary = {
-        "commit": commit, "command": f"lwmnav demo {flags}".strip(), "seed": demo.cfg.seed,
+        "commit": demo.commit, "command": f"lwmnav demo {flags}".strip(), "seed": demo.cfg.seed,
         "wall_time_s": sum(demo.timings.values()),
         "world_model": {k: r["wm_metrics"].get(k) for k in ("pe", "oe", "acc3", "acc5", "pe_prior", "pe_shuffled")},
         "nav": {"floor": FLOOR if FLOOR in nav["metrics"] else "", "episodes": len(nav.get("episodes", [])),

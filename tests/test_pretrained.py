@@ -180,6 +180,10 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     assert lwm["command"] == summary["command"] and lwm["commit"] == "abc1234"
     assert "train wm, configs/wm/tiny-p-correlation-soft.yaml, --wm-steps 1300" in lwm["stage"]
     assert "correlation with soft matches, in_chans 6" in training_of("sim-encoder", facts)["stage"]
+    assert "pose-tiny.yaml, --encoder-steps 3000 with" in training_of("sim-encoder", facts)["stage"]
+    # a demo from before --encoder-steps ran its preset's own steps
+    del facts["config"]["encoder_steps"]
+    assert "pose-tiny.yaml with the world model's" in training_of("sim-encoder", facts)["stage"]
     assert model_description("sim-lwm", facts).startswith("LWM world model (tiny-p-correlation-soft: correlation with soft matches encoder")
     assert training_of("sim-nomad", facts)["commit"] == "59e84d6"  # NoMaD's own run, not the demo's
     (demo / "report.md").write_text("# an unfinished demo\n")

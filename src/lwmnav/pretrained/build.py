@@ -74,7 +74,7 @@ NAV_ROWS = {
 
 #: how each demo model was trained: the stage, filled in from the demo's own config (demo_config)
 DEMO_STAGES = {
-    "sim-encoder": "encoder pretraining (train encoder, {encoder_preset} with the world model's encoder architecture, {family}, in_chans 6)",
+    "sim-encoder": "encoder pretraining (train encoder, {encoder_preset}{encoder_steps_flag} with the world model's encoder architecture, {family}, in_chans 6)",
     "sim-lwm": "world model (train wm, {wm_preset}, --wm-steps {wm_steps}, encoder from sim-encoder), then planning metrics (eval wm) "
                "and lwmnav calibrate arrival on the test split",
     "sim-lwm-policy": "STOP pseudo-labels of {label_pairs} half-B pairs by sim-lwm (label), LWM policy (train policy, {policy_preset}, "
@@ -95,8 +95,8 @@ DEMO_DATA = ("runs/demo/data: `lwmnav sim generate` as the demo runs it (configs
 RESUME = {
     "demo": "Every stage checkpoints and resumes (the demo continues an interrupted run stage by stage, a training stage from its "
             "checkpoint), each stage to its step count (--steps-only). The wall time is the stage's own, as its summary.json "
-            "measured it; the commit is the one the demo's summary.json records (its last sitting: the report says which stages "
-            "an earlier sitting had trained).",
+            "measured it; the commit is the one the demo's summary.json records (checked out when its last sitting started: "
+            "the report says which stages an earlier sitting had trained).",
     "nomad": "One sitting, to its step count; it checkpoints every 200 steps and `--train.resume` continues an interrupted run "
              "from there. The wall time is the trainer's own (summary.json); the arrival calibration took about 1 min more.",
 }
@@ -127,7 +127,10 @@ def training_of(name: str, facts: dict[str, Any]) -> dict[str, Any]:
     """The recipe's training block: the demo's command, stage and commit, or NoMaD's own."""
     if name == "sim-nomad":
         return dict(NOMAD_TRAINING)
-    return {"command": facts["command"], "stage": DEMO_STAGES[name].format(family=facts["family"], **facts["config"]),
+    config = facts["config"]
+    # demos before --encoder-steps ran the preset's own steps
+    steps_flag = f", --encoder-steps {config['encoder_steps']}" if config.get("encoder_steps") else ""
+    return {"command": facts["command"], "stage": DEMO_STAGES[name].format(family=facts["family"], encoder_steps_flag=steps_flag, **config),
             "commit": facts["commit"]}
 
 

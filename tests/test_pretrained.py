@@ -110,7 +110,7 @@ def test_lwmnav_pretrained_lists_and_verifies(capsys):
     out = capsys.readouterr().out
     for name in NAMES:
         assert f"\n{name}: " in out
-    assert "eval wm (" in out and "ACC3" in out and "float16 storage vs float32" in out and "trained: `lwmnav demo --out runs/demo-soft --wm-preset configs/wm/tiny-p-correlation-soft.yaml --steps-only True`" in out
+    assert "eval wm (" in out and "ACC3" in out and "float16 storage vs float32" in out and "trained: `lwmnav demo --out runs/demo-long --steps-only True`" in out
     assert main(["pretrained", "--verify", "sim-lwm"]) == 0
     assert "sim-lwm: 10 files match" in capsys.readouterr().out
     assert main(["pretrained", "sim-lvm"]) == 2

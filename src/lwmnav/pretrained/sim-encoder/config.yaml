@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo-soft/data
+  dataset: runs/demo-long/data
   splits:
   - train_a
   gap_min: 1
@@ -9,6 +9,7 @@ data:
   mirror: 0.5
   cross_trajectory: 0.0
   cross_radius_m: 3.0
+  reverse: 0.0
 encoder:
   kind: correlation
   image_size: 64
@@ -27,9 +28,9 @@ pretrain:
   decoder_width: 128
   decoder_depth: 1
 train:
-  out: runs/demo-soft/encoder
+  out: runs/demo-long/encoder
   epochs: 10
-  max_steps: 1100
+  max_steps: 3000
   max_minutes: 0.0
   batch_size: 64
   lr: 0.001

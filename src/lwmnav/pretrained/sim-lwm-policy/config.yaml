@@ -1,7 +1,7 @@
-policy: runs/demo-soft/policy
-reward_model: runs/demo-soft/wm
+policy: runs/demo-long/policy
+reward_model: runs/demo-long/wm
 data:
-  dataset: runs/demo-soft/data
+  dataset: runs/demo-long/data
   split: train_b
   gap_min: 1
   gap_max: 16
@@ -15,8 +15,8 @@ grpo:
 eval:
   samples: 128
 train:
-  out: runs/demo-soft/policy-grpo
-  epochs: 10
+  out: runs/demo-long/policy-grpo
+  epochs: 1
   max_steps: 120
   max_minutes: 0.0
   batch_size: 8

@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo-soft/data
+  dataset: runs/demo-long/data
   counterfactuals: 15
   goals_per_obs: 1
   stride: 1
@@ -16,7 +16,7 @@ model:
     soft_matches: true
     heads: 4
     in_chans: 3
-    weights: runs/demo-soft/encoder/encoder.safetensors
+    weights: runs/demo-long/encoder/encoder.safetensors
     frozen: false
   goal_prompting: early_fusion
   cross_view_layers: 2
@@ -42,7 +42,7 @@ loss:
   event_weight: 1.0
   event_sequence: realised
 train:
-  out: runs/demo-soft/wm
+  out: runs/demo-long/wm
   epochs: 8
   max_steps: 1300
   max_minutes: 0.0

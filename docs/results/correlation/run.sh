@@ -8,7 +8,8 @@
 #                  then `eval wm`.
 # Arms: conv (the demo's), correlation, correlation-soft (correlation with soft matches),
 # correlation-soft-reverse (the same, half its pose pairs read backwards: --data.reverse 0.5).
-# One process at a time; a finished step (its JSON present) is skipped, so the script resumes.
+# One process at a time; a finished step (its JSON present) is skipped and an interrupted training
+# continues from its checkpoint, so the script resumes.
 set -euo pipefail
 DATA=${DATA:-runs/demo/data}
 HELDOUT=${HELDOUT:-runs/loc/heldout}
@@ -38,6 +39,11 @@ encoder_flags() {  # encoder_flags ARM PREFIX: the arm's encoder as flags of the
   esac
 }
 
+resume_flag() {  # resume_flag RUN: continue an interrupted training run from its checkpoint
+  [ -d "$1/checkpoint" ] && echo "--train.resume true"
+  return 0
+}
+
 source "$(dirname "$0")/timed.sh"
 
 for stage in $STAGES; do
@@ -47,7 +53,7 @@ for stage in $STAGES; do
       if [ "$stage" = encoder ]; then
         [ -f "$enc/encoder.safetensors" ] || timed "encoder $arm seed $seed ($ENCODER_STEPS steps)" \
           lwmnav train encoder --config configs/encoder/pose-tiny.yaml --data.dataset "$DATA" $(encoder_flags "$arm" encoder) $(pose_data_flags "$arm") \
-            --train.out "$enc" --train.seed "$seed" --train.max-steps "$ENCODER_STEPS" --train.max-minutes 0
+            --train.out "$enc" --train.seed "$seed" --train.max-steps "$ENCODER_STEPS" --train.max-minutes 0 $(resume_flag "$enc")
         [ -f "$enc/eval_policy.json" ] || lwmnav eval policy --checkpoint "$enc" --dataset "$DATA"
         [ -f "$enc/eval_policy_heldout.json" ] || lwmnav eval policy --checkpoint "$enc" --dataset "$HELDOUT" --out "$enc/eval_policy_heldout.json"
       else
@@ -55,7 +61,7 @@ for stage in $STAGES; do
         [ -f "$wm/model.safetensors" ] || timed "wm $arm seed $seed ($WM_STEPS steps)" \
           lwmnav train wm --config configs/wm/tiny-p.yaml --data.dataset "$DATA" $(encoder_flags "$arm" model.encoder) \
             --model.encoder.weights "$enc/encoder.safetensors" \
-            --train.out "$wm" --train.seed "$seed" --train.max-steps "$WM_STEPS" --train.max-minutes 0
+            --train.out "$wm" --train.seed "$seed" --train.max-steps "$WM_STEPS" --train.max-minutes 0 $(resume_flag "$wm")
         [ -f "$wm/eval_wm.json" ] || lwmnav eval wm --checkpoint "$wm" --dataset "$DATA"
         [ -f "$wm/eval_wm_heldout.json" ] || lwmnav eval wm --checkpoint "$wm" --dataset "$HELDOUT" --out "$wm/eval_wm_heldout.json"
       fi

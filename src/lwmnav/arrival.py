@@ -158,6 +158,18 @@ def stop_steps(signals: np.ndarray, thresholds: np.ndarray, consecutive: int) ->
     return np.where(fires.any(axis=1), first, -1)
 
 
+def _outcomes(signals: np.ndarray, near: np.ndarray, thresholds: np.ndarray, consecutive: int) -> tuple[np.ndarray, np.ndarray]:
+    """(stopped, succeeded) bool [N, K] of each rule on watched rollouts, ``near`` [N, T] the
+    answers read within the STOP radius."""
+    steps = stop_steps(signals, thresholds, consecutive)
+    stopped = steps >= 0
+    return stopped, stopped & near[np.arange(len(steps))[:, None], np.maximum(steps, 0)]
+
+
+def _near(distances_m: np.ndarray, radius_m: float) -> np.ndarray:
+    return np.nan_to_num(np.asarray(distances_m, dtype=np.float64), nan=np.inf) <= radius_m
+
+
 def choose_rule(signals: np.ndarray, distances_m: np.ndarray, signal_name: str, radius_m: float = STOP_RADIUS_M,
                 consecutive: tuple[int, ...] = (1, 2, 3), quantiles: int = 400, **record: Any) -> ArrivalRule:
     """The rule of most successes on watched closed-loop rollouts (``arrival=watch``).
@@ -168,8 +180,8 @@ def choose_rule(signals: np.ndarray, distances_m: np.ndarray, signal_name: str, 
     under every rule: a rule stops rollout n at :func:`stop_steps` and succeeds when the robot
     stood within ``radius_m`` there. The threshold is searched over ``quantiles`` quantiles of
     the readings, for each of ``consecutive``; ties go to the higher STOP precision, then to
-    fewer answers in a row, and the threshold is the middle of the best plateau. The calibration record holds the chosen rule's SR, STOP precision
-    and early-STOP rate, the ceiling (the share of rollouts that were ever within ``radius_m``
+    fewer answers in a row, and the threshold is the middle of the best plateau. The calibration
+    record holds the chosen rule's SR, STOP precision and early-STOP rate, the ceiling (the share of rollouts that were ever within ``radius_m``
     at an answer) and the SR curve over the threshold for every ``consecutive``.
     """
     signals = np.asarray(signals, dtype=np.float64)
@@ -181,14 +193,11 @@ def choose_rule(signals: np.ndarray, distances_m: np.ndarray, signal_name: str, 
     if finite.size == 0:
         raise ArrivalError(f"rule choice: none of the {len(signals)} rollouts has an arrival reading ({signal_name!r})")
     thresholds = np.unique(np.quantile(finite, np.linspace(0.0, 1.0, quantiles + 1)))
-    near = np.nan_to_num(distances_m, nan=np.inf) <= radius_m  # [N, T]
-    rows = np.arange(len(signals))[:, None]
+    near = _near(distances_m, radius_m)  # [N, T]
     best: tuple | None = None
     curves = {}
     for c in consecutive:
-        steps = stop_steps(signals, thresholds, c)  # [N, K]
-        stopped = steps >= 0
-        success = stopped & near[rows, np.maximum(steps, 0)]
+        stopped, success = _outcomes(signals, near, thresholds, c)  # [N, K]
         sr = success.mean(axis=0)
         stops = stopped.sum(axis=0)
         precision = np.where(stops > 0, success.sum(axis=0) / np.maximum(stops, 1), 0.0)
@@ -210,10 +219,7 @@ def choose_rule(signals: np.ndarray, distances_m: np.ndarray, signal_name: str, 
 
 def replay_rule(rule: ArrivalRule, signals: np.ndarray, distances_m: np.ndarray, radius_m: float = STOP_RADIUS_M) -> dict[str, float]:
     """SR, STOP precision and early-STOP rate that ``rule`` would have had on watched rollouts."""
-    steps = stop_steps(signals, np.array([rule.threshold]), rule.consecutive)[:, 0]
-    stopped = steps >= 0
-    near = np.nan_to_num(np.asarray(distances_m, dtype=np.float64), nan=np.inf) <= radius_m
-    success = stopped & near[np.arange(len(steps)), np.maximum(steps, 0)]
+    stopped, success = (a[:, 0] for a in _outcomes(signals, _near(distances_m, radius_m), np.array([rule.threshold]), rule.consecutive))
     return {"sr": float(success.mean()), "stop_precision": float(success.sum() / stopped.sum()) if stopped.any() else 0.0,
             "stop_rate": float(stopped.mean()), "early_stop_rate": float((stopped & ~success).mean())}
 

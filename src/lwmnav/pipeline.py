@@ -33,6 +33,7 @@ from lwmnav.eval.nav_metrics import markdown_table as nav_markdown
 from lwmnav.eval.wm_metrics import EvalWMConfig, markdown_table, run_eval_wm
 from lwmnav.io import atomic_write_json
 from lwmnav.label import LabelConfig
+from lwmnav.machine import head_commit
 from lwmnav.eval.calibrate import CalibrateArrivalConfig, calibrate_arrival
 from lwmnav.navigate.reflex import ESCAPE_DEG, ESCAPE_M
 from lwmnav.report import RunReportConfig, build_run_report
@@ -99,16 +100,6 @@ class DemoConfig:
 def load_preset(path: str) -> dict:
     p = Path(path)
     return load_yaml(p if p.is_absolute() or p.exists() else ROOT / p)
-
-
-def head_commit() -> str:
-    """The checked-out commit (short hash), "" outside a git checkout."""
-    import subprocess
-
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
 
 
 class Demo:

@@ -135,7 +135,7 @@ def calibrate_arrival(cfg: CalibrateArrivalConfig) -> dict[str, Any]:
                               f"copy its folder (cp -r {resolve_run(run_dir)} runs/my-copy) and calibrate the copy")
     model, signal_name = _signal_model(run_dir)
     if cfg.on == "episodes":
-        return _calibrate_on_episodes(cfg, run_dir, signal_name, started)
+        return _calibrate_on_episodes(cfg, run_dir, model, signal_name, started)
     model = on_device(model.eval(), cfg.device)
     ds = NavDataset(cfg.dataset)
     trajs = ds.poses_for_evaluation(cfg.split)
@@ -164,14 +164,14 @@ def calibrate_arrival(cfg: CalibrateArrivalConfig) -> dict[str, Any]:
     return {"rule": rule, "path": str(path), "seconds": time.perf_counter() - started}
 
 
-def default_navigator(run_dir: Path) -> str:
-    """The benchmark's row for the run folder: its planner or policy with the bumper reflex."""
-    run = RunDir(run_dir)
-    if run.holds("world_model"):
+def default_navigator(run_dir: Path, model: Any, signal_name: str) -> str:
+    """The benchmark's row for the run folder's model (:func:`_signal_model`'s): its planner, BC
+    or NoMaD with the bumper reflex."""
+    if signal_name == "still_compatibility":
         return f"reflex:planner:{run_dir}"
-    policy = load_policy_model(run_dir)
-    kind = "nomad" if hasattr(policy, "noise_shape") else "bc"
-    return f"reflex:{kind}:{run_dir}" + (":seed=0" if kind == "nomad" else "")
+    if hasattr(model, "noise_shape"):  # NoMaD's reverse process: the benchmark's noise seed
+        return f"reflex:nomad:{run_dir}:seed=0"
+    return f"reflex:bc:{run_dir}"
 
 
 def watched_traces(records: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
@@ -189,10 +189,10 @@ def watched_traces(records: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarra
     return signals, distances
 
 
-def _calibrate_on_episodes(cfg: CalibrateArrivalConfig, run_dir: Path, signal_name: str, started: float) -> dict[str, Any]:
+def _calibrate_on_episodes(cfg: CalibrateArrivalConfig, run_dir: Path, model: Any, signal_name: str, started: float) -> dict[str, Any]:
     """Roll the navigator out with its arrival watched (or reuse the rollouts of the same
     config), then choose the rule of most successes on them."""
-    navigator = cfg.navigator or default_navigator(run_dir)
+    navigator = cfg.navigator or default_navigator(run_dir, model, signal_name)
     out = Path(cfg.rollouts.out or run_dir / ROLLOUTS_DIR)
     nav_cfg = EvalNavConfig(**{**{f: getattr(cfg.rollouts, f) for f in NavConfig.__dataclass_fields__}, "out": str(out),
                                "navigators": [f"watched={navigator}:arrival=watch"], "device": cfg.device})

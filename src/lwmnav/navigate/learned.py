@@ -64,7 +64,6 @@ def _decision(arrival: ArrivalRule | ArrivalDecision | None) -> ArrivalDecision 
     return ArrivalDecision(arrival)
 
 
-
 class PlannerNavigator(Navigator):
     """A world model planning every step: the best (i*, j*) of the candidate sequences
     (``plan`` of the LWM, DINO-WM or NWM), i.e. candidate i* up to step j*.

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -38,11 +37,11 @@ from lwmnav.deploy.export import exportable, parity_pairs, plan_agreement
 from lwmnav.eval.policy_metrics import EvalPolicyConfig, run_eval_policy
 from lwmnav.eval.wm_metrics import EvalWMConfig, run_eval_wm
 from lwmnav.io import atomic_path, atomic_write_json, atomic_write_text
+from lwmnav.machine import head_commit
 from lwmnav.models.registry import load_model, load_policy_model
 from lwmnav.pretrained import METRICS_FILE, RECIPE_FILE, SHIPPED_DIR, forget_verified, verify, write_manifest
 from lwmnav.runs import RunDir
 
-ROOT = Path(__file__).resolve().parents[3]
 FLOAT16_MAX = float(np.finfo(np.float16).max)
 
 #: name → (run folder under --demo or --nomad, what it is, the files its readers need, the weights among them)
@@ -136,13 +135,6 @@ def training_of(name: str, facts: dict[str, Any]) -> dict[str, Any]:
 
 def model_description(name: str, facts: dict[str, Any]) -> str:
     return MODELS[name]["model"].format(family=facts["family"], preset=Path(facts["config"]["wm_preset"]).stem)
-
-
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
-    except OSError:
-        return ""
 
 
 def _relative_paths(text: str, sources: dict[str, Path]) -> str:
@@ -313,7 +305,7 @@ def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[
     dataset = str(demo / "data")
     demo_summary = json.loads((demo / "summary.json").read_text())
     scratch = Path("runs") / "pretrained-build"
-    commit = _commit()
+    commit = head_commit()
     facts = demo_facts(demo, demo_summary)
     written = []
     for name, spec in MODELS.items():

@@ -117,3 +117,10 @@ def test_closed_loop_calibration_never_uses_the_benchmarks_worlds(wm_run, capsys
     assert main(["calibrate", "arrival", "--run", str(wm), "--on", "episodes", "--rollouts.held-out", "true"]) == 2
     assert "held-out worlds are never used" in capsys.readouterr().err
     assert main(["calibrate", "arrival", "--run", str(wm), "--on", "bumps"]) == 2
+    # one radius in episodes mode: the rollouts' success radius, which decides the successes a rule is chosen by
+    narrow = from_dict(CalibrateArrivalConfig, {"run": str(wm), "on": "episodes", "rollouts": {"success": {"stop_radius_m": 0.5}}})
+    assert narrow.radius_m == 0.5 and narrow.rollouts.success.rule == "stop"
+    assert from_dict(CalibrateArrivalConfig, {"run": str(wm), "dataset": "d"}).radius_m == 1.0
+    capsys.readouterr()
+    assert main(["calibrate", "arrival", "--run", str(wm), "--on", "episodes", "--radius-m", "0.5"]) == 2
+    assert "must equal `rollouts.success.stop_radius_m` (1 m)" in capsys.readouterr().err

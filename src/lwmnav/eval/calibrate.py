@@ -61,7 +61,7 @@ class CalibrateArrivalConfig:
     gap_max: int = field(20, help="largest gap (keyframes) between observation and goal")
     stride: int = field(2, help="keyframes between the observations taken from a trajectory")
     max_pairs: int = field(6000, help="pairs drawn (at random, seeded) when there are more")
-    radius_m: float = field(STOP_RADIUS_M, help="a STOP counts as right within this distance (m) of the goal")
+    radius_m: float = field(0.0, help=f"a STOP counts as right within this distance (m) of the goal; 0: pairs {STOP_RADIUS_M:g} m, episodes the rollouts' rollouts.success.stop_radius_m (the only radius there)")
     target_precision: float = field(TARGET_PRECISION, help="least share of STOPs within radius_m on the pairs")
     consecutive: int = field(1, help="answers in a row the signal must be below the threshold before STOP")
     batch_size: int = field(64, help="pairs per forward pass")
@@ -84,8 +84,17 @@ class CalibrateArrivalConfig:
                 raise ConfigError("`rollouts.held_out` must be false: the benchmark's held-out worlds are never used to calibrate")
             if self.rollouts.success.rule != "stop":
                 raise ConfigError(f"`rollouts.success.rule` must be stop (a rule is chosen by its STOPs). Got {self.rollouts.success.rule!r}")
+            # one radius: the rollouts' success rule decides which STOPs succeed, so the rule is chosen by the same one
+            if self.radius_m == 0:
+                self.radius_m = self.rollouts.success.stop_radius_m
+            elif self.radius_m != self.rollouts.success.stop_radius_m:
+                raise ConfigError(f"`radius_m` ({self.radius_m:g} m) must equal `rollouts.success.stop_radius_m` "
+                                  f"({self.rollouts.success.stop_radius_m:g} m) with on=episodes: a rule is chosen by the "
+                                  "rollouts' own successes (set --rollouts.success.stop-radius-m alone)")
             if self.max_consecutive < 1:
                 raise ConfigError(f"`max_consecutive` must be ≥ 1. Got {self.max_consecutive}")
+        elif self.radius_m == 0:
+            self.radius_m = STOP_RADIUS_M
         if not 1 <= self.gap_min <= self.gap_max:
             raise ConfigError(f"`gap_min` and `gap_max` must satisfy 1 ≤ gap_min ≤ gap_max. Got {self.gap_min}, {self.gap_max}")
         for name in ("stride", "max_pairs", "consecutive", "batch_size"):

@@ -11,6 +11,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
+from lwmnav.machine import head_commit
 from lwmnav.train.trainer import EpochSampler, TrainConfig, lr_factor, train
 from tiny import fit
 
@@ -73,6 +74,9 @@ def test_training_reduces_loss_and_writes_run(tmp_path):
     state = json.loads((tmp_path / "run" / "checkpoint" / "state.json").read_text())
     assert state["step"] == 24
     assert any((tmp_path / "run" / "tb").iterdir())
+    # the recipe of a trained model names the code that trained it
+    written = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert written["commit"] == head_commit() and len(written["commit"]) >= 7
 
 
 def test_resume_continues_at_the_same_step_and_learning_rate(tmp_path):

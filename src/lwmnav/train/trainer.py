@@ -39,6 +39,7 @@ from lwmnav.config import ConfigError, field, load_yaml, save_config, to_dict
 from lwmnav.data.loader import UnreadableFrameError, loader_start_method
 from lwmnav.errors import LwmnavError
 from lwmnav.io import apply_umask_mode, atomic_path
+from lwmnav.machine import head_commit
 from lwmnav.models.registry import CheckpointError, save_weights
 from lwmnav.train.run_folder import RunFolderError, run_lock
 from lwmnav.progress import progress_bar
@@ -467,6 +468,7 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
            progress_desc: str, evaluate: Callable[[nn.Module], dict[str, float]] | None) -> dict[str, Any]:
     out = Path(cfg.out)
     run_dir = RunDir(out)
+    commit = head_commit() if ddp.main else ""  # checked out when this sitting started, as the demo records it
     _prepare_run_folder(ddp, cfg, run_config)
     torch.manual_seed(cfg.seed)
     model = model.to(ddp.device)
@@ -579,6 +581,7 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
         "steps": step, "total_steps": total, "stopped_early": stopped_early, "seconds": seconds,
         "samples_per_second": (len(losses) * cfg.batch_size / seconds) if seconds else 0.0,
         "final_loss": float(np.mean(losses[-20:])) if losses else None, "final_lr": lr, "processes": ddp.world, "bad_frames": bad_frames,
+        "commit": commit,
         **({"eval": eval_history} if eval_history else {}),
     }
     _finish(ddp, model, run_dir, summary, writer)

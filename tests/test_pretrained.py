@@ -185,7 +185,30 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     del facts["config"]["encoder_steps"]
     assert "pose-tiny.yaml with the world model's" in training_of("sim-encoder", facts)["stage"]
     assert model_description("sim-lwm", facts).startswith("LWM world model (tiny-p-correlation-soft: correlation with soft matches encoder")
-    assert training_of("sim-nomad", facts)["commit"] == "59e84d6"  # NoMaD's own run, not the demo's
+    # NoMaD's recipe is its own run's: command from its config.yaml and arrival rule, commit from its summary.json
+    from lwmnav.arrival import ArrivalRule, write_rule
+    from lwmnav.pretrained.build import nomad_facts
+
+    nomad = tmp_path / "nomad"
+    nomad.mkdir()
+    (nomad / "config.yaml").write_text(yaml.safe_dump({
+        "data": {"dataset": "runs/demo/data", "mirror": 0.5},
+        "model": {"context": {"goal_weights": "runs/demo/encoder/encoder.safetensors", "goal_kind": "correlation", "goal_soft_matches": True}},
+        "train": {"out": "runs/nomad", "max_steps": 1000, "max_minutes": 0.0, "seed": 0, "checkpoint_every": 200}}))
+    (nomad / "summary.json").write_text(json.dumps({"steps": 1000}))
+    write_rule(nomad, ArrivalRule("distance_head", 3.5, calibration={"dataset": "runs/demo/data"}))
+    with pytest.raises(FileNotFoundError, match="summary.json: no commit recorded"):
+        nomad_facts(nomad)
+    (nomad / "summary.json").write_text(json.dumps({"steps": 1000, "commit": "def5678"}))
+    facts["nomad"] = nomad_facts(nomad)
+    recipe = training_of("sim-nomad", facts)
+    assert recipe["commit"] == "def5678"  # NoMaD's own run, not the demo's
+    assert recipe["command"] == (
+        "lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset runs/demo/data --data.mirror 0.5 "
+        "--model.context.goal-weights runs/demo/encoder/encoder.safetensors --model.context.goal-kind correlation "
+        "--model.context.goal-soft-matches true --train.out runs/nomad --train.max-steps 1000 --train.max-minutes 0 --train.seed 0 "
+        "--train.checkpoint-every 200; then lwmnav calibrate arrival --run runs/nomad --dataset runs/demo/data")
+    assert "(correlation with soft matches); mirror 0.5" in recipe["stage"]
     (demo / "report.md").write_text("# an unfinished demo\n")
     with pytest.raises(FileNotFoundError, match="no `Config:` line"):
         demo_facts(demo, summary)

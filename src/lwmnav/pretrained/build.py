@@ -81,14 +81,13 @@ DEMO_STAGES = {
                       "sequences, lr {grpo_lr}); this folder is the policy after GRPO",
     "sim-bc": "BC baseline (train bc, {bc_preset}, its goal encoder from sim-encoder), then lwmnav calibrate arrival on the test split",
 }
-NOMAD_TRAINING = {
-    "command": "lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset runs/demo-soft/data --data.mirror 0.5 "
-               "--model.context.goal-weights runs/demo-soft/encoder/encoder.safetensors --model.context.goal-kind correlation "
-               "--model.context.goal-soft-matches true --train.out runs/nomad-soft --train.max-steps 1000 --train.max-minutes 0 "
-               "--train.seed 0 --train.checkpoint-every 200; then lwmnav calibrate arrival --run runs/nomad-soft --dataset "
-               "runs/demo-soft/data",
-    "stage": "NoMaD on the demo's dataset (half A's true actions), its goal encoder from sim-encoder as BC's (the correlation "
-             "family with soft matches); mirror 0.5 as BC and the LWM models", "commit": "59e84d6"}
+#: NoMaD's own run: the command that trained and calibrated it, filled in from its config.yaml (nomad_facts)
+NOMAD_COMMAND = ("lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset {dataset} --data.mirror {mirror:g} "
+                 "--model.context.goal-weights {goal_weights} --model.context.goal-kind {goal_kind} --model.context.goal-soft-matches "
+                 "{goal_soft_matches} --train.out {out} --train.max-steps {max_steps} --train.max-minutes {max_minutes:g} --train.seed {seed} "
+                 "--train.checkpoint-every {checkpoint_every}; then lwmnav calibrate arrival --run {out} --dataset {arrival_dataset}")
+NOMAD_STAGE = ("NoMaD on the demo's dataset (half A's true actions), its goal encoder from sim-encoder as BC's ({family}); mirror "
+               "{mirror:g} as BC and the LWM models")
 DEMO_DATA = ("runs/demo/data: `lwmnav sim generate` as the demo runs it (configs/sim/default.yaml, seed 0): 32 training worlds x 8 "
              "trajectories x 40 m, 64 px, keyframes every 0.2 m; split by trajectory (seed 0): test 13, half A and half B the rest")
 RESUME = {
@@ -122,10 +121,31 @@ def demo_facts(demo: Path, demo_summary: dict) -> dict[str, Any]:
             "command": demo_summary["command"], "commit": demo_summary["commit"]}
 
 
+def nomad_facts(nomad: Path) -> dict[str, Any]:
+    """NoMaD's recipe, read from its own run: the command (from config.yaml and the arrival
+    rule's calibration), its goal encoder's family, and the commit its summary.json records."""
+    run = RunDir(nomad)
+    summary, config = run.summary(), yaml.safe_load((nomad / "config.yaml").read_text())
+    if not summary or not summary.get("commit"):
+        raise FileNotFoundError(f"{run.summary_file}: no commit recorded (a run trained before runs recorded theirs, or an "
+                                "unfinished one); train NoMaD again to ship it")
+    rule = read_rule(nomad, "distance_head")
+    if rule is None:
+        raise FileNotFoundError(f"{nomad / 'arrival.json'}: missing; run lwmnav calibrate arrival --run {nomad} first")
+    context, train_cfg = config["model"]["context"], config["train"]
+    command = NOMAD_COMMAND.format(dataset=config["data"]["dataset"], mirror=config["data"]["mirror"], out=train_cfg["out"],
+                                   goal_weights=context["goal_weights"], goal_kind=context["goal_kind"],
+                                   goal_soft_matches=str(context["goal_soft_matches"]).lower(), max_steps=train_cfg["max_steps"],
+                                   max_minutes=train_cfg["max_minutes"], seed=train_cfg["seed"],
+                                   checkpoint_every=train_cfg["checkpoint_every"], arrival_dataset=rule.calibration["dataset"])
+    family = encoder_family({"kind": context["goal_kind"], "soft_matches": context["goal_soft_matches"]})
+    return {"command": command, "stage": NOMAD_STAGE.format(family=family, mirror=config["data"]["mirror"]), "commit": summary["commit"]}
+
+
 def training_of(name: str, facts: dict[str, Any]) -> dict[str, Any]:
-    """The recipe's training block: the demo's command, stage and commit, or NoMaD's own."""
+    """The recipe's training block: the demo's command, stage and commit, or NoMaD's own (facts["nomad"])."""
     if name == "sim-nomad":
-        return dict(NOMAD_TRAINING)
+        return dict(facts["nomad"])
     config = facts["config"]
     # demos before --encoder-steps ran the preset's own steps
     steps_flag = f", --encoder-steps {config['encoder_steps']}" if config.get("encoder_steps") else ""
@@ -307,6 +327,8 @@ def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[
     scratch = Path("runs") / "pretrained-build"
     commit = head_commit()
     facts = demo_facts(demo, demo_summary)
+    if not only or "sim-nomad" in only:
+        facts["nomad"] = nomad_facts(nomad)
     written = []
     for name, spec in MODELS.items():
         if only and name not in only:

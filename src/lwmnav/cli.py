@@ -59,6 +59,9 @@ def _data_commands(sub: argparse._SubParsersAction) -> None:
     _config_command(dsub, "samples", "write the standard evaluation sample list (design.md §3)", "lwmnav.data.dataset:EvalSamplesConfig",
                     _cmd_data_samples)
 
+    _config_command(dsub, "closed-loop", "closed-loop pose pairs from eval nav rollouts in training worlds (the encoder's --data.closed-loop)",
+                    "lwmnav.eval.closed_loop_pairs:ClosedLoopPairsConfig", _cmd_data_closed_loop)
+
     resample = dsub.add_parser("resample", help="keep a keyframe after every N metres of travel")
     resample.add_argument("input", help="source dataset folder")
     resample.add_argument("out", help="output dataset folder")
@@ -81,6 +84,13 @@ def _cmd_data_check(args: argparse.Namespace) -> int:
         print(problem)
     print(report.summary())
     return 1 if report.errors else 0
+
+
+def _cmd_data_closed_loop(args: argparse.Namespace) -> int:
+    from lwmnav.eval.closed_loop_pairs import ClosedLoopPairsConfig, write_closed_loop_pairs
+
+    write_closed_loop_pairs(config_from_args(ClosedLoopPairsConfig, args))
+    return 0
 
 
 def _cmd_data_split(args: argparse.Namespace) -> int:

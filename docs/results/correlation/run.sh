@@ -7,7 +7,9 @@
 #   stage wm:      the demo's world model (configs/wm/tiny-p.yaml, 1 300 steps) on that encoder,
 #                  then `eval wm`.
 # Arms: conv (the demo's), correlation, correlation-soft (correlation with soft matches),
-# correlation-soft-reverse (the same, half its pose pairs read backwards: --data.reverse 0.5).
+# correlation-soft-reverse (the same, half its pose pairs read backwards: --data.reverse 0.5),
+# correlation-soft-closed-loop (the same, a quarter of its pose pairs closed-loop states from
+# $CLOSED_LOOP, `lwmnav data closed-loop`: docs/results/closed-loop-pairs/).
 # One process at a time; a finished step (its JSON present) is skipped and an interrupted training
 # continues from its checkpoint, so the script resumes.
 set -euo pipefail
@@ -28,13 +30,14 @@ fi
 pose_data_flags() {  # pose_data_flags ARM: the arm's pose pairs, as flags of train encoder
   case $1 in
     *-reverse) echo "--data.reverse 0.5" ;;
+    *-closed-loop) echo "--data.closed-loop ${CLOSED_LOOP:?set CLOSED_LOOP to a closed-loop pairs folder} --data.closed-loop-share ${CLOSED_LOOP_SHARE:-0.25}" ;;
   esac
 }
 
 encoder_flags() {  # encoder_flags ARM PREFIX: the arm's encoder as flags of the section PREFIX
   case $1 in
     conv|correlation) echo "--$2.kind $1" ;;
-    correlation-soft|correlation-soft-reverse) echo "--$2.kind correlation --$2.soft-matches true" ;;
+    correlation-soft|correlation-soft-reverse|correlation-soft-closed-loop) echo "--$2.kind correlation --$2.soft-matches true" ;;
     *) echo "unknown arm $1" >&2; exit 2 ;;
   esac
 }

@@ -20,6 +20,7 @@ import torch.utils.data
 
 from lwmnav.actions import ActionTokenizer, increments, to_robot_frame
 from lwmnav.config import ConfigError
+from lwmnav.data.closed_loop import ClosedLoopPairs
 from lwmnav.data.labels import LabelSet
 from lwmnav.data.dataset import LabeledTrajectories, NavDataset, UnlabeledTrajectories, WaypointIndex
 from lwmnav.data.loader import (FrameContext, ImageConfig, checked_mirror, draw_mirror, future_contacts, intended_waypoints, load_observation,
@@ -335,11 +336,17 @@ class PosePairs(SeededDataset):
     With ``reverse`` > 0, that share of the pairs is read backwards: the later frame is the
     observation and the earlier one the goal, whose pose is then the first frame's in the later
     frame's robot frame (behind it, for a robot that drove forwards): both directions of a pair.
+
+    With ``closed_loop`` (:class:`~lwmnav.data.closed_loop.ClosedLoopPairs`) and
+    ``closed_loop_share`` > 0, that share of the items is one of its pairs instead, drawn at
+    random: a state a navigator visited with the goal image it was given (mirroring applies
+    to them as to the others).
     """
 
     def __init__(
         self, trajectories: LabeledTrajectories, image: ImageConfig, gap_min: int, gap_max: int, stride: int, seed: int, mirror: float = 0.0,
         cross: float = 0.0, groups: list[str] | None = None, cross_radius_m: float = 3.0, reverse: float = 0.0,
+        closed_loop: ClosedLoopPairs | None = None, closed_loop_share: float = 0.0,
     ):
         self.trajectories, self.image, self.gap_min, self.gap_max, self.seed = trajectories, image, gap_min, gap_max, seed
         self.mirror = checked_mirror(mirror)
@@ -359,6 +366,11 @@ class PosePairs(SeededDataset):
         if not 0.0 <= reverse <= 1.0:
             raise ConfigError(f"the share of reversed pairs must be in [0, 1]. Got {reverse}")
         self.cross, self.cross_radius_m, self.reverse = float(cross), float(cross_radius_m), float(reverse)
+        if not 0.0 <= closed_loop_share <= 1.0:
+            raise ConfigError(f"the share of closed-loop pairs must be in [0, 1]. Got {closed_loop_share}")
+        if closed_loop_share and closed_loop is None:
+            raise ConfigError("closed-loop pairs (data.closed_loop_share > 0) need a closed-loop pairs folder (data.closed_loop)")
+        self.closed_loop, self.closed_loop_share = closed_loop, float(closed_loop_share)
         # every keyframe of each frame group: positions [N, 2] and (trajectory, keyframe) [N, 2]
         self._group_of: list[str] = list(groups) if cross and groups is not None else []
         self._keyframes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -381,8 +393,7 @@ class PosePairs(SeededDataset):
     def __len__(self) -> int:
         return len(self.entries)
 
-    def __getitem__(self, key) -> dict:
-        rng = self.rng(key)
+    def _dataset_pair(self, rng: np.random.Generator, key) -> tuple[torch.Tensor, torch.Tensor, np.ndarray]:
         ti, t = (int(v) for v in self.entries[self.split_key(key)[1]])
         traj = self.trajectories[ti]
         g = t + int(rng.integers(self.gap_min, min(self.gap_max, len(traj) - 1 - t) + 1))
@@ -393,8 +404,14 @@ class PosePairs(SeededDataset):
             first, second = second, first
         (a, i), (b, j) = first, second
         pose = to_robot_frame(a.position[i], float(a.yaw[i]), b.position[j : j + 1], b.yaw[j : j + 1])[0]
-        image = load_tensor(a.image_path(i), self.image)
-        view = load_tensor(b.image_path(j), self.image)
+        return load_tensor(a.image_path(i), self.image), load_tensor(b.image_path(j), self.image), pose
+
+    def __getitem__(self, key) -> dict:
+        rng = self.rng(key)
+        if self.closed_loop_share and rng.random() < self.closed_loop_share:  # drawn only when asked: other runs keep their pairs
+            image, view, pose = self.closed_loop.pair(int(rng.integers(len(self.closed_loop))), self.image)
+        else:
+            image, view, pose = self._dataset_pair(rng, key)
         if draw_mirror(rng, self.mirror):
             image, view, pose = image.flip(-1), view.flip(-1), mirror_waypoints(pose)
         return {

@@ -37,6 +37,7 @@ from torch import nn
 from lwmnav.config import ConfigError, field, save_config
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import checked_mirror
+from lwmnav.data.closed_loop import ClosedLoopPairs
 from lwmnav.data.samples import PosePairs, SeededDataset, VideoFrames
 from lwmnav.io import atomic_path
 from lwmnav.models.encoders import SCRATCH_KINDS, EncoderConfig, build_encoder
@@ -57,6 +58,8 @@ class EncoderDataConfig:
     cross_trajectory: float = field(0.0, help="relative_pose: share of pairs whose second frame is another trajectory's keyframe within cross_radius_m in the same frame (simulator datasets: the same world)")
     cross_radius_m: float = field(3.0, help="relative_pose: how far (m) a cross-trajectory pair's second frame may be from the first")
     reverse: float = field(0.0, help="relative_pose: share of pairs read backwards (the later frame observes, the earlier one is the goal, behind it)")
+    closed_loop: str = field("", help="relative_pose: a closed-loop pairs folder (lwmnav data closed-loop): states a navigator visited in training worlds with their goal images")
+    closed_loop_share: float = field(0.0, help="relative_pose: share of the pairs drawn from `closed_loop` instead of the dataset")
 
     def __post_init__(self) -> None:
         checked_mirror(self.mirror, "data.mirror")
@@ -70,6 +73,11 @@ class EncoderDataConfig:
             raise ConfigError(f"`data.cross_radius_m` must be > 0. Got {self.cross_radius_m}")
         if not 0.0 <= self.reverse <= 1.0:
             raise ConfigError(f"`data.reverse` must be in [0, 1] (a share of the pairs). Got {self.reverse}")
+        if not 0.0 <= self.closed_loop_share <= 1.0:
+            raise ConfigError(f"`data.closed_loop_share` must be in [0, 1] (a share of the pairs). Got {self.closed_loop_share}")
+        if bool(self.closed_loop) != bool(self.closed_loop_share):
+            raise ConfigError("`data.closed_loop` (a closed-loop pairs folder) and `data.closed_loop_share` (> 0) go together. "
+                              f"Got {self.closed_loop!r} and {self.closed_loop_share}")
 
 
 @dataclass
@@ -102,7 +110,7 @@ class EncoderPretrainRun:
             raise ConfigError(
                 f"`encoder.in_chans` must be {want} for the {self.pretrain.objective} objective. Got {self.encoder.in_chans}"
             )
-        for name in ("mirror", "cross_trajectory", "reverse"):
+        for name in ("mirror", "cross_trajectory", "reverse", "closed_loop_share"):
             if getattr(self.data, name) and self.pretrain.objective != "relative_pose":
                 raise ConfigError(f"`data.{name}` applies to the relative_pose objective only. Got {self.pretrain.objective} with "
                                   f"{name} {getattr(self.data, name)}")
@@ -187,6 +195,7 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
             half_a, image, run.data.gap_min, run.data.gap_max, run.data.stride, run.train.seed, mirror=run.data.mirror,
             cross=run.data.cross_trajectory, groups=None if groups is None else [groups[tr.name] for tr in half_a.trajectories],
             cross_radius_m=run.data.cross_radius_m, reverse=run.data.reverse,
+            closed_loop=ClosedLoopPairs(run.data.closed_loop) if run.data.closed_loop else None, closed_loop_share=run.data.closed_loop_share,
         )
         model: nn.Module = PosePretrainer(run.encoder)
     else:

@@ -1,0 +1,41 @@
+"""The closed-loop pairs study's tables (README.md): the correlation-soft encoder pose-pretrained
+3 000 steps on the dataset's pairs alone (the long-recipe study's runs, runs/loc-long) against
+the same with a quarter of its pairs closed-loop states (runs/loc-cl), offline and in closed loop,
+with the paired comparison on the same 200 episodes. It reads both roots through the correlation
+study's table code. Usage: python docs/results/closed-loop-pairs/table.py [runs]
+(or the committed copies: python docs/results/closed-loop-pairs/table.py docs/results/closed-loop-pairs/records)"""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+#: (arm, folder under the root holding its enc-ARM-sN, wm-ARM-sN and nav-ARM-sN)
+ARMS = (("correlation-soft", "loc-long"), ("correlation-soft-closed-loop", "loc-cl"))
+
+
+def _correlation_tables():
+    spec = importlib.util.spec_from_file_location("correlation_table", HERE.parent / "correlation" / "table.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def main(root: Path) -> None:
+    tables = _correlation_tables()
+    tables.ARMS = tuple(arm for arm, _ in ARMS)  # the first is the paired comparison's base
+    with tempfile.TemporaryDirectory() as tmp:  # one folder of links, as the correlation study's runs sit in one
+        view = Path(tmp)
+        for arm, folder in ARMS:
+            for prefix in ("enc", "wm", "nav"):
+                for run in sorted((root / folder).glob(f"{prefix}-{arm}-s[0-9]*")):
+                    (view / run.name).symlink_to(run.resolve(), target_is_directory=True)
+        tables.main(view)
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1] if len(sys.argv) > 1 else "runs"))

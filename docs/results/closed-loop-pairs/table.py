@@ -31,8 +31,11 @@ def main(root: Path) -> None:
     with tempfile.TemporaryDirectory() as tmp:  # one folder of links, as the correlation study's runs sit in one
         view = Path(tmp)
         for arm, folder in ARMS:
+            where = root / folder
+            if not where.is_dir():  # the committed copies: the baseline's are the long-recipe study's records
+                where = HERE.parent / "long-recipe" / "records" / folder
             for prefix in ("enc", "wm", "nav"):
-                for run in sorted((root / folder).glob(f"{prefix}-{arm}-s[0-9]*")):
+                for run in sorted(where.glob(f"{prefix}-{arm}-s[0-9]*")):
                     (view / run.name).symlink_to(run.resolve(), target_is_directory=True)
         tables.main(view)
 

@@ -12,14 +12,15 @@ import torch
 
 from lwmnav.actions import to_robot_frame
 from lwmnav.cli import main
-from lwmnav.config import ConfigError, from_dict
+from lwmnav.config import ConfigError
 from lwmnav.data.closed_loop import ClosedLoopPairs
 from lwmnav.data.dataset import NavDataset
 from lwmnav.data.loader import ImageConfig, load_image
 from lwmnav.data.samples import PosePairs
 from lwmnav.data.synthetic import write_synthetic_dataset
 from lwmnav.data.trajectory import DataError
-from lwmnav.eval.benchmark import NavConfig, camera_image
+from lwmnav.eval.benchmark import camera_image
+from lwmnav.eval.closed_loop_pairs import rollouts_config
 from lwmnav.sim.layout import generate_world
 from lwmnav.sim.render import Renderer
 from lwmnav.train.encoder import EncoderDataConfig
@@ -46,7 +47,7 @@ def test_pairs_are_the_views_the_navigator_read_with_their_goals_true_poses(roll
     records = result["records"]
     pairs = ClosedLoopPairs(out)
     assert len(pairs) == sum(len(r["path"]) for r in records)  # every state within 50 m
-    cfg = from_dict(NavConfig, {k: v for k, v in result["config"].items() if k in NavConfig.__dataclass_fields__})
+    cfg = rollouts_config(result, str(rollouts))
     image = ImageConfig(size=(32, 32))
     for p in (pairs.pairs[0], pairs.pairs[-1]):
         record = next(r for r in records if r["episode"] == p["episode"])

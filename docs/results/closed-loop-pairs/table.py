@@ -7,37 +7,27 @@ study's table code. Usage: python docs/results/closed-loop-pairs/table.py [runs]
 
 from __future__ import annotations
 
-import importlib.util
-import shutil
 import sys
-import tempfile
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+from linked_tables import correlation_tables, linked  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 #: (arm, folder under the root holding its enc-ARM-sN, wm-ARM-sN and nav-ARM-sN)
 ARMS = (("correlation-soft", "loc-long"), ("correlation-soft-closed-loop", "loc-cl"))
 
 
-def _correlation_tables():
-    spec = importlib.util.spec_from_file_location("correlation_table", HERE.parent / "correlation" / "table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def main(root: Path) -> None:
-    tables = _correlation_tables()
-    tables.ARMS = tuple(arm for arm, _ in ARMS)  # the first is the paired comparison's base
-    with tempfile.TemporaryDirectory() as tmp:  # one folder of links, as the correlation study's runs sit in one
-        view = Path(tmp)
-        for arm, folder in ARMS:
-            where = root / folder
-            if not where.is_dir():  # the committed copies: the baseline's are the long-recipe study's records
-                where = HERE.parent / "long-recipe" / "records" / folder
-            for prefix in ("enc", "wm", "nav"):
-                for run in sorted(where.glob(f"{prefix}-{arm}-s[0-9]*")):
-                    (view / run.name).symlink_to(run.resolve(), target_is_directory=True)
-        tables.main(view)
+    runs = {}
+    for arm, folder in ARMS:
+        where = root / folder
+        if not where.is_dir():  # the committed copies: the baseline's are the long-recipe study's records
+            where = HERE.parent / "long-recipe" / "records" / folder
+        for prefix in ("enc", "wm", "nav"):
+            runs.update({run.name: run for run in sorted(where.glob(f"{prefix}-{arm}-s[0-9]*"))})
+    with linked(runs) as view:  # one folder, as the correlation study's runs sit in one
+        correlation_tables(tuple(arm for arm, _ in ARMS)).main(view)
 
 
 if __name__ == "__main__":

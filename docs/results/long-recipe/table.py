@@ -65,22 +65,14 @@ def main(root: Path) -> None:
 def closed_loop(root: Path) -> None:
     """Each recipe's world models as the demo's `LWM planner + reflex` (correlation/closed_loop.sh's
     nav-ARM-sN rows), through the correlation study's table code, 1 100 steps as the base."""
-    import importlib.util
-    import tempfile
+    sys.path.insert(0, str(ROOT / "docs" / "results" / "tools"))
+    from linked_tables import correlation_tables, linked
 
-    spec = importlib.util.spec_from_file_location("correlation_table", ROOT / "docs" / "results" / "correlation" / "table.py")
-    tables = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tables)
     recipes = (("1 100 + 1 300", "loc"), ("3 000 + 1 300", "loc-long"))
-    tables.ARMS = tuple(name for name, _ in recipes)
-    with tempfile.TemporaryDirectory() as tmp:
-        for name, folder in recipes:
-            where = _folder(root, folder)
-            if not where.is_dir() and root != ROOT / "docs" / "results" / "long-recipe" / "records":
-                where = ROOT / "docs" / "results" / "long-recipe" / "records" / folder
-            for run in sorted(where.glob(f"nav-{ARM}-s[0-9]*")):
-                (Path(tmp) / f"nav-{name}-s{run.name.rsplit('-s', 1)[1]}").symlink_to(run.resolve(), target_is_directory=True)
-        lines = tables._nav_table(Path(tmp))
+    runs = {f"nav-{name}-s{run.name.rsplit('-s', 1)[1]}": run
+            for name, folder in recipes for run in sorted(_folder(root, folder).glob(f"nav-{ARM}-s[0-9]*"))}
+    with linked(runs) as view:
+        lines = correlation_tables(tuple(name for name, _ in recipes))._nav_table(view)
     print("\n**Closed loop (`correlation/closed_loop.sh`): each world model as the demo's `LWM planner + reflex`, 200 episodes "
           "of held-out worlds 0-9, the benchmark's rules**:\n")
     print("\n".join(lines).replace("| arm |", "| recipe (encoder + world-model steps) |"))

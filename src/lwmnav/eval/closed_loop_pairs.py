@@ -22,7 +22,7 @@ from lwmnav.actions import to_robot_frame
 from lwmnav.config import ConfigError, field, from_dict, to_dict
 from lwmnav.data.closed_loop import KIND, PAIRS_FILE
 from lwmnav.data.trajectory import encode_jpeg
-from lwmnav.eval.benchmark import NavConfig, read_nav_json
+from lwmnav.eval.benchmark import EvalNavConfig, read_nav_json
 from lwmnav.io import atomic_directory, atomic_write_json
 from lwmnav.progress import progress_bar
 from lwmnav.sim.layout import generate_world
@@ -47,12 +47,12 @@ class ClosedLoopPairsConfig:
             raise ConfigError(f"`max_goal_m` must be > 0. Got {self.max_goal_m}")
 
 
-def rollouts_config(result: dict[str, Any], path: str) -> NavConfig:
+def rollouts_config(result: dict[str, Any], path: str) -> EvalNavConfig:
     """The benchmark config the rollouts ran under (its worlds, camera), refusing held-out worlds."""
     saved = result.get("config")
     if not isinstance(saved, dict):
         raise ConfigError(f"{path}: no `config`; pairs are made from the nav.json `eval nav` writes")
-    cfg = from_dict(NavConfig, {k: v for k, v in saved.items() if k in NavConfig.__dataclass_fields__})
+    cfg = from_dict(EvalNavConfig, saved)
     if cfg.held_out:
         raise ConfigError(f"{path}: these rollouts ran in the benchmark's held-out worlds; closed-loop pairs come from training "
                           "worlds only (eval nav --held-out false), so no model trains on the worlds it is scored in")

@@ -124,3 +124,33 @@ def test_closed_loop_calibration_never_uses_the_benchmarks_worlds(wm_run, capsys
     capsys.readouterr()
     assert main(["calibrate", "arrival", "--run", str(wm), "--on", "episodes", "--radius-m", "0.5"]) == 2
     assert "must equal `rollouts.success.stop_radius_m` (1 m)" in capsys.readouterr().err
+
+
+def test_a_rule_records_the_world_models_mirror_averaging_and_the_planner_refuses_another(wm_run, tmp_path):
+    import shutil
+
+    import yaml
+
+    from lwmnav.arrival import ArrivalError
+
+    data, trained = wm_run
+    wm = tmp_path / "wm"
+    shutil.copytree(trained, wm, ignore=shutil.ignore_patterns("arrival*", "checkpoint*"))
+    calibrate = ["calibrate", "arrival", "--run", str(wm), "--dataset", str(data), "--max-pairs", "64"]
+    assert main(calibrate) == 0
+    rule = json.loads((wm / "arrival.json").read_text())
+    assert rule["calibration"]["mirror_average"] is False
+    assert not build_navigator(f"planner:{wm}")[1].model.cfg.mirror_average
+    # a rule written before the setting was recorded was calibrated without it
+    del rule["calibration"]["mirror_average"]
+    (wm / "arrival.json").write_text(json.dumps(rule))
+    build_navigator(f"planner:{wm}")
+    saved = yaml.safe_load((wm / "world_model.yaml").read_text())
+    (wm / "world_model.yaml").write_text(yaml.safe_dump({**saved, "mirror_average": True}))
+    with pytest.raises(ArrivalError, match="calibrated with mirror_average false, and the model now scores with mirror_average true"):
+        build_navigator(f"planner:{wm}")
+    assert isinstance(build_navigator(f"planner:{wm}:arrival=watch")[1].arrival, WatchOnly)  # watching reads no rule
+    assert main(calibrate) == 0
+    assert json.loads((wm / "arrival.json").read_text())["calibration"]["mirror_average"] is True
+    nav = build_navigator(f"planner:{wm}")[1]
+    assert nav.model.cfg.mirror_average and nav.arrival.rule.threshold != rule["threshold"]

@@ -172,23 +172,29 @@ def test_exported_token_policy_decodes_as_pytorch(tmp_path):
     assert lengths == {1, 8}  # sequences that end early were decoded too
 
 
-@pytest.mark.parametrize("prompting,encoder,event_head", [("none", "conv", False), ("cross_view", "conv", True),
-                                                          ("early_fusion", "vit", True), ("early_fusion", "correlation", True)])
-def test_planner_graph_matches_selection_scores_for_every_goal_prompting(prompting, encoder, event_head):
+@pytest.mark.parametrize("prompting,encoder,event_head,mirror", [("none", "conv", False, False), ("cross_view", "conv", True, False),
+                                                                 ("early_fusion", "vit", True, False), ("early_fusion", "correlation", True, False),
+                                                                 ("early_fusion", "correlation", True, True), ("none", "conv", False, True)])
+def test_planner_graph_matches_selection_scores_for_every_goal_prompting(prompting, encoder, event_head, mirror):
     torch.manual_seed(0)
     cfg = WorldModelConfig(encoder=EncoderConfig(kind=encoder, image_size=32, patch_size=8, width=32, depth=1, heads=2),
                            goal_prompting=prompting, cross_view_layers=1, width=32, horizon=6, predictor_layers=2,
-                           discriminator_layers=1, heads=2, ffn=64, action_hidden=32, event_head=event_head, contact_weight=0.5)
+                           discriminator_layers=1, heads=2, ffn=64, action_hidden=32, event_head=event_head, contact_weight=0.5,
+                           mirror_average=mirror)
     model = WorldModel(cfg).eval()
     candidates = torch.randn(12, 6, 3) * 0.5
     weight = 0.5 if event_head else 0.0
     info = ExportInfo(kind="planner", model="lwm", image_size=32, crop_aspect=None, mean=IMAGENET_MEAN, std=IMAGENET_STD,
-                      action_scale=cfg.action_scale, candidates=candidates.numpy())
-    session, _ = open_session(with_metadata(to_onnx(PlannerGraph(model, candidates, weight, IMAGENET_MEAN, IMAGENET_STD), 32, 17), info))
+                      action_scale=cfg.action_scale, candidates=candidates.numpy(),
+                      arrival={"signal": "still_compatibility", "threshold": 1.0, "consecutive": 1})
+    graph = PlannerGraph(model, candidates, weight, IMAGENET_MEAN, IMAGENET_STD, still=True)
+    session, _ = open_session(with_metadata(to_onnx(graph, 32, 17), info))
     for obs, goal in zip(camera_images(3, seed=7, shape=(32, 32, 3)), camera_images(3, seed=8, shape=(32, 32, 3))):
-        got = session.run(None, {"observation": obs, "goal": goal})[0]
-        want = model.selection_scores(prepare_image(obs, 32), prepare_image(goal, 32), candidates).numpy()
+        got, still = session.run(None, {"observation": obs, "goal": goal})
+        o, g = prepare_image(obs, 32), prepare_image(goal, 32)
+        want = model.selection_scores(o, g, candidates).numpy()
         assert np.abs(got - want).max() <= 1e-4 and np.argmax(got) == np.argmax(want)
+        assert abs(float(still[0]) - float(model.still_distance(o[None], g[None])[0])) <= 1e-4
 
 
 def test_runtime_fit_image_matches_the_training_loader():

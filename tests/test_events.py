@@ -6,15 +6,8 @@ import pytest
 import torch
 
 from lwmnav.models.encoders import EncoderConfig
-from lwmnav.models.world_model import (
-    CONTACT_EPS,
-    WorldModel,
-    WorldModelConfig,
-    contact_aware,
-    contact_probability,
-    event_loss,
-    event_targets,
-)
+from lwmnav.models.events import CONTACT_EPS, contact_aware, contact_probability, event_loss, event_targets
+from lwmnav.models.world_model import WorldModel, WorldModelConfig
 
 
 def tiny_events(goal_prompting="early_fusion", contact_weight=1.0):

@@ -330,6 +330,33 @@ def test_scoring_shared_candidates_reuses_their_tokens_until_the_weights_change(
     torch.testing.assert_close(model.score(obs, goal, cand), fresh.score(obs, goal, cand))
 
 
+@pytest.mark.parametrize("prompting", ["none", "early_fusion"])
+def test_mirror_average_scores_each_pair_both_ways_and_is_left_right_symmetric(prompting):
+    model = tiny(prompting)
+    obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
+    cand = torch.randn(5, 6, 3)
+    flipped = cand * torch.tensor([1.0, -1.0, -1.0])
+    plain = model.score(obs, goal, cand)
+    plain_mirrored = model.score(obs.flip(-1), goal.flip(-1), flipped)
+    assert not torch.allclose(plain, plain_mirrored)  # an untrained model is not symmetric by itself
+    model.cfg.mirror_average = True
+    both = model.score(obs, goal, cand)
+    torch.testing.assert_close(both, 0.5 * (plain + plain_mirrored), atol=1e-5, rtol=1e-5)
+    # the mirrored pair with the mirrored candidates gets the same scores
+    torch.testing.assert_close(model.score(obs.flip(-1), goal.flip(-1), flipped), both, atol=1e-6, rtol=0)
+    # candidates per pair and one pair alone give what the shared candidates give
+    torch.testing.assert_close(model.score(obs, goal, cand.expand(2, *cand.shape).clone()), both, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(model.score(obs[1], goal[1], cand), both[1], atol=1e-5, rtol=1e-5)
+    # standing still is its own mirror image: its compatibility is the mean over both views
+    still = torch.zeros(1, 6, 3)
+    model.cfg.mirror_average = False
+    expected = 0.5 * (model.score(obs, goal, still) + model.score(obs.flip(-1), goal.flip(-1), still))[:, 0].mean(-1)
+    model.cfg.mirror_average = True
+    torch.testing.assert_close(model.still_compatibility(obs, goal), expected, atol=1e-5, rtol=1e-5)
+    plan = model.plan(obs[0], goal[0], cand, with_still=True)
+    assert plan.scores[plan.index, plan.step] == both[0].max()
+
+
 @pytest.mark.parametrize("preset", ["tiny.yaml", "tiny-p.yaml", "tiny-p-m4.yaml", "tiny-p-correlation.yaml", "tiny-p-correlation-soft.yaml"])
 def test_world_model_presets_load_and_build(preset):
     # the CPU presets of the LWM (lwm-*.yaml need DINOv2/CroCo files; dino-wm and nwm are baselines)

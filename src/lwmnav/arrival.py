@@ -230,6 +230,23 @@ def rule_path(run_dir: str | Path) -> Path:
     return resolve_run(run_dir) / ARRIVAL_FILE
 
 
+def scoring_of(model: object) -> dict[str, Any]:
+    """What a model's arrival signal depends on beyond its weights, recorded with a rule it
+    calibrates: an LWM's ``mirror_average`` (both views averaged shift standing still's score)."""
+    cfg = getattr(model, "cfg", None)
+    return {"mirror_average": bool(cfg.mirror_average)} if hasattr(cfg, "mirror_average") else {}
+
+
+def check_rule_scoring(rule: ArrivalRule, model: object, run_dir: str | Path) -> None:
+    """Refuse a rule calibrated on the model scoring otherwise than it does now (a rule written
+    before the setting was recorded was calibrated without mirror averaging)."""
+    for key, now in scoring_of(model).items():
+        then = rule.calibration.get(key, False)
+        if then != now:
+            raise ArrivalError(f"{rule_path(run_dir)}: calibrated with {key} {str(then).lower()}, and the model now scores with "
+                               f"{key} {str(now).lower()} ({Path(run_dir) / 'world_model.yaml'}); rerun `lwmnav calibrate arrival --run {run_dir}`")
+
+
 def write_rule(run_dir: str | Path, rule: ArrivalRule) -> Path:
     path = rule_path(run_dir)
     atomic_write_json(path, asdict(rule))
@@ -256,4 +273,4 @@ def read_rule(run_dir: str | Path, signal: str) -> ArrivalRule | None:
 
 __all__ = ["ARRIVAL_FILE", "ArrivalDecision", "ArrivalError", "ArrivalRule", "STOP_RADIUS_M", "TARGET_PRECISION", "WatchOnly",
            "choose_rule", "replay_rule", "stop_steps",
-           "auroc", "calibrate", "read_rule", "rule_path", "write_rule"]
+           "auroc", "calibrate", "check_rule_scoring", "read_rule", "rule_path", "scoring_of", "write_rule"]

@@ -10,7 +10,8 @@ import torch.nn.functional as F
 from torch import nn
 from lwmnav.models.baselines.bc import decode_actions
 from lwmnav.models.baselines.nomad import decode_increments
-from lwmnav.models.world_model import CONTACT_EPS
+from lwmnav.models.events import CONTACT_EPS
+from lwmnav.models.world_model import mirrored
 
 
 class Normalise(nn.Module):
@@ -40,21 +41,30 @@ class PlannerGraph(nn.Module):
         self.output_names = ["scores", "still_distance"] if still else ["scores"]
         if still:
             candidates = torch.cat([candidates, torch.zeros_like(candidates[:1])])
+        self.mirror = bool(model.cfg.mirror_average)
         with torch.no_grad():
-            # What WorldModel._shared_candidate_tokens remembers between PyTorch calls.
-            self.register_buffer("tokens", model.predictor.attend_first(model.actions(candidates[None])).detach().clone())
+            # What WorldModel._shared_candidate_tokens remembers between PyTorch calls; with
+            # mirror averaging the mirrored candidates' tokens form a second row, for the flipped pair.
+            sets = torch.stack([candidates, mirrored(candidates)]) if self.mirror else candidates[None]
+            self.register_buffer("tokens", model.predictor.attend_first(model.actions(sets)).detach().clone())
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         m = self.model
-        ctx = m.encode(self.normalise(observation), self.normalise(goal))
+        obs, goal = self.normalise(observation), self.normalise(goal)
+        if self.mirror:
+            obs, goal = torch.cat([obs, obs.flip(-1)]), torch.cat([goal, goal.flip(-1)])
+        ctx = m.encode(obs, goal)
         z = m.predictor(self.tokens, ctx.obs, first_attended=True)
         c = m.discriminate(z, ctx.goal)
+        # 1 − p = Π(1 − σ(l)) = exp(Σ log σ(−l)): log(1 − p + ε) as contact_aware(contact_probability(·))
+        # gives it, without expm1/log1p, which ONNX lacks.
+        survival = torch.exp(torch.cumsum(F.logsigmoid(-m.event_logits(z)), dim=-1)) if self.contact_weight else None
+        if self.mirror:  # WorldModel._score averages C and p over both views
+            c = c.mean(dim=0, keepdim=True)
+            survival = None if survival is None else survival.mean(dim=0, keepdim=True)
         raw = c
-        if self.contact_weight:
-            # log(1 − p + ε) with 1 − p = Π(1 − σ(l)) = exp(Σ log σ(−l)): the same value as
-            # contact_aware(contact_probability(·)) without expm1/log1p, which ONNX lacks.
-            survival = torch.cumsum(F.logsigmoid(-m.event_logits(z)), dim=-1)
-            c = c + self.contact_weight * torch.log(CONTACT_EPS + torch.exp(survival))
+        if survival is not None:
+            c = c + self.contact_weight * torch.log(CONTACT_EPS + survival)
         if not self.still:
             return c[0]
         return c[0, :-1], torch.exp(-raw[0, -1].mean())[None]

@@ -32,7 +32,7 @@ from lwmnav.config import ConfigError, field, to_dict
 from lwmnav.data.dataset import NavDataset, goal_pose_in_robot_frame
 from lwmnav.data.loader import context_of, load_observation
 from lwmnav.arrival import (STOP_RADIUS_M, TARGET_PRECISION, ArrivalError, calibrate, choose_rule, read_rule, replay_rule,
-                            write_rule)
+                            scoring_of, write_rule)
 from lwmnav.eval.benchmark import EvalNavConfig, NavConfig, eval_nav, read_nav_json
 from lwmnav.sim.episodes import EpisodeConfig
 from lwmnav.models.device import DEVICE_HELP, check_device_name, on_device
@@ -164,7 +164,7 @@ def calibrate_arrival(cfg: CalibrateArrivalConfig) -> dict[str, Any]:
     distance = np.array([d for *_, d in pairs])
     rule = calibrate(values, distance, signal_name, cfg.radius_m, cfg.target_precision, cfg.consecutive,
                      dataset=str(cfg.dataset), split=cfg.split, gaps=[cfg.gap_min, cfg.gap_max], stride=cfg.stride, seed=cfg.seed,
-                     signal_by_distance=_by_distance(values, distance))
+                     signal_by_distance=_by_distance(values, distance), **scoring_of(model))
     path = write_rule(run_dir, rule)
     c = rule.calibration
     print(f"{path}: STOP when {signal_name} ≤ {rule.threshold:.4g} ({rule.consecutive} answer(s) in a row): on {c['pairs']} "
@@ -222,7 +222,8 @@ def _calibrate_on_episodes(cfg: CalibrateArrivalConfig, run_dir: Path, model: An
                       "source": previous.calibration.get("source", "pairs"), **replay_rule(previous, signals, distances, cfg.radius_m)}
     rule = choose_rule(signals, distances, signal_name, cfg.radius_m, tuple(range(1, cfg.max_consecutive + 1)),
                        navigator=navigator, rollouts_dir=str(out), worlds=sorted({r["world_seed"] for r in records}),
-                       episode_seed=cfg.rollouts.episodes.seed, max_steps=cfg.rollouts.success.max_steps, previous_rule=pairs_rule)
+                       episode_seed=cfg.rollouts.episodes.seed, max_steps=cfg.rollouts.success.max_steps, previous_rule=pairs_rule,
+                       **scoring_of(model))
     path = write_rule(run_dir, rule)
     c = rule.calibration
     print(f"{path}: STOP when {signal_name} ≤ {rule.threshold:.4g} ({rule.consecutive} answer(s) in a row): on {c['rollouts']} "

@@ -22,6 +22,7 @@ from torch import nn
 from lwmnav.config import ConfigError, field
 from lwmnav.data.loader import FrameContext
 from lwmnav.models.croco import build_croco
+from lwmnav.models.events import contact_probability, contact_term, event_loss
 from lwmnav.models.encoders import EncoderConfig, build_encoder, check_frame_context, check_observation, early_fusion_input, encoder_width, widen_input
 
 
@@ -47,6 +48,8 @@ class WorldModelConfig:
     context_frames: int = field(0, help="past frames stacked with the observation (NoMaD's context: 3 gives 4 images; needs early_fusion; 0: the current frame alone)")
     context_stride: int = field(2, help="keyframes between context frames (2 ≈ the 0.4 m one benchmark control step drives, whose views the planner keeps)")
     context_init: Literal["zero", "mean"] = field("zero", help="the past frames' encoder weights at the start: zero (the encoder first ignores them) or mean (the observation's weights shared out over all its frames)")
+    mirror_average: bool = field(False, help="score each pair also mirrored left-right (both images flipped, each sequence's y and yaw negated) and average the two: "
+                                 "a model trained with data.mirror reads both; twice the scoring work, no training change (docs/results/mirror-average)")
 
     def __post_init__(self) -> None:
         if self.width % self.heads:
@@ -174,6 +177,11 @@ class CandidateDecoder(nn.Module):
 
     def attend_first(self, x: torch.Tensor) -> torch.Tensor:
         return self.layers[0].attend_within(x, self.causal)
+
+
+def mirrored(waypoints: torch.Tensor) -> torch.Tensor:
+    """Waypoints [..., 3] (x forward, y left, yaw) in the left-right mirrored world: y and yaw negated."""
+    return waypoints * waypoints.new_tensor([1.0, -1.0, -1.0])
 
 
 class Context(NamedTuple):
@@ -354,14 +362,27 @@ class WorldModel(nn.Module):
         # A model cast to bfloat16 (`.to(torch.bfloat16)`, for CPUs with AMX) takes float32
         # inputs as they come and still returns float32 scores.
         dtype = self.head.weight.dtype
-        ctx = self.encode(obs.to(dtype), goal.to(dtype))
+        obs, goal, candidates = obs.to(dtype), goal.to(dtype), candidates.to(dtype)
+        b = obs.shape[0]
+        mirror = self.cfg.mirror_average
+        if mirror:  # the mirrored pairs ride in the same batch, after the pairs as given
+            obs, goal = torch.cat([obs, obs.flip(-1)]), torch.cat([goal, goal.flip(-1)])
+            # shared [M, H, 3] → [2M, H, 3] (one cached token set); per pair [B, M, H, 3] → [2B, M, H, 3]
+            candidates = torch.cat([candidates, mirrored(candidates)])
+        ctx = self.encode(obs, goal)
         if candidates.dim() == 3:
-            tokens = self._shared_candidate_tokens(candidates.to(dtype))
+            tokens = self._shared_candidate_tokens(candidates)
+            if mirror:
+                m = candidates.shape[0] // 2
+                tokens = torch.cat([tokens[:, :m].expand(b, -1, -1, -1), tokens[:, m:].expand(b, -1, -1, -1)])
             z = self.predictor(tokens.expand(obs.shape[0], *tokens.shape[1:]), ctx.obs, first_attended=True)
         else:
-            z = self.predict(ctx.obs, candidates.to(dtype))
+            z = self.predict(ctx.obs, candidates)
         c = self.discriminate(z, ctx.goal).float()
         p = contact_probability(self.event_logits(z).float()) if events else None
+        if mirror:
+            c = 0.5 * (c[:b] + c[b:])
+            p = None if p is None else 0.5 * (p[:b] + p[b:])
         return (c[0], None if p is None else p[0]) if single else (c, p)
 
     def selection_scores(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor,
@@ -489,46 +510,6 @@ class Plan(NamedTuple):
     step: int
     risk: torch.Tensor | None = None  # [M, H] the contact term inside scores (None: compatibility alone)
     still_distance: float | None = None  # exp(−C̄) of standing still (``plan(with_still=True)``), else None
-
-
-# ---------------------------------------------------------------------------------------
-# Contact events (design.md §9)
-
-CONTACT_EPS = 1e-3
-
-
-def contact_probability(hazard_logits: torch.Tensor) -> torch.Tensor:
-    """Hazard logits [..., H] → P(contact by step j) = 1 − Π_{k≤j} (1 − σ(l_k)), [..., H]."""
-    return -torch.expm1(torch.cumsum(F.logsigmoid(-hazard_logits), dim=-1))
-
-
-def contact_term(contact: torch.Tensor, weight: float, eps: float = CONTACT_EPS) -> torch.Tensor:
-    """λ·log(1 − p + ε), the contact part of a selection score: a step the head thinks certain
-    to end in contact loses up to λ·log(1/ε) ≈ 6.9 λ, more than the whole range of a trained C
-    between 0 and 3 m."""
-    return weight * torch.log1p(eps - contact)
-
-
-def contact_aware(scores: torch.Tensor, contact: torch.Tensor, weight: float, eps: float = CONTACT_EPS) -> torch.Tensor:
-    """C + λ·log(1 − p + ε) (:func:`contact_term`)."""
-    return scores + contact_term(contact, weight, eps)
-
-
-def event_targets(contact: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per-step contact flags [..., H] of a sequence's own future and its validity mask →
-    (hazard target, hazard mask): 1 at the first contact, 0 before it, masked after it and
-    after the sequence's end (the outcome is known up to and including the first contact)."""
-    contact = contact & mask
-    seen_before = (torch.cumsum(contact.long(), dim=-1) - contact.long()) > 0
-    return contact.float(), mask & ~seen_before
-
-
-def event_loss(hazard_logits: torch.Tensor, contact: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Binary cross-entropy of the hazards (discrete-time survival likelihood) on known steps."""
-    target, known = event_targets(contact, mask)
-    loss = F.binary_cross_entropy_with_logits(hazard_logits, target, reduction="none")
-    knownf = known.float()
-    return (loss * knownf).sum() / knownf.sum().clamp_min(1)
 
 
 # ---------------------------------------------------------------------------------------

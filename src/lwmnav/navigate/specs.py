@@ -16,7 +16,7 @@ from pathlib import Path
 from lwmnav.config import ConfigError
 from lwmnav.models.registry import Precision, load_policy_model, load_scorer
 from lwmnav.navigate.api import Blindfold, Navigator
-from lwmnav.arrival import ArrivalRule, WatchOnly, read_rule
+from lwmnav.arrival import ArrivalRule, WatchOnly, check_rule_scoring, read_rule
 from lwmnav.navigate.goal_memory import GoalMemory
 from lwmnav.navigate.learned import PlannerNavigator, PolicyNavigator
 from lwmnav.navigate.onnx import OnnxNavigator
@@ -158,7 +158,10 @@ def _arrival(spec: str, run_dir: Path, model: object, reader: str, signal: str, 
         if consecutive is not None:
             raise _spec_error(spec, "arrival=watch never stops, so consecutive has nothing to set")
         return WatchOnly(signal)
-    return _rule(spec, run_dir, signal, consecutive)
+    rule = _rule(spec, run_dir, signal, consecutive)
+    if rule is not None:
+        check_rule_scoring(rule, model, run_dir)
+    return rule
 
 
 def _rule(spec: str, run_dir: Path, signal: str, consecutive: str | None) -> ArrivalRule | None:

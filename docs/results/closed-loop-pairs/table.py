@@ -11,23 +11,14 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
-from linked_tables import correlation_tables, linked  # noqa: E402
+from linked_tables import print_tables  # noqa: E402
 
-HERE = Path(__file__).resolve().parent
-#: (arm, folder under the root holding its enc-ARM-sN, wm-ARM-sN and nav-ARM-sN)
+#: (arm, folder under the root holding its runs)
 ARMS = (("correlation-soft", "loc-long"), ("correlation-soft-closed-loop", "loc-cl"))
 
 
 def main(root: Path) -> None:
-    runs = {}
-    for arm, folder in ARMS:
-        where = root / folder
-        if not where.is_dir():  # the committed copies: the baseline's are the long-recipe study's records
-            where = HERE.parent / "long-recipe" / "records" / folder
-        for prefix in ("enc", "wm", "nav"):
-            runs.update({run.name: run for run in sorted(where.glob(f"{prefix}-{arm}-s[0-9]*"))})
-    with linked(runs) as view:  # one folder, as the correlation study's runs sit in one
-        correlation_tables(tuple(arm for arm, _ in ARMS)).main(view)
+    print_tables(root, ARMS, ("enc", "wm", "nav"))
 
 
 if __name__ == "__main__":

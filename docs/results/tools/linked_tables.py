@@ -1,7 +1,7 @@
 """The correlation study's tables (``../correlation/table.py``) over runs that sit in other
 folders or under other arm names: the runs are linked into one temporary folder as
-``PREFIX-ARM-sSEED``, the layout that table code reads. Used by ``long-recipe/table.py`` and
-``closed-loop-pairs/table.py``."""
+``PREFIX-ARM-sSEED``, the layout that table code reads. Used by ``long-recipe/table.py``,
+``closed-loop-pairs/table.py`` and ``mirror-average/table.py``."""
 
 from __future__ import annotations
 
@@ -30,3 +30,18 @@ def linked(runs: dict[str, Path]) -> Iterator[Path]:
         for name, run in runs.items():
             (Path(tmp) / name).symlink_to(run.resolve(), target_is_directory=True)
         yield Path(tmp)
+
+
+def print_tables(root: Path, arms: tuple[tuple[str, str], ...], prefixes: tuple[str, ...]) -> None:
+    """The correlation study's tables of ``arms`` ((arm, folder under ``root`` holding its
+    PREFIX-ARM-sN runs), the first the paired comparison's base. A folder missing under ``root``
+    (a study's committed records hold its own arm alone) is the long-recipe study's records'."""
+    runs = {}
+    for arm, folder in arms:
+        where = root / folder
+        if not where.is_dir():
+            where = RESULTS / "long-recipe" / "records" / folder
+        for prefix in prefixes:
+            runs.update({run.name: run for run in sorted(where.glob(f"{prefix}-{arm}-s[0-9]*"))})
+    with linked(runs) as view:  # one folder, as the correlation study's runs sit in one
+        correlation_tables(tuple(arm for arm, _ in arms)).main(view)

@@ -131,7 +131,8 @@ def test_a_rule_records_the_world_models_mirror_averaging_and_the_planner_refuse
 
     import yaml
 
-    from lwmnav.arrival import ArrivalError
+    from lwmnav.arrival import ArrivalError, read_rule
+    from lwmnav.models.registry import load_scorer
 
     data, trained = wm_run
     wm = tmp_path / "wm"
@@ -149,6 +150,9 @@ def test_a_rule_records_the_world_models_mirror_averaging_and_the_planner_refuse
     (wm / "world_model.yaml").write_text(yaml.safe_dump({**saved, "mirror_average": True}))
     with pytest.raises(ArrivalError, match="calibrated with mirror_average false, and the model now scores with mirror_average true"):
         build_navigator(f"planner:{wm}")
+    with pytest.raises(ArrivalError, match="calibrated with mirror_average false"):  # as the export, labels, GRPO and topomap read it
+        read_rule(wm, "still_compatibility", load_scorer(wm)[0])
+    assert read_rule(wm, "still_compatibility") is not None  # without the model nothing is checked
     assert isinstance(build_navigator(f"planner:{wm}:arrival=watch")[1].arrival, WatchOnly)  # watching reads no rule
     assert main(calibrate) == 0
     assert json.loads((wm / "arrival.json").read_text())["calibration"]["mirror_average"] is True

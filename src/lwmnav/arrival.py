@@ -237,7 +237,7 @@ def scoring_of(model: object) -> dict[str, Any]:
     return {"mirror_average": bool(cfg.mirror_average)} if hasattr(cfg, "mirror_average") else {}
 
 
-def check_rule_scoring(rule: ArrivalRule, model: object, run_dir: str | Path) -> None:
+def _check_scoring(rule: ArrivalRule, model: object, run_dir: str | Path) -> None:
     """Refuse a rule calibrated on the model scoring otherwise than it does now (a rule written
     before the setting was recorded was calibrated without mirror averaging)."""
     for key, now in scoring_of(model).items():
@@ -253,9 +253,10 @@ def write_rule(run_dir: str | Path, rule: ArrivalRule) -> Path:
     return path
 
 
-def read_rule(run_dir: str | Path, signal: str) -> ArrivalRule | None:
+def read_rule(run_dir: str | Path, signal: str, model: object | None = None) -> ArrivalRule | None:
     """The run folder's arrival rule, None when it has none; a file for another signal, or an
-    unreadable one, is an :class:`ArrivalError` naming it."""
+    unreadable one, is an :class:`ArrivalError` naming it. With the run's ``model`` a rule
+    calibrated on it scoring otherwise than it does now (:func:`scoring_of`) is one too."""
     path = rule_path(run_dir)
     if not path.is_file():
         return None
@@ -268,9 +269,11 @@ def read_rule(run_dir: str | Path, signal: str) -> ArrivalRule | None:
                            "rerun `lwmnav calibrate arrival` for this run") from None
     if rule.signal != signal:
         raise ArrivalError(f"{path}: an arrival rule on {rule.signal!r}; this model's navigator reads {signal!r}")
+    if model is not None:
+        _check_scoring(rule, model, run_dir)
     return rule
 
 
 __all__ = ["ARRIVAL_FILE", "ArrivalDecision", "ArrivalError", "ArrivalRule", "STOP_RADIUS_M", "TARGET_PRECISION", "WatchOnly",
            "choose_rule", "replay_rule", "stop_steps",
-           "auroc", "calibrate", "check_rule_scoring", "read_rule", "rule_path", "scoring_of", "write_rule"]
+           "auroc", "calibrate", "read_rule", "rule_path", "scoring_of", "write_rule"]

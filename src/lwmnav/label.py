@@ -94,7 +94,7 @@ def _stop_rule(cfg: LabelConfig, model) -> tuple[ArrivalRule | None, dict]:
     goal within the STOP radius; and its record for the labels' metadata."""
     if cfg.source != "world_model":
         return None, {"true_distance_m": STOP_RADIUS_M}
-    rule = read_rule(cfg.world_model, "still_compatibility") if hasattr(model, "still_distance") else None
+    rule = read_rule(cfg.world_model, "still_compatibility", model) if hasattr(model, "still_distance") else None
     if rule is None:
         raise ArrivalError(f"`stop` labels STOP by the world model's arrival rule; {cfg.world_model} has no LWM arrival.json "
                            f"(make it with `lwmnav calibrate arrival --run {cfg.world_model} --dataset DATA`)")

@@ -69,7 +69,8 @@ def closed_loop(root: Path) -> None:
     sys.path.insert(0, str(ROOT / "docs" / "results" / "tools"))
     from linked_tables import correlation_tables, linked
 
-    recipes = (("1 100 + 1 300", "loc"), ("3 000 + 1 300", "loc-long"), ("6 000 + 1 300", "loc-6000"))
+    recipes = tuple((name.split(" (")[0], folder) for name, folder in RECIPES  # the recipes with closed-loop rows
+                    if any(_folder(root, folder).glob(f"nav-{ARM}-s[0-9]*")))
     runs = {f"nav-{name}-s{run.name.rsplit('-s', 1)[1]}": run
             for name, folder in recipes for run in sorted(_folder(root, folder).glob(f"nav-{ARM}-s[0-9]*"))}
     with linked(runs) as view:

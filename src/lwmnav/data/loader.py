@@ -191,9 +191,10 @@ def load_observation(traj, t: int, cfg: ImageConfig, context: FrameContext | Non
     return torch.cat([load_tensor(traj.image_path(i), cfg) for i in context.indices(t)])
 
 
-def mirror_waypoints(waypoints: np.ndarray) -> np.ndarray:
-    """The same path in the left-right mirrored world: y and yaw change sign (x forward, y left)."""
-    out = np.array(waypoints, copy=True)
+def mirror_waypoints(waypoints: np.ndarray | torch.Tensor) -> np.ndarray | torch.Tensor:
+    """The same path in the left-right mirrored world: y and yaw change sign (x forward, y left).
+    A copy, of the same kind as ``waypoints`` (numpy array or torch tensor)."""
+    out = waypoints.clone() if isinstance(waypoints, torch.Tensor) else np.array(waypoints, copy=True)
     out[..., 1:3] *= -1
     return out
 

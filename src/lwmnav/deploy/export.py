@@ -153,7 +153,7 @@ def _planner(run: Path, contact_weight: float | None) -> Exported:
         o, g = prepare_image(obs, size, crop), prepare_image(goal, size, crop)
         return model.selection_scores(o, g, candidates, weight).numpy()
 
-    rule = read_rule(run, "still_compatibility")
+    rule = read_rule(run, "still_compatibility", model)
     info = ExportInfo(kind="planner", model="lwm", image_size=size, crop_aspect=crop, mean=tuple(IMAGENET_MEAN),
                       std=tuple(IMAGENET_STD), action_scale=cfg.action_scale, candidates=candidates.numpy(),
                       contact_weight=weight if cfg.event_head else None, source=str(run), arrival=_arrival(rule))

@@ -11,7 +11,8 @@ from torch import nn
 from lwmnav.models.baselines.bc import decode_actions
 from lwmnav.models.baselines.nomad import decode_increments
 from lwmnav.models.events import CONTACT_EPS
-from lwmnav.models.world_model import mirrored
+from lwmnav.data.loader import mirror_waypoints
+from lwmnav.models.world_model import mean_of_views, with_mirror_images
 
 
 class Normalise(nn.Module):
@@ -45,14 +46,14 @@ class PlannerGraph(nn.Module):
         with torch.no_grad():
             # What WorldModel._shared_candidate_tokens remembers between PyTorch calls; with
             # mirror averaging the mirrored candidates' tokens form a second row, for the flipped pair.
-            sets = torch.stack([candidates, mirrored(candidates)]) if self.mirror else candidates[None]
+            sets = torch.stack([candidates, mirror_waypoints(candidates)]) if self.mirror else candidates[None]
             self.register_buffer("tokens", model.predictor.attend_first(model.actions(sets)).detach().clone())
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         m = self.model
         obs, goal = self.normalise(observation), self.normalise(goal)
         if self.mirror:
-            obs, goal = torch.cat([obs, obs.flip(-1)]), torch.cat([goal, goal.flip(-1)])
+            obs, goal = with_mirror_images(obs, goal)
         ctx = m.encode(obs, goal)
         z = m.predictor(self.tokens, ctx.obs, first_attended=True)
         c = m.discriminate(z, ctx.goal)
@@ -60,8 +61,7 @@ class PlannerGraph(nn.Module):
         # gives it, without expm1/log1p, which ONNX lacks.
         survival = torch.exp(torch.cumsum(F.logsigmoid(-m.event_logits(z)), dim=-1)) if self.contact_weight else None
         if self.mirror:  # WorldModel._score averages C and p over both views
-            c = c.mean(dim=0, keepdim=True)
-            survival = None if survival is None else survival.mean(dim=0, keepdim=True)
+            c, survival = mean_of_views(c, 1), mean_of_views(survival, 1)
         raw = c
         if survival is not None:
             c = c + self.contact_weight * torch.log(CONTACT_EPS + survival)

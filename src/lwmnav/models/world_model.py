@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from lwmnav.config import ConfigError, field
-from lwmnav.data.loader import FrameContext
+from lwmnav.data.loader import FrameContext, mirror_waypoints
 from lwmnav.models.croco import build_croco
 from lwmnav.models.events import contact_probability, contact_term, event_loss
 from lwmnav.models.encoders import EncoderConfig, build_encoder, check_frame_context, check_observation, early_fusion_input, encoder_width, widen_input
@@ -179,9 +179,14 @@ class CandidateDecoder(nn.Module):
         return self.layers[0].attend_within(x, self.causal)
 
 
-def mirrored(waypoints: torch.Tensor) -> torch.Tensor:
-    """Waypoints [..., 3] (x forward, y left, yaw) in the left-right mirrored world: y and yaw negated."""
-    return waypoints * waypoints.new_tensor([1.0, -1.0, -1.0])
+def with_mirror_images(obs: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mirror averaging's batch: the pairs as given, then their left-right mirror images."""
+    return torch.cat([obs, obs.flip(-1)]), torch.cat([goal, goal.flip(-1)])
+
+
+def mean_of_views(x: torch.Tensor | None, pairs: int) -> torch.Tensor | None:
+    """The mean of a :func:`with_mirror_images` batch's first ``pairs`` rows and their mirror images' rows."""
+    return None if x is None else 0.5 * (x[:pairs] + x[pairs:])
 
 
 class Context(NamedTuple):
@@ -366,9 +371,9 @@ class WorldModel(nn.Module):
         b = obs.shape[0]
         mirror = self.cfg.mirror_average
         if mirror:  # the mirrored pairs ride in the same batch, after the pairs as given
-            obs, goal = torch.cat([obs, obs.flip(-1)]), torch.cat([goal, goal.flip(-1)])
+            obs, goal = with_mirror_images(obs, goal)
             # shared [M, H, 3] → [2M, H, 3] (one cached token set); per pair [B, M, H, 3] → [2B, M, H, 3]
-            candidates = torch.cat([candidates, mirrored(candidates)])
+            candidates = torch.cat([candidates, mirror_waypoints(candidates)])
         ctx = self.encode(obs, goal)
         if candidates.dim() == 3:
             tokens = self._shared_candidate_tokens(candidates)
@@ -381,8 +386,7 @@ class WorldModel(nn.Module):
         c = self.discriminate(z, ctx.goal).float()
         p = contact_probability(self.event_logits(z).float()) if events else None
         if mirror:
-            c = 0.5 * (c[:b] + c[b:])
-            p = None if p is None else 0.5 * (p[:b] + p[b:])
+            c, p = mean_of_views(c, b), mean_of_views(p, b)
         return (c[0], None if p is None else p[0]) if single else (c, p)
 
     def selection_scores(self, obs: torch.Tensor, goal: torch.Tensor, candidates: torch.Tensor,

@@ -16,7 +16,7 @@ from pathlib import Path
 from lwmnav.config import ConfigError
 from lwmnav.models.registry import Precision, load_policy_model, load_scorer
 from lwmnav.navigate.api import Blindfold, Navigator
-from lwmnav.arrival import ArrivalRule, WatchOnly, check_rule_scoring, read_rule
+from lwmnav.arrival import ArrivalRule, WatchOnly, read_rule
 from lwmnav.navigate.goal_memory import GoalMemory
 from lwmnav.navigate.learned import PlannerNavigator, PolicyNavigator
 from lwmnav.navigate.onnx import OnnxNavigator
@@ -158,15 +158,12 @@ def _arrival(spec: str, run_dir: Path, model: object, reader: str, signal: str, 
         if consecutive is not None:
             raise _spec_error(spec, "arrival=watch never stops, so consecutive has nothing to set")
         return WatchOnly(signal)
-    rule = _rule(spec, run_dir, signal, consecutive)
-    if rule is not None:
-        check_rule_scoring(rule, model, run_dir)
-    return rule
+    return _rule(spec, run_dir, model, signal, consecutive)
 
 
-def _rule(spec: str, run_dir: Path, signal: str, consecutive: str | None) -> ArrivalRule | None:
+def _rule(spec: str, run_dir: Path, model: object, signal: str, consecutive: str | None) -> ArrivalRule | None:
     """The run folder's arrival rule (``arrival.json``), with ``consecutive`` from the spec where it gives one."""
-    rule = read_rule(run_dir, signal)
+    rule = read_rule(run_dir, signal, model)
     if consecutive is None:
         return rule
     if rule is None:

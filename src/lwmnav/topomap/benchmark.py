@@ -199,7 +199,7 @@ def run_topomap_eval(cfg: TopomapNavConfig) -> dict[str, Any]:
                            for count, steps in ((cfg.topomap.map.loc_candidates, cfg.topomap.map.loc_steps),
                                                 (cfg.topomap.goal_candidates, cfg.topomap.goal_steps))]
                 # the local planner stops on the run's own arrival rule (arrival.json) where it has one
-                arrival = read_rule(s.spec, "still_compatibility")
+                arrival = read_rule(s.spec, "still_compatibility", model)
                 topo_runs[s.spec] = (*scorers, PlannerNavigator(model, candidates, cfg.torch_device, run.crop_aspect, arrival=arrival))
             scorer, goal_scorer, local = topo_runs[s.spec]
             nav_cfg = dataclasses.replace(cfg.topomap.navigation, shortcuts=s.shortcuts)

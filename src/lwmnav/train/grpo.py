@@ -224,7 +224,7 @@ def train_grpo(run: GRPORun, evaluate: Callable[[torch.nn.Module], dict[str, flo
     save_config(policy.cfg, RunDir(out).model_config_file("policy"))
     stop_rule = None
     if policy.cfg.stop_token:
-        stop_rule = read_rule(run.reward_model, "still_compatibility") if hasattr(reward_model, "still_distance") else None
+        stop_rule = read_rule(run.reward_model, "still_compatibility", reward_model) if hasattr(reward_model, "still_distance") else None
         if stop_rule is None:
             raise ArrivalError(f"the policy answers STOP (model.stop_token), and its reward needs the reward model's arrival rule; "
                                f"{run.reward_model} has no LWM arrival.json (`lwmnav calibrate arrival --run {run.reward_model} --dataset DATA`)")

@@ -9,7 +9,8 @@
 # Arms: conv (the demo's), correlation, correlation-soft (correlation with soft matches),
 # correlation-soft-reverse (the same, half its pose pairs read backwards: --data.reverse 0.5),
 # correlation-soft-closed-loop (the same, a quarter of its pose pairs closed-loop states from
-# $CLOSED_LOOP, `lwmnav data closed-loop`: docs/results/closed-loop-pairs/).
+# $CLOSED_LOOP, `lwmnav data closed-loop`: docs/results/closed-loop-pairs/), correlation-soft-deep
+# (the same with 4 Transformer layers above the volume instead of 2: docs/results/deep-encoder/).
 # One process at a time; a finished step (its JSON present) is skipped and an interrupted training
 # continues from its checkpoint, so the script resumes.
 set -euo pipefail
@@ -38,6 +39,7 @@ encoder_flags() {  # encoder_flags ARM PREFIX: the arm's encoder as flags of the
   case $1 in
     conv|correlation) echo "--$2.kind $1" ;;
     correlation-soft|correlation-soft-reverse|correlation-soft-closed-loop) echo "--$2.kind correlation --$2.soft-matches true" ;;
+    correlation-soft-deep) echo "--$2.kind correlation --$2.soft-matches true --$2.depth 4" ;;
     *) echo "unknown arm $1" >&2; exit 2 ;;
   esac
 }

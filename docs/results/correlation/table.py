@@ -70,8 +70,9 @@ NAV_COLUMNS = (("sr", "SR (%)", 100, "{:.1f}"), ("spl", "SPL", 1, "{:.3f}"), ("s
                ("contact_step_fraction", "steps in contact (%)", 100, "{:.0f}"), ("final_distance_m", "final dist. (m)", 1, "{:.2f}"))
 
 
-def _nav_table(root: Path) -> list[str]:
-    """closed_loop.sh's rows (``nav-ARM-sSEED``, nav.json or the records' nav.json.gz): per run, then each arm's mean."""
+def _nav_table(root: Path, pairs: tuple[tuple[str, str], ...] | None = None) -> list[str]:
+    """closed_loop.sh's rows (``nav-ARM-sSEED``, nav.json or the records' nav.json.gz): per run, then each arm's mean,
+    then the paired comparisons ``pairs`` ((base, arm) each; default: every arm against ``ARMS[0]``)."""
     from lwmnav.eval.benchmark import read_nav_json
 
     head = "| arm | seed | episodes | " + " | ".join(h for _, h, _, _ in NAV_COLUMNS) + " |"
@@ -96,16 +97,16 @@ def _nav_table(root: Path) -> list[str]:
             rest = " | ".join(fmt.format(v) for v, (_, _, _, fmt) in zip(np.nanmean(a[:, 1:], axis=0), NAV_COLUMNS[1:]))
             lines.append(f"| **{arm}, mean of {len(got)}** | | | **{a[:, 0].mean():.1f}** ± {sd:.1f} | {rest} |")
             successes[arm] = np.array(per_seed)
-    base = successes.get(ARMS[0])
-    for arm, got in successes.items():
-        if arm == ARMS[0] or base is None or got.shape[1] != base.shape[1]:
+    for base_arm, arm in pairs if pairs is not None else tuple((ARMS[0], arm) for arm in ARMS[1:]):
+        base, got = successes.get(base_arm), successes.get(arm)
+        if base is None or got is None or got.shape[1] != base.shape[1]:
             continue
         # every run drove the same episodes: the gain per episode (mean over seeds), resampled
         # over episodes, says how far the episode set alone could move it
         gain = got.mean(axis=0) - base.mean(axis=0)
         boot = np.random.default_rng(0).choice(gain, (10000, len(gain))).mean(axis=1)
         lo, hi = np.percentile(100 * boot, [2.5, 97.5])
-        lines.append(f"\n{arm} against {ARMS[0]}, the same {len(gain)} episodes, {len(got)} and {len(base)} seeds: "
+        lines.append(f"\n{arm} against {base_arm}, the same {len(gain)} episodes, {len(got)} and {len(base)} seeds: "
                      f"SR {100 * gain.mean():+.1f} points (95 % bootstrap interval over the episodes {lo:+.1f} to {hi:+.1f}); "
                      f"episodes it solves more often {int((gain > 0).sum())}, less often {int((gain < 0).sum())}.")
     return lines

@@ -74,11 +74,10 @@ def closed_loop(root: Path) -> None:
     runs = {f"nav-{name}-s{run.name.rsplit('-s', 1)[1]}": run
             for name, folder in recipes for run in sorted(_folder(root, folder).glob(f"nav-{ARM}-s[0-9]*"))}
     names = tuple(name for name, _ in recipes)
+    # every recipe against the first, and each doubling against the recipe before it
+    pairs = tuple((names[0], name) for name in names[1:]) + tuple(zip(names[1:], names[2:]))
     with linked(runs) as view:
-        lines = correlation_tables(names)._nav_table(view)
-        # each doubling against the recipe before it, not only against the first
-        for before, after in zip(names[1:], names[2:]):
-            lines += [line for line in correlation_tables((before, after))._nav_table(view) if line.startswith(f"\n{after} against")]
+        lines = correlation_tables(names)._nav_table(view, pairs)
     print("\n**Closed loop (`correlation/closed_loop.sh`): each world model as the demo's `LWM planner + reflex`, 200 episodes "
           "of held-out worlds 0-9, the benchmark's rules**:\n")
     print("\n".join(lines).replace("| arm |", "| recipe (encoder + world-model steps) |"))

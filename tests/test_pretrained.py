@@ -185,6 +185,17 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     del facts["config"]["encoder_steps"]
     assert "pose-tiny.yaml with the world model's" in training_of("sim-encoder", facts)["stage"]
     assert model_description("sim-lwm", facts).startswith("LWM world model (tiny-p-correlation-soft: correlation with soft matches encoder")
+    # a stage an earlier sitting trained names that sitting's commit, and the demo's beside it
+    from lwmnav.pretrained.build import recipe_of
+
+    (demo / "wm").mkdir()
+    (demo / "wm" / "summary.json").write_text(json.dumps({"steps": 1300, "total_steps": 1300, "commit": "0ldc0de", "seconds": 600}))
+    recipe = recipe_of("sim-lwm", demo / "wm", {"float16": 1}, "feed123", facts, "python -m lwmnav.pretrained.build --demo x")
+    assert recipe["training"]["commit"] == "0ldc0de" and recipe["training"]["demo_commit"] == "abc1234"
+    assert recipe["training"]["wall_minutes"] == 10.0 and recipe["packaged"]["command"] == "python -m lwmnav.pretrained.build --demo x"
+    (demo / "wm" / "summary.json").write_text(json.dumps({"steps": 1300, "commit": "abc1234"}))
+    recipe = recipe_of("sim-lwm", demo / "wm", {"float16": 1}, "feed123", facts, "build")
+    assert recipe["training"]["commit"] == "abc1234" and "demo_commit" not in recipe["training"]
     # NoMaD's recipe is its own run's: command from its config.yaml and arrival rule, commit from its summary.json
     from lwmnav.arrival import ArrivalRule, write_rule
     from lwmnav.pretrained.build import nomad_facts

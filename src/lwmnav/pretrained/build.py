@@ -93,8 +93,9 @@ DEMO_DATA = ("runs/demo/data: `lwmnav sim generate` as the demo runs it (configs
 RESUME = {
     "demo": "Every stage checkpoints and resumes (the demo continues an interrupted run stage by stage, a training stage from its "
             "checkpoint), each stage to its step count (--steps-only). The wall time is the stage's own, as its summary.json "
-            "measured it; the commit is the one the demo's summary.json records (checked out when its last sitting started: "
-            "the report says which stages an earlier sitting had trained).",
+            "measured it; the commit is the one the stage's own summary.json records (the code its training ran; "
+            "demo_commit, when it differs, is the one checked out when the demo's last sitting started: the report says which "
+            "stages an earlier sitting had trained).",
     "nomad": "One sitting, to its step count; it checkpoints every 200 steps and `--train.resume` continues an interrupted run "
              "from there. The wall time is the trainer's own (summary.json); the arrival calibration took about 1 min more.",
 }
@@ -302,18 +303,22 @@ def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, dem
     return metrics
 
 
-def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, Any]) -> dict[str, Any]:
+def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, Any], packaged: str) -> dict[str, Any]:
     summary = RunDir(src).summary() or {}
+    training = training_of(name, facts)
+    # A stage an earlier sitting trained ran that sitting's code, not the code the demo ended on.
+    if summary.get("commit") and summary["commit"] != training["commit"]:
+        training = {**training, "commit": summary["commit"], "demo_commit": training["commit"]}
     return {
         "name": name, "model": model_description(name, facts),
         "storage": "float16 (trained in float32; loaded back into float32, parity in metrics.json)",
-        "training": {**training_of(name, facts), "seed": 0, "steps": summary.get("steps"), "total_steps": summary.get("total_steps"),
+        "training": {**training, "seed": 0, "steps": summary.get("steps"), "total_steps": summary.get("total_steps"),
                      "stopped_early": summary.get("stopped_early"), "wall_minutes": round((summary.get("seconds") or 0) / 60, 1),
                      "samples_per_second": summary.get("samples_per_second"),
                      "machine": "2-core CPU, one torch thread (its speed varies about 2x with the load and the day: wall times are indicative)"},
         "data": DEMO_DATA, "config": "config.yaml beside this file: the whole run's settings as training saved them",
         "resume": RESUME[MODELS[name]["source"][0]],
-        "packaged": {"command": "python -m lwmnav.pretrained.build --demo runs/demo --nomad runs/nomad", "commit": commit,
+        "packaged": {"command": packaged, "commit": commit,
                      "tensors": counts},
         "honesty": "The demo's own models: one training seed on a CPU budget, trained on the embedded simulator only; not tuned "
                    "models, and none of issue #37's quality targets is claimed.",
@@ -322,6 +327,7 @@ def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, 
 
 def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[str]) -> list[str]:
     sources = {"demo": demo, "nomad": nomad}
+    packaged = f"python -m lwmnav.pretrained.build --demo {demo} --nomad {nomad}" + (f" --only {' '.join(only)}" if only else "")
     dataset = str(demo / "data")
     demo_summary = json.loads((demo / "summary.json").read_text())
     scratch = Path("runs") / "pretrained-build"
@@ -356,7 +362,7 @@ def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[
         parity["inputs"] = inputs.replace(dataset, "runs/demo/data")
         metrics = metrics_of(name, src, dst, dataset, scratch, demo_summary, parity)
         atomic_write_json(dst / METRICS_FILE, json.loads(_relative_paths(json.dumps(metrics), sources)))
-        atomic_write_text(dst / RECIPE_FILE, yaml.safe_dump(recipe_of(name, src, counts, commit, facts), sort_keys=False, allow_unicode=True, width=120))
+        atomic_write_text(dst / RECIPE_FILE, yaml.safe_dump(recipe_of(name, src, counts, commit, facts, packaged), sort_keys=False, allow_unicode=True, width=120))
         write_manifest(dst)
         forget_verified()
         verify(dst)

@@ -23,7 +23,6 @@ import torch
 from scipy.stats import spearmanr
 from sklearn.metrics import roc_auc_score
 
-from lwmnav.actions import CandidateSet
 from lwmnav.eval.benchmark import NavConfig, nav_episodes, plan_blocked, run_episode
 from lwmnav.navigate.learned import PlannerNavigator
 from lwmnav.eval.wm_metrics import load_scorer

@@ -16,7 +16,6 @@ Writes goal_bearing.json beside this script and prints the table.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path

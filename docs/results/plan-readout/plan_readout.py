@@ -23,7 +23,6 @@ overall and by the goal's distance from the observation:
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 

@@ -16,7 +16,6 @@ Prints a Markdown table; ``--out`` writes it as JSON as well.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np

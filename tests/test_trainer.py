@@ -79,6 +79,23 @@ def test_training_reduces_loss_and_writes_run(tmp_path):
     assert written["commit"] == head_commit() and len(written["commit"]) >= 7
 
 
+def test_the_commit_recorded_is_the_one_the_process_started_on(monkeypatch):
+    """A commit made while a demo runs must not be what its later stages record: the process
+    runs the code it started with, so git is asked once."""
+    from lwmnav import machine
+
+    calls = []
+
+    def fake_run(*args, **kwargs):
+        calls.append(args)
+        return subprocess.CompletedProcess(args, 0, stdout=f"c0ffee{len(calls)}\n", stderr="")
+
+    monkeypatch.setattr(machine, "_process_commit", None)
+    monkeypatch.setattr(machine.subprocess, "run", fake_run)
+    assert machine.head_commit() == "c0ffee1"
+    assert machine.head_commit() == "c0ffee1" and len(calls) == 1  # HEAD moved on: still the first answer
+
+
 def test_resume_continues_at_the_same_step_and_learning_rate(tmp_path):
     straight = fit(cfg(tmp_path / "a"), toy_model(), ToyData(), toy_loss)
 

@@ -21,13 +21,24 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine() or "unknown"
 
 
+_process_commit: str | None = None
+
+
 def head_commit() -> str:
-    """The checked-out commit of the package's checkout (short hash), "" outside a git checkout."""
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=CHECKOUT, capture_output=True, text=True,
-                              timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
+    """The commit the package's checkout had checked out when this process first asked (short
+    hash), "" outside a git checkout.
+
+    Asked once per process: a long process (the demo, its training stages one after the other)
+    runs the code it started with, so a commit made in the checkout meanwhile must not be what a
+    later stage records."""
+    global _process_commit
+    if _process_commit is None:
+        try:
+            _process_commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=CHECKOUT, capture_output=True, text=True,
+                                             timeout=10).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            _process_commit = ""
+    return _process_commit
 
 
 __all__ = ["CHECKOUT", "cpu_model", "head_commit"]

@@ -468,7 +468,7 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
            progress_desc: str, evaluate: Callable[[nn.Module], dict[str, float]] | None) -> dict[str, Any]:
     out = Path(cfg.out)
     run_dir = RunDir(out)
-    commit = head_commit() if ddp.main else ""  # checked out when this sitting started, as the demo records it
+    commit = head_commit() if ddp.main else ""  # the commit this process started on, as the demo records it
     _prepare_run_folder(ddp, cfg, run_config)
     torch.manual_seed(cfg.seed)
     model = model.to(ddp.device)

@@ -110,7 +110,12 @@ def test_lwmnav_pretrained_lists_and_verifies(capsys):
     out = capsys.readouterr().out
     for name in NAMES:
         assert f"\n{name}: " in out
-    assert "eval wm (" in out and "ACC3" in out and "float16 storage vs float32" in out and "trained: `lwmnav demo --out runs/demo-long --steps-only True`" in out
+    assert "eval wm (" in out and "ACC3" in out and "float16 storage vs float32" in out
+    # the listing names each model's recipe: the command that trained it and the commit it ran
+    import yaml
+
+    training = yaml.safe_load((pretrained.SHIPPED_DIR / "sim-lwm" / pretrained.RECIPE_FILE).read_text())["training"]
+    assert training["command"].startswith("lwmnav demo --out runs/") and f"trained: `{training['command']}`" in out
     assert main(["pretrained", "--verify", "sim-lwm"]) == 0
     assert "sim-lwm: 10 files match" in capsys.readouterr().out
     assert main(["pretrained", "sim-lvm"]) == 2

@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo-long/data
+  dataset: runs/demo-6000/data
   splits:
   - train_a
   gap_min: 1
@@ -10,6 +10,8 @@ data:
   cross_trajectory: 0.0
   cross_radius_m: 3.0
   reverse: 0.0
+  closed_loop: ''
+  closed_loop_share: 0.0
 encoder:
   kind: correlation
   image_size: 64
@@ -28,9 +30,9 @@ pretrain:
   decoder_width: 128
   decoder_depth: 1
 train:
-  out: runs/demo-long/encoder
+  out: runs/demo-6000/encoder
   epochs: 10
-  max_steps: 3000
+  max_steps: 6000
   max_minutes: 0.0
   batch_size: 64
   lr: 0.001
@@ -46,6 +48,6 @@ train:
   eval_every: 0
   checkpoint_every: 500
   snapshot_every: 0
-  resume: false
+  resume: true
   overwrite: false
   bad_frame_budget: 10

@@ -1,7 +1,7 @@
-policy: runs/demo-long/policy
-reward_model: runs/demo-long/wm
+policy: runs/demo-6000/policy
+reward_model: runs/demo-6000/wm
 data:
-  dataset: runs/demo-long/data
+  dataset: runs/demo-6000/data
   split: train_b
   gap_min: 1
   gap_max: 16
@@ -15,7 +15,7 @@ grpo:
 eval:
   samples: 128
 train:
-  out: runs/demo-long/policy-grpo
+  out: runs/demo-6000/policy-grpo
   epochs: 1
   max_steps: 120
   max_minutes: 0.0

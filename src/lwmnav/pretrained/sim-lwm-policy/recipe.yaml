@@ -2,28 +2,30 @@ name: sim-lwm-policy
 model: LWM token policy after GRPO in the world model (STOP token)
 storage: float16 (trained in float32; loaded back into float32, parity in metrics.json)
 training:
-  command: lwmnav demo --out runs/demo-long --steps-only True
+  command: lwmnav demo --out runs/demo-6000 --encoder-steps 6000 --steps-only True
   stage: 'STOP pseudo-labels of 6000 half-B pairs by sim-lwm (label), LWM policy (train policy, configs/policy/lwm-tiny.yaml,
     2000 steps, encoder from sim-encoder), then GRPO in sim-lwm (train grpo: 120 steps of 8 pairs x 8 sequences, lr 5e-05);
     this folder is the policy after GRPO'
-  commit: 87de742
+  commit: 7c8ee2c
+  demo_commit: 5ad8b20
   seed: 0
   steps: 120
   total_steps: 120
   stopped_early: false
-  wall_minutes: 3.4
-  samples_per_second: 4.682795962139056
+  wall_minutes: 2.0
+  samples_per_second: 8.141997766290013
   machine: '2-core CPU, one torch thread (its speed varies about 2x with the load and the day: wall times are indicative)'
 data: 'runs/demo/data: `lwmnav sim generate` as the demo runs it (configs/sim/default.yaml, seed 0): 32 training worlds x
   8 trajectories x 40 m, 64 px, keyframes every 0.2 m; split by trajectory (seed 0): test 13, half A and half B the rest'
 config: 'config.yaml beside this file: the whole run''s settings as training saved them'
 resume: 'Every stage checkpoints and resumes (the demo continues an interrupted run stage by stage, a training stage from
   its checkpoint), each stage to its step count (--steps-only). The wall time is the stage''s own, as its summary.json measured
-  it; the commit is the one the demo''s summary.json records (checked out when its last sitting started: the report says which
-  stages an earlier sitting had trained).'
+  it; the commit is the one the stage''s own summary.json records (the code its training ran; demo_commit, when it differs,
+  is the one checked out when the demo''s last sitting started: the report says which stages an earlier sitting had trained).'
 packaged:
-  command: python -m lwmnav.pretrained.build --demo runs/demo --nomad runs/nomad
-  commit: ed1fe88
+  command: python -m lwmnav.pretrained.build --demo runs/demo-6000 --nomad runs/nomad-soft --only sim-encoder sim-lwm sim-lwm-policy
+    sim-bc
+  commit: 7c8ee2c
   tensors:
     float16: 107
     kept: 0

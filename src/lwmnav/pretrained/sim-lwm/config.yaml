@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo-long/data
+  dataset: runs/demo-6000/data
   counterfactuals: 15
   goals_per_obs: 1
   stride: 1
@@ -16,7 +16,7 @@ model:
     soft_matches: true
     heads: 4
     in_chans: 3
-    weights: runs/demo-long/encoder/encoder.safetensors
+    weights: runs/demo-6000/encoder/encoder.safetensors
     frozen: false
   goal_prompting: early_fusion
   cross_view_layers: 2
@@ -35,6 +35,7 @@ model:
   context_frames: 0
   context_stride: 2
   context_init: zero
+  mirror_average: false
 loss:
   kind: mse_log
   yaw_weight: 0.0
@@ -42,7 +43,7 @@ loss:
   event_weight: 1.0
   event_sequence: realised
 train:
-  out: runs/demo-long/wm
+  out: runs/demo-6000/wm
   epochs: 8
   max_steps: 1300
   max_minutes: 0.0

@@ -27,3 +27,4 @@ contact_weight: 1.0
 context_frames: 0
 context_stride: 2
 context_init: zero
+mirror_average: false

@@ -1,8 +1,8 @@
 """The long-recipe study's tables (README.md): the correlation-soft encoder and world model at
 the demo's earlier steps (1 100 + 1 300, the correlation study's runs) against 3 000 encoder
-steps with 1 300 or 700 world-model steps (and 6 000 + 1 300 on one seed), per seed and as means, on the demo's test samples
+steps with 1 300 or 700 world-model steps, 6 000 + 1 300 (3 seeds) and 12 000 + 1 300 (one seed), per seed and as means, on the demo's test samples
 and on the held-out worlds.
-Usage: python docs/results/long-recipe/table.py [runs]  (reads runs/loc, runs/loc-long, runs/loc-long700, runs/loc-6000,
+Usage: python docs/results/long-recipe/table.py [runs]  (reads runs/loc, runs/loc-long, runs/loc-long700, runs/loc-6000, runs/loc-12000,
 or their committed copies: python docs/results/long-recipe/table.py docs/results/long-recipe/records)"""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 ARM = "correlation-soft"
 #: (recipe, folder under the root holding enc-ARM-sN and wm-ARM-sN)
 RECIPES = (("1 100 + 1 300 (the demo before)", "loc"), ("3 000 + 1 300", "loc-long"), ("3 000 + 700", "loc-long700"),
-           ("6 000 + 1 300", "loc-6000"))
+           ("6 000 + 1 300", "loc-6000"), ("12 000 + 1 300", "loc-12000"))
 SETS = (("demo test samples (training worlds)", ""), ("held-out worlds", "_heldout"))
 
 

@@ -64,7 +64,7 @@ MODELS: dict[str, dict[str, Any]] = {
                   "files": ["config.yaml", "baseline.yaml", "model.safetensors", "arrival.json", "summary.json"], "weights": ["model.safetensors"]},
 }
 
-#: the demo's benchmark rows of each model (docs/results/demo: 200 episodes, held-out worlds 0–9)
+#: the benchmark rows of each model, from the demo it comes from (200 episodes, held-out worlds 0–9)
 NAV_ROWS = {
     "sim-lwm": ["LWM planner + reflex", "LWM planner + search + reflex", "LWM planner (no vision)"],
     "sim-lwm-policy": ["LWM policy + GRPO + reflex", "LWM policy + GRPO (no vision)"],
@@ -294,8 +294,8 @@ def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, dem
                               "auroc": c["auroc"], "radius_m": c["radius_m"]}
     if name in NAV_ROWS:
         rows = demo_summary["nav"]["metrics"]
-        metrics["nav"] = {"on": f"the demo's benchmark (docs/results/demo: {demo_summary['nav']['episodes']} episodes in held-out worlds "
-                          f"0-9, commit {demo_summary['commit']})", "weights": "the float32 run these were stored from",
+        metrics["nav"] = {"on": f"the benchmark of the demo they come from (`{demo_summary['command']}`: {demo_summary['nav']['episodes']} "
+                          f"episodes in held-out worlds 0-9, commit {demo_summary['commit']})", "weights": "the float32 run these were stored from",
                           "rows": {row: _pick(rows[row], ("sr", "spl", "episodes", "stop_precision", "early_stop_rate"))
                                    for row in NAV_ROWS[name] if row in rows},
                           "floor": {demo_summary["nav"]["floor"]: _pick(rows[demo_summary["nav"]["floor"]], ("sr", "spl", "episodes"))}}

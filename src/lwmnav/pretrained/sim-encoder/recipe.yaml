@@ -25,7 +25,7 @@ resume: 'Every stage checkpoints and resumes (the demo continues an interrupted 
 packaged:
   command: python -m lwmnav.pretrained.build --demo runs/demo-6000 --nomad runs/nomad-soft --only sim-encoder sim-lwm sim-lwm-policy
     sim-bc
-  commit: 7c8ee2c
+  commit: 546bd09
   tensors:
     float16: 94
     kept: 0

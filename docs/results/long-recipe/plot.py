@@ -61,6 +61,7 @@ def main(root: Path, out: Path) -> None:
         if suffix:
             ax.axhline(0.5 * prior, color="black", linestyle="--", label=f"target 0.5x prior ({0.5 * prior:.3f} m)")
         ax.set_xscale("log")
+        ax.set_xlim(min(xs) / 1.2, max(xs) * 1.6)  # room for the last point's label
         ax.set_xticks(xs, [f"{x:,}".replace(",", " ") for x in xs])
         ax.minorticks_off()
         ax.set_xlabel("encoder pose-pretraining steps (world model: 1 300 steps on it)")

@@ -228,3 +228,40 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     (demo / "report.md").write_text("# an unfinished demo\n")
     with pytest.raises(FileNotFoundError, match="no `Config:` line"):
         demo_facts(demo, summary)
+
+
+def test_nomads_benchmark_row_is_read_only_from_the_demos_benchmark(tmp_path):
+    """NoMaD is not in the demo's benchmark: the build records its own eval nav row only when
+    that run is the demo's benchmark (episodes, rules, worlds), and says which weights ran it."""
+    from lwmnav.pretrained.build import nomad_nav
+
+    config = {"episodes": {"count": 200, "seed": 0}, "camera": {"fov_deg": 90.0}, "controller": {}, "success": {"max_steps": 80},
+              "route": {}, "worlds": 10, "first_world": 0, "held_out": True, "world": {}, "precision": "float32"}
+    demo, nomad = tmp_path / "demo", tmp_path / "nomad"
+    for folder in (demo / "nav", nomad / "nav"):
+        folder.mkdir(parents=True)
+    assert nomad_nav(nomad, demo) is None  # no row of its own: nothing recorded
+    (demo / "nav" / "nav.json").write_text(json.dumps({"config": {**config, "navigators": ["oracle=oracle"]}}))
+    row = {"sr": 0.24, "spl": 0.222, "episodes": 200, "stop_precision": 0.46, "early_stop_rate": 0.28, "final_distance_m": 3.6}
+
+    def write(spec: str, **changed) -> None:
+        (nomad / "nav" / "nav.json").write_text(json.dumps({"config": {**config, **changed, "navigators": [f"NoMaD + reflex={spec}"]},
+                                                            "metrics": {"NoMaD + reflex": row}}))
+
+    write("reflex:nomad:pretrained/sim-nomad:seed=0")
+    got = nomad_nav(nomad, demo)
+    assert got["rows"] == {"NoMaD + reflex": {k: row[k] for k in ("sr", "spl", "episodes", "stop_precision", "early_stop_rate")}}
+    assert got["weights"] == "these float16-stored weights" and "200 episodes in held-out worlds 0-9, episode seed 0" in got["on"]
+    write("reflex:nomad:runs/nomad:seed=0")
+    assert nomad_nav(nomad, demo)["weights"] == "the float32 run these were stored from"
+    write("reflex:nomad:runs/nomad:seed=0", episodes={"count": 200, "seed": 1}, held_out=False)
+    with pytest.raises(ValueError, match=r"not the demo's benchmark .*: episodes, held_out differ"):
+        nomad_nav(nomad, demo)
+    (nomad / "nav" / "nav.json").write_text(json.dumps({"config": {**config, "navigators": ["x=reflex:nomad:runs/nomad"]},
+                                                        "metrics": {"x": row}}))
+    with pytest.raises(ValueError, match="no row 'NoMaD \\+ reflex'"):
+        nomad_nav(nomad, demo)
+    (demo / "nav" / "nav.json").unlink()
+    write("reflex:nomad:runs/nomad:seed=0")
+    with pytest.raises(FileNotFoundError, match="checked against the demo's benchmark"):
+        nomad_nav(nomad, demo)

@@ -57,10 +57,10 @@ def _table(root: Path, prefix: str, kind: str, suffix: str, priors: dict[str, fl
             values = _row(metrics, prior)
             got.append(values)
             lines.append(f"| {arm} | {run.name.rsplit('-s', 1)[1]} | {_cells(values)} | {summary['steps']} | {summary['seconds']:.0f} |")
-        if got:
+        if len(got) > 1:  # one seed's row is its own mean
             a = np.array(got)
-            sd = a[:, 0].std(ddof=1) if len(got) > 1 else 0.0
-            lines.append(f"| **{arm}, mean of {len(got)}** | | **{a[:, 0].mean():.3f}** ± {sd:.3f} | {_cells(a[:, 1:].mean(axis=0), 1)} | | |")
+            lines.append(f"| **{arm}, mean of {len(got)}** | | **{a[:, 0].mean():.3f}** ± {a[:, 0].std(ddof=1):.3f} | "
+                         f"{_cells(a[:, 1:].mean(axis=0), 1)} | | |")
     return lines
 
 
@@ -92,11 +92,11 @@ def _nav_table(root: Path, pairs: tuple[tuple[str, str], ...] | None = None) -> 
             cells = " | ".join("—" if np.isnan(v) else fmt.format(v) for v, (_, _, _, fmt) in zip(values, NAV_COLUMNS))
             lines.append(f"| {arm} | {run.name.rsplit('-s', 1)[1]} | {metrics['episodes']} | {cells} |")
         if got:
-            a = np.array(got)
-            sd = a[:, 0].std(ddof=1) if len(got) > 1 else 0.0
-            rest = " | ".join(fmt.format(v) for v, (_, _, _, fmt) in zip(np.nanmean(a[:, 1:], axis=0), NAV_COLUMNS[1:]))
-            lines.append(f"| **{arm}, mean of {len(got)}** | | | **{a[:, 0].mean():.1f}** ± {sd:.1f} | {rest} |")
             successes[arm] = np.array(per_seed)
+        if len(got) > 1:  # one seed's row is its own mean
+            a = np.array(got)
+            rest = " | ".join(fmt.format(v) for v, (_, _, _, fmt) in zip(np.nanmean(a[:, 1:], axis=0), NAV_COLUMNS[1:]))
+            lines.append(f"| **{arm}, mean of {len(got)}** | | | **{a[:, 0].mean():.1f}** ± {a[:, 0].std(ddof=1):.1f} | {rest} |")
     for base_arm, arm in pairs if pairs is not None else tuple((ARMS[0], arm) for arm in ARMS[1:]):
         base, got = successes.get(base_arm), successes.get(arm)
         if base is None or got is None or got.shape[1] != base.shape[1]:

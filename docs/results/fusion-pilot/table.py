@@ -26,9 +26,9 @@ def main(root: Path) -> None:
             got.append((m["pe"], m["pe_prior"], m["acc3"], near, far, summary["steps"], summary["seconds"]))
             rows.append(f"| {arm} | {run.name.rsplit('-s', 1)[1]} | {m['pe']:.3f} | {m['pe'] / m['pe_prior']:.2f} | "
                         f"{100 * m['acc3']:.1f} | {near:.3f} | {far:.3f} | {summary['steps']} | {summary['seconds']:.0f} |")
-        if got:
+        if len(got) > 1:  # one seed's row is its own mean
             a = np.array(got)
-            rows.append(f"| **{arm}, mean of {len(got)}** | | **{a[:, 0].mean():.3f}** ± {a[:, 0].std(ddof=1) if len(got) > 1 else 0:.3f} | "
+            rows.append(f"| **{arm}, mean of {len(got)}** | | **{a[:, 0].mean():.3f}** ± {a[:, 0].std(ddof=1):.3f} | "
                         f"{(a[:, 0] / a[:, 1]).mean():.2f} | {100 * a[:, 2].mean():.1f} | {a[:, 3].mean():.3f} | {a[:, 4].mean():.3f} | | |")
     print("| arm | seed | PE (m) | PE / prior | ACC3 (%) | PE, goal 0–15° (m) | PE, goal 90–180° (m) | steps | train s |")
     print("|---|---|---|---|---|---|---|---|---|")

@@ -12,6 +12,10 @@ relative (``runs/demo/…``), the weights stored as float16, then ``recipe.yaml`
 * ``eval wm`` / ``eval policy`` of the shipped (float16) weights on the demo dataset's test
   samples, beside the float32 run's own eval files.
 
+The benchmark rows are read, not run: the demo's models' from the demo's ``summary.json``,
+NoMaD's from ``NOMAD/nav/nav.json`` when its run folder has one (:func:`nomad_nav`: NoMaD is not
+in the demo's benchmark, so its row is an ``eval nav`` of its own on the demo's benchmark).
+
 Why float16: the five models are 52 MB in float32 (NoMaD's U-Net alone 27 MB), over the
 30 MB budget of issue #37; readers load the float16 tensors into the float32 model
 (``load_state_dict`` casts), so nothing downstream changes.
@@ -266,7 +270,46 @@ def _pick(metrics: dict, keys) -> dict:
     return {k: metrics[k] for k in keys if k in metrics}
 
 
-def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, demo_summary: dict, parity: dict) -> dict[str, Any]:
+NOMAD_NAV = Path("nav") / "nav.json"
+NOMAD_ROW = "NoMaD + reflex"
+
+
+#: what makes two eval nav runs the same benchmark: the episodes, the rules, the worlds, the robot
+BENCHMARK_KEYS = ("episodes", "camera", "controller", "success", "route", "worlds", "first_world", "held_out", "world", "precision")
+
+
+def nomad_nav(nomad: Path, demo: Path) -> dict[str, Any] | None:
+    """NoMaD's benchmark row from its run folder's ``nav/nav.json`` (None without one): an
+    ``eval nav`` whose row ``NoMaD + reflex`` is this run (or its shipped folder), on the same
+    benchmark as the demo's own (``DEMO/nav/nav.json``: the same episodes, rules and worlds).
+    Anything else is refused: a row on other episodes would not compare with the demo's rows."""
+    from lwmnav.eval.benchmark import read_nav_json
+
+    file = nomad / NOMAD_NAV
+    if not file.is_file():
+        return None
+    nav = read_nav_json(file)
+    specs = dict(spec.split("=", 1) for spec in nav["config"]["navigators"] if "=" in spec)
+    if NOMAD_ROW not in nav["metrics"] or NOMAD_ROW not in specs:
+        raise ValueError(f"{file}: no row {NOMAD_ROW!r} (eval nav --navigators '{NOMAD_ROW}=reflex:nomad:RUN:seed=0')")
+    demo_file = demo / NOMAD_NAV
+    if not demo_file.is_file():
+        raise FileNotFoundError(f"{demo_file}: missing; NoMaD's row ({file}) is checked against the demo's benchmark")
+    demo_config = read_nav_json(demo_file)["config"]
+    differ = [key for key in BENCHMARK_KEYS if nav["config"].get(key) != demo_config.get(key)]
+    if differ:
+        raise ValueError(f"{file}: not the demo's benchmark ({demo_file}): {', '.join(differ)} differ")
+    spec = specs[NOMAD_ROW]
+    shipped = "pretrained/sim-nomad" in spec or "pretrained:sim-nomad" in spec
+    episodes = demo_config["episodes"]
+    return {"on": f"the benchmark of the demo the set comes from ({episodes['count']} episodes in held-out worlds 0-{demo_config['worlds'] - 1}, "
+                  f"episode seed {episodes['seed']}), NoMaD's own eval nav: `{spec}`",
+            "weights": "these float16-stored weights" if shipped else "the float32 run these were stored from",
+            "rows": {NOMAD_ROW: _pick(nav["metrics"][NOMAD_ROW], ("sr", "spl", "episodes", "stop_precision", "early_stop_rate"))}}
+
+
+def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, demo_summary: dict, parity: dict,
+               demo: Path | None = None) -> dict[str, Any]:
     on = "the demo dataset's test samples (13 trajectories of the 32 training worlds, not trained on)"
     metrics: dict[str, Any] = {}
     if name == "sim-lwm":
@@ -299,6 +342,8 @@ def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, dem
                           "rows": {row: _pick(rows[row], ("sr", "spl", "episodes", "stop_precision", "early_stop_rate"))
                                    for row in NAV_ROWS[name] if row in rows},
                           "floor": {demo_summary["nav"]["floor"]: _pick(rows[demo_summary["nav"]["floor"]], ("sr", "spl", "episodes"))}}
+    if name == "sim-nomad" and demo is not None and (row := nomad_nav(src, demo)) is not None:
+        metrics["nav"] = row
     metrics["float16_parity"] = parity
     return metrics
 
@@ -360,7 +405,7 @@ def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[
         test_pairs, inputs = parity_pairs(src, dataset, pairs, seed, 64)
         parity = planner_parity(src, dst, test_pairs) if name == "sim-lwm" else policy_parity(src, dst, test_pairs, seed)
         parity["inputs"] = inputs.replace(dataset, "runs/demo/data")
-        metrics = metrics_of(name, src, dst, dataset, scratch, demo_summary, parity)
+        metrics = metrics_of(name, src, dst, dataset, scratch, demo_summary, parity, demo)
         atomic_write_json(dst / METRICS_FILE, json.loads(_relative_paths(json.dumps(metrics), sources)))
         atomic_write_text(dst / RECIPE_FILE, yaml.safe_dump(recipe_of(name, src, counts, commit, facts, packaged), sort_keys=False, allow_unicode=True, width=120))
         write_manifest(dst)

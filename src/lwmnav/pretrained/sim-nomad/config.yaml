@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo-soft/data
+  dataset: runs/demo-6000/data
   gap_min: 1
   gap_max: 20
   stride: 1
@@ -19,7 +19,7 @@ model:
       in_chans: 3
       weights: ''
       frozen: false
-    goal_weights: runs/demo-soft/encoder/encoder.safetensors
+    goal_weights: src/lwmnav/pretrained/sim-encoder/encoder.safetensors
     goal_kind: correlation
     goal_soft_matches: true
     width: 128
@@ -49,7 +49,7 @@ loss:
   distance_weight: 0.01
   goal_mask_prob: 0.5
 train:
-  out: runs/nomad-soft
+  out: runs/nomad-6000
   epochs: 20
   max_steps: 1000
   max_minutes: 0.0

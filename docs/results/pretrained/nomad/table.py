@@ -1,0 +1,44 @@
+"""NoMaD's benchmark rows (../README.md): the shipped NoMaD and the one it replaced, each
+`NoMaD + reflex` on the demo's 200 episodes, paired over the same episodes, beside the demo's
+own rows of the same benchmark (../demo/nav/), each paired against the shipped NoMaD.
+Usage: python docs/results/pretrained/nomad/table.py"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from lwmnav.eval.benchmark import read_nav_json
+
+HERE = Path(__file__).resolve().parent
+ROWS = (("NoMaD at 59e84d6 (a53ae2b demo's 1 100-step goal encoder)", HERE / "nav-59e84d6" / "nav.json.gz", "NoMaD + reflex"),
+        ("NoMaD at f820f3c (sim-encoder, shipped)", HERE / "nav-f820f3c" / "nav.json.gz", "NoMaD + reflex"),
+        ("BC + reflex (sim-bc, the demo's row)", HERE.parent / "demo" / "nav" / "nav.json.gz", "BC + reflex"),
+        ("LWM planner + reflex (sim-lwm, the demo's row)", HERE.parent / "demo" / "nav" / "nav.json.gz", "LWM planner + reflex"))
+
+
+def row(file: Path, name: str) -> tuple[dict, np.ndarray]:
+    nav = read_nav_json(file)
+    records = sorted((r for r in nav["records"] if r["navigator"] == name), key=lambda r: r["episode"])
+    return nav["metrics"][name], np.array([float(r["success"]) for r in records])
+
+
+def paired(gain: np.ndarray) -> str:
+    boot = np.random.default_rng(0).choice(gain, (10000, len(gain))).mean(axis=1)
+    lo, hi = np.percentile(100 * boot, [2.5, 97.5])
+    return f"{100 * gain.mean():+.1f} ({lo:+.1f} to {hi:+.1f})"
+
+
+def main() -> None:
+    print("| row | SR (%) | SPL | STOP precision (%) | early STOPs (%) | arrived, no STOP (%) | final dist. (m) | paired against the shipped NoMaD (95 % interval) |")
+    print("|---|---|---|---|---|---|---|---|")
+    base = row(ROWS[1][1], ROWS[1][2])[1]
+    for label, file, name in ROWS:
+        m, s = row(file, name)
+        print(f"| {label} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {100 * m['stop_precision']:.0f} | {100 * m['early_stop_rate']:.0f} | "
+              f"{100 * m['arrived_no_stop_rate']:.0f} | {m['final_distance_m']:.2f} | {'—' if label == ROWS[1][0] else paired(s - base)} |")
+
+
+if __name__ == "__main__":
+    main()

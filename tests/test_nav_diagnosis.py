@@ -80,3 +80,24 @@ def test_benchmark_records_carry_the_sight_class(tmp_path):
         assert rec.ended_in_contact is False and rec.success
         kinds.append(failure_kind(rec))
     assert kinds == [None] * 4
+
+
+def test_rows_of_one_benchmark_pair_episode_by_episode():
+    """The results studies compare rows of saved nav.json files episode by episode: successes in
+    episode order whatever the records' order, and the paired bootstrap interval around the mean."""
+    import numpy as np
+
+    from lwmnav.eval.nav_metrics import paired_interval, row_successes
+
+    result = {"metrics": {"a": {"sr": 0.5}, "b": {"sr": 0.25}},
+              "records": [{"navigator": "a", "episode": 1, "success": False}, {"navigator": "b", "episode": 0, "success": True},
+                          {"navigator": "a", "episode": 0, "success": True}, {"navigator": "b", "episode": 1, "success": False}]}
+    metrics, a = row_successes(result, "a")
+    assert metrics == {"sr": 0.5} and a.tolist() == [1.0, 0.0]
+    with pytest.raises(KeyError, match=r"no row 'c' in this result; its rows: \['a', 'b'\]"):
+        row_successes(result, "c")
+    assert paired_interval(np.zeros(50)) == (0.0, 0.0, 0.0)
+    gain = np.r_[np.ones(30), np.zeros(150), -np.ones(20)]  # 30 episodes won, 20 lost of 200: +5 points
+    mean, lo, hi = paired_interval(gain)
+    assert mean == pytest.approx(5.0) and lo < 5.0 < hi and hi - lo == pytest.approx(2 * 1.96 * 100 * gain.std() / np.sqrt(200), rel=0.15)
+    assert paired_interval(gain) == (mean, lo, hi)  # seeded: the same interval every time

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from lwmnav.eval.benchmark import read_nav_json
+from lwmnav.eval.nav_metrics import paired_interval, row_successes
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -33,15 +34,11 @@ def _nav(path: Path, row: str | None) -> tuple[dict, np.ndarray]:
     if file is None:
         raise FileNotFoundError(path)
     nav = read_nav_json(file)
-    name = row or next(iter(nav["metrics"]))
-    records = sorted((r for r in nav["records"] if r["navigator"] == name), key=lambda r: r["episode"])
-    return nav["metrics"][name], np.array([float(r["success"]) for r in records])
+    return row_successes(nav, row or next(iter(nav["metrics"])))
 
 
 def _paired(gain: np.ndarray) -> str:
-    boot = np.random.default_rng(0).choice(gain, (10000, len(gain))).mean(axis=1)
-    lo, hi = np.percentile(100 * boot, [2.5, 97.5])
-    return f"{100 * gain.mean():+.1f} points (95 % bootstrap interval over the episodes {lo:+.1f} to {hi:+.1f})"
+    return "{:+.1f} points (95 % bootstrap interval over the episodes {:+.1f} to {:+.1f})".format(*paired_interval(gain))
 
 
 def main(root: Path) -> None:

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lwmnav.eval.nav_metrics import paired_interval
+
 ARMS = ("conv", "correlation", "correlation-soft", "correlation-soft-reverse")
 SETS = (("demo test samples (training worlds)", ""), ("held-out worlds", "_heldout"))
 #: acc_bound.py's output per sample set (the encoders' own ACC3: each sequence ranked by its closest step to the estimate)
@@ -104,10 +106,9 @@ def _nav_table(root: Path, pairs: tuple[tuple[str, str], ...] | None = None) -> 
         # every run drove the same episodes: the gain per episode (mean over seeds), resampled
         # over episodes, says how far the episode set alone could move it
         gain = got.mean(axis=0) - base.mean(axis=0)
-        boot = np.random.default_rng(0).choice(gain, (10000, len(gain))).mean(axis=1)
-        lo, hi = np.percentile(100 * boot, [2.5, 97.5])
+        mean, lo, hi = paired_interval(gain)
         lines.append(f"\n{arm} against {base_arm}, the same {len(gain)} episodes, {len(got)} and {len(base)} seeds: "
-                     f"SR {100 * gain.mean():+.1f} points (95 % bootstrap interval over the episodes {lo:+.1f} to {hi:+.1f}); "
+                     f"SR {mean:+.1f} points (95 % bootstrap interval over the episodes {lo:+.1f} to {hi:+.1f}); "
                      f"episodes it solves more often {int((gain > 0).sum())}, less often {int((gain < 0).sum())}.")
     return lines
 

@@ -376,8 +376,32 @@ def draw_episode(out: Path, k: int, world: World, episode: Episode, recs: Mappin
     return rel
 
 
+# ---------------------------------------------------------------------------------------
+# Comparing rows of saved results (nav.json): the studies under docs/results
+
+
+def row_successes(result: Mapping[str, Any], name: str) -> tuple[Mapping[str, Any], np.ndarray]:
+    """(metrics, success per episode in episode order) of the row ``name`` of an ``eval nav``
+    result (what ``nav.json`` holds): rows of one benchmark then pair episode by episode."""
+    if name not in result["metrics"]:
+        raise KeyError(f"no row {name!r} in this result; its rows: {list(result['metrics'])}")
+    records = sorted((r for r in result["records"] if r["navigator"] == name), key=lambda r: r["episode"])
+    return result["metrics"][name], np.array([float(r["success"]) for r in records])
+
+
+def paired_interval(gain: np.ndarray, resamples: int = 10000, seed: int = 0) -> tuple[float, float, float]:
+    """The mean of per-episode differences ``gain`` (successes of one row minus another's on the
+    same episodes) and its 95 % bootstrap interval over the episodes, in SR points."""
+    gain = np.asarray(gain, dtype=np.float64)
+    boot = np.random.default_rng(seed).choice(gain, (resamples, len(gain))).mean(axis=1)
+    lo, hi = np.percentile(100 * boot, [2.5, 97.5])
+    return float(100 * gain.mean()), float(lo), float(hi)
+
+
 __all__ = [
     "EpisodeRecord",
+    "paired_interval",
+    "row_successes",
     "breakdowns",
     "FAILURE_KINDS",
     "FAILURE_NOTE",

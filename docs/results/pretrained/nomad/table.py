@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from lwmnav.eval.benchmark import read_nav_json
+from lwmnav.eval.nav_metrics import paired_interval, row_successes
 
 HERE = Path(__file__).resolve().parent
 ROWS = (("NoMaD at 59e84d6 (a53ae2b demo's 1 100-step goal encoder)", HERE / "nav-59e84d6" / "nav.json.gz", "NoMaD + reflex"),
@@ -19,15 +20,11 @@ ROWS = (("NoMaD at 59e84d6 (a53ae2b demo's 1 100-step goal encoder)", HERE / "na
 
 
 def row(file: Path, name: str) -> tuple[dict, np.ndarray]:
-    nav = read_nav_json(file)
-    records = sorted((r for r in nav["records"] if r["navigator"] == name), key=lambda r: r["episode"])
-    return nav["metrics"][name], np.array([float(r["success"]) for r in records])
+    return row_successes(read_nav_json(file), name)
 
 
 def paired(gain: np.ndarray) -> str:
-    boot = np.random.default_rng(0).choice(gain, (10000, len(gain))).mean(axis=1)
-    lo, hi = np.percentile(100 * boot, [2.5, 97.5])
-    return f"{100 * gain.mean():+.1f} ({lo:+.1f} to {hi:+.1f})"
+    return "{:+.1f} ({:+.1f} to {:+.1f})".format(*paired_interval(gain))
 
 
 def main() -> None:

@@ -215,3 +215,55 @@ def test_cross_trajectory_pairs_see_a_place_from_another_trajectory_in_the_same_
     np.testing.assert_array_equal(tiny[0]["pose"].numpy(), plain[0]["pose"].numpy())  # none near: the trajectory's own
     with pytest.raises(ConfigError, match="cross_trajectory"):
         EncoderDataConfig(dataset=str(data), cross_trajectory=1.5)
+
+
+def test_cross_view_pose_pretraining_learns_and_starts_a_cross_view_world_model(data, tmp_path, capsys):
+    """Later fusion pose-pretrained: a 3-channel encoder reads each image, cross-view blocks fuse
+    them; the run loads as a policy, and a cross_view world model starts from both files."""
+    from lwmnav.models.registry import load_pose_pretrainer
+    from lwmnav.train.encoder import CROSS_VIEW_FILE
+
+    out = tmp_path / "cv"
+    base = ["train", "encoder", "--data.dataset", str(data), *ENC, "--data.splits", "train_a", "--pretrain.objective", "relative_pose",
+            "--pretrain.cross-view-layers", "1", "--pretrain.cross-view-width", "32", "--pretrain.cross-view-heads", "2",
+            "--pretrain.cross-view-ffn", "64", "--data.gap-max", "4", "--train.out", str(out), "--train.batch-size", "8",
+            "--train.workers", "0", "--train.lr", "2e-3", "--train.log-every", "5"]
+    assert main([*base, "--encoder.in-chans", "6", "--train.max-steps", "2"]) == 2
+    assert "`encoder.in_chans` must be 3 for the relative_pose objective with cross-view blocks" in capsys.readouterr().err
+    assert main([*base, "--encoder.in-chans", "3", "--encoder.kind", "correlation", "--train.max-steps", "2"]) == 2
+    assert "correlation compares both images in one encoder" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match=r"> 0 only with the relative_pose objective"):
+        MaskedPretrainConfig(objective="masked_image", cross_view_layers=1)
+    assert main([*base, "--encoder.in-chans", "3", "--train.max-steps", "60"]) == 0
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(out / "tb"))
+    acc.Reload()
+    losses = [e.value for e in acc.Scalars("train/loss")]
+    assert sum(losses[-3:]) / 3 < 0.9 * sum(losses[:3]) / 3, losses
+
+    pose = load_pose_pretrainer(out)
+    assert pose.cross_view_layers == 1 and len(pose.cross_view.layers) == 1
+    blocks = load_file(str(out / CROSS_VIEW_FILE))
+    assert blocks and {k.split(".", 1)[0] for k in blocks} == {"project", "cross_view"}
+    encoder = RunDir(out).encoder_file
+    cfg = WorldModelConfig(encoder=EncoderConfig(image_size=32, width=32, depth=1, heads=2, weights=str(encoder)), goal_prompting="cross_view",
+                           cross_view_layers=1, cross_view_weights=str(out / CROSS_VIEW_FILE), width=32, heads=2, ffn=64, horizon=4,
+                           predictor_layers=1, discriminator_layers=1, action_hidden=32)
+    wm = WorldModel(cfg)
+    state = wm.state_dict()
+    assert all(torch.equal(state[k], v) for k, v in blocks.items())
+    assert torch.equal(wm.encoder.stem[0].weight, load_file(str(encoder))["stem.0.weight"])
+    # the world model fuses as the pretrainer did: the same pooled observation tokens
+    obs, goal = torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32)
+    with torch.no_grad():
+        fused = pose.cross_view(pose.project(pose.encoder(obs))[:, None], pose.project(pose.encoder(goal)))[:, 0]
+        torch.testing.assert_close(wm.encode(obs, goal).obs, fused)
+    import dataclasses
+
+    with pytest.raises(ConfigError, match=r"cross-view weights do not fit this world model \(width 32, heads 2, ffn 64, cross_view_layers 2\)"):
+        WorldModel(dataclasses.replace(cfg, cross_view_layers=2))
+    with pytest.raises(FileNotFoundError, match="cross-view weights file not found"):
+        WorldModel(dataclasses.replace(cfg, cross_view_weights=str(tmp_path / "none.safetensors")))
+    with pytest.raises(ConfigError, match="`cross_view_weights` starts the cross_view prompting's own blocks"):
+        WorldModelConfig(goal_prompting="early_fusion", cross_view_weights="x")

@@ -1,6 +1,12 @@
 """The relative-pose pretrainer (design.md §2): the world model's early-fusion encoder with a
 head regressing the goal's relative pose, trained by ``lwmnav train encoder`` on half A's
 frame pairs. Its encoder starts the world model, the LWM policy and BC.
+
+With ``cross_view_layers`` it is the later fusion of the world model's ``cross_view`` goal
+prompting instead (CroCo's decoder idea): one 3-channel encoder reads each image apart, and
+the observation's tokens attend to the goal's through cross-view blocks before the pose head.
+Its ``project`` and ``cross_view`` modules are named and shaped as the world model's, so a
+``cross_view`` world model starts from them (``model.cross_view_weights``).
 """
 
 from __future__ import annotations
@@ -8,8 +14,11 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from lwmnav.models.encoders import EncoderConfig, build_encoder
+from lwmnav.models.encoders import EncoderConfig, build_encoder, encoder_width
 from lwmnav.models.policy_api import PolicyOutput
+
+#: the modules a cross-view pretrainer hands to a cross_view world model (their state-dict prefixes)
+CROSS_VIEW_MODULES = ("project", "cross_view")
 
 
 class PosePretrainer(nn.Module):
@@ -24,18 +33,34 @@ class PosePretrainer(nn.Module):
     #: spacing (m) of the waypoints :meth:`predict` puts on the line to the estimated goal
     waypoint_spacing_m: float = 0.2
 
-    def __init__(self, encoder: EncoderConfig):
+    def __init__(self, encoder: EncoderConfig, cross_view_layers: int = 0, width: int = 128, heads: int = 4, ffn: int = 512):
         super().__init__()
         self.cfg = encoder
         self.encoder = build_encoder(encoder)
-        self.head = nn.Sequential(nn.LayerNorm(encoder.width), nn.Linear(encoder.width, 2 * encoder.width), nn.GELU(), nn.Linear(2 * encoder.width, 4))
+        self.cross_view_layers = cross_view_layers
+        if cross_view_layers:
+            from lwmnav.models.world_model import CandidateDecoder  # the world model's own blocks
+
+            self.project = nn.Linear(encoder_width(encoder), width)
+            self.cross_view = CandidateDecoder(width, heads, ffn, cross_view_layers, 0.0, causal=False)
+        pooled = width if cross_view_layers else encoder.width
+        self.head = nn.Sequential(nn.LayerNorm(pooled), nn.Linear(pooled, 2 * pooled), nn.GELU(), nn.Linear(2 * pooled, 4))
 
     @property
     def image_size(self) -> int:
         return self.cfg.image_size
 
     def forward(self, image: torch.Tensor, view: torch.Tensor) -> torch.Tensor:
-        return self.head(self.encoder(torch.cat([image, view], dim=1)).mean(dim=1))
+        if not self.cross_view_layers:
+            return self.head(self.encoder(torch.cat([image, view], dim=1)).mean(dim=1))
+        obs, goal = self.project(self.encoder(image)), self.project(self.encoder(view))
+        return self.head(self.cross_view(obs[:, None], goal)[:, 0].mean(dim=1))
+
+    def cross_view_state(self) -> dict[str, torch.Tensor]:
+        """The cross-view modules' weights under the world model's names (``project.*``, ``cross_view.*``)."""
+        if not self.cross_view_layers:
+            raise ValueError("an early-fusion pose pretrainer has no cross-view blocks")
+        return {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items() if k.split(".", 1)[0] in CROSS_VIEW_MODULES}
 
     def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         """Smooth-L1 on the relative position, MSE on (cos θ, sin θ) of :class:`lwmnav.data.samples.PosePairs`."""
@@ -61,4 +86,4 @@ class PosePretrainer(nn.Module):
         return PolicyOutput(torch.cat([points, heading[..., None]], dim=-1), lengths)
 
 
-__all__ = ["PosePretrainer"]
+__all__ = ["CROSS_VIEW_MODULES", "PosePretrainer"]

@@ -142,7 +142,10 @@ def load_pose_pretrainer(run_dir: str | Path, device: str = "cpu") -> PosePretra
     objective = (saved.get("pretrain") or {}).get("objective", "masked_image")
     if objective != "relative_pose":
         raise ConfigError(f"{run_dir}: pretrained with {objective!r}, which has no pose head (relative_pose has)")
-    model = PosePretrainer(from_dict(EncoderConfig, saved.get("encoder") or {}, prefix="encoder."))
+    pretrain = saved.get("pretrain") or {}
+    model = PosePretrainer(from_dict(EncoderConfig, saved.get("encoder") or {}, prefix="encoder."), int(pretrain.get("cross_view_layers", 0)),
+                           int(pretrain.get("cross_view_width", 128)), int(pretrain.get("cross_view_heads", 4)),
+                           int(pretrain.get("cross_view_ffn", 512)))
     load_weights(model, folder.model_file)
     return model.to(device).eval()
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal, NamedTuple
 
 import torch
@@ -33,6 +34,8 @@ class WorldModelConfig:
         "none", help="how the goal enters the observation encoder (none: only the discriminator sees it)"
     )
     cross_view_layers: int = field(2, help="cross-view blocks (cross_view prompting)")
+    cross_view_weights: str = field("", help="cross_view prompting: the blocks (and the encoder's projection) of a relative-pose pretraining "
+                                    "with pretrain.cross_view_layers (its cross_view.safetensors) to start from; empty: from scratch")
     width: int = field(128, help="width D of the predictor and discriminator")
     horizon: int = field(16, help="steps H of an action sequence")
     predictor_layers: int = field(3, help="Transformer decoder layers of the prediction module")
@@ -56,6 +59,9 @@ class WorldModelConfig:
             raise ConfigError(f"`width` must be divisible by `heads`. Got {self.width}, {self.heads}")
         if self.pose_head and self.goal_prompting == "none":
             raise ConfigError("`pose_head` needs goal prompting: without it no token sees both images")
+        if self.cross_view_weights and (self.goal_prompting != "cross_view" or self.encoder.kind == "croco_v2_base"):
+            raise ConfigError("`cross_view_weights` starts the cross_view prompting's own blocks (goal_prompting cross_view, not CroCo's "
+                              f"decoder). Got goal_prompting {self.goal_prompting!r}, encoder {self.encoder.kind!r}")
         if self.encoder.kind == "correlation" and self.goal_prompting != "early_fusion":
             raise ConfigError(f"the correlation encoder needs goal_prompting early_fusion (it compares both images). Got {self.goal_prompting!r}")
         if self.horizon < 1 or self.action_scale <= 0:
@@ -243,6 +249,8 @@ class WorldModel(nn.Module):
         if cfg.goal_prompting == "cross_view" and not self.croco_cross_view:
             # CroCo-style cross-view blocks: observation tokens self-attend, then attend to the goal's.
             self.cross_view = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.cross_view_layers, cfg.dropout, causal=False)
+            if cfg.cross_view_weights:
+                self._load_cross_view(cfg.cross_view_weights)
         self.actions = ActionEncoder(cfg.width, cfg.action_hidden, cfg.action_scale)
         self.predictor = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.predictor_layers, cfg.dropout)
         self.discriminator = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.discriminator_layers, cfg.dropout)
@@ -254,6 +262,21 @@ class WorldModel(nn.Module):
             # One hazard logit per step: P(first contact at step j | no contact before j). The
             # cumulative P(contact by step j) built from it can only grow along a sequence.
             self.event = nn.Sequential(nn.Linear(cfg.width, cfg.width), nn.GELU(), nn.Linear(cfg.width, 1))
+
+    def _load_cross_view(self, path: str) -> None:
+        """``project`` and ``cross_view`` from a cross-view pose pretraining's file: every tensor of both, of the same shapes."""
+        from safetensors.torch import load_file
+
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"{path}: cross-view weights file not found (model.cross_view_weights; `lwmnav train encoder "
+                                    "--pretrain.cross-view-layers N` writes cross_view.safetensors)")
+        state = load_file(path)
+        own = {k: v for k, v in self.state_dict().items() if k.split(".", 1)[0] in ("project", "cross_view")}
+        wrong = sorted(set(own) ^ set(state)) + sorted(k for k in set(own) & set(state) if own[k].shape != state[k].shape)
+        if wrong:
+            raise ConfigError(f"{path}: cross-view weights do not fit this world model (width {self.cfg.width}, heads {self.cfg.heads}, "
+                              f"ffn {self.cfg.ffn}, cross_view_layers {self.cfg.cross_view_layers}): {wrong[:4]}")
+        self.load_state_dict(state, strict=False)
 
     @property
     def image_size(self) -> int:

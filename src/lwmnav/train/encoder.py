@@ -15,7 +15,10 @@ the kind exists, so this pretrains the CPU encoders on the dataset's frames, wit
   is what a world model comparing an observation with a goal has to see.
 * ``relative_pose`` (6-channel early-fusion encoders; supervised, so it reads half A's poses
   only): the pair's relative pose (x, y, θ of the second frame in the first's robot frame)
-  is regressed from the mean-pooled tokens. Much cheaper per pair than a world-model step
+  is regressed from the mean-pooled tokens. With ``pretrain.cross_view_layers`` the encoder
+  is a 3-channel one reading each image apart and the pose is regressed from the
+  observation's tokens after cross-view blocks (the world model's ``cross_view`` prompting,
+  later fusion); those blocks are saved as ``cross_view.safetensors``. Much cheaper per pair than a world-model step
   (no M×H candidate tokens), so the encoder sees ~8× more pairs in the same time.
 
 Loss: MSE on the masked patches' pixels, each patch normalised by its own mean and variance
@@ -44,6 +47,10 @@ from lwmnav.models.encoders import SCRATCH_KINDS, EncoderConfig, build_encoder
 from lwmnav.models.pose import PosePretrainer
 from lwmnav.runs import RunDir, image_preparation
 from lwmnav.train.trainer import TrainConfig, check_run_paths, train
+
+
+#: the cross-view blocks of a relative_pose run with pretrain.cross_view_layers (model.cross_view_weights of a world model)
+CROSS_VIEW_FILE = "cross_view.safetensors"
 
 
 @dataclass
@@ -90,10 +97,22 @@ class MaskedPretrainConfig:
     mask_ratio: float = field(0.75, help="fraction of the (first) frame's patches that are blanked")
     decoder_width: int = field(128, help="width of the reconstruction decoder")
     decoder_depth: int = field(1, help="Transformer layers of the reconstruction decoder")
+    cross_view_layers: int = field(0, help="relative_pose: later fusion instead of early: a 3-channel encoder reads each image, the observation's "
+                                   "tokens attend to the goal's through this many cross-view blocks (a cross_view world model starts from them: "
+                                   "model.cross_view_weights); 0: the 6-channel early fusion")
+    cross_view_width: int = field(128, help="relative_pose with cross_view_layers: the blocks' width (the world model's `width`)")
+    cross_view_heads: int = field(4, help="relative_pose with cross_view_layers: attention heads (the world model's `heads`)")
+    cross_view_ffn: int = field(512, help="relative_pose with cross_view_layers: feed-forward width (the world model's `ffn`)")
 
     def __post_init__(self) -> None:
         if not 0 < self.mask_ratio < 1:
             raise ConfigError(f"`pretrain.mask_ratio` must be in (0, 1). Got {self.mask_ratio}")
+        if self.cross_view_layers < 0 or (self.cross_view_layers and self.objective != "relative_pose"):
+            raise ConfigError(f"`pretrain.cross_view_layers` must be ≥ 0, and > 0 only with the relative_pose objective. Got "
+                              f"{self.cross_view_layers} with {self.objective}")
+        if self.cross_view_width % self.cross_view_heads:
+            raise ConfigError(f"`pretrain.cross_view_width` must be divisible by `pretrain.cross_view_heads`. Got "
+                              f"{self.cross_view_width}, {self.cross_view_heads}")
 
 
 @dataclass
@@ -105,11 +124,14 @@ class EncoderPretrainRun:
 
     def __post_init__(self) -> None:
         check_run_paths(self.data.dataset, self.train.out)
-        want = 3 if self.pretrain.objective == "masked_image" else 6
+        cross_view = self.pretrain.cross_view_layers > 0
+        want = 3 if self.pretrain.objective == "masked_image" or cross_view else 6
         if self.encoder.in_chans != want:
-            raise ConfigError(
-                f"`encoder.in_chans` must be {want} for the {self.pretrain.objective} objective. Got {self.encoder.in_chans}"
-            )
+            what = "relative_pose objective with cross-view blocks (each image apart)" if cross_view else f"{self.pretrain.objective} objective"
+            raise ConfigError(f"`encoder.in_chans` must be {want} for the {what}. Got {self.encoder.in_chans}")
+        if cross_view and self.encoder.kind == "correlation":
+            raise ConfigError("`encoder.kind` correlation compares both images in one encoder: it cannot read them apart for "
+                              "`pretrain.cross_view_layers`")
         for name in ("mirror", "cross_trajectory", "reverse", "closed_loop_share"):
             if getattr(self.data, name) and self.pretrain.objective != "relative_pose":
                 raise ConfigError(f"`data.{name}` applies to the relative_pose objective only. Got {self.pretrain.objective} with "
@@ -197,7 +219,8 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
             cross_radius_m=run.data.cross_radius_m, reverse=run.data.reverse,
             closed_loop=ClosedLoopPairs(run.data.closed_loop) if run.data.closed_loop else None, closed_loop_share=run.data.closed_loop_share,
         )
-        model: nn.Module = PosePretrainer(run.encoder)
+        p = run.pretrain
+        model: nn.Module = PosePretrainer(run.encoder, p.cross_view_layers, p.cross_view_width, p.cross_view_heads, p.cross_view_ffn)
     else:
         frames = VideoFrames(
             [ds.unlabeled(s) for s in run.data.splits],
@@ -213,6 +236,12 @@ def pretrain_encoder(run: EncoderPretrainRun) -> dict:
     save_pretrained_encoder(model.encoder, dataclasses.replace(run.encoder.without_weights(), frozen=False), out)
     summary["train_samples"] = len(frames)
     summary["encoder_file"] = str(RunDir(out).encoder_file)
+    if getattr(model, "cross_view_layers", 0):
+        from safetensors.torch import save_file
+
+        with atomic_path(out / CROSS_VIEW_FILE) as tmp:
+            save_file(model.cross_view_state(), str(tmp))
+        summary["cross_view_file"] = str(out / CROSS_VIEW_FILE)
     return summary
 
 

@@ -89,7 +89,7 @@ def _save_model_config(run: WMTrainRun, out: Path) -> None:
 
     # The trained weights hold the encoder too: loading the run needs no pretrained file.
     encoder = run.model.encoder.without_weights()
-    save_config(dataclasses.replace(run.model, encoder=encoder), RunDir(out).model_config_file("world_model"))
+    save_config(dataclasses.replace(run.model, encoder=encoder, cross_view_weights=""), RunDir(out).model_config_file("world_model"))
 
 
 def load_world_model(run_dir: str | Path, device: str = "cpu") -> WorldModel:

@@ -15,7 +15,8 @@ training:
   stopped_early: false
   wall_minutes: 9.6
   samples_per_second: 55.506772966444856
-  machine: '2-core CPU, one torch thread (its speed varies about 2x with the load and the day: wall times are indicative)'
+  machine: '2-core CPU, torch''s default threads (both cores; its speed varies about 2x with the load and the day: wall times
+    are indicative)'
 data: 'runs/demo/data: `lwmnav sim generate` as the demo runs it (configs/sim/default.yaml, seed 0): 32 training worlds x
   8 trajectories x 40 m, 64 px, keyframes every 0.2 m; split by trajectory (seed 0): test 13, half A and half B the rest'
 config: 'config.yaml beside this file: the whole run''s settings as training saved them'
@@ -23,7 +24,7 @@ resume: One sitting, to its step count; it checkpoints every 200 steps and `--tr
   there. The wall time is the trainer's own (summary.json); the arrival calibration took about 1 min more.
 packaged:
   command: python -m lwmnav.pretrained.build --demo runs/demo-6000 --nomad runs/nomad-6000 --only sim-nomad
-  commit: f820f3c
+  commit: 8466e14
   tensors:
     float16: 292
     kept: 0

@@ -198,6 +198,9 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     recipe = recipe_of("sim-lwm", demo / "wm", {"float16": 1}, "feed123", facts, "python -m lwmnav.pretrained.build --demo x")
     assert recipe["training"]["commit"] == "0ldc0de" and recipe["training"]["demo_commit"] == "abc1234"
     assert recipe["training"]["wall_minutes"] == 10.0 and recipe["packaged"]["command"] == "python -m lwmnav.pretrained.build --demo x"
+    assert recipe["training"]["seed"] == 0  # no config.yaml: the demo's seed
+    (demo / "wm" / "config.yaml").write_text(yaml.safe_dump({"train": {"seed": 1}}))
+    assert recipe_of("sim-lwm", demo / "wm", {"float16": 1}, "feed123", facts, "build")["training"]["seed"] == 1  # the run's own
     (demo / "wm" / "summary.json").write_text(json.dumps({"steps": 1300, "commit": "abc1234"}))
     recipe = recipe_of("sim-lwm", demo / "wm", {"float16": 1}, "feed123", facts, "build")
     assert recipe["training"]["commit"] == "abc1234" and "demo_commit" not in recipe["training"]

@@ -11,6 +11,8 @@ Its ``project`` and ``cross_view`` modules are named and shaped as the world mod
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 from torch import nn
 
@@ -86,4 +88,24 @@ class PosePretrainer(nn.Module):
         return PolicyOutput(torch.cat([points, heading[..., None]], dim=-1), lengths)
 
 
-__all__ = ["CROSS_VIEW_MODULES", "PosePretrainer"]
+def load_cross_view_weights(model: nn.Module, path: str | Path) -> None:
+    """A cross_view world model's ``project`` and ``cross_view`` from a cross-view pose
+    pretraining's file (``cross_view.safetensors``): every tensor of both, of the same shapes."""
+    from safetensors.torch import load_file
+
+    from lwmnav.config import ConfigError
+
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"{path}: cross-view weights file not found (model.cross_view_weights; `lwmnav train encoder "
+                                "--pretrain.cross-view-layers N` writes cross_view.safetensors)")
+    state = load_file(str(path))
+    own = {k: v for k, v in model.state_dict().items() if k.split(".", 1)[0] in CROSS_VIEW_MODULES}
+    wrong = sorted(set(own) ^ set(state)) + sorted(k for k in set(own) & set(state) if own[k].shape != state[k].shape)
+    if wrong:
+        cfg = model.cfg
+        raise ConfigError(f"{path}: cross-view weights do not fit this world model (width {cfg.width}, heads {cfg.heads}, "
+                          f"ffn {cfg.ffn}, cross_view_layers {cfg.cross_view_layers}): {wrong[:4]}")
+    model.load_state_dict(state, strict=False)
+
+
+__all__ = ["CROSS_VIEW_MODULES", "PosePretrainer", "load_cross_view_weights"]

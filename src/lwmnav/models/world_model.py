@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Literal, NamedTuple
 
 import torch
@@ -250,7 +249,9 @@ class WorldModel(nn.Module):
             # CroCo-style cross-view blocks: observation tokens self-attend, then attend to the goal's.
             self.cross_view = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.cross_view_layers, cfg.dropout, causal=False)
             if cfg.cross_view_weights:
-                self._load_cross_view(cfg.cross_view_weights)
+                from lwmnav.models.pose import load_cross_view_weights  # pose.py builds on this module's blocks
+
+                load_cross_view_weights(self, cfg.cross_view_weights)
         self.actions = ActionEncoder(cfg.width, cfg.action_hidden, cfg.action_scale)
         self.predictor = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.predictor_layers, cfg.dropout)
         self.discriminator = CandidateDecoder(cfg.width, cfg.heads, cfg.ffn, cfg.discriminator_layers, cfg.dropout)
@@ -262,21 +263,6 @@ class WorldModel(nn.Module):
             # One hazard logit per step: P(first contact at step j | no contact before j). The
             # cumulative P(contact by step j) built from it can only grow along a sequence.
             self.event = nn.Sequential(nn.Linear(cfg.width, cfg.width), nn.GELU(), nn.Linear(cfg.width, 1))
-
-    def _load_cross_view(self, path: str) -> None:
-        """``project`` and ``cross_view`` from a cross-view pose pretraining's file: every tensor of both, of the same shapes."""
-        from safetensors.torch import load_file
-
-        if not Path(path).is_file():
-            raise FileNotFoundError(f"{path}: cross-view weights file not found (model.cross_view_weights; `lwmnav train encoder "
-                                    "--pretrain.cross-view-layers N` writes cross_view.safetensors)")
-        state = load_file(path)
-        own = {k: v for k, v in self.state_dict().items() if k.split(".", 1)[0] in ("project", "cross_view")}
-        wrong = sorted(set(own) ^ set(state)) + sorted(k for k in set(own) & set(state) if own[k].shape != state[k].shape)
-        if wrong:
-            raise ConfigError(f"{path}: cross-view weights do not fit this world model (width {self.cfg.width}, heads {self.cfg.heads}, "
-                              f"ffn {self.cfg.ffn}, cross_view_layers {self.cfg.cross_view_layers}): {wrong[:4]}")
-        self.load_state_dict(state, strict=False)
 
     @property
     def image_size(self) -> int:

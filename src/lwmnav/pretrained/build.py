@@ -348,6 +348,14 @@ def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, dem
     return metrics
 
 
+def run_seed(run: Path) -> int:
+    """The training seed the run's own config.yaml records (a shipped model may come from another
+    seed than the demo's, e.g. a world model of a longer recipe's seed 1); 0 when it records none."""
+    config = run / "config.yaml"
+    saved = yaml.safe_load(config.read_text()) if config.is_file() else None
+    return int(((saved or {}).get("train") or {}).get("seed", 0))
+
+
 def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, Any], packaged: str) -> dict[str, Any]:
     summary = RunDir(src).summary() or {}
     training = training_of(name, facts)
@@ -357,7 +365,7 @@ def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, 
     return {
         "name": name, "model": model_description(name, facts),
         "storage": "float16 (trained in float32; loaded back into float32, parity in metrics.json)",
-        "training": {**training, "seed": 0, "steps": summary.get("steps"), "total_steps": summary.get("total_steps"),
+        "training": {**training, "seed": run_seed(src), "steps": summary.get("steps"), "total_steps": summary.get("total_steps"),
                      "stopped_early": summary.get("stopped_early"), "wall_minutes": round((summary.get("seconds") or 0) / 60, 1),
                      "samples_per_second": summary.get("samples_per_second"),
                      "machine": "2-core CPU, torch's default threads (both cores; its speed varies about 2x with the load and the day: wall times are indicative)"},

@@ -217,6 +217,12 @@ def choose_rule(signals: np.ndarray, distances_m: np.ndarray, signal_name: str, 
     return ArrivalRule(signal_name, float(thresholds[k]), int(c), calibration)
 
 
+def replay_successes(rule: ArrivalRule, signals: np.ndarray, distances_m: np.ndarray, radius_m: float = STOP_RADIUS_M) -> np.ndarray:
+    """Whether ``rule`` would have succeeded on each watched rollout: bool [N], in the rollouts'
+    order (rules replayed on the same rollouts pair episode by episode)."""
+    return _outcomes(signals, _near(distances_m, radius_m), np.array([rule.threshold]), rule.consecutive)[1][:, 0]
+
+
 def replay_rule(rule: ArrivalRule, signals: np.ndarray, distances_m: np.ndarray, radius_m: float = STOP_RADIUS_M) -> dict[str, float]:
     """SR, STOP precision and early-STOP rate that ``rule`` would have had on watched rollouts."""
     stopped, success = (a[:, 0] for a in _outcomes(signals, _near(distances_m, radius_m), np.array([rule.threshold]), rule.consecutive))
@@ -253,6 +259,12 @@ def write_rule(run_dir: str | Path, rule: ArrivalRule) -> Path:
     return path
 
 
+def rule_from_dict(data: dict[str, Any]) -> ArrivalRule:
+    """An :class:`ArrivalRule` from what :func:`write_rule` wrote (an ``arrival.json``'s content)."""
+    return ArrivalRule(signal=data["signal"], threshold=float(data["threshold"]), consecutive=int(data.get("consecutive", 1)),
+                       calibration=dict(data.get("calibration") or {}))
+
+
 def read_rule(run_dir: str | Path, signal: str, model: object | None = None) -> ArrivalRule | None:
     """The run folder's arrival rule, None when it has none; a file for another signal, or an
     unreadable one, is an :class:`ArrivalError` naming it. With the run's ``model`` a rule
@@ -261,9 +273,7 @@ def read_rule(run_dir: str | Path, signal: str, model: object | None = None) -> 
     if not path.is_file():
         return None
     try:
-        data = json.loads(path.read_text())
-        rule = ArrivalRule(signal=data["signal"], threshold=float(data["threshold"]), consecutive=int(data.get("consecutive", 1)),
-                           calibration=dict(data.get("calibration") or {}))
+        rule = rule_from_dict(json.loads(path.read_text()))
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ArrivalError(f"{path}: not a readable arrival rule ({type(exc).__name__}: {exc}); "
                            "rerun `lwmnav calibrate arrival` for this run") from None
@@ -275,5 +285,5 @@ def read_rule(run_dir: str | Path, signal: str, model: object | None = None) -> 
 
 
 __all__ = ["ARRIVAL_FILE", "ArrivalDecision", "ArrivalError", "ArrivalRule", "STOP_RADIUS_M", "TARGET_PRECISION", "WatchOnly",
-           "choose_rule", "replay_rule", "stop_steps",
+           "choose_rule", "replay_rule", "replay_successes", "rule_from_dict", "stop_steps",
            "auroc", "calibrate", "read_rule", "rule_path", "scoring_of", "write_rule"]

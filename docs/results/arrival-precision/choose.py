@@ -13,15 +13,14 @@ import shutil
 import sys
 from pathlib import Path
 
-from lwmnav.arrival import ArrivalRule, replay_rule
+from lwmnav.arrival import ArrivalRule, replay_rule, rule_from_dict
 from lwmnav.eval.benchmark import read_nav_json
 from lwmnav.eval.calibrate import ROLLOUTS_DIR, watched_traces
 from lwmnav.io import atomic_write_json
 
 
 def read_rule(path: Path) -> ArrivalRule:
-    data = json.loads(path.read_text())
-    return ArrivalRule(data["signal"], float(data["threshold"]), int(data.get("consecutive", 1)), dict(data.get("calibration") or {}))
+    return rule_from_dict(json.loads(path.read_text()))
 
 
 def main(out: Path) -> dict:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lwmnav.arrival import ArrivalRule, replay_rule, stop_steps
+from lwmnav.arrival import ArrivalRule, replay_rule, replay_successes
 from lwmnav.eval.benchmark import read_nav_json
 from lwmnav.eval.calibrate import watched_traces
 from lwmnav.eval.nav_metrics import paired_interval, row_successes
@@ -68,28 +68,22 @@ def main(root: Path) -> None:
         return
     records = sorted((r for r in read_nav_json(nav_file(watched))["records"] if r["navigator"] == "watched"), key=lambda r: r["episode"])
     signals, distances = watched_traces(records)
-    near = np.nan_to_num(distances, nan=np.inf) <= 1.0
+    ceiling = float((np.nan_to_num(distances, nan=np.inf) <= 1.0).any(axis=1).mean())
     print(f"\n**Diagnostic, read after the choice**: every rule replayed on the planner watched on the benchmark's own "
-          f"{len(records)} episodes (the same weights and motion; ceiling {100 * float(near.any(axis=1).mean()):.1f} %):\n")
+          f"{len(records)} episodes (the same weights and motion; ceiling {100 * ceiling:.1f} %):\n")
     print("| target precision (pairs) | threshold | SR (%) | STOP precision (%) | early STOPs (%) | paired against 0.90 (95 % interval) |")
     print("|---|---|---|---|---|---|")
-    outcomes = {}
-    for r in selection["rules"]:
-        steps = stop_steps(signals, np.array([r["threshold"]]), 1)[:, 0]
-        outcomes[r["file"]] = (steps >= 0) & near[np.arange(len(steps)), np.maximum(steps, 0)]
-    base = outcomes.get("arrival-p0.90.json")
-    for r in selection["rules"]:
-        o = replay_rule(ArrivalRule("still_compatibility", r["threshold"]), signals, distances)
-        gain = "—" if base is None or r["file"] == "arrival-p0.90.json" else paired(outcomes[r["file"]].astype(float) - base)
-        print(f"| {r['target_precision']:.2f} | {r['threshold']:.3f} | {100 * o['sr']:.1f} | {100 * o['stop_precision']:.0f} | "
-              f"{100 * o['early_stop_rate']:.0f} | {gain} |")
     e = selection["episodes_rule"]
-    rule = ArrivalRule("still_compatibility", e["threshold"], e["consecutive"])
-    o = replay_rule(rule, signals, distances)
-    steps = stop_steps(signals, np.array([rule.threshold]), rule.consecutive)[:, 0]
-    won = ((steps >= 0) & near[np.arange(len(steps)), np.maximum(steps, 0)]).astype(float)
-    print(f"| (episodes search) | {e['threshold']:.3f}, {e['consecutive']} in a row | {100 * o['sr']:.1f} | {100 * o['stop_precision']:.0f} | "
-          f"{100 * o['early_stop_rate']:.0f} | {'—' if base is None else paired(won - base)} |")
+    rules = {r["file"]: (f"{r['target_precision']:.2f} | {r['threshold']:.3f}", ArrivalRule("still_compatibility", r["threshold"]))
+             for r in selection["rules"]}
+    rules["episodes"] = (f"(episodes search) | {e['threshold']:.3f}, {e['consecutive']} in a row",
+                         ArrivalRule("still_compatibility", e["threshold"], e["consecutive"]))
+    outcomes = {key: replay_successes(rule, signals, distances) for key, (_, rule) in rules.items()}
+    base = outcomes.get("arrival-p0.90.json")
+    for key, (cells, rule) in rules.items():
+        o = replay_rule(rule, signals, distances)
+        gain = "—" if base is None or key == "arrival-p0.90.json" else paired(outcomes[key].astype(float) - base)
+        print(f"| {cells} | {100 * o['sr']:.1f} | {100 * o['stop_precision']:.0f} | {100 * o['early_stop_rate']:.0f} | {gain} |")
     same = int((outcomes[selection["chosen"]] == chosen.astype(bool)).sum())
     print(f"\nThe chosen rule replayed there and its own row (step 5) agree on {same} of {len(chosen)} episodes.")
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lwmnav.eval.nav_metrics import paired_interval
+from lwmnav.eval.nav_metrics import paired_interval, row_successes
 
 ARMS = ("conv", "correlation", "correlation-soft", "correlation-soft-reverse")
 SETS = (("demo test samples (training worlds)", ""), ("held-out worlds", "_heldout"))
@@ -87,8 +87,8 @@ def _nav_table(root: Path, pairs: tuple[tuple[str, str], ...] | None = None) -> 
             if file is None:
                 continue
             nav = read_nav_json(file)
-            (metrics,) = nav["metrics"].values()  # one row per run
-            per_seed.append([float(r["success"]) for r in sorted(nav["records"], key=lambda r: r["episode"])])
+            metrics, won = row_successes(nav, next(iter(nav["metrics"])))  # one row per run
+            per_seed.append(won)
             values = [scale * metrics[key] if metrics[key] is not None else float("nan") for key, _, scale, _ in NAV_COLUMNS]
             got.append(values)
             cells = " | ".join("—" if np.isnan(v) else fmt.format(v) for v, (_, _, _, fmt) in zip(values, NAV_COLUMNS))

@@ -44,9 +44,9 @@ def offline(rows, kind: str, suffix: str) -> list[str]:
         if not file.is_file():
             continue
         m = json.loads(file.read_text())["metrics"]
-        prior = m.get("pe_prior") or json.loads((wm / f"eval_wm{suffix}.json").read_text())["metrics"]["pe_prior"] \
-            if (wm / f"eval_wm{suffix}.json").is_file() else None
-        ratio = f"{m['pe'] / prior:.2f}" if prior else "—"
+        # eval policy has no prior control: both rows read the world model's on the same samples
+        prior = json.loads((wm / f"eval_wm{suffix}.json").read_text())["metrics"]["pe_prior"]
+        ratio = f"{m['pe'] / prior:.2f}"
         acc3 = f"{100 * m['acc3']:.1f}" if m.get("acc3") is not None else "—"
         bins = " | ".join(f"{b['pe']:.3f}" for b in m["by_goal_bearing"])
         steps = json.loads((run / "summary.json").read_text())["steps"]

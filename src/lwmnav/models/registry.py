@@ -143,9 +143,9 @@ def load_pose_pretrainer(run_dir: str | Path, device: str = "cpu") -> PosePretra
     if objective != "relative_pose":
         raise ConfigError(f"{run_dir}: pretrained with {objective!r}, which has no pose head (relative_pose has)")
     pretrain = saved.get("pretrain") or {}
-    model = PosePretrainer(from_dict(EncoderConfig, saved.get("encoder") or {}, prefix="encoder."), int(pretrain.get("cross_view_layers", 0)),
-                           int(pretrain.get("cross_view_width", 128)), int(pretrain.get("cross_view_heads", 4)),
-                           int(pretrain.get("cross_view_ffn", 512)))
+    layers = int(pretrain.get("cross_view_layers", 0))  # a run saved before the option is early fusion
+    blocks = {k: int(pretrain[f"cross_view_{k}"]) for k in ("width", "heads", "ffn")} if layers else {}
+    model = PosePretrainer(from_dict(EncoderConfig, saved.get("encoder") or {}, prefix="encoder."), layers, **blocks)
     load_weights(model, folder.model_file)
     return model.to(device).eval()
 

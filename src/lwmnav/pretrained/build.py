@@ -270,7 +270,8 @@ def _pick(metrics: dict, keys) -> dict:
     return {k: metrics[k] for k in keys if k in metrics}
 
 
-NOMAD_NAV = Path("nav") / "nav.json"
+#: where a run folder keeps its eval nav result (the demo's benchmark; NoMaD's own row)
+NAV_JSON = Path("nav") / "nav.json"
 NOMAD_ROW = "NoMaD + reflex"
 
 
@@ -284,15 +285,16 @@ def nomad_nav(nomad: Path, demo: Path) -> dict[str, Any] | None:
     benchmark as the demo's own (``DEMO/nav/nav.json``: the same episodes, rules and worlds).
     Anything else is refused: a row on other episodes would not compare with the demo's rows."""
     from lwmnav.eval.benchmark import read_nav_json
+    from lwmnav.navigate.specs import split_name
 
-    file = nomad / NOMAD_NAV
+    file = nomad / NAV_JSON
     if not file.is_file():
         return None
     nav = read_nav_json(file)
-    specs = dict(spec.split("=", 1) for spec in nav["config"]["navigators"] if "=" in spec)
+    specs = dict(split_name(spec) for spec in nav["config"]["navigators"])
     if NOMAD_ROW not in nav["metrics"] or NOMAD_ROW not in specs:
         raise ValueError(f"{file}: no row {NOMAD_ROW!r} (eval nav --navigators '{NOMAD_ROW}=reflex:nomad:RUN:seed=0')")
-    demo_file = demo / NOMAD_NAV
+    demo_file = demo / NAV_JSON
     if not demo_file.is_file():
         raise FileNotFoundError(f"{demo_file}: missing; NoMaD's row ({file}) is checked against the demo's benchmark")
     demo_config = read_nav_json(demo_file)["config"]
@@ -308,8 +310,8 @@ def nomad_nav(nomad: Path, demo: Path) -> dict[str, Any] | None:
             "rows": {NOMAD_ROW: _pick(nav["metrics"][NOMAD_ROW], ("sr", "spl", "episodes", "stop_precision", "early_stop_rate"))}}
 
 
-def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, demo_summary: dict, parity: dict,
-               demo: Path | None = None) -> dict[str, Any]:
+def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, demo: Path, demo_summary: dict,
+               parity: dict) -> dict[str, Any]:
     on = "the demo dataset's test samples (13 trajectories of the 32 training worlds, not trained on)"
     metrics: dict[str, Any] = {}
     if name == "sim-lwm":
@@ -342,7 +344,7 @@ def metrics_of(name: str, src: Path, dst: Path, dataset: str, scratch: Path, dem
                           "rows": {row: _pick(rows[row], ("sr", "spl", "episodes", "stop_precision", "early_stop_rate"))
                                    for row in NAV_ROWS[name] if row in rows},
                           "floor": {demo_summary["nav"]["floor"]: _pick(rows[demo_summary["nav"]["floor"]], ("sr", "spl", "episodes"))}}
-    if name == "sim-nomad" and demo is not None and (row := nomad_nav(src, demo)) is not None:
+    if name == "sim-nomad" and (row := nomad_nav(src, demo)) is not None:
         metrics["nav"] = row
     metrics["float16_parity"] = parity
     return metrics
@@ -413,7 +415,7 @@ def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[
         test_pairs, inputs = parity_pairs(src, dataset, pairs, seed, 64)
         parity = planner_parity(src, dst, test_pairs) if name == "sim-lwm" else policy_parity(src, dst, test_pairs, seed)
         parity["inputs"] = inputs.replace(dataset, "runs/demo/data")
-        metrics = metrics_of(name, src, dst, dataset, scratch, demo_summary, parity, demo)
+        metrics = metrics_of(name, src, dst, dataset, scratch, demo, demo_summary, parity)
         atomic_write_json(dst / METRICS_FILE, json.loads(_relative_paths(json.dumps(metrics), sources)))
         atomic_write_text(dst / RECIPE_FILE, yaml.safe_dump(recipe_of(name, src, counts, commit, facts, packaged), sort_keys=False, allow_unicode=True, width=120))
         write_manifest(dst)

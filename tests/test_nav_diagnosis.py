@@ -101,3 +101,22 @@ def test_rows_of_one_benchmark_pair_episode_by_episode():
     mean, lo, hi = paired_interval(gain)
     assert mean == pytest.approx(5.0) and lo < 5.0 < hi and hi - lo == pytest.approx(2 * 1.96 * 100 * gain.std() / np.sqrt(200), rel=0.15)
     assert paired_interval(gain) == (mean, lo, hi)  # seeded: the same interval every time
+
+
+def test_a_run_folder_reads_as_its_nav_json_or_the_packed_copy(tmp_path):
+    import gzip
+    import json
+
+    from lwmnav.eval.benchmark import nav_json_file, read_nav_json
+
+    run = tmp_path / "nav"
+    run.mkdir()
+    assert nav_json_file(run) is None
+    with pytest.raises(FileNotFoundError, match=r"nav: no nav.json or nav.json.gz in this folder"):
+        read_nav_json(run)
+    (run / "nav.json.gz").write_bytes(gzip.compress(json.dumps({"metrics": {"packed": 1}}).encode()))
+    assert nav_json_file(run) == run / "nav.json.gz" and read_nav_json(run)["metrics"] == {"packed": 1}
+    # a run folder's own nav.json wins over a packed copy beside it
+    (run / "nav.json").write_text(json.dumps({"metrics": {"plain": 1}}))
+    assert nav_json_file(run) == run / "nav.json" and read_nav_json(run)["metrics"] == {"plain": 1}
+    assert read_nav_json(run / "nav.json.gz")["metrics"] == {"packed": 1}

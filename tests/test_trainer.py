@@ -205,3 +205,17 @@ def test_the_trainer_trains_a_models_own_loss_and_refuses_a_model_without_one(tm
     assert own["steps"] == through_objective["steps"] and own["final_loss"] == pytest.approx(through_objective["final_loss"])
     with pytest.raises(TypeError, match="no loss\\(batch\\) method"):
         train(cfg(tmp_path / "none"), torch.nn.Linear(4, 1), ToyData())
+
+
+def test_a_cli_command_leaves_the_process_group_it_ran_in(tmp_path, capsys):
+    # torchrun's ranks run `lwmnav …` in an initialised group; the command leaves it before the
+    # interpreter's teardown, where gloo's threads can abort the process and NCCL stalls a peer
+    import torch.distributed as dist
+
+    from lwmnav.cli import main
+
+    dist.init_process_group("gloo", init_method=f"file://{tmp_path / 'store'}", rank=0, world_size=1)
+    assert dist.is_initialized()
+    assert main(["pretrained"]) == 0
+    assert not dist.is_initialized()
+    assert main(["pretrained"]) == 0  # and a command outside any group runs as before

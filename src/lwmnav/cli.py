@@ -561,14 +561,24 @@ def main(argv: list[str] | None = None) -> int:
         argv.insert(1, "run")  # `lwmnav report RUN_DIR` is `lwmnav report run RUN_DIR`
     args = build_parser(argv).parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
     except (LwmnavError, FileNotFoundError, PermissionError) as exc:
         # Input the user can fix (a config value, a dataset or run file, a path): one line.
         # Any other exception is a bug and keeps its traceback.
         if debug:
             raise
         print(f"lwmnav: error: {exc}", file=sys.stderr)
-        return 2
+        code = 2
+    leave_process_group()
+    return code
+
+
+def leave_process_group() -> None:
+    """A torchrun rank leaves its process group before the interpreter exits: a group left to the
+    interpreter's teardown can abort the process (gloo's threads) or stall a peer (NCCL warns)."""
+    dist = sys.modules.get("torch.distributed")
+    if dist is not None and dist.is_available() and dist.is_initialized():
+        dist.destroy_process_group()
 
 
 if __name__ == "__main__":

@@ -17,19 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from lwmnav.arrival import ArrivalRule, replay_rule, replay_successes
-from lwmnav.eval.benchmark import read_nav_json
+from lwmnav.eval.benchmark import nav_json_file, read_nav_json
 from lwmnav.eval.calibrate import watched_traces
 from lwmnav.eval.nav_metrics import paired_interval, row_successes
 
 HERE = Path(__file__).resolve().parent
 SHIPPED_ROW = (HERE.parent / "pretrained" / "demo" / "nav" / "nav.json.gz", "LWM planner + reflex")
-
-
-def nav_file(path: Path) -> Path:
-    for f in (path / "nav.json", path / "nav.json.gz"):
-        if f.is_file():
-            return f
-    raise FileNotFoundError(f"{path}: no nav.json(.gz)")
 
 
 def row(file: Path, name: str) -> tuple[dict, np.ndarray]:
@@ -54,7 +47,7 @@ def main(root: Path) -> None:
     print(f"| (episodes search) | {e['threshold']:.3f}, {e['consecutive']} in a row | — | {100 * e['sr']:.1f} | "
           f"{100 * e['stop_precision']:.0f} | {100 * e['early_stop_rate']:.0f} | |")
 
-    chosen_metrics, chosen = row(nav_file(root / "nav-chosen"), "LWM planner + reflex")
+    chosen_metrics, chosen = row(root / "nav-chosen", "LWM planner + reflex")
     shipped_metrics, shipped = row(*SHIPPED_ROW)
     print("\n**The benchmark** (200 episodes, held-out worlds 0–9, episode seed 0):\n")
     print("| rule | SR (%) | SPL | STOP precision (%) | early STOPs (%) | final dist. (m) | paired against the shipped rule (95 % interval) |")
@@ -64,9 +57,9 @@ def main(root: Path) -> None:
               f"{m['final_distance_m']:.2f} | {'—' if s is shipped else paired(s - shipped)} |")
 
     watched = root / "nav-watched"
-    if not any((watched / f).is_file() for f in ("nav.json", "nav.json.gz")):
+    if nav_json_file(watched) is None:
         return
-    records = sorted((r for r in read_nav_json(nav_file(watched))["records"] if r["navigator"] == "watched"), key=lambda r: r["episode"])
+    records = sorted((r for r in read_nav_json(watched)["records"] if r["navigator"] == "watched"), key=lambda r: r["episode"])
     signals, distances = watched_traces(records)
     ceiling = float((np.nan_to_num(distances, nan=np.inf) <= 1.0).any(axis=1).mean())
     print(f"\n**Diagnostic, read after the choice**: every rule replayed on the planner watched on the benchmark's own "

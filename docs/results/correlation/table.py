@@ -75,7 +75,7 @@ NAV_COLUMNS = (("sr", "SR (%)", 100, "{:.1f}"), ("spl", "SPL", 1, "{:.3f}"), ("s
 def _nav_table(root: Path, pairs: tuple[tuple[str, str], ...] | None = None) -> list[str]:
     """closed_loop.sh's rows (``nav-ARM-sSEED``, nav.json or the records' nav.json.gz): per run, then each arm's mean,
     then the paired comparisons ``pairs`` ((base, arm) each; default: every arm against ``ARMS[0]``)."""
-    from lwmnav.eval.benchmark import read_nav_json
+    from lwmnav.eval.benchmark import nav_json_file, read_nav_json
 
     head = "| arm | seed | episodes | " + " | ".join(h for _, h, _, _ in NAV_COLUMNS) + " |"
     lines = [head, "|---" * (head.count("|") - 1) + "|"]
@@ -83,10 +83,9 @@ def _nav_table(root: Path, pairs: tuple[tuple[str, str], ...] | None = None) -> 
     for arm in ARMS:
         got, per_seed = [], []
         for run in sorted(root.glob(f"nav-{arm}-s[0-9]*")):
-            file = next((f for f in (run / "nav.json", run / "nav.json.gz") if f.is_file()), None)
-            if file is None:
+            if nav_json_file(run) is None:
                 continue
-            nav = read_nav_json(file)
+            nav = read_nav_json(run)
             metrics, won = row_successes(nav, next(iter(nav["metrics"])))  # one row per run
             per_seed.append(won)
             values = [scale * metrics[key] if metrics[key] is not None else float("nan") for key, _, scale, _ in NAV_COLUMNS]

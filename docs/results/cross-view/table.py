@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lwmnav.eval.benchmark import read_nav_json
+from lwmnav.eval.benchmark import nav_json_file, read_nav_json
 from lwmnav.eval.nav_metrics import paired_interval, row_successes
 
 HERE = Path(__file__).resolve().parent
@@ -30,10 +30,6 @@ def arms(root: Path) -> list[tuple[str, str, Path, Path, Path]]:
         seed = enc.name.rsplit("-s", 1)[1]
         found.append(("correlation-soft", seed, enc, BASELINE / f"wm-correlation-soft-s{seed}", BASELINE / f"nav-correlation-soft-s{seed}"))
     return found
-
-
-def nav_file(folder: Path) -> Path | None:
-    return next((f for f in (folder / "nav.json", folder / "nav.json.gz") if f.is_file()), None)
 
 
 def offline(rows, kind: str, suffix: str) -> list[str]:
@@ -58,10 +54,9 @@ def closed_loop(rows) -> list[str]:
     lines = ["| arm | seed | SR (%) | SPL | STOP precision (%) | early STOPs (%) | final dist. (m) |", "|---|---|---|---|---|---|---|"]
     successes: dict[tuple[str, str], np.ndarray] = {}
     for arm, seed, _, _, nav in rows:
-        file = nav_file(nav)
-        if file is None:
+        if nav_json_file(nav) is None:
             continue
-        result = read_nav_json(file)
+        result = read_nav_json(nav)
         m, s = row_successes(result, next(iter(result["metrics"])))
         successes[arm, seed] = s
         lines.append(f"| {arm} | {seed} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {100 * m['stop_precision']:.0f} | "

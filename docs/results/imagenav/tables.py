@@ -21,13 +21,8 @@ SETS = {"standard": "standard held-out worlds (10 worlds, the demo's)", "worlds1
 KEYS = ("metrics", "sr_by_length", "by_shape", "by_sight", "failures")
 
 
-def read_nav(folder: Path) -> dict:
-    plain = folder / "nav.json"
-    return read_nav_json(plain if plain.is_file() else folder / "nav.json.gz")
-
-
 def loaded(set_dir: Path) -> tuple[EvalNavConfig, dict]:
-    result = read_nav(set_dir)
+    result = read_nav_json(set_dir)
     return from_dict(EvalNavConfig, result["config"]), result
 
 

@@ -16,16 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from lwmnav.eval.benchmark import read_nav_json
+from lwmnav.eval.benchmark import nav_json_file, read_nav_json
 
 HERE = Path(__file__).parent
 LABELS = {"m16": "M = 16 demo's labels (`runs/demo`)", "m4": "M = 4 demo's labels (`runs/demo-m4`)"}
-
-
-def nav_file(folder: Path) -> Path:
-    """A run folder's nav.json, or the nav.json.gz a results folder keeps."""
-    plain = folder / "nav.json"
-    return plain if plain.is_file() else folder / "nav.json.gz"
 
 
 def pooled(runs: list[dict], cls: str) -> tuple[float, int]:
@@ -63,12 +57,12 @@ def main(root: Path) -> None:
     rows, out = [], {}
     for folder in sorted(root.glob("*-s[0-9]")):
         tag, seed = folder.name.rsplit("-s", 1)
-        if not all(nav_file(folder / part).is_file() for part in ("seed0", "seed1", "worlds10-49")):
+        if not all(nav_json_file(folder / part) is not None for part in ("seed0", "seed1", "worlds10-49")):
             print(f"{folder}: not finished, left out", file=sys.stderr)
             continue
         navs = {}
         for part in ("seed0", "seed1", "worlds10-49"):
-            d = read_nav_json(nav_file(folder / part))
+            d = read_nav_json(folder / part)
             name = d["navigators"][0]
             navs[part] = {"by_sight": d["by_sight"][name], "failures": d["failures"][name], "metrics": d["metrics"][name],
                           "seconds": d["seconds"]}

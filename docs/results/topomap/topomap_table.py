@@ -17,19 +17,13 @@ from lwmnav.eval.nav_metrics import sight_table
 from lwmnav.topomap.benchmark import topomap_table
 
 
-def run_json(folder: Path) -> dict:
-    """A run folder's nav.json, or the nav.json.gz the results folder keeps."""
-    plain = folder / "nav.json"
-    return read_nav_json(plain if plain.is_file() else folder / "nav.json.gz")
-
-
 def pct(v):
     return "–" if v is None else f"{100 * v:.0f}"
 
 
 def main() -> None:
     root, demo_nav = Path(sys.argv[1]), Path(sys.argv[2])
-    long = run_json(root / "long")
+    long = read_nav_json(root / "long")
     print("### 10–40 m episodes\n")
     print("| navigator | episodes | SR (%) | SPL | geodesic progress (%) | final dist. (m) | path (m) | steps in contact (%) | step ms (median) |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -57,7 +51,7 @@ def main() -> None:
           f"{min(m['shortcuts'] for m in maps)}–{max(m['shortcuts'] for m in maps)} shortcut pairs "
           f"(of {min(m['shortcut_proposals'] for m in maps)}–{max(m['shortcut_proposals'] for m in maps)} proposed), "
           f"built in {sorted(m['seconds'] for m in maps)[len(maps) // 2]:.1f} s median. Run: {long['seconds'] / 60:.1f} min.")
-    standard = run_json(root / "standard")
+    standard = read_nav_json(root / "standard")
     demo = read_nav_json(demo_nav)
     keep = {(e["world_seed"], e["index"]) for e in standard["episodes"]}
     from lwmnav.eval.nav_metrics import EpisodeRecord, sight_metrics

@@ -391,6 +391,13 @@ def quantize_int8(model_bytes: bytes) -> bytes:
     (attention's QKᵀ and AV) stay float32 (``MatMulConstBOnly``, onnxruntime's default in this
     mode, set here so that a change of that default cannot change the files).
 
+    The weights use 7 of the 8 bits (``reduce_range``): on x86 CPUs without VNNI (AVX2 only),
+    onnxruntime's uint8 × int8 kernels add pairs of products in int16, which saturates with
+    full-range weights. The file runs on the robot's CPU, not the exporting one, so it is made
+    safe for both: on an AVX2-only AMD EPYC, the shipped world model's median |Δscore| was
+    0.022 with full-range weights (the same plan on 44 of 64 pairs) against 0.010 with 7 bits
+    (53 of 64); the export's own agreement check measures it on the machine that exports.
+
     Not pre-processed with ``quant_pre_process``: its symbolic shape inference fails on these
     graphs' reshapes; with that step skipped, pre-processing changed the median |Δscore| by
     under 1 % and the time by 0.5 ms in 22 (tiny-p, 1 thread), within the noise."""
@@ -400,7 +407,7 @@ def quantize_int8(model_bytes: bytes) -> bytes:
     with tempfile.TemporaryDirectory() as tmp, _quiet_root_logger():
         out = Path(tmp) / "int8.onnx"
         quantize_dynamic(onnx.load_from_string(model_bytes), out, op_types_to_quantize=list(INT8_OP_TYPES),
-                         per_channel=False, reduce_range=False, weight_type=QuantType.QInt8,
+                         per_channel=False, reduce_range=True, weight_type=QuantType.QInt8,
                          extra_options={"MatMulConstBOnly": True})
         return out.read_bytes()
 
@@ -487,7 +494,7 @@ def export_onnx(cfg: ExportOnnxConfig) -> dict:
 
         graph = quantize_int8(raw)
         recipe = {"method": "onnxruntime.quantization.quantize_dynamic", "onnxruntime": onnxruntime.__version__,
-                  "op_types": list(INT8_OP_TYPES), "weights": "int8, symmetric, one scale per tensor",
+                  "op_types": list(INT8_OP_TYPES), "weights": "int8 in 7 bits (reduce_range), symmetric, one scale per tensor",
                   "activations": "uint8, scale and zero point computed per call"}
         info = dataclasses.replace(info, precision="int8", format=2, quantization=recipe)
         agreement = check_int8(with_metadata(graph, info), pairs, want, cfg.max_goal_shift_m, str(out))

@@ -614,12 +614,26 @@ def nav_tables(cfg: NavConfig, result: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+NAV_JSON_NAMES = ("nav.json", "nav.json.gz")
+
+
+def nav_json_file(folder: str | Path) -> Path | None:
+    """The ``nav.json`` a run folder holds, or the ``nav.json.gz`` a results folder keeps instead; None if neither."""
+    return next((f for f in (Path(folder) / name for name in NAV_JSON_NAMES) if f.is_file()), None)
+
+
 def read_nav_json(path: str | Path) -> dict[str, Any]:
-    """A saved ``nav.json``, or the gzip-compressed ``nav.json.gz`` that results folders keep."""
+    """A saved ``nav.json``, or the gzip-compressed ``nav.json.gz`` that results folders keep; given a
+    folder, the one of the two it holds."""
     import gzip
     import json
 
     path = Path(path)
+    if path.is_dir():
+        found = nav_json_file(path)
+        if found is None:
+            raise FileNotFoundError(f"{path}: no {' or '.join(NAV_JSON_NAMES)} in this folder")
+        path = found
     if path.suffix == ".gz":
         with gzip.open(path, "rt", encoding="utf-8") as fh:
             return json.load(fh)

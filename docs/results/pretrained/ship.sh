@@ -1,0 +1,101 @@
+#!/usr/bin/env bash
+# Issue #37: the shipped set from the long recipe, from a clean checkout. Each step is skipped
+# when its output exists and every training resumes from its checkpoint, so the script can be
+# stopped and run again, across sittings (runs/ must survive between them).
+#   0. runs carried over from an earlier sitting (sittings/ here) restored into $OUT;
+#   1. the demo's dataset (`sim generate`, seed 0; split seed 0) in $OUT/demo/data; the held-out
+#      worlds of ../correlation/ ($HELDOUT, made by its run.sh);
+#   2. per seed of SEEDS: the pose-pretrained encoder ($ENCODER_STEPS steps) and the world model
+#      on it (1 300 steps) with their offline evaluations (../correlation/run.sh, arm
+#      correlation-soft), and the world model's arrival rule as the demo calibrates it;
+#   3. the seed is chosen in training worlds, never on the benchmark's episodes: each seed's
+#      planner + reflex on 200 episodes of training worlds 0-9 (episode seed 1, the benchmark's
+#      rules, what `calibrate arrival --on episodes` rolls out); most successes wins, a tie goes
+#      to the lower PE on the demo's test samples (choose_seed.py → $OUT/selection.json);
+#   4. the chosen seed's encoder and world model copied into $OUT/demo (paths rewritten), then the
+#      demo's later stages on them (`lwmnav demo --steps-only true` skips what is trained);
+#   5. the build of the encoder, world model, LWM policy and BC into src/lwmnav/pretrained/;
+#   6. NoMaD trained again with the new sim-encoder as its goal encoder, calibrated, built, its
+#      benchmark row on the demo's 200 episodes, built again with that row;
+#   7. the shipped world model on the held-out worlds, and `lwmnav demo --pretrained`.
+# One process at a time: every trainer uses both cores.
+set -euo pipefail
+OUT=${OUT:-runs/ship}
+SEEDS=${SEEDS:-0 1}
+ENCODER_STEPS=${ENCODER_STEPS:-12000}
+HELDOUT=${HELDOUT:-runs/loc/heldout}
+HERE="$(cd "$(dirname "$0")" && pwd)"
+DATA="$OUT/demo/data"
+DEMO="$OUT/demo"
+NOMAD="$OUT/nomad"
+mkdir -p "$OUT"
+source "$HERE/../correlation/timed.sh"
+
+# 0. training runs carried over from an earlier sitting (sittings/, committed: runs/ does not
+#    survive a lost machine); their configs name runs/ship, rewritten to $OUT
+for carried in "$HERE"/sittings/*/; do
+  [ -d "$carried" ] || continue
+  run="$OUT/$(basename "$carried")"
+  [ -e "$run" ] && continue
+  cp -r "$carried" "$run"
+  sed -i "s#runs/ship/#$OUT/#g" "$run/config.yaml"
+  echo "$run: carried over from $carried"
+done
+
+# 1. the demo's dataset, as its first two stages make it
+if [ ! -f "$DATA/splits/test.txt" ]; then
+  timed "dataset" lwmnav sim generate --config configs/sim/default.yaml --seed 0 --out "$DATA"
+  lwmnav data check "$DATA"
+  lwmnav data split --dataset "$DATA" --seed 0
+fi
+
+# 2. encoders and world models, their offline evaluations, the world models' arrival rules
+for seed in $SEEDS; do
+  STAGES="encoder wm" ARMS=correlation-soft SEEDS=$seed OUT=$OUT DATA=$DATA HELDOUT=$HELDOUT \
+    ENCODER_STEPS=$ENCODER_STEPS bash "$HERE/../correlation/run.sh"
+  wm="$OUT/wm-correlation-soft-s$seed"
+  [ -f "$wm/arrival.json" ] || lwmnav calibrate arrival --run "$wm" --dataset "$DATA" --seed 0
+done
+
+# 3. the seed, chosen in training worlds
+rows=""
+for seed in $SEEDS; do rows+="${rows:+,}seed $seed=reflex:planner:$OUT/wm-correlation-soft-s$seed"; done
+[ -f "$OUT/selection/nav.json" ] || timed "selection rollouts, training worlds (200 episodes x seeds $SEEDS)" \
+  lwmnav eval nav --navigators "$rows" --held-out false --episodes.count 200 --episodes.seed 1 --worlds 10 \
+    --success.max-steps 80 --maps 0 --workers 2 --progress false --out "$OUT/selection"
+chosen=$(python "$HERE/choose_seed.py" "$OUT")
+echo "chosen: seed $chosen"
+
+# 4. the demo's later stages on the chosen seed's models
+for part in encoder wm; do
+  src="$OUT/$( [ $part = encoder ] && echo enc || echo wm )-correlation-soft-s$chosen"
+  if [ ! -f "$DEMO/$part/summary.json" ]; then
+    rm -rf "$DEMO/$part" && cp -r "$src" "$DEMO/$part" && rm -rf "$DEMO/$part/checkpoint" "$DEMO/$part/.lock"
+    # the copies name their own folder and the demo's encoder, as the demo's own stages would
+    find "$DEMO/$part" -maxdepth 1 \( -name '*.yaml' -o -name '*.json' \) -exec sed -i \
+      -e "s#$OUT/enc-correlation-soft-s$chosen#$DEMO/encoder#g" -e "s#$OUT/wm-correlation-soft-s$chosen#$DEMO/wm#g" {} +
+  fi
+done
+[ -f "$DEMO/report.md" ] || timed "demo, later stages" \
+  lwmnav demo --out "$DEMO" --encoder-steps "$ENCODER_STEPS" --steps-only true
+
+# 5. the build of four models
+python -m lwmnav.pretrained.build --demo "$DEMO" --nomad "$NOMAD" --only sim-encoder sim-lwm sim-lwm-policy sim-bc
+
+# 6. NoMaD on the new sim-encoder
+[ -f "$NOMAD/summary.json" ] || timed "nomad (1000 steps)" \
+  lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset "$DATA" --data.mirror 0.5 \
+    --model.context.goal-weights src/lwmnav/pretrained/sim-encoder/encoder.safetensors --model.context.goal-kind correlation \
+    --model.context.goal-soft-matches true --train.out "$NOMAD" --train.max-steps 1000 --train.max-minutes 0 --train.seed 0 \
+    --train.checkpoint-every 200 $( [ -d "$NOMAD/checkpoint" ] && echo --train.resume true )
+[ -f "$NOMAD/arrival.json" ] || lwmnav calibrate arrival --run "$NOMAD" --dataset "$DATA"
+python -m lwmnav.pretrained.build --demo "$DEMO" --nomad "$NOMAD" --only sim-nomad
+[ -f "$NOMAD/nav/nav.json" ] || timed "nav, shipped NoMaD (200 episodes)" \
+  lwmnav eval nav --navigators "NoMaD + reflex=reflex:nomad:pretrained/sim-nomad:seed=0" --episodes.count 200 \
+    --episodes.seed 0 --worlds 10 --success.max-steps 80 --maps 0 --workers 2 --progress false --out "$NOMAD/nav"
+python -m lwmnav.pretrained.build --demo "$DEMO" --nomad "$NOMAD" --only sim-nomad
+
+# 7. the shipped world model on held-out worlds; the shipped models' demo
+[ -f "$OUT/shipped-sim-lwm-heldout.json" ] || lwmnav eval wm --checkpoint pretrained/sim-lwm --dataset "$HELDOUT" \
+  --out "$OUT/shipped-sim-lwm-heldout.json"
+[ -f "$OUT/demo-pretrained/report.md" ] || timed "demo --pretrained" lwmnav demo --pretrained true --out "$OUT/demo-pretrained"

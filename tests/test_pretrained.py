@@ -180,7 +180,23 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     (demo / "report.md").write_text(f"# lwmnav demo report\n\nConfig: `{json.dumps(cfg)}`\n")
     (demo / "encoder" / "encoder.yaml").write_text(yaml.safe_dump({"kind": "correlation", "soft_matches": True, "in_chans": 6}))
     summary = {"command": "lwmnav demo --steps-only True --wm-preset configs/wm/tiny-p-correlation-soft.yaml", "commit": "abc1234"}
+    with pytest.raises(FileNotFoundError, match="data: no dataset manifest"):
+        demo_facts(demo, summary)
+    # the data's description comes from its manifest and split lists, not from the default preset
+    from lwmnav.data.synthetic import write_synthetic_dataset
+    from lwmnav.data.trajectory import MANIFEST_NAME
+
+    write_synthetic_dataset(demo / "data", num_trajectories=6, length=20, image_size=(16, 16))
+    assert main(["data", "split", "--dataset", str(demo / "data"), "--test-fraction", "0.2"]) == 0
+    assert demo_facts(demo, summary)["data"] == ("runs/demo/data: synthetic dataset, 16 px; split by trajectory (seed 0): test 1, "
+                                                 "half A 3, half B 2")
+    manifest = yaml.safe_load((demo / "data" / MANIFEST_NAME).read_text())
+    manifest["extra"]["generator"] = {"worlds": 3, "trajectories": 2, "length_m": 40.0, "image_size": [16, 16], "seed": 7,
+                                      "held_out": False, "keyframe_spacing_m": 0.2}
+    (demo / "data" / MANIFEST_NAME).write_text(yaml.safe_dump(manifest))
     facts = demo_facts(demo, summary)
+    assert facts["data"] == ("runs/demo/data: `lwmnav sim generate` as the demo runs it (seed 7): 3 training worlds x 2 trajectories "
+                             "x 40 m, 16 px, keyframes every 0.2 m; split by trajectory (seed 0): test 1, half A 3, half B 2")
     lwm = training_of("sim-lwm", facts)
     assert lwm["command"] == summary["command"] and lwm["commit"] == "abc1234"
     assert "train wm, configs/wm/tiny-p-correlation-soft.yaml, --wm-steps 1300" in lwm["stage"]
@@ -199,6 +215,7 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     assert recipe["training"]["commit"] == "0ldc0de" and recipe["training"]["demo_commit"] == "abc1234"
     assert recipe["training"]["wall_minutes"] == 10.0 and recipe["packaged"]["command"] == "python -m lwmnav.pretrained.build --demo x"
     assert recipe["training"]["seed"] == 0  # no config.yaml: the demo's seed
+    assert recipe["data"] == facts["data"]
     (demo / "wm" / "config.yaml").write_text(yaml.safe_dump({"train": {"seed": 1}}))
     assert recipe_of("sim-lwm", demo / "wm", {"float16": 1}, "feed123", facts, "build")["training"]["seed"] == 1  # the run's own
     (demo / "wm" / "summary.json").write_text(json.dumps({"steps": 1300, "commit": "abc1234"}))

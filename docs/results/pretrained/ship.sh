@@ -18,12 +18,18 @@
 #   6. NoMaD trained again with the new sim-encoder as its goal encoder, calibrated, built, its
 #      benchmark row on the demo's 200 episodes, built again with that row;
 #   7. the shipped world model on the held-out worlds, and `lwmnav demo --pretrained`.
-# One process at a time: every trainer uses both cores.
+# One process at a time: every trainer uses both cores. The knobs below the defaults shrink a run
+# for a smoke test of the script (run it in a worktree: the build writes its src/lwmnav/pretrained).
 set -euo pipefail
 OUT=${OUT:-runs/ship}
 SEEDS=${SEEDS:-0 1}
 ENCODER_STEPS=${ENCODER_STEPS:-12000}
 HELDOUT=${HELDOUT:-runs/loc/heldout}
+SIM_PRESET=${SIM_PRESET:-configs/sim/default.yaml}  # the demo's dataset preset (the smoke test: fewer worlds)
+SELECT_EPISODES=${SELECT_EPISODES:-200} # training-world episodes per seed for the choice
+DEMO_FLAGS=${DEMO_FLAGS:-}              # extra flags of `lwmnav demo` (its later stages)
+NOMAD_STEPS=${NOMAD_STEPS:-1000}
+PRETRAINED_FLAGS=${PRETRAINED_FLAGS:-}  # extra flags of `lwmnav demo --pretrained`
 HERE="$(cd "$(dirname "$0")" && pwd)"
 DATA="$OUT/demo/data"
 DEMO="$OUT/demo"
@@ -44,7 +50,7 @@ done
 
 # 1. the demo's dataset, as its first two stages make it
 if [ ! -f "$DATA/splits/test.txt" ]; then
-  timed "dataset" lwmnav sim generate --config configs/sim/default.yaml --seed 0 --out "$DATA"
+  timed "dataset" lwmnav sim generate --config "$SIM_PRESET" --seed 0 --out "$DATA"
   lwmnav data check "$DATA"
   lwmnav data split --dataset "$DATA" --seed 0
 fi
@@ -60,8 +66,8 @@ done
 # 3. the seed, chosen in training worlds
 rows=""
 for seed in $SEEDS; do rows+="${rows:+,}seed $seed=reflex:planner:$OUT/wm-correlation-soft-s$seed"; done
-[ -f "$OUT/selection/nav.json" ] || timed "selection rollouts, training worlds (200 episodes x seeds $SEEDS)" \
-  lwmnav eval nav --navigators "$rows" --held-out false --episodes.count 200 --episodes.seed 1 --worlds 10 \
+[ -f "$OUT/selection/nav.json" ] || timed "selection rollouts, training worlds ($SELECT_EPISODES episodes x seeds $SEEDS)" \
+  lwmnav eval nav --navigators "$rows" --held-out false --episodes.count "$SELECT_EPISODES" --episodes.seed 1 --worlds 10 \
     --success.max-steps 80 --maps 0 --workers 2 --progress false --out "$OUT/selection"
 chosen=$(python "$HERE/choose_seed.py" "$OUT")
 echo "chosen: seed $chosen"
@@ -77,25 +83,28 @@ for part in encoder wm; do
   fi
 done
 [ -f "$DEMO/report.md" ] || timed "demo, later stages" \
-  lwmnav demo --out "$DEMO" --encoder-steps "$ENCODER_STEPS" --steps-only true
+  lwmnav demo --out "$DEMO" --encoder-steps "$ENCODER_STEPS" --steps-only true --sim-preset "$SIM_PRESET" $DEMO_FLAGS
 
 # 5. the build of four models
 python -m lwmnav.pretrained.build --demo "$DEMO" --nomad "$NOMAD" --only sim-encoder sim-lwm sim-lwm-policy sim-bc
 
 # 6. NoMaD on the new sim-encoder
-[ -f "$NOMAD/summary.json" ] || timed "nomad (1000 steps)" \
+[ -f "$NOMAD/summary.json" ] || timed "nomad ($NOMAD_STEPS steps)" \
   lwmnav train nomad --config configs/policy/nomad-tiny.yaml --data.dataset "$DATA" --data.mirror 0.5 \
     --model.context.goal-weights src/lwmnav/pretrained/sim-encoder/encoder.safetensors --model.context.goal-kind correlation \
-    --model.context.goal-soft-matches true --train.out "$NOMAD" --train.max-steps 1000 --train.max-minutes 0 --train.seed 0 \
+    --model.context.goal-soft-matches true --train.out "$NOMAD" --train.max-steps "$NOMAD_STEPS" --train.max-minutes 0 --train.seed 0 \
     --train.checkpoint-every 200 $( [ -d "$NOMAD/checkpoint" ] && echo --train.resume true )
 [ -f "$NOMAD/arrival.json" ] || lwmnav calibrate arrival --run "$NOMAD" --dataset "$DATA"
 python -m lwmnav.pretrained.build --demo "$DEMO" --nomad "$NOMAD" --only sim-nomad
-[ -f "$NOMAD/nav/nav.json" ] || timed "nav, shipped NoMaD (200 episodes)" \
-  lwmnav eval nav --navigators "NoMaD + reflex=reflex:nomad:pretrained/sim-nomad:seed=0" --episodes.count 200 \
-    --episodes.seed 0 --worlds 10 --success.max-steps 80 --maps 0 --workers 2 --progress false --out "$NOMAD/nav"
+# NoMaD's row on the demo's own benchmark (its episodes, worlds and step limit, read from its nav.json)
+read -r episodes worlds max_steps < <(python -c 'import json, sys; c = json.load(open(sys.argv[1]))["config"]
+print(c["episodes"]["count"], c["worlds"], c["success"]["max_steps"])' "$DEMO/nav/nav.json")
+[ -f "$NOMAD/nav/nav.json" ] || timed "nav, shipped NoMaD ($episodes episodes)" \
+  lwmnav eval nav --navigators "NoMaD + reflex=reflex:nomad:pretrained/sim-nomad:seed=0" --episodes.count "$episodes" \
+    --episodes.seed 0 --worlds "$worlds" --success.max-steps "$max_steps" --maps 0 --workers 2 --progress false --out "$NOMAD/nav"
 python -m lwmnav.pretrained.build --demo "$DEMO" --nomad "$NOMAD" --only sim-nomad
 
 # 7. the shipped world model on held-out worlds; the shipped models' demo
 [ -f "$OUT/shipped-sim-lwm-heldout.json" ] || lwmnav eval wm --checkpoint pretrained/sim-lwm --dataset "$HELDOUT" \
   --out "$OUT/shipped-sim-lwm-heldout.json"
-[ -f "$OUT/demo-pretrained/report.md" ] || timed "demo --pretrained" lwmnav demo --pretrained true --out "$OUT/demo-pretrained"
+[ -f "$OUT/demo-pretrained/report.md" ] || timed "demo --pretrained" lwmnav demo --pretrained true --out "$OUT/demo-pretrained" $PRETRAINED_FLAGS

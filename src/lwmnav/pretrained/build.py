@@ -36,6 +36,8 @@ import yaml
 from safetensors.torch import load_file, save_file
 
 from lwmnav.arrival import read_rule
+from lwmnav.data.dataset import NavDataset
+from lwmnav.data.trajectory import read_manifest
 from lwmnav.data.loader import prepare_image
 from lwmnav.deploy.export import exportable, parity_pairs, plan_agreement
 from lwmnav.eval.policy_metrics import EvalPolicyConfig, run_eval_policy
@@ -92,8 +94,26 @@ NOMAD_COMMAND = ("lwmnav train nomad --config configs/policy/nomad-tiny.yaml --d
                  "--train.checkpoint-every {checkpoint_every}; then lwmnav calibrate arrival --run {out} --dataset {arrival_dataset}")
 NOMAD_STAGE = ("NoMaD on the demo's dataset (half A's true actions), its goal encoder from sim-encoder as BC's ({family}); mirror "
                "{mirror:g} as BC and the LWM models")
-DEMO_DATA = ("runs/demo/data: `lwmnav sim generate` as the demo runs it (configs/sim/default.yaml, seed 0): 32 training worlds x 8 "
-             "trajectories x 40 m, 64 px, keyframes every 0.2 m; split by trajectory (seed 0): test 13, half A and half B the rest")
+
+
+def demo_data(data: Path) -> str:
+    """What the demo's dataset is, read from its manifest and split lists (named runs/demo/data,
+    as every shipped file names the demo's folders)."""
+    manifest = read_manifest(data)
+    if manifest is None:
+        raise FileNotFoundError(f"{data}: no dataset manifest (lwmnav_dataset.yaml); the build describes the demo's data from it")
+    splits = NavDataset(data).splits
+    split = (f"split by trajectory (seed {manifest.split_seed}): test {len(splits.test)}, half A {len(splits.train_a)}, "
+             f"half B {len(splits.train_b)}")
+    gen = manifest.extra.get("generator")
+    if not gen:
+        return f"runs/demo/data: {manifest.source} dataset, {manifest.image_size[0]} px; {split}"
+    worlds = "held-out" if gen["held_out"] else "training"
+    return (f"runs/demo/data: `lwmnav sim generate` as the demo runs it (seed {gen['seed']}): {gen['worlds']} {worlds} worlds x "
+            f"{gen['trajectories']} trajectories x {gen['length_m']:g} m, {gen['image_size'][0]} px, keyframes every "
+            f"{gen['keyframe_spacing_m']:g} m; {split}")
+
+
 RESUME = {
     "demo": "Every stage checkpoints and resumes (the demo continues an interrupted run stage by stage, a training stage from its "
             "checkpoint), each stage to its step count (--steps-only). The wall time is the stage's own, as its summary.json "
@@ -120,10 +140,10 @@ def encoder_family(encoder: dict[str, Any]) -> str:
 
 
 def demo_facts(demo: Path, demo_summary: dict) -> dict[str, Any]:
-    """What every recipe says about the demo, read once: its config, its encoder's family, and
-    the command and commit its summary.json records."""
+    """What every recipe says about the demo, read once: its config, its encoder's family, the
+    command and commit its summary.json records, and its dataset."""
     return {"config": demo_config(demo), "family": encoder_family(yaml.safe_load((demo / "encoder" / "encoder.yaml").read_text())),
-            "command": demo_summary["command"], "commit": demo_summary["commit"]}
+            "command": demo_summary["command"], "commit": demo_summary["commit"], "data": demo_data(demo / "data")}
 
 
 def nomad_facts(nomad: Path) -> dict[str, Any]:
@@ -371,7 +391,7 @@ def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, 
                      "stopped_early": summary.get("stopped_early"), "wall_minutes": round((summary.get("seconds") or 0) / 60, 1),
                      "samples_per_second": summary.get("samples_per_second"),
                      "machine": "2-core CPU, torch's default threads (both cores; its speed varies about 2x with the load and the day: wall times are indicative)"},
-        "data": DEMO_DATA, "config": "config.yaml beside this file: the whole run's settings as training saved them",
+        "data": facts["data"], "config": "config.yaml beside this file: the whole run's settings as training saved them",
         "resume": RESUME[MODELS[name]["source"][0]],
         "packaged": {"command": packaged, "commit": commit,
                      "tensors": counts},

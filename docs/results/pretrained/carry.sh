@@ -13,13 +13,12 @@ for run in "$@"; do
   [ -f "$run/config.yaml" ] || { echo "$run: no config.yaml, not a training run" >&2; exit 2; }
   dest="$HERE/sittings/$(basename "$run")"
   rm -rf "$dest.tmp" && mkdir -p "$dest.tmp"
-  cp "$run/config.yaml" "$dest.tmp/"
-  if [ -f "$run/summary.json" ]; then
+  if [ -f "$run/summary.json" ]; then   # its files, config.yaml among them
     find "$run" -maxdepth 1 -type f \( -name '*.safetensors' -o -name '*.json' -o -name '*.yaml' -o -name '*.md' \) -exec cp {} "$dest.tmp/" \;
     what="finished: $(python -c 'import json,sys; s=json.load(open(sys.argv[1])); print(s["steps"], "steps")' "$run/summary.json")"
   else
     [ -f "$run/checkpoint/state.json" ] || { echo "$run: neither finished nor checkpointed" >&2; exit 2; }
-    cp -r "$run/checkpoint" "$dest.tmp/"
+    cp "$run/config.yaml" "$dest.tmp/" && cp -r "$run/checkpoint" "$dest.tmp/"
     what="checkpoint at step $(python -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' "$run/checkpoint/state.json")"
   fi
   rm -rf "$dest" && mv "$dest.tmp" "$dest"

@@ -37,8 +37,8 @@ from safetensors.torch import load_file, save_file
 
 from lwmnav.arrival import read_rule
 from lwmnav.data.dataset import NavDataset
-from lwmnav.data.trajectory import read_manifest
 from lwmnav.data.loader import prepare_image
+from lwmnav.data.trajectory import read_manifest
 from lwmnav.deploy.export import exportable, parity_pairs, plan_agreement
 from lwmnav.eval.policy_metrics import EvalPolicyConfig, run_eval_policy
 from lwmnav.eval.wm_metrics import EvalWMConfig, run_eval_wm

@@ -10,6 +10,7 @@ import re
 import subprocess
 import sys
 import textwrap
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -539,6 +540,26 @@ def test_a_second_process_training_into_the_same_folder_is_refused_and_a_dead_ho
     assert summary["steps"] == 24 and not (out / LOCK_FILE).exists()
 
 
+def test_a_lock_being_written_is_waited_for_and_a_takeover_never_removes_a_fresh_lock(tmp_path):
+    from lwmnav.train import run_folder
+    from lwmnav.train.run_folder import LOCK_FILE, run_lock
+
+    out = tmp_path / "run"
+    out.mkdir()
+    # an empty lock file, just created: its writer is still at it (read again), and it stays empty (taken over)
+    (out / LOCK_FILE).write_text("")
+    started = time.monotonic()
+    with run_lock(out):
+        assert json.loads((out / LOCK_FILE).read_text())["pid"] == os.getpid()
+    assert 1.5 < time.monotonic() - started < 10 and not (out / LOCK_FILE).exists()
+    # the holder judged gone was replaced by a live one meanwhile: the live one's lock is put back
+    fresh = {"pid": os.getpid(), "host": os.uname().nodename, "started": "now"}
+    (out / LOCK_FILE).write_text(json.dumps(fresh))
+    assert run_folder._remove_if(out / LOCK_FILE, {"pid": 1, "host": "gone"}) is False
+    assert json.loads((out / LOCK_FILE).read_text()) == fresh
+    assert sorted(p.name for p in out.iterdir()) == [LOCK_FILE]  # nothing left aside
+
+
 def test_two_trains_started_at_once_into_one_folder_run_one(tmp_path):
     out = tmp_path / "run"
     script = textwrap.dedent(f"""
@@ -547,13 +568,22 @@ def test_two_trains_started_at_once_into_one_folder_run_one(tmp_path):
         from test_faults_train import ToyData, cfg, toy_loss, toy_model
         from lwmnav.train.run_folder import RunLockedError
         from tiny import fit
+        from pathlib import Path
+        # both processes start training together, and a training outlasts the other's start
+        # however loaded the machine (a slow import must not let one finish before the other begins)
+        Path({str(tmp_path)!r}, "ready-" + sys.argv[1]).touch()
+        while len(list(Path({str(tmp_path)!r}).glob("ready-*"))) < 2:
+            time.sleep(0.01)
+        def slow_loss(model, batch):
+            time.sleep(0.05)
+            return toy_loss(model, batch)
         try:
-            fit(cfg({str(out)!r}, epochs=40), toy_model(), ToyData(), toy_loss)
+            fit(cfg({str(out)!r}, epochs=10), toy_model(), ToyData(), slow_loss)
             print("trained")
         except RunLockedError as exc:
             print("refused:", exc)
     """)
-    procs = [subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    procs = [subprocess.Popen([sys.executable, "-c", script, str(k)], stdout=subprocess.PIPE, text=True) for k in range(2)]
     results = sorted(p.communicate(timeout=300)[0].strip() for p in procs)
     assert results[1] == "trained" and results[0].startswith("refused:") and "another process is training" in results[0]
 

@@ -121,6 +121,19 @@ def test_resume_continues_at_the_same_step_and_learning_rate(tmp_path):
     a, b = load_file(str(tmp_path / "a" / "model.safetensors")), load_file(str(tmp_path / "b" / "model.safetensors"))
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+    # each sitting is recorded: where it began and ended, its time and torch threads
+    assert [(s["first_step"], s["last_step"]) for s in state["sittings"]] == [(0, 12)]
+    assert [(s["first_step"], s["last_step"]) for s in resumed["sittings"]] == [(0, 12), (12, 24)]
+    assert all(s["seconds"] >= 0 and s["torch_threads"] == torch.get_num_threads() and s["processes"] == 1 for s in resumed["sittings"])
+    assert straight["sittings"] == [{**straight["sittings"][0], "first_step": 0, "last_step": 24}]
+
+
+def test_a_checkpoint_without_sittings_stands_for_one_of_unknown_time():
+    from lwmnav.train.trainer import earlier_sittings_of
+
+    assert earlier_sittings_of({"step": 6000}) == [{"first_step": 0, "last_step": 6000, "seconds": None}]
+    assert earlier_sittings_of({"step": 0}) == []
+    assert earlier_sittings_of({"step": 7, "sittings": [{"first_step": 0, "last_step": 7}]}) == [{"first_step": 0, "last_step": 7}]
 
 
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):

@@ -2,6 +2,9 @@
 
 Every subcommand takes its config as a dataclass: ``--config PRESET.yaml`` then
 ``--field value`` flags (see ``lwmnav.config``). ``lwmnav SUBCOMMAND --help`` lists them.
+
+Over 600 lines because every subcommand's parser is declared here, beside the others (one
+place for the command line's words and flags); each handler imports its module when it runs.
 """
 
 from __future__ import annotations
@@ -509,6 +512,26 @@ def _cmd_pretrained(args: argparse.Namespace) -> int:
     return 0
 
 
+def _runs_commands(sub: argparse._SubParsersAction) -> None:
+    rsub = sub.add_parser("runs", help="run folders").add_subparsers(dest="runs_command", required=True, metavar="COMMAND")
+    copy = rsub.add_parser("copy", help="copy a run folder; its config, summary and evaluations name the copy (and --rename's folders)")
+    copy.add_argument("src", help="the run folder")
+    copy.add_argument("dst", help="where the copy goes (refused when it exists, unless --overwrite)")
+    copy.add_argument("--rename", action="append", default=[], metavar="OLD=NEW", help="another folder the run names, as the copy "
+                      "should name it (e.g. a world model's encoder run; a prefix such as runs/ship=runs/next renames all under it)")
+    copy.add_argument("--skip", action="append", default=[], metavar="NAME", help="an entry of the run folder to leave out (e.g. tb)")
+    copy.add_argument("--keep-paths", action="store_true", help="copy the text files as they are (no path rewritten)")
+    copy.add_argument("--overwrite", action="store_true", help="replace an existing destination")
+    copy.set_defaults(func=_cmd_runs_copy)
+
+
+def _cmd_runs_copy(args: argparse.Namespace) -> int:
+    from lwmnav.run_copy import copy_run, parse_renames
+
+    print(copy_run(args.src, args.dst, parse_renames(args.rename), tuple(args.skip), args.keep_paths, args.overwrite).summary(args.src, args.dst))
+    return 0
+
+
 COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _data_commands,
     _sim_commands,
@@ -523,6 +546,7 @@ COMMAND_GROUPS: list[Callable[[argparse._SubParsersAction], None]] = [
     _map_commands,
     _demo_commands,
     _pretrained_commands,
+    _runs_commands,
 ]
 
 

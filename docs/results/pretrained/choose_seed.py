@@ -1,11 +1,12 @@
 """Choose the shipped set's training seed in training worlds (ship.sh, step 3).
 
 Each seed's planner + reflex ran on the same 200 episodes of training worlds 0-9 (episode seed 1,
-the benchmark's rules: OUT/selection/nav.json, rows "seed N"). The seed of most successes is
-chosen; a tie goes to the lower PE of its world model on the demo's test samples
+the benchmark's rules: OUT/selection-sN/nav.json, row "seed N"; one folder per seed, so that a
+seed's rollouts can run while another seed still trains). The seed of most successes is chosen; a
+tie goes to the lower PE of its world model on the demo's test samples
 (OUT/wm-correlation-soft-sN/eval_wm.json). The benchmark's own episodes (held-out worlds, episode
 seed 0) play no part. Writes OUT/selection.json and prints the chosen seed.
-Usage: python docs/results/pretrained/choose_seed.py OUT"""
+Usage: python docs/results/pretrained/choose_seed.py OUT SEED..."""
 
 from __future__ import annotations
 
@@ -20,32 +21,44 @@ from lwmnav.io import atomic_write_json
 ROW_PREFIX = "seed "
 
 
-def choose(out: Path) -> dict:
-    result = read_nav_json(out / "selection")
-    if result["config"].get("held_out", True):
-        raise ValueError(f"{out / 'selection'}: these rollouts ran in held-out worlds; the seed is chosen in training worlds")
-    rows = []
-    for name in result["metrics"]:
-        if not name.startswith(ROW_PREFIX):
-            continue
-        seed = int(name[len(ROW_PREFIX):])
+def episodes_of(result: dict) -> str:
+    """What makes two rollouts the same episodes: their episodes, worlds and success rules."""
+    c = result["config"]
+    return json.dumps({k: c.get(k) for k in ("episodes", "worlds", "first_world", "held_out", "success", "controller", "camera")},
+                      sort_keys=True)
+
+
+def choose(out: Path, seeds: list[int]) -> dict:
+    rows, episodes = [], {}
+    for seed in seeds:
+        folder, name = out / f"selection-s{seed}", f"{ROW_PREFIX}{seed}"
+        result = read_nav_json(folder)
+        if result["config"].get("held_out", True):
+            raise ValueError(f"{folder}: these rollouts ran in held-out worlds; the seed is chosen in training worlds")
+        if name not in result["metrics"]:
+            raise KeyError(f"{folder}: no row named {name!r}; its rows: {list(result['metrics'])}")
+        episodes[seed] = episodes_of(result)
         metrics, won = row_successes(result, name)
         wm_eval = json.loads((out / f"wm-correlation-soft-s{seed}" / "eval_wm.json").read_text())["metrics"]
         rows.append({"seed": seed, "episodes": len(won), "successes": int(won.sum()), "sr": metrics["sr"], "pe_m": wm_eval["pe"],
                      "won": won})
     if not rows:
-        raise KeyError(f"{out / 'selection'}: no row named '{ROW_PREFIX}N'; its rows: {list(result['metrics'])}")
+        raise ValueError("no seed to choose from")
+    if len(set(episodes.values())) > 1:
+        raise ValueError(f"{out}: the seeds' rollouts are not the same episodes (episodes, worlds, rules differ between "
+                         f"{', '.join(f'selection-s{s}' for s in seeds)}); run them again with ship.sh's command")
     best = min(rows, key=lambda r: (-r["successes"], r["pe_m"]))
     for r in rows:
         r["paired_against_chosen"] = None if r is best else list(paired_interval(r["won"] - best["won"]))
-    selection = {"rollouts": str(out / "selection"), "rule": "most successes in training worlds; a tie: lower PE on the demo's test samples",
+    selection = {"rollouts": [str(out / f"selection-s{seed}") for seed in seeds],
+                 "rule": "most successes in training worlds; a tie: lower PE on the demo's test samples",
                  "chosen": best["seed"], "seeds": [{k: v for k, v in r.items() if k != "won"} for r in rows]}
     atomic_write_json(out / "selection.json", selection)
     return selection
 
 
 if __name__ == "__main__":
-    selection = choose(Path(sys.argv[1]))
+    selection = choose(Path(sys.argv[1]), [int(seed) for seed in sys.argv[2:]])
     for r in selection["seeds"]:
         print(f"seed {r['seed']}: {r['successes']}/{r['episodes']} in training worlds, world model PE {r['pe_m']:.3f} m", file=sys.stderr)
     print(selection["chosen"])

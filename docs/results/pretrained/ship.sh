@@ -10,8 +10,8 @@
 #      correlation-soft), and the world model's arrival rule as the demo calibrates it;
 #   3. the seed is chosen in training worlds, never on the benchmark's episodes: each seed's
 #      planner + reflex on 200 episodes of training worlds 0-9 (episode seed 1, the benchmark's
-#      rules, what `calibrate arrival --on episodes` rolls out); most successes wins, a tie goes
-#      to the lower PE on the demo's test samples (choose_seed.py → $OUT/selection.json);
+#      rules, what `calibrate arrival --on episodes` rolls out; $OUT/selection-sN/); most successes
+#      wins, a tie goes to the lower PE on the demo's test samples (choose_seed.py → $OUT/selection.json);
 #   4. the chosen seed's encoder and world model copied into $OUT/demo (paths rewritten), then the
 #      demo's later stages on them (`lwmnav demo --steps-only true` skips what is trained);
 #   5. the build of the encoder, world model, LWM policy and BC into src/lwmnav/pretrained/;
@@ -30,6 +30,7 @@ SELECT_EPISODES=${SELECT_EPISODES:-200} # training-world episodes per seed for t
 DEMO_FLAGS=${DEMO_FLAGS:-}              # extra flags of `lwmnav demo` (its later stages)
 NOMAD_STEPS=${NOMAD_STEPS:-1000}
 PRETRAINED_FLAGS=${PRETRAINED_FLAGS:-}  # extra flags of `lwmnav demo --pretrained`
+WORKERS=${WORKERS:-2}                   # rollout processes of the selection (1 beside a training)
 HERE="$(cd "$(dirname "$0")" && pwd)"
 DATA="$OUT/demo/data"
 DEMO="$OUT/demo"
@@ -42,10 +43,7 @@ source "$HERE/../correlation/timed.sh"
 for carried in "$HERE"/sittings/*/; do
   [ -d "$carried" ] || continue
   run="$OUT/$(basename "$carried")"
-  [ -e "$run" ] && continue
-  cp -r "$carried" "$run"
-  sed -i "s#runs/ship/#$OUT/#g" "$run/config.yaml"
-  echo "$run: carried over from $carried"
+  [ -e "$run" ] || lwmnav runs copy "$carried" "$run" --rename "runs/ship=$OUT"
 done
 
 # 1. the demo's dataset, as its first two stages make it
@@ -63,24 +61,22 @@ for seed in $SEEDS; do
   [ -f "$wm/arrival.json" ] || lwmnav calibrate arrival --run "$wm" --dataset "$DATA" --seed 0
 done
 
-# 3. the seed, chosen in training worlds
-rows=""
-for seed in $SEEDS; do rows+="${rows:+,}seed $seed=reflex:planner:$OUT/wm-correlation-soft-s$seed"; done
-[ -f "$OUT/selection/nav.json" ] || timed "selection rollouts, training worlds ($SELECT_EPISODES episodes x seeds $SEEDS)" \
-  lwmnav eval nav --navigators "$rows" --held-out false --episodes.count "$SELECT_EPISODES" --episodes.seed 1 --worlds 10 \
-    --success.max-steps 80 --maps 0 --workers 2 --progress false --out "$OUT/selection"
-chosen=$(python "$HERE/choose_seed.py" "$OUT")
+# 3. the seed, chosen in training worlds (one rollout folder per seed: a seed's can run while another trains)
+for seed in $SEEDS; do
+  [ -f "$OUT/selection-s$seed/nav.json" ] || timed "selection rollouts, training worlds ($SELECT_EPISODES episodes, seed $seed)" \
+    lwmnav eval nav --navigators "seed $seed=reflex:planner:$OUT/wm-correlation-soft-s$seed" --held-out false \
+      --episodes.count "$SELECT_EPISODES" --episodes.seed 1 --worlds 10 --success.max-steps 80 --maps 0 --workers "$WORKERS" \
+      --progress false --out "$OUT/selection-s$seed"
+done
+chosen=$(python "$HERE/choose_seed.py" "$OUT" $SEEDS)
 echo "chosen: seed $chosen"
 
 # 4. the demo's later stages on the chosen seed's models
 for part in encoder wm; do
   src="$OUT/$( [ $part = encoder ] && echo enc || echo wm )-correlation-soft-s$chosen"
-  if [ ! -f "$DEMO/$part/summary.json" ]; then
-    rm -rf "$DEMO/$part" && cp -r "$src" "$DEMO/$part" && rm -rf "$DEMO/$part/checkpoint" "$DEMO/$part/.lock"
-    # the copies name their own folder and the demo's encoder, as the demo's own stages would
-    find "$DEMO/$part" -maxdepth 1 \( -name '*.yaml' -o -name '*.json' \) -exec sed -i \
-      -e "s#$OUT/enc-correlation-soft-s$chosen#$DEMO/encoder#g" -e "s#$OUT/wm-correlation-soft-s$chosen#$DEMO/wm#g" {} +
-  fi
+  # the copies name their own folder and the demo's encoder, as the demo's own stages would
+  [ -f "$DEMO/$part/summary.json" ] || lwmnav runs copy "$src" "$DEMO/$part" --overwrite \
+    --rename "$OUT/enc-correlation-soft-s$chosen=$DEMO/encoder"
 done
 [ -f "$DEMO/report.md" ] || timed "demo, later stages" \
   lwmnav demo --out "$DEMO" --encoder-steps "$ENCODER_STEPS" --steps-only true --sim-preset "$SIM_PRESET" $DEMO_FLAGS

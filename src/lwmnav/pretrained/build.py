@@ -378,6 +378,29 @@ def run_seed(run: Path) -> int:
     return int(((saved or {}).get("train") or {}).get("seed", 0))
 
 
+def trained_seconds(summary: dict[str, Any]) -> float:
+    """The run's training time over every sitting whose time is recorded (a resumed run's own
+    ``seconds`` are its last sitting's)."""
+    sittings = summary.get("sittings")
+    if sittings:
+        return sum(s["seconds"] for s in sittings if s.get("seconds") is not None)
+    return summary.get("seconds") or 0.0
+
+
+def machine_of(summary: dict[str, Any]) -> str:
+    """The machine line of a recipe: the torch threads each sitting trained on, where recorded."""
+    speed = "its speed varies about 2x with the load, the day and the CPU type: wall times are indicative"
+    sittings = summary.get("sittings")
+    if not sittings:
+        return f"2-core CPU, torch's default threads (both cores; {speed})"
+    parts = []
+    for s in sittings:
+        took = f"{s['seconds'] / 60:.1f} min" if s.get("seconds") is not None else "time not recorded"
+        threads = f", {s['torch_threads']} torch thread{'s' if s['torch_threads'] != 1 else ''}" if "torch_threads" in s else ""
+        parts.append(f"steps {s['first_step']}-{s['last_step']}: {took}{threads}")
+    return f"2-core CPU, {len(sittings)} sitting{'s' if len(sittings) != 1 else ''} ({'; '.join(parts)}; {speed})"
+
+
 def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, Any], packaged: str) -> dict[str, Any]:
     summary = RunDir(src).summary() or {}
     training = training_of(name, facts)
@@ -388,9 +411,9 @@ def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, 
         "name": name, "model": model_description(name, facts),
         "storage": "float16 (trained in float32; loaded back into float32, parity in metrics.json)",
         "training": {**training, "seed": run_seed(src), "steps": summary.get("steps"), "total_steps": summary.get("total_steps"),
-                     "stopped_early": summary.get("stopped_early"), "wall_minutes": round((summary.get("seconds") or 0) / 60, 1),
+                     "stopped_early": summary.get("stopped_early"), "wall_minutes": round(trained_seconds(summary) / 60, 1),
                      "samples_per_second": summary.get("samples_per_second"),
-                     "machine": "2-core CPU, torch's default threads (both cores; its speed varies about 2x with the load and the day: wall times are indicative)"},
+                     "machine": machine_of(summary), **({"sittings": summary["sittings"]} if "sittings" in summary else {})},
         "data": facts["data"], "config": "config.yaml beside this file: the whole run's settings as training saved them",
         "resume": RESUME[MODELS[name]["source"][0]],
         "packaged": {"command": packaged, "commit": commit,

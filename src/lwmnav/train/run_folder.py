@@ -38,27 +38,80 @@ def run_lock(out: Path, enabled: bool = True):
     out.mkdir(parents=True, exist_ok=True)
     path = out / LOCK_FILE
     me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
-    for _ in range(2):
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            holder = _lock_holder(path)
-            if holder is not None and _alive(holder):
-                raise RunLockedError(f"{out}: another process is training into this folder (pid {holder.get('pid')} on "
-                                     f"{holder.get('host')}, since {holder.get('started')}; lock file {path}); wait for it "
-                                     "or give this run another --train.out") from None
-            path.unlink(missing_ok=True)  # its holder is gone: take it over
+    deadline = time.monotonic() + 10.0
+    while not _create_with(path, me):
+        holder = _lock_holder(path)
+        if holder is None and _age_s(path) < 2.0 and time.monotonic() < deadline:
+            time.sleep(0.05)  # being written by a starter without hard links (the fallback below): read it again
             continue
-        with os.fdopen(fd, "w") as fh:
-            json.dump(me, fh)
-        break
-    else:
-        raise RunLockedError(f"{out}: could not take the lock file {path}")
+        if holder is not None and _alive(holder):
+            raise RunLockedError(f"{out}: another process is training into this folder (pid {holder.get('pid')} on "
+                                 f"{holder.get('host')}, since {holder.get('started')}; lock file {path}); wait for it "
+                                 "or give this run another --train.out") from None
+        if time.monotonic() > deadline:
+            raise RunLockedError(f"{out}: could not take the lock file {path} within 10 s")
+        _remove_if(path, holder)  # a holder that is gone; if another starter took over meanwhile, the next turn names it
     try:
         yield
     finally:
         if (_lock_holder(path) or {}).get("pid") == me["pid"]:
             path.unlink(missing_ok=True)
+
+
+def _create_with(path: Path, record: dict) -> bool:
+    """Create ``path`` holding ``record``, or return False when it exists. The file appears
+    with its content (written aside, then hard-linked: a link fails when the name exists), so a
+    second starter never reads a lock that is still empty and takes it for a dead one."""
+    aside = path.with_name(f"{path.name}.{os.getpid()}.{time.monotonic_ns()}")
+    aside.write_text(json.dumps(record))
+    try:
+        os.link(aside, path)
+        return True
+    except FileExistsError:
+        return False
+    except OSError:  # a file system without hard links: exclusive create, then write
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            return False
+        with os.fdopen(fd, "w") as fh:
+            json.dump(record, fh)
+        return True
+    finally:
+        aside.unlink(missing_ok=True)
+
+
+def _remove_if(path: Path, judged: dict | None) -> bool:
+    """Remove the lock whose holder was judged gone, unless another starter replaced it since
+    (then put back, and False): the name is moved aside first, so that what is removed is read."""
+    aside = path.with_name(f"{path.name}.stale.{os.getpid()}")
+    try:
+        os.replace(path, aside)
+    except FileNotFoundError:
+        return True  # someone else removed it: try to create it again
+    if _lock_holder(aside) == judged:
+        aside.unlink(missing_ok=True)
+        return True
+    try:
+        os.link(aside, path)  # a fresh lock, taken while we judged the old one: give it back
+    except OSError:
+        pass
+    aside.unlink(missing_ok=True)
+    return False
+
+
+def _age_s(path: Path) -> float:
+    try:
+        return time.time() - path.stat().st_mtime
+    except OSError:
+        return 0.0
+
+
+def live_lock_holder(out: Path) -> dict | None:
+    """The lock record (pid, host, started) of the process training into ``out``, or None when
+    no live process holds it."""
+    holder = _lock_holder(Path(out) / LOCK_FILE)
+    return holder if holder is not None and _alive(holder) else None
 
 
 def _lock_holder(path: Path) -> dict | None:
@@ -83,4 +136,4 @@ def _alive(holder: dict) -> bool:
     return True
 
 
-__all__ = ["LOCK_FILE", "RunFolderError", "RunLockedError", "run_lock"]
+__all__ = ["LOCK_FILE", "RunFolderError", "RunLockedError", "live_lock_holder", "run_lock"]

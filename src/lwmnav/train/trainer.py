@@ -19,6 +19,7 @@ read together; ``train`` itself is about 200 lines, setup first and the loop aft
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -274,6 +275,30 @@ def restore_checkpoint(out: Path, model: nn.Module, opt: torch.optim.Optimizer, 
     raise CheckpointError("; ".join(str(f) for f in failures) + " (no checkpoint left to resume from)")
 
 
+@dataclasses.dataclass
+class Sitting:
+    """One process's stretch of a run, from its start or resume to its last checkpoint: a run
+    resumed across sittings (other machines, thread counts, commits) says what each one took."""
+
+    first_step: int
+    commit: str
+    processes: int
+    threads: int = dataclasses.field(default_factory=torch.get_num_threads)
+    started: str = dataclasses.field(default_factory=lambda: time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+
+    def record(self, last_step: int, seconds: float) -> dict[str, Any]:
+        return {"first_step": self.first_step, "last_step": last_step, "seconds": round(seconds, 1), "started": self.started,
+                "torch_threads": self.threads, "processes": self.processes, "commit": self.commit}
+
+
+def earlier_sittings_of(state: dict[str, Any]) -> list[dict[str, Any]]:
+    """The sittings a checkpoint's state.json records; a checkpoint written before sittings were
+    recorded stands for one sitting of unknown time up to its step."""
+    if "sittings" in state:
+        return list(state["sittings"])
+    return [{"first_step": 0, "last_step": int(state["step"]), "seconds": None}] if int(state["step"]) else []
+
+
 # ---------------------------------------------------------------------------------------
 # Unreadable frames
 
@@ -477,9 +502,12 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
 
     step, bad_frames = 0, 0
     newest_unloadable = False
+    earlier_sittings: list[dict[str, Any]] = []
     if cfg.resume:
         state, newest_unloadable = restore_checkpoint(out, model, opt, sched, ddp.device)
         step, bad_frames = int(state["step"]), int(state.get("bad_frames", 0))
+        earlier_sittings = earlier_sittings_of(state)
+    sitting = Sitting(first_step=step, commit=commit, processes=ddp.world)
 
     if not callable(getattr(objective, "loss", None)):
         raise TypeError(f"{type(objective).__name__} has no loss(batch) method: the trainer trains a model family's "
@@ -493,7 +521,8 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
     def checkpoint() -> None:
         nonlocal saved_step, newest_unloadable
         if ddp.main and saved_step != step:
-            state = {"step": step, "total_steps": total, "lr": sched.get_last_lr()[0], "bad_frames": bad_frames}
+            state = {"step": step, "total_steps": total, "lr": sched.get_last_lr()[0], "bad_frames": bad_frames,
+                     "sittings": [*earlier_sittings, sitting.record(step, clock() - start)]}
             write_checkpoint(out, lambda folder: _write_state(folder, model, opt, sched, state), discard_newest=newest_unloadable)
             saved_step, newest_unloadable = step, False
 
@@ -581,7 +610,8 @@ def _train(ddp, cfg: TrainConfig, model: nn.Module, dataset: torch.utils.data.Da
         "steps": step, "total_steps": total, "stopped_early": stopped_early, "seconds": seconds,
         "samples_per_second": (len(losses) * cfg.batch_size / seconds) if seconds else 0.0,
         "final_loss": float(np.mean(losses[-20:])) if losses else None, "final_lr": lr, "processes": ddp.world, "bad_frames": bad_frames,
-        "commit": commit,
+        "commit": commit, "torch_threads": torch.get_num_threads(),
+        "sittings": [*earlier_sittings, sitting.record(step, seconds)],
         **({"eval": eval_history} if eval_history else {}),
     }
     _finish(ddp, model, run_dir, summary, writer)

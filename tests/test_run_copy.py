@@ -38,6 +38,7 @@ def test_rewrite_paths_matches_whole_folders_only():
     # the folder's absolute form is rewritten too (a run trained with an absolute --train.out)
     absolute = str(Path("runs/ship").resolve())
     assert rewrite_paths(f"out: {absolute}/wm\n", [("runs/ship", "runs/next")]) == ("out: runs/next/wm\n", 1)
+    assert rewrite_paths("out: runs/ship/wm\n", [(absolute, "runs/next")]) == ("out: runs/next/wm\n", 1)  # and the other way
 
 
 def test_a_finished_run_is_copied_without_its_checkpoints_and_names_the_copy(tmp_path, monkeypatch, capsys):
@@ -58,6 +59,7 @@ def test_a_finished_run_is_copied_without_its_checkpoints_and_names_the_copy(tmp
     assert "path mentions rewritten (config.yaml 2, eval_wm.md 1, summary.json 1)" in out
     assert "left out: .lock, checkpoint, checkpoint.prev, tb" in out
     assert (src / "checkpoint" / "state.json").is_file()  # the source is untouched
+    assert (dst.stat().st_mode & 0o777) == (src.stat().st_mode & 0o777)  # not the temporary folder's private mode
 
 
 def test_an_unfinished_run_keeps_its_newest_checkpoint_and_a_prefix_renames_everything_under_it(tmp_path, monkeypatch):

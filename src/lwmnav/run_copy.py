@@ -61,8 +61,11 @@ def parse_renames(pairs: list[str]) -> list[tuple[str, str]]:
 
 
 def _spellings(old: str) -> list[str]:
-    """A folder as a run may record it: as given, normalised, and absolute."""
-    forms = {old, os.path.normpath(old), str(Path(old).resolve())}
+    """A folder as a run may record it: as given, normalised, absolute, and relative to here."""
+    absolute = Path(old).resolve()
+    forms = {old, os.path.normpath(old), str(absolute)}
+    if absolute.is_relative_to(Path.cwd()):
+        forms.add(os.path.relpath(absolute))
     return sorted(forms, key=len, reverse=True)  # the longest first: the absolute form contains the relative
 
 
@@ -116,6 +119,7 @@ def copy_run(src: str | Path, dst: str | Path, renames: list[tuple[str, str]] = 
             else:
                 shutil.copy2(entry, tmp / entry.name)
             files += 1
+        os.chmod(tmp, src.stat().st_mode & 0o7777)  # mkdtemp's folder is private; the copy gets the source's mode
         old = None
         if dst.exists():
             old = dst.with_name(f".{dst.name}.replaced")

@@ -31,6 +31,7 @@ DEMO_FLAGS=${DEMO_FLAGS:-}              # extra flags of `lwmnav demo` (its late
 NOMAD_STEPS=${NOMAD_STEPS:-1000}
 PRETRAINED_FLAGS=${PRETRAINED_FLAGS:-}  # extra flags of `lwmnav demo --pretrained`
 WORKERS=${WORKERS:-2}                   # rollout processes of the selection (1 beside a training)
+STOP_AFTER=${STOP_AFTER:-}              # "rollouts": stop before the choice (a seed's steps 2-3 while another trains)
 HERE="$(cd "$(dirname "$0")" && pwd)"
 DATA="$OUT/demo/data"
 DEMO="$OUT/demo"
@@ -68,6 +69,7 @@ for seed in $SEEDS; do
       --episodes.count "$SELECT_EPISODES" --episodes.seed 1 --worlds 10 --success.max-steps 80 --maps 0 --workers "$WORKERS" \
       --progress false --out "$OUT/selection-s$seed"
 done
+if [ "$STOP_AFTER" = rollouts ]; then echo "stopped after the selection rollouts of seeds $SEEDS (STOP_AFTER=rollouts)"; exit 0; fi
 chosen=$(python "$HERE/choose_seed.py" "$OUT" $SEEDS)
 echo "chosen: seed $chosen"
 

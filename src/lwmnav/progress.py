@@ -96,3 +96,8 @@ class ProgressLines:
         of = f"/{self.total} {self.unit} ({100 * self.n / self.total:.0f} %)" if self.total else f" {self.unit}"
         postfix = f", {self.postfix}" if self.postfix else ""
         print(f"{self.desc}: {self.n}{of}, {elapsed:.0f} s{rate}{postfix}", file=self.file, flush=True)
+
+
+def warn(message: str) -> None:
+    """A warning line on stderr, flushed at once (beside a progress bar)."""
+    print(f"warning: {message}", file=sys.stderr, flush=True)

@@ -13,13 +13,17 @@
 #      rules, what `calibrate arrival --on episodes` rolls out; $OUT/selection-sN/); most successes
 #      wins, a tie goes to the lower PE on the demo's test samples (choose_seed.py → $OUT/selection.json);
 #   4. the chosen seed's encoder and world model copied into $OUT/demo (paths rewritten), then the
-#      demo's later stages on them (`lwmnav demo --steps-only true` skips what is trained);
+#      demo's later stages on them (`lwmnav demo --steps-only true` skips what is trained); with
+#      EARLY_SEED=N before the choice, which must then name N ($OUT/demo/seed.txt; else it stops);
 #   5. the build of the encoder, world model, LWM policy and BC into src/lwmnav/pretrained/;
 #   6. NoMaD trained again with the new sim-encoder as its goal encoder, calibrated, built, its
 #      benchmark row on the demo's 200 episodes, built again with that row;
 #   7. the shipped world model on the held-out worlds, and `lwmnav demo --pretrained`.
-# One process at a time: every trainer uses both cores. The knobs below the defaults shrink a run
-# for a smoke test of the script (run it in a worktree: the build writes its src/lwmnav/pretrained).
+# Where torch's second thread buys nothing (an AVX2-only EPYC: the same step rate on one thread
+# as on two), run it as two one-thread processes (OMP_NUM_THREADS=1): one seed's steps 2-3 with
+# STOP_AFTER=rollouts, WORKERS=1 (and EARLY_SEED=N for its step 4) beside another seed's encoder.
+# The knobs below the defaults shrink a run for a smoke test of the script (run it in a worktree:
+# the build writes its src/lwmnav/pretrained).
 set -euo pipefail
 OUT=${OUT:-runs/ship}
 SEEDS=${SEEDS:-0 1}
@@ -32,6 +36,8 @@ NOMAD_STEPS=${NOMAD_STEPS:-1000}
 PRETRAINED_FLAGS=${PRETRAINED_FLAGS:-}  # extra flags of `lwmnav demo --pretrained`
 WORKERS=${WORKERS:-2}                   # rollout processes of the selection (1 beside a training)
 STOP_AFTER=${STOP_AFTER:-}              # "rollouts": stop before the choice (a seed's steps 2-3 while another trains)
+EARLY_SEED=${EARLY_SEED:-}              # with STOP_AFTER=rollouts: step 4 on this seed before the choice, on an idle core
+                                        # while another seed trains; the choice must then name it, or the script stops
 HERE="$(cd "$(dirname "$0")" && pwd)"
 DATA="$OUT/demo/data"
 DEMO="$OUT/demo"
@@ -69,11 +75,26 @@ for seed in $SEEDS; do
       --episodes.count "$SELECT_EPISODES" --episodes.seed 1 --worlds 10 --success.max-steps 80 --maps 0 --workers "$WORKERS" \
       --progress false --out "$OUT/selection-s$seed"
 done
-if [ "$STOP_AFTER" = rollouts ]; then echo "stopped after the selection rollouts of seeds $SEEDS (STOP_AFTER=rollouts)"; exit 0; fi
-chosen=$(python "$HERE/choose_seed.py" "$OUT" $SEEDS)
-echo "chosen: seed $chosen"
+if [ "$STOP_AFTER" = rollouts ] && [ -z "$EARLY_SEED" ]; then
+  echo "stopped after the selection rollouts of seeds $SEEDS (STOP_AFTER=rollouts)"; exit 0
+fi
+if [ -n "$EARLY_SEED" ]; then
+  [ "$STOP_AFTER" = rollouts ] || { echo "EARLY_SEED runs step 4 before the choice: it needs STOP_AFTER=rollouts" >&2; exit 2; }
+  chosen=$EARLY_SEED
+  echo "seed $chosen's later stages ahead of the choice (EARLY_SEED; the choice must name it later)"
+else
+  chosen=$(python "$HERE/choose_seed.py" "$OUT" $SEEDS)
+  echo "chosen: seed $chosen"
+fi
 
-# 4. the demo's later stages on the chosen seed's models
+# 4. the demo's later stages on the chosen seed's models; $DEMO/seed.txt names the seed they ran on,
+#    so a demo begun ahead of the choice (EARLY_SEED) on a seed the choice did not name is never kept
+if [ -f "$DEMO/seed.txt" ] && [ "$(cat "$DEMO/seed.txt")" != "$chosen" ]; then
+  echo "$DEMO holds the later stages of seed $(cat "$DEMO/seed.txt"), the choice is seed $chosen: move its encoder/ wm/" \
+       "labels/ policy/ policy-grpo/ bc/ nav/ report.md summary.json seed.txt aside (keep data/) and run again" >&2
+  exit 3
+fi
+echo "$chosen" > "$DEMO/seed.txt"
 for part in encoder wm; do
   src="$OUT/$( [ $part = encoder ] && echo enc || echo wm )-correlation-soft-s$chosen"
   # the copies name their own folder and the demo's encoder, as the demo's own stages would
@@ -82,6 +103,7 @@ for part in encoder wm; do
 done
 [ -f "$DEMO/report.md" ] || timed "demo, later stages" \
   lwmnav demo --out "$DEMO" --encoder-steps "$ENCODER_STEPS" --steps-only true --sim-preset "$SIM_PRESET" $DEMO_FLAGS
+if [ -n "$EARLY_SEED" ]; then echo "stopped after seed $chosen's later stages (EARLY_SEED, STOP_AFTER=rollouts)"; exit 0; fi
 
 # 5. the build of four models
 python -m lwmnav.pretrained.build --demo "$DEMO" --nomad "$NOMAD" --only sim-encoder sim-lwm sim-lwm-policy sim-bc

@@ -76,6 +76,7 @@ from lwmnav.eval.nav_metrics import (
 )
 from lwmnav.eval.controller import BUMPER_SECTORS, ODOMETRY_STREAM, PLAN_CHECK_M, ControllerConfig, WheelOdometry, drive, plan_blocked
 from lwmnav.eval.lpips_metric import LpipsMetric
+from lwmnav.eval.nav_resume import PartialRun
 from lwmnav.navigate.api import Navigator, as_answer
 from lwmnav.navigate.specs import build_navigator
 from lwmnav.models.device import DEVICE_HELP, check_device_name, resolve_device
@@ -526,8 +527,8 @@ def _nav_worker_init(cfg: NavConfig, specs: dict[str, str]) -> None:
                    lpips=LpipsMetric(cfg.lpips_backbone) if cfg.lpips_backbone else None)
 
 
-def _nav_worker_world(w: int) -> dict[str, dict[int, EpisodeRecord]]:
-    return run_world(_WORKER["cfg"], _WORKER["navigators"], _WORKER["episodes"], w, _WORKER["lpips"])
+def _nav_worker_world(w: int) -> tuple[int, dict[str, dict[int, EpisodeRecord]]]:
+    return w, run_world(_WORKER["cfg"], _WORKER["navigators"], _WORKER["episodes"], w, _WORKER["lpips"])
 
 
 def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Mapping[str, str] | None = None,
@@ -545,23 +546,33 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
     episodes = nav_episodes(cfg) if episodes is None else episodes
     records: dict[str, list[EpisodeRecord | None]] = {name: [None] * len(episodes) for name in navigators}
     bar = progress_bar(total=len(episodes) * len(navigators), desc="eval nav", unit="episode", disable=not cfg.progress)
-    worlds = [w for w in range(cfg.worlds) if w < len(episodes)]
+
+    def keep(world_records: Mapping[str, Mapping[int, EpisodeRecord]]) -> None:
+        for name, by_episode in world_records.items():
+            for k, record in by_episode.items():
+                records[name][k] = record
+
+    partial = PartialRun(out, cfg, specs, list(navigators))
+    finished = partial.load()
+    for world_records in finished.values():
+        keep(world_records)
+        bar.update(sum(len(v) for v in world_records.values()))
+    worlds = [w for w in range(cfg.worlds) if w < len(episodes) and w not in finished]
     if specs is not None and cfg.workers > 1 and len(worlds) > 1:
         import multiprocessing
 
         # Forking a process that has loaded MiniWorld's OpenGL context hangs; spawn starts clean.
         context = multiprocessing.get_context("spawn")
         with context.Pool(min(cfg.workers, len(worlds)), initializer=_nav_worker_init, initargs=(cfg, dict(specs))) as pool:
-            for world_records in pool.imap_unordered(_nav_worker_world, worlds):
-                for name, by_episode in world_records.items():
-                    for k, record in by_episode.items():
-                        records[name][k] = record
+            for w, world_records in pool.imap_unordered(_nav_worker_world, worlds):
+                keep(world_records)
+                partial.save(w, world_records)
                 bar.update(sum(len(v) for v in world_records.values()))
     else:
         for w in worlds:
-            for name, by_episode in run_world(cfg, navigators, episodes, w, lpips, bar).items():
-                for k, record in by_episode.items():
-                    records[name][k] = record
+            world_records = run_world(cfg, navigators, episodes, w, lpips, bar)
+            keep(world_records)
+            partial.save(w, world_records)
     bar.close()
     done = {name: [r for r in recs if r is not None] for name, recs in records.items()}
     metrics = {name: nav_metrics(recs, cfg.success.reach_radius_m, cfg.success.stop_radius_m) for name, recs in done.items()}
@@ -582,8 +593,10 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
         "records": [r.to_json() for name in navigators for r in done[name]],
         "maps": maps,
         "seconds": time.perf_counter() - start_time,
+        **({"resumed": partial.record()} if partial.record() else {}),
     }
     atomic_write_json(out / "nav.json", result)
+    partial.remove()
     print(write_nav_markdown(cfg, result, out / "nav.md"))
     return result
 

@@ -16,16 +16,18 @@ from pathlib import Path
 
 from lwmnav.eval.benchmark import read_nav_json
 from lwmnav.eval.nav_metrics import paired_interval, row_successes
+from lwmnav.eval.nav_resume import UNKEYED_FIELDS
 from lwmnav.io import atomic_write_json
 
 ROW_PREFIX = "seed "
 
 
 def episodes_of(result: dict) -> str:
-    """What makes two rollouts the same episodes: their episodes, worlds and success rules."""
-    c = result["config"]
-    return json.dumps({k: c.get(k) for k in ("episodes", "worlds", "first_world", "held_out", "success", "controller", "camera")},
-                      sort_keys=True)
+    """What makes two rollouts the same episodes and rules: their whole benchmark config but for the
+    navigators and the fields a resumed benchmark may change (workers, progress, out, maps: the
+    benchmark's own UNKEYED_FIELDS)."""
+    ignored = {*UNKEYED_FIELDS, "navigators"}
+    return json.dumps({k: v for k, v in result["config"].items() if k not in ignored}, sort_keys=True)
 
 
 def choose(out: Path, seeds: list[int]) -> dict:

@@ -52,6 +52,6 @@ train:
   eval_every: 0
   checkpoint_every: 500
   snapshot_every: 0
-  resume: false
+  resume: true
   overwrite: false
   bad_frame_budget: 10

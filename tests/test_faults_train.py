@@ -610,3 +610,41 @@ def test_a_full_disk_while_checkpointing_ends_in_one_line_and_keeps_the_last_goo
     assert read_checkpoint(out / "checkpoint")["step"] == 5  # the first checkpoint, intact
     assert not list(out.glob(".checkpoint.*"))  # no half-written folder left behind
     assert not (out / run_folder.LOCK_FILE).exists()
+
+
+def test_sigterm_ends_a_training_with_a_checkpoint_and_the_lock_given_back(tmp_path):
+    from lwmnav.train.run_folder import LOCK_FILE
+
+    out = tmp_path / "run"
+    script = textwrap.dedent(f"""
+        import sys, time
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from pathlib import Path
+        from test_faults_train import ToyData, cfg, toy_loss, toy_model
+        from tiny import fit
+        calls = {{"n": 0}}
+        def slow_loss(model, batch):
+            calls["n"] += 1
+            if calls["n"] == 7:
+                Path({str(tmp_path)!r}, "running").touch()  # 6 steps done, the next ones slow
+            if calls["n"] >= 7:
+                time.sleep(0.2)
+            return toy_loss(model, batch)
+        fit(cfg({str(out)!r}, epochs=20, checkpoint_every=1000), toy_model(), ToyData(), slow_loss)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    while not (tmp_path / "running").exists():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    assert (out / LOCK_FILE).is_file()
+    proc.terminate()  # SIGTERM, as `kill` or a scheduler sends it
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode != 0 and "KeyboardInterrupt" in err
+    step = json.loads((out / "checkpoint" / "state.json").read_text())["step"]
+    assert 6 <= step < 160  # the steps done, though no checkpoint was due (checkpoint_every 1000)
+    assert not (out / LOCK_FILE).exists()
+    # and the run continues from there to the weights of an unbroken run
+    fit(cfg(out, epochs=20, checkpoint_every=1000, resume=True), toy_model(), ToyData(), toy_loss)
+    fit(cfg(tmp_path / "unbroken", epochs=20, checkpoint_every=1000), toy_model(), ToyData(), toy_loss)
+    assert_same_weights(out, tmp_path / "unbroken")

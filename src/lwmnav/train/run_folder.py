@@ -25,6 +25,25 @@ LOCK_FILE = ".lock"
 
 
 @contextlib.contextmanager
+def terminate_as_interrupt():
+    """While training, SIGTERM (``kill``, a batch scheduler's preemption, ``timeout``) ends the run as
+    Ctrl-C does: a KeyboardInterrupt, so the trainer writes a checkpoint of the steps done (when the
+    model and optimiser agree) and the lock is given back, instead of the process dying where it
+    stands. Only the main thread can take signals; elsewhere this does nothing."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
 def run_lock(out: Path, enabled: bool = True):
     """Hold ``out/.lock`` while training: a second process training into the same folder is
     refused at start, naming the holder. The file records the holder's pid and host; a lock
@@ -136,4 +155,4 @@ def _alive(holder: dict) -> bool:
     return True
 
 
-__all__ = ["LOCK_FILE", "RunFolderError", "RunLockedError", "live_lock_holder", "run_lock"]
+__all__ = ["LOCK_FILE", "RunFolderError", "RunLockedError", "live_lock_holder", "run_lock", "terminate_as_interrupt"]

@@ -43,7 +43,7 @@ from lwmnav.models.registry import CheckpointError, save_weights  # noqa: F401 -
 from lwmnav.train.checkpoints import (  # noqa: F401 - read_checkpoint and CheckpointWriteError: the trainer's API too
     CheckpointWriteError, Sitting, earlier_sittings_of, first_line, read_checkpoint, restore_checkpoint, write_checkpoint,
 )
-from lwmnav.train.run_folder import RunFolderError, run_lock
+from lwmnav.train.run_folder import RunFolderError, run_lock, terminate_as_interrupt
 from lwmnav.progress import progress_bar, warn
 from lwmnav.runs import MODEL_FILE, OPTIMIZER_FILE, STATE_FILE, TRAINER_FILES, RunDir
 # Settings a resumed run may change: they decide when to stop, log, save and evaluate, and how
@@ -352,7 +352,7 @@ def train(
     its numbers go to TensorBoard under ``eval/`` and to the summary's ``eval`` history.
     """
     ddp = setup_distributed()
-    with run_lock(Path(cfg.out), enabled=ddp.main):
+    with terminate_as_interrupt(), run_lock(Path(cfg.out), enabled=ddp.main):
         return _train(ddp, cfg, model, dataset, objective or model, run_config, progress_desc, evaluate)
 
 

@@ -6,7 +6,6 @@ above the benchmark (:mod:`lwmnav.eval.benchmark`) and the topomap mode
 
 from __future__ import annotations
 
-import dataclasses
 import gzip
 import json
 from pathlib import Path
@@ -34,8 +33,7 @@ def rescore_nav(path: str | Path) -> dict[str, Any]:
         result = read_nav_json(path)
         topomap_mode = result.get("mode") == "topomap"
         cfg = from_dict(EvalNavModesConfig if topomap_mode else EvalNavConfig, result["config"])
-        fields = {f.name for f in dataclasses.fields(EpisodeRecord)}
-        records = {name: [EpisodeRecord(**{k: v for k, v in r.items() if k in fields}) for r in result["records"] if r["navigator"] == name]
+        records = {name: [EpisodeRecord.from_json(r) for r in result["records"] if r["navigator"] == name]
                    for name in result["navigators"]}
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise DataError(f"{path}: not a readable nav.json of `lwmnav eval nav` ({type(exc).__name__}: {exc})") from None

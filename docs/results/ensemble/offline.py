@@ -28,10 +28,9 @@ class MeanScorer:
 
     def __init__(self, members: list):
         self.members = members
-        self.cfg = members[0].cfg
-        self.frame_context = context_of(members[0])
+        self.cfg = members[0].cfg  # what evaluate_world_model reads: the event head, the frame context
         for m in members[1:]:
-            if context_of(m) != self.frame_context or m.image_size != members[0].image_size:
+            if context_of(m) != context_of(members[0]) or m.image_size != members[0].image_size:
                 raise ValueError("the members differ in context frames or image size")
 
     def score(self, obs, goal, candidates):

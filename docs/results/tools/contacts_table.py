@@ -11,7 +11,6 @@ the results folders keep.
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -40,11 +39,10 @@ def rows(path: Path) -> list[str]:
 def pooled(paths: list[Path]) -> list[str]:
     from lwmnav.eval.nav_metrics import EpisodeRecord, failure_taxonomy, sight_metrics
 
-    fields = {f.name for f in dataclasses.fields(EpisodeRecord)}
     by_name: dict[str, list] = {}
     for path in paths:
         for r in read_nav_json(path)["records"]:
-            by_name.setdefault(r["navigator"], []).append(EpisodeRecord(**{k: v for k, v in r.items() if k in fields}))
+            by_name.setdefault(r["navigator"], []).append(EpisodeRecord.from_json(r))
     return [row(name, f"{len(paths)} runs pooled", sight_metrics(recs), failure_taxonomy(recs), "—", digits=1)
             for name, recs in by_name.items()]
 

@@ -56,12 +56,11 @@ def main() -> None:
     keep = {(e["world_seed"], e["index"]) for e in standard["episodes"]}
     from lwmnav.eval.nav_metrics import EpisodeRecord, sight_metrics
 
-    fields = set(EpisodeRecord.__dataclass_fields__)
     by_sight = dict(standard["by_sight"])
     for name in demo["navigators"]:
         if name == "oracle":
             continue
-        recs = [EpisodeRecord(**{k: v for k, v in r.items() if k in fields}) for r in demo["records"]
+        recs = [EpisodeRecord.from_json(r) for r in demo["records"]
                 if r["navigator"] == name and (r["world_seed"], r["index"]) in keep]
         by_sight[f"{name} (demo run, goal image only)"] = sight_metrics(recs)
     print(f"\n### The standard benchmark's first {len(standard['episodes'])} episodes (2–8 m)\n")

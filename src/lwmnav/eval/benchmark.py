@@ -593,7 +593,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
         "records": [r.to_json() for name in navigators for r in done[name]],
         "maps": maps,
         "seconds": time.perf_counter() - start_time,
-        **({"resumed": partial.record()} if partial.record() else {}),
+        **partial.record(),
     }
     atomic_write_json(out / "nav.json", result)
     partial.remove()

@@ -74,6 +74,14 @@ class EpisodeRecord:
         d.pop("act_ms")
         return d
 
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "EpisodeRecord":
+        """A record as ``nav.json`` (or a resumed benchmark's ``partial/``) holds it; keys that are
+        not fields (from newer or older files) are left out, missing optional fields take their defaults."""
+        return cls(**{k: v for k, v in d.items() if k in _RECORD_FIELDS})
+
+
+_RECORD_FIELDS = frozenset(f.name for f in dataclasses.fields(EpisodeRecord))
 
 #: the reach rate's radius (the paper's rule) and the STOP radius (Habitat's ImageNav)
 REACH_M = 0.5

@@ -16,8 +16,8 @@ folder is removed once ``nav.json`` is written.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
+import shutil
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -35,18 +35,10 @@ KEY_FILE = "key.json"
 UNKEYED_FIELDS = ("workers", "progress", "out", "maps")
 
 
-def _file_digest(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def spec_files(spec: str) -> dict[str, str]:
     """sha256 of each file a navigator spec names, and of the files at the top of each folder it
     names (a run folder's weights, candidates, arrival rule; not its checkpoints or logs)."""
-    from lwmnav.pretrained import resolve_run, shipped_name
+    from lwmnav.pretrained import resolve_run, sha256, shipped_name
 
     found: dict[str, str] = {}
     for token in spec.replace("=", ":").split(":"):
@@ -63,7 +55,7 @@ def spec_files(spec: str) -> dict[str, str]:
             continue
         files = sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else [path]
         for f in files:
-            found[str(f)] = _file_digest(f)
+            found[str(f)] = sha256(f)
     return found
 
 
@@ -83,6 +75,7 @@ class PartialRun:
         self.enabled = specs is not None and set(specs) == set(names)
         self.key = run_key(cfg, specs, names) if self.enabled else None
         self.resumed: dict[int, str] = {}  # world → commit it ran at
+        self.commit = head_commit() if self.enabled else ""  # the commit this process started on, as the trainer records it
 
     def _world_file(self, w: int) -> Path:
         return self.folder / f"world-{w:03d}.json"
@@ -104,12 +97,11 @@ class PartialRun:
             warn(f"{self.folder}: left by a benchmark run of other episodes, rules or models; set aside as {aside}, "
                  "not read (this run starts from its first world)")
             return {}
-        fields = {f.name for f in dataclasses.fields(EpisodeRecord)}
         worlds: dict[int, dict[str, dict[int, EpisodeRecord]]] = {}
         for path in sorted(self.folder.glob("world-*.json")):
             saved = json.loads(path.read_text())
             w = int(saved["world"])
-            worlds[w] = {name: {int(k): EpisodeRecord(**{f: v for f, v in r.items() if f in fields}) for k, r in by_episode.items()}
+            worlds[w] = {name: {int(k): EpisodeRecord.from_json(r) for k, r in by_episode.items()}
                          for name, by_episode in saved["records"].items()}
             self.resumed[w] = saved["commit"]
         if worlds:
@@ -123,17 +115,15 @@ class PartialRun:
         if not (self.folder / KEY_FILE).is_file():
             atomic_write_json(self.folder / KEY_FILE, self.key)
         atomic_write_json(self._world_file(w), {
-            "world": w, "commit": head_commit(),
+            "world": w, "commit": self.commit,
             "records": {name: {str(k): dataclasses.asdict(r) for k, r in by_episode.items()} for name, by_episode in records.items()}})
 
-    def record(self) -> dict[str, Any] | None:
-        """What nav.json says about the worlds read back (None: the run was not resumed)."""
+    def record(self) -> dict[str, Any]:
+        """What nav.json says about the worlds read back: ``{"resumed": …}``, or nothing for a run
+        that was not resumed."""
         if not self.resumed:
-            return None
-        return {"worlds": sorted(self.resumed), "commits": sorted(set(self.resumed.values()))}
+            return {}
+        return {"resumed": {"worlds": sorted(self.resumed), "commits": sorted(set(self.resumed.values()))}}
 
     def remove(self) -> None:
-        if self.folder.is_dir():
-            for path in self.folder.iterdir():
-                path.unlink()
-            self.folder.rmdir()
+        shutil.rmtree(self.folder, ignore_errors=True)

@@ -90,6 +90,12 @@ def test_the_key_holds_a_checksum_of_each_file_a_spec_names(tmp_path):
     (run / "checkpoint" / "state.json").write_text("{}")
     before = spec_files(f"reflex:planner:{run}:contact_weight=0")
     assert list(before) == [str(run / "model.safetensors")]
+    (run / "eval_wm.json").write_text("{}")  # evaluating the run between sittings keeps its key
+    (run / "eval_wm.md").write_text("PE")
+    assert spec_files(f"reflex:planner:{run}") == before
+    (run / "arrival.json").write_text("{}")  # a new arrival rule changes the episodes: a new key
+    assert spec_files(f"reflex:planner:{run}") != before
+    (run / "arrival.json").unlink()
     (run / "model.safetensors").write_bytes(b"retrained")
     assert spec_files(f"reflex:planner:{run}") != before
     assert spec_files("oracle") == {}

@@ -14,7 +14,6 @@ true poses. It reads poses through ``poses_for_evaluation`` and the file says so
 
 from __future__ import annotations
 
-import hashlib
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +30,7 @@ from lwmnav.arrival import STOP_RADIUS_M, ArrivalError, ArrivalRule, read_rule
 from lwmnav.data.labels import STOP_CHOICE, LabelSet, read_labels, save_labels, stop_tokens
 from lwmnav.data.samples import UnlabeledPairs
 from lwmnav.runs import RunDir, image_preparation
-from lwmnav.io import atomic_write_json
+from lwmnav.io import atomic_write_json, file_sha256
 from lwmnav.models.device import DEVICE_HELP, check_device_name, on_device
 from lwmnav.models.registry import load_scorer
 from lwmnav.progress import progress_bar
@@ -82,11 +81,7 @@ class LabelConfig:
 
 def file_id(path: Path) -> str:
     """Content id of a weights file: sha256 of its bytes (first 16 hex digits)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()[:16]
+    return file_sha256(path)[:16]
 
 
 def _stop_rule(cfg: LabelConfig, model) -> tuple[ArrivalRule | None, dict]:

@@ -18,8 +18,8 @@
 #   5. the build of the encoder, world model, LWM policy and BC into src/lwmnav/pretrained/;
 #   6. NoMaD trained again with the new sim-encoder as its goal encoder, calibrated, built, its
 #      benchmark row on the demo's 200 episodes, built again with that row;
-#   7. every seed's planner + reflex on the benchmark's episodes ($OUT/benchmark-sN/: the chosen seed's row
-#      repeats the demo's), so the planner target is read against the selection rule, not one seed;
+#   7. every other seed's planner + reflex on the benchmark's episodes ($OUT/benchmark-sN/; the chosen
+#      seed's row is the demo's), so the planner target is read against the selection rule, not one seed;
 #   8. the shipped world model on the held-out worlds, and `lwmnav demo --pretrained`.
 # Where torch's second thread buys nothing (an AVX2-only EPYC: the same step rate on one thread
 # as on two), run it as two one-thread processes (OMP_NUM_THREADS=1): one seed's steps 2-3 with
@@ -126,9 +126,10 @@ print(c["episodes"]["count"], c["worlds"], c["success"]["max_steps"])' "$DEMO/na
     --episodes.seed 0 --worlds "$worlds" --success.max-steps "$max_steps" --maps 0 --workers 2 --progress false --out "$NOMAD/nav"
 python -m lwmnav.pretrained.build --demo "$DEMO" --nomad "$NOMAD" --only sim-nomad
 
-# 7. every seed's planner on the benchmark (the chosen one's row repeats the demo's: a check), so the
-#    planner target is read against the selection rule and both seeds, not the chosen one alone
+# 7. every other seed's planner on the benchmark (the chosen one's row is the demo's own, $DEMO/nav), so
+#    the planner target is read against the selection rule and both seeds, not the chosen one alone
 for seed in $SEEDS; do
+  [ "$seed" = "$chosen" ] && continue
   [ -f "$OUT/benchmark-s$seed/nav.json" ] || timed "nav, seed $seed's planner ($episodes episodes)" \
     lwmnav eval nav --navigators "seed $seed=reflex:planner:$OUT/wm-correlation-soft-s$seed" --episodes.count "$episodes" \
       --episodes.seed 0 --worlds "$worlds" --success.max-steps "$max_steps" --maps 0 --workers 2 --progress false \

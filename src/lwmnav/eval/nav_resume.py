@@ -6,7 +6,7 @@ a run started again into the same folder with the same episodes, rules and model
 worlds back and runs only the rest. What "the same" means is the run's key: its config (less
 the fields that do not change an episode's outcome: worker count, progress bar, output folder,
 maps), the navigators' names and specs, and a checksum of every file at the top of each folder
-or file a spec names (weights, arrival rules, candidates). A folder left by another key is set
+or file a spec names (weights, arrival rules, candidates; not evaluation reports). A folder left by another key is set
 aside as ``partial.stale-N`` with a warning, never mixed in. Episodes are independent of the
 order worlds run in (each episode seeds its own streams), so a resumed run gives the records an
 unbroken one gives; ``nav.json`` names the worlds read back and the commits they ran at. The
@@ -35,9 +35,16 @@ KEY_FILE = "key.json"
 UNKEYED_FIELDS = ("workers", "progress", "out", "maps")
 
 
+def is_report(path: Path) -> bool:
+    """An evaluation's report in a run folder (``eval_*.json|md``, other Markdown): written beside
+    the weights by later commands, read by no navigator, so evaluating a run keeps its key."""
+    return path.suffix == ".md" or path.name.startswith("eval_")
+
+
 def spec_files(spec: str) -> dict[str, str]:
     """sha256 of each file a navigator spec names, and of the files at the top of each folder it
-    names (a run folder's weights, candidates, arrival rule; not its checkpoints or logs)."""
+    names (a run folder's weights, candidates, arrival rule; not its checkpoints, logs or
+    evaluation reports)."""
     from lwmnav.pretrained import resolve_run, sha256, shipped_name
 
     found: dict[str, str] = {}
@@ -53,7 +60,7 @@ def spec_files(spec: str) -> dict[str, str]:
             path = Path(token)
         else:
             continue
-        files = sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else [path]
+        files = sorted(p for p in path.iterdir() if p.is_file() and not is_report(p)) if path.is_dir() else [path]
         for f in files:
             found[str(f)] = sha256(f)
     return found

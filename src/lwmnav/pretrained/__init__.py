@@ -27,7 +27,6 @@ are written by :mod:`lwmnav.pretrained.build` from the demo's run folders.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import struct
 from pathlib import Path
@@ -36,7 +35,7 @@ from typing import Any
 import yaml
 
 from lwmnav.errors import LwmnavError
-from lwmnav.io import atomic_write_json
+from lwmnav.io import atomic_write_json, file_sha256
 
 #: where the shipped folders live: beside this file, so a wheel carries them as package data
 SHIPPED_DIR = Path(__file__).resolve().parent
@@ -119,12 +118,7 @@ def results_dir(folder: Path) -> Path:
 # The manifest: sha256, size and format of every file
 
 
-def sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+sha256 = file_sha256
 
 
 def file_format(path: Path) -> str:

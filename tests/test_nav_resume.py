@@ -8,7 +8,7 @@ import pytest
 
 import lwmnav.eval.benchmark as benchmark
 from lwmnav.eval.benchmark import CameraConfig, EvalNavConfig, SuccessConfig, eval_nav
-from lwmnav.eval.nav_resume import PARTIAL_DIR, spec_files
+from lwmnav.eval.nav_resume import KEY_FILE, PARTIAL_DIR, PartialRun, spec_files
 from lwmnav.sim.episodes import EpisodeConfig
 from test_navigate import SMALL_WORLD
 
@@ -99,3 +99,21 @@ def test_the_key_holds_a_checksum_of_each_file_a_spec_names(tmp_path):
     (run / "model.safetensors").write_bytes(b"retrained")
     assert spec_files(f"reflex:planner:{run}") != before
     assert spec_files("oracle") == {}
+
+
+def test_a_partial_run_keyed_with_evaluation_reports_still_resumes(tmp_path):
+    """Runs stopped before reports left the key saved them in key.json; they are read back."""
+    run = tmp_path / "wm"
+    run.mkdir()
+    (run / "model.safetensors").write_bytes(b"weights")
+    cfg = config(tmp_path / "nav")
+    specs = {"planner": f"planner:{run}"}
+    PartialRun(tmp_path / "nav", cfg, specs, ["planner"]).save(0, {"planner": {}})
+    key_file = tmp_path / "nav" / PARTIAL_DIR / KEY_FILE
+    key = json.loads(key_file.read_text())
+    key["files"]["planner"][str(run / "eval_wm.json")] = "0" * 64
+    key_file.write_text(json.dumps(key))
+    assert list(PartialRun(tmp_path / "nav", cfg, specs, ["planner"]).load()) == [0]
+    key["files"]["planner"][str(run / "arrival.json")] = "0" * 64  # another model file: another run
+    key_file.write_text(json.dumps(key))
+    assert PartialRun(tmp_path / "nav", cfg, specs, ["planner"]).load() == {}

@@ -57,8 +57,11 @@ def test_a_stopped_benchmark_resumes_from_its_finished_worlds_and_gives_the_unbr
     ran = []
     real = benchmark.run_world
     monkeypatch.setattr(benchmark, "run_world", lambda cfg, navs, eps, w, *a, **kw: ran.append(w) or real(cfg, navs, eps, w, *a, **kw))
+    bars, real_bar = [], benchmark.progress_bar
+    monkeypatch.setattr(benchmark, "progress_bar", lambda **kw: bars.append(kw["initial"]) or real_bar(**kw))
     resumed = eval_nav(config(out))
     assert ran == [1]  # world 0 read back, not run again
+    assert bars == [4]  # its 2 episodes x 2 rows start the bar as done, outside this start's rate
     assert "1 world(s) read back" in capsys.readouterr().out
     assert untimed(resumed) == untimed(unbroken) and resumed["metrics"]["oracle"]["sr"] == unbroken["metrics"]["oracle"]["sr"]
     assert resumed["resumed"]["worlds"] == [0] and len(resumed["resumed"]["commits"]) == 1

@@ -545,7 +545,6 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
     lpips = LpipsMetric(cfg.lpips_backbone) if cfg.lpips_backbone else None  # a wrong file fails before any episode
     episodes = nav_episodes(cfg) if episodes is None else episodes
     records: dict[str, list[EpisodeRecord | None]] = {name: [None] * len(episodes) for name in navigators}
-    bar = progress_bar(total=len(episodes) * len(navigators), desc="eval nav", unit="episode", disable=not cfg.progress)
 
     def keep(world_records: Mapping[str, Mapping[int, EpisodeRecord]]) -> None:
         for name, by_episode in world_records.items():
@@ -556,7 +555,9 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
     finished = partial.load()
     for world_records in finished.values():
         keep(world_records)
-        bar.update(sum(len(v) for v in world_records.values()))
+    # episodes read back count as done, not in the rate: it says how fast this start runs
+    bar = progress_bar(total=len(episodes) * len(navigators), desc="eval nav", unit="episode", disable=not cfg.progress,
+                       initial=sum(len(v) for world_records in finished.values() for v in world_records.values()))
     worlds = [w for w in range(cfg.worlds) if w < len(episodes) and w not in finished]
     if specs is not None and cfg.workers > 1 and len(worlds) > 1:
         import multiprocessing

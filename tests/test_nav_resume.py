@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
 import lwmnav.eval.benchmark as benchmark
 from lwmnav.eval.benchmark import CameraConfig, EvalNavConfig, SuccessConfig, eval_nav
 from lwmnav.eval.nav_resume import KEY_FILE, PARTIAL_DIR, PartialRun, spec_files
+from lwmnav.machine import cpu_model
 from lwmnav.sim.episodes import EpisodeConfig
 from test_navigate import SMALL_WORLD
 
@@ -43,6 +45,7 @@ def stop_at_world(monkeypatch, stop_world: int) -> None:
 def test_a_stopped_benchmark_resumes_from_its_finished_worlds_and_gives_the_unbroken_records(tmp_path, monkeypatch, capsys):
     unbroken = eval_nav(config(tmp_path / "unbroken"))
     assert "resumed" not in unbroken and not (tmp_path / "unbroken" / PARTIAL_DIR).exists()
+    assert unbroken["machine"] == {"cpu": cpu_model(), "cores": os.cpu_count()}
 
     out = tmp_path / "stopped"
     with monkeypatch.context() as patch:

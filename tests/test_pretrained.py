@@ -223,11 +223,12 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     assert recipe["training"]["commit"] == "abc1234" and "demo_commit" not in recipe["training"]
     # a run resumed across sittings: the time of every recorded sitting, and each one's threads
     sittings = [{"first_step": 0, "last_step": 600, "seconds": None},
-                {"first_step": 600, "last_step": 1300, "seconds": 420.0, "torch_threads": 1, "processes": 1, "commit": "abc1234"}]
+                {"first_step": 600, "last_step": 1300, "seconds": 420.0, "torch_threads": 1, "processes": 1, "commit": "abc1234",
+                 "cpu": "AMD EPYC 7B12"}]
     (demo / "wm" / "summary.json").write_text(json.dumps({"steps": 1300, "commit": "abc1234", "seconds": 420.0, "sittings": sittings}))
     training = recipe_of("sim-lwm", demo / "wm", {"float16": 1}, "feed123", facts, "build")["training"]
     assert training["wall_minutes"] == 7.0 and training["sittings"] == sittings
-    assert training["machine"].startswith("2-core CPU, 2 sittings (steps 0-600: time not recorded; steps 600-1300: 7.0 min, 1 torch thread;")
+    assert training["machine"].startswith("2-core CPU, 2 sittings (steps 0-600: time not recorded; steps 600-1300: 7.0 min, 1 torch thread, AMD EPYC 7B12;")
     # NoMaD's recipe is its own run's: command from its config.yaml and arrival rule, commit from its summary.json
     from lwmnav.arrival import ArrivalRule, write_rule
     from lwmnav.pretrained.build import nomad_facts

@@ -11,7 +11,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from lwmnav.machine import head_commit
+from lwmnav.machine import cpu_model, head_commit
 from lwmnav.train.trainer import EpochSampler, TrainConfig, lr_factor, train
 from tiny import fit
 
@@ -125,6 +125,7 @@ def test_resume_continues_at_the_same_step_and_learning_rate(tmp_path):
     assert [(s["first_step"], s["last_step"]) for s in state["sittings"]] == [(0, 12)]
     assert [(s["first_step"], s["last_step"]) for s in resumed["sittings"]] == [(0, 12), (12, 24)]
     assert all(s["seconds"] >= 0 and s["torch_threads"] == torch.get_num_threads() and s["processes"] == 1 for s in resumed["sittings"])
+    assert all(s["cpu"] == cpu_model() for s in resumed["sittings"])
     assert straight["sittings"] == [{**straight["sittings"][0], "first_step": 0, "last_step": 24}]
 
 

@@ -10,15 +10,29 @@ from pathlib import Path
 CHECKOUT = Path(__file__).resolve().parents[2]
 
 
-def cpu_model() -> str:
-    """The CPU's model name (Linux's /proc/cpuinfo), else what the platform reports."""
+def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The CPU's model name with its family, model and widest vector unit (Linux's
+    /proc/cpuinfo), e.g. "AMD EPYC (family 23, model 1, avx2)", else what the platform reports.
+
+    A virtual machine's model name can be as bare as "AMD EPYC": the family and the vector unit
+    are what tell a pool's machine types apart, and speeds differ several-fold between them."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        fields: dict[str, str] = {}
+        for line in cpuinfo.read_text().splitlines():
+            key, _, value = line.partition(":")
+            if not key.strip():
+                break  # the first processor's block is enough
+            fields.setdefault(key.strip(), value.strip())
     except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown"
+        fields = {}
+    if "model name" not in fields:
+        return platform.processor() or platform.machine() or "unknown"
+    flags = set(fields.get("flags", "").split())
+    vector = next((f for f in ("avx512f", "avx2", "avx", "sse4_2", "asimd") if f in flags), "")
+    details = [f"family {fields['cpu family']}" if "cpu family" in fields else "",
+               f"model {fields['model']}" if "model" in fields else "", vector]
+    details = [d for d in details if d]
+    return fields["model name"] + (f" ({', '.join(details)})" if details else "")
 
 
 _process_commit: str | None = None

@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -82,6 +83,7 @@ from lwmnav.navigate.specs import build_navigator
 from lwmnav.models.device import DEVICE_HELP, check_device_name, resolve_device
 from lwmnav.models.registry import Precision, check_precision
 from lwmnav.io import atomic_write_json, atomic_write_text
+from lwmnav.machine import cpu_model
 from lwmnav.sim.episodes import Episode, EpisodeConfig, sample_episodes
 from lwmnav.sim.layout import (
     TRAIN_SEED_COUNT,
@@ -594,6 +596,7 @@ def run_eval_nav(cfg: NavConfig, navigators: Mapping[str, Navigator], specs: Map
         "records": [r.to_json() for name in navigators for r in done[name]],
         "maps": maps,
         "seconds": time.perf_counter() - start_time,
+        "machine": {"cpu": cpu_model(), "cores": os.cpu_count()},
         **partial.record(),
     }
     atomic_write_json(out / "nav.json", result)

@@ -397,7 +397,8 @@ def machine_of(summary: dict[str, Any]) -> str:
     for s in sittings:
         took = f"{s['seconds'] / 60:.1f} min" if s.get("seconds") is not None else "time not recorded"
         threads = f", {s['torch_threads']} torch thread{'s' if s['torch_threads'] != 1 else ''}" if "torch_threads" in s else ""
-        parts.append(f"steps {s['first_step']}-{s['last_step']}: {took}{threads}")
+        cpu = f", {s['cpu']}" if s.get("cpu") else ""
+        parts.append(f"steps {s['first_step']}-{s['last_step']}: {took}{threads}{cpu}")
     return f"2-core CPU, {len(sittings)} sitting{'s' if len(sittings) != 1 else ''} ({'; '.join(parts)}; {speed})"
 
 

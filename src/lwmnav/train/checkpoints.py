@@ -20,6 +20,7 @@ from torch import nn
 
 from lwmnav.errors import LwmnavError
 from lwmnav.io import apply_umask_mode
+from lwmnav.machine import cpu_model
 from lwmnav.models.registry import CheckpointError
 from lwmnav.progress import warn
 from lwmnav.runs import CHECKPOINT_DIR, MODEL_FILE, OPTIMIZER_FILE, PREVIOUS_CHECKPOINT_DIR, STATE_FILE, RunDir
@@ -137,10 +138,12 @@ class Sitting:
     processes: int
     threads: int = dataclasses.field(default_factory=torch.get_num_threads)
     started: str = dataclasses.field(default_factory=lambda: time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+    #: wall times of one recipe differ several-fold between the machine types a CPU pool lends
+    cpu: str = dataclasses.field(default_factory=cpu_model)
 
     def record(self, last_step: int, seconds: float) -> dict[str, Any]:
         return {"first_step": self.first_step, "last_step": last_step, "seconds": round(seconds, 1), "started": self.started,
-                "torch_threads": self.threads, "processes": self.processes, "commit": self.commit}
+                "torch_threads": self.threads, "processes": self.processes, "commit": self.commit, "cpu": self.cpu}
 
 
 def earlier_sittings_of(state: dict[str, Any]) -> list[dict[str, Any]]:

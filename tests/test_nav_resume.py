@@ -123,3 +123,6 @@ def test_a_partial_run_keyed_with_evaluation_reports_still_resumes(tmp_path):
     key["files"]["planner"][str(run / "arrival.json")] = "0" * 64  # another model file: another run
     key_file.write_text(json.dumps(key))
     assert PartialRun(tmp_path / "nav", cfg, specs, ["planner"]).load() == {}
+    PartialRun(tmp_path / "nav", cfg, specs, ["planner"]).save(0, {"planner": {}})
+    key_file.write_text("[]")  # a key of the wrong shape is another run's, not a crash
+    assert PartialRun(tmp_path / "nav", cfg, specs, ["planner"]).load() == {}

@@ -6,8 +6,8 @@ a run started again into the same folder with the same episodes, rules and model
 worlds back and runs only the rest. What "the same" means is the run's key: its config (less
 the fields that do not change an episode's outcome: worker count, progress bar, output folder,
 maps), the navigators' names and specs, and a checksum of every file at the top of each folder
-or file a spec names (weights, arrival rules, candidates; not evaluation reports). A folder left by another key is set
-aside as ``partial.stale-N`` with a warning, never mixed in. Episodes are independent of the
+or file a spec names (weights, arrival rules, candidates; not evaluation reports). A folder left
+by another key is set aside as ``partial.stale-N`` with a warning, never mixed in. Episodes are independent of the
 order worlds run in (each episode seeds its own streams), so a resumed run gives the records an
 unbroken one gives; ``nav.json`` names the worlds read back and the commits they ran at. The
 folder is removed once ``nav.json`` is written.
@@ -66,10 +66,10 @@ def spec_files(spec: str) -> dict[str, str]:
     return found
 
 
-def without_reports(key: dict[str, Any]) -> dict[str, Any]:
+def without_reports(key: Any) -> Any:
     """A saved key less the evaluation reports that a partial/ written before they left the key
     holds, so such a run still resumes."""
-    files = key.get("files")
+    files = key.get("files") if isinstance(key, dict) else None
     if not isinstance(files, dict):
         return key
     return {**key, "files": {name: {f: h for f, h in found.items() if not is_report(Path(f))} if isinstance(found, dict) else found

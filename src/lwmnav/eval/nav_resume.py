@@ -25,7 +25,7 @@ from typing import Any
 from lwmnav.config import to_dict
 from lwmnav.errors import LwmnavError
 from lwmnav.eval.nav_metrics import EpisodeRecord
-from lwmnav.io import atomic_write_json
+from lwmnav.io import atomic_write_json, file_sha256
 from lwmnav.machine import head_commit
 from lwmnav.progress import warn
 
@@ -45,7 +45,7 @@ def spec_files(spec: str) -> dict[str, str]:
     """sha256 of each file a navigator spec names, and of the files at the top of each folder it
     names (a run folder's weights, candidates, arrival rule; not its checkpoints, logs or
     evaluation reports)."""
-    from lwmnav.pretrained import resolve_run, sha256, shipped_name
+    from lwmnav.pretrained import resolve_run, shipped_name
 
     found: dict[str, str] = {}
     for token in spec.replace("=", ":").split(":"):
@@ -62,7 +62,7 @@ def spec_files(spec: str) -> dict[str, str]:
             continue
         files = sorted(p for p in path.iterdir() if p.is_file() and not is_report(p)) if path.is_dir() else [path]
         for f in files:
-            found[str(f)] = sha256(f)
+            found[str(f)] = file_sha256(f)
     return found
 
 

@@ -118,8 +118,6 @@ def results_dir(folder: Path) -> Path:
 # The manifest: sha256, size and format of every file
 
 
-sha256 = file_sha256
-
 
 def file_format(path: Path) -> str:
     return FORMATS.get(path.suffix, "bytes")
@@ -150,7 +148,7 @@ def write_manifest(folder: Path) -> dict[str, Any]:
     for path in sorted(p for p in folder.rglob("*") if p.is_file() and p.name != MANIFEST_FILE):
         fmt = file_format(path)
         check_format(path, fmt)
-        files[path.relative_to(folder).as_posix()] = {"sha256": sha256(path), "bytes": path.stat().st_size, "format": fmt}
+        files[path.relative_to(folder).as_posix()] = {"sha256": file_sha256(path), "bytes": path.stat().st_size, "format": fmt}
     manifest = {"format": MANIFEST_FORMAT, "model": folder.name, "files": files}
     atomic_write_json(folder / MANIFEST_FILE, manifest)
     return manifest
@@ -183,7 +181,7 @@ def verify(folder: Path, force: bool = False) -> dict[str, Any]:
         if not path.is_file():
             raise PretrainedError(f"{path}: missing; {folder / MANIFEST_FILE} lists it ({want['format']}, {want['bytes']} bytes, "
                                   f"sha256 {want['sha256']}); {restore}")
-        size, digest = path.stat().st_size, sha256(path)
+        size, digest = path.stat().st_size, file_sha256(path)
         if size != want["bytes"] or digest != want["sha256"]:
             raise PretrainedError(f"{path}: altered: {size} bytes, sha256 {digest}; {folder / MANIFEST_FILE} expects {want['bytes']} "
                                   f"bytes, sha256 {want['sha256']}; {restore}")
@@ -262,4 +260,4 @@ def listing(entries: list[dict[str, Any]]) -> str:
 
 __all__ = ["run_reference", "MANIFEST_FILE", "METRICS_FILE", "PretrainedError", "RECIPE_FILE", "SHIPPED_DIR", "check_format", "forget_verified",
            "is_shipped", "listing", "metric_lines", "names", "read_entry", "read_manifest", "resolve_run", "results_dir",
-           "sha256", "shipped_name", "verify", "write_manifest"]
+           "shipped_name", "verify", "write_manifest"]

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 
 import pytest
 
 import lwmnav.eval.benchmark as benchmark
 from lwmnav.eval.benchmark import CameraConfig, EvalNavConfig, SuccessConfig, eval_nav
 from lwmnav.eval.nav_resume import KEY_FILE, PARTIAL_DIR, PartialRun, spec_files
+from lwmnav.navigate.specs import named_paths
 from lwmnav.machine import cpu_model
 from lwmnav.sim.episodes import EpisodeConfig
 from test_navigate import SMALL_WORLD
@@ -105,6 +107,21 @@ def test_the_key_holds_a_checksum_of_each_file_a_spec_names(tmp_path):
     (run / "model.safetensors").write_bytes(b"retrained")
     assert spec_files(f"reflex:planner:{run}") != before
     assert spec_files("oracle") == {}
+
+
+def test_the_key_reads_a_spec_as_the_navigator_builder_does(tmp_path):
+    run = tmp_path / "run:1"  # a ':' inside the folder's name, a trailing option after it
+    run.mkdir()
+    (run / "model.safetensors").write_bytes(b"weights")
+    assert named_paths(f"lwm=reflex:escape_deg=90:search:patience=3:planner:{run}:consecutive=2") == [run]
+    assert named_paths(f"nomad:{run}:seed=0:arrival=watch") == [run]
+    assert named_paths("onnx:exports/policy.onnx:threads=2:seed=1") == [Path("exports/policy.onnx")]
+    assert named_paths("blind=reflex:ahead:stop_m=median") == [] and named_paths("oracle") == []
+    assert list(spec_files(f"reflex:blindfold:bc:{run}")) == [str(run / "model.safetensors")]
+    # a shipped model in either spelling: the same checked folder, the same files in the key
+    shipped = spec_files("reflex:planner:pretrained:sim-lwm")
+    assert shipped and shipped == spec_files("reflex:planner:pretrained/sim-lwm")
+    assert all(Path(f).parent.name == "sim-lwm" for f in shipped)
 
 
 def test_a_partial_run_keyed_with_evaluation_reports_still_resumes(tmp_path):

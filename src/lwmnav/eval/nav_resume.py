@@ -45,20 +45,15 @@ def spec_files(spec: str) -> dict[str, str]:
     """sha256 of each file a navigator spec names, and of the files at the top of each folder it
     names (a run folder's weights, candidates, arrival rule; not its checkpoints, logs or
     evaluation reports)."""
-    from lwmnav.pretrained import resolve_run, shipped_name
+    from lwmnav.navigate.specs import named_paths
 
+    try:
+        paths = named_paths(spec)
+    except LwmnavError:  # a spec that names no model; building the navigator says what is wrong
+        return {}
     found: dict[str, str] = {}
-    for token in spec.replace("=", ":").split(":"):
-        if not token:
-            continue
-        if shipped_name(token) is not None:
-            try:
-                path = resolve_run(token)
-            except LwmnavError:  # not a model the spec names; building the navigator says what is wrong
-                continue
-        elif Path(token).exists():
-            path = Path(token)
-        else:
+    for path in paths:
+        if not path.exists():
             continue
         files = sorted(p for p in path.iterdir() if p.is_file() and not is_report(p)) if path.is_dir() else [path]
         for f in files:

@@ -201,7 +201,7 @@ def trailing_option(arg: str, key: str) -> tuple[str, str | None]:
 def _reflex_navigator(spec: str, name: str, arg: str, options: dict) -> tuple[str, Navigator]:
     """``reflex[:escape_deg=D][:escape_m=M]:SPEC``: the navigator of SPEC with a bumper reflex.
     Its options lead, because SPEC may end in options of its own."""
-    found, arg = _leading_options(spec, "reflex", arg, {"escape_deg": float, "escape_m": float})
+    found, arg = _leading_options(spec, "reflex", arg, _WRAPPER_OPTIONS["reflex"])
     inner_name, inner = build_navigator(arg, **options)
     try:
         return name or f"reflex:{inner_name}", BumperReflex(inner, **found)
@@ -212,7 +212,7 @@ def _reflex_navigator(spec: str, name: str, arg: str, options: dict) -> tuple[st
 def _memory_navigator(spec: str, name: str, arg: str, options: dict) -> tuple[str, Navigator]:
     """``memory[:gate_deg=D][:steps=N]:SPEC``: the planner of SPEC with a goal memory
     (:class:`lwmnav.navigate.goal_memory.GoalMemory`)."""
-    found, arg = _leading_options(spec, "memory", arg, {"gate_deg": float, "steps": int})
+    found, arg = _leading_options(spec, "memory", arg, _WRAPPER_OPTIONS["memory"])
     inner_name, inner = build_navigator(arg, **options)
     if not isinstance(inner, PlannerNavigator):
         raise _spec_error(spec, f"`memory` remembers a world model's goal estimate, so it wraps a planner "
@@ -226,7 +226,7 @@ def _memory_navigator(spec: str, name: str, arg: str, options: dict) -> tuple[st
 
 def _search_navigator(spec: str, name: str, arg: str, options: dict) -> tuple[str, Navigator]:
     """``search[:patience=N][:searches=N]:SPEC``: goal search around the navigator of SPEC."""
-    found, arg = _leading_options(spec, "search", arg, {"patience": int, "searches": int})
+    found, arg = _leading_options(spec, "search", arg, _WRAPPER_OPTIONS["search"])
     inner_name, inner = build_navigator(arg, **options)
     try:
         return name or f"search:{inner_name}", GoalSearch(inner, fov_deg=options["fov_deg"], **found)
@@ -244,6 +244,36 @@ def _blindfold_navigator(spec: str, name: str, arg: str, options: dict) -> tuple
 
 _WRAPPERS = {"reflex": _reflex_navigator, "memory": _memory_navigator, "search": _search_navigator,
              "blindfold": _blindfold_navigator}
+#: each wrapper's leading options and their types
+_WRAPPER_OPTIONS: dict[str, dict[str, type]] = {
+    "reflex": {"escape_deg": float, "escape_m": float},
+    "memory": {"gate_deg": float, "steps": int},
+    "search": {"patience": int, "searches": int},
+    "blindfold": {},
+}
+#: a learned navigator's trailing options, in the order build_navigator reads them
+_TRAILING_OPTIONS = ("arrival", "seed", "consecutive", "contact_weight")
+
+
+def named_paths(spec: str) -> list[Path]:
+    """The run folder or ONNX file a navigator spec names, through its wrappers, read as
+    :func:`build_navigator` reads it (``pretrained/NAME`` and ``pretrained:NAME`` resolved to the
+    shipped folder); [] for ``oracle``, ``still`` and ``ahead``. Nothing is loaded."""
+    _, raw = split_name(spec)
+    kind, _, arg = raw.partition(":")
+    kind = kind.strip().lower()
+    if kind in _WRAPPERS:
+        _, inner = _leading_options(spec, kind, arg, _WRAPPER_OPTIONS[kind])
+        return named_paths(inner)
+    if kind == "onnx":
+        for key in ("seed", "threads"):
+            arg, _ = trailing_option(arg, key)
+        return [Path(arg.strip())] if arg.strip() else []
+    if kind in ("planner", *_POLICY_KINDS) and arg.strip():
+        for key in _TRAILING_OPTIONS:
+            arg, _ = trailing_option(arg, key)
+        return [resolve_run(arg.strip())]
+    return []
 
 
 def _leading_options(spec: str, kind: str, arg: str, types: dict[str, type]) -> tuple[dict, str]:
@@ -293,4 +323,4 @@ def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:
     return name or f"onnx:{file.stem}", OnnxNavigator(file, intra_op_threads=threads, seed=0 if seed is None else seed)
 
 
-__all__ = ["NAVIGATOR_SPECS", "build_navigator", "split_name", "trailing_option"]
+__all__ = ["NAVIGATOR_SPECS", "build_navigator", "named_paths", "split_name", "trailing_option"]

@@ -3,7 +3,7 @@
 1. Each pairs rule replayed on the watched rollouts in training worlds (selection.json): the
    selection, made there.
 2. The benchmark's row with the chosen rule (OUT/nav-chosen) against the shipped rule's row of
-   the 6 000-step demo (../pretrained/demo/nav/), paired over the same 200 episodes.
+   the 6 000-step demo (../pretrained/demo-6000/nav/), paired over the same 200 episodes.
 3. With OUT/nav-watched (the planner watched on the benchmark's own episodes), every rule replayed
    there: how the training-world choice carries over, read after the choice was made.
 Usage: python docs/results/arrival-precision/table.py [ROOT]  (default: the committed records/)"""
@@ -22,7 +22,7 @@ from lwmnav.eval.calibrate import watched_traces
 from lwmnav.eval.nav_metrics import paired_interval, row_successes
 
 HERE = Path(__file__).resolve().parent
-SHIPPED_ROW = (HERE.parent / "pretrained" / "demo" / "nav" / "nav.json.gz", "LWM planner + reflex")
+SHIPPED_ROW = (HERE.parent / "pretrained" / "demo-6000" / "nav" / "nav.json.gz", "LWM planner + reflex")
 
 
 def row(file: Path, name: str) -> tuple[dict, np.ndarray]:

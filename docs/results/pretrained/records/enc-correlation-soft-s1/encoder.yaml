@@ -1,0 +1,11 @@
+kind: correlation
+image_size: 64
+patch_size: 8
+width: 128
+depth: 2
+stem_blocks: 0
+soft_matches: true
+heads: 4
+in_chans: 6
+weights: ''
+frozen: false

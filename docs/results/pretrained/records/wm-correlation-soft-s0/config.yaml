@@ -1,0 +1,67 @@
+data:
+  dataset: runs/ship/demo/data
+  counterfactuals: 15
+  goals_per_obs: 1
+  stride: 1
+  crop_aspect: 0.0
+  mirror: 0.5
+model:
+  encoder:
+    kind: correlation
+    image_size: 64
+    patch_size: 8
+    width: 128
+    depth: 2
+    stem_blocks: 0
+    soft_matches: true
+    heads: 4
+    in_chans: 3
+    weights: runs/ship/enc-correlation-soft-s0/encoder.safetensors
+    frozen: false
+  goal_prompting: early_fusion
+  cross_view_layers: 2
+  cross_view_weights: ''
+  width: 128
+  horizon: 16
+  predictor_layers: 3
+  discriminator_layers: 2
+  heads: 4
+  ffn: 512
+  action_hidden: 512
+  action_scale: 0.2
+  dropout: 0.0
+  pose_head: false
+  event_head: true
+  contact_weight: 1.0
+  context_frames: 0
+  context_stride: 2
+  context_init: zero
+  mirror_average: false
+loss:
+  kind: mse_log
+  yaw_weight: 0.0
+  pose_weight: 0.0
+  event_weight: 1.0
+  event_sequence: realised
+train:
+  out: runs/ship/wm-correlation-soft-s0
+  epochs: 8
+  max_steps: 1300
+  max_minutes: 0.0
+  batch_size: 16
+  lr: 0.0003
+  min_lr_ratio: 0.05
+  warmup_fraction: 0.05
+  optimizer: adamw
+  weight_decay: 0.01
+  grad_clip: 1.0
+  workers: 1
+  amp: true
+  seed: 0
+  log_every: 10
+  eval_every: 0
+  checkpoint_every: 500
+  snapshot_every: 0
+  resume: false
+  overwrite: false
+  bad_frame_budget: 10

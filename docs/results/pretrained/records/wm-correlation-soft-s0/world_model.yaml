@@ -1,0 +1,31 @@
+encoder:
+  kind: correlation
+  image_size: 64
+  patch_size: 8
+  width: 128
+  depth: 2
+  stem_blocks: 0
+  soft_matches: true
+  heads: 4
+  in_chans: 3
+  weights: ''
+  frozen: false
+goal_prompting: early_fusion
+cross_view_layers: 2
+cross_view_weights: ''
+width: 128
+horizon: 16
+predictor_layers: 3
+discriminator_layers: 2
+heads: 4
+ffn: 512
+action_hidden: 512
+action_scale: 0.2
+dropout: 0.0
+pose_head: false
+event_head: true
+contact_weight: 1.0
+context_frames: 0
+context_stride: 2
+context_init: zero
+mirror_average: false

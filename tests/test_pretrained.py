@@ -115,7 +115,9 @@ def test_lwmnav_pretrained_lists_and_verifies(capsys):
     import yaml
 
     training = yaml.safe_load((pretrained.SHIPPED_DIR / "sim-lwm" / pretrained.RECIPE_FILE).read_text())["training"]
-    assert training["command"].startswith("lwmnav demo --out runs/") and f"trained: `{training['command']}`" in out
+    # the demo's command, or the recipe's that ran the demo's later stages on the seed it chose (demo_command)
+    assert training["command"].startswith(("lwmnav demo --out runs/", "SEEDS=")) and f"trained: `{training['command']}`" in out
+    assert training.get("demo_command", training["command"]).startswith("lwmnav demo --out runs/")
     assert main(["pretrained", "--verify", "sim-lwm"]) == 0
     assert "sim-lwm: 10 files match" in capsys.readouterr().out
     assert main(["pretrained", "sim-lvm"]) == 2
@@ -215,6 +217,10 @@ def test_the_build_reads_its_recipe_from_the_demo_it_packages(tmp_path):
     assert recipe["training"]["commit"] == "0ldc0de" and recipe["training"]["demo_commit"] == "abc1234"
     assert recipe["training"]["wall_minutes"] == 10.0 and recipe["packaged"]["command"] == "python -m lwmnav.pretrained.build --demo x"
     assert recipe["training"]["seed"] == 0  # no config.yaml: the demo's seed
+    # a recipe that chose among seeds and left the later stages to the demo: its command first, the demo's beside it
+    chosen = recipe_of("sim-lwm", demo / "wm", {"float16": 1}, "feed123", facts, "build", made_by="SEEDS=\"0 1\" bash ship.sh")
+    assert chosen["training"]["command"] == "SEEDS=\"0 1\" bash ship.sh" and chosen["training"]["demo_command"] == summary["command"]
+    assert chosen["training"]["stage"] == recipe["training"]["stage"] and chosen["training"]["commit"] == "0ldc0de"
     assert recipe["data"] == facts["data"]
     (demo / "wm" / "config.yaml").write_text(yaml.safe_dump({"train": {"seed": 1}}))
     assert recipe_of("sim-lwm", demo / "wm", {"float16": 1}, "feed123", facts, "build")["training"]["seed"] == 1  # the run's own

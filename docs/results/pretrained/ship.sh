@@ -108,7 +108,9 @@ done
 if [ -n "$EARLY_SEED" ]; then echo "stopped after seed $chosen's later stages (EARLY_SEED, STOP_AFTER=rollouts)"; exit 0; fi
 
 # 5. the build of four models
-python -m lwmnav.pretrained.build --demo "$DEMO" --nomad "$NOMAD" --only sim-encoder sim-lwm sim-lwm-policy sim-bc
+# (their recipes name this script: the demo ran only the later stages, on the seed chosen here)
+python -m lwmnav.pretrained.build --demo "$DEMO" --nomad "$NOMAD" --only sim-encoder sim-lwm sim-lwm-policy sim-bc \
+  --made-by "SEEDS=\"$SEEDS\" ENCODER_STEPS=$ENCODER_STEPS bash docs/results/pretrained/ship.sh (seed $chosen chosen in training worlds: $OUT/selection.json)"
 
 # 6. NoMaD on the new sim-encoder
 [ -f "$NOMAD/summary.json" ] || timed "nomad ($NOMAD_STEPS steps)" \

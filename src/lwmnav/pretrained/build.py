@@ -402,9 +402,14 @@ def machine_of(summary: dict[str, Any]) -> str:
     return f"2-core CPU, {len(sittings)} sitting{'s' if len(sittings) != 1 else ''} ({'; '.join(parts)}; {speed})"
 
 
-def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, Any], packaged: str) -> dict[str, Any]:
+def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, Any], packaged: str,
+              made_by: str | None = None) -> dict[str, Any]:
     summary = RunDir(src).summary() or {}
     training = training_of(name, facts)
+    if made_by and name != "sim-nomad":
+        # the demo ran only some stages (a recipe that trains several seeds and chooses one): the command to
+        # rerun is the recipe's; the demo's, beside it, ran the stages the recipe left to it
+        training = {"command": made_by, "demo_command": training["command"], **{k: v for k, v in training.items() if k != "command"}}
     # A stage an earlier sitting trained ran that sitting's code, not the code the demo ended on.
     if summary.get("commit") and summary["commit"] != training["commit"]:
         training = {**training, "commit": summary["commit"], "demo_commit": training["commit"]}
@@ -419,12 +424,13 @@ def recipe_of(name: str, src: Path, counts: dict, commit: str, facts: dict[str, 
         "resume": RESUME[MODELS[name]["source"][0]],
         "packaged": {"command": packaged, "commit": commit,
                      "tensors": counts},
-        "honesty": "The demo's own models: one training seed on a CPU budget, trained on the embedded simulator only; not tuned "
-                   "models, and none of issue #37's quality targets is claimed.",
+        "honesty": "The demo's own models: one training seed on a CPU budget (a recipe that trains several chooses one in "
+                   "training worlds, never on the benchmark's episodes), trained on the embedded simulator only; not tuned "
+                   "models. What they reach is in metrics.json, each number with what it was measured on.",
     }
 
 
-def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[str]) -> list[str]:
+def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[str], made_by: str | None = None) -> list[str]:
     sources = {"demo": demo, "nomad": nomad}
     packaged = f"python -m lwmnav.pretrained.build --demo {demo} --nomad {nomad}" + (f" --only {' '.join(only)}" if only else "")
     dataset = str(demo / "data")
@@ -461,7 +467,7 @@ def build(demo: Path, nomad: Path, out: Path, pairs: int, seed: int, only: list[
         parity["inputs"] = inputs.replace(dataset, "runs/demo/data")
         metrics = metrics_of(name, src, dst, dataset, scratch, demo, demo_summary, parity)
         atomic_write_json(dst / METRICS_FILE, json.loads(_relative_paths(json.dumps(metrics), sources)))
-        atomic_write_text(dst / RECIPE_FILE, yaml.safe_dump(recipe_of(name, src, counts, commit, facts, packaged), sort_keys=False, allow_unicode=True, width=120))
+        atomic_write_text(dst / RECIPE_FILE, yaml.safe_dump(recipe_of(name, src, counts, commit, facts, packaged, made_by), sort_keys=False, allow_unicode=True, width=120))
         write_manifest(dst)
         forget_verified()
         verify(dst)
@@ -481,9 +487,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pairs", type=int, default=64, help="test-frame pairs of the float16 parity check")
     parser.add_argument("--seed", type=int, default=0, help="seed of the parity pairs and NoMaD's noise")
     parser.add_argument("--only", nargs="*", default=[], help="build only these models")
+    parser.add_argument("--made-by", default=None,
+                        help="the command that made the demo folder's models where the demo ran only some stages (a recipe "
+                             "that trains several seeds and chooses one): each demo model's recipe names it, the demo's beside it")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    build(Path(args.demo), Path(args.nomad), Path(args.out), args.pairs, args.seed, args.only)
+    build(Path(args.demo), Path(args.nomad), Path(args.out), args.pairs, args.seed, args.only, args.made_by)
     return 0
 
 

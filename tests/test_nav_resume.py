@@ -124,8 +124,7 @@ def test_the_key_reads_a_spec_as_the_navigator_builder_does(tmp_path):
     assert all(Path(f).parent.name == "sim-lwm" for f in shipped)
 
 
-def test_a_partial_run_keyed_with_evaluation_reports_still_resumes(tmp_path):
-    """Runs stopped before reports left the key saved them in key.json; they are read back."""
+def test_a_partial_run_of_other_files_or_a_malformed_key_is_set_aside(tmp_path):
     run = tmp_path / "wm"
     run.mkdir()
     (run / "model.safetensors").write_bytes(b"weights")
@@ -133,10 +132,8 @@ def test_a_partial_run_keyed_with_evaluation_reports_still_resumes(tmp_path):
     specs = {"planner": f"planner:{run}"}
     PartialRun(tmp_path / "nav", cfg, specs, ["planner"]).save(0, {"planner": {}})
     key_file = tmp_path / "nav" / PARTIAL_DIR / KEY_FILE
-    key = json.loads(key_file.read_text())
-    key["files"]["planner"][str(run / "eval_wm.json")] = "0" * 64
-    key_file.write_text(json.dumps(key))
     assert list(PartialRun(tmp_path / "nav", cfg, specs, ["planner"]).load()) == [0]
+    key = json.loads(key_file.read_text())
     key["files"]["planner"][str(run / "arrival.json")] = "0" * 64  # another model file: another run
     key_file.write_text(json.dumps(key))
     assert PartialRun(tmp_path / "nav", cfg, specs, ["planner"]).load() == {}

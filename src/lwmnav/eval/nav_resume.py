@@ -61,16 +61,6 @@ def spec_files(spec: str) -> dict[str, str]:
     return found
 
 
-def without_reports(key: Any) -> Any:
-    """A saved key less the evaluation reports that a partial/ written before they left the key
-    holds, so such a run still resumes."""
-    files = key.get("files") if isinstance(key, dict) else None
-    if not isinstance(files, dict):
-        return key
-    return {**key, "files": {name: {f: h for f, h in found.items() if not is_report(Path(f))} if isinstance(found, dict) else found
-                             for name, found in files.items()}}
-
-
 def run_key(cfg: Any, specs: Mapping[str, str] | None, names: list[str]) -> dict[str, Any]:
     config = {k: v for k, v in to_dict(cfg).items() if k not in UNKEYED_FIELDS}
     specs = dict(specs or {})
@@ -98,7 +88,7 @@ class PartialRun:
             return {}
         key_file = self.folder / KEY_FILE
         try:
-            same = without_reports(json.loads(key_file.read_text())) == json.loads(json.dumps(self.key))
+            same = json.loads(key_file.read_text()) == json.loads(json.dumps(self.key))
         except (OSError, ValueError):
             same = False
         if not same:

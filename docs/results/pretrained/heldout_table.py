@@ -1,6 +1,6 @@
 """Issue #37's offline targets (README.md): the world models of the shipped sets and of the
 12 000-step recipe's two seeds on the 800 samples of the held-out worlds (`eval wm`, each file's
-PE, its ratio to the prior, ACC3 and PE by the goal's bearing), against the targets.
+PE, its ratio to its own prior, ACC3 and PE by the goal's bearing), against the targets.
 Usage: python docs/results/pretrained/heldout_table.py"""
 
 from __future__ import annotations
@@ -17,18 +17,20 @@ ROWS = (("6 000-step set (shipped before, float16)", HERE / "demo-6000" / "eval_
 
 
 def main() -> None:
-    print("| world model | samples | PE (m) | × prior | ACC3 (%) | 0–15° | 15–45° | 45–90° | 90–180° |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    prior = None
+    print("| world model | samples | PE (m) | prior (m) | × prior | ACC3 (%) | 0–15° | 15–45° | 45–90° | 90–180° |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    samples = None
     for label, file in ROWS:
-        m = json.loads(file.read_text(encoding="utf-8"))["metrics"]
-        if prior is not None and abs(m["pe_prior"] - prior) > 1e-6:
-            raise SystemExit(f"{file}: another sample set (prior {m['pe_prior']:.3f} m, the others {prior:.3f} m)")
-        prior = m["pe_prior"]
+        result = json.loads(file.read_text(encoding="utf-8"))
+        m = result["metrics"]
+        # the same samples for every row; each row keeps its own eval wm prior (they agree to 1e-4 m)
+        if samples is not None and (result["samples_file"], m["acc3_samples"]) != samples:
+            raise SystemExit(f"{file}: other samples ({result['samples_file']}, {m['acc3_samples']}) than the rows above ({samples})")
+        samples = (result["samples_file"], m["acc3_samples"])
         bearings = " | ".join(f"{b['pe']:.3f}" for b in m["by_goal_bearing"])
-        print(f"| {label} | {m['acc3_samples']} | {m['pe']:.3f} | {m['pe'] / m['pe_prior']:.2f}× | {100 * m['acc3']:.1f} | {bearings} |")
-    print("| target | | | ≤ 0.5× | ≥ 75 | ≤ 0.2 | | ≤ 0.8 | ≤ 0.8 |")
-    print(f"\nThe prior (one fixed candidate for every sample): {prior:.3f} m.")
+        print(f"| {label} | {m['acc3_samples']} | {m['pe']:.3f} | {m['pe_prior']:.3f} | {m['pe'] / m['pe_prior']:.2f}× | "
+              f"{100 * m['acc3']:.1f} | {bearings} |")
+    print("| target | | | | ≤ 0.5× | ≥ 75 | ≤ 0.2 | | ≤ 0.8 | ≤ 0.8 |")
 
 
 if __name__ == "__main__":

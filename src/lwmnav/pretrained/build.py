@@ -120,8 +120,9 @@ RESUME = {
             "measured it; the commit is the one the stage's own summary.json records (the code its training ran; "
             "demo_commit, when it differs, is the one checked out when the demo's last sitting started: the report says which "
             "stages an earlier sitting had trained).",
-    "nomad": "One sitting, to its step count; it checkpoints every 200 steps and `--train.resume` continues an interrupted run "
-             "from there. The wall time is the trainer's own (summary.json); the arrival calibration took about 1 min more.",
+    "nomad": "To its step count; it checkpoints every 200 steps and `--train.resume` continues an interrupted run from there "
+             "(training.sittings lists each sitting). The wall time is the trainer's own (summary.json), over every sitting; the "
+             "arrival calibration took 1-2 min more.",
 }
 
 

@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo-6000/data
+  dataset: runs/ship/demo/data
   gap_min: 1
   gap_max: 20
   stride: 1
@@ -19,7 +19,7 @@ model:
       in_chans: 3
       weights: ''
       frozen: false
-    goal_weights: runs/demo-6000/encoder/encoder.safetensors
+    goal_weights: runs/ship/demo/encoder/encoder.safetensors
     goal_kind: correlation
     goal_soft_matches: true
     width: 128
@@ -34,7 +34,7 @@ model:
 loss:
   distance_weight: 0.01
 train:
-  out: runs/demo-6000/bc
+  out: runs/ship/demo/bc
   epochs: 20
   max_steps: 600
   max_minutes: 0.0

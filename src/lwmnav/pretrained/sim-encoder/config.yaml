@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo-6000/data
+  dataset: runs/ship/demo/data
   splits:
   - train_a
   gap_min: 1
@@ -29,10 +29,14 @@ pretrain:
   mask_ratio: 0.75
   decoder_width: 128
   decoder_depth: 1
+  cross_view_layers: 0
+  cross_view_width: 128
+  cross_view_heads: 4
+  cross_view_ffn: 512
 train:
-  out: runs/demo-6000/encoder
+  out: runs/ship/demo/encoder
   epochs: 10
-  max_steps: 6000
+  max_steps: 12000
   max_minutes: 0.0
   batch_size: 64
   lr: 0.001
@@ -43,7 +47,7 @@ train:
   grad_clip: 1.0
   workers: 0
   amp: true
-  seed: 0
+  seed: 1
   log_every: 10
   eval_every: 0
   checkpoint_every: 500

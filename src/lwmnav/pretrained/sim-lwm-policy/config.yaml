@@ -1,7 +1,7 @@
-policy: runs/demo-6000/policy
-reward_model: runs/demo-6000/wm
+policy: runs/ship/demo/policy
+reward_model: runs/ship/demo/wm
 data:
-  dataset: runs/demo-6000/data
+  dataset: runs/ship/demo/data
   split: train_b
   gap_min: 1
   gap_max: 16
@@ -15,7 +15,7 @@ grpo:
 eval:
   samples: 128
 train:
-  out: runs/demo-6000/policy-grpo
+  out: runs/ship/demo/policy-grpo
   epochs: 1
   max_steps: 120
   max_minutes: 0.0

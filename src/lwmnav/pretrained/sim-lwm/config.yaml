@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo-6000/data
+  dataset: runs/ship/demo/data
   counterfactuals: 15
   goals_per_obs: 1
   stride: 1
@@ -16,10 +16,11 @@ model:
     soft_matches: true
     heads: 4
     in_chans: 3
-    weights: runs/demo-6000/encoder/encoder.safetensors
+    weights: runs/ship/demo/encoder/encoder.safetensors
     frozen: false
   goal_prompting: early_fusion
   cross_view_layers: 2
+  cross_view_weights: ''
   width: 128
   horizon: 16
   predictor_layers: 3
@@ -43,7 +44,7 @@ loss:
   event_weight: 1.0
   event_sequence: realised
 train:
-  out: runs/demo-6000/wm
+  out: runs/ship/demo/wm
   epochs: 8
   max_steps: 1300
   max_minutes: 0.0
@@ -56,7 +57,7 @@ train:
   grad_clip: 1.0
   workers: 1
   amp: true
-  seed: 0
+  seed: 1
   log_every: 10
   eval_every: 0
   checkpoint_every: 500

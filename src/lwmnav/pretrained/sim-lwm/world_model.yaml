@@ -12,6 +12,7 @@ encoder:
   frozen: false
 goal_prompting: early_fusion
 cross_view_layers: 2
+cross_view_weights: ''
 width: 128
 horizon: 16
 predictor_layers: 3

@@ -1,5 +1,5 @@
 data:
-  dataset: runs/demo-6000/data
+  dataset: runs/ship/demo/data
   gap_min: 1
   gap_max: 20
   stride: 1
@@ -49,7 +49,7 @@ loss:
   distance_weight: 0.01
   goal_mask_prob: 0.5
 train:
-  out: runs/nomad-6000
+  out: runs/ship/nomad
   epochs: 20
   max_steps: 1000
   max_minutes: 0.0
@@ -67,6 +67,6 @@ train:
   eval_every: 0
   checkpoint_every: 200
   snapshot_every: 0
-  resume: false
+  resume: true
   overwrite: false
   bad_frame_budget: 10

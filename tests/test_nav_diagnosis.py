@@ -87,7 +87,7 @@ def test_rows_of_one_benchmark_pair_episode_by_episode():
     episode order whatever the records' order, and the paired bootstrap interval around the mean."""
     import numpy as np
 
-    from lwmnav.eval.nav_metrics import paired_interval, row_successes
+    from lwmnav.eval.nav_metrics import paired_interval, paired_text, row_successes
 
     result = {"metrics": {"a": {"sr": 0.5}, "b": {"sr": 0.25}},
               "records": [{"navigator": "a", "episode": 1, "success": False}, {"navigator": "b", "episode": 0, "success": True},
@@ -101,6 +101,7 @@ def test_rows_of_one_benchmark_pair_episode_by_episode():
     mean, lo, hi = paired_interval(gain)
     assert mean == pytest.approx(5.0) and lo < 5.0 < hi and hi - lo == pytest.approx(2 * 1.96 * 100 * gain.std() / np.sqrt(200), rel=0.15)
     assert paired_interval(gain) == (mean, lo, hi)  # seeded: the same interval every time
+    assert paired_text(gain) == f"{mean:+.1f} ({lo:+.1f} to {hi:+.1f})" and paired_text(np.zeros(50)) == "+0.0 (+0.0 to +0.0)"
 
 
 def test_a_run_folder_reads_as_its_nav_json_or_the_packed_copy(tmp_path):

@@ -19,7 +19,7 @@ import numpy as np
 from lwmnav.arrival import ArrivalRule, replay_rule, replay_successes
 from lwmnav.eval.benchmark import nav_json_file, read_nav_json
 from lwmnav.eval.calibrate import watched_traces
-from lwmnav.eval.nav_metrics import paired_interval, row_successes
+from lwmnav.eval.nav_metrics import paired_text, row_successes
 
 HERE = Path(__file__).resolve().parent
 SHIPPED_ROW = (HERE.parent / "pretrained" / "demo-6000" / "nav" / "nav.json.gz", "LWM planner + reflex")
@@ -28,9 +28,6 @@ SHIPPED_ROW = (HERE.parent / "pretrained" / "demo-6000" / "nav" / "nav.json.gz",
 def row(file: Path, name: str) -> tuple[dict, np.ndarray]:
     return row_successes(read_nav_json(file), name)
 
-
-def paired(gain: np.ndarray) -> str:
-    return "{:+.1f} ({:+.1f} to {:+.1f})".format(*paired_interval(gain))
 
 
 def main(root: Path) -> None:
@@ -54,7 +51,7 @@ def main(root: Path) -> None:
     print("|---|---|---|---|---|---|---|")
     for name, m, s in (("shipped (0.90)", shipped_metrics, shipped), (f"chosen ({selection['chosen']})", chosen_metrics, chosen)):
         print(f"| {name} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {100 * m['stop_precision']:.0f} | {100 * m['early_stop_rate']:.0f} | "
-              f"{m['final_distance_m']:.2f} | {'—' if s is shipped else paired(s - shipped)} |")
+              f"{m['final_distance_m']:.2f} | {'—' if s is shipped else paired_text(s - shipped)} |")
 
     watched = root / "nav-watched"
     if nav_json_file(watched) is None:
@@ -75,7 +72,7 @@ def main(root: Path) -> None:
     base = outcomes.get("arrival-p0.90.json")
     for key, (cells, rule) in rules.items():
         o = replay_rule(rule, signals, distances)
-        gain = "—" if base is None or key == "arrival-p0.90.json" else paired(outcomes[key].astype(float) - base)
+        gain = "—" if base is None or key == "arrival-p0.90.json" else paired_text(outcomes[key].astype(float) - base)
         print(f"| {cells} | {100 * o['sr']:.1f} | {100 * o['stop_precision']:.0f} | {100 * o['early_stop_rate']:.0f} | {gain} |")
     same = int((outcomes[selection["chosen"]] == chosen.astype(bool)).sum())
     print(f"\nThe chosen rule replayed there and its own row (step 5) agree on {same} of {len(chosen)} episodes.")

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from lwmnav.eval.benchmark import read_nav_json
-from lwmnav.eval.nav_metrics import paired_interval, row_successes
+from lwmnav.eval.nav_metrics import paired_text, row_successes
 
 HERE = Path(__file__).resolve().parent
 PLANNER = "LWM planner + reflex"
@@ -30,9 +30,6 @@ def episodes(result) -> list[tuple]:
     return sorted({(r["episode"], r["world_seed"], tuple(r["start"]), tuple(r["goal"])) for r in result["records"]})
 
 
-def paired(gain: np.ndarray) -> str:
-    return "{:+.1f} ({:+.1f} to {:+.1f})".format(*paired_interval(gain))  # points
-
 
 def main() -> None:
     results = {label: (read_nav_json(file), name) for label, file, name in (ISSUE, TODAY, BEFORE, *SEEDS)}
@@ -46,12 +43,12 @@ def main() -> None:
           "| against today's demo | against the 6 000-step set |")
     print("|---|---|---|---|---|---|---|---|---|")
     for i, (label, (m, s)) in enumerate(rows.items()):
-        against = " | ".join(paired(s - b) if j < i else "—" for j, b in enumerate(bases))
+        against = " | ".join(paired_text(s - b) if j < i else "—" for j, b in enumerate(bases))
         print(f"| {label} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {100 * m['stop_precision']:.0f} | {100 * m['early_stop_rate']:.0f} | "
               f"{m['final_distance_m']:.2f} | {against} |")
     mean = np.mean([rows[label][1] for label, _, _ in SEEDS], axis=0)
     print(f"| 12 000-step recipe, mean of its {len(SEEDS)} seeds | {100 * mean.mean():.1f} | | | | | "
-          + " | ".join(paired(mean - b) for b in bases) + " |")
+          + " | ".join(paired_text(mean - b) for b in bases) + " |")
 
 
 if __name__ == "__main__":

@@ -406,9 +406,16 @@ def paired_interval(gain: np.ndarray, resamples: int = 10000, seed: int = 0) -> 
     return float(100 * gain.mean()), float(lo), float(hi)
 
 
+
+def paired_text(gain: np.ndarray) -> str:
+    """:func:`paired_interval` as a table cell, in SR points: "+2.5 (-4.0 to +9.0)"."""
+    return "{:+.1f} ({:+.1f} to {:+.1f})".format(*paired_interval(gain))
+
+
 __all__ = [
     "EpisodeRecord",
     "paired_interval",
+    "paired_text",
     "row_successes",
     "breakdowns",
     "FAILURE_KINDS",

@@ -27,6 +27,7 @@ from lwmnav.errors import LwmnavError
 from lwmnav.eval.nav_metrics import EpisodeRecord
 from lwmnav.io import atomic_write_json, file_sha256
 from lwmnav.machine import head_commit
+from lwmnav.navigate.specs import named_paths
 from lwmnav.progress import warn
 
 PARTIAL_DIR = "partial"
@@ -45,8 +46,6 @@ def spec_files(spec: str) -> dict[str, str]:
     """sha256 of each file a navigator spec names, and of the files at the top of each folder it
     names (a run folder's weights, candidates, arrival rule; not its checkpoints, logs or
     evaluation reports)."""
-    from lwmnav.navigate.specs import named_paths
-
     try:
         paths = named_paths(spec)
     except LwmnavError:  # a spec that names no model; building the navigator says what is wrong

@@ -105,31 +105,9 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
         return _onnx_navigator(spec, name, arg)
     if kind not in ("planner", *_POLICY_KINDS):
         raise _spec_error(spec, f"unknown navigator kind {kind!r}")
-    if not arg.strip():
-        raise _spec_error(spec, f"`{kind}` needs a run folder after the colon")
-    contact_weight = None
-    seed = None
-    # arrival=watch: the arrival signal is read with every answer and never obeyed (closed-loop calibration's rollouts)
-    arg, arrival_mode = trailing_option(arg, "arrival")
-    if arrival_mode not in (None, "watch") or (arrival_mode and kind == "policy"):
-        raise _spec_error(spec, f"arrival=watch is the one arrival option, for planner, bc and nomad; got {arrival_mode!r} for {kind}")
-    if kind == "nomad":
-        # the reverse process's noise from np.random.default_rng(seed), as an exported NoMaD draws it
-        # (onnx:FILE:seed=N): the same seed, the same waypoints in both (None: torch's generator)
-        arg, seed = _seed_option(spec, arg)
-    arg, consecutive = trailing_option(arg, "consecutive")  # the arrival rule's answers in a row, overriding its file's
-    if consecutive is not None and not (consecutive.isdigit() and int(consecutive) >= 1):
-        raise _spec_error(spec, f"consecutive must be an integer ≥ 1, got {consecutive!r}")
-    if kind == "planner":
-        arg, value = trailing_option(arg, "contact_weight")
-        if value is not None:
-            try:
-                contact_weight = float(value)
-            except ValueError:
-                raise _spec_error(spec, f"contact_weight must be a number ≥ 0, got {value!r}") from None
-            if contact_weight < 0:
-                raise _spec_error(spec, f"contact_weight must be ≥ 0, got {contact_weight}")
-    run_dir = resolve_run(arg.strip())  # pretrained/NAME: a shipped model's folder, checked (lwmnav.pretrained)
+    arg, found = _learned_options(spec, kind, arg)
+    arrival_mode, seed, consecutive, contact_weight = (found[k] for k in ("arrival", "seed", "consecutive", "contact_weight"))
+    run_dir = resolve_run(arg)  # pretrained/NAME: a shipped model's folder, checked (lwmnav.pretrained)
     if not run_dir.is_dir():
         raise FileNotFoundError(f"navigator spec {spec!r}: run folder {run_dir} does not exist")
     default_name = f"{kind}:{run_dir.name}"
@@ -144,6 +122,37 @@ def build_navigator(spec: str, device: str = "cpu", *, robot_radius_m: float = 0
     policy = load_policy_model(run_dir)
     arrival = _arrival(spec, run_dir, policy, "predict_distance", "distance_head", consecutive, arrival_mode)
     return name or default_name, PolicyNavigator(policy, device, run.crop_aspect, arrival=arrival, seed=seed)
+
+
+def _learned_options(spec: str, kind: str, arg: str) -> tuple[str, dict]:
+    """``RUN_DIR[:contact_weight=λ][:consecutive=N][:seed=N][:arrival=watch]`` of a planner, policy,
+    BC or NoMaD spec → (RUN_DIR, its options, checked): the one reader of them, for the builder
+    and for :func:`named_paths`."""
+    if not arg.strip():
+        raise _spec_error(spec, f"`{kind}` needs a run folder after the colon")
+    # arrival=watch: the arrival signal is read with every answer and never obeyed (closed-loop calibration's rollouts)
+    arg, arrival_mode = trailing_option(arg, "arrival")
+    if arrival_mode not in (None, "watch") or (arrival_mode and kind == "policy"):
+        raise _spec_error(spec, f"arrival=watch is the one arrival option, for planner, bc and nomad; got {arrival_mode!r} for {kind}")
+    seed = None
+    if kind == "nomad":
+        # the reverse process's noise from np.random.default_rng(seed), as an exported NoMaD draws it
+        # (onnx:FILE:seed=N): the same seed, the same waypoints in both (None: torch's generator)
+        arg, seed = _seed_option(spec, arg)
+    arg, consecutive = trailing_option(arg, "consecutive")  # the arrival rule's answers in a row, overriding its file's
+    if consecutive is not None and not (consecutive.isdigit() and int(consecutive) >= 1):
+        raise _spec_error(spec, f"consecutive must be an integer ≥ 1, got {consecutive!r}")
+    contact_weight = None
+    if kind == "planner":
+        arg, value = trailing_option(arg, "contact_weight")
+        if value is not None:
+            try:
+                contact_weight = float(value)
+            except ValueError:
+                raise _spec_error(spec, f"contact_weight must be a number ≥ 0, got {value!r}") from None
+            if contact_weight < 0:
+                raise _spec_error(spec, f"contact_weight must be ≥ 0, got {contact_weight}")
+    return arg.strip(), {"arrival": arrival_mode, "seed": seed, "consecutive": consecutive, "contact_weight": contact_weight}
 
 
 def _arrival(spec: str, run_dir: Path, model: object, reader: str, signal: str, consecutive: str | None,
@@ -251,14 +260,13 @@ _WRAPPER_OPTIONS: dict[str, dict[str, type]] = {
     "search": {"patience": int, "searches": int},
     "blindfold": {},
 }
-#: a learned navigator's trailing options, in the order build_navigator reads them
-_TRAILING_OPTIONS = ("arrival", "seed", "consecutive", "contact_weight")
 
 
 def named_paths(spec: str) -> list[Path]:
     """The run folder or ONNX file a navigator spec names, through its wrappers, read as
     :func:`build_navigator` reads it (``pretrained/NAME`` and ``pretrained:NAME`` resolved to the
-    shipped folder); [] for ``oracle``, ``still`` and ``ahead``. Nothing is loaded."""
+    shipped folder); [] for ``oracle``, ``still`` and ``ahead``. Nothing is loaded; a malformed
+    spec raises the builder's error."""
     _, raw = split_name(spec)
     kind, _, arg = raw.partition(":")
     kind = kind.strip().lower()
@@ -266,13 +274,9 @@ def named_paths(spec: str) -> list[Path]:
         _, inner = _leading_options(spec, kind, arg, _WRAPPER_OPTIONS[kind])
         return named_paths(inner)
     if kind == "onnx":
-        for key in ("seed", "threads"):
-            arg, _ = trailing_option(arg, key)
-        return [Path(arg.strip())] if arg.strip() else []
-    if kind in ("planner", *_POLICY_KINDS) and arg.strip():
-        for key in _TRAILING_OPTIONS:
-            arg, _ = trailing_option(arg, key)
-        return [resolve_run(arg.strip())]
+        return [_onnx_options(spec, arg)[0]]
+    if kind in ("planner", *_POLICY_KINDS):
+        return [resolve_run(_learned_options(spec, kind, arg)[0])]
     return []
 
 
@@ -305,9 +309,8 @@ def _seed_option(spec: str, arg: str) -> tuple[str, int | None]:
     return arg, int(value)
 
 
-def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:
-    """``onnx:FILE[:threads=N][:seed=N]``: N onnxruntime intra-op threads (default: one per
-    physical core); an exported NoMaD's noise seed (default 0)."""
+def _onnx_options(spec: str, arg: str) -> tuple[Path, int | None, int]:
+    """``FILE[:threads=N][:seed=N]`` → (FILE, threads or None, seed, default 0), checked."""
     threads = None
     arg, seed = _seed_option(spec, arg)
     arg, value = trailing_option(arg, "threads")
@@ -315,12 +318,18 @@ def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:
         if not value.isdigit() or int(value) < 1:
             raise _spec_error(spec, f"threads must be an integer ≥ 1, got {value!r}")
         threads = int(value)
-    file = Path(arg.strip())
     if not arg.strip():
         raise _spec_error(spec, "`onnx` needs a .onnx file after the colon")
+    return Path(arg.strip()), threads, 0 if seed is None else seed
+
+
+def _onnx_navigator(spec: str, name: str, arg: str) -> tuple[str, Navigator]:
+    """``onnx:FILE[:threads=N][:seed=N]``: N onnxruntime intra-op threads (default: one per
+    physical core); an exported NoMaD's noise seed (default 0)."""
+    file, threads, seed = _onnx_options(spec, arg)
     if not file.is_file():
         raise FileNotFoundError(f"navigator spec {spec!r}: ONNX file {file} does not exist")
-    return name or f"onnx:{file.stem}", OnnxNavigator(file, intra_op_threads=threads, seed=0 if seed is None else seed)
+    return name or f"onnx:{file.stem}", OnnxNavigator(file, intra_op_threads=threads, seed=seed)
 
 
 __all__ = ["NAVIGATOR_SPECS", "build_navigator", "named_paths", "split_name", "trailing_option"]

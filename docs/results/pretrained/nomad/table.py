@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from lwmnav.eval.benchmark import read_nav_json
-from lwmnav.eval.nav_metrics import paired_interval, row_successes
+from lwmnav.eval.nav_metrics import paired_text, row_successes
 
 HERE = Path(__file__).resolve().parent
 ROWS = (("NoMaD at 59e84d6 (a53ae2b demo's 1 100-step goal encoder)", HERE / "nav-59e84d6" / "nav.json.gz", "NoMaD + reflex"),
@@ -26,9 +26,6 @@ def row(file: Path, name: str) -> tuple[dict, np.ndarray]:
     return row_successes(read_nav_json(file), name)
 
 
-def paired(gain: np.ndarray) -> str:
-    return "{:+.1f} ({:+.1f} to {:+.1f})".format(*paired_interval(gain))
-
 
 def main() -> None:
     print("| row | SR (%) | SPL | STOP precision (%) | early STOPs (%) | arrived, no STOP (%) | final dist. (m) | paired against the shipped NoMaD (95 % interval) |")
@@ -37,7 +34,7 @@ def main() -> None:
     for label, file, name in ROWS:
         m, s = row(file, name)
         print(f"| {label} | {100 * m['sr']:.1f} | {m['spl']:.3f} | {100 * m['stop_precision']:.0f} | {100 * m['early_stop_rate']:.0f} | "
-              f"{100 * m['arrived_no_stop_rate']:.0f} | {m['final_distance_m']:.2f} | {'—' if label == ROWS[SHIPPED][0] else paired(s - base)} |")
+              f"{100 * m['arrived_no_stop_rate']:.0f} | {m['final_distance_m']:.2f} | {'—' if label == ROWS[SHIPPED][0] else paired_text(s - base)} |")
 
 
 if __name__ == "__main__":
